@@ -1,0 +1,393 @@
+"""The unified convex program (30) over one horizon, for the parallel and series architectures.
+
+An instance holds every input of the horizon (the problem-v1 JSON maps onto it one to one) and
+derives the bounds of Section IV-C/D, the fuel-rate function f_phi(m, P_b) with its derivatives,
+the forward simulation of a battery plan, and the power split of a plan.
+
+Choices where the paper is silent or ambiguous (each reachable through a setting):
+- Negative drive power (descent) counts as zero in the power balance unless windmilling is on:
+  the propulsor recovers nothing for free.
+- A loss map with a zero quadratic coefficient is monotone everywhere, so its monotonicity bound
+  (-c1/(2 c2) = -inf) is dropped; ``series_generator_floor='zero_generator_power'`` instead keeps
+  the generator from motoring (P_gen >= 0).
+- ``battery_upper_bound='drive_power_prior'`` (default) caps the motor at the drive power
+  predicted at the current mass less the gas turbine's minimum, so no battery energy is spent for
+  nothing and the derived P_gt stays within its bounds; ``'motor_rating'`` is the paper's bound.
+  The prior is exact for the first step, the one an MPC applies.
+- With windmilling, steps whose prior drive power is negative have P_b fixed to
+  g(h(eta_w * P_drv)) with the motor clipped at -P_em_up (Section VI-B); other steps keep their
+  ordinary bounds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Literal
+
+import numpy as np
+
+from . import battery
+from .aircraft import DrivePowerCoefficients
+from .powertrain import QuadraticMap
+
+Architecture = Literal["parallel", "series"]
+ARCHITECTURES = ("parallel", "series")
+
+
+class ProgramError(ValueError):
+    """An instance that is malformed or physically impossible; names the key and the rule."""
+
+
+@dataclass(frozen=True)
+class ProgramBounds:
+    """Bounds of (30), per step: fuel rate (kg/s) and battery chemical power (MW)."""
+
+    fuel_rate_low_kg_s: np.ndarray
+    fuel_rate_up_kg_s: np.ndarray
+    battery_power_low_mw: np.ndarray
+    battery_power_up_mw: np.ndarray
+    fixed: np.ndarray
+    """Steps whose battery power is fixed (windmilling)."""
+    floor_drive_power: np.ndarray
+    """Steps where negative drive power counts as zero."""
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A battery plan simulated forward through the dynamics (30)."""
+
+    battery_power_mw: np.ndarray
+    fuel_rate_kg_s: np.ndarray
+    mass_kg: np.ndarray
+    """At the start of each step (N values)."""
+    final_mass_kg: float
+    energy_mj: np.ndarray
+    """After each step (E_1 ... E_N)."""
+    fuel_kg: float
+    max_violation: float
+    """Largest bound violation: energy (MJ), fuel rate (kg/s, scaled to MJ-equivalent 0)."""
+    violation_message: str
+
+
+@dataclass(frozen=True)
+class HorizonProgram:
+    """One instance of (30): per-system powers (MW), fuel rates (kg/s), energies (MJ)."""
+
+    architecture: Architecture
+    n_systems: int
+    sample_interval_s: float
+    initial_mass_kg: float
+    initial_energy_mj: float
+    energy_bounds_mj: tuple[float, float]
+    voltage_v: float
+    resistance_ohm: float
+    fuel_map: QuadraticMap
+    motor_map: QuadraticMap
+    generator_map: QuadraticMap
+    gas_turbine_power_bounds_mw: tuple[float, float]
+    motor_power_bounds_mw: tuple[float, float]
+    drive: DrivePowerCoefficients
+    windmilling: bool = False
+    windmilling_efficiency: float = 0.5
+    battery_upper_bound: str = "drive_power_prior"
+    series_generator_floor: str = "monotonicity"
+    step_offset: int = field(default=0, compare=False)
+    """Global index of the first step (for messages and plots)."""
+
+    def __post_init__(self) -> None:
+        n = len(self.drive.eta0_mw)
+        try:
+            motor = QuadraticMap(*(np.array(np.broadcast_to(np.asarray(c, dtype=float), (n,)))
+                                   for c in (self.motor_map.c0, self.motor_map.c1,
+                                             self.motor_map.c2)))
+        except ValueError:
+            raise ProgramError(
+                f"motor_map: coefficient arrays must have the horizon's length {n}") from None
+        object.__setattr__(self, "motor_map", motor)
+        self._validate()
+
+    # ------------------------------------------------------------------ validation
+
+    def _validate(self) -> None:
+        def bad(key: str, value: object, rule: str) -> None:
+            raise ProgramError(f"{key}={value!r}: {rule}")
+
+        if self.architecture not in ARCHITECTURES:
+            bad("architecture", self.architecture, f"must be one of {list(ARCHITECTURES)}")
+        if self.n_systems < 1:
+            bad("n_systems", self.n_systems, "must be >= 1")
+        for key, value in (("sample_interval_s", self.sample_interval_s),
+                           ("initial_mass_kg", self.initial_mass_kg),
+                           ("battery.open_circuit_voltage_v", self.voltage_v),
+                           ("battery.resistance_ohm", self.resistance_ohm)):
+            if not (math.isfinite(value) and value > 0):
+                bad(key, value, "must be a finite number > 0")
+        if not math.isfinite(self.initial_energy_mj) or self.initial_energy_mj < 0:
+            bad("initial_energy_mj", self.initial_energy_mj, "must be a finite number >= 0")
+        lo, up = self.energy_bounds_mj
+        if not (math.isfinite(lo) and math.isfinite(up)) or lo > up or lo < 0:
+            bad("energy_bounds_mj", [lo, up], "must be finite with 0 <= E_low <= E_up")
+        for key, (a, b) in (("gas_turbine_power_bounds_mw", self.gas_turbine_power_bounds_mw),
+                            ("motor_power_bounds_mw", self.motor_power_bounds_mw)):
+            if not (math.isfinite(a) and math.isfinite(b)) or a > b:
+                bad(key, [a, b], "must be finite with lower <= upper")
+        n = len(self.drive.eta0_mw)
+        if n < 1:
+            bad("drive_power", n, "needs at least one step")
+        arrays = {
+            "drive_power.eta2_mw_per_kg2": self.drive.eta2_mw_per_kg2,
+            "drive_power.eta1_mw_per_kg": self.drive.eta1_mw_per_kg,
+            "drive_power.eta0_mw": self.drive.eta0_mw,
+            "motor_map.kappa0_mw": np.broadcast_to(self.motor_map.c0, (n,)),
+            "motor_map.kappa1": np.broadcast_to(self.motor_map.c1, (n,)),
+            "motor_map.kappa2_per_mw": np.broadcast_to(self.motor_map.c2, (n,)),
+        }
+        for key, arr in arrays.items():
+            arr = np.asarray(arr, dtype=float)
+            if arr.shape != (n,):
+                bad(key, f"length {arr.size}", f"must have the horizon's length {n}")
+            if not np.all(np.isfinite(arr)):
+                bad(key, "NaN/inf", "must be finite")
+        if np.any(np.asarray(self.drive.eta2_mw_per_kg2) <= 0):
+            bad("drive_power.eta2_mw_per_kg2", "<= 0", "must be > 0 (drive power convex in m)")
+        for key, value, positive in (
+                ("fuel_map.beta0_kg_s", self.fuel_map.c0, False),
+                ("fuel_map.beta1_kg_mj", self.fuel_map.c1, True),
+                ("fuel_map.beta2_kg_s_mw2", self.fuel_map.c2, False),
+                ("generator_map.nu0_mw", self.generator_map.c0, False),
+                ("generator_map.nu1", self.generator_map.c1, True),
+                ("generator_map.nu2_per_mw", self.generator_map.c2, False)):
+            v = float(np.asarray(value))
+            if not math.isfinite(v):
+                bad(key, v, "must be finite")
+            if positive and v <= 0:
+                bad(key, v, "must be > 0")
+            if key.endswith(("beta2_kg_s_mw2", "nu2_per_mw")) and v < 0:
+                bad(key, v, "must be >= 0 (convex map)")
+        if np.any(np.asarray(self.motor_map.c1) <= 0):
+            bad("motor_map.kappa1", "<= 0", "must be > 0")
+        if np.any(np.asarray(self.motor_map.c2) < 0):
+            bad("motor_map.kappa2_per_mw", "< 0", "must be >= 0 (convex map)")
+        if not 0.0 <= self.windmilling_efficiency <= 1.0:
+            bad("windmilling.efficiency", self.windmilling_efficiency, "must be in [0, 1]")
+        if self.battery_upper_bound not in ("drive_power_prior", "motor_rating"):
+            bad("battery_upper_bound", self.battery_upper_bound,
+                "must be 'drive_power_prior' or 'motor_rating'")
+        if self.series_generator_floor not in ("monotonicity", "zero_generator_power"):
+            bad("series_generator_floor", self.series_generator_floor,
+                "must be 'monotonicity' or 'zero_generator_power'")
+        b = self.bounds
+        if np.any(b.fuel_rate_low_kg_s > b.fuel_rate_up_kg_s + 1e-12):
+            bad("gas_turbine_power_bounds_mw", list(self.gas_turbine_power_bounds_mw),
+                "upper bound lies below the gas turbine's effective minimum")
+        # Demand that cannot be met even with the battery flat out and the turbine at maximum.
+        phi_min = self.fuel_rate(np.full(n, self.initial_mass_kg), b.battery_power_up_mw)
+        worst = int(np.argmax(phi_min - b.fuel_rate_up_kg_s))
+        if phi_min[worst] > b.fuel_rate_up_kg_s[worst] * (1 + 1e-9) + 1e-12:
+            demand = float(self.prior_drive_power_mw[worst])
+            bad(f"drive_power[{worst}]", round(demand, 6),
+                "exceeds what the gas turbine and motor can deliver at their upper bounds")
+
+    # ------------------------------------------------------------------ derived quantities
+
+    @property
+    def horizon(self) -> int:
+        return len(self.drive.eta0_mw)
+
+    @property
+    def delta(self) -> float:
+        return self.sample_interval_s
+
+    @cached_property
+    def prior_drive_power_mw(self) -> np.ndarray:
+        """Drive power at the current mass held over the horizon (the paper's a-priori estimate)."""
+        return self.drive.power_mw(self.initial_mass_kg)
+
+    @cached_property
+    def battery_power_limit_mw(self) -> float:
+        return battery.max_chemical_power_mw(self.voltage_v, self.resistance_ohm)
+
+    def _gas_turbine_floor_mw(self) -> float:
+        floor = max(self.gas_turbine_power_bounds_mw[0], float(self.fuel_map.vertex()))
+        if self.architecture == "series":
+            gen = self.generator_map
+            if float(np.asarray(gen.c2)) > 0:
+                floor = max(floor, float(gen(gen.vertex())))
+            if self.series_generator_floor == "zero_generator_power":
+                floor = max(floor, float(gen(0.0)))
+        return floor
+
+    @cached_property
+    def bounds(self) -> ProgramBounds:
+        n = self.horizon
+        gt_lo = self._gas_turbine_floor_mw()
+        gt_up = self.gas_turbine_power_bounds_mw[1]
+        phi_lo = np.full(n, float(self.fuel_map(gt_lo)))
+        phi_up = np.full(n, float(self.fuel_map(gt_up)))
+        em_lo, em_up = self.motor_power_bounds_mw
+        motor = self.motor_map
+        prior = self.prior_drive_power_mw
+        prior_pos = np.maximum(prior, 0.0)
+        pc_limit = battery.max_output_power_mw(self.voltage_v, self.resistance_ohm)
+        g = lambda pc: battery.chemical_power_mw(  # noqa: E731
+            np.minimum(pc, pc_limit), self.voltage_v, self.resistance_ohm)
+        if self.architecture == "parallel":
+            lo_em = np.maximum(em_lo, motor.vertex()) * np.ones(n)
+            r_max = motor.inverse(np.full(n, pc_limit))
+            up_em = np.minimum(em_up, r_max)
+            if self.battery_upper_bound == "drive_power_prior":
+                up_em = np.minimum(up_em, prior_pos - gt_lo)
+            up_em = np.maximum(up_em, lo_em)
+            pb_lo = g(motor(lo_em))
+            pb_up = g(motor(up_em))
+        else:
+            gen_lo = self.generator_map.inverse(gt_lo)
+            gen_up = self.generator_map.inverse(gt_up)
+            pb_lo = g(motor(np.full(n, max(em_lo, 0.0))) - gen_up)
+            if self.battery_upper_bound == "drive_power_prior":
+                demand = motor(np.minimum(prior_pos, em_up))
+            else:
+                demand = motor(np.full(n, em_up))
+            pb_up = np.maximum(g(demand - gen_lo), pb_lo)
+        fixed = np.zeros(n, dtype=bool)
+        if self.windmilling:
+            fixed = prior < 0.0
+            recovered = np.maximum(self.windmilling_efficiency * prior, -em_up)
+            pb_fix = g(motor(recovered))
+            pb_lo = np.where(fixed, pb_fix, pb_lo)
+            pb_up = np.where(fixed, pb_fix, pb_up)
+        return ProgramBounds(phi_lo, phi_up, pb_lo, pb_up, fixed, ~fixed)
+
+    # ------------------------------------------------------------------ f_phi
+
+    def _drive(self, mass_kg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        d = self.drive.power_mw(mass_kg)
+        d1 = self.drive.derivative_mw_per_kg(mass_kg)
+        d2 = 2.0 * self.drive.eta2_mw_per_kg2 * np.ones_like(d)
+        off = self.bounds.floor_drive_power & (d < 0.0)
+        if np.any(off):
+            d = np.where(off, 0.0, d)
+            d1 = np.where(off, 0.0, d1)
+            d2 = np.where(off, 0.0, d2)
+        return d, d1, d2
+
+    def fuel_rate_terms(self, mass_kg: np.ndarray, battery_power_mw: np.ndarray
+                        ) -> tuple[np.ndarray, ...]:
+        """f_phi(m, P_b) and its partial derivatives (f, f_m, f_mm, f_p, f_pp), per step.
+
+        f_phi is the fuel rate that balances the drive power at mass m with battery power P_b
+        (parallel: f(P_drv(m) - h^-1(g^-1(P_b))); series: f(h_gen(h(P_drv(m)) - g^-1(P_b))));
+        it is convex, increasing in m and decreasing in P_b.
+        """
+        m = np.asarray(mass_kg, dtype=float)
+        pb = np.asarray(battery_power_mw, dtype=float)
+        d, d1, d2 = self._drive(m)
+        c, c1, c2 = battery.output_power_derivatives(pb, self.voltage_v, self.resistance_ohm)
+        if self.architecture == "parallel":
+            u, u1, u2 = self.motor_map.inverse_derivatives(c)
+            y, y_m, y_mm = d - u, d1, d2
+            y_p, y_pp = -u1 * c1, -(u2 * c1 * c1 + u1 * c2)
+            g0, g1, g2 = self.fuel_map.monotone(y)
+        else:
+            e, e1, e2 = self.motor_map.monotone(d)
+            y, y_m, y_mm = e - c, e1 * d1, e2 * d1 * d1 + e1 * d2
+            y_p, y_pp = -c1, -c2
+            h0, h1, h2 = self.generator_map.monotone(y)
+            f0, f1, f2 = self.fuel_map.monotone(h0)
+            g0, g1, g2 = f0, f1 * h1, f2 * h1 * h1 + f1 * h2
+        return (g0, g1 * y_m, g2 * y_m * y_m + g1 * y_mm, g1 * y_p, g2 * y_p * y_p + g1 * y_pp)
+
+    def fuel_rate(self, mass_kg: np.ndarray, battery_power_mw: np.ndarray) -> np.ndarray:
+        return self.fuel_rate_terms(mass_kg, battery_power_mw)[0]
+
+    # ------------------------------------------------------------------ plans
+
+    def energy_trajectory(self, battery_power_mw: np.ndarray) -> np.ndarray:
+        """E_1 ... E_N from E_0 and P_b (MJ)."""
+        return self.initial_energy_mj - self.delta * np.cumsum(battery_power_mw)
+
+    def simulate(self, battery_power_mw: np.ndarray) -> Trajectory:
+        """Fly a battery plan: each step's fuel rate is the larger of f_phi and its lower bound.
+
+        The mass recursion m = m0 - n*delta*L_strict*phi(m) is solved by fixed-point iteration,
+        a strong contraction here (n*delta*sum(df/dm) << 1), which reproduces the step-by-step
+        forward simulation to rounding; a sequential pass is the fallback.
+        """
+        b = self.bounds
+        pb = np.asarray(battery_power_mw, dtype=float).copy()
+        n = self.horizon
+        step = self.n_systems * self.delta
+        mass = np.full(n, self.initial_mass_kg)
+        phi = np.maximum(self.fuel_rate(mass, pb), b.fuel_rate_low_kg_s)
+        for _ in range(100):
+            new_mass = self.initial_mass_kg - step * np.concatenate(([0.0], np.cumsum(phi[:-1])))
+            change = float(np.max(np.abs(new_mass - mass)))
+            mass = new_mass
+            phi = np.maximum(self.fuel_rate(mass, pb), b.fuel_rate_low_kg_s)
+            if change <= 1e-10 * self.initial_mass_kg:
+                break
+        else:  # pragma: no cover - only for pathological coefficient sets
+            mass, phi = self._simulate_sequential(pb)
+        final_mass = float(mass[-1] - step * phi[-1])
+        energy = self.energy_trajectory(pb)
+        fuel = step * float(np.sum(phi))
+        lo, up = self.energy_bounds_mj
+        viol = {
+            "energy below E_low (MJ)": float(np.max(lo - energy, initial=0.0)),
+            "energy above E_up (MJ)": float(np.max(energy - up, initial=0.0)),
+            "battery power below its bound (MW)": float(
+                np.max(b.battery_power_low_mw - pb, initial=0.0)),
+            "battery power above its bound (MW)": float(
+                np.max(pb - b.battery_power_up_mw, initial=0.0)),
+            "fuel rate above its bound (kg/s)": float(
+                np.max(phi - b.fuel_rate_up_kg_s, initial=0.0)),
+        }
+        worst = max(viol, key=lambda k: viol[k])
+        message = f"{worst}: {viol[worst]:.3g}" if viol[worst] > 0 else ""
+        return Trajectory(pb, phi, mass, final_mass, energy, fuel, viol[worst], message)
+
+    def _simulate_sequential(self, pb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n = self.horizon
+        mass = np.empty(n)
+        phi = np.empty(n)
+        m = self.initial_mass_kg
+        for i in range(n):
+            mass[i] = m
+            trial = np.full(n, m)
+            phi[i] = max(float(self.fuel_rate(trial, pb)[i]),
+                         float(self.bounds.fuel_rate_low_kg_s[i]))
+            m -= self.n_systems * self.delta * phi[i]
+        return mass, phi
+
+    def power_split(self, mass_kg: np.ndarray, battery_power_mw: np.ndarray) -> dict[str, np.ndarray]:
+        """Derived powers of a plan (MW): drive, battery output, and per architecture the rest."""
+        m = np.asarray(mass_kg, dtype=float)
+        pb = np.asarray(battery_power_mw, dtype=float)
+        drive_raw = self.drive.power_mw(m)
+        drive = np.where(self.bounds.floor_drive_power, np.maximum(drive_raw, 0.0), drive_raw)
+        pc = battery.output_power_mw(pb, self.voltage_v, self.resistance_ohm)
+        zeros = np.zeros_like(pb)
+        if self.architecture == "parallel":
+            p_em = self.motor_map.inverse(pc)
+            return {"drive_power_mw": drive, "battery_output_power_mw": pc,
+                    "motor_power_mw": p_em, "gas_turbine_power_mw": drive - p_em,
+                    "generator_power_mw": zeros, "electrical_power_mw": zeros}
+        p_el = self.motor_map(drive)
+        p_gen = p_el - pc
+        return {"drive_power_mw": drive, "battery_output_power_mw": pc,
+                "motor_power_mw": drive, "gas_turbine_power_mw": self.generator_map(p_gen),
+                "generator_power_mw": p_gen, "electrical_power_mw": p_el}
+
+    def tail(self, k: int, initial_mass_kg: float, initial_energy_mj: float) -> "HorizonProgram":
+        """The program from step k on, with a new initial state (shrinking horizon)."""
+        def cut(x: np.ndarray | float) -> np.ndarray | float:
+            return x[k:] if np.ndim(x) else x
+
+        motor = QuadraticMap(cut(self.motor_map.c0), cut(self.motor_map.c1),
+                             cut(self.motor_map.c2))
+        return dataclasses.replace(
+            self, drive=self.drive[k:], motor_map=motor, initial_mass_kg=initial_mass_kg,
+            initial_energy_mj=initial_energy_mj, step_offset=self.step_offset + k)

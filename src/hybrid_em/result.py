@@ -1,0 +1,76 @@
+"""Solver status and the one result type every solver returns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+
+class SolverStatus(IntEnum):
+    """Outcome of a solve; the values are mirrored by hybrid_em_msgs/SolverDiagnostics."""
+
+    OPTIMAL = 0
+    TRIVIAL = 1
+    """Section V's shortcut: the battery may run at its upper bound throughout."""
+    MAX_ITERATIONS = 2
+    INFEASIBLE = 3
+    ERROR = 4
+    INACCURATE = 5
+    """Stopped (stall or iteration limit) with a feasible repaired plan of unproven accuracy."""
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+
+USABLE = (SolverStatus.OPTIMAL, SolverStatus.TRIVIAL, SolverStatus.INACCURATE)
+
+
+def _empty() -> np.ndarray:
+    return np.zeros(0)
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """A plan over the horizon (per system, MW / kg/s / MJ; mass of the aircraft in kg).
+
+    Plans are the repaired, re-simulated ones: ``energy_mj`` and ``mass_kg`` follow from
+    ``battery_power_mw`` through the dynamics, and ``fuel_kg`` is that plan's fuel.
+    ``energy_mj[i]`` is the energy after step i; ``mass_kg[i]`` the mass at the start of step i.
+    """
+
+    solver: str
+    status: SolverStatus
+    message: str
+    architecture: str = "parallel"
+    fuel_kg: float = float("nan")
+    battery_power_mw: np.ndarray = field(default_factory=_empty)
+    fuel_rate_kg_s: np.ndarray = field(default_factory=_empty)
+    mass_kg: np.ndarray = field(default_factory=_empty)
+    energy_mj: np.ndarray = field(default_factory=_empty)
+    drive_power_mw: np.ndarray = field(default_factory=_empty)
+    battery_output_power_mw: np.ndarray = field(default_factory=_empty)
+    """P_c, the battery's electrical output."""
+    gas_turbine_power_mw: np.ndarray = field(default_factory=_empty)
+    motor_power_mw: np.ndarray = field(default_factory=_empty)
+    """Parallel: the electric motor's shaft power P_em. Series: the drive motor's P_drv."""
+    generator_power_mw: np.ndarray = field(default_factory=_empty)
+    """Series: P_gen (zeros in parallel)."""
+    electrical_power_mw: np.ndarray = field(default_factory=_empty)
+    """Series: P_el = h(P_drv) (zeros in parallel)."""
+    iterations: int = 0
+    primal_residual: float = float("nan")
+    dual_residual: float = float("nan")
+    solve_time_s: float = 0.0
+    objective_iterate_kg: float = float("nan")
+    """The solver's own objective at its last iterate (not the repaired plan's fuel)."""
+
+    @property
+    def success(self) -> bool:
+        return self.status in USABLE
+
+    @property
+    def horizon(self) -> int:
+        return len(self.battery_power_mw)
