@@ -1,0 +1,37 @@
+"""Test session set-up: confine DDS to loopback before anything imports or initialises rclpy.
+
+pytest imports this file before collecting any test module, so the environment below is in place
+before the first ``import rclpy`` and every ``rclpy.init``. ``make test`` already sets the same
+variables through tools/ros_env.sh; a bare ``pytest`` gets them here.
+
+- ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the Fast DDS loopback profile are forced: an
+  unset range means multicast discovery on every interface, which is not allowed on these machines.
+- ``RMW_IMPLEMENTATION`` and ``ROS_DOMAIN_ID`` keep the caller's value; the domain is otherwise
+  random per run (1..100), so concurrent test runs do not see each other's nodes.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+from pathlib import Path
+
+_REPO_ROOT = Path(__file__).resolve().parent.parent
+LOOPBACK_PROFILE = _REPO_ROOT / "tools" / "dds" / "fastdds_loopback.xml"
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(LOOPBACK_PROFILE)
+os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 100)))
+
+# Fixtures for node tests; imported here so that every test module can use them by name.
+from ros_helpers import ros_context, ros_executor  # noqa: E402, F401
+
+
+def pytest_report_header(config) -> str:  # noqa: ANN001 (pytest hook signature)
+    """Show the DDS settings in pytest's header, so a log tells which domain a run used."""
+    return (
+        f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} "
+        f"RMW_IMPLEMENTATION={os.environ['RMW_IMPLEMENTATION']} "
+        f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
+    )

@@ -1,0 +1,165 @@
+"""hybrid_em_msgs: every interface imports, constructs, keeps its constants, round-trips through
+CDR serialisation, and an AircraftState travels between two nodes over (loopback) DDS."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import pytest
+from ros_helpers import import_or_skip, spin_until
+
+rclpy = import_or_skip("rclpy")
+msg = import_or_skip("hybrid_em_msgs.msg")
+srv = import_or_skip("hybrid_em_msgs.srv")
+
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+
+PKG_DIR = Path(__file__).resolve().parent.parent / "hybrid_em_msgs"
+MESSAGES = [msg.AircraftState, msg.PowerSplitSetpoint, msg.SolverDiagnostics, msg.GuidanceProfile]
+SERVICE_PARTS = [srv.GetGuidance.Request, srv.GetGuidance.Response]
+GUIDANCE_ARRAYS = [
+    "time",
+    "airspeed",
+    "flight_path_angle",
+    "altitude",
+    "airspeed_rate",
+    "flight_path_angle_rate",
+    "climb_rate",
+]
+
+
+def _fill(message, seed: int):  # noqa: ANN001, ANN202 (any rosidl message)
+    """Set every field of ``message`` to a distinct non-default value derived from ``seed``."""
+    for i, (name, type_name) in enumerate(message.get_fields_and_field_types().items()):
+        value = seed + i + 0.25
+        if type_name == "std_msgs/Header":
+            message.header.frame_id = f"frame{seed}"
+            message.header.stamp.sec = seed
+            message.header.stamp.nanosec = 1000 * seed + i
+        elif type_name == "sequence<double>":
+            setattr(message, name, [value, -value, value * 1e6])
+        elif type_name == "double":
+            setattr(message, name, value)
+        elif type_name in ("uint8", "uint32"):
+            setattr(message, name, (seed + i) % 200)
+        elif type_name == "boolean":
+            setattr(message, name, True)
+        elif type_name == "string":
+            setattr(message, name, f"{name}-{seed}")
+        else:
+            raise AssertionError(f"{type(message).__name__}.{name}: unhandled type {type_name}")
+    return message
+
+
+@pytest.mark.parametrize("cls", MESSAGES + SERVICE_PARTS, ids=lambda c: c.__qualname__)
+def test_defaults_construct(cls) -> None:  # noqa: ANN001
+    message = cls()
+    for name, type_name in message.get_fields_and_field_types().items():
+        value = getattr(message, name)
+        if type_name == "double":
+            assert value == 0.0
+        elif type_name == "sequence<double>":
+            assert len(value) == 0
+
+
+@pytest.mark.parametrize("cls", MESSAGES, ids=lambda c: c.__name__)
+def test_stamped_messages_have_header(cls) -> None:  # noqa: ANN001
+    assert cls.get_fields_and_field_types()["header"] == "std_msgs/Header"
+
+
+def test_architecture_constants() -> None:
+    for cls in (msg.AircraftState, msg.PowerSplitSetpoint):
+        assert (cls.ARCH_PARALLEL, cls.ARCH_SERIES) == (0, 1)
+
+
+def test_solver_status_constants() -> None:
+    expected = {
+        "STATUS_OPTIMAL": 0,
+        "STATUS_TRIVIAL": 1,
+        "STATUS_MAX_ITERATIONS": 2,
+        "STATUS_INFEASIBLE": 3,
+        "STATUS_ERROR": 4,
+        "STATUS_INACCURATE": 5,
+    }
+    assert {k: getattr(msg.SolverDiagnostics, k) for k in expected} == expected
+
+
+def test_guidance_service_matches_profile() -> None:
+    request = srv.GetGuidance.Request.get_fields_and_field_types()
+    assert request == {
+        "start_time": "double",
+        "end_time": "double",
+        "sample_interval": "double",
+    }
+    response = srv.GetGuidance.Response.get_fields_and_field_types()
+    profile = msg.GuidanceProfile.get_fields_and_field_types()
+    assert response["success"] == "boolean" and response["message"] == "string"
+    for name in GUIDANCE_ARRAYS:
+        assert response[name] == profile[name] == "sequence<double>"
+
+
+@pytest.mark.parametrize("cls", MESSAGES + SERVICE_PARTS, ids=lambda c: c.__qualname__)
+def test_serialization_round_trip(cls) -> None:  # noqa: ANN001
+    original = _fill(cls(), seed=7)
+    data = serialize_message(original)
+    assert isinstance(data, bytes) and len(data) > 0
+    restored = deserialize_message(data, cls)
+    assert restored == original
+    assert restored is not original
+
+
+def test_float64_values_survive_exactly() -> None:
+    state = msg.AircraftState(mass=5.7e4, battery_energy=math.pi * 1e9, fuel_rate=1e-3)
+    state.final = True
+    state.architecture = msg.AircraftState.ARCH_SERIES
+    restored = deserialize_message(serialize_message(state), msg.AircraftState)
+    assert restored.battery_energy == math.pi * 1e9
+    assert restored.final is True
+    assert restored.architecture == msg.AircraftState.ARCH_SERIES
+
+
+_FIELD = re.compile(r"^(?P<type>[\w/]+(?:\[\])?)\s+(?P<name>\w+)(?P<const>\s*=[^#]*)?\s*(?P<rest>.*)$")
+
+
+@pytest.mark.parametrize(
+    "path",
+    sorted((PKG_DIR / "msg").glob("*.msg")) + sorted((PKG_DIR / "srv").glob("*.srv")),
+    ids=lambda p: p.name,
+)
+def test_fields_state_their_unit(path: Path) -> None:
+    """House style: every field carries a trailing comment ending in its unit, e.g. ``(kg)``."""
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        line = line.strip()
+        if not line or line.startswith("#") or line == "---":
+            continue
+        match = _FIELD.match(line)
+        assert match, f"{path.name}:{number}: cannot parse {line!r}"
+        if match["const"] or match["type"] in ("std_msgs/Header", "bool", "string"):
+            continue
+        assert re.search(r"#.*\([^()]+\)\s*(;.*)?$", match["rest"]), (
+            f"{path.name}:{number}: field {match['name']!r} has no '(unit)' comment"
+        )
+
+
+def test_aircraft_state_between_two_nodes(ros_context, ros_executor) -> None:  # noqa: ANN001
+    """Publish an AircraftState from one node, receive it in another (one private context)."""
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    sender = rclpy.create_node("state_sender", context=ros_context)
+    receiver = rclpy.create_node("state_receiver", context=ros_context)
+    ros_executor.add_node(sender)
+    ros_executor.add_node(receiver)
+    received: list = []
+    publisher = sender.create_publisher(msg.AircraftState, "aircraft_state", qos)
+    receiver.create_subscription(msg.AircraftState, "aircraft_state", received.append, qos)
+
+    # Wait for the match rather than sleeping: discovery time varies.
+    assert spin_until(ros_executor, lambda: publisher.get_subscription_count() > 0, 10.0)
+    sent = _fill(msg.AircraftState(), seed=3)
+    sent.header.stamp = sender.get_clock().now().to_msg()
+    publisher.publish(sent)
+    assert spin_until(ros_executor, lambda: len(received) > 0, 10.0)
+
+    assert received[0] == sent
