@@ -68,11 +68,11 @@ venv: $(VENV_STAMP)
 
 $(VENV_STAMP): requirements.txt pyproject.toml
 	@echo "== venv ($(ROS_SOURCE) ROS) in $(VENV)"
-	# A venv made for the other ROS source is not reusable: start over. (Run `make clean` too, as
-	# colcon's build/ caches the other Python.)
+# A venv made for the other ROS source is not reusable: start over. (Run `make clean` too, as
+# colcon's build/ caches the other Python.)
 	[[ ! -e $(OTHER_VENV_STAMP) ]] || rm -rf $(VENV)
 ifeq ($(ROS_SOURCE),apt)
-	# apt ROS: see the system's packages (rclpy's dependencies), install no ROS or colcon wheels.
+# apt ROS: see the system's packages (rclpy's dependencies), install no ROS or colcon wheels.
 	[[ -x $(VENV)/bin/python ]] || $(PYTHON) -m venv --system-site-packages $(VENV)
 	grep -v -E '^(ros-jazzy-|colcon-)' requirements.txt > $(VENV)/requirements-apt.txt
 	$(VENV)/bin/python -m pip install --quiet -r $(VENV)/requirements-apt.txt 2>&1 | $(PIP_FILTER)
@@ -80,7 +80,7 @@ else
 	[[ -x $(VENV)/bin/python ]] || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet -r requirements.txt 2>&1 | $(PIP_FILTER)
 endif
-	# colcon must not crawl the venv (its share/ holds dozens of ROS packages).
+# colcon must not crawl the venv (its share/ holds dozens of ROS packages).
 	touch $(VENV)/COLCON_IGNORE
 	$(VENV)/bin/python -m pip install --quiet -e . 2>&1 | $(PIP_FILTER)
 	touch $@

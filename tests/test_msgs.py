@@ -87,6 +87,17 @@ def test_solver_status_constants() -> None:
     assert {k: getattr(msg.SolverDiagnostics, k) for k in expected} == expected
 
 
+def test_solver_status_constants_mirror_core_enum() -> None:
+    """Every member of the core's SolverStatus has a STATUS_<NAME> constant of the same value."""
+    result = pytest.importorskip("hybrid_em.result")
+    constants = {
+        name.removeprefix("STATUS_"): value
+        for name, value in vars(msg.SolverDiagnostics).items()
+        if name.startswith("STATUS_") and isinstance(value, int)
+    }
+    assert constants == {member.name: member.value for member in result.SolverStatus}
+
+
 def test_guidance_service_matches_profile() -> None:
     request = srv.GetGuidance.Request.get_fields_and_field_types()
     assert request == {
@@ -121,7 +132,9 @@ def test_float64_values_survive_exactly() -> None:
     assert restored.architecture == msg.AircraftState.ARCH_SERIES
 
 
-_FIELD = re.compile(r"^(?P<type>[\w/]+(?:\[\])?)\s+(?P<name>\w+)(?P<const>\s*=[^#]*)?\s*(?P<rest>.*)$")
+_FIELD = re.compile(
+    r"^(?P<type>[\w/]+(?:\[\])?)\s+(?P<name>\w+)(?P<const>\s*=[^#]*)?\s*(?P<rest>.*)$"
+)
 
 
 @pytest.mark.parametrize(
