@@ -151,8 +151,8 @@ class HorizonProgram:
                 bad(key, f"length {arr.size}", f"must have the horizon's length {n}")
             if not np.all(np.isfinite(arr)):
                 bad(key, "NaN/inf", "must be finite")
-        if np.any(np.asarray(self.drive.eta2_mw_per_kg2) <= 0):
-            bad("drive_power.eta2_mw_per_kg2", "<= 0", "must be > 0 (drive power convex in m)")
+        if np.any(np.asarray(self.drive.eta2_mw_per_kg2) < 0):
+            bad("drive_power.eta2_mw_per_kg2", "< 0", "must be >= 0 (drive power convex in m)")
         for key, value, positive in (
                 ("fuel_map.beta0_kg_s", self.fuel_map.c0, False),
                 ("fuel_map.beta1_kg_mj", self.fuel_map.c1, True),

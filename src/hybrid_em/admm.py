@@ -1,0 +1,496 @@
+"""ADMM for the convex program (30), as Section V intends, with the corrections of its errata.
+
+Splitting (31) with x = (chi, xi, zeta, E, phi), z = (m, P_b) and the constraints, each paired
+with its own penalty sigma_n and scaled multiplier lambda_n:
+
+1. chi - xi + f_phi(m, P_b) = 0      chi >= 0 (epigraph slack)
+2. m - m0 + n*delta*L_strict*xi = 0   mass at the start of each step, driven by all n systems
+3. E - E0 + delta*L*zeta = 0          energy after each step, E_1 ... E_N bounded
+4. xi - phi = 0                        phi within its bounds
+5. zeta - P_b = 0                      P_b within its bounds
+
+The objective is n*delta*sum(xi). Updates run in the paper's Gauss-Seidel order chi, xi, zeta,
+E, P_b, phi, m, then the multipliers. The xi and zeta systems have the structure
+a*I + b*L^T L, which factors as L^T (a*D^T D + b*S) L with D = L^-1 bidiagonal: a tridiagonal
+Cholesky factor, kept until a penalty changes, solves them in O(N). The scalar P_b and m
+sub-problems are not convex when chi - xi + f_phi + lambda_1 < 0, so they take safeguarded
+Newton steps (Gauss-Newton curvature, backtracking, projection).
+
+Penalties start scaled by delta and the problem's magnitudes; the adaptive rule (F_sigma, tau_max,
+mu) is guarded by bounds on sigma and rescales the scaled multipliers by sigma_old/sigma_new.
+Stopping uses per-block primal tolerances and per-term dual normalisers (the printed normaliser
+vanishes at the optimum). The final iterate is repaired (O(N)) and re-simulated forward; the
+reported fuel is that plan's, never the iterate's own objective.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.linalg import cho_solve_banded, cholesky_banded
+
+from .plan import failed_result, infeasibility_reason, make_result, repair_battery_plan, trivial_plan
+from .program import HorizonProgram
+from .result import SolveResult, SolverStatus
+
+
+@dataclass(frozen=True)
+class AdmmSettings:
+    """Settings of the ADMM solver; validated on construction."""
+
+    eps_abs: float = 0.0
+    """Absolute tolerance (scaled by sqrt of the block size)."""
+    eps_rel: float = 1e-6
+    """Relative tolerance on the primal and dual residuals."""
+    max_iterations: int = 20000
+    check_interval: int = 10
+    """Residuals and the stopping rule are evaluated every this many iterations."""
+    penalty_update_interval: int = 20
+    """F_sigma: iterations between adaptive penalty updates; 0 switches the rule off."""
+    tau_max: float = 2.0
+    mu: float = 5.0
+    sigma_range: float = 1e3
+    """Adapted penalties stay within [1/range, range] times their initial values."""
+    penalty_scaling: str = "scaled"
+    """'scaled': penalties from delta and the problem's magnitudes (times penalty_weights);
+    'paper': R^0 of Section V; 'authors-code': the sigma values of the authors' code."""
+    penalty_weights: tuple[float, float, float, float, float] = (10.0, 0.1, 1e-3, 10.0, 0.1)
+    """Multipliers of the scaled penalties (tuned on the reference missions, both
+    architectures, delta from 10 to 120 s)."""
+    newton_steps: int = 2
+    over_relaxation: float = 1.0
+    repair: bool = True
+    """Repair the final iterate to feasibility before re-simulating it."""
+    stall_window: int = 2000
+    """Stop as stalled when the repaired fuel has not improved by stall_tolerance over this
+    many iterations (0 disables)."""
+    stall_tolerance: float = 1e-9
+
+    def __post_init__(self) -> None:
+        def bad(key: str, value: object, rule: str) -> None:
+            raise ValueError(f"admm.{key}={value!r}: {rule}")
+
+        for key in ("eps_abs", "eps_rel"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v >= 0):
+                bad(key, v, "must be a finite number >= 0")
+        if self.eps_abs == 0 and self.eps_rel == 0:
+            bad("eps_rel", self.eps_rel, "eps_abs and eps_rel cannot both be 0")
+        for key in ("max_iterations", "check_interval", "newton_steps"):
+            if getattr(self, key) < 1:
+                bad(key, getattr(self, key), "must be >= 1")
+        for key in ("penalty_update_interval", "stall_window"):
+            if getattr(self, key) < 0:
+                bad(key, getattr(self, key), "must be >= 0")
+        if self.tau_max <= 1:
+            bad("tau_max", self.tau_max, "must be > 1")
+        if self.mu <= 1:
+            bad("mu", self.mu, "must be > 1")
+        if self.sigma_range < 1:
+            bad("sigma_range", self.sigma_range, "must be >= 1")
+        if self.penalty_scaling not in ("scaled", "paper", "authors-code"):
+            bad("penalty_scaling", self.penalty_scaling,
+                "must be 'scaled', 'paper' or 'authors-code'")
+        if len(self.penalty_weights) != 5 or not all(
+                math.isfinite(w) and w > 0 for w in self.penalty_weights):
+            bad("penalty_weights", self.penalty_weights, "must be five numbers > 0")
+        if not 0 < self.over_relaxation < 2:
+            bad("over_relaxation", self.over_relaxation, "must be in (0, 2)")
+        if self.stall_tolerance < 0:
+            bad("stall_tolerance", self.stall_tolerance, "must be >= 0")
+
+
+PAPER_PENALTIES = (50.0, 3.69e-7, 6.96e-7, 20.29, 0.83)
+AUTHORS_CODE_PENALTIES = (50.0, 0.36905, 6.9621e-5, 0.202857, 0.829)
+
+
+@dataclass
+class AdmmState:
+    """Iterate of the solver: primal blocks, scaled multipliers and penalties (warm starts)."""
+
+    chi: np.ndarray
+    xi: np.ndarray
+    zeta: np.ndarray
+    energy: np.ndarray
+    phi: np.ndarray
+    mass: np.ndarray
+    pb: np.ndarray
+    lam: list[np.ndarray]
+    sigma: np.ndarray
+
+    def shifted(self, k: int = 1) -> "AdmmState":
+        """The state with its first k steps dropped (the next shrinking-horizon problem)."""
+        return AdmmState(*(a[k:].copy() for a in (self.chi, self.xi, self.zeta, self.energy,
+                                                    self.phi, self.mass, self.pb)),
+                         lam=[lam[k:].copy() for lam in self.lam], sigma=self.sigma.copy())
+
+
+@dataclass(frozen=True)
+class AdmmOutcome:
+    """The result with the final state, for warm-starting the next solve."""
+
+    result: SolveResult
+    state: AdmmState | None = field(default=None, compare=False)
+
+
+# -------------------------------------------------------------------------------- structure
+
+
+class _StructuredSolve:
+    """Solve (a*I + b*L^T S L) x = c in O(N) with a reusable tridiagonal Cholesky factor.
+
+    L is lower triangular of ones, S = I (energy, L including the diagonal) or S = diag(1..1,0)
+    (mass, strictly lower triangular L_strict = shift*L). Then the matrix equals
+    L^T (a*D^T D + b*S) L with D = L^-1, so x = D T^-1 D^T c with T tridiagonal.
+    """
+
+    def __init__(self, n: int, a: float, b: float, strict: bool) -> None:
+        diag = np.full(n, 2.0 * a)
+        diag[-1] = a
+        s = np.ones(n)
+        if strict:
+            s[-1] = 0.0
+        diag = diag + b * s
+        ab = np.zeros((2, n))
+        ab[0, 1:] = -a
+        ab[1, :] = diag
+        self._factor = cholesky_banded(ab, lower=False)
+
+    def solve(self, c: np.ndarray) -> np.ndarray:
+        w = c.copy()
+        w[:-1] -= c[1:]
+        v = cho_solve_banded((self._factor, False), w)
+        x = v.copy()
+        x[1:] -= v[:-1]
+        return x
+
+
+def _strict_cumsum(x: np.ndarray) -> np.ndarray:
+    out = np.empty_like(x)
+    out[0] = 0.0
+    np.cumsum(x[:-1], out=out[1:])
+    return out
+
+
+def _strict_cumsum_t(y: np.ndarray) -> np.ndarray:
+    """L_strict^T y: the sum of y over the later steps."""
+    rev = np.cumsum(y[::-1])[::-1]
+    out = np.empty_like(y)
+    out[:-1] = rev[1:]
+    out[-1] = 0.0
+    return out
+
+
+def _cumsum_t(y: np.ndarray) -> np.ndarray:
+    """L^T y."""
+    return np.cumsum(y[::-1])[::-1]
+
+
+# -------------------------------------------------------------------------------- scaling
+
+
+@dataclass(frozen=True)
+class _Scales:
+    fuel_rate_kg_s: float
+    power_mw: float
+    objective_kg: float
+
+    def penalties(self, program: HorizonProgram, weights: tuple[float, ...]) -> np.ndarray:
+        """Each term of the augmented Lagrangian of the order of one step's fuel at the start.
+
+        Residual scales per step: fuel rate phi_s (rows 1 and 4), the mass burnt in a step
+        n*delta*phi_s (row 2), the energy used in a step delta*P_s (row 3), the battery power P_s
+        (row 5); each penalty is (step fuel)/(scale)^2.
+        """
+        step = program.n_systems * program.delta
+        j = step * self.fuel_rate_kg_s
+        s_phi = self.fuel_rate_kg_s
+        s_m = step * self.fuel_rate_kg_s
+        s_e = program.delta * self.power_mw
+        s_p = self.power_mw
+        base = np.array([j / s_phi**2, j / s_m**2, j / s_e**2, j / s_phi**2, j / s_p**2])
+        return base * np.asarray(weights, dtype=float)
+
+
+def _scales(program: HorizonProgram) -> _Scales:
+    b = program.bounds
+    n = program.horizon
+    conventional = np.maximum(
+        program.fuel_rate(np.full(n, program.initial_mass_kg), np.zeros(n)),
+        b.fuel_rate_low_kg_s)
+    phi_s = max(float(np.mean(conventional)), 1e-6)
+    lo = program.energy_bounds_mj[0]
+    avail = max(program.initial_energy_mj - lo, 0.0) / (n * program.delta)
+    p_s = max(avail, 0.1 * float(np.mean(np.abs(b.battery_power_up_mw))), 1e-3)
+    return _Scales(phi_s, p_s, program.n_systems * program.delta * n * phi_s)
+
+
+# -------------------------------------------------------------------------------- solver
+
+
+def _initial_state(program: HorizonProgram, sigma: np.ndarray) -> AdmmState:
+    """Section V's start: the battery at its upper bound, the fuel rate at its lower bound."""
+    b = program.bounds
+    step = program.n_systems * program.delta
+    lo, up = program.energy_bounds_mj
+    pb = b.battery_power_up_mw.copy()
+    xi = b.fuel_rate_low_kg_s.copy()
+    mass = program.initial_mass_kg - step * _strict_cumsum(xi)
+    energy = np.clip(program.initial_energy_mj - program.delta * np.cumsum(pb), lo, up)
+    f = program.fuel_rate(mass, pb)
+    chi = np.maximum(xi - f, 0.0)
+    n = program.horizon
+    return AdmmState(chi, xi, pb.copy(), energy, xi.copy(), mass, pb,
+                     [np.zeros(n) for _ in range(5)], sigma.copy())
+
+
+def _initial_penalties(program: HorizonProgram, settings: AdmmSettings) -> np.ndarray:
+    if settings.penalty_scaling == "paper":
+        return np.array(PAPER_PENALTIES)
+    if settings.penalty_scaling == "authors-code":
+        return np.array(AUTHORS_CODE_PENALTIES)
+    return _scales(program).penalties(program, settings.penalty_weights)
+
+
+def solve_admm(program: HorizonProgram, settings: AdmmSettings | None = None,
+               warm_start: AdmmState | None = None) -> SolveResult:
+    """Solve (30) by ADMM; see :func:`solve_admm_with_state` for warm starts."""
+    return solve_admm_with_state(program, settings, warm_start).result
+
+
+def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None = None,
+                          warm_start: AdmmState | None = None) -> AdmmOutcome:
+    """Solve (30) by ADMM from the paper's start or a warm start; return the final state too."""
+    settings = settings or AdmmSettings()
+    t0 = time.perf_counter()
+    name = "admm"
+    p = program
+    n = p.horizon
+    b = p.bounds
+    reason = infeasibility_reason(p)
+    if reason is not None:
+        return AdmmOutcome(failed_result(p, name, SolverStatus.INFEASIBLE, reason,
+                                         solve_time_s=time.perf_counter() - t0))
+    plan = trivial_plan(p)
+    if plan is not None:
+        res = make_result(p, name, SolverStatus.TRIVIAL,
+                          "battery at its upper bound throughout (Section V shortcut)", plan,
+                          primal_residual=0.0, dual_residual=0.0,
+                          solve_time_s=time.perf_counter() - t0)
+        return AdmmOutcome(res, None)
+
+    sigma0 = _initial_penalties(p, settings)
+    if warm_start is not None and len(warm_start.pb) == n:
+        st = AdmmState(*(np.array(a, dtype=float) for a in (
+            warm_start.chi, warm_start.xi, warm_start.zeta, warm_start.energy, warm_start.phi,
+            warm_start.mass, warm_start.pb)), lam=[np.array(x) for x in warm_start.lam],
+            sigma=np.array(warm_start.sigma))
+        st.pb = np.clip(st.pb, b.battery_power_low_mw, b.battery_power_up_mw)
+        st.phi = np.clip(st.phi, b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s)
+    else:
+        st = _initial_state(p, sigma0)
+    sig_lo, sig_hi = sigma0 / settings.sigma_range, sigma0 * settings.sigma_range
+
+    delta = p.delta
+    step = p.n_systems * delta
+    m0 = p.initial_mass_kg
+    e0 = p.initial_energy_mj
+    e_lo, e_up = p.energy_bounds_mj
+    pb_lo, pb_up = b.battery_power_low_mw, b.battery_power_up_mw
+    phi_lo, phi_up = b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s
+    grad = np.full(n, step)
+    alpha = settings.over_relaxation
+    m_floor = m0 - step * float(np.sum(phi_up)) - 1.0
+
+    chi, xi, zeta, energy, phi, mass, pb = (st.chi, st.xi, st.zeta, st.energy, st.phi,
+                                            st.mass, st.pb)
+    lam1, lam2, lam3, lam4, lam5 = st.lam
+    sigma = st.sigma
+
+    def factor() -> tuple[_StructuredSolve, _StructuredSolve]:
+        s1, s2, s3, s4, s5 = sigma
+        return (_StructuredSolve(n, s1 + s4, s2 * step * step, strict=True),
+                _StructuredSolve(n, s5, s3 * delta * delta, strict=False))
+
+    xi_solver, zeta_solver = factor()
+    f, f_m, f_mm, f_p, f_pp = p.fuel_rate_terms(mass, pb)
+    status = SolverStatus.MAX_ITERATIONS
+    message = f"reached the iteration limit ({settings.max_iterations})"
+    r_norm = s_norm = float("nan")
+    best_fuel = math.inf
+    best_iter = 0
+    iteration = 0
+    bx_prev = None
+    for iteration in range(1, settings.max_iterations + 1):
+        s1, s2, s3, s4, s5 = sigma
+        # chi: projection of the epigraph slack.
+        chi = np.maximum(xi - f - lam1, 0.0)
+        # xi: ((s1 + s4) I + s2 A^T A) xi = rhs, A = n*delta*L_strict.
+        rhs = (-grad + s1 * (chi + f + lam1) - s2 * step * _strict_cumsum_t(mass - m0 + lam2)
+               + s4 * (phi - lam4))
+        xi = xi_solver.solve(rhs)
+        # zeta: (s5 I + s3 B^T B) zeta = rhs, B = delta*L.
+        rhs = -s3 * delta * _cumsum_t(energy - e0 + lam3) + s5 * (pb - lam5)
+        zeta = zeta_solver.solve(rhs)
+        burnt = step * _strict_cumsum(xi)
+        used = delta * np.cumsum(zeta)
+        if alpha != 1.0:
+            # Over-relaxation of the linear blocks' contribution to the constraints.
+            burnt_r = alpha * burnt + (1 - alpha) * (m0 - mass)
+            used_r = alpha * used + (1 - alpha) * (e0 - energy)
+            zeta_r = alpha * zeta + (1 - alpha) * pb
+            xi_r = alpha * xi + (1 - alpha) * phi
+        else:
+            burnt_r, used_r, zeta_r, xi_r = burnt, used, zeta, xi
+        energy = np.clip(e0 - used_r - lam3, e_lo, e_up)
+        # P_b: safeguarded Newton on s1/2 (a + f(m, P))^2 + s5/2 (zeta - P + lam5)^2.
+        a = chi - xi + lam1
+        target = zeta_r + lam5
+        for _ in range(settings.newton_steps):
+            f, _, _, f_p, f_pp = p.fuel_rate_terms(mass, pb)
+            resid = a + f
+            g1 = s1 * resid * f_p + s5 * (pb - target)
+            h = s1 * (f_p * f_p + np.maximum(resid, 0.0) * f_pp) + s5
+            cand = np.clip(pb - g1 / h, pb_lo, pb_up)
+            pb = _backtrack(lambda x: 0.5 * s1 * (a + p.fuel_rate(mass, x)) ** 2
+                            + 0.5 * s5 * (x - target) ** 2, pb, cand, resid, s1, s5, target)
+        # phi: projection.
+        phi = np.clip(xi_r + lam4, phi_lo, phi_up)
+        # m: safeguarded Newton on s1/2 (a + f(m, P))^2 + s2/2 (m - c)^2.
+        c_m = m0 - burnt_r - lam2
+        for _ in range(settings.newton_steps):
+            f, f_m, f_mm, _, _ = p.fuel_rate_terms(mass, pb)
+            resid = a + f
+            g1 = s1 * resid * f_m + s2 * (mass - c_m)
+            h = s1 * (f_m * f_m + np.maximum(resid, 0.0) * f_mm) + s2
+            cand = np.maximum(mass - g1 / h, m_floor)
+            mass = _backtrack(lambda x: 0.5 * s1 * (a + p.fuel_rate(x, pb)) ** 2
+                              + 0.5 * s2 * (x - c_m) ** 2, mass, cand, None, s1, s2, c_m)
+        f, f_m, f_mm, f_p, f_pp = p.fuel_rate_terms(mass, pb)
+        # Multipliers (scaled).
+        r1 = chi - xi + f
+        r2 = mass - m0 + burnt_r
+        r3 = energy - e0 + used_r
+        r4 = xi_r - phi
+        r5 = zeta_r - pb
+        lam1 = lam1 + r1
+        lam2 = lam2 + r2
+        lam3 = lam3 + r3
+        lam4 = lam4 + r4
+        lam5 = lam5 + r5
+        bx = (chi - xi, burnt, used, zeta)
+        check = iteration % settings.check_interval == 0 or iteration == settings.max_iterations
+        if check and bx_prev is not None:
+            d_slack = bx[0] - bx_prev[0]
+            d_burnt = bx[1] - bx_prev[1]
+            d_zeta = bx[3] - bx_prev[3]
+            s_m = s1 * f_m * d_slack + s2 * d_burnt
+            s_p = s1 * f_p * d_slack - s5 * d_zeta
+            s_norm = math.hypot(float(np.linalg.norm(s_m)), float(np.linalg.norm(s_p)))
+            r_blocks = [float(np.linalg.norm(r)) for r in (r1, r2, r3, r4, r5)]
+            r_norm = math.sqrt(sum(x * x for x in r_blocks))
+            root = math.sqrt(n)
+            scale_p = [
+                max(float(np.linalg.norm(f)), float(np.linalg.norm(chi - xi))),
+                max(float(np.linalg.norm(mass)), float(np.linalg.norm(burnt)), m0 * root),
+                max(float(np.linalg.norm(energy)), float(np.linalg.norm(used)), e0 * root),
+                max(float(np.linalg.norm(xi)), float(np.linalg.norm(phi))),
+                max(float(np.linalg.norm(zeta)), float(np.linalg.norm(pb))),
+            ]
+            eps_p = [root * settings.eps_abs + settings.eps_rel * sc for sc in scale_p]
+            y1 = s1 * lam1
+            scale_d = max(float(np.linalg.norm(f_m * y1)), float(np.linalg.norm(s2 * lam2)),
+                          float(np.linalg.norm(f_p * y1)), float(np.linalg.norm(s5 * lam5)))
+            eps_d = math.sqrt(2 * n) * settings.eps_abs + settings.eps_rel * scale_d
+            primal_ok = all(rb <= ep for rb, ep in zip(r_blocks, eps_p))
+            if primal_ok and s_norm <= eps_d:
+                status = SolverStatus.OPTIMAL
+                message = f"converged in {iteration} iterations"
+                break
+            if settings.stall_window:
+                fuel = p.simulate(repair_battery_plan(p, pb)).fuel_kg
+                if fuel < best_fuel * (1 - settings.stall_tolerance):
+                    best_fuel, best_iter = fuel, iteration
+                elif iteration - best_iter >= settings.stall_window:
+                    status = SolverStatus.INACCURATE
+                    message = (f"stalled: repaired fuel unchanged for {settings.stall_window} "
+                               f"iterations (residuals {r_norm:.3g}, {s_norm:.3g})")
+                    break
+            if (settings.penalty_update_interval and
+                    iteration % settings.penalty_update_interval < settings.check_interval):
+                rel_r = max(rb / max(ep, 1e-300) for rb, ep in zip(r_blocks, eps_p))
+                rel_s = s_norm / max(eps_d, 1e-300)
+                if max(rel_r, rel_s) > 10.0:
+                    new_sigma = _adapt_penalties(sigma, r_blocks, eps_p, s_norm, eps_d,
+                                                 settings, sig_lo, sig_hi)
+                    if np.any(new_sigma != sigma):
+                        ratio = sigma / new_sigma
+                        lam1, lam2, lam3, lam4, lam5 = (lam * r for lam, r in zip(
+                            (lam1, lam2, lam3, lam4, lam5), ratio))
+                        sigma = new_sigma
+                        xi_solver, zeta_solver = factor()
+            if not (np.all(np.isfinite(pb)) and np.all(np.isfinite(mass))):
+                status = SolverStatus.ERROR
+                message = f"iterate became non-finite at iteration {iteration}"
+                break
+        bx_prev = bx
+    objective = step * float(np.sum(xi))
+    state = AdmmState(chi, xi, zeta, energy, phi, mass, pb,
+                      [lam1, lam2, lam3, lam4, lam5], np.asarray(sigma, dtype=float))
+    if status == SolverStatus.ERROR:
+        res = failed_result(p, name, status, message, iterations=iteration,
+                            solve_time_s=time.perf_counter() - t0)
+        return AdmmOutcome(res, None)
+    plan = repair_battery_plan(p, pb) if settings.repair else np.clip(pb, pb_lo, pb_up)
+    res = make_result(p, name, status, message, plan, iterations=iteration,
+                      primal_residual=r_norm, dual_residual=s_norm,
+                      solve_time_s=time.perf_counter() - t0, objective_iterate_kg=objective)
+    if res.status == SolverStatus.INFEASIBLE:
+        res = replace(res, message=res.message + " (ADMM did not reach a feasible plan)")
+    return AdmmOutcome(res, state)
+
+
+def _backtrack(objective, x, cand, _resid, _s_a, _s_b, _t):  # type: ignore[no-untyped-def]
+    """Halve the Newton step element-wise where it does not decrease the objective."""
+    q0 = objective(x)
+    step = cand - x
+    out = cand
+    q1 = objective(out)
+    worse = q1 > q0 + 1e-15 * np.abs(q0)
+    scale = 1.0
+    for _ in range(8):
+        if not np.any(worse):
+            break
+        scale *= 0.5
+        trial = np.where(worse, x + scale * step, out)
+        q_trial = objective(trial)
+        improved = worse & (q_trial <= q0 + 1e-15 * np.abs(q0))
+        out = np.where(improved, trial, out)
+        worse = worse & ~improved
+    return np.where(worse, x, out)
+
+
+def _adapt_penalties(sigma: np.ndarray, r_blocks: list[float], eps_p: list[float],
+                     s_norm: float, eps_d: float, settings: AdmmSettings,
+                     sig_lo: np.ndarray, sig_hi: np.ndarray) -> np.ndarray:
+    """Section V's rule on normalised residuals (the blocks have different units)."""
+    r_rel = np.array([rb / max(ep, 1e-300) for rb, ep in zip(r_blocks, eps_p)])
+    s_rel = s_norm / max(eps_d, 1e-300)
+    r_tot = float(np.linalg.norm(r_rel))
+    gamma = math.sqrt(r_tot / s_rel) if s_rel > 0 and r_tot > 0 else settings.tau_max
+    if 1.0 <= gamma < settings.tau_max:
+        tau = gamma
+    elif 1.0 / settings.tau_max < gamma < 1.0:
+        tau = 1.0 / gamma
+    else:
+        tau = settings.tau_max
+    new = sigma.copy()
+    for k in range(5):
+        if r_rel[k] > settings.mu * s_rel:
+            new[k] = sigma[k] * tau
+        elif s_rel > settings.mu * r_rel[k]:
+            new[k] = sigma[k] / tau
+    return np.clip(new, sig_lo, sig_hi)
