@@ -1,0 +1,154 @@
+"""Offline closed loop: fly a whole mission with a planner deciding at every step."""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .baselines import cdcs_plan, conventional_plan
+from .mission import Mission
+from .mpc import MpcSettings, ShrinkingHorizonMPC
+from .params import Scenario
+from .plant import PlantState, PredictionModelPlant
+from .result import SolveResult
+from .setpoint import Setpoint
+
+STRATEGIES = ("admm", "oracle", "constant_mass", "cdcs", "conventional")
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One step of a closed-loop flight: the state at its start and what was applied."""
+
+    step: int
+    time_s: float
+    mass_kg: float
+    energy_mj: float
+    drive_power_mw: float
+    battery_power_mw: float
+    battery_output_power_mw: float
+    gas_turbine_power_mw: float
+    motor_power_mw: float
+    generator_power_mw: float
+    fuel_rate_kg_s: float
+    solver: str
+    status: str
+    iterations: int
+    solve_time_s: float
+    predicted_fuel_kg: float
+    fallback: bool
+    fallback_reason: str
+
+
+@dataclass(frozen=True)
+class ClosedLoopResult:
+    scenario: Scenario
+    strategy: str
+    steps: list[StepRecord]
+    final_state: PlantState
+    fuel_kg: float
+    min_energy_margin_mj: float
+    """Smallest distance of the energy to its bounds over the flight (negative: violated)."""
+    min_power_margin_mw: float
+    """Smallest distance of the applied battery power to its bounds (negative: violated)."""
+    max_shortfall_mw: float
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def records(self) -> list[dict[str, Any]]:
+        return [asdict(s) for s in self.steps]
+
+    def write_csv(self, path: str | Path) -> None:
+        rows = self.records()
+        with Path(path).open("w", newline="", encoding="utf-8") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+
+    def summary(self) -> dict[str, Any]:
+        iters = [s.iterations for s in self.steps]
+        times = [s.solve_time_s for s in self.steps]
+        return {
+            "scenario": self.scenario.name, "architecture": self.scenario.architecture,
+            "strategy": self.strategy, "sample_interval_s": self.scenario.sample_interval_s,
+            "fuel_burnt_kg": self.fuel_kg, "final_energy_mj": self.final_state.energy_mj,
+            "final_mass_kg": self.final_state.mass_kg,
+            "min_energy_margin_mj": self.min_energy_margin_mj,
+            "min_power_margin_mw": self.min_power_margin_mw,
+            "max_demand_shortfall_mw": self.max_shortfall_mw,
+            "solver_iterations_total": int(sum(iters)), "solver_iterations_max": int(max(iters)),
+            "solve_time_total_s": float(sum(times)), "solve_time_max_s": float(max(times)),
+            "fallbacks": int(sum(s.fallback for s in self.steps)),
+        }
+
+    def write_json(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps({"summary": self.summary(), "steps": self.records()},
+                                         indent=1), encoding="utf-8")
+
+
+Planner = Callable[[int, float, float], tuple[Setpoint, SolveResult, bool, str]]
+
+
+def make_planner(mission: Mission, strategy: str, settings: MpcSettings | None = None) -> Planner:
+    """A function (k, mass, energy) -> (setpoint, plan, fallback, reason) for a strategy."""
+    if strategy in ("admm", "oracle", "constant_mass"):
+        base = settings or MpcSettings()
+        import dataclasses
+
+        mpc = ShrinkingHorizonMPC(mission, dataclasses.replace(base, solver=strategy))
+
+        def plan_mpc(k: int, m: float, e: float) -> tuple[Setpoint, SolveResult, bool, str]:
+            d = mpc.step(k, m, e)
+            return d.setpoint, d.result, d.fallback, d.fallback_reason
+
+        return plan_mpc
+    if strategy in ("cdcs", "conventional"):
+        policy = cdcs_plan if strategy == "cdcs" else conventional_plan
+
+        def plan_policy(k: int, m: float, e: float) -> tuple[Setpoint, SolveResult, bool, str]:
+            res = policy(mission.program_at(k, m, e))
+            return Setpoint.from_result(res, k), res, False, ""
+
+        return plan_policy
+    raise ValueError(f"strategy={strategy!r}: must be one of {list(STRATEGIES)}")
+
+
+def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None = None,
+        plant: PredictionModelPlant | None = None) -> ClosedLoopResult:
+    """Fly the mission in closed loop: measure, plan, apply the first setpoint, repeat."""
+    mission = Mission(scenario)
+    plant = plant or PredictionModelPlant(mission)
+    state = plant.reset()
+    planner = make_planner(mission, strategy, settings)
+    records: list[StepRecord] = []
+    lo, up = scenario.battery.energy_bounds_mj
+    e_margin = min(state.energy_mj - lo, up - state.energy_mj)
+    p_margin = np.inf
+    shortfall = 0.0
+    while not state.final:
+        k = state.step
+        setpoint, plan, fallback, reason = planner(k, state.mass_kg, state.energy_mj)
+        prog_k = mission.program_at(k, state.mass_kg, state.energy_mj)
+        b = prog_k.bounds
+        p_margin = min(p_margin, setpoint.battery_power_mw - b.battery_power_low_mw[0] + 0.0,
+                       b.battery_power_up_mw[0] - setpoint.battery_power_mw)
+        nxt = plant.advance(setpoint)
+        records.append(StepRecord(
+            step=k, time_s=state.time_s, mass_kg=state.mass_kg, energy_mj=state.energy_mj,
+            drive_power_mw=nxt.drive_power_mw, battery_power_mw=nxt.battery_power_mw,
+            battery_output_power_mw=nxt.battery_output_power_mw,
+            gas_turbine_power_mw=nxt.gas_turbine_power_mw, motor_power_mw=nxt.motor_power_mw,
+            generator_power_mw=nxt.generator_power_mw, fuel_rate_kg_s=nxt.fuel_rate_kg_s,
+            solver=plan.solver, status=plan.status.label, iterations=plan.iterations,
+            solve_time_s=plan.solve_time_s, predicted_fuel_kg=plan.fuel_kg,
+            fallback=fallback, fallback_reason=reason))
+        e_margin = min(e_margin, nxt.energy_mj - lo, up - nxt.energy_mj)
+        shortfall = max(shortfall, nxt.demand_shortfall_mw)
+        state = nxt
+    fuel = scenario.aircraft.initial_mass_kg - state.mass_kg
+    return ClosedLoopResult(scenario, strategy, records, state, fuel, float(e_margin),
+                            float(p_margin), float(shortfall))

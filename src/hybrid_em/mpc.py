@@ -1,0 +1,176 @@
+"""Shrinking-horizon MPC: at step k, solve (30) over the remaining N - k steps from the measured
+(m, E) and apply the first element of the plan.
+
+Defined behaviour when the solve does not give a usable plan: the previous plan, shifted by one
+step and re-simulated from the measured state, is held (when it is still feasible); otherwise a
+fallback solver (the oracle) is tried; otherwise the battery is left idle and the gas turbine
+carries the demand. Each decision says whether it fell back and why.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .admm import AdmmSettings, AdmmState, solve_admm_with_state
+from .mission import Mission
+from .plan import make_result, repair_battery_plan
+from .program import HorizonProgram, ProgramError
+from .result import SolveResult, SolverStatus
+from .setpoint import Setpoint
+
+PLANNERS = ("admm", "oracle", "constant_mass")
+
+
+@dataclass(frozen=True)
+class MpcSettings:
+    """How each step is planned."""
+
+    solver: str = "admm"
+    """'admm', 'oracle', or 'constant_mass' (ADMM on the program with the measured mass held
+    constant over the horizon: the paper's constant-mass strategy)."""
+    admm: AdmmSettings = field(default_factory=AdmmSettings)
+    warm_start: bool = True
+    fallback_solver: str = "oracle"
+    """Tried when the primary solve is unusable; 'none' disables it."""
+    accept_max_iterations: bool = True
+    """Use a plan that hit the iteration limit when its repaired version is feasible."""
+
+    def __post_init__(self) -> None:
+        if self.solver not in PLANNERS:
+            raise ValueError(f"mpc.solver={self.solver!r}: must be one of {list(PLANNERS)}")
+        if self.fallback_solver not in ("oracle", "none"):
+            raise ValueError(
+                f"mpc.fallback_solver={self.fallback_solver!r}: must be 'oracle' or 'none'")
+
+
+@dataclass(frozen=True)
+class MpcDecision:
+    """What the controller decided at one step."""
+
+    step: int
+    setpoint: Setpoint
+    result: SolveResult
+    """The plan over the remaining horizon (the one applied, after any fallback)."""
+    primary: SolveResult
+    """What the primary solver returned."""
+    fallback: bool = False
+    fallback_reason: str = ""
+    wall_time_s: float = 0.0
+
+
+def constant_mass_program(program: HorizonProgram) -> HorizonProgram:
+    """The program with the drive power frozen at the current mass (no mass dependence)."""
+    import dataclasses
+
+    from .aircraft import DrivePowerCoefficients
+
+    n = program.horizon
+    frozen = DrivePowerCoefficients(np.zeros(n), np.zeros(n), program.prior_drive_power_mw.copy())
+    return dataclasses.replace(program, drive=frozen)
+
+
+class ShrinkingHorizonMPC:
+    """The energy manager's control law (ROS-free)."""
+
+    def __init__(self, mission: Mission, settings: MpcSettings | None = None) -> None:
+        self.mission = mission
+        self.settings = settings or MpcSettings()
+        self.reset()
+
+    def reset(self) -> None:
+        self._state: AdmmState | None = None
+        self._last_plan: SolveResult | None = None
+        self._last_step: int | None = None
+
+    @property
+    def n_steps(self) -> int:
+        return self.mission.n_steps
+
+    def step(self, k: int, mass_kg: float, energy_mj: float) -> MpcDecision:
+        """Plan from the measured state at step k and return the first setpoint."""
+        t0 = time.perf_counter()
+        if not (math.isfinite(mass_kg) and math.isfinite(energy_mj)):
+            raise ValueError(f"measured state (mass_kg={mass_kg}, energy_mj={energy_mj}): "
+                             "must be finite")
+        program = self.mission.program_at(k, mass_kg, energy_mj)
+        planned = constant_mass_program(program) if self.settings.solver == "constant_mass" \
+            else program
+        primary = self._solve(planned, k)
+        if planned is not program and primary.success:
+            # The constant-mass plan's battery powers, flown on the true (variable-mass) model.
+            primary = make_result(program, primary.solver, primary.status, primary.message,
+                                  primary.battery_power_mw, iterations=primary.iterations,
+                                  primal_residual=primary.primal_residual,
+                                  dual_residual=primary.dual_residual,
+                                  solve_time_s=primary.solve_time_s)
+        chosen, reason = self._choose(program, primary, k)
+        self._last_plan = chosen
+        self._last_step = k
+        setpoint = Setpoint.from_result(chosen, k)
+        return MpcDecision(k, setpoint, chosen, primary, fallback=bool(reason),
+                           fallback_reason=reason, wall_time_s=time.perf_counter() - t0)
+
+    # ------------------------------------------------------------------ internals
+
+    def _solve(self, program: HorizonProgram, k: int) -> SolveResult:
+        if self.settings.solver == "oracle":
+            from .oracle import solve_oracle
+
+            return solve_oracle(program)
+        warm = None
+        if self.settings.warm_start and self._state is not None and self._last_step is not None:
+            shift = k - self._last_step
+            if shift >= 1 and len(self._state.pb) - shift == program.horizon:
+                warm = self._state.shifted(shift)
+        outcome = solve_admm_with_state(program, self.settings.admm, warm)
+        self._state = outcome.state
+        return outcome.result
+
+    def _choose(self, program: HorizonProgram, primary: SolveResult,
+                k: int) -> tuple[SolveResult, str]:
+        if primary.success:
+            return primary, ""
+        if (primary.status == SolverStatus.MAX_ITERATIONS and self.settings.accept_max_iterations
+                and primary.horizon == program.horizon):
+            return primary, ""
+        why = f"{primary.solver} {primary.status.label}: {primary.message}"
+        held = self._held_plan(program, k)
+        if held is not None:
+            return held, f"{why}; holding the previous plan"
+        if self.settings.fallback_solver == "oracle" and not primary.solver.startswith("oracle"):
+            from .oracle import solve_oracle
+
+            alt = solve_oracle(program)
+            if alt.success:
+                return alt, f"{why}; fell back to {alt.solver}"
+        idle = battery_idle_result(program, why)
+        return idle, f"{why}; battery idle, gas turbine alone"
+
+    def _held_plan(self, program: HorizonProgram, k: int) -> SolveResult | None:
+        last = self._last_plan
+        if last is None or self._last_step is None or not last.success:
+            return None
+        shift = k - self._last_step
+        if shift < 1 or last.horizon - shift != program.horizon:
+            return None
+        plan = repair_battery_plan(program, last.battery_power_mw[shift:])
+        held = make_result(program, "held-plan", SolverStatus.INACCURATE,
+                           f"previous plan shifted by {shift}", plan)
+        return held if held.success else None
+
+
+def battery_idle_result(program: HorizonProgram, why: str) -> SolveResult:
+    """The safe default: the battery at its lowest allowed power, the gas turbine the rest."""
+    pb = np.clip(np.zeros(program.horizon), program.bounds.battery_power_low_mw,
+                 program.bounds.battery_power_up_mw)
+    res = make_result(program, "battery-idle", SolverStatus.INACCURATE, f"safe default ({why})",
+                      pb)
+    return res
+
+
+__all__ = ["MpcSettings", "MpcDecision", "ShrinkingHorizonMPC", "constant_mass_program",
+           "battery_idle_result", "ProgramError"]
