@@ -1,0 +1,189 @@
+"""Conversions between hybrid_em_msgs messages and the core's types: the only place where
+units change (core: MW, MJ, kg/s per system; messages: SI, W and J).
+
+Functions take a message instance to fill (or read) so that this module imports no rclpy and
+can be tested with the generated message classes alone. Every inbound value is checked: a NaN or
+infinite field raises :class:`MessageError` naming the field.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from hybrid_em.plant import PlantState
+from hybrid_em.result import SolveResult, SolverStatus
+from hybrid_em.setpoint import Setpoint
+
+W_PER_MW = 1e6
+J_PER_MJ = 1e6
+ARCHITECTURE_CODES = {"parallel": 0, "series": 1}
+ARCHITECTURE_NAMES = {v: k for k, v in ARCHITECTURE_CODES.items()}
+
+
+class MessageError(ValueError):
+    """An inbound message that cannot be used; the message names the field and the rule."""
+
+
+def _finite(msg_name: str, field: str, value: float) -> float:
+    v = float(value)
+    if not math.isfinite(v):
+        raise MessageError(f"{msg_name}.{field}={value!r}: must be finite")
+    return v
+
+
+def architecture_code(name: str) -> int:
+    try:
+        return ARCHITECTURE_CODES[name]
+    except KeyError:
+        raise MessageError(f"architecture={name!r}: must be 'parallel' or 'series'") from None
+
+
+def architecture_name(code: int) -> str:
+    try:
+        return ARCHITECTURE_NAMES[int(code)]
+    except KeyError:
+        raise MessageError(f"architecture={code!r}: must be 0 (parallel) or 1 (series)") from None
+
+
+# ------------------------------------------------------------------------ aircraft state
+
+
+def state_to_msg(state: PlantState, msg: Any, architecture: str, n_systems: int) -> Any:
+    """Fill an AircraftState message from the plant's state (header left to the caller)."""
+    msg.step = int(state.step)
+    msg.time = float(state.time_s)
+    msg.mass = float(state.mass_kg)
+    msg.fuel_mass = float(state.fuel_mass_kg)
+    msg.battery_energy = float(state.energy_mj) * J_PER_MJ
+    msg.airspeed = float(state.airspeed_m_s)
+    msg.flight_path_angle = float(state.flight_path_angle_rad)
+    msg.altitude = float(state.altitude_m)
+    msg.drive_power = float(state.drive_power_mw) * W_PER_MW
+    msg.gas_turbine_power = float(state.gas_turbine_power_mw) * W_PER_MW
+    msg.motor_power = float(state.motor_power_mw) * W_PER_MW
+    msg.generator_power = float(state.generator_power_mw) * W_PER_MW
+    msg.battery_power = float(state.battery_power_mw) * W_PER_MW
+    msg.fuel_rate = float(state.fuel_rate_kg_s)
+    msg.architecture = architecture_code(architecture)
+    msg.n_systems = int(n_systems)
+    msg.final = bool(state.final)
+    return msg
+
+
+def state_from_msg(msg: Any) -> PlantState:
+    """The core's view of an AircraftState message; rejects non-finite fields."""
+    name = "AircraftState"
+    f = lambda field: _finite(name, field, getattr(msg, field))  # noqa: E731
+    return PlantState(
+        step=int(msg.step), time_s=f("time"), mass_kg=f("mass"), fuel_mass_kg=f("fuel_mass"),
+        energy_mj=f("battery_energy") / J_PER_MJ, airspeed_m_s=f("airspeed"),
+        flight_path_angle_rad=f("flight_path_angle"), altitude_m=f("altitude"),
+        drive_power_mw=f("drive_power") / W_PER_MW,
+        gas_turbine_power_mw=f("gas_turbine_power") / W_PER_MW,
+        motor_power_mw=f("motor_power") / W_PER_MW,
+        generator_power_mw=f("generator_power") / W_PER_MW,
+        battery_power_mw=f("battery_power") / W_PER_MW,
+        battery_output_power_mw=0.0,
+        fuel_rate_kg_s=f("fuel_rate"), final=bool(msg.final))
+
+
+# ------------------------------------------------------------------------ setpoint
+
+
+def setpoint_to_msg(setpoint: Setpoint, plan: SolveResult, msg: Any,
+                    sample_interval_s: float) -> Any:
+    """Fill a PowerSplitSetpoint message: the first step and the remaining plan."""
+    msg.step = int(setpoint.step)
+    msg.architecture = architecture_code(setpoint.architecture)
+    msg.battery_power = setpoint.battery_power_mw * W_PER_MW
+    msg.gas_turbine_power = setpoint.gas_turbine_power_mw * W_PER_MW
+    msg.motor_power = setpoint.motor_power_mw * W_PER_MW
+    msg.generator_power = setpoint.generator_power_mw * W_PER_MW
+    msg.battery_output_power = setpoint.battery_output_power_mw * W_PER_MW
+    msg.fuel_rate = setpoint.fuel_rate_kg_s
+    msg.fuel_rate_plan = _floats(plan.fuel_rate_kg_s)
+    msg.battery_power_plan = _floats(np.asarray(plan.battery_power_mw) * W_PER_MW)
+    msg.mass_plan = _floats(plan.mass_kg)
+    msg.battery_energy_plan = _floats(np.asarray(plan.energy_mj) * J_PER_MJ)
+    msg.sample_interval = float(sample_interval_s)
+    return msg
+
+
+def setpoint_from_msg(msg: Any) -> Setpoint:
+    """The core's Setpoint from a PowerSplitSetpoint message; rejects non-finite fields."""
+    name = "PowerSplitSetpoint"
+    f = lambda field: _finite(name, field, getattr(msg, field))  # noqa: E731
+    return Setpoint(
+        step=int(msg.step), architecture=architecture_name(msg.architecture),
+        battery_power_mw=f("battery_power") / W_PER_MW,
+        battery_output_power_mw=f("battery_output_power") / W_PER_MW,
+        gas_turbine_power_mw=f("gas_turbine_power") / W_PER_MW,
+        motor_power_mw=f("motor_power") / W_PER_MW,
+        generator_power_mw=f("generator_power") / W_PER_MW,
+        fuel_rate_kg_s=f("fuel_rate"), drive_power_mw=float("nan"))
+
+
+# ------------------------------------------------------------------------ diagnostics
+
+
+def diagnostics_to_msg(step: int, result: SolveResult, msg: Any, *, fallback: bool = False,
+                       fallback_reason: str = "", n_systems: int = 1) -> Any:
+    """Fill a SolverDiagnostics message from a solve (the applied plan's predicted fuel)."""
+    msg.step = int(step)
+    msg.solver = str(result.solver)
+    msg.status = int(SolverStatus(result.status))
+    msg.message = str(result.message)
+    msg.iterations = int(max(result.iterations, 0))
+    msg.primal_residual = _nan_to_zero(result.primal_residual)
+    msg.dual_residual = _nan_to_zero(result.dual_residual)
+    msg.solve_time = float(result.solve_time_s)
+    msg.horizon_length = int(result.horizon)
+    msg.predicted_fuel = _nan_to_zero(result.fuel_kg)
+    msg.fallback = bool(fallback)
+    msg.fallback_reason = str(fallback_reason)
+    del n_systems
+    return msg
+
+
+def _nan_to_zero(x: float) -> float:
+    """Residuals a solver does not compute are NaN in the core; the message carries 0."""
+    x = float(x)
+    return x if math.isfinite(x) else 0.0
+
+
+def _floats(values: Sequence[float] | np.ndarray) -> list[float]:
+    return [float(v) for v in np.asarray(values, dtype=float).ravel()]
+
+
+# ------------------------------------------------------------------------ guidance
+
+
+def guidance_fields(profile: Any, start_s: float | None = None,
+                    end_s: float | None = None) -> dict[str, list[float]]:
+    """Arrays of a sampled profile (hybrid_em.profile.SampledProfile) within [start, end]."""
+    t = np.asarray(profile.time_s)
+    keep = np.ones(t.shape, dtype=bool)
+    if start_s is not None:
+        keep &= t >= start_s - 1e-9
+    if end_s is not None:
+        keep &= t <= end_s + 1e-9
+    return {
+        "time": _floats(t[keep]),
+        "airspeed": _floats(np.asarray(profile.airspeed_m_s)[keep]),
+        "flight_path_angle": _floats(np.asarray(profile.flight_path_angle_rad)[keep]),
+        "altitude": _floats(np.asarray(profile.altitude_m)[keep]),
+        "airspeed_rate": _floats(np.asarray(profile.airspeed_rate_m_s2)[keep]),
+        "flight_path_angle_rate": _floats(
+            np.asarray(profile.flight_path_angle_rate_rad_s)[keep]),
+        "climb_rate": _floats(np.asarray(profile.climb_rate_m_s)[keep]),
+    }
+
+
+def fill_guidance(msg: Any, fields: dict[str, list[float]]) -> Any:
+    """Copy guidance arrays into a GuidanceProfile message or GetGuidance response."""
+    for key, values in fields.items():
+        setattr(msg, key, values)
+    return msg
