@@ -1,0 +1,159 @@
+"""Node ``flight_plan``: the guidance profile (airspeed, flight-path angle, altitude) of the mission.
+
+Loads the flight plan's waypoints from YAML (the core's ``config/flight_plan.yaml`` format, read
+by :func:`hybrid_em.params.load_flight_plan`), publishes the whole profile sampled every
+``sample_interval`` once on :data:`interfaces.PROFILE_TOPIC` (transient-local: late subscribers
+get it too), and answers :data:`interfaces.GUIDANCE_SERVICE` requests for any window of it.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from typing import Any
+
+from hybrid_em_msgs.msg import GuidanceProfile
+from hybrid_em_msgs.srv import GetGuidance
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+
+from hybrid_em.params import ConfigError, FlightPlan, HorizonGrid, config_dir, load_flight_plan
+from hybrid_em.profile import FlightProfile, SampledProfile
+
+from . import conversions, interfaces, parameters
+from .node_main import run_node
+from .parameters import ParamSpec
+
+#: Most samples one GetGuidance response may hold (a guard against absurd requests).
+MAX_SAMPLES = 100_000
+
+
+def default_flight_plan_file() -> str:
+    """The core's flight plan: $HYBRID_EM_CONFIG_DIR or the repository's config/flight_plan.yaml."""
+    return str(config_dir() / "flight_plan.yaml")
+
+
+PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec("flight_plan_file", default_flight_plan_file(),
+              "YAML file with the guidance waypoints (hybrid_em flight_plan format)",
+              read_only=True),
+    ParamSpec("sample_interval", 60.0,
+              "Time between samples of the published profile, delta (s)",
+              read_only=True, low=0.1, high=3600.0),
+    ParamSpec("horizon_grid", "paper",
+              "Decision grid: 'paper' samples ceil(T/delta) steps, 'code' T/delta + 1 (1)",
+              read_only=True, choices=("paper", "code")),
+)
+
+
+@dataclass(frozen=True)
+class FlightPlanConfig:
+    """Snapshot of the node's parameters."""
+
+    flight_plan_file: str
+    """Path of the waypoint YAML."""
+    sample_interval_s: float
+    """Sampling interval of the published profile (s)."""
+    horizon_grid: HorizonGrid
+    """Which decision grid the published profile uses."""
+
+    @classmethod
+    def from_values(cls, v: dict[str, Any]) -> "FlightPlanConfig":
+        return cls(str(v["flight_plan_file"]), float(v["sample_interval"]),
+                   v["horizon_grid"])  # type: ignore[arg-type]
+
+
+class GuidanceError(ValueError):
+    """A guidance request that cannot be served; the message says why."""
+
+
+def sample_window(profile: FlightProfile, start_s: float, end_s: float,
+                  interval_s: float) -> SampledProfile:
+    """The profile sampled every ``interval_s`` from ``start_s`` up to ``end_s`` (inclusive).
+
+    Rates are forward differences, exactly as :meth:`FlightProfile.sample` gives them for the
+    mission, so a window on the mission's grid returns the mission's own numbers.
+    """
+    for name, value in (("start_time", start_s), ("end_time", end_s),
+                        ("sample_interval", interval_s)):
+        if not math.isfinite(value):
+            raise GuidanceError(f"{name}={value!r}: must be finite")
+    duration = profile.duration_s
+    if start_s < 0.0:
+        raise GuidanceError(f"start_time={start_s:g} s: must be >= 0")
+    if end_s < start_s:
+        raise GuidanceError(f"end_time={end_s:g} s: must not be before start_time={start_s:g} s")
+    if end_s > duration + 1e-9:
+        raise GuidanceError(f"end_time={end_s:g} s: beyond the end of the flight plan "
+                            f"({duration:g} s)")
+    if interval_s <= 0.0:
+        raise GuidanceError(f"sample_interval={interval_s!r} s: must be > 0")
+    count = math.floor((end_s - start_s) / interval_s + 1e-9) + 1
+    if count > MAX_SAMPLES:
+        raise GuidanceError(f"window [{start_s:g}, {end_s:g}] s every {interval_s:g} s: "
+                            f"{count} samples, more than {MAX_SAMPLES}")
+    return profile.sample(interval_s, start_s=start_s, n_steps=count)
+
+
+class FlightPlanNode(Node):
+    """Publishes the sampled guidance profile (latched) and serves GetGuidance."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("flight_plan", **kwargs)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        parameters.declare(self, PARAMETERS)
+        self.config = FlightPlanConfig.from_values(parameters.values(self, PARAMETERS))
+        try:
+            plan: FlightPlan = load_flight_plan(self.config.flight_plan_file)
+        except ConfigError as exc:
+            raise ConfigError(f"flight_plan_file: {exc}") from None
+        self.flight_profile = FlightProfile(plan)
+        self.profile = self.flight_profile.sample(self.config.sample_interval_s,
+                                                  self.config.horizon_grid)
+        self._profile_pub = self.create_publisher(
+            GuidanceProfile, interfaces.PROFILE_TOPIC, interfaces.qos("latched"))
+        self._service = self.create_service(
+            GetGuidance, interfaces.GUIDANCE_SERVICE, self._on_get_guidance)
+        self.publish_profile()
+        self.get_logger().info(
+            f"flight plan {self.config.flight_plan_file}: {plan.duration_s:g} s, "
+            f"{self.profile.n_steps} samples every {self.config.sample_interval_s:g} s")
+
+    def publish_profile(self) -> None:
+        """Publish the whole sampled profile (kept by the transient-local publisher)."""
+        msg = GuidanceProfile()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = "mission"
+        msg.sample_interval = float(self.config.sample_interval_s)
+        conversions.fill_guidance(msg, conversions.guidance_fields(self.profile))
+        self._profile_pub.publish(msg)
+
+    def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
+        why = parameters.check(PARAMETERS, params)
+        return SetParametersResult(successful=why is None, reason=why or "")
+
+    def _on_get_guidance(self, request: Any, response: Any) -> Any:
+        interval = float(request.sample_interval) or self.config.sample_interval_s
+        try:
+            window = sample_window(self.flight_profile, float(request.start_time),
+                                   float(request.end_time), interval)
+        except GuidanceError as exc:
+            response.success = False
+            response.message = str(exc)
+            self.get_logger().warning(f"GetGuidance refused: {exc}",
+                                      throttle_duration_sec=5.0)
+            return response
+        response.success = True
+        response.message = ""
+        conversions.fill_guidance(response, conversions.guidance_fields(window))
+        return response
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point ``flight_plan``: spin the node until shutdown."""
+    return run_node(FlightPlanNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
