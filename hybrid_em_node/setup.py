@@ -21,6 +21,7 @@ setup(
     entry_points={
         "console_scripts": [
             f"flight_plan = {PACKAGE}.flight_plan:main",
+            f"energy_manager = {PACKAGE}.energy_manager:main",
         ],
     },
 )
