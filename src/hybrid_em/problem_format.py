@@ -153,10 +153,12 @@ def program_from_json(obj: Any) -> HorizonProgram:
         raise _bad("format", top["format"], f"must be {PROBLEM_FORMAT!r}")
     architecture = _string("architecture", top["architecture"], ARCHITECTURES)
     drive_obj = _object("drive_power", top["drive_power"], _DRIVE_KEYS, _DRIVE_KEYS)
-    first = drive_obj[_DRIVE_KEYS[-1]]
-    n = len(first) if isinstance(first, (list, tuple)) else None
-    if not n:
-        raise _bad("drive_power.eta0_mw", first, "must be a non-empty array of numbers")
+    for k in _DRIVE_KEYS:
+        if not isinstance(drive_obj[k], (list, tuple)) or not drive_obj[k]:
+            raise _bad(f"drive_power.{k}", drive_obj[k], "must be a non-empty array of numbers")
+    # The horizon is the length most drive arrays agree on, so that the odd one is named.
+    lengths = [len(drive_obj[k]) for k in _DRIVE_KEYS]
+    n = max(lengths[::-1], key=lengths.count)
     drive = DrivePowerCoefficients(
         *(_array(f"drive_power.{k}", drive_obj[k], n) for k in _DRIVE_KEYS))
     bat = _object("battery", top["battery"], ("open_circuit_voltage_v", "resistance_ohm"),

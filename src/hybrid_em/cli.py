@@ -1,0 +1,223 @@
+"""The ``hybrid-em`` command line: solve problem-v1 instances and write them for the scenarios.
+
+Exit status: 0 when the command did its work (for ``solve``: the solver returned a usable plan),
+1 when a solve ended without one (infeasible, iteration limit, solver error; the result JSON is
+still printed), 2 for bad input or usage, 3 for an internal error (both: one line on standard
+error, never a traceback).
+
+``solve --solver nlp`` reads only the problem document, which holds the drive-power
+coefficients of eq. (26) and no angle-of-attack data, so it solves the nonconvex program in the
+(m, P) variables: the power balance as an equality and the battery nonlinearity in the energy
+dynamics, without relaxation or change of variables, but with the drive power as (26) gives it.
+The NLP with alpha as variables needs the mission (``hybrid_em.nlp.solve_nlp(Mission(...))``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, NoReturn
+
+from .params import PARAMETER_SETS, ConfigError  # no numpy: see _single_threaded_blas
+
+if TYPE_CHECKING:
+    from .program import HorizonProgram
+    from .result import SolveResult
+
+EXIT_OK = 0
+EXIT_UNSOLVED = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 3
+
+SOLVERS = ("admm", "oracle", "nlp")
+
+
+class CliError(Exception):
+    """Bad input or usage: reported on one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports usage errors on one line (and as CliError, for one exit path)."""
+
+    def error(self, message: str) -> NoReturn:
+        raise CliError(f"{message} (see '{self.prog} --help')")
+
+
+def _single_threaded_blas() -> None:
+    """One BLAS thread unless the environment says otherwise.
+
+    The instances are small (hundreds of variables): a multi-threaded BLAS only adds overhead
+    and, on a loaded machine, makes SLSQP's dense QP solves several times slower. This works
+    only before numpy is first imported, which is why the module imports numpy lazily.
+    """
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _load_solver(name: str) -> Callable[[HorizonProgram], SolveResult]:
+    if name == "oracle":
+        from .oracle import solve_oracle
+        return solve_oracle
+    if name == "nlp":
+        from .nlp import solve_nlp
+        return solve_nlp
+    try:
+        from .admm import solve_admm  # type: ignore[import-not-found, attr-defined]
+    except ImportError as exc:
+        raise CliError(f"solver 'admm' is not available: hybrid_em.admm cannot be imported "
+                       f"({_one_line(str(exc))}); use --solver oracle or nlp") from None
+    return solve_admm  # type: ignore[no-any-return]
+
+
+# --------------------------------------------------------------------------- subcommands
+
+
+def _cmd_solve(args: argparse.Namespace) -> int:
+    from .problem_format import dumps, load_problem, result_to_json
+
+    program = load_problem(args.problem)
+    solve = _load_solver(args.solver)
+    result = solve(program)
+    sys.stdout.write(dumps(result_to_json(result)) + "\n")
+    return EXIT_OK if result.success else EXIT_UNSOLVED
+
+
+def _cmd_problem(args: argparse.Namespace) -> int:
+    from .mission import Mission
+    from .params import load_scenario
+    from .problem_format import dumps, program_to_json
+    from .program import ProgramError
+
+    if args.params not in PARAMETER_SETS and not os.path.isfile(args.params):
+        raise CliError(f"--params {args.params!r}: neither a parameter set "
+                       f"({', '.join(PARAMETER_SETS)}) nor a YAML file")
+    overrides: dict[str, object] = {"architecture": args.architecture}
+    if args.delta is not None:
+        overrides["sample_interval_s"] = args.delta
+    mission = Mission(load_scenario(args.params, **overrides))
+    program = mission.program
+    if args.step or args.mass_kg is not None or args.energy_mj is not None:
+        mass = program.initial_mass_kg if args.mass_kg is None else args.mass_kg
+        energy = program.initial_energy_mj if args.energy_mj is None else args.energy_mj
+        try:
+            program = mission.program_at(args.step, mass, energy)
+        except ProgramError:
+            raise
+        except ValueError as exc:
+            raise CliError(f"--step: {exc}") from None
+    text = dumps(program_to_json(program)) + "\n"
+    if args.output:
+        try:
+            with open(args.output, "w", encoding="utf-8") as fh:
+                fh.write(text)
+        except OSError as exc:
+            raise CliError(f"--output {args.output}: {exc.strerror}") from None
+    else:
+        sys.stdout.write(text)
+    return EXIT_OK
+
+
+def _cmd_table2(args: argparse.Namespace) -> int:
+    """Placeholder: Table II (closed-loop fuel for CDCS, constant and variable mass) goes here."""
+    # TODO(table2 owner): run hybrid_em.table2 and print its table.
+    print("hybrid-em table2: not yet implemented", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    """Placeholder: the closed-loop MPC simulation of a scenario goes here."""
+    # TODO(closed_loop owner): run hybrid_em.closed_loop and print or write its trajectory.
+    print("hybrid-em simulate: not yet implemented", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+# --------------------------------------------------------------------------- parser
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
+    return value
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="hybrid-em", description=(
+        "Predictive energy management of hybrid-electric aircraft: solve instances of the "
+        "convex program (30) and write them for the reference scenarios."))
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    solve = sub.add_parser("solve", help="solve a problem-v1 JSON; result-v1 JSON on stdout",
+                           description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    solve.add_argument("--solver", choices=SOLVERS, default="admm",
+                       help="admm (default), oracle (CVXPY + Clarabel) or nlp (SLSQP on the "
+                            "nonconvex (m, P) form)")
+    solve.add_argument("problem", metavar="PROBLEM.json", help="problem file, '-' for stdin")
+    solve.set_defaults(func=_cmd_solve)
+
+    prob = sub.add_parser("problem", help="write the problem-v1 JSON of a scenario to stdout")
+    prob.add_argument("--params", default="paper",
+                      help="parameter set: paper, authors-code, or a YAML path")
+    prob.add_argument("--architecture", choices=("parallel", "series"), default="parallel")
+    prob.add_argument("--delta", type=_positive_float, metavar="S",
+                      help="sample interval in s (default: the set's)")
+    prob.add_argument("--step", type=_nonnegative_int, default=0, metavar="K",
+                      help="first step of the shrinking horizon (default 0)")
+    prob.add_argument("--mass-kg", type=_positive_float,
+                      help="aircraft mass at step K (default: the take-off mass)")
+    prob.add_argument("--energy-mj", type=float,
+                      help="battery energy per system at step K (default: the initial one)")
+    prob.add_argument("--output", "-o", metavar="FILE", help="write to FILE, not stdout")
+    prob.set_defaults(func=_cmd_problem)
+
+    table2 = sub.add_parser("table2", help="Table II fuel comparison (not yet implemented)")
+    table2.set_defaults(func=_cmd_table2)
+    simulate = sub.add_parser("simulate", help="closed-loop MPC simulation (not yet implemented)")
+    simulate.set_defaults(func=_cmd_simulate)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``hybrid-em``; returns the exit status."""
+    _single_threaded_blas()
+    from .program import ProgramError
+
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return int(args.func(args))
+    except (CliError, ProgramError, ConfigError) as exc:
+        print(f"hybrid-em: {_one_line(str(exc))}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("hybrid-em: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return EXIT_OK
+    except Exception as exc:  # noqa: BLE001 - the promise is one line, never a traceback
+        print(f"hybrid-em: internal error: {type(exc).__name__}: {_one_line(str(exc))}",
+              file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,178 @@
+"""The hybrid-em command line: exit codes, one-line errors, and the result schema."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from hybrid_em import cli
+from hybrid_em.mission import Mission
+from hybrid_em.oracle import solve_oracle
+from hybrid_em.params import load_scenario
+from hybrid_em.problem_format import dumps, program_from_json, program_to_json
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+RESULT_KEYS = {"format", "solver", "status", "message", "fuel_kg", "battery_power_mw",
+               "fuel_rate_kg_s", "mass_kg", "energy_mj", "gas_turbine_power_mw",
+               "motor_power_mw", "iterations", "primal_residual", "dual_residual",
+               "solve_time_s"}
+
+
+def run_cli(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess[str]:
+    """``python -m hybrid_em.cli`` in a fresh interpreter, as a user would run it."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(SRC), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    return subprocess.run([sys.executable, "-m", "hybrid_em.cli", *args], input=stdin,
+                          capture_output=True, text=True, env=env, timeout=120, check=False)
+
+
+def assert_bad_input(proc: subprocess.CompletedProcess[str], *words: str) -> None:
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stdout == ""
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+
+
+@pytest.fixture(scope="module")
+def parallel_doc() -> dict[str, Any]:
+    return program_to_json(Mission(load_scenario("paper")).program)
+
+
+@pytest.fixture()
+def problem_file(tmp_path: Path, parallel_doc: dict[str, Any]) -> Path:
+    path = tmp_path / "problem.json"
+    path.write_text(dumps(parallel_doc), encoding="utf-8")
+    return path
+
+
+# ------------------------------------------------------------------------- subprocess
+
+
+def test_problem_then_solve_oracle_end_to_end(tmp_path: Path) -> None:
+    made = run_cli("problem", "--params", "paper", "--architecture", "series")
+    assert made.returncode == 0, made.stderr
+    program = program_from_json(json.loads(made.stdout))
+    assert program.architecture == "series" and program.horizon == 60
+    path = tmp_path / "series.json"
+    path.write_text(made.stdout, encoding="utf-8")
+    solved = run_cli("solve", "--solver", "oracle", str(path))
+    assert solved.returncode == 0, solved.stderr
+    doc = json.loads(solved.stdout)
+    assert set(doc) == RESULT_KEYS | {"generator_power_mw", "electrical_power_mw"}
+    assert doc["format"] == "hybrid-em/result-v1"
+    assert doc["status"] == "optimal"
+    assert all(len(doc[k]) == 60 for k in ("battery_power_mw", "mass_kg", "energy_mj"))
+    assert doc["fuel_kg"] == pytest.approx(solve_oracle(program).fuel_kg, rel=1e-6)
+
+
+def test_solve_reads_stdin(parallel_doc: dict[str, Any]) -> None:
+    proc = run_cli("solve", "--solver", "oracle", "-", stdin=dumps(parallel_doc))
+    assert proc.returncode == 0, proc.stderr
+    assert set(json.loads(proc.stdout)) == RESULT_KEYS
+
+
+@pytest.mark.parametrize(("edit", "words"), [
+    (lambda d: d.update(initial_mass_kg=-1.0), ("initial_mass_kg", "> 0")),
+    (lambda d: d.update(energy_bounds_mj=[1487.5, 350.0]), ("energy_bounds_mj", "lower bound")),
+    (lambda d: d["drive_power"].update(eta0_mw=d["drive_power"]["eta0_mw"][:-2]),
+     ("drive_power.eta0_mw", "length")),
+    (lambda d: d["drive_power"]["eta1_mw_per_kg"].__setitem__(2, float("nan")),
+     ("drive_power.eta1_mw_per_kg[2]", "finite")),
+    (lambda d: d.update(architecture="tandem"), ("architecture", "must be one of")),
+    (lambda d: d.update(extra=1), ("extra", "unknown key")),
+])
+def test_bad_problem_exits_2_with_one_line(tmp_path: Path, parallel_doc: dict[str, Any],
+                                           edit: Any, words: tuple[str, ...]) -> None:
+    doc = json.loads(json.dumps(parallel_doc))
+    edit(doc)
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(doc), encoding="utf-8")  # json.dumps writes NaN as Python does
+    assert_bad_input(run_cli("solve", "--solver", "oracle", str(path)), *words)
+
+
+def test_unreadable_input_exits_2(tmp_path: Path) -> None:
+    assert_bad_input(run_cli("solve", "--solver", "oracle", str(tmp_path / "nope.json")),
+                     "file not found")
+    broken = tmp_path / "broken.json"
+    broken.write_text("{not json", encoding="utf-8")
+    assert_bad_input(run_cli("solve", "--solver", "oracle", str(broken)), "not valid JSON")
+
+
+def test_usage_errors_exit_2() -> None:
+    assert_bad_input(run_cli("solve", "--solver", "simplex", "x.json"), "--solver")
+    assert_bad_input(run_cli(), "command")
+    assert_bad_input(run_cli("problem", "--params", "nonexistent"), "--params")
+
+
+# ------------------------------------------------------------------------- in process
+
+
+def test_placeholders_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    for command in ("table2", "simulate"):
+        assert cli.main([command]) == 2
+        err = capsys.readouterr().err
+        assert "not yet implemented" in err and len(err.strip().splitlines()) == 1
+
+
+def test_solve_nlp_from_problem_json(problem_file: Path, parallel_doc: dict[str, Any],
+                                     capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["solve", "--solver", "nlp", str(problem_file)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["solver"] == "nlp-slsqp" and doc["status"] == "optimal"
+    assert "eq. (26)" in doc["message"]
+    oracle = solve_oracle(program_from_json(parallel_doc))
+    assert doc["fuel_kg"] == pytest.approx(oracle.fuel_kg, rel=1e-6)
+
+
+def test_admm_missing_is_a_clear_error(problem_file: Path, monkeypatch: pytest.MonkeyPatch,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setitem(sys.modules, "hybrid_em.admm", None)  # import now raises ImportError
+    assert cli.main(["solve", "--solver", "admm", str(problem_file)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "admm" in err and "--solver oracle" in err
+
+
+def test_admm_when_present(problem_file: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("hybrid_em.admm")
+    code = cli.main(["solve", str(problem_file)])  # admm is the default solver
+    out = capsys.readouterr().out
+    assert code in (0, 1)
+    doc = json.loads(out)
+    assert set(doc) == RESULT_KEYS
+
+
+def test_problem_options(capsys: pytest.CaptureFixture[str]) -> None:
+    code = cli.main(["problem", "--params", "authors-code", "--delta", "120", "--step", "4",
+                     "--mass-kg", "41000", "--energy-mj", "1200"])
+    assert code == 0
+    program = program_from_json(json.loads(capsys.readouterr().out))
+    assert program.sample_interval_s == 120.0
+    assert program.horizon == 30 - 4
+    assert (program.initial_mass_kg, program.initial_energy_mj) == (41000.0, 1200.0)
+    assert program.step_offset == 4
+
+
+def test_problem_step_out_of_range(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["problem", "--step", "60"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--step" in err and len(err.splitlines()) == 1
+
+
+def test_unsolved_exit_1(tmp_path: Path, parallel_doc: dict[str, Any],
+                         capsys: pytest.CaptureFixture[str]) -> None:
+    """A well-formed instance whose energy window cannot be kept: a result, exit status 1."""
+    doc = json.loads(json.dumps(parallel_doc))
+    doc["initial_energy_mj"] = 100.0  # below E_low, and the battery cannot recharge
+    path = tmp_path / "infeasible.json"
+    path.write_text(dumps(doc), encoding="utf-8")
+    assert cli.main(["solve", "--solver", "oracle", str(path)]) == 1
+    assert json.loads(capsys.readouterr().out)["status"] == "infeasible"
