@@ -22,6 +22,7 @@ setup(
         "console_scripts": [
             f"flight_plan = {PACKAGE}.flight_plan:main",
             f"energy_manager = {PACKAGE}.energy_manager:main",
+            f"recorder = {PACKAGE}.recorder:main",
         ],
     },
 )

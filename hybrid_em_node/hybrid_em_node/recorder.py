@@ -1,0 +1,266 @@
+"""Node ``recorder``: a rosbag2 bag of every hybrid-em topic, written with the ``rosbags`` library.
+
+There is no rosbag2 in the PyPI ROS environment, so this node records the way ``ros2 bag record``
+does: it subscribes with ``raw=True`` and writes the serialized CDR bytes unchanged, into a
+rosbag2 bag (metadata version 9, MCAP storage) that rosbag2 Jazzy, rosbags and the ``mcap``
+tools read. The custom interfaces are registered from the installed
+``share/hybrid_em_msgs/msg/*.msg`` into rosbags' Jazzy typestore, so each connection carries the
+message definition, the RIHS01 type hash and the publishers' offered QoS profiles.
+
+The bag is flushed every ``flush_interval`` seconds (MCAP chunk closed and written), so a crash
+loses at most that much; SIGINT and SIGTERM close it cleanly (metadata.yaml written). With
+``stop_on_final`` the node closes the bag and exits ``stop_delay`` seconds after it recorded an
+AircraftState with ``final=True``.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from hybrid_em_msgs.msg import AircraftState, GuidanceProfile, PowerSplitSetpoint, \
+    SolverDiagnostics
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from . import interfaces, parameters
+from .parameters import ParamSpec
+
+#: What is recorded: (topic, message class, ROS type name, QoS of the subscription).
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                       reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+
+
+def recorded_topics() -> list[tuple[str, Any, str, QoSProfile]]:
+    stream, latched = interfaces.qos("stream"), interfaces.qos("latched")
+    return [
+        (interfaces.STATE_TOPIC, AircraftState, "hybrid_em_msgs/msg/AircraftState", stream),
+        (interfaces.SETPOINT_TOPIC, PowerSplitSetpoint, "hybrid_em_msgs/msg/PowerSplitSetpoint",
+         stream),
+        (interfaces.DIAGNOSTICS_TOPIC, SolverDiagnostics,
+         "hybrid_em_msgs/msg/SolverDiagnostics", stream),
+        (interfaces.PROFILE_TOPIC, GuidanceProfile, "hybrid_em_msgs/msg/GuidanceProfile",
+         latched),
+        (interfaces.CLOCK_TOPIC, ClockMsg, "rosgraph_msgs/msg/Clock", CLOCK_QOS),
+    ]
+
+
+PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec("bag_path", "",
+              "Directory of the bag to create (must not exist); empty: "
+              "hybrid_em_<date>_<time> in the working directory",
+              read_only=True),
+    ParamSpec("stop_on_final", False,
+              "Close the bag and exit once the final AircraftState is recorded (1)",
+              read_only=True),
+    ParamSpec("stop_delay", 0.5,
+              "Wall time to keep recording after the final state, for late messages (s)",
+              read_only=True, low=0.0, high=60.0),
+    ParamSpec("flush_interval", 1.0,
+              "Wall time between flushes of the bag to disk; a crash loses at most this (s)",
+              read_only=True, low=0.05, high=3600.0),
+)
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """Snapshot of the recorder's parameters."""
+
+    bag_path: Path
+    """The bag directory."""
+    stop_on_final: bool
+    """Exit after the final state."""
+    stop_delay_s: float
+    """Grace period after the final state (wall, s)."""
+    flush_interval_s: float
+    """Flush period (wall, s)."""
+
+    @classmethod
+    def from_values(cls, v: dict[str, Any]) -> "RecorderConfig":
+        path = str(v["bag_path"]) or datetime.now().strftime("hybrid_em_%Y%m%d_%H%M%S")
+        return cls(Path(path), bool(v["stop_on_final"]), float(v["stop_delay"]),
+                   float(v["flush_interval"]))
+
+
+def jazzy_typestore(msg_dirs: list[Path] | None = None) -> Any:
+    """rosbags' Jazzy typestore with the hybrid_em_msgs types registered from their .msg files.
+
+    ``msg_dirs`` defaults to the installed ``share/hybrid_em_msgs/msg``.
+    """
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    if msg_dirs is None:
+        from ament_index_python.packages import get_package_share_directory
+
+        msg_dirs = [Path(get_package_share_directory("hybrid_em_msgs")) / "msg"]
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types: dict[str, Any] = {}
+    for d in msg_dirs:
+        pkg = d.parent.name
+        for path in sorted(d.glob("*.msg")):
+            types.update(get_types_from_msg(path.read_text(encoding="utf-8"),
+                                            f"{pkg}/msg/{path.stem}"))
+    store.register(types)
+    return store
+
+
+def rosbags_qos(profile: Any) -> Any:
+    """An rclpy QoSProfile as rosbags' Qos (the enums share the rmw values)."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, \
+        QosReliability, QosTime
+
+    def t(duration: Any) -> QosTime:
+        ns = int(duration.nanoseconds)
+        return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+    return Qos(QosHistory(int(profile.history)), int(profile.depth),
+               QosReliability(int(profile.reliability)), QosDurability(int(profile.durability)),
+               t(profile.deadline), t(profile.lifespan), QosLiveliness(int(profile.liveliness)),
+               t(profile.liveliness_lease_duration),
+               bool(profile.avoid_ros_namespace_conventions))
+
+
+def flush(writer: Any) -> None:
+    """Push everything written so far to disk (rosbags buffers up to 1 MiB per MCAP chunk)."""
+    storage = writer.storage
+    if storage is None:
+        return
+    if hasattr(storage, "close_chunk"):  # MCAP: close the pending chunk if it holds messages
+        if storage.chunk.msgs:
+            storage.close_chunk()
+        storage.bio.flush()
+    elif hasattr(storage, "conn"):  # sqlite3
+        storage.conn.commit()
+
+
+class RecorderNode(Node):
+    """Subscribes to the hybrid-em topics (raw CDR) and writes them to a rosbag2 bag."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        super().__init__("recorder", **kwargs)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        parameters.declare(self, PARAMETERS)
+        self.config = RecorderConfig.from_values(parameters.values(self, PARAMETERS))
+        self.typestore = jazzy_typestore()
+        if self.config.bag_path.exists():
+            raise ValueError(f"bag_path={str(self.config.bag_path)!r}: exists already")
+        self.config.bag_path.parent.mkdir(parents=True, exist_ok=True)
+        self.writer = Writer(self.config.bag_path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        self.counts: dict[str, int] = {}
+        self.final_recorded_at: float | None = None
+        self.closed = False
+        self._connections: dict[str, Any] = {}
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        for topic, cls, type_name, qos in recorded_topics():
+            sub = self.create_subscription(
+                cls, topic, lambda data, t=topic, n=type_name, q=qos: self._on_message(
+                    t, n, q, data), qos, raw=True)
+            self.counts[sub.topic_name] = 0
+        self._flush_timer = self.create_timer(self.config.flush_interval_s, self._flush,
+                                              clock=self._wall)
+        self.get_logger().info(f"recording {len(self.counts)} topics to {self.config.bag_path}")
+
+    @property
+    def done(self) -> bool:
+        """True once the final state was recorded and stop_delay has passed (stop_on_final)."""
+        return (self.config.stop_on_final and self.final_recorded_at is not None
+                and time.monotonic() - self.final_recorded_at >= self.config.stop_delay_s)
+
+    def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
+        why = parameters.check(PARAMETERS, params)
+        return SetParametersResult(successful=why is None, reason=why or "")
+
+    def _on_message(self, topic: str, type_name: str, qos: QoSProfile, data: bytes) -> None:
+        if self.closed:
+            return
+        name = self.resolve_topic_name(topic)
+        conn = self._connections.get(name)
+        if conn is None:
+            conn = self._add_connection(name, type_name, qos)
+        self.writer.write(conn, time.time_ns(), data)
+        self.counts[name] = self.counts.get(name, 0) + 1
+        if type_name.endswith("/AircraftState") and self.final_recorded_at is None:
+            if deserialize_message(data, AircraftState).final:
+                self.final_recorded_at = time.monotonic()
+                self._flush()
+                self.get_logger().info("final state recorded")
+
+    def _add_connection(self, name: str, type_name: str, qos: QoSProfile) -> Any:
+        """The bag connection of a topic, made on its first message with the offered QoS."""
+        offered = [rosbags_qos(info.qos_profile)
+                   for info in self.get_publishers_info_by_topic(name)] or [rosbags_qos(qos)]
+        msgdef, _ = self.typestore.generate_msgdef(type_name, ros_version=2)
+        conn = self.writer.add_connection(name, type_name, msgdef=msgdef,
+                                          rihs01=self.typestore.hash_rihs01(type_name),
+                                          offered_qos_profiles=offered)
+        self._connections[name] = conn
+        return conn
+
+    def _flush(self) -> None:
+        if not self.closed:
+            flush(self.writer)
+
+    def close(self) -> None:
+        """Close the bag (writes metadata.yaml); idempotent."""
+        if self.closed:
+            return
+        self.closed = True
+        self.writer.close()
+        counts = ", ".join(f"{k} {v}" for k, v in self.counts.items())
+        self.get_logger().info(f"bag {self.config.bag_path} closed: {counts}")
+
+    def destroy_node(self) -> None:
+        self.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point ``recorder``: record until SIGINT/SIGTERM (or the final state), then close."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    stop: list[int] = []
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop.append(signum)
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    try:
+        try:
+            node = RecorderNode()
+        except ValueError as exc:
+            print(f"recorder: {exc}", file=sys.stderr)
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop and not node.done and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+        executor.remove_node(node)
+        node.close()
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,92 @@
+"""recorder node: raw CDR of every hybrid-em topic into a rosbag2 (v9, MCAP) bag that rosbags
+reads back with the live type hashes and offered QoS; flushed while recording; stops after the
+final state when asked."""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+from ros_helpers import import_or_skip, spin_until
+
+rclpy = import_or_skip("rclpy")
+import_or_skip("hybrid_em_msgs.msg")
+
+from builtin_interfaces.msg import Time  # noqa: E402
+from hybrid_em_msgs.msg import AircraftState, GuidanceProfile, PowerSplitSetpoint  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rosbags.highlevel import AnyReader  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+
+from hybrid_em_node import interfaces  # noqa: E402
+from hybrid_em_node.recorder import CLOCK_QOS, RecorderNode, jazzy_typestore  # noqa: E402
+
+
+def test_records_all_topics_and_stops_after_final(ros_context, ros_executor, tmp_path) -> None:
+    talker = rclpy.create_node("talker", context=ros_context)
+    stream = interfaces.qos("stream")
+    state_pub = talker.create_publisher(AircraftState, interfaces.STATE_TOPIC, stream)
+    setpoint_pub = talker.create_publisher(PowerSplitSetpoint, interfaces.SETPOINT_TOPIC, stream)
+    profile_pub = talker.create_publisher(GuidanceProfile, interfaces.PROFILE_TOPIC,
+                                          interfaces.qos("latched"))
+    clock_pub = talker.create_publisher(Clock, interfaces.CLOCK_TOPIC, CLOCK_QOS)
+    profile_pub.publish(GuidanceProfile(sample_interval=60.0, time=[0.0, 60.0]))  # before
+
+    bag = tmp_path / "bag"
+    recorder = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter("bag_path", value=str(bag)), Parameter("stop_on_final", value=True),
+        Parameter("stop_delay", value=0.2), Parameter("flush_interval", value=0.1)])
+    ros_executor.add_node(talker)
+    ros_executor.add_node(recorder)
+    assert spin_until(ros_executor, lambda: state_pub.get_subscription_count() > 0
+                      and setpoint_pub.get_subscription_count() > 0
+                      and clock_pub.get_subscription_count() > 0, 10.0)
+    assert spin_until(ros_executor, lambda: recorder.counts["/flight_plan/profile"] == 1, 10.0)
+
+    for k in range(3):
+        state_pub.publish(AircraftState(step=k, mass=42000.0 - k, final=k == 2))
+        if k < 2:
+            setpoint_pub.publish(PowerSplitSetpoint(step=k, battery_power=1e6 * k))
+        clock_pub.publish(Clock(clock=Time(sec=60 * k)))
+    assert spin_until(ros_executor, lambda: recorder.counts["/aircraft/state"] == 3
+                      and recorder.counts["/energy_manager/setpoint"] == 2, 10.0)
+    # Flushed while still open: the MCAP file holds the messages before close.
+    spin_until(ros_executor, lambda: False, 0.25)
+    mcap_file = bag / "bag.mcap"
+    assert mcap_file.stat().st_size > 1000 and not (bag / "metadata.yaml").exists()
+    assert spin_until(ros_executor, lambda: recorder.done, 5.0)
+    recorder.close()
+    recorder.close()  # idempotent
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
+    counts = {t["topic_metadata"]["name"]: t["message_count"]
+              for t in meta["topics_with_message_count"]}
+    assert counts["/aircraft/state"] == 3 and counts["/energy_manager/setpoint"] == 2
+    assert counts["/flight_plan/profile"] == 1 and 1 <= counts["/clock"] <= 3  # best effort
+    assert meta["message_count"] == sum(counts.values()) == sum(recorder.counts.values())
+
+    with AnyReader([bag]) as reader:
+        by_topic = {c.topic: c for c in reader.connections}
+        assert set(by_topic) >= {"/aircraft/state", "/energy_manager/setpoint",
+                                 "/flight_plan/profile", "/clock"}
+        # The recorded type hash is the one the live publisher announces.
+        live = talker.get_publishers_info_by_topic("/aircraft/state")[0].topic_type_hash
+        assert by_topic["/aircraft/state"].digest == str(live)
+        profile_qos = by_topic["/flight_plan/profile"].ext.offered_qos_profiles[0]
+        assert profile_qos.durability.name == "TRANSIENT_LOCAL"
+        states = [reader.deserialize(raw, c.msgtype) for c, _, raw in
+                  reader.messages(connections=[by_topic["/aircraft/state"]])]
+    assert [s.step for s in states] == [0, 1, 2] and states[-1].final
+    assert states[1].mass == pytest.approx(41999.0)
+
+
+def test_refuses_existing_bag_path(ros_context, tmp_path) -> None:
+    with pytest.raises(ValueError, match="exists already"):
+        RecorderNode(context=ros_context,
+                     parameter_overrides=[Parameter("bag_path", value=str(tmp_path))])
+
+
+def test_typestore_has_custom_types() -> None:
+    store = jazzy_typestore()
+    assert "hybrid_em_msgs/msg/SolverDiagnostics" in store.types
+    assert store.hash_rihs01("hybrid_em_msgs/msg/AircraftState").startswith("RIHS01_")
