@@ -4,17 +4,29 @@ The default physics is the MPC's prediction model: the drive power of step k, at
 start of the step, held over [k delta, (k+1) delta), the battery supplying what the setpoint asks
 and the gas turbine the balance within its limits (series: through generator and motor). With it
 a closed loop reproduces the planner's own predictions exactly.
+
+The alternative physics, :class:`hybrid_em.point_mass.PointMassPlant`, integrates the continuous
+point-mass dynamics of Section II-A with an inner flight loop, optionally with model mismatch.
+:class:`PlantSettings` chooses between them and :func:`make_plant` builds either; sensor noise on
+the measured mass and energy (:class:`MeasuredPlant`) can be added to both.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
+from typing import Literal, Protocol
 
 import numpy as np
 
 from . import battery
 from .mission import Mission
+from .params import ConfigError
 from .setpoint import Setpoint
+
+Physics = Literal["prediction_model", "point_mass"]
+PHYSICS = ("prediction_model", "point_mass")
+ATMOSPHERES = ("cruise_reference", "isa")
 
 
 @dataclass(frozen=True)
@@ -119,3 +131,159 @@ class PredictionModelPlant:
     def with_state(self, state: PlantState) -> "PredictionModelPlant":
         self.state = replace(state)
         return self
+
+
+# ---------------------------------------------------------------------------- settings, factory
+
+
+@dataclass(frozen=True)
+class PlantSettings:
+    """How the plant flies a mission: its physics, model mismatch and sensor noise.
+
+    The defaults are the prediction model without noise (a perfect-model plant). The mismatch
+    options (``atmosphere``, ``thrust_term``, ``drag_error``, ``fuel_map_error``) exist only for
+    the point-mass physics; setting one with ``physics='prediction_model'`` is an error.
+    """
+
+    physics: Physics = "prediction_model"
+    """'prediction_model': the MPC's own discrete model; 'point_mass': Section II-A integrated."""
+    integration_step_s: float = 1.0
+    """Fixed sub-step of the point-mass integration (s); each sample interval is split into
+    ceil(delta / integration_step_s) equal sub-steps."""
+    atmosphere: str | None = None
+    """Air density of the point-mass plant: None for the scenario's own model, or an override,
+    'cruise_reference' (one density, the authors') or 'isa' (rho(h), the faithful atmosphere)."""
+    thrust_term: bool = False
+    """Include the thrust's normal component T sin(alpha) in the lift balance (the prediction
+    model neglects it, Section IV-B)."""
+    drag_error: float = 0.0
+    """Fractional bias on the drag coefficient: the plant flies C_D * (1 + drag_error)."""
+    fuel_map_error: float = 0.0
+    """Fractional bias on the fuel flow: the plant burns phi * (1 + fuel_map_error)."""
+    mass_noise_std_kg: float = 0.0
+    """Standard deviation of the Gaussian noise on the measured mass (and fuel mass), kg."""
+    energy_noise_std_mj: float = 0.0
+    """Standard deviation of the Gaussian noise on the measured battery energy, MJ per system."""
+    seed: int = 0
+    """Seed of the sensor noise (numpy default_rng); reset() restarts the sequence."""
+    speed_gain_per_s: float = 0.1
+    """Inner loop: proportional correction of the airspeed error (1/s)."""
+    path_angle_gain_per_s: float = 0.2
+    """Inner loop: proportional correction of the flight-path-angle error (1/s)."""
+
+    def __post_init__(self) -> None:
+        def bad(key: str, value: object, rule: str) -> None:
+            raise ConfigError(f"plant.{key}={value!r}: {rule}")
+
+        def finite(key: str, value: object) -> float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value):
+                bad(key, value, "must be a finite number")
+            return float(value)  # type: ignore[arg-type]
+
+        if self.physics not in PHYSICS:
+            bad("physics", self.physics, f"must be one of {list(PHYSICS)}")
+        if finite("integration_step_s", self.integration_step_s) <= 0.0:
+            bad("integration_step_s", self.integration_step_s, "must be > 0")
+        if self.atmosphere is not None and self.atmosphere not in ATMOSPHERES:
+            bad("atmosphere", self.atmosphere, f"must be None or one of {list(ATMOSPHERES)}")
+        if not isinstance(self.thrust_term, bool):
+            bad("thrust_term", self.thrust_term, "must be true or false")
+        for key in ("drag_error", "fuel_map_error"):
+            if not -1.0 < finite(key, getattr(self, key)) < 1.0:
+                bad(key, getattr(self, key), "must lie in (-1, 1) (a fractional bias)")
+        for key in ("mass_noise_std_kg", "energy_noise_std_mj"):
+            if finite(key, getattr(self, key)) < 0.0:
+                bad(key, getattr(self, key), "must be >= 0")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            bad("seed", self.seed, "must be an integer >= 0")
+        for key in ("speed_gain_per_s", "path_angle_gain_per_s"):
+            gain = finite(key, getattr(self, key))
+            if gain <= 0.0:
+                bad(key, gain, "must be > 0")
+            if gain * self.integration_step_s > 1.0:
+                bad(key, gain, f"times integration_step_s ({self.integration_step_s} s) must "
+                    "not exceed 1 (the inner loop would be under-resolved)")
+        if self.physics == "prediction_model":
+            defaults = {"atmosphere": None, "thrust_term": False, "drag_error": 0.0,
+                        "fuel_map_error": 0.0}
+            for key, default in defaults.items():
+                if getattr(self, key) != default:
+                    bad(key, getattr(self, key),
+                        "model mismatch needs physics='point_mass' (the prediction model is the "
+                        "MPC's own model)")
+
+    @property
+    def noisy(self) -> bool:
+        return self.mass_noise_std_kg > 0.0 or self.energy_noise_std_mj > 0.0
+
+
+class Plant(Protocol):
+    """What every plant offers: a measured state, a reset and one step per setpoint."""
+
+    mission: Mission
+    state: PlantState
+
+    def reset(self) -> PlantState: ...
+
+    def advance(self, setpoint: Setpoint | None) -> PlantState: ...
+
+
+class SensorNoise:
+    """Seeded Gaussian noise on the measured mass (also fuel mass) and battery energy."""
+
+    def __init__(self, mass_std_kg: float, energy_std_mj: float, seed: int) -> None:
+        self.mass_std_kg = float(mass_std_kg)
+        self.energy_std_mj = float(energy_std_mj)
+        self.seed = int(seed)
+        self.reset()
+
+    def reset(self) -> None:
+        self._rng = np.random.default_rng(self.seed)
+
+    def measure(self, true: PlantState) -> PlantState:
+        """The state as measured: the fuel gauge's error shows in both mass and fuel mass."""
+        if self.mass_std_kg == 0.0 and self.energy_std_mj == 0.0:
+            return true
+        dm, de = self._rng.standard_normal(2)
+        dm *= self.mass_std_kg
+        de *= self.energy_std_mj
+        return replace(true, mass_kg=true.mass_kg + dm, fuel_mass_kg=true.fuel_mass_kg + dm,
+                       energy_mj=true.energy_mj + de)
+
+
+class MeasuredPlant:
+    """Any plant seen through noisy sensors: ``state`` is measured, ``true_state`` is not."""
+
+    def __init__(self, plant: Plant, noise: SensorNoise) -> None:
+        self.plant = plant
+        self.mission = plant.mission
+        self.noise = noise
+        self.reset()
+
+    @property
+    def true_state(self) -> PlantState:
+        return self.plant.state
+
+    def reset(self) -> PlantState:
+        self.noise.reset()
+        self.state = self.noise.measure(self.plant.reset())
+        return self.state
+
+    def advance(self, setpoint: Setpoint | None) -> PlantState:
+        self.state = self.noise.measure(self.plant.advance(setpoint))
+        return self.state
+
+
+def make_plant(mission: Mission, settings: PlantSettings | None = None) -> Plant:
+    """The plant that ``settings`` describe, reset to the start of the mission."""
+    settings = settings or PlantSettings()
+    if settings.physics == "point_mass":
+        from .point_mass import PointMassPlant  # imports this module: import here
+
+        return PointMassPlant(mission, settings)
+    plant: Plant = PredictionModelPlant(mission)
+    if settings.noisy:
+        plant = MeasuredPlant(plant, SensorNoise(
+            settings.mass_noise_std_kg, settings.energy_noise_std_mj, settings.seed))
+    return plant

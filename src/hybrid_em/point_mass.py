@@ -1,0 +1,342 @@
+"""Point-mass plant: the continuous aircraft dynamics of Section II-A with an inner flight loop.
+
+Where the prediction model (:class:`hybrid_em.plant.PredictionModelPlant`) holds the drive power
+of eq. (26) at the start-of-step mass over a whole sample interval, this plant integrates
+
+    m dv/dt + m g sin(gamma)       = T cos(alpha) - D,     D = 1/2 rho S v^2 C_D(alpha)
+    m v dgamma/dt + m g cos(gamma) = T sin(alpha) + L,     L = 1/2 rho S v^2 C_L(alpha)
+    dh/dt = v sin(gamma),   dm/dt = -n phi,   dE/dt = -P_b
+
+with fixed RK4 sub-steps. An inner loop makes airspeed and flight-path angle follow the guidance
+(the flight plan's PCHIP v(t) and gamma(t) = asin(hdot/v)) by feedback linearisation: it asks
+for the accelerations
+
+    dv/dt = vdot_ref + k_v (v_ref - v),   dgamma/dt = gammadot_ref + k_gamma (gamma_ref - gamma),
+
+takes alpha from the lift balance and the thrust (drive power P_drv = T cos(alpha) v) from the
+drag balance. The setpoint's battery output power P_c is held over the step; the gas turbine
+supplies the balance within its limits (parallel: P_gt = P_drv - h^-1(P_c); series: through
+motor and generator), exactly as the prediction model splits power. Should the gas turbine
+saturate, the aircraft gets the power available and falls behind the guidance; a negative
+thrust demand (descent) is met by drag devices, as the prediction model's floor at zero assumes.
+
+Model mismatch (:class:`hybrid_em.plant.PlantSettings`): the atmosphere (the faithful ISA
+instead of the authors' single cruise density), the thrust's normal component T sin(alpha) in the
+lift balance, and fractional biases on C_D and on the fuel flow. The angle of attack is not
+clipped to the aerodynamic range (the paper checks it a posteriori); the time spent outside the
+range is counted in :attr:`PointMassPlant.alpha_excursion_s`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+
+from . import battery
+from .atmosphere import isa_density_kg_m3, troposphere_density_kg_m3
+from .mission import Mission
+from .params import FlightPlan
+from .plant import PlantSettings, PlantState, SensorNoise
+from .powertrain import QuadraticMap
+from .setpoint import Setpoint
+
+W_PER_MW = 1e6
+
+
+@dataclass(frozen=True)
+class GuidanceSample:
+    """The guidance at an array of times: references and their rates."""
+
+    airspeed_m_s: np.ndarray
+    airspeed_rate_m_s2: np.ndarray
+    altitude_m: np.ndarray
+    flight_path_angle_rad: np.ndarray
+    flight_path_angle_rate_rad_s: np.ndarray
+
+
+class GuidanceReference:
+    """Continuous v(t), h(t) and gamma(t) = asin(hdot/v), with rates, from a flight plan.
+
+    The same shape-preserving interpolants as :class:`hybrid_em.profile.FlightProfile` (whose
+    values these equal); beyond the mission's end the guidance holds its final values with zero
+    rates (FlightProfile clips the time).
+    """
+
+    def __init__(self, plan: FlightPlan) -> None:
+        self.duration_s = plan.duration_s
+        ts, vs = zip(*plan.speed_waypoints)
+        th, hs = zip(*plan.altitude_waypoints)
+        self._v = PchipInterpolator(np.array(ts), np.array(vs), extrapolate=True)
+        self._h = PchipInterpolator(np.array(th), np.array(hs), extrapolate=True)
+        self._dv = self._v.derivative()
+        self._dh = self._h.derivative()
+        self._ddh = self._h.derivative(2)
+
+    def sample(self, t_s: np.ndarray) -> GuidanceSample:
+        t = np.asarray(t_s, dtype=float)
+        inside = (t >= 0.0) & (t <= self.duration_s)
+        tc = np.clip(t, 0.0, self.duration_s)
+        v = self._v(tc)
+        dv = np.where(inside, self._dv(tc), 0.0)
+        dh = np.where(inside, self._dh(tc), 0.0)
+        ddh = np.where(inside, self._ddh(tc), 0.0)
+        s = np.clip(dh / v, -1.0, 1.0)
+        gamma = np.arcsin(s)
+        s_rate = (ddh * v - dh * dv) / (v * v)
+        gamma_rate = s_rate / np.sqrt(np.maximum(1.0 - s * s, 1e-12))
+        return GuidanceSample(v, dv, self._h(tc), gamma, gamma_rate)
+
+
+@dataclass(frozen=True)
+class _StepInputs:
+    """What is held over one sample interval: the battery's output and the maps of step k."""
+
+    pc_mw: float
+    pb_mw: float
+    motor_power_mw: float
+    """Parallel: h^-1(P_c), the motor's shaft power."""
+    floored: bool
+    fuel_rate_low_kg_s: float
+    k0: float
+    k1: float
+    k2: float
+
+
+class PointMassPlant:
+    """Flies a mission with the continuous point-mass dynamics (see the module docstring).
+
+    Same interface as :class:`hybrid_em.plant.PredictionModelPlant`: ``reset()``,
+    ``advance(setpoint)`` and ``state`` (the measured state: with sensor noise when the settings
+    ask for it; ``true_state`` is the noise-free one). Powers in a state are the averages over
+    the step that led to it.
+    """
+
+    def __init__(self, mission: Mission, settings: PlantSettings | None = None) -> None:
+        settings = settings or PlantSettings(physics="point_mass")
+        if settings.physics != "point_mass":
+            raise ValueError(f"plant.physics={settings.physics!r}: PointMassPlant needs "
+                             "'point_mass' (use make_plant)")
+        self.mission = mission
+        self.settings = settings
+        s = mission.scenario
+        self.guidance = GuidanceReference(s.flight_plan)
+        self.n_substeps = max(1, math.ceil(mission.delta / settings.integration_step_s - 1e-9))
+        atmosphere = settings.atmosphere or s.options.atmosphere
+        self._isa = atmosphere == "isa"
+        self._rho_const = float(troposphere_density_kg_m3(s.options.reference_altitude_m))
+        prog = mission.program
+        self._parallel = prog.architecture == "parallel"
+        self._fuel = _coefficients(prog.fuel_map)
+        self._gen = _coefficients(prog.generator_map)
+        self._gt_bounds = (float(prog.gas_turbine_power_bounds_mw[0]),
+                           float(prog.gas_turbine_power_bounds_mw[1]))
+        self.noise = SensorNoise(settings.mass_noise_std_kg, settings.energy_noise_std_mj,
+                                 settings.seed)
+        self.reset()
+
+    # ------------------------------------------------------------------ interface
+
+    def reset(self) -> PlantState:
+        s = self.mission.scenario
+        g0 = self.guidance.sample(np.array([0.0]))
+        self.true_state = PlantState(
+            step=0, time_s=0.0, mass_kg=s.aircraft.initial_mass_kg,
+            fuel_mass_kg=s.aircraft.fuel_mass_kg, energy_mj=s.battery.initial_energy_mj,
+            airspeed_m_s=float(g0.airspeed_m_s[0]),
+            flight_path_angle_rad=float(g0.flight_path_angle_rad[0]),
+            altitude_m=float(g0.altitude_m[0]), final=self.mission.n_steps == 0)
+        self.alpha_deg = float("nan")
+        """Angle of attack at the end of the last step (deg)."""
+        self.alpha_excursion_s = 0.0
+        """Time flown so far with alpha outside the aircraft's range (s)."""
+        self.max_tracking_error = (0.0, 0.0)
+        """Largest |v - v_ref| (m/s) and |gamma - gamma_ref| (rad) at the sub-steps so far."""
+        self.noise.reset()
+        self.state = self.noise.measure(self.true_state)
+        return self.state
+
+    def advance(self, setpoint: Setpoint | None) -> PlantState:
+        """Fly one sample interval holding the setpoint's battery output power.
+
+        None means no battery power (gas turbine alone), as for the prediction model.
+        """
+        st = self.true_state
+        if st.final:
+            raise RuntimeError("the mission is over: no step left to fly")
+        k = st.step
+        inputs = self._step_inputs(k, setpoint)
+        delta = self.mission.delta
+        n_sub = self.n_substeps
+        dt = delta / n_sub
+        t0 = k * delta
+        ref = self.guidance.sample(t0 + 0.5 * dt * np.arange(2 * n_sub + 1))
+        refs = list(zip(ref.airspeed_m_s.tolist(), ref.airspeed_rate_m_s2.tolist(),
+                        ref.flight_path_angle_rad.tolist(),
+                        ref.flight_path_angle_rate_rad_s.tolist()))
+        x = (st.airspeed_m_s, st.flight_path_angle_rad, st.altitude_m, st.mass_kg)
+        # Integrals over the step of: drive, gas turbine, motor, generator power, shortfall.
+        acc = [0.0] * 5
+        err_v, err_g = self.max_tracking_error
+        alpha_lo, alpha_up = self.mission.scenario.aircraft.alpha_range_deg
+        rhs = self._rhs
+        for j in range(n_sub):
+            r0, r1, r2 = refs[2 * j], refs[2 * j + 1], refs[2 * j + 2]
+            d1, p1 = rhs(x, r0, inputs)
+            xa = tuple(xi + 0.5 * dt * di for xi, di in zip(x, d1))
+            d2, p2 = rhs(xa, r1, inputs)
+            xb = tuple(xi + 0.5 * dt * di for xi, di in zip(x, d2))
+            d3, p3 = rhs(xb, r1, inputs)
+            xc = tuple(xi + dt * di for xi, di in zip(x, d3))
+            d4, p4 = rhs(xc, r2, inputs)
+            x = tuple(xi + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d)
+                      for xi, a, b, c, d in zip(x, d1, d2, d3, d4))
+            for i in range(5):
+                acc[i] += dt / 6.0 * (p1[i] + 2.0 * p2[i] + 2.0 * p3[i] + p4[i])
+            alpha = p4[5]
+            if not alpha_lo <= p1[5] <= alpha_up:
+                self.alpha_excursion_s += dt
+            err_v = max(err_v, abs(x[0] - r2[0]))
+            err_g = max(err_g, abs(x[1] - r2[2]))
+        self.alpha_deg = alpha
+        self.max_tracking_error = (err_v, err_g)
+        v, gamma, h, m = x
+        burnt = st.mass_kg - m
+        nxt = k + 1
+        n_sys = self.mission.scenario.aircraft.n_systems
+        self.true_state = PlantState(
+            step=nxt, time_s=nxt * delta, mass_kg=m, fuel_mass_kg=st.fuel_mass_kg - burnt,
+            energy_mj=st.energy_mj - delta * inputs.pb_mw, airspeed_m_s=v,
+            flight_path_angle_rad=gamma, altitude_m=h,
+            drive_power_mw=acc[0] / delta, gas_turbine_power_mw=acc[1] / delta,
+            motor_power_mw=acc[2] / delta, generator_power_mw=acc[3] / delta,
+            battery_power_mw=inputs.pb_mw, battery_output_power_mw=inputs.pc_mw,
+            fuel_rate_kg_s=burnt / (n_sys * delta), final=nxt >= self.mission.n_steps,
+            demand_shortfall_mw=acc[4] / delta)
+        self.state = self.noise.measure(self.true_state)
+        return self.state
+
+    # ------------------------------------------------------------------ physics
+
+    def _step_inputs(self, k: int, setpoint: Setpoint | None) -> _StepInputs:
+        """The battery power held over step k and that step's loss-map coefficients."""
+        prog = self.mission.program
+        u, r = prog.voltage_v, prog.resistance_ohm
+        motor = prog.motor_map
+        k0, k1, k2 = float(motor.c0[k]), float(motor.c1[k]), float(motor.c2[k])
+        if setpoint is None:
+            pc_request = 0.0 if prog.architecture == "series" else k0
+        else:
+            pc_request = float(setpoint.battery_output_power_mw)
+        pc = min(pc_request, battery.max_output_power_mw(u, r))
+        p_em = 0.0
+        if prog.architecture == "parallel":
+            p_em = float(motor.inverse(np.array([pc]))[k]) if k2 > 0 else (pc - k0) / k1
+        return _StepInputs(
+            pc_mw=pc, pb_mw=float(battery.chemical_power_mw(pc, u, r)), motor_power_mw=p_em,
+            floored=bool(prog.bounds.floor_drive_power[k]),
+            fuel_rate_low_kg_s=float(prog.bounds.fuel_rate_low_kg_s[k]), k0=k0, k1=k1, k2=k2)
+
+    def _density(self, altitude_m: float) -> float:
+        if self._isa:
+            return float(isa_density_kg_m3(altitude_m))
+        return self._rho_const
+
+    def _powertrain(self, drive_mw: float, inp: _StepInputs
+                    ) -> tuple[float, float, float, float, float, float]:
+        """Split a drive-power demand (MW per system): (P_gt, motor, P_gen, deficit, shortfall,
+        phi). ``deficit`` is the drive power that cannot be delivered (gas turbine saturated);
+        ``shortfall`` is the gas-turbine power missing, as the prediction model reports it."""
+        gt_lo, gt_up = self._gt_bounds
+        demand = max(drive_mw, 0.0) if inp.floored else drive_mw
+        deficit = 0.0
+        if self._parallel:
+            p_gt = demand - inp.motor_power_mw
+            shortfall = max(p_gt - gt_up, 0.0)
+            deficit = shortfall
+            motor = inp.motor_power_mw
+            p_gen = 0.0
+        else:
+            p_gen = inp.k0 + (inp.k1 + inp.k2 * demand) * demand - inp.pc_mw
+            p_gt = _monotone(self._gen, p_gen)
+            shortfall = max(p_gt - gt_up, 0.0)
+            motor = demand
+            if shortfall > 0.0:
+                # The generator at the gas turbine's maximum, the motor at what that feeds it.
+                p_gen = _inverse(self._gen, gt_up)
+                motor = _inverse((inp.k0, inp.k1, inp.k2), p_gen + inp.pc_mw)
+                deficit = demand - motor
+        p_gt = min(max(p_gt, gt_lo), gt_up)
+        phi = max(_monotone(self._fuel, p_gt), inp.fuel_rate_low_kg_s)
+        phi *= 1.0 + self.settings.fuel_map_error
+        return p_gt, motor, p_gen, deficit, shortfall, phi
+
+    def _rhs(self, x: tuple[float, ...], ref: tuple[float, float, float, float],
+             inp: _StepInputs) -> tuple[tuple[float, float, float, float], tuple[float, ...]]:
+        """Closed-loop derivatives (v, gamma, h, m) and the step integrands
+        (P_drv, P_gt, motor, P_gen, shortfall; MW per system) plus alpha (deg)."""
+        v, gamma, h, m = x
+        v_ref, v_rate, g_ref, g_rate = ref
+        s = self.mission.scenario
+        ac = s.aircraft
+        g = ac.gravity_m_s2
+        n_sys = ac.n_systems
+        drag_scale = 1.0 + self.settings.drag_error
+        a_v = v_rate + self.settings.speed_gain_per_s * (v_ref - v)
+        a_g = g_rate + self.settings.path_angle_gain_per_s * (g_ref - gamma)
+        q_s = 0.5 * self._density(h) * ac.wing_area_m2 * v * v
+        sin_g, cos_g = math.sin(gamma), math.cos(gamma)
+        normal = m * (v * a_g + g * cos_g)      # lift (+ thrust's normal part) needed, N
+        tangential = m * (a_v + g * sin_g)       # thrust along v needed, less the drag, N
+        b0, b1 = ac.lift_b0, ac.lift_b1_per_deg
+        a0, a1, a2 = ac.drag_a0, ac.drag_a1_per_deg, ac.drag_a2_per_deg2
+        alpha = (normal / q_s - b0) / b1
+        if self.settings.thrust_term:
+            # Fixed point on alpha: T sin(alpha) = F tan(alpha) with F the thrust along v; the
+            # normal thrust is a few per cent of the lift, so this contracts fast.
+            for _ in range(50):
+                drag = q_s * drag_scale * (a0 + (a1 + a2 * alpha) * alpha)
+                thrust_normal = max(tangential + drag, 0.0) * math.tan(math.radians(alpha))
+                new = ((normal - thrust_normal) / q_s - b0) / b1
+                if abs(new - alpha) <= 1e-12 * (1.0 + abs(alpha)):
+                    alpha = new
+                    break
+                alpha = new
+        drag = q_s * drag_scale * (a0 + (a1 + a2 * alpha) * alpha)
+        force = tangential + drag                # thrust (or drag devices, < 0) along v, N
+        drive_mw = force * v / (n_sys * W_PER_MW)
+        p_gt, motor, p_gen, deficit, shortfall, phi = self._powertrain(drive_mw, inp)
+        if deficit > 0.0:
+            force -= deficit * n_sys * W_PER_MW / v
+        lift = q_s * (b0 + b1 * alpha)
+        if self.settings.thrust_term:
+            lift += max(force, 0.0) * math.tan(math.radians(alpha))
+        derivatives = ((force - drag) / m - g * sin_g, (lift - m * g * cos_g) / (m * v),
+                       v * sin_g, -n_sys * phi)
+        return derivatives, (drive_mw, p_gt, motor, p_gen, shortfall, alpha)
+
+    def with_state(self, state: PlantState) -> "PointMassPlant":
+        """Continue from a given (true) state, e.g. to fly the second half of a mission."""
+        self.true_state = replace(state)
+        self.state = self.noise.measure(self.true_state)
+        return self
+
+
+def _coefficients(qmap: QuadraticMap) -> tuple[float, float, float]:
+    """A constant map's (c0, c1, c2) as floats."""
+    return (float(np.asarray(qmap.c0)), float(np.asarray(qmap.c1)), float(np.asarray(qmap.c2)))
+
+
+def _monotone(c: tuple[float, float, float], x: float) -> float:
+    """c0 + c1 x + c2 x^2 on its non-decreasing extension (scalar QuadraticMap.monotone)."""
+    c0, c1, c2 = c
+    if c2 > 0.0:
+        x = max(x, -c1 / (2.0 * c2))
+    return c0 + (c1 + c2 * x) * x
+
+
+def _inverse(c: tuple[float, float, float], y: float) -> float:
+    """The x on the monotone branch with c0 + c1 x + c2 x^2 = y (scalar QuadraticMap.inverse)."""
+    return float(QuadraticMap(*c).inverse(y))
