@@ -30,8 +30,8 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.linalg import cho_solve_banded, cholesky_banded
 
+from . import admm_kernel as kernel
 from .plan import failed_result, infeasibility_reason, make_result, repair_battery_plan, trivial_plan
 from .program import HorizonProgram
 from .result import SolveResult, SolverStatus
@@ -136,59 +136,6 @@ class AdmmOutcome:
     state: AdmmState | None = field(default=None, compare=False)
 
 
-# -------------------------------------------------------------------------------- structure
-
-
-class _StructuredSolve:
-    """Solve (a*I + b*L^T S L) x = c in O(N) with a reusable tridiagonal Cholesky factor.
-
-    L is lower triangular of ones, S = I (energy, L including the diagonal) or S = diag(1..1,0)
-    (mass, strictly lower triangular L_strict = shift*L). Then the matrix equals
-    L^T (a*D^T D + b*S) L with D = L^-1, so x = D T^-1 D^T c with T tridiagonal.
-    """
-
-    def __init__(self, n: int, a: float, b: float, strict: bool) -> None:
-        diag = np.full(n, 2.0 * a)
-        diag[-1] = a
-        s = np.ones(n)
-        if strict:
-            s[-1] = 0.0
-        diag = diag + b * s
-        ab = np.zeros((2, n))
-        ab[0, 1:] = -a
-        ab[1, :] = diag
-        self._factor = cholesky_banded(ab, lower=False)
-
-    def solve(self, c: np.ndarray) -> np.ndarray:
-        w = c.copy()
-        w[:-1] -= c[1:]
-        v = cho_solve_banded((self._factor, False), w)
-        x = v.copy()
-        x[1:] -= v[:-1]
-        return x
-
-
-def _strict_cumsum(x: np.ndarray) -> np.ndarray:
-    out = np.empty_like(x)
-    out[0] = 0.0
-    np.cumsum(x[:-1], out=out[1:])
-    return out
-
-
-def _strict_cumsum_t(y: np.ndarray) -> np.ndarray:
-    """L_strict^T y: the sum of y over the later steps."""
-    rev = np.cumsum(y[::-1])[::-1]
-    out = np.empty_like(y)
-    out[:-1] = rev[1:]
-    out[-1] = 0.0
-    return out
-
-
-def _cumsum_t(y: np.ndarray) -> np.ndarray:
-    """L^T y."""
-    return np.cumsum(y[::-1])[::-1]
-
-
 # -------------------------------------------------------------------------------- scaling
 
 
@@ -238,7 +185,7 @@ def _initial_state(program: HorizonProgram, sigma: np.ndarray) -> AdmmState:
     lo, up = program.energy_bounds_mj
     pb = b.battery_power_up_mw.copy()
     xi = b.fuel_rate_low_kg_s.copy()
-    mass = program.initial_mass_kg - step * _strict_cumsum(xi)
+    mass = program.initial_mass_kg - step * np.concatenate(([0.0], np.cumsum(xi[:-1])))
     energy = np.clip(program.initial_energy_mj - program.delta * np.cumsum(pb), lo, up)
     f = program.fuel_rate(mass, pb)
     chi = np.maximum(xi - f, 0.0)
@@ -286,8 +233,9 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     if warm_start is not None and len(warm_start.pb) == n:
         st = AdmmState(*(np.array(a, dtype=float) for a in (
             warm_start.chi, warm_start.xi, warm_start.zeta, warm_start.energy, warm_start.phi,
-            warm_start.mass, warm_start.pb)), lam=[np.array(x) for x in warm_start.lam],
-            sigma=np.array(warm_start.sigma))
+            warm_start.mass, warm_start.pb)), lam=[np.array(x, dtype=float)
+                                                  for x in warm_start.lam],
+            sigma=np.array(warm_start.sigma, dtype=float))
         st.pb = np.clip(st.pb, b.battery_power_low_mw, b.battery_power_up_mw)
         st.phi = np.clip(st.phi, b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s)
     else:
@@ -299,178 +247,96 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     m0 = p.initial_mass_kg
     e0 = p.initial_energy_mj
     e_lo, e_up = p.energy_bounds_mj
-    pb_lo, pb_up = b.battery_power_low_mw, b.battery_power_up_mw
-    phi_lo, phi_up = b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s
-    grad = np.full(n, step)
-    alpha = settings.over_relaxation
+    pb_lo = np.ascontiguousarray(b.battery_power_low_mw, dtype=float)
+    pb_up = np.ascontiguousarray(b.battery_power_up_mw, dtype=float)
+    phi_lo = np.ascontiguousarray(b.fuel_rate_low_kg_s, dtype=float)
+    phi_up = np.ascontiguousarray(b.fuel_rate_up_kg_s, dtype=float)
     m_floor = m0 - step * float(np.sum(phi_up)) - 1.0
+    model = kernel.model_arrays(p)
+    sigma = np.array(st.sigma, dtype=float)
+    lam = st.lam
+    out = np.zeros((12, n))
 
-    chi, xi, zeta, energy, phi, mass, pb = (st.chi, st.xi, st.zeta, st.energy, st.phi,
-                                            st.mass, st.pb)
-    lam1, lam2, lam3, lam4, lam5 = st.lam
-    sigma = st.sigma
-
-    def factor() -> tuple[_StructuredSolve, _StructuredSolve]:
+    def factor() -> tuple[np.ndarray, ...]:
         s1, s2, s3, s4, s5 = sigma
-        return (_StructuredSolve(n, s1 + s4, s2 * step * step, strict=True),
-                _StructuredSolve(n, s5, s3 * delta * delta, strict=False))
+        return (*kernel.tridiagonal_factor(s1 + s4, s2 * step * step, True, n),
+                *kernel.tridiagonal_factor(s5, s3 * delta * delta, False, n))
 
-    xi_solver, zeta_solver = factor()
-    f, f_m, f_mm, f_p, f_pp = p.fuel_rate_terms(mass, pb)
+    facs = factor()
     status = SolverStatus.MAX_ITERATIONS
     message = f"reached the iteration limit ({settings.max_iterations})"
     r_norm = s_norm = float("nan")
     best_fuel = math.inf
     best_iter = 0
     iteration = 0
-    bx_prev = None
-    for iteration in range(1, settings.max_iterations + 1):
-        s1, s2, s3, s4, s5 = sigma
-        # chi: projection of the epigraph slack.
-        chi = np.maximum(xi - f - lam1, 0.0)
-        # xi: ((s1 + s4) I + s2 A^T A) xi = rhs, A = n*delta*L_strict.
-        rhs = (-grad + s1 * (chi + f + lam1) - s2 * step * _strict_cumsum_t(mass - m0 + lam2)
-               + s4 * (phi - lam4))
-        xi = xi_solver.solve(rhs)
-        # zeta: (s5 I + s3 B^T B) zeta = rhs, B = delta*L.
-        rhs = -s3 * delta * _cumsum_t(energy - e0 + lam3) + s5 * (pb - lam5)
-        zeta = zeta_solver.solve(rhs)
-        burnt = step * _strict_cumsum(xi)
-        used = delta * np.cumsum(zeta)
-        if alpha != 1.0:
-            # Over-relaxation of the linear blocks' contribution to the constraints.
-            burnt_r = alpha * burnt + (1 - alpha) * (m0 - mass)
-            used_r = alpha * used + (1 - alpha) * (e0 - energy)
-            zeta_r = alpha * zeta + (1 - alpha) * pb
-            xi_r = alpha * xi + (1 - alpha) * phi
-        else:
-            burnt_r, used_r, zeta_r, xi_r = burnt, used, zeta, xi
-        energy = np.clip(e0 - used_r - lam3, e_lo, e_up)
-        # P_b: safeguarded Newton on s1/2 (a + f(m, P))^2 + s5/2 (zeta - P + lam5)^2.
-        a = chi - xi + lam1
-        target = zeta_r + lam5
-        for _ in range(settings.newton_steps):
-            f, _, _, f_p, f_pp = p.fuel_rate_terms(mass, pb)
-            resid = a + f
-            g1 = s1 * resid * f_p + s5 * (pb - target)
-            h = s1 * (f_p * f_p + np.maximum(resid, 0.0) * f_pp) + s5
-            cand = np.clip(pb - g1 / h, pb_lo, pb_up)
-            pb = _backtrack(lambda x: 0.5 * s1 * (a + p.fuel_rate(mass, x)) ** 2
-                            + 0.5 * s5 * (x - target) ** 2, pb, cand, resid, s1, s5, target)
-        # phi: projection.
-        phi = np.clip(xi_r + lam4, phi_lo, phi_up)
-        # m: safeguarded Newton on s1/2 (a + f(m, P))^2 + s2/2 (m - c)^2.
-        c_m = m0 - burnt_r - lam2
-        for _ in range(settings.newton_steps):
-            f, f_m, f_mm, _, _ = p.fuel_rate_terms(mass, pb)
-            resid = a + f
-            g1 = s1 * resid * f_m + s2 * (mass - c_m)
-            h = s1 * (f_m * f_m + np.maximum(resid, 0.0) * f_mm) + s2
-            cand = np.maximum(mass - g1 / h, m_floor)
-            mass = _backtrack(lambda x: 0.5 * s1 * (a + p.fuel_rate(x, pb)) ** 2
-                              + 0.5 * s2 * (x - c_m) ** 2, mass, cand, None, s1, s2, c_m)
-        f, f_m, f_mm, f_p, f_pp = p.fuel_rate_terms(mass, pb)
-        # Multipliers (scaled).
-        r1 = chi - xi + f
-        r2 = mass - m0 + burnt_r
-        r3 = energy - e0 + used_r
-        r4 = xi_r - phi
-        r5 = zeta_r - pb
-        lam1 = lam1 + r1
-        lam2 = lam2 + r2
-        lam3 = lam3 + r3
-        lam4 = lam4 + r4
-        lam5 = lam5 + r5
-        bx = (chi - xi, burnt, used, zeta)
-        check = iteration % settings.check_interval == 0 or iteration == settings.max_iterations
-        if check and bx_prev is not None:
-            d_slack = bx[0] - bx_prev[0]
-            d_burnt = bx[1] - bx_prev[1]
-            d_zeta = bx[3] - bx_prev[3]
-            s_m = s1 * f_m * d_slack + s2 * d_burnt
-            s_p = s1 * f_p * d_slack - s5 * d_zeta
-            s_norm = math.hypot(float(np.linalg.norm(s_m)), float(np.linalg.norm(s_p)))
-            r_blocks = [float(np.linalg.norm(r)) for r in (r1, r2, r3, r4, r5)]
-            r_norm = math.sqrt(sum(x * x for x in r_blocks))
-            root = math.sqrt(n)
-            scale_p = [
-                max(float(np.linalg.norm(f)), float(np.linalg.norm(chi - xi))),
-                max(float(np.linalg.norm(mass)), float(np.linalg.norm(burnt)), m0 * root),
-                max(float(np.linalg.norm(energy)), float(np.linalg.norm(used)), e0 * root),
-                max(float(np.linalg.norm(xi)), float(np.linalg.norm(phi))),
-                max(float(np.linalg.norm(zeta)), float(np.linalg.norm(pb))),
-            ]
-            eps_p = [root * settings.eps_abs + settings.eps_rel * sc for sc in scale_p]
-            y1 = s1 * lam1
-            scale_d = max(float(np.linalg.norm(f_m * y1)), float(np.linalg.norm(s2 * lam2)),
-                          float(np.linalg.norm(f_p * y1)), float(np.linalg.norm(s5 * lam5)))
-            eps_d = math.sqrt(2 * n) * settings.eps_abs + settings.eps_rel * scale_d
-            primal_ok = all(rb <= ep for rb, ep in zip(r_blocks, eps_p))
-            if primal_ok and s_norm <= eps_d:
-                status = SolverStatus.OPTIMAL
-                message = f"converged in {iteration} iterations"
+    root = math.sqrt(n)
+    while iteration < settings.max_iterations:
+        batch = min(settings.check_interval, settings.max_iterations - iteration)
+        kernel.iterate(model, batch, st.chi, st.xi, st.zeta, st.energy, st.phi, st.mass, st.pb,
+                       lam[0], lam[1], lam[2], lam[3], lam[4], sigma, *facs, m0, e0, e_lo, e_up,
+                       pb_lo, pb_up, phi_lo, phi_up, step, delta, settings.over_relaxation,
+                       settings.newton_steps, m_floor, out)
+        iteration += batch
+        if not (np.all(np.isfinite(st.pb)) and np.all(np.isfinite(st.mass))):
+            status = SolverStatus.ERROR
+            message = f"iterate became non-finite by iteration {iteration}"
+            break
+        r_blocks = [float(np.linalg.norm(out[k])) for k in range(5)]
+        r_norm = math.sqrt(sum(x * x for x in r_blocks))
+        s_norm = math.hypot(float(np.linalg.norm(out[5])), float(np.linalg.norm(out[6])))
+        f, f_m, f_p, burnt, used = out[7], out[8], out[9], out[10], out[11]
+        scale_p = [
+            max(float(np.linalg.norm(f)), float(np.linalg.norm(st.chi - st.xi))),
+            max(float(np.linalg.norm(st.mass)), float(np.linalg.norm(burnt)), m0 * root),
+            max(float(np.linalg.norm(st.energy)), float(np.linalg.norm(used)), e0 * root),
+            max(float(np.linalg.norm(st.xi)), float(np.linalg.norm(st.phi))),
+            max(float(np.linalg.norm(st.zeta)), float(np.linalg.norm(st.pb))),
+        ]
+        eps_p = [root * settings.eps_abs + settings.eps_rel * sc for sc in scale_p]
+        y1 = sigma[0] * lam[0]
+        scale_d = max(float(np.linalg.norm(f_m * y1)), float(np.linalg.norm(sigma[1] * lam[1])),
+                      float(np.linalg.norm(f_p * y1)), float(np.linalg.norm(sigma[4] * lam[4])))
+        eps_d = math.sqrt(2 * n) * settings.eps_abs + settings.eps_rel * scale_d
+        if all(rb <= ep for rb, ep in zip(r_blocks, eps_p)) and s_norm <= eps_d:
+            status = SolverStatus.OPTIMAL
+            message = f"converged in {iteration} iterations"
+            break
+        if settings.stall_window:
+            fuel = kernel.repaired_fuel(model, st.pb, pb_lo, pb_up, phi_lo, m0, e0, e_lo, e_up,
+                                        step, delta)
+            if fuel < best_fuel * (1 - settings.stall_tolerance):
+                best_fuel, best_iter = fuel, iteration
+            elif iteration - best_iter >= settings.stall_window:
+                status = SolverStatus.INACCURATE
+                message = (f"stalled: repaired fuel unchanged for {settings.stall_window} "
+                           f"iterations (residuals {r_norm:.3g}, {s_norm:.3g})")
                 break
-            if settings.stall_window:
-                fuel = p.simulate(repair_battery_plan(p, pb)).fuel_kg
-                if fuel < best_fuel * (1 - settings.stall_tolerance):
-                    best_fuel, best_iter = fuel, iteration
-                elif iteration - best_iter >= settings.stall_window:
-                    status = SolverStatus.INACCURATE
-                    message = (f"stalled: repaired fuel unchanged for {settings.stall_window} "
-                               f"iterations (residuals {r_norm:.3g}, {s_norm:.3g})")
-                    break
-            if (settings.penalty_update_interval and
-                    iteration % settings.penalty_update_interval < settings.check_interval):
-                rel_r = max(rb / max(ep, 1e-300) for rb, ep in zip(r_blocks, eps_p))
-                rel_s = s_norm / max(eps_d, 1e-300)
-                if max(rel_r, rel_s) > 10.0:
-                    new_sigma = _adapt_penalties(sigma, r_blocks, eps_p, s_norm, eps_d,
-                                                 settings, sig_lo, sig_hi)
-                    if np.any(new_sigma != sigma):
-                        ratio = sigma / new_sigma
-                        lam1, lam2, lam3, lam4, lam5 = (lam * r for lam, r in zip(
-                            (lam1, lam2, lam3, lam4, lam5), ratio))
-                        sigma = new_sigma
-                        xi_solver, zeta_solver = factor()
-            if not (np.all(np.isfinite(pb)) and np.all(np.isfinite(mass))):
-                status = SolverStatus.ERROR
-                message = f"iterate became non-finite at iteration {iteration}"
-                break
-        bx_prev = bx
-    objective = step * float(np.sum(xi))
-    state = AdmmState(chi, xi, zeta, energy, phi, mass, pb,
-                      [lam1, lam2, lam3, lam4, lam5], np.asarray(sigma, dtype=float))
+        if (settings.penalty_update_interval
+                and iteration % settings.penalty_update_interval < batch):
+            rel_r = max(rb / max(ep, 1e-300) for rb, ep in zip(r_blocks, eps_p))
+            rel_s = s_norm / max(eps_d, 1e-300)
+            if max(rel_r, rel_s) > 10.0:
+                new_sigma = _adapt_penalties(sigma, r_blocks, eps_p, s_norm, eps_d, settings,
+                                             sig_lo, sig_hi)
+                if np.any(new_sigma != sigma):
+                    ratio = sigma / new_sigma
+                    for k in range(5):
+                        lam[k] *= ratio[k]
+                    sigma = new_sigma
+                    facs = factor()
+    objective = step * float(np.sum(st.xi))
+    st.sigma = sigma
     if status == SolverStatus.ERROR:
         res = failed_result(p, name, status, message, iterations=iteration,
                             solve_time_s=time.perf_counter() - t0)
         return AdmmOutcome(res, None)
-    plan = repair_battery_plan(p, pb) if settings.repair else np.clip(pb, pb_lo, pb_up)
+    plan = repair_battery_plan(p, st.pb) if settings.repair else np.clip(st.pb, pb_lo, pb_up)
     res = make_result(p, name, status, message, plan, iterations=iteration,
                       primal_residual=r_norm, dual_residual=s_norm,
                       solve_time_s=time.perf_counter() - t0, objective_iterate_kg=objective)
     if res.status == SolverStatus.INFEASIBLE:
         res = replace(res, message=res.message + " (ADMM did not reach a feasible plan)")
-    return AdmmOutcome(res, state)
-
-
-def _backtrack(objective, x, cand, _resid, _s_a, _s_b, _t):  # type: ignore[no-untyped-def]
-    """Halve the Newton step element-wise where it does not decrease the objective."""
-    q0 = objective(x)
-    step = cand - x
-    out = cand
-    q1 = objective(out)
-    worse = q1 > q0 + 1e-15 * np.abs(q0)
-    scale = 1.0
-    for _ in range(8):
-        if not np.any(worse):
-            break
-        scale *= 0.5
-        trial = np.where(worse, x + scale * step, out)
-        q_trial = objective(trial)
-        improved = worse & (q_trial <= q0 + 1e-15 * np.abs(q0))
-        out = np.where(improved, trial, out)
-        worse = worse & ~improved
-    return np.where(worse, x, out)
+    return AdmmOutcome(res, st)
 
 
 def _adapt_penalties(sigma: np.ndarray, r_blocks: list[float], eps_p: list[float],
