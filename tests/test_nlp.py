@@ -120,6 +120,13 @@ def test_settings_are_validated(bad: dict[str, object]) -> None:
         NlpSettings(**bad)  # type: ignore[arg-type]
 
 
+def test_infeasible_instance_is_reported() -> None:
+    """Starting below E_low with a battery that cannot recharge: returned, not raised."""
+    result = solve_nlp(_mission(), initial_energy_mj=100.0)
+    assert result.status == SolverStatus.INFEASIBLE
+    assert "E_low" in result.message
+
+
 def test_step_out_of_range() -> None:
     with pytest.raises(ValueError, match="step"):
         solve_nlp(_mission(), step=60)

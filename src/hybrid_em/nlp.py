@@ -55,7 +55,7 @@ from scipy.optimize import Bounds, minimize
 from . import battery
 from .aircraft import air_density_kg_m3, kinetic_rate_m2_s3
 from .blas import single_threaded
-from .plan import make_result, repair_battery_plan
+from .plan import failed_result, infeasibility_reason, make_result, repair_battery_plan
 from .program import HorizonProgram
 from .result import SolveResult, SolverStatus
 
@@ -178,7 +178,7 @@ class _Nlp:
 
     The full vector z holds, in physical units, blocks of N entries: p1 (P_gt | P_gen),
     p2 (P_em | P_c), m (m_0 .. m_{N-1}, kg), e (E_1 .. E_N, MJ) and, with aerodynamic data,
-    a (alpha, deg). The optimiser sees x = (z - 0) / unit on the free entries only (m_0 and the
+    a (alpha, deg). The optimiser sees x = z / unit on the free entries only (m_0 and the
     windmilling-fixed battery entries are constants). Units are chosen so that every constraint
     coefficient is of order one: mass in n*delta*beta1 kg (one step's fuel per MW of turbine
     power), energy in delta MJ (one step at 1 MW).
@@ -563,6 +563,10 @@ def solve_nlp(mission_or_inputs: Mission | NlpInputs | HorizonProgram,
     start = time.perf_counter()
     inputs = _as_inputs(mission_or_inputs, step, initial_mass_kg, initial_energy_mj)
     program = inputs.program
+    reason = infeasibility_reason(program)
+    if reason is not None:
+        return failed_result(program, SOLVER_NAME, SolverStatus.INFEASIBLE, reason,
+                             solve_time_s=time.perf_counter() - start)
     nlp = _Nlp(inputs, settings)
     x0 = nlp.start_point(_start_plan(program, settings.start))
     constraints = [{"type": "eq", "fun": lambda x: nlp.equalities(x)[0],
@@ -577,7 +581,6 @@ def solve_nlp(mission_or_inputs: Mission | NlpInputs | HorizonProgram,
                            options={"maxiter": settings.max_iterations,
                                     "ftol": settings.tolerance})
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-        from .plan import failed_result
         return failed_result(program, SOLVER_NAME, SolverStatus.ERROR, f"SLSQP failed: {exc}",
                              solve_time_s=time.perf_counter() - start)
     elapsed = time.perf_counter() - start
