@@ -158,7 +158,6 @@ def test_problem_options(capsys: pytest.CaptureFixture[str]) -> None:
     assert program.sample_interval_s == 120.0
     assert program.horizon == 30 - 4
     assert (program.initial_mass_kg, program.initial_energy_mj) == (41000.0, 1200.0)
-    assert program.step_offset == 4
 
 
 def test_problem_step_out_of_range(capsys: pytest.CaptureFixture[str]) -> None:

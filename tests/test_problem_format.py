@@ -51,6 +51,8 @@ def parallel_doc() -> dict[str, Any]:
 def _assert_same_program(a: HorizonProgram, b: HorizonProgram) -> None:
     """Field by field, arrays bit for bit (dataclass == cannot compare arrays)."""
     for f in dataclasses.fields(HorizonProgram):
+        if not f.compare:
+            continue  # step_offset: a label, not part of the instance
         x, y = getattr(a, f.name), getattr(b, f.name)
         if dataclasses.is_dataclass(x):
             for g in dataclasses.fields(x):
@@ -80,7 +82,6 @@ def test_round_trip_is_exact(program: Callable[[], HorizonProgram]) -> None:
     text = dumps(doc)
     again = parse_problem(text)
     _assert_same_program(original, again)
-    assert again.step_offset == original.step_offset
     assert program_to_json(again) == doc
     assert json.loads(text) == doc
 

@@ -15,10 +15,12 @@ energy_bounds_mj and drive_power.
 Two liberties, both backwards compatible with strict readers of the documented format:
 - a motor_map coefficient may be a single number, meaning the same value at every step (written
   back as an array);
-- an optional ``options`` object carries the program settings the format does not name
-  (battery_upper_bound, series_generator_floor, step_offset); ``program_to_json`` writes it only
-  when a setting differs from its default, so documents of default programs stay plain
+- an optional ``options`` object carries the two modelling settings of the program that the
+  format does not name (battery_upper_bound, series_generator_floor); ``program_to_json`` writes
+  it only when a setting differs from its default, so documents of default programs stay plain
   problem-v1.
+``HorizonProgram.step_offset`` only labels steps (it takes no part in comparisons) and is not
+written: a document is a self-contained instance, its first step is step 0.
 """
 
 from __future__ import annotations
@@ -56,7 +58,6 @@ _DEFAULTS: dict[str, Any] = {
 _OPTION_DEFAULTS: dict[str, Any] = {
     "battery_upper_bound": "drive_power_prior",
     "series_generator_floor": "monotonicity",
-    "step_offset": 0,
 }
 _DRIVE_KEYS = ("eta2_mw_per_kg2", "eta1_mw_per_kg", "eta0_mw")
 _TOP_KEYS = ("format", "architecture", "n_systems", "sample_interval_s", "initial_mass_kg",
@@ -200,10 +201,7 @@ def program_from_json(obj: Any) -> HorizonProgram:
         "series_generator_floor": _string("options.series_generator_floor",
                                        opts["series_generator_floor"],
                                        ("monotonicity", "zero_generator_power")),
-        "step_offset": _integer("options.step_offset", opts["step_offset"]),
     }
-    if kwargs["step_offset"] < 0:
-        raise _bad("options.step_offset", kwargs["step_offset"], "must be >= 0")
     try:
         return HorizonProgram(**kwargs)
     except ProgramError:
@@ -249,7 +247,7 @@ def program_to_json(program: HorizonProgram) -> dict[str, Any]:
     options = {k: getattr(p, k) for k, default in _OPTION_DEFAULTS.items()
                if getattr(p, k) != default}
     if options:
-        doc["options"] = {k: (int(v) if k == "step_offset" else v) for k, v in options.items()}
+        doc["options"] = options
     return doc
 
 
