@@ -1,6 +1,8 @@
 # hybrid-em build and test entry points.
 #
 #   make test     venv + colcon build + pytest over tests/ (loopback-only DDS, random domain)
+#   make flight   closed-loop flight as separate ROS processes, recorded to runs/<name>/bag
+#                 (ARCH=parallel|series PARAMS=paper|authors-code|FILE DELTA=60 FLIGHT_ARGS=...)
 #   make build    colcon build of the ROS packages directly under the repo root
 #   make venv     .venv with the pinned requirements and the core library (editable)
 #   make clean    remove .venv and colcon's build/ install/ log/
@@ -61,7 +63,14 @@ PYTEST_ARGS ?=
 # pip's local mirror prints one "Location ... is ignored" warning per package: drop that noise.
 PIP_FILTER := sed -e "/^WARNING: Location '.*' is ignored: it is neither a file nor a directory\.$$/d"
 
-.PHONY: venv build test clean
+# `make flight` options (see hybrid_em_node/hybrid_em_node/flight.py; FLIGHT_ARGS e.g.
+# '--max-steps 5 --name demo --no-offline').
+ARCH ?= parallel
+PARAMS ?= paper
+DELTA ?= 60
+FLIGHT_ARGS ?=
+
+.PHONY: venv build test flight clean
 
 ## venv: (re)made only when requirements.txt or pyproject.toml change.
 venv: $(VENV_STAMP)
@@ -104,6 +113,12 @@ test: venv build
 	  printf "make test: %s in %.1f s (pytest %.1f s)\n", \
 	    (rc == 0 ? "passed" : "FAILED, pytest exit " rc), t2 - t0, t2 - t1 }'; \
 	exit $$rc
+
+## flight: plant (lockstep), flight_plan, energy_manager and recorder as separate processes;
+## writes runs/<name>/{bag,logs,summary.json}, points runs/latest at it and prints the summary.
+flight: venv build
+	$(ROS_ENV) cd $(ROOT) && install/hybrid_em_node/lib/hybrid_em_node/flight \
+	  --arch $(ARCH) --params $(PARAMS) --delta $(DELTA) --runs-dir $(ROOT)/runs $(FLIGHT_ARGS)
 
 clean:
 	rm -rf $(VENV) build install log

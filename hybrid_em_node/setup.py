@@ -23,6 +23,7 @@ setup(
             f"flight_plan = {PACKAGE}.flight_plan:main",
             f"energy_manager = {PACKAGE}.energy_manager:main",
             f"recorder = {PACKAGE}.recorder:main",
+            f"flight = {PACKAGE}.flight:main",
         ],
     },
 )
