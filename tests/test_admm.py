@@ -1,0 +1,219 @@
+"""ADMM against the convex oracle, its own dynamics and bounds, and each status on purpose."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hybrid_em import admm_kernel as kernel
+from hybrid_em.admm import AdmmSettings, solve_admm, solve_admm_with_state
+from hybrid_em.instances import random_program
+from hybrid_em.mission import Mission
+from hybrid_em.oracle import solve_oracle
+from hybrid_em.params import ModelOptions, PowertrainParams, Scenario
+from hybrid_em.result import SolverStatus
+
+N_INSTANCES = 200
+FUEL_RTOL = 1e-4
+ENERGY_TOL_MJ = 1e-6
+
+
+def _assert_dynamics_and_bounds(program, result) -> None:  # type: ignore[no-untyped-def]
+    """E recomputed from P_b stays in bounds; mass and fuel follow from the fuel rates."""
+    b = program.bounds
+    lo, up = program.energy_bounds_mj
+    energy = program.initial_energy_mj - program.delta * np.cumsum(result.battery_power_mw)
+    np.testing.assert_allclose(result.energy_mj, energy, rtol=0, atol=1e-9)
+    assert np.all(energy >= lo - ENERGY_TOL_MJ)
+    assert np.all(energy <= up + ENERGY_TOL_MJ)
+    assert np.all(result.battery_power_mw >= b.battery_power_low_mw - 1e-9)
+    assert np.all(result.battery_power_mw <= b.battery_power_up_mw + 1e-9)
+    assert np.all(result.fuel_rate_kg_s >= b.fuel_rate_low_kg_s - 1e-12)
+    assert np.all(result.fuel_rate_kg_s <= b.fuel_rate_up_kg_s + 1e-12)
+    step = program.n_systems * program.delta
+    mass = program.initial_mass_kg - step * np.concatenate(
+        ([0.0], np.cumsum(result.fuel_rate_kg_s[:-1])))
+    np.testing.assert_allclose(result.mass_kg, mass, rtol=1e-12)
+    # Each fuel rate balances the drive power at that mass with that battery power.
+    phi = np.maximum(program.fuel_rate(result.mass_kg, result.battery_power_mw),
+                     b.fuel_rate_low_kg_s)
+    np.testing.assert_allclose(result.fuel_rate_kg_s, phi, rtol=1e-9)
+    assert result.fuel_kg == pytest.approx(step * float(np.sum(result.fuel_rate_kg_s)), rel=1e-12)
+
+
+def test_admm_matches_oracle_on_random_instances() -> None:
+    rng = np.random.default_rng(20261213)
+    worst = 0.0
+    archs = {"parallel": 0, "series": 0}
+    deltas: set[float] = set()
+    for i in range(N_INSTANCES):
+        program = random_program(rng, architecture=("parallel", "series")[i % 2])
+        oracle = solve_oracle(program)
+        res = solve_admm(program)
+        assert oracle.status == SolverStatus.OPTIMAL, oracle.message
+        assert res.success, f"instance {i}: {res.status.label}: {res.message}"
+        rel = abs(res.fuel_kg - oracle.fuel_kg) / oracle.fuel_kg
+        worst = max(worst, rel)
+        assert rel <= FUEL_RTOL, f"instance {i} ({program.architecture}, delta={program.delta})"
+        _assert_dynamics_and_bounds(program, res)
+        # Re-simulating ADMM's P_b forward gives the same fuel.
+        assert program.simulate(res.battery_power_mw).fuel_kg == pytest.approx(res.fuel_kg,
+                                                                               rel=1e-12)
+        archs[program.architecture] += 1
+        deltas.add(program.delta)
+    assert archs["parallel"] == archs["series"] == N_INSTANCES // 2
+    assert deltas == {10.0, 30.0, 60.0, 120.0}
+    print(f"worst relative fuel difference ADMM vs oracle over {N_INSTANCES}: {worst:.2e}")
+
+
+@pytest.mark.parametrize("architecture", ["parallel", "series"])
+def test_reference_mission_optimal_and_feasible(architecture: str) -> None:
+    program = Mission(Scenario(architecture=architecture)).program
+    res = solve_admm(program)
+    oracle = solve_oracle(program)
+    assert res.status == SolverStatus.OPTIMAL
+    assert res.fuel_kg == pytest.approx(oracle.fuel_kg, rel=1e-5)
+    _assert_dynamics_and_bounds(program, res)
+    # The final energy bound is active at the optimum.
+    assert res.energy_mj[-1] == pytest.approx(program.energy_bounds_mj[0], abs=0.05)
+
+
+def test_kernel_fuel_rate_matches_program() -> None:
+    rng = np.random.default_rng(3)
+    for arch in ("parallel", "series"):
+        for kappa2, nu2, beta2 in ((0.0, 0.0, 0.0), (0.01, 0.02, 0.003)):
+            pt = PowertrainParams(motor_kappa0_mw=0.01, motor_kappa1=1.05,
+                                  motor_kappa2_per_mw=kappa2, generator_nu2_per_mw=nu2,
+                                  fuel_beta2_kg_s_mw2=beta2)
+            program = Mission(Scenario(architecture=arch, powertrain=pt)).program
+            model = kernel.model_arrays(program)
+            m = rng.uniform(38000, 42000, program.horizon)
+            pb = rng.uniform(-1.0, 3.0, program.horizon)
+            want = program.fuel_rate_terms(m, pb)
+            got = np.array([kernel.fphi_terms(model, i, m[i], pb[i])
+                            for i in range(program.horizon)]).T
+            for w, g in zip(want, got):
+                np.testing.assert_allclose(g, w, rtol=1e-10, atol=1e-14)
+
+
+def test_structured_solve_matches_dense() -> None:
+    rng = np.random.default_rng(5)
+    n = 37
+    lower = np.tril(np.ones((n, n)))
+    strict = np.tril(np.ones((n, n)), -1)
+    for a, b, mat in ((2.5, 0.7, strict), (0.3, 11.0, lower)):
+        dense = a * np.eye(n) + b * mat.T @ mat
+        c = rng.normal(size=n)
+        ld, le = kernel.tridiagonal_factor(a, b, mat is strict, n)
+        out = np.empty(n)
+        kernel.structured_solve(ld, le, c, out)
+        np.testing.assert_allclose(out, np.linalg.solve(dense, c), rtol=1e-9, atol=1e-12)
+
+
+def test_fuel_rate_convex_along_random_segments() -> None:
+    """f_phi is jointly convex in (m, P_b): midpoint values never exceed the chord."""
+    rng = np.random.default_rng(11)
+    for arch in ("parallel", "series"):
+        program = Mission(Scenario(architecture=arch)).program
+        b = program.bounds
+        n = program.horizon
+        for _ in range(20):
+            m1, m2 = rng.uniform(37000, 42000, (2, n))
+            p1 = rng.uniform(b.battery_power_low_mw, b.battery_power_up_mw)
+            p2 = rng.uniform(b.battery_power_low_mw, b.battery_power_up_mw)
+            mid = program.fuel_rate(0.5 * (m1 + m2), 0.5 * (p1 + p2))
+            chord = 0.5 * (program.fuel_rate(m1, p1) + program.fuel_rate(m2, p2))
+            assert np.all(mid <= chord + 1e-12)
+
+
+def test_status_max_iterations() -> None:
+    program = Mission(Scenario()).program
+    res = solve_admm(program, AdmmSettings(max_iterations=20, check_interval=10))
+    assert res.status == SolverStatus.MAX_ITERATIONS
+    assert res.iterations == 20
+    assert "iteration limit" in res.message
+    # Even then the reported plan is the repaired, feasible one.
+    _assert_dynamics_and_bounds(program, res)
+
+
+def test_status_inaccurate_on_stall() -> None:
+    program = Mission(Scenario()).program
+    res = solve_admm(program, AdmmSettings(stall_window=10, stall_tolerance=0.5,
+                                           check_interval=10))
+    assert res.status == SolverStatus.INACCURATE
+    assert "stalled" in res.message
+    assert res.success
+
+
+def test_status_trivial_with_a_large_battery() -> None:
+    sc = Scenario()
+    big = Scenario(battery=dataclasses.replace(sc.battery, mass_kg=20000.0))
+    program = Mission(big).program
+    res = solve_admm(program)
+    assert res.status == SolverStatus.TRIVIAL
+    np.testing.assert_allclose(res.battery_power_mw, program.bounds.battery_power_up_mw)
+    assert res.fuel_kg == pytest.approx(solve_oracle(program).fuel_kg, rel=1e-6)
+
+
+def test_status_infeasible_when_the_gas_turbine_saturates_beyond_the_battery() -> None:
+    # A 2 MW gas turbine cannot carry the 3.5 MW climb; the battery runs out before the top.
+    pt = PowertrainParams(gas_turbine_power_bounds_mw=(0.0, 2.0))
+    sc = Scenario(powertrain=pt, battery=dataclasses.replace(Scenario().battery, mass_kg=800.0))
+    program = Mission(sc).program
+    res = solve_admm(program, AdmmSettings(max_iterations=3000))
+    assert res.status == SolverStatus.INFEASIBLE
+    assert "fuel rate above its bound" in res.message
+    assert solve_oracle(program).status == SolverStatus.INFEASIBLE
+
+
+def test_status_infeasible_by_necessary_conditions() -> None:
+    sc = Scenario()
+    program = Mission(sc).program
+    tight = dataclasses.replace(program, energy_bounds_mj=(350.0, 400.0))
+    res = solve_admm(tight)
+    # E0 = 1487.5 lies above E_up and the battery cannot drain fast enough in one step.
+    assert res.status == SolverStatus.INFEASIBLE
+    assert "E_up" in res.message
+
+
+def test_saturation_and_windmilling_case() -> None:
+    """Fig. 11: P_gt <= 3 MW and windmilling; the battery recharges in the descent."""
+    pt = PowertrainParams(gas_turbine_power_bounds_mw=(0.0, 3.0))
+    sc = Scenario(powertrain=pt, options=ModelOptions(windmilling=True))
+    program = Mission(sc).program
+    b = program.bounds
+    assert np.any(b.fixed)
+    res = solve_admm(program)
+    oracle = solve_oracle(program)
+    assert res.success
+    assert res.fuel_kg == pytest.approx(oracle.fuel_kg, rel=FUEL_RTOL)
+    _assert_dynamics_and_bounds(program, res)
+    fixed = np.flatnonzero(b.fixed)
+    assert np.all(res.battery_power_mw[fixed] < 0)  # charging while windmilling
+    assert np.all(np.diff(res.energy_mj[fixed]) > 0)
+    # Saturation: wherever the turbine is at 3 MW the battery covers the rest.
+    assert np.all(res.gas_turbine_power_mw <= 3.0 + 1e-6)
+
+
+def test_warm_start_converges_faster() -> None:
+    mission = Mission(Scenario())
+    program = mission.program
+    first = solve_admm_with_state(program)
+    assert first.state is not None
+    nxt = mission.program_at(1, float(first.result.mass_kg[1]),
+                             float(first.result.energy_mj[0]))
+    cold = solve_admm(nxt)
+    warm = solve_admm(nxt, warm_start=first.state.shifted(1))
+    assert warm.fuel_kg == pytest.approx(cold.fuel_kg, rel=FUEL_RTOL)
+    assert warm.iterations < cold.iterations
+
+
+def test_settings_validation_names_the_field() -> None:
+    with pytest.raises(ValueError, match="admm.max_iterations"):
+        AdmmSettings(max_iterations=0)
+    with pytest.raises(ValueError, match="admm.penalty_scaling"):
+        AdmmSettings(penalty_scaling="magic")
+    with pytest.raises(ValueError, match="admm.eps_rel"):
+        AdmmSettings(eps_abs=0.0, eps_rel=0.0)

@@ -1,0 +1,124 @@
+"""Model functions against hand-checked values and independent formulations."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hybrid_em import battery
+from hybrid_em.aircraft import angle_of_attack_deg
+from hybrid_em.atmosphere import isa_density_kg_m3, troposphere_density_kg_m3
+from hybrid_em.mission import Mission
+from hybrid_em.params import Scenario
+from hybrid_em.powertrain import QuadraticMap
+
+U, R = 1500.0, 0.035
+
+
+def test_reference_density_at_cruise() -> None:
+    # SCENARIO: about 0.2893 kg/m^3 from the tropospheric formula at 12750 m.
+    assert float(troposphere_density_kg_m3(12750.0)) == pytest.approx(0.2893, abs=5e-5)
+    assert float(isa_density_kg_m3(0.0)) == pytest.approx(1.225, abs=1e-3)
+    # Tropopause 0.3639 kg/m^3; the stratosphere decays exponentially above it.
+    assert float(isa_density_kg_m3(11000.0)) == pytest.approx(0.3639, abs=1e-3)
+    assert float(isa_density_kg_m3(12750.0)) < float(troposphere_density_kg_m3(12750.0))
+
+
+def test_battery_map_hand_value_and_round_trip() -> None:
+    # By hand: U^2/R = 64.2857 MW; g(1) = 32.1429 (1 - sqrt(1 - 4/64.2857)) = 1.01606 MW.
+    assert float(battery.chemical_power_mw(1.0, U, R)) == pytest.approx(1.01606, abs=1e-5)
+    pc = np.linspace(-5.0, battery.max_output_power_mw(U, R), 201)
+    pb = battery.chemical_power_mw(pc, U, R)
+    np.testing.assert_allclose(battery.output_power_mw(pb, U, R), pc, rtol=0, atol=1e-9)
+    # At the peak of the output power the chemical power is U^2/2R.
+    assert float(pb[-1]) == pytest.approx(battery.max_chemical_power_mw(U, R), rel=1e-9)
+    with pytest.raises(ValueError, match="exceeds U\\^2/4R"):
+        battery.chemical_power_mw(20.0, U, R)
+
+
+def test_battery_map_is_convex_and_increasing() -> None:
+    pc = np.linspace(-3.0, 15.0, 400)
+    pb = battery.chemical_power_mw(pc, U, R)
+    assert np.all(np.diff(pb) > 0)
+    assert np.all(np.diff(pb, 2) > -1e-12)
+
+
+def test_quadratic_map_inverse_and_monotone_extension() -> None:
+    q = QuadraticMap(0.1, 0.9, 0.02)
+    x = np.linspace(-20.0, 10.0, 61)
+    y = q(x)
+    right = x >= q.vertex()
+    np.testing.assert_allclose(q.inverse(y[right]), x[right], atol=1e-9)
+    value, d1, d2 = q.monotone(x)
+    assert np.all(np.diff(value) >= -1e-12)
+    assert np.all(d1 >= -1e-12)
+    np.testing.assert_allclose(value[~right], q(q.vertex()))
+    lin = QuadraticMap(0.08, 1.0, 0.0)
+    assert lin.vertex() == -np.inf
+    np.testing.assert_allclose(lin.inverse(lin(x)), x)
+
+
+def test_drive_power_coefficients_at_cruise_by_hand() -> None:
+    m = Mission(Scenario())
+    i = 25  # t = 1500 s: level cruise at 190 m/s
+    assert m.profile.time_s[i] == 1500.0
+    assert m.profile.airspeed_m_s[i] == pytest.approx(190.0)
+    assert m.profile.flight_path_angle_rad[i] == pytest.approx(0.0, abs=1e-12)
+    # By hand with rho = 0.289278, S = 77.3, a2 = 5.3e-4, b0 = 0.43, b1 = 0.11, a1 = 0.004,
+    # a0 = 0.029, g = 9.81, per system (n = 4) in MW:
+    assert m.drive.eta2_mw_per_kg2[i] == pytest.approx(4.9608e-10, rel=1e-4)
+    assert m.drive.eta1_mw_per_kg[i] == pytest.approx(-6.0848e-7, rel=1e-3)
+    assert m.drive.eta0_mw[i] == pytest.approx(0.41148, rel=1e-4)
+    assert float(m.drive.power_mw(41000.0)[i]) == pytest.approx(1.2204, abs=1e-3)
+
+
+def test_drive_power_at_take_off_matches_direct_evaluation() -> None:
+    """Eq. (26) equals eq. (12) with alpha taken from the lift balance (11), T sin(a) = 0."""
+    sc = Scenario()
+    m = Mission(sc)
+    ac = sc.aircraft
+    prof = m.profile
+    mass = ac.initial_mass_kg
+    rho = float(troposphere_density_kg_m3(12750.0))
+    v = prof.airspeed_m_s[0]
+    gam = prof.flight_path_angle_rad[0]
+    alpha = float(angle_of_attack_deg(ac, sc.options, prof, mass)[0])
+    lift_needed = mass * (v * prof.flight_path_angle_rate_rad_s[0] + ac.gravity_m_s2 * math.cos(gam))
+    c_l = ac.lift_b0 + ac.lift_b1_per_deg * alpha
+    assert 0.5 * c_l * rho * ac.wing_area_m2 * v**2 == pytest.approx(lift_needed, rel=1e-12)
+    c_d = ac.drag_a0 + ac.drag_a1_per_deg * alpha + ac.drag_a2_per_deg2 * alpha**2
+    direct_w = (0.5 * mass * prof.airspeed_sq_rate_m2_s3[0]
+                + mass * ac.gravity_m_s2 * math.sin(gam) * v
+                + 0.5 * c_d * rho * ac.wing_area_m2 * v**3)
+    per_system_mw = direct_w / ac.n_systems / 1e6
+    assert float(m.drive.power_mw(mass)[0]) == pytest.approx(per_system_mw, rel=1e-10)
+    # About 3.53 MW per system at take-off (climb at 131.9 m/s).
+    assert per_system_mw == pytest.approx(3.532, abs=2e-3)
+
+
+def test_kinetic_term_forms_differ_only_in_the_kinetic_term() -> None:
+    base = Scenario()
+    paper = Mission(base).drive
+    code = Mission(base.replace(options=base.options.__class__(kinetic_term="v_delta_v"))).drive
+    np.testing.assert_allclose(paper.eta2_mw_per_kg2, code.eta2_mw_per_kg2)
+    np.testing.assert_allclose(paper.eta0_mw, code.eta0_mw)
+    assert not np.allclose(paper.eta1_mw_per_kg, code.eta1_mw_per_kg)
+
+
+def test_horizon_grids() -> None:
+    assert Mission(Scenario()).n_steps == 60
+    code = Scenario().replace(options=Scenario().options.__class__(horizon_grid="code"))
+    assert Mission(code).n_steps == 61
+    assert Mission(Scenario(sample_interval_s=10.0)).n_steps == 360
+
+
+def test_authors_code_cruise_angle_of_attack() -> None:
+    from hybrid_em.params import load_scenario
+
+    for name, expected in (("authors-code", 2.1), ("paper", 5.4)):
+        sc = load_scenario(name)
+        m = Mission(sc)
+        alpha = angle_of_attack_deg(sc.aircraft, sc.options, m.profile, 41000.0)[25]
+        assert alpha == pytest.approx(expected, abs=0.35)
