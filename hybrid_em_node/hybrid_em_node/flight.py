@@ -75,6 +75,9 @@ class FlightOptions:
     """Wall-time budget for the flight itself (start to final state recorded)."""
     start_delay_s: float = 2.0
     """The plant's start_delay: time for discovery before its first state (s)."""
+    setpoint_timeout_s: float = 60.0
+    """The plant's setpoint_timeout: generous, so that a slow first solve (JIT compilation,
+    a loaded machine) is waited for rather than flown with the timeout policy (s)."""
     solver: str = "admm"
     """energy_manager solver."""
     compare_offline: bool = True
@@ -164,6 +167,7 @@ def commands(opts: FlightOptions, bag_dir: Path) -> dict[str, list[str]]:
             "-p", f"params_set:={opts.params_set}", "-p", f"architecture:={opts.architecture}",
             "-p", f"sample_interval:={delta}", "-p", "lockstep:=true",
             "-p", f"max_steps:={opts.max_steps}",
+            "-p", f"setpoint_timeout:={_float(opts.setpoint_timeout_s)}",
             "-p", f"start_delay:={_float(opts.start_delay_s)}"],
     }
     out = {}
