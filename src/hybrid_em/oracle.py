@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from .plan import failed_result, infeasibility_reason, make_result
+from .plan import failed_result, infeasibility_reason, make_result, repair_battery_plan
 from .program import HorizonProgram
 from .result import SolveResult, SolverStatus
 
@@ -45,8 +45,9 @@ def solve_oracle(program: HorizonProgram, solver: str = "CLARABEL",
     pb = cp.Variable(n, name="battery_power_mw")
     phi = cp.Variable(n, name="fuel_rate_kg_s")
     # Mass deviation (tonnes): d_i = -(n delta / 1000) * sum_{l<i} phi_l.
-    lower_strict = np.tril(np.ones((n, n)), -1)
-    d = -(step / MASS_UNIT_KG) * (lower_strict @ phi)
+    burnt = cp.cumsum(phi)
+    d = -(step / MASS_UNIT_KG) * cp.hstack([np.zeros(1), burnt[:-1]]) if n > 1 else \
+        cp.Constant(np.zeros(1))
     d0 = p.drive.power_mw(p.initial_mass_kg)
     d1 = p.drive.derivative_mw_per_kg(p.initial_mass_kg) * MASS_UNIT_KG
     d2 = p.drive.eta2_mw_per_kg2 * MASS_UNIT_KG**2
@@ -115,9 +116,7 @@ def solve_oracle(program: HorizonProgram, solver: str = "CLARABEL",
                              iterations=iterations, solve_time_s=elapsed)
     status = SolverStatus.OPTIMAL if problem.status == cp.OPTIMAL else SolverStatus.INACCURATE
     # Interior-point iterates sit a hair inside or outside the bounds: clip to them.
-    plan = np.clip(pb.value, b.battery_power_low_mw, b.battery_power_up_mw)
-    from .plan import repair_battery_plan
-    plan = repair_battery_plan(p, plan)
+    plan = repair_battery_plan(p, pb.value)
     return make_result(p, name, status, f"{solver}: {problem.status}", plan,
                        iterations=iterations, solve_time_s=elapsed,
                        objective_iterate_kg=float(problem.value))
