@@ -116,11 +116,34 @@ def test_usage_errors_exit_2() -> None:
 # ------------------------------------------------------------------------- in process
 
 
-def test_placeholders_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
-    for command in ("table2", "simulate"):
-        assert cli.main([command]) == 2
-        err = capsys.readouterr().err
-        assert "not yet implemented" in err and len(err.strip().splitlines()) == 1
+def test_simulate_writes_the_time_series(tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "flight.csv"
+    assert cli.main(["simulate", "--strategy", "cdcs", "--delta", "300", "-o", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "fuel burnt:" in printed
+    rows = out.read_text(encoding="utf-8").strip().splitlines()
+    assert rows[0].startswith("step,time_s,mass_kg,energy_mj")
+    assert len(rows) == 1 + 12
+    as_json = tmp_path / "flight.json"
+    assert cli.main(["simulate", "--delta", "300", "-o", str(as_json)]) == 0
+    doc = json.loads(as_json.read_text(encoding="utf-8"))
+    assert doc["summary"]["strategy"] == "admm" and len(doc["steps"]) == 12
+    fuel = float(printed.split("fuel burnt:")[1].split("kg")[0])
+    assert fuel > 0
+    assert cli.main(["simulate", "-o", str(tmp_path / "x.txt"), "--delta", "600"]) == 2
+
+
+def test_table2_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "table2.json"
+    assert cli.main(["table2", "--params", "paper", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "variable mass" in text and "2115" in text
+    doc = json.loads(out.read_text(encoding="utf-8"))
+    for arch in ("parallel", "series"):
+        assert set(doc[arch]) == {"cdcs", "constant_mass", "variable_mass"}
+        assert doc[arch]["variable_mass"] < doc[arch]["constant_mass"] < doc[arch]["cdcs"]
+    assert doc["conventional"] > doc["parallel"]["cdcs"]
 
 
 def test_solve_nlp_from_problem_json(problem_file: Path, parallel_doc: dict[str, Any],

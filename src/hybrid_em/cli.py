@@ -124,17 +124,50 @@ def _cmd_problem(args: argparse.Namespace) -> int:
 
 
 def _cmd_table2(args: argparse.Namespace) -> int:
-    """Placeholder: Table II (closed-loop fuel for CDCS, constant and variable mass) goes here."""
-    # TODO(table2 owner): run hybrid_em.table2 and print its table.
-    print("hybrid-em table2: not yet implemented", file=sys.stderr)
-    return EXIT_BAD_INPUT
+    """Table II: closed-loop fuel of CDCS, constant and variable mass, and conventional."""
+    import json
+
+    from .table2 import format_table2, reproduce_table2
+
+    table = reproduce_table2(args.params)
+    print(format_table2(table))
+    if args.json:
+        _write_text(args.json, json.dumps(table, indent=1) + "\n")
+        print(f"written {args.json}")
+    return EXIT_OK
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    """Placeholder: the closed-loop MPC simulation of a scenario goes here."""
-    # TODO(closed_loop owner): run hybrid_em.closed_loop and print or write its trajectory.
-    print("hybrid-em simulate: not yet implemented", file=sys.stderr)
-    return EXIT_BAD_INPUT
+    """One closed-loop flight; the time series to CSV or JSON, the fuel burnt on stdout."""
+    from .closed_loop import fly
+    from .params import load_scenario
+
+    overrides: dict[str, object] = {"architecture": args.architecture}
+    if args.delta is not None:
+        overrides["sample_interval_s"] = args.delta
+    scenario = load_scenario(args.params, **overrides)
+    result = fly(scenario, args.strategy)
+    if args.output:
+        if args.output.endswith(".json"):
+            result.write_json(args.output)
+        elif args.output.endswith(".csv"):
+            result.write_csv(args.output)
+        else:
+            raise CliError(f"--output {args.output}: must end in .csv or .json")
+    s = result.summary()
+    print(f"fuel burnt: {s['fuel_burnt_kg']:.3f} kg ({scenario.name}, {scenario.architecture}, "
+          f"{args.strategy}, delta = {scenario.sample_interval_s:g} s); final energy "
+          f"{s['final_energy_mj']:.3f} MJ per system; smallest energy margin "
+          f"{s['min_energy_margin_mj']:.3g} MJ; {s['fallbacks']} fallbacks")
+    return EXIT_OK
+
+
+def _write_text(path: str, text: str) -> None:
+    try:
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write(text)
+    except OSError as exc:
+        raise CliError(f"{path}: {exc.strerror}") from None
 
 
 # --------------------------------------------------------------------------- parser
@@ -189,9 +222,23 @@ def build_parser() -> argparse.ArgumentParser:
     prob.add_argument("--output", "-o", metavar="FILE", help="write to FILE, not stdout")
     prob.set_defaults(func=_cmd_problem)
 
-    table2 = sub.add_parser("table2", help="Table II fuel comparison (not yet implemented)")
+    table2 = sub.add_parser("table2", help="Table II: closed-loop fuel of the six cases and "
+                                           "the conventional aircraft, beside the paper's")
+    table2.add_argument("--params", default="paper",
+                        help="parameter set: paper (Table I), authors-code, or a YAML path")
+    table2.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
     table2.set_defaults(func=_cmd_table2)
-    simulate = sub.add_parser("simulate", help="closed-loop MPC simulation (not yet implemented)")
+    simulate = sub.add_parser("simulate", help="one closed-loop flight (offline)")
+    simulate.add_argument("--params", default="paper",
+                          help="parameter set: paper, authors-code, or a YAML path")
+    simulate.add_argument("--architecture", choices=("parallel", "series"), default="parallel")
+    simulate.add_argument("--strategy", "--solver", dest="strategy", default="admm",
+                          choices=("admm", "oracle", "constant_mass", "cdcs", "conventional"),
+                          help="planner at every step (default admm)")
+    simulate.add_argument("--delta", type=_positive_float, metavar="S",
+                          help="sample interval in s (default: the set's)")
+    simulate.add_argument("--output", "-o", metavar="FILE",
+                          help="time series to FILE (.csv or .json)")
     simulate.set_defaults(func=_cmd_simulate)
     return parser
 
