@@ -1,0 +1,113 @@
+"""The separate-process flight (plant_sim, flight_plan, energy_manager, recorder as their own
+processes, exactly as `make flight` runs them) on a short mission, then its bag read back with
+two independent readers (rosbags AnyReader; the mcap package's reader with the mcap_ros2
+decoder) and checked against summary.json."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+
+import pytest
+import yaml
+from ros_helpers import import_or_skip
+
+import_or_skip("rclpy")
+import_or_skip("plant_sim.node")
+
+from mcap.reader import make_reader  # noqa: E402
+from mcap_ros2.decoder import DecoderFactory  # noqa: E402
+from rosbags.highlevel import AnyReader  # noqa: E402
+
+from hybrid_em.params import load_scenario  # noqa: E402
+from hybrid_em_node.flight import FlightOptions, run_flight  # noqa: E402
+
+DELTA = 300.0
+STEPS = 4
+TOPICS = {"/aircraft/state", "/energy_manager/setpoint", "/energy_manager/diagnostics",
+          "/flight_plan/profile", "/clock"}
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):  # noqa: ANN201
+    runs = tmp_path_factory.mktemp("runs")
+    opts = FlightOptions(sample_interval_s=DELTA, max_steps=STEPS, name="short", runs_dir=runs,
+                         timeout_s=120.0, compare_offline=False, start_delay_s=1.5)
+    summary = run_flight(opts)
+    return runs, summary
+
+
+def test_flight_completes_and_stops_its_processes(flight) -> None:  # noqa: ANN001
+    runs, summary = flight
+    on_disk = json.loads((runs / "short" / "summary.json").read_text())
+    assert on_disk == summary
+    assert (runs / "latest").resolve() == (runs / "short").resolve()
+    assert summary["exit_codes"] == {"plant_sim": 0, "energy_manager": 0, "flight_plan": 0,
+                                     "recorder": 0}
+    assert summary["final_state_recorded"] and summary["states_complete"]
+    assert summary["steps_flown"] == STEPS and summary["solves"] == STEPS
+    assert summary["fallbacks"] == 0
+    assert set(summary["message_counts"]) == TOPICS
+    assert summary["min_energy_margin_j"] >= 0.0
+    assert summary["min_battery_power_margin_w"] >= -1e-6
+    assert 0.0 < summary["fuel_burnt_kg"] < 4000.0
+    assert summary["bag_size_bytes"] > 0
+
+
+def test_bag_read_back_by_two_readers(flight) -> None:  # noqa: ANN001
+    runs, summary = flight
+    bag = runs / "short" / "bag"
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
+    meta_counts = {t["topic_metadata"]["name"]: t["message_count"]
+                   for t in meta["topics_with_message_count"]}
+    assert all(t["topic_metadata"]["type_description_hash"].startswith("RIHS01_")
+               for t in meta["topics_with_message_count"])
+
+    # rosbags
+    rb_counts: Counter[str] = Counter()
+    rb_states = []
+    with AnyReader([bag]) as reader:
+        for conn, _, raw in reader.messages():
+            rb_counts[conn.topic] += 1
+            if conn.topic == "/aircraft/state":
+                rb_states.append(reader.deserialize(raw, conn.msgtype))
+
+    # mcap + mcap_ros2, straight from the .mcap file
+    mc_counts: Counter[str] = Counter()
+    mc_states, mc_diags, mc_profile = [], [], []
+    (mcap_file,) = bag.glob("*.mcap")
+    with mcap_file.open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for schema, channel, _, decoded in reader.iter_decoded_messages():
+            mc_counts[channel.topic] += 1
+            if channel.topic == "/aircraft/state":
+                assert schema.name == "hybrid_em_msgs/msg/AircraftState"
+                mc_states.append(decoded)
+            elif channel.topic == "/energy_manager/diagnostics":
+                mc_diags.append(decoded)
+            elif channel.topic == "/flight_plan/profile":
+                mc_profile.append(decoded)
+
+    assert dict(rb_counts) == dict(mc_counts) == meta_counts == summary["message_counts"]
+
+    # Contents: one state per step 0..STEPS (re-sent copies aside), the last one final.
+    for states in (rb_states, mc_states):
+        first = {}
+        for s in states:
+            first.setdefault(s.step, s)
+        assert sorted(first) == list(range(STEPS + 1))
+        assert first[STEPS].final and not any(first[k].final for k in range(STEPS))
+        scenario = load_scenario("paper", sample_interval_s=DELTA)
+        assert first[0].mass == scenario.aircraft.initial_mass_kg
+        assert scenario.aircraft.initial_mass_kg - first[STEPS].mass == pytest.approx(
+            summary["fuel_burnt_kg"], rel=1e-12)
+        assert first[STEPS].battery_energy == pytest.approx(summary["final_battery_energy_j"])
+        lo, up = summary["energy_bounds_j"]
+        assert all(lo <= s.battery_energy <= up for s in states)
+    diags = {d.step: d for d in mc_diags}
+    assert sorted(diags) == list(range(STEPS))
+    assert sum(d.iterations for d in diags.values()) == summary["solver_iterations_total"]
+    assert max(d.solve_time for d in diags.values()) == pytest.approx(summary["solve_time_max_s"])
+    assert len(mc_profile) == 1 and mc_profile[0].sample_interval == DELTA
+    assert len(mc_profile[0].time) == 12
