@@ -143,13 +143,18 @@ def structured_solve(ld, le, c, out):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _scalar_newton(model, i, m, pb, a, s1, s2, target, lo, hi, wrt_mass, steps):  # type: ignore
-    """Safeguarded Newton on s1/2 (a + f)^2 + s2/2 (x - target)^2 over x = m or P_b."""
+def _scalar_newton(model, i, m, pb, a, s1, s2, target, lo, hi, wrt_mass, steps,
+                   terms):  # type: ignore[no-untyped-def]
+    """Safeguarded Newton on s1/2 (a + f)^2 + s2/2 (x - target)^2 over x = m or P_b.
+
+    ``terms`` are f_phi's (f, f_m, f_mm, f_p, f_pp) at (m, P_b); returns the new x and the terms
+    there, so that every evaluation serves both the line search and the next step.
+    """
     x = m if wrt_mass else pb
     for _ in range(steps):
-        f, fm, fmm, fp, fpp = fphi_terms(model, i, m, pb)
-        g = fm if wrt_mass else fp
-        gg = fmm if wrt_mass else fpp
+        f = terms[0]
+        g = terms[1] if wrt_mass else terms[3]
+        gg = terms[2] if wrt_mass else terms[4]
         resid = a + f
         q0 = 0.5 * s1 * resid * resid + 0.5 * s2 * (x - target) ** 2
         grad = s1 * resid * g + s2 * (x - target)
@@ -164,12 +169,13 @@ def _scalar_newton(model, i, m, pb, a, s1, s2, target, lo, hi, wrt_mass, steps):
             elif cand > hi:
                 cand = hi
             if wrt_mass:
-                fc = fphi(model, i, cand, pb)
+                trial = fphi_terms(model, i, cand, pb)
             else:
-                fc = fphi(model, i, m, cand)
-            q1 = 0.5 * s1 * (a + fc) ** 2 + 0.5 * s2 * (cand - target) ** 2
+                trial = fphi_terms(model, i, m, cand)
+            q1 = 0.5 * s1 * (a + trial[0]) ** 2 + 0.5 * s2 * (cand - target) ** 2
             if q1 <= q0 + 1e-15 * abs(q0):
                 x = cand
+                terms = trial
                 accepted = True
                 break
             t *= 0.5
@@ -179,7 +185,7 @@ def _scalar_newton(model, i, m, pb, a, s1, s2, target, lo, hi, wrt_mass, steps):
             m = x
         else:
             pb = x
-    return x
+    return x, terms
 
 
 @njit(cache=True)
@@ -192,6 +198,10 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
     n = xi.shape[0]
     s1, s2, s3, s4, s5 = sigma[0], sigma[1], sigma[2], sigma[3], sigma[4]
     f = np.empty(n)
+    fm = np.empty(n)
+    fmm = np.empty(n)
+    fp = np.empty(n)
+    fpp = np.empty(n)
     rhs = np.empty(n)
     burnt = np.empty(n)
     used = np.empty(n)
@@ -199,7 +209,7 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
     prev_burnt = np.empty(n)
     prev_zeta = np.empty(n)
     for i in range(n):
-        f[i] = fphi(model, i, mass[i], pb[i])
+        f[i], fm[i], fmm[i], fp[i], fpp[i] = fphi_terms(model, i, mass[i], pb[i])
     for it in range(iters):
         last = it == iters - 1
         if last:
@@ -246,14 +256,15 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
             e = e0 - used_r - lam3[i]
             energy[i] = e_lo if e < e_lo else (e_up if e > e_up else e)
             a = chi[i] - xi[i] + lam1[i]
-            pb[i] = _scalar_newton(model, i, mass[i], pb[i], a, s1, s5, zeta_r + lam5[i],
-                                   pb_lo[i], pb_up[i], False, newton_steps)
+            terms = (f[i], fm[i], fmm[i], fp[i], fpp[i])
+            pb[i], terms = _scalar_newton(model, i, mass[i], pb[i], a, s1, s5, zeta_r + lam5[i],
+                                          pb_lo[i], pb_up[i], False, newton_steps, terms)
             v = xi_r + lam4[i]
             phi[i] = phi_lo[i] if v < phi_lo[i] else (phi_up[i] if v > phi_up[i] else v)
             c_m = m0 - burnt_r - lam2[i]
-            mass[i] = _scalar_newton(model, i, mass[i], pb[i], a, s1, s2, c_m, m_floor, 1e300,
-                                     True, newton_steps)
-            f[i] = fphi(model, i, mass[i], pb[i])
+            mass[i], terms = _scalar_newton(model, i, mass[i], pb[i], a, s1, s2, c_m, m_floor,
+                                            1e300, True, newton_steps, terms)
+            f[i], fm[i], fmm[i], fp[i], fpp[i] = terms
             r1 = chi[i] - xi[i] + f[i]
             r2 = mass[i] - m0 + burnt_r
             r3 = energy[i] - e0 + used_r
@@ -272,15 +283,14 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
                 out[4, i] = r5
     # Dual residual and the quantities the stopping rule normalises by.
     for i in range(n):
-        _, fm, _, fp, _ = fphi_terms(model, i, mass[i], pb[i])
         d_slack = (chi[i] - xi[i]) - prev_slack[i]
         d_burnt = burnt[i] - prev_burnt[i]
         d_zeta = zeta[i] - prev_zeta[i]
-        out[5, i] = s1 * fm * d_slack + s2 * d_burnt
-        out[6, i] = s1 * fp * d_slack - s5 * d_zeta
+        out[5, i] = s1 * fm[i] * d_slack + s2 * d_burnt
+        out[6, i] = s1 * fp[i] * d_slack - s5 * d_zeta
         out[7, i] = f[i]
-        out[8, i] = fm
-        out[9, i] = fp
+        out[8, i] = fm[i]
+        out[9, i] = fp[i]
         out[10, i] = burnt[i]
         out[11, i] = used[i]
 

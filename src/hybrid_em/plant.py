@@ -22,6 +22,7 @@ import numpy as np
 from . import battery
 from .mission import Mission
 from .params import ConfigError
+from .powertrain import QuadraticMap
 from .setpoint import Setpoint
 
 Physics = Literal["prediction_model", "point_mass"]
@@ -95,7 +96,7 @@ class PredictionModelPlant:
             pc_request = float(setpoint.battery_output_power_mw)
         pc = min(pc_request, pc_max)
         if prog.architecture == "parallel":
-            p_em = float(motor.inverse(np.array([pc]))[0]) if k2 > 0 else (pc - k0) / k1
+            p_em = float(QuadraticMap(k0, k1, k2).inverse(pc))
             p_gt = demand - p_em
             p_gen = 0.0
             shortfall = max(p_gt - gt_up, 0.0)
