@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .admm import AdmmSettings, AdmmState, solve_admm_with_state
 from .mission import Mission
+from .params import ConfigError, from_mapping, load_yaml
 from .plan import make_result, repair_battery_plan
 from .program import HorizonProgram, ProgramError
 from .result import SolveResult, SolverStatus
@@ -71,6 +73,19 @@ def constant_mass_program(program: HorizonProgram) -> HorizonProgram:
     n = program.horizon
     frozen = DrivePowerCoefficients(np.zeros(n), np.zeros(n), program.prior_drive_power_mw.copy())
     return dataclasses.replace(program, drive=frozen)
+
+
+def load_mpc_settings(path: str | Path) -> MpcSettings:
+    """MPC and ADMM settings from YAML (see config/solver.yaml); errors name the key."""
+    data = load_yaml(path)
+    if data is None:
+        data = {}
+    try:
+        return from_mapping(MpcSettings, data, "mpc")
+    except ConfigError:
+        raise
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 class ShrinkingHorizonMPC:

@@ -1,0 +1,23 @@
+# Solver settings of the shrinking-horizon MPC (hybrid_em.mpc.MpcSettings) and its ADMM
+# (hybrid_em.admm.AdmmSettings). Load with hybrid_em.mpc.load_mpc_settings("config/solver.yaml").
+# Unknown keys and out-of-range values are errors naming the key.
+solver: admm                  # admm | oracle | constant_mass
+warm_start: true              # start each step from the previous solution shifted by one
+fallback_solver: oracle       # oracle | none: tried when the primary solve is unusable
+accept_max_iterations: true   # use an iteration-limited plan if its repaired version is feasible
+admm:
+  eps_abs: 0.0
+  eps_rel: 1.0e-6             # the paper's closed loop used 5e-6 with its own normalisers
+  max_iterations: 20000
+  check_interval: 10          # residuals every 10 iterations
+  penalty_update_interval: 20 # F_sigma; 0 switches the adaptive rule off
+  tau_max: 2.0                # as in the authors' code
+  mu: 5.0                     # as in the authors' code
+  sigma_range: 1000.0         # adapted penalties stay within [1/1000, 1000] x their start
+  penalty_scaling: scaled     # scaled | paper | authors-code
+  penalty_weights: [10.0, 0.1, 0.001, 10.0, 0.1]
+  newton_steps: 2             # one step stalls near 1e-4 (errata)
+  over_relaxation: 1.0
+  repair: true
+  stall_window: 2000
+  stall_tolerance: 1.0e-9
