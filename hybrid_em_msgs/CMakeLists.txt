@@ -15,7 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   DEPENDENCIES std_msgs
 )
 
-# Workaround for ROS 2 Jazzy installed from PyPI wheels (see shared/ROS_ON_PIP.md): their CMake
+# Workaround for ROS 2 Jazzy installed from PyPI wheels: their CMake
 # exports put a non-existent include directory of the wheel build machine (/opt/python/cp3XX-...)
 # on the imported *__rosidl_generator_py targets (std_msgs, builtin_interfaces, service_msgs, ...).
 # Replace those entries with this machine's Python and NumPy include directories. It must run after

@@ -71,7 +71,7 @@ def ros_context() -> Iterator[Context]:
 def ros_executor(ros_context: Context) -> Iterator[Executor]:
     """A SingleThreadedExecutor on ``ros_context``; add nodes to it and drive it with spin_until.
 
-    (A MultiThreadedExecutor driven by spin_once is far slower; see shared/ROS_ON_PIP.md.)
+    (A MultiThreadedExecutor driven by spin_once is far slower, measured at 0.2-2.8 s a test.)
     """
     from rclpy.executors import SingleThreadedExecutor
 

@@ -1,4 +1,4 @@
-"""The problem-v1 and result-v1 JSON documents (shared/PROBLEM_FORMAT.md).
+"""The problem-v1 and result-v1 JSON documents (docs/problem_format.md).
 
 A problem document spells out one instance of (30) so that any solver can be run on the same
 data. Reading is strict: unknown keys, duplicate keys, wrong types, non-finite numbers (Python's
