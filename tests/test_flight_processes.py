@@ -32,7 +32,7 @@ TOPICS = {"/aircraft/state", "/energy_manager/setpoint", "/energy_manager/diagno
 def flight(tmp_path_factory):  # noqa: ANN201
     runs = tmp_path_factory.mktemp("runs")
     opts = FlightOptions(sample_interval_s=DELTA, max_steps=STEPS, name="short", runs_dir=runs,
-                         timeout_s=120.0, compare_offline=False, start_delay_s=1.5)
+                         timeout_s=120.0, compare_offline=False)
     summary = run_flight(opts)
     return runs, summary
 
@@ -44,6 +44,7 @@ def test_flight_completes_and_stops_its_processes(flight) -> None:  # noqa: ANN0
     assert (runs / "latest").resolve() == (runs / "short").resolve()
     assert summary["exit_codes"] == {"plant_sim": 0, "energy_manager": 0, "flight_plan": 0,
                                      "recorder": 0}
+    assert summary["recorder_matched_before_flight"]
     assert summary["final_state_recorded"] and summary["states_complete"]
     assert summary["steps_flown"] == STEPS and summary["solves"] == STEPS
     assert summary["fallbacks"] == 0

@@ -15,8 +15,12 @@ SolverDiagnostics. The rules:
   setpoint, if there is one.
 
 The solve runs in the subscription callback (blocking CPU work; acceptable because a lockstep
-plant waits for the answer). The subscription has a callback group of its own, and ``main``
-spins a two-thread executor, so parameter services stay responsive during a solve.
+plant waits for the answer, and a solve takes milliseconds to a few tenths of a second). Nothing
+else blocks: parameter changes are validated at once and applied before the next solve.
+``main`` spins a SingleThreadedExecutor: rclpy's MultiThreadedExecutor was measured to add
+0.1-2 s of latency to single messages (a 60-step lockstep flight took 1.6-17 s of wall time
+instead of 0.4 s). The subscription keeps a callback group of its own, so a multi-threaded
+executor can still be used (parameter services then answer during a solve).
 """
 
 from __future__ import annotations
@@ -303,8 +307,8 @@ class EnergyManagerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Entry point ``energy_manager``: spin the node (two threads) until shutdown."""
-    return run_node(EnergyManagerNode, args, threads=2)
+    """Entry point ``energy_manager``: spin the node until shutdown."""
+    return run_node(EnergyManagerNode, args, threads=1)
 
 
 if __name__ == "__main__":

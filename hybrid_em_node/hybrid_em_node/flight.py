@@ -73,8 +73,9 @@ class FlightOptions:
     runs_dir: Path = Path("runs")
     timeout_s: float = 600.0
     """Wall-time budget for the flight itself (start to final state recorded)."""
-    start_delay_s: float = 2.0
-    """The plant's start_delay: time for discovery before its first state (s)."""
+    start_delay_s: float = 3.5
+    """The plant's start_delay: time for discovery before its first state (s); it must cover
+    one DDS participant announcement period (3 s), see _wait_matched."""
     setpoint_timeout_s: float = 60.0
     """The plant's setpoint_timeout: generous, so that a slow first solve (JIT compilation,
     a loaded machine) is waited for rather than flown with the timeout policy (s)."""
@@ -251,6 +252,31 @@ def _wait_ready(children: list[Child], deadline: float) -> None:
         time.sleep(0.05)
 
 
+def _wait_matched(children: list[Child], deadline: float) -> float:
+    """Wait until the recorder's log says it matched a publisher on every recorded topic.
+
+    DDS discovery between processes started at different times can take up to one
+    participant announcement period (about 3 s with Fast DDS defaults); the plant's start_delay
+    must cover it, or the bag misses the first messages. Returns the time (monotonic) of the
+    match; on timeout raises FlightError.
+    """
+    recorder = children[0]
+    topics = [_topic(t) for t in (interfaces.STATE_TOPIC, interfaces.SETPOINT_TOPIC,
+                                  interfaces.DIAGNOSTICS_TOPIC, interfaces.PROFILE_TOPIC,
+                                  interfaces.CLOCK_TOPIC)]
+    while True:
+        if all(recorder.log_has(f"matched {t}: 1 publisher") for t in topics):
+            return time.monotonic()
+        for c in children:
+            rc = c.popen.poll()
+            if rc not in (None, 0):
+                raise FlightError(f"{c.name} exited with {rc} while starting:\n{c.tail()}")
+        if time.monotonic() > deadline:
+            missing = [t for t in topics if not recorder.log_has(f"matched {t}: 1 publisher")]
+            raise FlightError(f"the recorder matched no publisher on {', '.join(missing)}")
+        time.sleep(0.02)
+
+
 def _interrupt(signum: int, _frame: Any) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
 
@@ -267,11 +293,22 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
     previous = signal.signal(signal.SIGTERM, _interrupt)  # a SIGTERM stops the children too
     try:
         deadline = t0 + opts.timeout_s
+        # The recorder first, so that it is subscribed before anything is published; then the
+        # others at once (the plant waits out its start_delay before its first state).
         for name, _, _, ready in PROCESSES:
-            if name == "plant_sim":  # the others must be up first
-                _wait_ready(children, deadline)
             children.append(start(name, cmds[name], env, log_dir))
             children[-1].ready_text = ready
+            if name == "recorder":
+                _wait_ready(children, deadline)
+        _wait_ready(children, deadline)
+        plant_up = time.monotonic()
+        matched = _wait_matched(children, deadline)
+        in_time = matched < plant_up + opts.start_delay_s
+        if not in_time:
+            print(f"flight: warning: the recorder matched every publisher only "
+                  f"{matched - plant_up:.1f} s after the plant was up (start_delay "
+                  f"{opts.start_delay_s:g} s): the bag may miss the first messages",
+                  file=sys.stderr)
         recorder = children[0]
         while True:
             code = recorder.popen.poll()
@@ -292,6 +329,7 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
         codes = stop(list(reversed(children)), opts.stop_timeout_s)
         signal.signal(signal.SIGTERM, previous)
     return {"flight_wall_time_s": flight_s, "exit_codes": codes,
+            "recorder_matched_s": matched - t0, "recorder_matched_before_flight": in_time,
             "ros_domain_id": int(env["ROS_DOMAIN_ID"]),
             "commands": {k: " ".join(v) for k, v in cmds.items()}}
 
@@ -406,6 +444,8 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
         summary["fuel_vs_offline_rel"] = float(summary["fuel_burnt_kg"] / offline.fuel_kg - 1.0)
     summary["bag"] = str(run_dir / "bag")
     summary["flight_wall_time_s"] = facts["flight_wall_time_s"]
+    summary["recorder_matched_s"] = facts["recorder_matched_s"]
+    summary["recorder_matched_before_flight"] = facts["recorder_matched_before_flight"]
     summary["wall_time_s"] = time.monotonic() - t0
     summary["exit_codes"] = facts["exit_codes"]
     summary["commands"] = facts["commands"]

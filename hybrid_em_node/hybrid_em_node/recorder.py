@@ -35,6 +35,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from . import interfaces, parameters
 from .parameters import ParamSpec
 
+#: Period of the check for matched publishers (wall s).
+MATCH_CHECK_S = 0.05
 #: What is recorded: (topic, message class, ROS type name, QoS of the subscription).
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -164,12 +166,17 @@ class RecorderNode(Node):
         self.closed = False
         self._connections: dict[str, Any] = {}
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._recorded_subs: list[Any] = []
         for topic, cls, type_name, qos in recorded_topics():
             sub = self.create_subscription(
                 cls, topic, lambda data, t=topic, n=type_name, q=qos: self._on_message(
                     t, n, q, data), qos, raw=True)
             self.counts[sub.topic_name] = 0
+            self._recorded_subs.append(sub)
+        self.matched: dict[str, int] = {sub.topic_name: 0 for sub in self._recorded_subs}
         self._flush_timer = self.create_timer(self.config.flush_interval_s, self._flush,
+                                              clock=self._wall)
+        self._match_timer = self.create_timer(MATCH_CHECK_S, self._check_matches,
                                               clock=self._wall)
         self.get_logger().info(f"recording {len(self.counts)} topics to {self.config.bag_path}")
 
@@ -208,6 +215,15 @@ class RecorderNode(Node):
                                           offered_qos_profiles=offered)
         self._connections[name] = conn
         return conn
+
+    def _check_matches(self) -> None:
+        """Log each change in the number of publishers matched per topic ("matched <topic>: N
+        publisher(s)"): a starter can wait for these lines before letting the plant fly."""
+        for sub in self._recorded_subs:
+            n = sub.get_publisher_count()
+            if n != self.matched[sub.topic_name]:
+                self.matched[sub.topic_name] = n
+                self.get_logger().info(f"matched {sub.topic_name}: {n} publisher(s)")
 
     def _flush(self) -> None:
         if not self.closed:
