@@ -4,6 +4,10 @@ final state when asked."""
 
 from __future__ import annotations
 
+import signal
+import subprocess
+from pathlib import Path
+
 import pytest
 import yaml
 from ros_helpers import import_or_skip, spin_until
@@ -90,3 +94,88 @@ def test_typestore_has_custom_types() -> None:
     store = jazzy_typestore()
     assert "hybrid_em_msgs/msg/SolverDiagnostics" in store.types
     assert store.hash_rihs01("hybrid_em_msgs/msg/AircraftState").startswith("RIHS01_")
+
+
+def _recorder_process(bag, **params):  # noqa: ANN001, ANN202
+    """The installed recorder executable (what `ros2 run hybrid_em_node recorder` execs),
+    its output in <bag>.log."""
+    from ament_index_python.packages import get_package_prefix
+
+    exe = Path(get_package_prefix("hybrid_em_node")) / "lib" / "hybrid_em_node" / "recorder"
+    args = [str(exe), "--ros-args", "-p", f"bag_path:={bag}"]
+    for k, v in params.items():
+        args += ["-p", f"{k}:={v}"]
+    with open(f"{bag}.log", "wb") as log:
+        return subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL)
+
+
+def _publish_states(ros_context, ros_executor, proc, bag, n: int):  # noqa: ANN001, ANN202
+    """Publish n states once the recorder process is subscribed, both ways: the publisher sees
+    the subscription and the recorder logs that it matched the publisher."""
+    node = rclpy.create_node("state_source", context=ros_context)
+    pub = node.create_publisher(AircraftState, interfaces.STATE_TOPIC, interfaces.qos("stream"))
+    ros_executor.add_node(node)
+    log = Path(f"{bag}.log")
+
+    def matched() -> bool:
+        return (pub.get_subscription_count() > 0
+                and "matched /aircraft/state: 1" in log.read_text(errors="replace"))
+
+    ok = spin_until(ros_executor, lambda: matched() or proc.poll() is not None, 20.0)
+    assert ok and proc.poll() is None, f"recorder did not subscribe:\n{log.read_text()}"
+    for k in range(n):
+        pub.publish(AircraftState(step=k, mass=42000.0 - k))
+        spin_until(ros_executor, lambda: False, 0.005)
+    return node
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["sigterm", "sigint"])
+def test_process_closes_bag_cleanly_on_signal(ros_context, ros_executor, tmp_path, sig) -> None:
+    bag = tmp_path / "bag"
+    proc = _recorder_process(bag, flush_interval=0.2)
+    try:
+        _publish_states(ros_context, ros_executor, proc, bag, 20)
+        spin_until(ros_executor, lambda: False, 0.5)  # let the last ones arrive
+        proc.send_signal(sig)
+        proc.wait(timeout=15.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=5.0)
+    assert proc.returncode == 0, Path(f"{bag}.log").read_text()
+    assert (bag / "metadata.yaml").is_file()
+    with AnyReader([bag]) as reader:
+        steps = [reader.deserialize(raw, c.msgtype).step for c, _, raw in reader.messages()
+                 if c.topic == "/aircraft/state"]
+    assert steps == list(range(20))
+
+
+def test_process_crash_keeps_what_was_flushed(ros_context, ros_executor, tmp_path) -> None:
+    """SIGKILL (no chance to close): the MCAP file, without footer or metadata.yaml, still
+    holds every message written before the last periodic flush."""
+    from mcap.data_stream import EndOfFile
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+
+    bag = tmp_path / "bag"
+    proc = _recorder_process(bag, flush_interval=0.1)
+    try:
+        _publish_states(ros_context, ros_executor, proc, bag, 20)
+        spin_until(ros_executor, lambda: False, 0.8)  # several flush periods
+        proc.kill()
+        proc.wait(timeout=5.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=5.0)
+    assert not (bag / "metadata.yaml").exists()
+    messages = []
+    with (bag / "bag.mcap").open("rb") as fh:
+        try:  # the file ends without footer: read records until the data runs out
+            for record in StreamReader(fh, skip_magic=False, emit_chunks=False).records:
+                if isinstance(record, Message):
+                    messages.append(record)
+        except EndOfFile:
+            pass
+    assert len(messages) == 20

@@ -308,7 +308,7 @@ class EnergyManagerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point ``energy_manager``: spin the node until shutdown."""
-    return run_node(EnergyManagerNode, args, threads=1)
+    return run_node(EnergyManagerNode, args)
 
 
 if __name__ == "__main__":

@@ -37,14 +37,21 @@ from .parameters import ParamSpec
 
 #: Period of the check for matched publishers (wall s).
 MATCH_CHECK_S = 0.05
-#: What is recorded: (topic, message class, ROS type name, QoS of the subscription).
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+#: History depth of the recorder's reliable subscriptions: a deep reader history, so that a
+#: burst of messages is not overwritten while this (Python) process is slow to take them; depth
+#: does not affect QoS compatibility with the publishers (keep-last 10).
+RECORD_DEPTH = 1000
+#: /clock: best effort is compatible with reliable and best-effort publishers alike.
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
 
 
 def recorded_topics() -> list[tuple[str, Any, str, QoSProfile]]:
-    stream, latched = interfaces.qos("stream"), interfaces.qos("latched")
+    """What is recorded: (topic, message class, ROS type name, subscription QoS)."""
+    stream = interfaces.qos("stream")
+    stream.depth = RECORD_DEPTH
+    latched = interfaces.qos("latched")
     return [
         (interfaces.STATE_TOPIC, AircraftState, "hybrid_em_msgs/msg/AircraftState", stream),
         (interfaces.SETPOINT_TOPIC, PowerSplitSetpoint, "hybrid_em_msgs/msg/PowerSplitSetpoint",
