@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 from collections import Counter
+from pathlib import Path
 
 import pytest
 import yaml
@@ -112,3 +113,23 @@ def test_bag_read_back_by_two_readers(flight) -> None:  # noqa: ANN001
     assert max(d.solve_time for d in diags.values()) == pytest.approx(summary["solve_time_max_s"])
     assert len(mc_profile) == 1 and mc_profile[0].sample_interval == DELTA
     assert len(mc_profile[0].time) == 12
+
+
+def test_commands_are_what_ros2_run_execs(tmp_path) -> None:
+    from hybrid_em_node.flight import commands
+
+    cmds = commands(FlightOptions(architecture="series", params_set="authors-code",
+                                  sample_interval_s=60, max_steps=3), tmp_path / "bag")
+    assert set(cmds) == {"recorder", "flight_plan", "energy_manager", "plant_sim"}
+    for name, cmd in cmds.items():
+        exe = Path(cmd[0])
+        pkg = "plant_sim" if name == "plant_sim" else "hybrid_em_node"
+        assert exe.parent.name == pkg and exe.parent.parent.name == "lib", exe
+        assert exe.name == name and cmd[1] == "--ros-args"
+    for name in ("energy_manager", "plant_sim"):
+        args = " ".join(cmds[name])
+        assert "architecture:=series" in args and "params_set:=authors-code" in args
+        assert "sample_interval:=60.0" in args  # a double literal, not the integer 60
+    assert "lockstep:=true" in " ".join(cmds["plant_sim"])
+    assert "max_steps:=3" in " ".join(cmds["plant_sim"])
+    assert f"bag_path:={tmp_path / 'bag'}" in cmds["recorder"]

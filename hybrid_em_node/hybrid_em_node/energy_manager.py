@@ -164,6 +164,7 @@ class EnergyManagerNode(Node):
         self._pending_settings: MpcSettings | None = None
         self.solves = 0
         self.rejections = 0
+        self._flight_over = False
 
         stream = interfaces.qos("stream")
         self._setpoint_pub = self.create_publisher(PowerSplitSetpoint,
@@ -205,7 +206,13 @@ class EnergyManagerNode(Node):
 
     def _on_state(self, msg: AircraftState) -> None:
         if msg.final:
+            if not self._flight_over:
+                self._flight_over = True
+                self.get_logger().info(
+                    f"final state at step {msg.step}: flight over after {self.solves} solves, "
+                    f"{self.rejections} rejected states")
             return
+        self._flight_over = False
         with self._lock:
             self._handle_state(msg)
 
