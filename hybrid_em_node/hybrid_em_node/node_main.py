@@ -17,14 +17,17 @@ from typing import Any
 SPIN_TIMEOUT_S = 0.1
 
 
-def run_node(factory: Callable[..., Any], args: list[str] | None = None) -> int:
-    """Create the node with ``factory()`` and spin it until SIGINT/SIGTERM or shutdown.
+def run_node(factory: Callable[..., Any], args: list[str] | None = None,
+             spin_timeout_s: float = SPIN_TIMEOUT_S) -> int:
+    """Create the node with ``factory()`` and spin it until SIGINT/SIGTERM, shutdown, or the
+    node's own ``done`` attribute turning true (the recorder's stop-on-final).
 
     The node is destroyed and the context shut down in every case. A node that refuses its
-    configuration (ValueError from ``__init__``, which includes rclpy's invalid-parameter
-    errors) is an exit status 2 with one line on stderr, not a traceback.
+    configuration (ValueError from ``__init__``, or one of rclpy's ParameterExceptions) is an
+    exit status 2 with one line on stderr, not a traceback.
     """
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
@@ -39,14 +42,14 @@ def run_node(factory: Callable[..., Any], args: list[str] | None = None) -> int:
     try:
         try:
             node = factory()
-        except ValueError as exc:
+        except (ValueError, ParameterException) as exc:
             print(f"{getattr(factory, '__name__', 'node')}: {exc}", file=sys.stderr)
             return 2
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         try:
-            while not stop and rclpy.ok():
-                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+            while not stop and not getattr(node, "done", False) and rclpy.ok():
+                executor.spin_once(timeout_sec=spin_timeout_s)
         finally:
             executor.remove_node(node)
             executor.shutdown(timeout_sec=1.0)

@@ -15,7 +15,6 @@ AircraftState with ``final=True``.
 
 from __future__ import annotations
 
-import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -252,37 +251,9 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point ``recorder``: record until SIGINT/SIGTERM (or the final state), then close."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
+    from .node_main import run_node
 
-    stop: list[int] = []
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        stop.append(signum)
-
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    try:
-        try:
-            node = RecorderNode()
-        except ValueError as exc:
-            print(f"recorder: {exc}", file=sys.stderr)
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop and not node.done and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-        executor.remove_node(node)
-        node.close()
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-    return 0
+    return run_node(RecorderNode, args, spin_timeout_s=0.05)
 
 
 if __name__ == "__main__":

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import signal
 import sys
 from dataclasses import dataclass
 from typing import Any
@@ -457,43 +456,9 @@ def _stamp(sim_time_s: float) -> Any:
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM (ros2/demos style, with our own signal handling)."""
-    import rclpy
-    from rclpy.exceptions import ParameterException
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
+    from hybrid_em_node.node_main import run_node
 
-    stop: list[int] = []
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        stop.append(signum)
-
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    try:
-        try:
-            node = PlantSimNode()
-        except (ConfigError, ValueError, ParameterException) as exc:
-            print(f"plant_sim: {exc}", file=sys.stderr)
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        try:
-            while not stop and rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
-        finally:
-            executor.shutdown(timeout_sec=1.0)
-        if stop:
-            node.get_logger().info(f"{signal.Signals(stop[0]).name}: shutting down")
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-    return 0
+    return run_node(PlantSimNode, args)
 
 
 if __name__ == "__main__":
