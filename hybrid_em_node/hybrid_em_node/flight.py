@@ -462,7 +462,9 @@ def _margin(value: float | None, unit: str, tol: float) -> str:
     if value is None:
         return "n/a"
     verdict = "within bounds" if value >= -tol else "BOUND VIOLATED"
-    return f"{value:.6g} {unit} ({verdict})"
+    # A margin within the tolerance is the optimum sitting on its bound: print it as 0.
+    shown = 0.0 if abs(value) <= tol else value
+    return f"{shown:.6g} {unit} ({verdict})"
 
 
 def format_summary(s: dict[str, Any]) -> str:
