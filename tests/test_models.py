@@ -85,7 +85,8 @@ def test_drive_power_at_take_off_matches_direct_evaluation() -> None:
     v = prof.airspeed_m_s[0]
     gam = prof.flight_path_angle_rad[0]
     alpha = float(angle_of_attack_deg(ac, sc.options, prof, mass)[0])
-    lift_needed = mass * (v * prof.flight_path_angle_rate_rad_s[0] + ac.gravity_m_s2 * math.cos(gam))
+    lift_needed = mass * (v * prof.flight_path_angle_rate_rad_s[0]
+                          + ac.gravity_m_s2 * math.cos(gam))
     c_l = ac.lift_b0 + ac.lift_b1_per_deg * alpha
     assert 0.5 * c_l * rho * ac.wing_area_m2 * v**2 == pytest.approx(lift_needed, rel=1e-12)
     c_d = ac.drag_a0 + ac.drag_a1_per_deg * alpha + ac.drag_a2_per_deg2 * alpha**2

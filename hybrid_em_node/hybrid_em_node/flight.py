@@ -1,4 +1,4 @@
-"""A closed-loop flight as separate ROS processes, recorded to a bag and summarised (``make flight``).
+"""A closed-loop flight as separate ROS processes, recorded and summarised (``make flight``).
 
 Starts, each as its own process exactly as ``ros2 run`` would exec it
 (``install/<pkg>/lib/<pkg>/<exe> --ros-args ...``), all with the same loopback-only DDS

@@ -1,4 +1,4 @@
-"""Node ``flight_plan``: the guidance profile (airspeed, flight-path angle, altitude) of the mission.
+"""Node ``flight_plan``: the mission's guidance (airspeed, flight-path angle, altitude).
 
 Loads the flight plan's waypoints from YAML (the core's ``config/flight_plan.yaml`` format, read
 by :func:`hybrid_em.params.load_flight_plan`), publishes the whole profile sampled every
@@ -30,7 +30,7 @@ MAX_SAMPLES = 100_000
 
 
 def default_flight_plan_file() -> str:
-    """The core's flight plan: $HYBRID_EM_CONFIG_DIR or the repository's config/flight_plan.yaml."""
+    """The core's flight plan: $HYBRID_EM_CONFIG_DIR or the repo's config/flight_plan.yaml."""
     return str(config_dir() / "flight_plan.yaml")
 
 

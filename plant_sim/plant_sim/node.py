@@ -44,7 +44,7 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from hybrid_em.mission import Mission
-from hybrid_em.params import PARAMETER_SETS, ConfigError, Scenario, load_flight_plan, \
+from hybrid_em.params import PARAMETER_SETS, Scenario, load_flight_plan, \
     load_scenario
 from hybrid_em.plant import PHYSICS, Plant, PlantSettings, PlantState, make_plant
 from hybrid_em.setpoint import Setpoint

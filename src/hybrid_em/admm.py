@@ -32,7 +32,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import admm_kernel as kernel
-from .plan import failed_result, infeasibility_reason, make_result, repair_battery_plan, trivial_plan
+from .plan import (failed_result, infeasibility_reason, make_result, repair_battery_plan,
+                   trivial_plan)
 from .program import HorizonProgram
 from .result import SolveResult, SolverStatus
 
@@ -122,10 +123,14 @@ class AdmmState:
     sigma: np.ndarray
 
     def shifted(self, k: int = 1) -> "AdmmState":
-        """The state with its first k steps dropped (the next shrinking-horizon problem)."""
-        return AdmmState(*(a[k:].copy() for a in (self.chi, self.xi, self.zeta, self.energy,
-                                                    self.phi, self.mass, self.pb)),
-                         lam=[lam[k:].copy() for lam in self.lam], sigma=self.sigma.copy())
+        """A copy with its first k steps dropped (the next shrinking-horizon problem)."""
+        def cut(a: np.ndarray) -> np.ndarray:
+            return np.array(a[k:], dtype=float)
+
+        return AdmmState(cut(self.chi), cut(self.xi), cut(self.zeta), cut(self.energy),
+                         cut(self.phi), cut(self.mass), cut(self.pb),
+                         lam=[cut(lam) for lam in self.lam],
+                         sigma=np.array(self.sigma, dtype=float))
 
 
 @dataclass(frozen=True)
@@ -231,11 +236,7 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
 
     sigma0 = _initial_penalties(p, settings)
     if warm_start is not None and len(warm_start.pb) == n:
-        st = AdmmState(*(np.array(a, dtype=float) for a in (
-            warm_start.chi, warm_start.xi, warm_start.zeta, warm_start.energy, warm_start.phi,
-            warm_start.mass, warm_start.pb)), lam=[np.array(x, dtype=float)
-                                                  for x in warm_start.lam],
-            sigma=np.array(warm_start.sigma, dtype=float))
+        st = warm_start.shifted(0)
         st.pb = np.clip(st.pb, b.battery_power_low_mw, b.battery_power_up_mw)
         st.phi = np.clip(st.phi, b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s)
     else:
@@ -272,10 +273,11 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     root = math.sqrt(n)
     while iteration < settings.max_iterations:
         batch = min(settings.check_interval, settings.max_iterations - iteration)
-        kernel.iterate(model, batch, st.chi, st.xi, st.zeta, st.energy, st.phi, st.mass, st.pb,
-                       lam[0], lam[1], lam[2], lam[3], lam[4], sigma, *facs, m0, e0, e_lo, e_up,
-                       pb_lo, pb_up, phi_lo, phi_up, step, delta, settings.over_relaxation,
-                       settings.newton_steps, m_floor, out)
+        kernel.iterate(  # type: ignore[call-arg]
+            model, batch, st.chi, st.xi, st.zeta, st.energy, st.phi, st.mass, st.pb,
+            lam[0], lam[1], lam[2], lam[3], lam[4], sigma, *facs, m0, e0, e_lo, e_up,
+            pb_lo, pb_up, phi_lo, phi_up, step, delta, settings.over_relaxation,
+            settings.newton_steps, m_floor, out)
         iteration += batch
         if not (np.all(np.isfinite(st.pb)) and np.all(np.isfinite(st.mass))):
             status = SolverStatus.ERROR

@@ -106,7 +106,7 @@ def fphi(model, i, m, pb):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def tridiagonal_factor(a, b, strict, n):  # type: ignore[no-untyped-def]
-    """Cholesky factor (diagonal, sub-diagonal) of T = a*D^T D + b*S (see admm._StructuredSolve)."""
+    """Cholesky factor (diagonal, sub-diagonal) of T = a*D^T D + b*S, S = I or diag(1..1, 0)."""
     ld = np.empty(n)
     le = np.zeros(n)
     for i in range(n):
@@ -223,7 +223,7 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
         for i in range(n):
             v = xi[i] - f[i] - lam1[i]
             chi[i] = v if v > 0.0 else 0.0
-        # rhs of the xi system: -grad + s1 (chi + f + lam1) - s2 A^T (m - m0 + lam2) + s4 (phi - lam4)
+        # xi system rhs: -grad + s1 (chi + f + lam1) - s2 A^T (m - m0 + lam2) + s4 (phi - lam4)
         acc = 0.0
         for i in range(n - 1, -1, -1):
             rhs[i] = (-step + s1 * (chi[i] + f[i] + lam1[i]) - s2 * step * acc

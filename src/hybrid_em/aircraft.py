@@ -13,7 +13,7 @@ from .profile import SampledProfile
 
 @dataclass(frozen=True)
 class DrivePowerCoefficients:
-    """P_drv,i = eta2_i*m^2 + eta1_i*m + eta0_i, per propulsion system in MW, m in kg (aircraft)."""
+    """P_drv,i = eta2_i*m^2 + eta1_i*m + eta0_i per system in MW, m in kg (whole aircraft)."""
 
     eta2_mw_per_kg2: np.ndarray
     eta1_mw_per_kg: np.ndarray

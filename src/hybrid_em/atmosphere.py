@@ -29,7 +29,8 @@ def troposphere_density_kg_m3(altitude_m: float | np.ndarray) -> np.ndarray:
 def isa_temperature_k(altitude_m: float | np.ndarray) -> np.ndarray:
     """ISA temperature: linear lapse in the troposphere, isothermal lower stratosphere."""
     h = np.clip(np.asarray(altitude_m, dtype=float), None, STRATOSPHERE_TOP_M)
-    return np.where(h <= TROPOPAUSE_M, T0_K - LAPSE_K_PER_M * h, T0_K - LAPSE_K_PER_M * TROPOPAUSE_M)
+    return np.where(h <= TROPOPAUSE_M, T0_K - LAPSE_K_PER_M * h,
+                    T0_K - LAPSE_K_PER_M * TROPOPAUSE_M)
 
 
 def isa_density_kg_m3(altitude_m: float | np.ndarray) -> np.ndarray:

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import cast
 
 import numpy as np
 
 from .mission import Mission
 from .params import Scenario
-from .program import HorizonProgram
+from .program import Architecture, HorizonProgram
 
 SAMPLE_INTERVALS_S = (10.0, 30.0, 60.0, 120.0)
 
@@ -17,7 +18,7 @@ def random_scenario(rng: np.random.Generator, base: Scenario | None = None,
                     architecture: str | None = None) -> Scenario:
     """A scenario with battery mass, initial mass, beta1, R and delta drawn at random."""
     base = base or Scenario()
-    arch = architecture or str(rng.choice(["parallel", "series"]))
+    arch = cast(Architecture, architecture or str(rng.choice(["parallel", "series"])))
     battery = dataclasses.replace(
         base.battery, mass_kg=float(rng.uniform(300.0, 3000.0)),
         resistance_ohm=float(rng.uniform(0.01, 0.08)))

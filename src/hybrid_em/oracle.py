@@ -71,7 +71,8 @@ def solve_oracle(program: HorizonProgram, solver: str = "CLARABEL",
             cons.append(u[idx] <= cp.multiply(1.0 / k1[idx], pc[idx] - k0[idx]))
         if np.any(quad):
             idx = np.flatnonzero(quad)
-            root = cp.sqrt(k1[idx] ** 2 - 4 * k2[idx] * k0[idx] + cp.multiply(4 * k2[idx], pc[idx]))
+            root = cp.sqrt(k1[idx] ** 2 - 4 * k2[idx] * k0[idx]
+                           + cp.multiply(4 * k2[idx], pc[idx]))
             cons.append(u[idx] <= cp.multiply(1.0 / (2 * k2[idx]), root - k1[idx]))
         t = cp.Variable(n, name="gas_turbine_power_mw")
         cons.append(t >= drive - u)

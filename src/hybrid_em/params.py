@@ -172,12 +172,12 @@ class ModelOptions:
     """Modelling choices where the paper and the authors' code differ, or the paper is silent."""
 
     kinetic_term: KineticTerm = "half_delta_v2"
-    """Kinetic drive-power term: the paper's 1/2*Delta(v^2)/delta or the code's v*Delta(v)/delta."""
+    """Kinetic drive-power term: the paper's 1/2*Delta(v^2) or the code's v*Delta(v)."""
     atmosphere: AtmosphereModel = "cruise_reference"
     """'cruise_reference': one density at reference_altitude_m (the authors'); 'isa': rho(h)."""
     reference_altitude_m: float = 12750.0
     horizon_grid: HorizonGrid = "paper"
-    """'paper': N = ceil(T/delta) - k steps; 'code': the T/delta + 1 points of the authors' grid."""
+    """'paper': N = ceil(T/delta) - k steps; 'code': the authors' T/delta + 1 points."""
     windmilling: bool = False
     windmilling_efficiency: float = 0.5
     battery_upper_bound: BatteryUpperBound = "drive_power_prior"
@@ -198,7 +198,8 @@ class ModelOptions:
         )
         _nonnegative("options.reference_altitude_m", self.reference_altitude_m)
         if not 0.0 <= self.windmilling_efficiency <= 1.0:
-            _fail("options.windmilling_efficiency", self.windmilling_efficiency, "must be in [0, 1]")
+            _fail("options.windmilling_efficiency", self.windmilling_efficiency,
+                  "must be in [0, 1]")
 
 
 @dataclass(frozen=True)

@@ -87,7 +87,7 @@ class PredictionModelPlant:
         floored = bool(prog.bounds.floor_drive_power[k])
         demand = max(drive, 0.0) if floored else drive
         motor = prog.motor_map
-        k0, k1, k2 = float(motor.c0[k]), float(motor.c1[k]), float(motor.c2[k])
+        k0, k1, k2 = (float(np.asarray(c)[k]) for c in (motor.c0, motor.c1, motor.c2))
         gt_lo, gt_up = pt.gas_turbine_power_bounds_mw
         pc_max = battery.max_output_power_mw(u, r)
         if setpoint is None:

@@ -176,7 +176,8 @@ class PointMassPlant:
         refs = list(zip(ref.airspeed_m_s.tolist(), ref.airspeed_rate_m_s2.tolist(),
                         ref.flight_path_angle_rad.tolist(),
                         ref.flight_path_angle_rate_rad_s.tolist()))
-        x = (st.airspeed_m_s, st.flight_path_angle_rad, st.altitude_m, st.mass_kg)
+        x: tuple[float, ...] = (st.airspeed_m_s, st.flight_path_angle_rad, st.altitude_m,
+                                st.mass_kg)
         # Integrals over the step of: drive, gas turbine, motor, generator power, shortfall.
         acc = [0.0] * 5
         err_v, err_g = self.max_tracking_error
@@ -225,7 +226,7 @@ class PointMassPlant:
         prog = self.mission.program
         u, r = prog.voltage_v, prog.resistance_ohm
         motor = prog.motor_map
-        k0, k1, k2 = float(motor.c0[k]), float(motor.c1[k]), float(motor.c2[k])
+        k0, k1, k2 = (float(np.asarray(c)[k]) for c in (motor.c0, motor.c1, motor.c2))
         if setpoint is None:
             pc_request = 0.0 if prog.architecture == "series" else k0
         else:

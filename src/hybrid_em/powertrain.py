@@ -34,8 +34,8 @@ class QuadraticMap:
     def monotone(self, x: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Value, first and second derivative of the non-decreasing extension."""
         x = np.maximum(np.asarray(x, dtype=float), self.vertex())
-        value = self.c0 + (self.c1 + self.c2 * x) * x
-        d1 = self.c1 + 2.0 * self.c2 * x
+        value = np.asarray(self.c0 + (self.c1 + self.c2 * x) * x, dtype=float)
+        d1 = np.asarray(self.c1 + 2.0 * self.c2 * x, dtype=float)
         d2 = np.broadcast_to(2.0 * np.asarray(self.c2, dtype=float), np.shape(x)).copy()
         return value, d1, d2
 

@@ -49,7 +49,7 @@ class FlightProfile:
         return self._h(np.clip(t_s, 0.0, self.duration_s))
 
     def n_steps(self, sample_interval_s: float, grid: HorizonGrid = "paper") -> int:
-        """Decision steps of the whole mission: ceil(T/delta), or T/delta + 1 on the code's grid."""
+        """Decision steps of the mission: ceil(T/delta), or T/delta + 1 on the code's grid."""
         ratio = self.duration_s / sample_interval_s
         base = math.ceil(ratio - 1e-9)
         return base + 1 if grid == "code" else base

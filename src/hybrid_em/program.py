@@ -153,20 +153,20 @@ class HorizonProgram:
                 bad(key, "NaN/inf", "must be finite")
         if np.any(np.asarray(self.drive.eta2_mw_per_kg2) < 0):
             bad("drive_power.eta2_mw_per_kg2", "< 0", "must be >= 0 (drive power convex in m)")
-        for key, value, positive in (
+        for key, raw, positive in (
                 ("fuel_map.beta0_kg_s", self.fuel_map.c0, False),
                 ("fuel_map.beta1_kg_mj", self.fuel_map.c1, True),
                 ("fuel_map.beta2_kg_s_mw2", self.fuel_map.c2, False),
                 ("generator_map.nu0_mw", self.generator_map.c0, False),
                 ("generator_map.nu1", self.generator_map.c1, True),
                 ("generator_map.nu2_per_mw", self.generator_map.c2, False)):
-            v = float(np.asarray(value))
-            if not math.isfinite(v):
-                bad(key, v, "must be finite")
-            if positive and v <= 0:
-                bad(key, v, "must be > 0")
-            if key.endswith(("beta2_kg_s_mw2", "nu2_per_mw")) and v < 0:
-                bad(key, v, "must be >= 0 (convex map)")
+            coef = float(np.asarray(raw))
+            if not math.isfinite(coef):
+                bad(key, coef, "must be finite")
+            if positive and coef <= 0:
+                bad(key, coef, "must be > 0")
+            if key.endswith(("beta2_kg_s_mw2", "nu2_per_mw")) and coef < 0:
+                bad(key, coef, "must be >= 0 (convex map)")
         if np.any(np.asarray(self.motor_map.c1) <= 0):
             bad("motor_map.kappa1", "<= 0", "must be > 0")
         if np.any(np.asarray(self.motor_map.c2) < 0):
@@ -179,14 +179,14 @@ class HorizonProgram:
         if self.series_generator_floor not in ("monotonicity", "zero_generator_power"):
             bad("series_generator_floor", self.series_generator_floor,
                 "must be 'monotonicity' or 'zero_generator_power'")
-        b = self.bounds
-        if np.any(b.fuel_rate_low_kg_s > b.fuel_rate_up_kg_s + 1e-12):
+        bnd = self.bounds
+        if np.any(bnd.fuel_rate_low_kg_s > bnd.fuel_rate_up_kg_s + 1e-12):
             bad("gas_turbine_power_bounds_mw", list(self.gas_turbine_power_bounds_mw),
                 "upper bound lies below the gas turbine's effective minimum")
         # Demand that cannot be met even with the battery flat out and the turbine at maximum.
-        phi_min = self.fuel_rate(np.full(n, self.initial_mass_kg), b.battery_power_up_mw)
-        worst = int(np.argmax(phi_min - b.fuel_rate_up_kg_s))
-        if phi_min[worst] > b.fuel_rate_up_kg_s[worst] * (1 + 1e-9) + 1e-12:
+        phi_min = self.fuel_rate(np.full(n, self.initial_mass_kg), bnd.battery_power_up_mw)
+        worst = int(np.argmax(phi_min - bnd.fuel_rate_up_kg_s))
+        if phi_min[worst] > bnd.fuel_rate_up_kg_s[worst] * (1 + 1e-9) + 1e-12:
             demand = float(self.prior_drive_power_mw[worst])
             bad(f"drive_power[{worst}]", round(demand, 6),
                 "exceeds what the gas turbine and motor can deliver at their upper bounds")
@@ -203,7 +203,7 @@ class HorizonProgram:
 
     @cached_property
     def prior_drive_power_mw(self) -> np.ndarray:
-        """Drive power at the current mass held over the horizon (the paper's a-priori estimate)."""
+        """Drive power at the current mass held over the horizon (the a-priori estimate)."""
         return self.drive.power_mw(self.initial_mass_kg)
 
     @cached_property
@@ -362,7 +362,8 @@ class HorizonProgram:
             m -= self.n_systems * self.delta * phi[i]
         return mass, phi
 
-    def power_split(self, mass_kg: np.ndarray, battery_power_mw: np.ndarray) -> dict[str, np.ndarray]:
+    def power_split(self, mass_kg: np.ndarray,
+                    battery_power_mw: np.ndarray) -> dict[str, np.ndarray]:
         """Derived powers of a plan (MW): drive, battery output, and per architecture the rest."""
         m = np.asarray(mass_kg, dtype=float)
         pb = np.asarray(battery_power_mw, dtype=float)
@@ -384,7 +385,7 @@ class HorizonProgram:
     def tail(self, k: int, initial_mass_kg: float, initial_energy_mj: float) -> "HorizonProgram":
         """The program from step k on, with a new initial state (shrinking horizon)."""
         def cut(x: np.ndarray | float) -> np.ndarray | float:
-            return x[k:] if np.ndim(x) else x
+            return np.asarray(x)[k:] if np.ndim(x) else x
 
         motor = QuadraticMap(cut(self.motor_map.c0), cut(self.motor_map.c1),
                              cut(self.motor_map.c2))

@@ -9,7 +9,7 @@ from .closed_loop import ClosedLoopResult, fly
 from .mpc import MpcSettings
 from .params import Scenario, load_scenario
 
-PAPER_TABLE2_KG = {
+PAPER_TABLE2_KG: dict[str, Any] = {
     "parallel": {"cdcs": 2152.0, "constant_mass": 2123.0, "variable_mass": 2115.0},
     "series": {"cdcs": 2231.0, "constant_mass": 2192.0, "variable_mass": 2188.0},
     "conventional": 2403.0,
