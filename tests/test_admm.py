@@ -217,3 +217,21 @@ def test_settings_validation_names_the_field() -> None:
         AdmmSettings(penalty_scaling="magic")
     with pytest.raises(ValueError, match="admm.eps_rel"):
         AdmmSettings(eps_abs=0.0, eps_rel=0.0)
+
+
+def test_status_error_on_a_non_finite_iterate() -> None:
+    program = Mission(Scenario()).program
+    first = solve_admm_with_state(program, AdmmSettings(max_iterations=20, check_interval=10))
+    assert first.state is not None
+    poisoned = first.state.shifted(0)
+    poisoned.lam[0][:] = np.nan
+    res = solve_admm(program, warm_start=poisoned)
+    assert res.status == SolverStatus.ERROR
+    assert "non-finite" in res.message
+    assert not res.success and res.horizon == 0
+
+
+def test_oracle_status_error_when_its_solver_is_missing() -> None:
+    res = solve_oracle(Mission(Scenario()).program, solver="NO_SUCH_SOLVER")
+    assert res.status == SolverStatus.ERROR
+    assert "solver failed" in res.message

@@ -279,13 +279,15 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
             pb_lo, pb_up, phi_lo, phi_up, step, delta, settings.over_relaxation,
             settings.newton_steps, m_floor, out)
         iteration += batch
-        if not (np.all(np.isfinite(st.pb)) and np.all(np.isfinite(st.mass))):
-            status = SolverStatus.ERROR
-            message = f"iterate became non-finite by iteration {iteration}"
-            break
         r_blocks = [float(np.linalg.norm(out[k])) for k in range(5)]
         r_norm = math.sqrt(sum(x * x for x in r_blocks))
         s_norm = math.hypot(float(np.linalg.norm(out[5])), float(np.linalg.norm(out[6])))
+        # A NaN anywhere (iterate, multipliers) reaches the residuals within one batch.
+        if not (math.isfinite(r_norm) and math.isfinite(s_norm)
+                and np.all(np.isfinite(st.pb)) and np.all(np.isfinite(st.mass))):
+            status = SolverStatus.ERROR
+            message = f"iterate became non-finite by iteration {iteration}"
+            break
         f, f_m, f_p, burnt, used = out[7], out[8], out[9], out[10], out[11]
         scale_p = [
             max(float(np.linalg.norm(f)), float(np.linalg.norm(st.chi - st.xi))),

@@ -1,0 +1,36 @@
+"""House style as a test: ruff (pyflakes and pycodestyle at 99 columns) on every package and
+mypy on the core. Skipped only where the tools are not installed (make test installs both)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PYTHON_TREES = ["src", "tests", "hybrid_em_node", "plant_sim", "benchmarks", "studies"]
+
+
+def _tool(name: str) -> str:
+    exe = Path(sys.executable).with_name(name)
+    found = str(exe) if exe.exists() else shutil.which(name)
+    if not found:
+        pytest.skip(f"{name} is not installed")
+    return found
+
+
+def test_ruff_clean() -> None:
+    proc = subprocess.run(
+        [_tool("ruff"), "check", "--isolated", "--line-length", "99", "--select", "E,F,W",
+         "--no-cache", *PYTHON_TREES], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_mypy_clean_core() -> None:
+    proc = subprocess.run(
+        [_tool("mypy"), "--ignore-missing-imports", "--no-incremental", "src/hybrid_em"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
