@@ -35,3 +35,17 @@ def pytest_report_header(config) -> str:  # noqa: ANN001 (pytest hook signature)
         f"RMW_IMPLEMENTATION={os.environ['RMW_IMPLEMENTATION']} "
         f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
     )
+
+
+def pytest_sessionfinish(session, exitstatus) -> None:  # noqa: ANN001 (pytest hook signature)
+    """Remove Fast DDS shared-memory segments left by processes the tests killed (SIGKILL tests,
+    the flight's last-resort kill). ``fastdds shm clean`` removes only segments no live process
+    holds, so concurrent runs are not disturbed."""
+    import shutil
+    import subprocess
+    import sys
+
+    exe = Path(sys.executable).with_name("fastdds")
+    tool = str(exe) if exe.exists() else shutil.which("fastdds")
+    if tool:
+        subprocess.run([tool, "shm", "clean"], capture_output=True, timeout=30, check=False)
