@@ -16,7 +16,11 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>hybrid_em_msgs</exec_depend>
+  <!-- Not rosdep keys, installed with pip from the repository root (make venv does it): the core
+       library `hybrid_em` (pip install -e .) and `rosbags`, which the recorder writes with. -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
