@@ -48,7 +48,7 @@ def _monotone(c0, c1, c2, x):  # type: ignore[no-untyped-def]
     return c0 + (c1 + c2 * x) * x, c1 + 2.0 * c2 * x, 2.0 * c2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fphi_terms(model, i, m, pb):  # type: ignore[no-untyped-def]
     """(f, f_m, f_mm, f_p, f_pp) of step i at (m, P_b)."""
     (arch, eta2, eta1, eta0, floor, a_bat, k0, k1, k2, nu0, nu1, nu2, b0, b1, b2) = model
@@ -96,7 +96,7 @@ def fphi_terms(model, i, m, pb):  # type: ignore[no-untyped-def]
     return g0, g1 * ym, g2 * ym * ym + g1 * ymm, g1 * yp, g2 * yp * yp + g1 * ypp
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fphi(model, i, m, pb):  # type: ignore[no-untyped-def]
     return fphi_terms(model, i, m, pb)[0]
 
@@ -142,7 +142,7 @@ def structured_solve(ld, le, c, out):  # type: ignore[no-untyped-def]
 # ------------------------------------------------------------------------ iterations
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _scalar_newton(model, i, m, pb, a, s1, s2, target, lo, hi, wrt_mass, steps,
                    terms):  # type: ignore[no-untyped-def]
     """Safeguarded Newton on s1/2 (a + f)^2 + s2/2 (x - target)^2 over x = m or P_b.
