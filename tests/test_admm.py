@@ -235,3 +235,9 @@ def test_oracle_status_error_when_its_solver_is_missing() -> None:
     res = solve_oracle(Mission(Scenario()).program, solver="NO_SUCH_SOLVER")
     assert res.status == SolverStatus.ERROR
     assert "solver failed" in res.message
+
+
+def test_compile_kernel_runs_the_kernel() -> None:
+    from hybrid_em.admm import compile_kernel
+
+    assert compile_kernel() > 0.0

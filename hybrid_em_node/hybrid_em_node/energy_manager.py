@@ -36,7 +36,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 
-from hybrid_em.admm import AdmmSettings
+from hybrid_em.admm import AdmmSettings, compile_kernel
 from hybrid_em.mission import Mission
 from hybrid_em.mpc import PLANNERS, MpcDecision, MpcSettings, ShrinkingHorizonMPC
 from hybrid_em.params import PARAMETER_SETS, ConfigError, load_scenario
@@ -177,6 +177,14 @@ class EnergyManagerNode(Node):
         self.get_logger().info(
             f"{scenario.name} {scenario.architecture}, delta {scenario.sample_interval_s:g} s, "
             f"{self.mission.n_steps} steps, solver {self.config.solver}")
+        # Compile the ADMM kernel as soon as the executor runs, not inside the first step.
+        self._warm_up_timer = self.create_timer(0.0, self._warm_up)
+
+    def _warm_up(self) -> None:
+        self._warm_up_timer.cancel()
+        self.destroy_timer(self._warm_up_timer)
+        seconds = compile_kernel()
+        self.get_logger().info(f"ADMM kernel ready in {seconds:.2f} s")
 
     # ------------------------------------------------------------------ parameters
 

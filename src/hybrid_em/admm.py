@@ -207,6 +207,23 @@ def _initial_penalties(program: HorizonProgram, settings: AdmmSettings) -> np.nd
     return _scales(program).penalties(program, settings.penalty_weights)
 
 
+def compile_kernel() -> float:
+    """Compile (or load from numba's cache) the ADMM kernel now; returns the seconds it took.
+
+    The first solve in a process otherwise pays it (several seconds on a fresh machine, then
+    cached on disk): a node calls this at start-up, before the first state arrives.
+    """
+    from .mission import Mission
+    from .params import Scenario
+
+    t0 = time.perf_counter()
+    program = Mission(Scenario(sample_interval_s=600.0)).program  # 6 steps, not trivial
+    res = solve_admm(program, AdmmSettings(max_iterations=10, check_interval=10))
+    if res.iterations == 0:  # pragma: no cover - the instance above always iterates
+        raise RuntimeError(f"kernel warm-up did not iterate: {res.message}")
+    return time.perf_counter() - t0
+
+
 def solve_admm(program: HorizonProgram, settings: AdmmSettings | None = None,
                warm_start: AdmmState | None = None) -> SolveResult:
     """Solve (30) by ADMM; see :func:`solve_admm_with_state` for warm starts."""
