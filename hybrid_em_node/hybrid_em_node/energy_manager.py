@@ -189,17 +189,9 @@ class EnergyManagerNode(Node):
     # ------------------------------------------------------------------ parameters
 
     def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
-        why = parameters.check(PARAMETERS, params)
-        if why is None and self._declared:
-            proposed = EnergyManagerConfig.from_values(parameters.values(self, PARAMETERS,
-                                                                         params))
-            try:
-                proposed.mpc_settings()
-            except ValueError as exc:
-                why = str(exc)
-        if why is not None:
-            self.get_logger().warning(f"parameter refused: {why}")
-        return SetParametersResult(successful=why is None, reason=why or "")
+        return parameters.on_set_result(
+            self, PARAMETERS, params, self._declared,
+            lambda v: EnergyManagerConfig.from_values(v).mpc_settings())
 
     def _on_parameters_set(self, params: list[Any]) -> None:
         if not self._declared or not hasattr(self, "mpc"):

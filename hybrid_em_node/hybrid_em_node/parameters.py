@@ -12,7 +12,7 @@ parameter, so a bad value is refused whether it comes from a params file, ``-p``
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -121,3 +121,22 @@ def values(node: Any, specs: Iterable[ParamSpec],
         if p.name in out:
             out[p.name] = p.value
     return out
+
+
+def on_set_result(node: Any, specs: Sequence[ParamSpec], parameters: Iterable[Any],
+                  declared: bool, validate: Callable[[dict[str, Value]], object]) -> Any:
+    """The SetParametersResult for an on-set callback: every value against its spec, then (once
+    the node has declared its parameters) the whole resulting configuration through
+    ``validate``, which raises ValueError to refuse it. A refusal is logged with its reason."""
+    from rcl_interfaces.msg import SetParametersResult
+
+    parameters = list(parameters)
+    why = check(specs, parameters)
+    if why is None and declared:
+        try:
+            validate(values(node, specs, parameters))
+        except ValueError as exc:
+            why = str(exc)
+    if why is not None:
+        node.get_logger().warning(f"parameter refused: {why}")
+    return SetParametersResult(successful=why is None, reason=why or "")

@@ -279,16 +279,9 @@ class PlantSimNode(Node):
         parameters.declare(self, PARAMETERS)
 
     def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
-        why = parameters.check(PARAMETERS, params)
-        if why is None and self._declared:
-            proposed = PlantSimConfig.from_values(parameters.values(self, PARAMETERS, params))
-            try:
-                proposed.plant_settings()
-            except ValueError as exc:
-                why = str(exc)
-        if why is not None:
-            self.get_logger().warning(f"parameter refused: {why}")
-        return SetParametersResult(successful=why is None, reason=why or "")
+        return parameters.on_set_result(
+            self, PARAMETERS, params, self._declared,
+            lambda v: PlantSimConfig.from_values(v).plant_settings())
 
     def _on_parameters_set(self, params: list[Any]) -> None:
         if not self._declared or not hasattr(self, "plant"):

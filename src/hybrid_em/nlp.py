@@ -383,15 +383,8 @@ class _Nlp:
         # Power balance (13)/(14) on the steps with positive drive power.
         idx = self.demand_steps
         if idx.size:
-            dem, dem1 = self.demand(d)
-            k = np.arange(idx.size)
-            jac = np.zeros((idx.size, self.nz))
-            jac[k, self.off["p1"] + idx] = 1.0
-            jac[k, self.off["p2"] + idx] = 1.0
-            jac[k, self.off["m"] + idx] = -dem1[idx] * d_m[idx]
-            if self.aero is not None:
-                jac[k, self.off["a"] + idx] = -dem1[idx] * d_a[idx]
-            rows.append(p1[idx] + p2[idx] - dem[idx])
+            row, jac = self._balance(idx, p1, p2, d, d_m, d_a)
+            rows.append(row)
             jacs.append(jac)
         # Mass dynamics (5), scaled to MW of turbine power: m_{i+1} - m_i + n delta f(P_gt).
         if n > 1:
@@ -418,13 +411,9 @@ class _Nlp:
         jacs.append(jac)
         return np.concatenate(rows), self._cols(np.vstack(jacs))
 
-    def inequalities(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Descent steps: the sources deliver at least the demand at P_drv and (windmilling
-        off) at zero drive power, i.e. at least the demand at max(P_drv, 0)."""
-        z = self.z_of(x)
-        p1, p2, m, _, alpha = self.split(z)
-        idx = self.descent_steps
-        d, d_m, d_a = self.drive(m, alpha)
+    def _balance(self, idx: np.ndarray, p1: np.ndarray, p2: np.ndarray, d: np.ndarray,
+                 d_m: np.ndarray, d_a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Sources minus demand, P1 + P2 - demand(P_drv), on steps idx, with its Jacobian."""
         dem, dem1 = self.demand(d)
         k = np.arange(idx.size)
         jac = np.zeros((idx.size, self.nz))
@@ -433,7 +422,17 @@ class _Nlp:
         jac[k, self.off["m"] + idx] = -dem1[idx] * d_m[idx]
         if self.aero is not None:
             jac[k, self.off["a"] + idx] = -dem1[idx] * d_a[idx]
-        rows = [p1[idx] + p2[idx] - dem[idx]]
+        return p1[idx] + p2[idx] - dem[idx], jac
+
+    def inequalities(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Descent steps: the sources deliver at least the demand at P_drv and (windmilling
+        off) at zero drive power, i.e. at least the demand at max(P_drv, 0)."""
+        z = self.z_of(x)
+        p1, p2, m, _, alpha = self.split(z)
+        idx = self.descent_steps
+        d, d_m, d_a = self.drive(m, alpha)
+        row, jac = self._balance(idx, p1, p2, d, d_m, d_a)
+        rows = [row]
         jacs = [jac]
         fl = self.floored_steps
         if fl.size:
