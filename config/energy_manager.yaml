@@ -14,3 +14,4 @@ energy_manager:
     penalty_update_interval: 20 # ADMM iterations between penalty updates; 0 = off
     warm_start: true            # warm-start ADMM from the previous step's iterate
     fallback_solver: oracle     # 'oracle' or 'none'
+    energy_reserve: 0.0         # battery energy per system kept above E_low when planning (J)

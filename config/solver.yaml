@@ -5,6 +5,7 @@ solver: admm                  # admm | oracle | constant_mass
 warm_start: true              # start each step from the previous solution shifted by one
 fallback_solver: oracle       # oracle | none: tried when the primary solve is unusable
 accept_max_iterations: true   # use an iteration-limited plan if its repaired version is feasible
+energy_reserve_mj: 0.0        # plan against E_low + reserve (noise, model mismatch), per system
 admm:
   eps_abs: 0.0
   eps_rel: 1.0e-6             # the paper's closed loop used 5e-6 with its own normalisers

@@ -110,3 +110,21 @@ def test_mpc_falls_back_to_the_oracle_then_to_battery_idle() -> None:
     d2 = idle.step(0, 42000.0, 1487.5)
     assert d2.fallback and "battery idle" in d2.fallback_reason
     assert d2.setpoint.battery_power_mw == pytest.approx(0.0)
+
+
+def test_energy_reserve_keeps_the_true_energy_above_e_low_under_noise() -> None:
+    from hybrid_em.plant import PlantSettings, make_plant
+
+    sc = Scenario()
+    lo = sc.battery.energy_bounds_mj[0]
+    finals = []
+    for reserve in (0.0, 6.0):
+        plant = make_plant(Mission(sc), PlantSettings(energy_noise_std_mj=2.0, seed=2))
+        res = fly(sc, "admm", MpcSettings(energy_reserve_mj=reserve), plant=plant)
+        finals.append(plant.true_state.energy_mj)  # type: ignore[attr-defined]
+        assert plant.true_state.energy_mj >= lo  # type: ignore[attr-defined]
+        assert res.fuel_kg > 0
+    # The reserve is left in the battery (within the noise).
+    assert finals[1] - finals[0] == pytest.approx(6.0, abs=1.0)
+    with pytest.raises(ValueError, match="mpc.energy_reserve_mj"):
+        MpcSettings(energy_reserve_mj=-1.0)

@@ -78,6 +78,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "Solver tried when the primary plan is unusable and no previous plan can be "
               "held; 'none' goes straight to battery idle (1)",
               choices=("oracle", "none")),
+    ParamSpec("energy_reserve", 0.0,
+              "Battery energy per system kept above E_low when planning, a margin for "
+              "measurement noise and model mismatch (J)", low=0.0, high=1e12),
 )
 STRUCTURAL = tuple(s.name for s in PARAMETERS if s.read_only)
 
@@ -104,6 +107,8 @@ class EnergyManagerConfig:
     """Warm-start ADMM from the previous step."""
     fallback_solver: str
     """'oracle' or 'none'."""
+    energy_reserve_j: float
+    """Planning margin above E_low, per system (J)."""
 
     @classmethod
     def from_values(cls, v: dict[str, Any]) -> "EnergyManagerConfig":
@@ -112,7 +117,8 @@ class EnergyManagerConfig:
                    eps_rel=float(v["eps_rel"]), max_iterations=int(v["max_iterations"]),
                    penalty_update_interval=int(v["penalty_update_interval"]),
                    warm_start=bool(v["warm_start"]),
-                   fallback_solver=str(v["fallback_solver"]))
+                   fallback_solver=str(v["fallback_solver"]),
+                   energy_reserve_j=float(v["energy_reserve"]))
 
     def mpc_settings(self) -> MpcSettings:
         """The core's MPC settings (raises ValueError on a combination the core refuses)."""
@@ -120,7 +126,8 @@ class EnergyManagerConfig:
                                    max_iterations=self.max_iterations,
                                    penalty_update_interval=self.penalty_update_interval)
         return MpcSettings(solver=self.solver, admm=admm, warm_start=self.warm_start,
-                           fallback_solver=self.fallback_solver)
+                           fallback_solver=self.fallback_solver,
+                           energy_reserve_mj=self.energy_reserve_j / conversions.J_PER_MJ)
 
 
 def shifted_plan(plan: SolveResult, shift: int) -> SolveResult:

@@ -9,6 +9,7 @@ carries the demand. Each decision says whether it fell back and why.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -40,8 +41,14 @@ class MpcSettings:
     """Tried when the primary solve is unusable; 'none' disables it."""
     accept_max_iterations: bool = True
     """Use a plan that hit the iteration limit when its repaired version is feasible."""
+    energy_reserve_mj: float = 0.0
+    """Plan against E_low + reserve (per system): a margin for measurement noise and model
+    mismatch, so that the true energy stays above E_low when the measured one is off."""
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.energy_reserve_mj) and self.energy_reserve_mj >= 0):
+            raise ValueError(f"mpc.energy_reserve_mj={self.energy_reserve_mj!r}: must be a "
+                             "finite number >= 0")
         if self.solver not in PLANNERS:
             raise ValueError(f"mpc.solver={self.solver!r}: must be one of {list(PLANNERS)}")
         if self.fallback_solver not in ("oracle", "none"):
@@ -66,8 +73,6 @@ class MpcDecision:
 
 def constant_mass_program(program: HorizonProgram) -> HorizonProgram:
     """The program with the drive power frozen at the current mass (no mass dependence)."""
-    import dataclasses
-
     from .aircraft import DrivePowerCoefficients
 
     n = program.horizon
@@ -112,6 +117,10 @@ class ShrinkingHorizonMPC:
             raise ValueError(f"measured state (mass_kg={mass_kg}, energy_mj={energy_mj}): "
                              "must be finite")
         program = self.mission.program_at(k, mass_kg, energy_mj)
+        if self.settings.energy_reserve_mj > 0:
+            lo, up = program.energy_bounds_mj
+            program = dataclasses.replace(
+                program, energy_bounds_mj=(min(lo + self.settings.energy_reserve_mj, up), up))
         planned = constant_mass_program(program) if self.settings.solver == "constant_mass" \
             else program
         primary = self._solve(planned, k)
