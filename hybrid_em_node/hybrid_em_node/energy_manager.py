@@ -39,7 +39,7 @@ from rclpy.node import Node
 from hybrid_em.admm import AdmmSettings, compile_kernel
 from hybrid_em.mission import Mission
 from hybrid_em.mpc import PLANNERS, MpcDecision, MpcSettings, ShrinkingHorizonMPC
-from hybrid_em.params import PARAMETER_SETS, ConfigError, load_scenario
+from hybrid_em.params import ConfigError, load_scenario
 from hybrid_em.result import SolveResult, SolverStatus
 from hybrid_em.setpoint import Setpoint
 
@@ -50,16 +50,7 @@ from .parameters import ParamSpec
 _ADMM = AdmmSettings()
 
 PARAMETERS: tuple[ParamSpec, ...] = (
-    ParamSpec("params_set", "paper",
-              "Scenario: a parameter set of hybrid_em (" + ", ".join(PARAMETER_SETS) +
-              ") or the path of a scenario YAML (1)",
-              read_only=True, constraints="a set name or an existing YAML path"),
-    ParamSpec("architecture", "parallel",
-              "Propulsion architecture; must match the plant's (1)",
-              read_only=True, choices=("parallel", "series")),
-    ParamSpec("sample_interval", 60.0,
-              "Decision interval delta; must match the plant's step (s)",
-              read_only=True, low=0.1, high=3600.0),
+    *parameters.scenario_specs("plant"),
     ParamSpec("solver", "admm",
               "Planner: 'admm' (Section V), 'oracle' (CVXPY reference) or 'constant_mass' "
               "(ADMM with the mass frozen over the horizon) (1)",

@@ -140,3 +140,22 @@ def on_set_result(node: Any, specs: Sequence[ParamSpec], parameters: Iterable[An
     if why is not None:
         node.get_logger().warning(f"parameter refused: {why}")
     return SetParametersResult(successful=why is None, reason=why or "")
+
+
+def scenario_specs(peer: str) -> tuple[ParamSpec, ...]:
+    """The structural parameters every node flying the same mission shares (read-only);
+    ``peer`` names the node whose values they must match, for the descriptions."""
+    from hybrid_em.params import PARAMETER_SETS
+
+    return (
+        ParamSpec("params_set", "paper",
+                  "Scenario: a parameter set of hybrid_em (" + ", ".join(PARAMETER_SETS) +
+                  ") or the path of a scenario YAML (1)",
+                  read_only=True, constraints="a set name or an existing YAML path"),
+        ParamSpec("architecture", "parallel",
+                  f"Propulsion architecture; must match the {peer}'s (1)",
+                  read_only=True, choices=("parallel", "series")),
+        ParamSpec("sample_interval", 60.0,
+                  f"Decision interval delta, the plant's step; must match the {peer}'s (s)",
+                  read_only=True, low=0.1, high=3600.0),
+    )

@@ -44,8 +44,7 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from hybrid_em.mission import Mission
-from hybrid_em.params import PARAMETER_SETS, Scenario, load_flight_plan, \
-    load_scenario
+from hybrid_em.params import Scenario, load_flight_plan, load_scenario
 from hybrid_em.plant import PHYSICS, Plant, PlantSettings, PlantState, make_plant
 from hybrid_em.setpoint import Setpoint
 from hybrid_em_node import conversions, interfaces, parameters
@@ -60,16 +59,7 @@ TIMEOUT_POLICIES = ("hold_last", "battery_idle")
 WARN_THROTTLE_S = 2.0
 
 PARAMETERS: tuple[ParamSpec, ...] = (
-    ParamSpec("params_set", "paper",
-              "Scenario: a parameter set of hybrid_em (" + ", ".join(PARAMETER_SETS) +
-              ") or the path of a scenario YAML (1)",
-              read_only=True, constraints="a set name or an existing YAML path"),
-    ParamSpec("architecture", "parallel",
-              "Propulsion architecture; must match the energy manager's (1)",
-              read_only=True, choices=("parallel", "series")),
-    ParamSpec("sample_interval", 60.0,
-              "Step of the plant, the decision interval delta; must match the energy "
-              "manager's (s)", read_only=True, low=0.1, high=3600.0),
+    *parameters.scenario_specs("energy manager"),
     ParamSpec("flight_plan_file", "",
               "YAML file with the guidance waypoints (hybrid_em flight_plan format); empty: "
               "the parameter set's flight plan (path)", read_only=True),
