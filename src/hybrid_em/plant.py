@@ -54,6 +54,16 @@ class PlantState:
     demand_shortfall_mw: float = 0.0
     """Drive power the gas turbine could not supply over the previous step (saturation)."""
 
+    @classmethod
+    def at_take_off(cls, mission: "Mission", airspeed_m_s: float, flight_path_angle_rad: float,
+                    altitude_m: float) -> "PlantState":
+        """Step 0 of a mission: take-off mass, full fuel, initial battery energy."""
+        s = mission.scenario
+        return cls(step=0, time_s=0.0, mass_kg=s.aircraft.initial_mass_kg,
+                   fuel_mass_kg=s.aircraft.fuel_mass_kg, energy_mj=s.battery.initial_energy_mj,
+                   airspeed_m_s=airspeed_m_s, flight_path_angle_rad=flight_path_angle_rad,
+                   altitude_m=altitude_m, final=mission.n_steps == 0)
+
 
 class PredictionModelPlant:
     """Steps the mission with the prediction model's physics (see module docstring)."""
@@ -63,14 +73,10 @@ class PredictionModelPlant:
         self.reset()
 
     def reset(self) -> PlantState:
-        s = self.mission.scenario
         prof = self.mission.profile
-        self.state = PlantState(
-            step=0, time_s=0.0, mass_kg=s.aircraft.initial_mass_kg,
-            fuel_mass_kg=s.aircraft.fuel_mass_kg, energy_mj=s.battery.initial_energy_mj,
-            airspeed_m_s=float(prof.airspeed_m_s[0]),
-            flight_path_angle_rad=float(prof.flight_path_angle_rad[0]),
-            altitude_m=float(prof.altitude_m[0]), final=self.mission.n_steps == 0)
+        self.state = PlantState.at_take_off(
+            self.mission, float(prof.airspeed_m_s[0]), float(prof.flight_path_angle_rad[0]),
+            float(prof.altitude_m[0]))
         return self.state
 
     def advance(self, setpoint: Setpoint | None) -> PlantState:

@@ -140,14 +140,10 @@ class PointMassPlant:
     # ------------------------------------------------------------------ interface
 
     def reset(self) -> PlantState:
-        s = self.mission.scenario
         g0 = self.guidance.sample(np.array([0.0]))
-        self.true_state = PlantState(
-            step=0, time_s=0.0, mass_kg=s.aircraft.initial_mass_kg,
-            fuel_mass_kg=s.aircraft.fuel_mass_kg, energy_mj=s.battery.initial_energy_mj,
-            airspeed_m_s=float(g0.airspeed_m_s[0]),
-            flight_path_angle_rad=float(g0.flight_path_angle_rad[0]),
-            altitude_m=float(g0.altitude_m[0]), final=self.mission.n_steps == 0)
+        self.true_state = PlantState.at_take_off(
+            self.mission, float(g0.airspeed_m_s[0]), float(g0.flight_path_angle_rad[0]),
+            float(g0.altitude_m[0]))
         self.alpha_deg = float("nan")
         """Angle of attack at the end of the last step (deg)."""
         self.alpha_excursion_s = 0.0
