@@ -34,6 +34,9 @@ import numpy as np
 from . import admm_kernel as kernel
 from .plan import (failed_result, infeasibility_reason, make_result, repair_battery_plan,
                    trivial_plan)
+
+FEASIBILITY_TOL_KG_S = 1e-12
+"""A repaired plan whose fuel rate exceeds its upper bound by more is not a candidate."""
 from .program import HorizonProgram
 from .result import SolveResult, SolverStatus
 
@@ -69,6 +72,11 @@ class AdmmSettings:
     """Stop as stalled when the repaired fuel has not improved by stall_tolerance over this
     many iterations (0 disables)."""
     stall_tolerance: float = 1e-9
+    eps_gap: float = 1e-5
+    """Certified stop: the best repaired plan's fuel minus the Lagrangian lower bound, relative
+    to the fuel; 0 switches the certificate off (residual rule and limits only)."""
+    gap_interval: int = 20
+    """Iterations between evaluations of the lower bound (a multiple of check_interval)."""
 
     def __post_init__(self) -> None:
         def bad(key: str, value: object, rule: str) -> None:
@@ -80,7 +88,9 @@ class AdmmSettings:
                 bad(key, v, "must be a finite number >= 0")
         if self.eps_abs == 0 and self.eps_rel == 0:
             bad("eps_rel", self.eps_rel, "eps_abs and eps_rel cannot both be 0")
-        for key in ("max_iterations", "check_interval", "newton_steps"):
+        if not (math.isfinite(self.eps_gap) and self.eps_gap >= 0):
+            bad("eps_gap", self.eps_gap, "must be a finite number >= 0")
+        for key in ("max_iterations", "check_interval", "newton_steps", "gap_interval"):
             if getattr(self, key) < 1:
                 bad(key, getattr(self, key), "must be >= 1")
         for key in ("penalty_update_interval", "stall_window"):
@@ -258,126 +268,60 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
         st.phi = np.clip(st.phi, b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s)
     else:
         st = _initial_state(p, sigma0)
-    sig_lo, sig_hi = sigma0 / settings.sigma_range, sigma0 * settings.sigma_range
-
-    delta = p.delta
-    step = p.n_systems * delta
+    step = p.n_systems * p.delta
     m0 = p.initial_mass_kg
-    e0 = p.initial_energy_mj
     e_lo, e_up = p.energy_bounds_mj
-    pb_lo = np.ascontiguousarray(b.battery_power_low_mw, dtype=float)
-    pb_up = np.ascontiguousarray(b.battery_power_up_mw, dtype=float)
-    phi_lo = np.ascontiguousarray(b.fuel_rate_low_kg_s, dtype=float)
-    phi_up = np.ascontiguousarray(b.fuel_rate_up_kg_s, dtype=float)
+    pb_lo, pb_up = b.battery_power_low_mw, b.battery_power_up_mw
+    phi_lo, phi_up = b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s
     m_floor = m0 - step * float(np.sum(phi_up)) - 1.0
-    model = kernel.model_arrays(p)
     sigma = np.array(st.sigma, dtype=float)
+    fset = np.array([settings.eps_abs, settings.eps_rel, settings.eps_gap,
+                     settings.over_relaxation, settings.tau_max, settings.mu,
+                     settings.stall_tolerance, FEASIBILITY_TOL_KG_S])
+    iset = np.array([settings.max_iterations, settings.check_interval, settings.gap_interval,
+                     settings.penalty_update_interval, settings.newton_steps,
+                     settings.stall_window, int(settings.eps_gap > 0)], dtype=np.int64)
+    best = np.empty((4, n))
+    info = np.empty(8)
     lam = st.lam
-    out = np.zeros((12, n))
-
-    def factor() -> tuple[np.ndarray, ...]:
-        s1, s2, s3, s4, s5 = sigma
-        return (*kernel.tridiagonal_factor(s1 + s4, s2 * step * step, True, n),
-                *kernel.tridiagonal_factor(s5, s3 * delta * delta, False, n))
-
-    facs = factor()
-    status = SolverStatus.MAX_ITERATIONS
-    message = f"reached the iteration limit ({settings.max_iterations})"
-    r_norm = s_norm = float("nan")
-    best_fuel = math.inf
-    best_iter = 0
-    iteration = 0
-    root = math.sqrt(n)
-    while iteration < settings.max_iterations:
-        batch = min(settings.check_interval, settings.max_iterations - iteration)
-        kernel.iterate(  # type: ignore[call-arg]
-            model, batch, st.chi, st.xi, st.zeta, st.energy, st.phi, st.mass, st.pb,
-            lam[0], lam[1], lam[2], lam[3], lam[4], sigma, *facs, m0, e0, e_lo, e_up,
-            pb_lo, pb_up, phi_lo, phi_up, step, delta, settings.over_relaxation,
-            settings.newton_steps, m_floor, out)
-        iteration += batch
-        r_blocks = [float(np.linalg.norm(out[k])) for k in range(5)]
-        r_norm = math.sqrt(sum(x * x for x in r_blocks))
-        s_norm = math.hypot(float(np.linalg.norm(out[5])), float(np.linalg.norm(out[6])))
-        # A NaN anywhere (iterate, multipliers) reaches the residuals within one batch.
-        if not (math.isfinite(r_norm) and math.isfinite(s_norm)
-                and np.all(np.isfinite(st.pb)) and np.all(np.isfinite(st.mass))):
-            status = SolverStatus.ERROR
-            message = f"iterate became non-finite by iteration {iteration}"
-            break
-        f, f_m, f_p, burnt, used = out[7], out[8], out[9], out[10], out[11]
-        scale_p = [
-            max(float(np.linalg.norm(f)), float(np.linalg.norm(st.chi - st.xi))),
-            max(float(np.linalg.norm(st.mass)), float(np.linalg.norm(burnt)), m0 * root),
-            max(float(np.linalg.norm(st.energy)), float(np.linalg.norm(used)), e0 * root),
-            max(float(np.linalg.norm(st.xi)), float(np.linalg.norm(st.phi))),
-            max(float(np.linalg.norm(st.zeta)), float(np.linalg.norm(st.pb))),
-        ]
-        eps_p = [root * settings.eps_abs + settings.eps_rel * sc for sc in scale_p]
-        y1 = sigma[0] * lam[0]
-        scale_d = max(float(np.linalg.norm(f_m * y1)), float(np.linalg.norm(sigma[1] * lam[1])),
-                      float(np.linalg.norm(f_p * y1)), float(np.linalg.norm(sigma[4] * lam[4])))
-        eps_d = math.sqrt(2 * n) * settings.eps_abs + settings.eps_rel * scale_d
-        if all(rb <= ep for rb, ep in zip(r_blocks, eps_p)) and s_norm <= eps_d:
-            status = SolverStatus.OPTIMAL
-            message = f"converged in {iteration} iterations"
-            break
-        if settings.stall_window:
-            fuel = kernel.repaired_fuel(model, st.pb, pb_lo, pb_up, phi_lo, m0, e0, e_lo, e_up,
-                                        step, delta)
-            if fuel < best_fuel * (1 - settings.stall_tolerance):
-                best_fuel, best_iter = fuel, iteration
-            elif iteration - best_iter >= settings.stall_window:
-                status = SolverStatus.INACCURATE
-                message = (f"stalled: repaired fuel unchanged for {settings.stall_window} "
-                           f"iterations (residuals {r_norm:.3g}, {s_norm:.3g})")
-                break
-        if (settings.penalty_update_interval
-                and iteration % settings.penalty_update_interval < batch):
-            rel_r = max(rb / max(ep, 1e-300) for rb, ep in zip(r_blocks, eps_p))
-            rel_s = s_norm / max(eps_d, 1e-300)
-            if max(rel_r, rel_s) > 10.0:
-                new_sigma = _adapt_penalties(sigma, r_blocks, eps_p, s_norm, eps_d, settings,
-                                             sig_lo, sig_hi)
-                if np.any(new_sigma != sigma):
-                    ratio = sigma / new_sigma
-                    for k in range(5):
-                        lam[k] *= ratio[k]
-                    sigma = new_sigma
-                    facs = factor()
-    objective = step * float(np.sum(st.xi))
+    code = kernel.run(
+        kernel.model_arrays(p), st.chi, st.xi, st.zeta, st.energy, st.phi, st.mass, st.pb,
+        lam[0], lam[1], lam[2], lam[3], lam[4], sigma, sigma0 / settings.sigma_range,
+        sigma0 * settings.sigma_range, m0, p.initial_energy_mj, e_lo, e_up, pb_lo, pb_up,
+        phi_lo, phi_up, step, p.delta, m_floor, fset, iset, best, info)
     st.sigma = sigma
-    if status == SolverStatus.ERROR:
-        res = failed_result(p, name, status, message, iterations=iteration,
-                            solve_time_s=time.perf_counter() - t0)
+    iteration = int(info[kernel.O_ITER])
+    r_norm, s_norm = float(info[kernel.O_R]), float(info[kernel.O_S])
+    if code == kernel.STOP_NON_FINITE:
+        res = failed_result(p, name, SolverStatus.ERROR,
+                            f"iterate became non-finite by iteration {iteration}",
+                            iterations=iteration, solve_time_s=time.perf_counter() - t0)
         return AdmmOutcome(res, None)
-    plan = repair_battery_plan(p, st.pb) if settings.repair else np.clip(st.pb, pb_lo, pb_up)
-    res = make_result(p, name, status, message, plan, iterations=iteration,
+    fuel, bound = float(info[kernel.O_FUEL]), float(info[kernel.O_BOUND])
+    gap = fuel - bound
+    gap_text = f"gap {gap / abs(fuel):.1e}" if math.isfinite(gap) else "no bound"
+    status, message = {
+        kernel.STOP_GAP: (SolverStatus.OPTIMAL,
+                          f"certified in {iteration} iterations ({gap_text})"),
+        kernel.STOP_RESIDUALS: (SolverStatus.OPTIMAL,
+                                f"residuals converged in {iteration} iterations ({gap_text})"),
+        kernel.STOP_STALL: (SolverStatus.INACCURATE,
+                            f"stalled: best plan unchanged for {settings.stall_window} "
+                            f"iterations ({gap_text})"),
+    }.get(code, (SolverStatus.MAX_ITERATIONS,
+                 f"reached the iteration limit ({settings.max_iterations}; {gap_text})"))
+    if math.isfinite(fuel):  # the best feasible repaired plan seen
+        traj = p.trajectory(best[0].copy(), best[2].copy(), best[1].copy(),
+                            float(best[1, -1] - step * best[2, -1]))
+    else:  # no feasible plan: report what the last iterate breaks
+        traj = p.simulate(repair_battery_plan(p, st.pb) if settings.repair
+                          else np.clip(st.pb, pb_lo, pb_up))
+        bound = gap = float("nan")
+    res = make_result(p, name, status, message, traj.battery_power_mw, iterations=iteration,
                       primal_residual=r_norm, dual_residual=s_norm,
-                      solve_time_s=time.perf_counter() - t0, objective_iterate_kg=objective)
+                      solve_time_s=time.perf_counter() - t0,
+                      objective_iterate_kg=float(info[kernel.O_OBJECTIVE]), trajectory=traj)
+    res = replace(res, lower_bound_kg=bound, duality_gap_kg=gap)
     if res.status == SolverStatus.INFEASIBLE:
         res = replace(res, message=res.message + " (ADMM did not reach a feasible plan)")
     return AdmmOutcome(res, st)
-
-
-def _adapt_penalties(sigma: np.ndarray, r_blocks: list[float], eps_p: list[float],
-                     s_norm: float, eps_d: float, settings: AdmmSettings,
-                     sig_lo: np.ndarray, sig_hi: np.ndarray) -> np.ndarray:
-    """Section V's rule on normalised residuals (the blocks have different units)."""
-    r_rel = np.array([rb / max(ep, 1e-300) for rb, ep in zip(r_blocks, eps_p)])
-    s_rel = s_norm / max(eps_d, 1e-300)
-    r_tot = float(np.linalg.norm(r_rel))
-    gamma = math.sqrt(r_tot / s_rel) if s_rel > 0 and r_tot > 0 else settings.tau_max
-    if 1.0 <= gamma < settings.tau_max:
-        tau = gamma
-    elif 1.0 / settings.tau_max < gamma < 1.0:
-        tau = 1.0 / gamma
-    else:
-        tau = settings.tau_max
-    new = sigma.copy()
-    for k in range(5):
-        if r_rel[k] > settings.mu * s_rel:
-            new[k] = sigma[k] * tau
-        elif s_rel > settings.mu * r_rel[k]:
-            new[k] = sigma[k] / tau
-    return np.clip(new, sig_lo, sig_hi)

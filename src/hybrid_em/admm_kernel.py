@@ -16,27 +16,45 @@ from .program import HorizonProgram
 
 PARALLEL = 0
 SERIES = 1
+LINEAR = 2
+"""Either architecture with linear motor, generator and fuel maps (kappa2 = nu2 = beta2 = 0):
+f_phi = K + a_m * P_drv(m) - a_p * g^-1(P_b), separable in m and P_b (the Table I instances)."""
 
 
-def model_arrays(program: HorizonProgram) -> tuple:
-    """The coefficients f_phi needs, as plain arrays and floats for the compiled code."""
+# Columns of the per-step coefficient table and entries of the scalar table of a model.
+C_ETA2, C_ETA1, C_ETA0, C_FLOOR, C_K0, C_K1, C_K2, C_LIN_K, C_LIN_AM, C_LIN_AP = range(10)
+S_ARCH, S_A_BAT, S_NU0, S_NU1, S_NU2, S_B0, S_B1, S_B2 = range(8)
+
+
+def model_arrays(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
+    """The coefficients f_phi needs for the compiled code: a per-step table (N x 10, one row
+    per step, so a step's coefficients share a cache line) and a table of scalars. Two arrays
+    rather than a long tuple: LLVM keeps a small argument list in registers."""
     p = program
-    f64 = np.float64
-    return (
-        PARALLEL if p.architecture == "parallel" else SERIES,
-        np.ascontiguousarray(p.drive.eta2_mw_per_kg2, dtype=f64),
-        np.ascontiguousarray(p.drive.eta1_mw_per_kg, dtype=f64),
-        np.ascontiguousarray(p.drive.eta0_mw, dtype=f64),
-        np.ascontiguousarray(p.bounds.floor_drive_power, dtype=np.bool_),
-        1.0 / (p.voltage_v**2 / p.resistance_ohm * 1e-6),
-        np.ascontiguousarray(p.motor_map.c0, dtype=f64),
-        np.ascontiguousarray(p.motor_map.c1, dtype=f64),
-        np.ascontiguousarray(p.motor_map.c2, dtype=f64),
-        float(np.asarray(p.generator_map.c0)), float(np.asarray(p.generator_map.c1)),
-        float(np.asarray(p.generator_map.c2)),
-        float(np.asarray(p.fuel_map.c0)), float(np.asarray(p.fuel_map.c1)),
-        float(np.asarray(p.fuel_map.c2)),
-    )
+    n = p.horizon
+    k0 = np.broadcast_to(np.asarray(p.motor_map.c0, dtype=float), (n,))
+    k1 = np.broadcast_to(np.asarray(p.motor_map.c1, dtype=float), (n,))
+    k2 = np.broadcast_to(np.asarray(p.motor_map.c2, dtype=float), (n,))
+    nu0, nu1, nu2 = (float(np.asarray(c)) for c in (p.generator_map.c0, p.generator_map.c1,
+                                                   p.generator_map.c2))
+    b0, b1, b2 = (float(np.asarray(c)) for c in (p.fuel_map.c0, p.fuel_map.c1, p.fuel_map.c2))
+    linear = not np.any(k2 != 0.0) and b2 == 0.0 and (p.architecture == "parallel"
+                                                      or nu2 == 0.0)
+    coef = np.empty((n, 10))
+    coef[:, C_ETA2] = p.drive.eta2_mw_per_kg2
+    coef[:, C_ETA1] = p.drive.eta1_mw_per_kg
+    coef[:, C_ETA0] = p.drive.eta0_mw
+    coef[:, C_FLOOR] = p.bounds.floor_drive_power
+    coef[:, C_K0], coef[:, C_K1], coef[:, C_K2] = k0, k1, k2
+    if p.architecture == "parallel":
+        coef[:, C_LIN_K], coef[:, C_LIN_AM], coef[:, C_LIN_AP] = b0 + b1 * k0 / k1, b1, b1 / k1
+    else:
+        coef[:, C_LIN_K] = b0 + b1 * nu0 + b1 * nu1 * k0
+        coef[:, C_LIN_AM], coef[:, C_LIN_AP] = b1 * nu1 * k1, b1 * nu1
+    arch = LINEAR if linear else (PARALLEL if p.architecture == "parallel" else SERIES)
+    scal = np.array([arch, 1.0 / (p.voltage_v**2 / p.resistance_ohm * 1e-6), nu0, nu1, nu2,
+                     b0, b1, b2])
+    return coef, scal
 
 
 @njit(cache=True, inline="always")
@@ -51,30 +69,41 @@ def _monotone(c0, c1, c2, x):  # type: ignore[no-untyped-def]
 @njit(cache=True, inline="always")
 def fphi_terms(model, i, m, pb):  # type: ignore[no-untyped-def]
     """(f, f_m, f_mm, f_p, f_pp) of step i at (m, P_b)."""
-    (arch, eta2, eta1, eta0, floor, a_bat, k0, k1, k2, nu0, nu1, nu2, b0, b1, b2) = model
-    d = (eta2[i] * m + eta1[i]) * m + eta0[i]
-    d1 = 2.0 * eta2[i] * m + eta1[i]
-    d2 = 2.0 * eta2[i]
-    if floor[i] and d < 0.0:
+    coef, scal = model
+    a_bat = scal[S_A_BAT]
+    eta2 = coef[i, C_ETA2]
+    d = (eta2 * m + coef[i, C_ETA1]) * m + coef[i, C_ETA0]
+    d1 = 2.0 * eta2 * m + coef[i, C_ETA1]
+    d2 = 2.0 * eta2
+    if coef[i, C_FLOOR] != 0.0 and d < 0.0:
         d = 0.0
         d1 = 0.0
         d2 = 0.0
     c = pb - a_bat * pb * pb
     c1 = 1.0 - 2.0 * a_bat * pb
     c2 = -2.0 * a_bat
+    arch = scal[S_ARCH]
+    if arch == LINEAR:
+        am = coef[i, C_LIN_AM]
+        ap = coef[i, C_LIN_AP]
+        return coef[i, C_LIN_K] + am * d - ap * c, am * d1, am * d2, -ap * c1, -ap * c2
+    k0 = coef[i, C_K0]
+    k1 = coef[i, C_K1]
+    k2 = coef[i, C_K2]
+    b0, b1, b2 = scal[S_B0], scal[S_B1], scal[S_B2]
     if arch == PARALLEL:
-        if k2[i] > 0.0:
-            disc = k1[i] * k1[i] - 4.0 * k2[i] * (k0[i] - c)
+        if k2 > 0.0:
+            disc = k1 * k1 - 4.0 * k2 * (k0 - c)
             if disc < 0.0:
                 disc = 0.0
-            u = 2.0 * (c - k0[i]) / (k1[i] + math.sqrt(disc))
+            u = 2.0 * (c - k0) / (k1 + math.sqrt(disc))
         else:
-            u = (c - k0[i]) / k1[i]
-        der = k1[i] + 2.0 * k2[i] * u
+            u = (c - k0) / k1
+        der = k1 + 2.0 * k2 * u
         if der < 1e-12:
             der = 1e-12
         u1 = 1.0 / der
-        u2 = -2.0 * k2[i] / (der * der * der)
+        u2 = -2.0 * k2 / (der * der * der)
         y = d - u
         ym = d1
         ymm = d2
@@ -82,13 +111,13 @@ def fphi_terms(model, i, m, pb):  # type: ignore[no-untyped-def]
         ypp = -(u2 * c1 * c1 + u1 * c2)
         g0, g1, g2 = _monotone(b0, b1, b2, y)
     else:
-        e0, e1, e2 = _monotone(k0[i], k1[i], k2[i], d)
+        e0, e1, e2 = _monotone(k0, k1, k2, d)
         y = e0 - c
         ym = e1 * d1
         ymm = e2 * d1 * d1 + e1 * d2
         yp = -c1
         ypp = -c2
-        h0, h1, h2 = _monotone(nu0, nu1, nu2, y)
+        h0, h1, h2 = _monotone(scal[S_NU0], scal[S_NU1], scal[S_NU2], y)
         f0, f1, f2 = _monotone(b0, b1, b2, h0)
         g0 = f0
         g1 = f1 * h1
@@ -188,6 +217,68 @@ def _scalar_newton(model, i, m, pb, a, s1, s2, target, lo, hi, wrt_mass, steps,
     return x, terms
 
 
+@njit(cache=True, inline="always")
+def _drive(model, i, m):  # type: ignore[no-untyped-def]
+    """P_drv at mass m with its first and second derivative (zero where floored)."""
+    coef = model[0]
+    eta2 = coef[i, C_ETA2]
+    d = (eta2 * m + coef[i, C_ETA1]) * m + coef[i, C_ETA0]
+    if coef[i, C_FLOOR] != 0.0 and d < 0.0:
+        return 0.0, 0.0, 0.0
+    return d, 2.0 * eta2 * m + coef[i, C_ETA1], 2.0 * eta2
+
+
+@njit(cache=True, inline="always")
+def _linear_power(model, i, m, p, a, s1, s5, target, lo, hi, steps):  # type: ignore
+    """The P_b sub-problem for linear maps: min s1/2 r^2 + s5/2 (P - target)^2 with
+    r = a + f_phi(m, P) = base - a_p (P - a_bat P^2). Projected Gauss-Newton steps (curvature
+    kept positive), no line search; the result is kept only if it lowers the objective."""
+    coef, scal = model
+    ab = scal[S_A_BAT]
+    ap = coef[i, C_LIN_AP]
+    base = a + coef[i, C_LIN_K] + coef[i, C_LIN_AM] * _drive(model, i, m)[0]
+    r = base - ap * (p - ab * p * p)
+    q0 = 0.5 * s1 * r * r + 0.5 * s5 * (p - target) ** 2
+    x = p
+    curv = 2.0 * ab * ap
+    for _ in range(steps):
+        r = base - ap * (x - ab * x * x)
+        r1 = -ap * (1.0 - 2.0 * ab * x)
+        g = s1 * r * r1 + s5 * (x - target)
+        h = s1 * (r1 * r1 + (r * curv if r > 0.0 else 0.0)) + s5
+        x -= g / h
+        x = lo if x < lo else (hi if x > hi else x)
+    r = base - ap * (x - ab * x * x)
+    if 0.5 * s1 * r * r + 0.5 * s5 * (x - target) ** 2 > q0:
+        return p
+    return x
+
+
+@njit(cache=True, inline="always")
+def _linear_mass(model, i, m, p, a, s1, s2, target, lo, steps):  # type: ignore
+    """The m sub-problem for linear maps: r = base + a_m P_drv(m), as :func:`_linear_power`."""
+    coef, scal = model
+    ab = scal[S_A_BAT]
+    am = coef[i, C_LIN_AM]
+    base = a + coef[i, C_LIN_K] - coef[i, C_LIN_AP] * (p - ab * p * p)
+    r = base + am * _drive(model, i, m)[0]
+    q0 = 0.5 * s1 * r * r + 0.5 * s2 * (m - target) ** 2
+    x = m
+    for _ in range(steps):
+        d, d1, d2 = _drive(model, i, x)
+        r = base + am * d
+        r1 = am * d1
+        g = s1 * r * r1 + s2 * (x - target)
+        h = s1 * (r1 * r1 + (r * am * d2 if r > 0.0 else 0.0)) + s2
+        x -= g / h
+        if x < lo:
+            x = lo
+    r = base + am * _drive(model, i, x)[0]
+    if 0.5 * s1 * r * r + 0.5 * s2 * (x - target) ** 2 > q0:
+        return m
+    return x
+
+
 @njit(cache=True)
 def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam5,
             sigma, fac_xi_d, fac_xi_e, fac_zeta_d, fac_zeta_e, m0, e0, e_lo, e_up, pb_lo, pb_up,
@@ -196,6 +287,7 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
     iteration: r1..r5 (rows 0-4), s_m, s_p (rows 5-6), f, f_m, f_p (rows 7-9), burnt, used
     (rows 10-11)."""
     n = xi.shape[0]
+    linear = model[1][S_ARCH] == LINEAR
     s1, s2, s3, s4, s5 = sigma[0], sigma[1], sigma[2], sigma[3], sigma[4]
     f = np.empty(n)
     fm = np.empty(n)
@@ -256,14 +348,22 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
             e = e0 - used_r - lam3[i]
             energy[i] = e_lo if e < e_lo else (e_up if e > e_up else e)
             a = chi[i] - xi[i] + lam1[i]
-            terms = (f[i], fm[i], fmm[i], fp[i], fpp[i])
-            pb[i], terms = _scalar_newton(model, i, mass[i], pb[i], a, s1, s5, zeta_r + lam5[i],
-                                          pb_lo[i], pb_up[i], False, newton_steps, terms)
             v = xi_r + lam4[i]
             phi[i] = phi_lo[i] if v < phi_lo[i] else (phi_up[i] if v > phi_up[i] else v)
             c_m = m0 - burnt_r - lam2[i]
-            mass[i], terms = _scalar_newton(model, i, mass[i], pb[i], a, s1, s2, c_m, m_floor,
-                                            1e300, True, newton_steps, terms)
+            if linear:
+                pb[i] = _linear_power(model, i, mass[i], pb[i], a, s1, s5, zeta_r + lam5[i],
+                                      pb_lo[i], pb_up[i], newton_steps)
+                mass[i] = _linear_mass(model, i, mass[i], pb[i], a, s1, s2, c_m, m_floor,
+                                       newton_steps)
+                terms = fphi_terms(model, i, mass[i], pb[i])
+            else:
+                terms = (f[i], fm[i], fmm[i], fp[i], fpp[i])
+                pb[i], terms = _scalar_newton(model, i, mass[i], pb[i], a, s1, s5,
+                                              zeta_r + lam5[i], pb_lo[i], pb_up[i], False,
+                                              newton_steps, terms)
+                mass[i], terms = _scalar_newton(model, i, mass[i], pb[i], a, s1, s2, c_m,
+                                                m_floor, 1e300, True, newton_steps, terms)
             f[i], fm[i], fmm[i], fp[i], fpp[i] = terms
             r1 = chi[i] - xi[i] + f[i]
             r2 = mass[i] - m0 + burnt_r
@@ -296,24 +396,393 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
 
 
 @njit(cache=True)
-def repaired_fuel(model, pb, pb_lo, pb_up, phi_lo, m0, e0, e_lo, e_up, step, delta):  # type: ignore
-    """Fuel of the repaired plan flown forward (the figure the stall test watches)."""
-    n = pb.shape[0]
-    energy = e0
+def simulate_plan(model, pb_in, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta,
+                  pb, mass, phi, energy):  # type: ignore[no-untyped-def]
+    """Repair a battery plan (clip, then keep E within its bounds walking forward, as
+    :func:`hybrid_em.plan.repair_battery_plan`) and fly it (as :meth:`HorizonProgram.simulate`).
+
+    Writes the plan, the mass at the start of each step, the fuel rates and E_1..E_N; returns
+    (fuel, final mass, largest fuel-rate excess over its upper bound).
+    """
+    n = pb_in.shape[0]
+    e = e0
     m = m0
     fuel = 0.0
+    excess = 0.0
     for i in range(n):
-        p = pb[i]
+        p = pb_in[i]
         p = pb_lo[i] if p < pb_lo[i] else (pb_up[i] if p > pb_up[i] else p)
-        nxt = energy - delta * p
+        nxt = e - delta * p
         if nxt < e_lo:
-            p = max((energy - e_lo) / delta, pb_lo[i])
+            p = max((e - e_lo) / delta, pb_lo[i])
         elif nxt > e_up:
-            p = min((energy - e_up) / delta, pb_up[i])
-        energy -= delta * p
+            p = min((e - e_up) / delta, pb_up[i])
+        e -= delta * p
         rate = fphi(model, i, m, p)
         if rate < phi_lo[i]:
             rate = phi_lo[i]
+        if rate - phi_up[i] > excess:
+            excess = rate - phi_up[i]
+        pb[i] = p
+        mass[i] = m
+        phi[i] = rate
+        energy[i] = e
         fuel += step * rate
         m -= step * rate
-    return fuel
+    return fuel, m, excess
+
+
+# ------------------------------------------------------------------------ certificate
+
+
+@njit(cache=True, inline="always")
+def _argmin_power(model, i, m, y1, w, p, lo, hi):  # type: ignore[no-untyped-def]
+    """P_b minimising y1 f_phi(m, P_b) + w P_b over [lo, hi] (Newton from p; exact in one
+    step for linear maps, whose f_phi is quadratic in P_b)."""
+    if y1 <= 0.0:
+        return lo if w > 0.0 else hi
+    for _ in range(6):
+        t = fphi_terms(model, i, m, p)
+        g = y1 * t[3] + w
+        h = y1 * t[4]
+        if h <= 0.0:
+            return lo if g > 0.0 else hi
+        q = p - g / h
+        q = lo if q < lo else (hi if q > hi else q)
+        if abs(q - p) <= 1e-13 * (1.0 + abs(p)):
+            return q
+        p = q
+    return p
+
+
+@njit(cache=True, inline="always")
+def _power_at_rate(model, i, m, target, p, lo, hi):  # type: ignore[no-untyped-def]
+    """P_b in [lo, hi] with f_phi(m, P_b) = target (f_phi decreasing in P_b), Newton from p."""
+    for _ in range(8):
+        t = fphi_terms(model, i, m, p)
+        if t[3] >= 0.0:
+            break
+        q = p - (t[0] - target) / t[3]
+        q = lo if q < lo else (hi if q > hi else q)
+        if abs(q - p) <= 1e-13 * (1.0 + abs(p)):
+            return q
+        p = q
+    return p
+
+
+@njit(cache=True)
+def lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step,
+                delta):  # type: ignore[no-untyped-def]
+    """A lower bound on the optimum of (30): the Lagrangian dual function at multipliers built
+    from a plan (pb, mass) and the energy weights w_k = delta * sum_{i>=k} y3_i.
+
+    Multipliers: the objective's weight on step k's fuel, c_k = n delta (1 + sum_{i>k} y2_i),
+    goes to y1_k (the fuel-rate row) unless the fuel-rate bounds make another value better for
+    the dual (then y1_k balances the battery's marginal value w_k at the bound); y2_k =
+    -y1_k df/dm makes the mass rows stationary; xi and zeta are stationary by construction. Each
+    step's (m, P_b) term is minimised at the plan's m and the best P_b, and any inexactness is
+    covered by the gradient's worst case over the box, so the value is a valid bound for any
+    w and any plan (convexity of f_phi), tight at the optimum.
+    """
+    n = pb.shape[0]
+    total = 0.0
+    sum_y2 = 0.0
+    big_y = 0.0  # sum_{i>k} y2_i
+    for k in range(n - 1, -1, -1):
+        c = step * (1.0 + big_y)
+        m = mass[k]
+        wk = w[k]
+        lo = pb_lo[k]
+        hi = pb_up[k]
+        y1 = c
+        p = _argmin_power(model, k, m, y1, wk, pb[k], lo, hi)
+        t = fphi_terms(model, k, m, p)
+        if t[0] < phi_lo[k] or t[0] > phi_up[k]:
+            target = phi_lo[k] if t[0] < phi_lo[k] else phi_up[k]
+            q = _power_at_rate(model, k, m, target, p, lo, hi)
+            tq = fphi_terms(model, k, m, q)
+            y = wk / -tq[3] if tq[3] < 0.0 else 0.0
+            if t[0] < phi_lo[k]:
+                y1 = 0.0 if y < 0.0 else (c if y > c else y)
+            else:
+                y1 = c if y < c else y
+            p = _argmin_power(model, k, m, y1, wk, q, lo, hi)
+            t = fphi_terms(model, k, m, p)
+        y2 = -y1 * t[1]
+        g = y1 * t[3] + wk
+        slack = min(g * (lo - p), g * (hi - p))
+        val = y1 * t[0] + y2 * m + wk * p + (slack if slack < 0.0 else 0.0)
+        val += (c - y1) * (phi_lo[k] if c >= y1 else phi_up[k])
+        total += val
+        sum_y2 += y2
+        big_y += y2
+    for k in range(n):
+        y3 = (w[k] - (w[k + 1] if k < n - 1 else 0.0)) / delta
+        total += min(y3 * e_lo, y3 * e_up) - e0 * y3
+    return total - m0 * sum_y2
+
+
+@njit(cache=True)
+def plan_weights(model, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, phi_up, e_lo, e_up,
+                 step, w):  # type: ignore[no-untyped-def]
+    """Energy weights w from a plan: between the steps where E touches a bound, the battery's
+    marginal value c_k (-df/dP_b) is the same at every step with P_b and phi strictly inside
+    their bounds; take its median there (segments without such a step borrow a neighbour's)."""
+    n = pb.shape[0]
+    omega = np.empty(n)
+    free = np.zeros(n, dtype=np.bool_)
+    big_y = 0.0
+    for k in range(n - 1, -1, -1):
+        c = step * (1.0 + big_y)
+        t = fphi_terms(model, k, mass[k], pb[k])
+        omega[k] = -c * t[3]
+        span = pb_up[k] - pb_lo[k]
+        free[k] = (pb[k] > pb_lo[k] + 1e-6 * span and pb[k] < pb_up[k] - 1e-6 * span
+                   and phi[k] > phi_lo[k] * (1.0 + 1e-7) and phi[k] < phi_up[k] * (1.0 - 1e-7))
+        y1 = c if phi[k] > phi_lo[k] * (1.0 + 1e-7) else 0.0
+        big_y -= y1 * t[1]
+    tol = 1e-6 * (e_up - e_lo) + 1e-9
+    seg_value = np.full(n, np.nan)
+    seg_end = np.empty(n, dtype=np.int64)
+    n_seg = 0
+    start = 0
+    for k in range(n):
+        touch = abs(energy[k] - e_lo) <= tol or abs(energy[k] - e_up) <= tol
+        if touch or k == n - 1:
+            vals = omega[start:k + 1][free[start:k + 1]]
+            if not touch:
+                seg_value[n_seg] = 0.0  # E ends inside its bounds: energy has no value
+            elif vals.size > 0:
+                seg_value[n_seg] = np.median(vals)
+            seg_end[n_seg] = k + 1
+            n_seg += 1
+            start = k + 1
+    nxt = np.nan
+    for j in range(n_seg - 1, -1, -1):
+        if np.isnan(seg_value[j]):
+            seg_value[j] = nxt
+        else:
+            nxt = seg_value[j]
+    prev = 0.0
+    start = 0
+    for j in range(n_seg):
+        if np.isnan(seg_value[j]):
+            seg_value[j] = prev
+        prev = seg_value[j]
+        for k in range(start, seg_end[j]):
+            w[k] = seg_value[j]
+        start = seg_end[j]
+
+
+# ------------------------------------------------------------------------ the whole solve
+
+STOP_GAP = 0
+STOP_RESIDUALS = 1
+STOP_MAX_ITERATIONS = 2
+STOP_STALL = 3
+STOP_NON_FINITE = 4
+
+# Layout of the settings arrays of :func:`run` (hybrid_em.admm fills them).
+F_EPS_ABS, F_EPS_REL, F_EPS_GAP, F_ALPHA, F_TAU_MAX, F_MU, F_STALL_TOL, F_FEAS_TOL = range(8)
+I_MAX_ITER, I_CHECK, I_GAP, I_PENALTY, I_NEWTON, I_STALL, I_USE_GAP = range(7)
+# Layout of its info array.
+O_ITER, O_R, O_S, O_FUEL, O_BOUND, O_CHANGES, O_OBJECTIVE, O_BEST_ITER = range(8)
+
+
+@njit(cache=True, inline="always")
+def _norm(x):  # type: ignore[no-untyped-def]
+    acc = 0.0
+    for v in x:
+        acc += v * v
+    return math.sqrt(acc)
+
+
+@njit(cache=True)
+def _bound_of(model, sigma3, lam3, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, phi_up, m0, e0,
+              e_lo, e_up, step, delta, w):  # type: ignore[no-untyped-def]
+    """The better of the bounds with ADMM's energy multipliers and with the plan's."""
+    n = pb.shape[0]
+    acc = 0.0
+    for k in range(n - 1, -1, -1):
+        acc += sigma3 * lam3[k]
+        w[k] = delta * acc
+    best = lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up,
+                       step, delta)
+    plan_weights(model, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, phi_up, e_lo, e_up, step, w)
+    other = lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up,
+                        step, delta)
+    return max(best, other)
+
+
+@njit(cache=True)
+def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam5, sigma,
+        sig_lo, sig_hi, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo, phi_up, step, delta, m_floor,
+        fset, iset, best, info):  # type: ignore[no-untyped-def]
+    """The whole ADMM solve: iterations, residuals, the certified stop, the stall and
+    residual fall-backs and the adaptive penalties; returns a STOP_* code.
+
+    The state arrays, ``sigma`` and the multipliers are updated in place (warm starts);
+    ``best`` (4 x N) receives the best feasible repaired plan seen (P_b, m, phi, E) and
+    ``info`` the figures named by O_*.
+    """
+    n = xi.shape[0]
+    max_iter = iset[I_MAX_ITER]
+    check = iset[I_CHECK]
+    gap_every = iset[I_GAP]
+    penalty_every = iset[I_PENALTY]
+    stall_window = iset[I_STALL]
+    eps_abs = fset[F_EPS_ABS]
+    eps_rel = fset[F_EPS_REL]
+    eps_gap = fset[F_EPS_GAP]
+    out = np.zeros((12, n))
+    trial = np.empty((4, n))
+    w = np.empty(n)
+    r_blocks = np.empty(5)
+    eps_p = np.empty(5)
+    root = math.sqrt(n)
+    best_fuel = np.inf
+    best_bound = -np.inf
+    best_iter = 0
+    stall_fuel = np.inf
+    stall_iter = 0
+    changes = 0
+    status = STOP_MAX_ITERATIONS
+    r_norm = np.nan
+    s_norm = np.nan
+    s1, s2, s3, s4, s5 = sigma[0], sigma[1], sigma[2], sigma[3], sigma[4]
+    fx_d, fx_e = tridiagonal_factor(s1 + s4, s2 * step * step, True, n)
+    fz_d, fz_e = tridiagonal_factor(s5, s3 * delta * delta, False, n)
+    iteration = 0
+    while iteration < max_iter:
+        batch = min(check, max_iter - iteration)
+        iterate(model, batch, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4,
+                lam5, sigma, fx_d, fx_e, fz_d, fz_e, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo,
+                phi_up, step, delta, fset[F_ALPHA], iset[I_NEWTON], m_floor, out)
+        iteration += batch
+        r2 = 0.0
+        for k in range(5):
+            r_blocks[k] = _norm(out[k])
+            r2 += r_blocks[k] * r_blocks[k]
+        r_norm = math.sqrt(r2)
+        s_norm = math.hypot(_norm(out[5]), _norm(out[6]))
+        if not (math.isfinite(r_norm) and math.isfinite(s_norm) and math.isfinite(_norm(pb))
+                and math.isfinite(_norm(mass))):
+            status = STOP_NON_FINITE
+            break
+        fuel, _, excess = simulate_plan(model, pb, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo,
+                                        e_up, step, delta, trial[0], trial[1], trial[2],
+                                        trial[3])
+        if excess <= fset[F_FEAS_TOL] and fuel < best_fuel:
+            best_fuel = fuel
+            best_iter = iteration
+            best[:, :] = trial
+        if iset[I_USE_GAP] and iteration % gap_every < batch:
+            bound = _bound_of(model, sigma[2], lam3, trial[0], trial[1], trial[2], trial[3],
+                              pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta, w)
+            if bound > best_bound:
+                best_bound = bound
+            if best_fuel - best_bound <= eps_gap * abs(best_fuel):
+                status = STOP_GAP
+                break
+        # Residual rule: per-block primal tolerances, per-term dual normaliser.
+        f = out[7]
+        scale = max(_norm(f), _norm(chi - xi))
+        eps_p[0] = root * eps_abs + eps_rel * scale
+        eps_p[1] = root * eps_abs + eps_rel * max(_norm(mass), _norm(out[10]), m0 * root)
+        eps_p[2] = root * eps_abs + eps_rel * max(_norm(energy), _norm(out[11]), e0 * root)
+        eps_p[3] = root * eps_abs + eps_rel * max(_norm(xi), _norm(phi))
+        eps_p[4] = root * eps_abs + eps_rel * max(_norm(zeta), _norm(pb))
+        y1 = sigma[0] * lam1
+        scale_d = max(_norm(out[8] * y1), sigma[1] * _norm(lam2), _norm(out[9] * y1),
+                      sigma[4] * _norm(lam5))
+        eps_d = math.sqrt(2.0 * n) * eps_abs + eps_rel * scale_d
+        done = s_norm <= eps_d
+        for k in range(5):
+            if r_blocks[k] > eps_p[k]:
+                done = False
+        if done:
+            status = STOP_RESIDUALS
+            break
+        if stall_window > 0:
+            if fuel < stall_fuel * (1.0 - fset[F_STALL_TOL]):
+                stall_fuel = fuel
+                stall_iter = iteration
+            elif iteration - stall_iter >= stall_window:
+                status = STOP_STALL
+                break
+        if penalty_every > 0 and iteration % penalty_every < batch:
+            rel_s = s_norm / max(eps_d, 1e-300)
+            r_tot = 0.0
+            worst = rel_s
+            for k in range(5):
+                rel = r_blocks[k] / max(eps_p[k], 1e-300)
+                r_tot += rel * rel
+                worst = max(worst, rel)
+            if worst > 10.0 and _adapt(sigma, r_blocks, eps_p, rel_s, math.sqrt(r_tot),
+                                       fset[F_TAU_MAX], fset[F_MU], sig_lo, sig_hi,
+                                       lam1, lam2, lam3, lam4, lam5):
+                changes += 1
+                s1, s2, s3, s4, s5 = sigma[0], sigma[1], sigma[2], sigma[3], sigma[4]
+                fx_d, fx_e = tridiagonal_factor(s1 + s4, s2 * step * step, True, n)
+                fz_d, fz_e = tridiagonal_factor(s5, s3 * delta * delta, False, n)
+    if status != STOP_NON_FINITE and math.isfinite(best_fuel):
+        bound = _bound_of(model, sigma[2], lam3, best[0], best[1], best[2], best[3], pb_lo,
+                          pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta, w)
+        if bound > best_bound:
+            best_bound = bound
+    obj = 0.0
+    for i in range(n):
+        obj += step * xi[i]
+    info[O_ITER] = iteration
+    info[O_R] = r_norm
+    info[O_S] = s_norm
+    info[O_FUEL] = best_fuel
+    info[O_BOUND] = best_bound
+    info[O_CHANGES] = changes
+    info[O_OBJECTIVE] = obj
+    info[O_BEST_ITER] = best_iter
+    return status
+
+
+@njit(cache=True)
+def _adapt(sigma, r_blocks, eps_p, s_rel, r_tot, tau_max, mu, sig_lo, sig_hi, lam1, lam2, lam3,
+           lam4, lam5):  # type: ignore[no-untyped-def]
+    """Section V's penalty rule on normalised residuals (the blocks have different units),
+    bounded, with the scaled multipliers rescaled by sigma_old / sigma_new; True if changed."""
+    gamma = math.sqrt(r_tot / s_rel) if s_rel > 0.0 and r_tot > 0.0 else tau_max
+    if 1.0 <= gamma < tau_max:
+        tau = gamma
+    elif 1.0 / tau_max < gamma < 1.0:
+        tau = 1.0 / gamma
+    else:
+        tau = tau_max
+    changed = False
+    for k in range(5):
+        rel = r_blocks[k] / max(eps_p[k], 1e-300)
+        new = sigma[k]
+        if rel > mu * s_rel:
+            new = sigma[k] * tau
+        elif s_rel > mu * rel:
+            new = sigma[k] / tau
+        new = min(max(new, sig_lo[k]), sig_hi[k])
+        if new != sigma[k]:
+            ratio = sigma[k] / new
+            if k == 0:
+                _rescale(lam1, ratio)
+            elif k == 1:
+                _rescale(lam2, ratio)
+            elif k == 2:
+                _rescale(lam3, ratio)
+            elif k == 3:
+                _rescale(lam4, ratio)
+            else:
+                _rescale(lam5, ratio)
+            sigma[k] = new
+            changed = True
+    return changed
+
+
+@njit(cache=True, inline="always")
+def _rescale(a, ratio):  # type: ignore[no-untyped-def]
+    for i in range(a.shape[0]):
+        a[i] *= ratio

@@ -332,8 +332,15 @@ class HorizonProgram:
         else:  # pragma: no cover - only for pathological coefficient sets
             mass, phi = self._simulate_sequential(pb)
         final_mass = float(mass[-1] - step * phi[-1])
+        return self.trajectory(pb, phi, mass, final_mass)
+
+    def trajectory(self, battery_power_mw: np.ndarray, fuel_rate_kg_s: np.ndarray,
+                   mass_kg: np.ndarray, final_mass_kg: float) -> Trajectory:
+        """A flown plan with its energies, fuel and worst bound violation."""
+        b = self.bounds
+        pb, phi = battery_power_mw, fuel_rate_kg_s
         energy = self.energy_trajectory(pb)
-        fuel = step * float(np.sum(phi))
+        fuel = self.n_systems * self.delta * float(np.sum(phi))
         lo, up = self.energy_bounds_mj
         viol = {
             "energy below E_low (MJ)": float(np.max(lo - energy, initial=0.0)),
@@ -347,7 +354,7 @@ class HorizonProgram:
         }
         worst = max(viol, key=lambda k: viol[k])
         message = f"{worst}: {viol[worst]:.3g}" if viol[worst] > 0 else ""
-        return Trajectory(pb, phi, mass, final_mass, energy, fuel, viol[worst], message)
+        return Trajectory(pb, phi, mass_kg, final_mass_kg, energy, fuel, viol[worst], message)
 
     def _simulate_sequential(self, pb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = self.horizon

@@ -66,6 +66,12 @@ class SolveResult:
     solve_time_s: float = 0.0
     objective_iterate_kg: float = float("nan")
     """The solver's own objective at its last iterate (not the repaired plan's fuel)."""
+    lower_bound_kg: float = float("nan")
+    """A certified lower bound on the optimal fuel of the program (ADMM's Lagrangian bound)."""
+    duality_gap_kg: float = float("nan")
+    """fuel_kg - lower_bound_kg: the plan is within this of the optimum."""
+    backend_time_s: float = float("nan")
+    """The backend's own solve time where it reports one (Clarabel's, without CVXPY's build)."""
 
     @property
     def success(self) -> bool:
