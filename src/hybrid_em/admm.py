@@ -34,11 +34,11 @@ import numpy as np
 from . import admm_kernel as kernel
 from .plan import (failed_result, infeasibility_reason, make_result, repair_battery_plan,
                    trivial_plan)
+from .program import HorizonProgram
+from .result import SolveResult, SolverStatus
 
 FEASIBILITY_TOL_KG_S = 1e-12
 """A repaired plan whose fuel rate exceeds its upper bound by more is not a candidate."""
-from .program import HorizonProgram
-from .result import SolveResult, SolverStatus
 
 
 @dataclass(frozen=True)

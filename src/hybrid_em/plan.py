@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .program import HorizonProgram, Trajectory
@@ -45,7 +47,7 @@ def make_result(program: HorizonProgram, solver: str, status: SolverStatus, mess
             traj.max_violation > FEASIBILITY_TOL_MJ):
         status = SolverStatus.INFEASIBLE
         message = f"plan breaks a bound after re-simulation: {traj.violation_message}"
-    split = program.power_split(traj.mass_kg, traj.battery_power_mw)
+    split: dict[str, Any] = program.power_split(traj.mass_kg, traj.battery_power_mw)
     return SolveResult(
         solver=solver, status=status, message=message, architecture=program.architecture,
         fuel_kg=traj.fuel_kg, battery_power_mw=traj.battery_power_mw,
