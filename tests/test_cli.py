@@ -21,7 +21,8 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 RESULT_KEYS = {"format", "solver", "status", "message", "fuel_kg", "battery_power_mw",
                "fuel_rate_kg_s", "mass_kg", "energy_mj", "gas_turbine_power_mw",
                "motor_power_mw", "iterations", "primal_residual", "dual_residual",
-               "solve_time_s"}
+               "solve_time_s", "backend_time_s", "lower_bound_kg", "duality_gap_kg",
+               "load_time_s"}
 
 
 def run_cli(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess[str]:
@@ -171,6 +172,24 @@ def test_admm_when_present(problem_file: Path, capsys: pytest.CaptureFixture[str
     assert code in (0, 1)
     doc = json.loads(out)
     assert set(doc) == RESULT_KEYS
+
+
+@pytest.mark.parametrize("solver", ["oracle", "admm"])
+def test_solve_reports_load_and_solve_times(problem_file: Path, solver: str,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """load_time_s (imports, kernel, problem) apart from solve_time_s; no threshold on either."""
+    if solver == "admm":
+        pytest.importorskip("hybrid_em.admm")
+    assert cli.main(["solve", "--solver", solver, str(problem_file)]) in (0, 1)
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc) == RESULT_KEYS
+    for key in ("load_time_s", "solve_time_s"):
+        assert isinstance(doc[key], float) and doc[key] >= 0, key
+    for key in ("backend_time_s", "lower_bound_kg", "duality_gap_kg"):
+        assert doc[key] is None or isinstance(doc[key], float), key
+    if solver == "oracle":
+        assert isinstance(doc["backend_time_s"], float) and doc["backend_time_s"] >= 0
+        assert doc["lower_bound_kg"] is None and doc["duality_gap_kg"] is None
 
 
 def test_problem_options(capsys: pytest.CaptureFixture[str]) -> None:

@@ -32,7 +32,9 @@ from hybrid_em.result import SolverStatus
 RESULT_KEYS = {"format", "solver", "status", "message", "fuel_kg", "battery_power_mw",
                "fuel_rate_kg_s", "mass_kg", "energy_mj", "gas_turbine_power_mw",
                "motor_power_mw", "iterations", "primal_residual", "dual_residual",
-               "solve_time_s"}
+               "solve_time_s", "backend_time_s", "lower_bound_kg", "duality_gap_kg"}
+SCALARS = {"format", "solver", "status", "message", "fuel_kg", "iterations", "primal_residual",
+           "dual_residual", "solve_time_s", "backend_time_s", "lower_bound_kg", "duality_gap_kg"}
 SERIES_EXTRA = {"generator_power_mw", "electrical_power_mw"}
 
 
@@ -257,10 +259,11 @@ def test_result_schema(architecture: str) -> None:
     assert doc["status"] == "optimal"
     assert doc["message"]
     n = program.horizon
-    for key in expected - {"format", "solver", "status", "message", "fuel_kg", "iterations",
-                           "primal_residual", "dual_residual", "solve_time_s"}:
+    for key in expected - SCALARS:
         assert len(doc[key]) == n, key
     assert doc["fuel_kg"] == pytest.approx(result.fuel_kg)
+    assert doc["backend_time_s"] == pytest.approx(result.backend_time_s)  # Clarabel's own
+    assert doc["lower_bound_kg"] is None and doc["duality_gap_kg"] is None  # ADMM's only
     assert isinstance(doc["iterations"], int)
     json.loads(dumps(doc))  # standard JSON: no NaN literal anywhere
 
@@ -272,5 +275,7 @@ def test_failed_result_writes_nulls() -> None:
     assert doc["status"] == "infeasible"
     assert doc["message"] == "infeasible"
     assert doc["fuel_kg"] is None and doc["primal_residual"] is None
+    assert doc["backend_time_s"] is None and doc["lower_bound_kg"] is None
+    assert doc["duality_gap_kg"] is None
     assert doc["battery_power_mw"] == []
     assert "NaN" not in dumps(doc)

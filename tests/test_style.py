@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PYTHON_TREES = ["src", "tests", "hybrid_em_node", "plant_sim", "benchmarks", "studies"]
+PYTHON_TREES = ["src", "tests", "hybrid_em_node", "plant_sim", "studies"]
 
 
 def _tool(name: str) -> str:

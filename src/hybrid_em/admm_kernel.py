@@ -472,7 +472,7 @@ def _power_at_rate(model, i, m, target, p, lo, hi):  # type: ignore[no-untyped-d
 
 @njit(cache=True)
 def lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step,
-                delta):  # type: ignore[no-untyped-def]
+                delta, omega, weight):  # type: ignore[no-untyped-def]
     """A lower bound on the optimum of (30): the Lagrangian dual function at multipliers built
     from a plan (pb, mass) and the energy weights w_k = delta * sum_{i>=k} y3_i.
 
@@ -483,6 +483,9 @@ def lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, 
     step's (m, P_b) term is minimised at the plan's m and the best P_b, and any inexactness is
     covered by the gradient's worst case over the box, so the value is a valid bound for any
     w and any plan (convexity of f_phi), tight at the optimum.
+
+    ``omega`` receives c_k (-df/dP_b) at the plan, the battery's marginal value at each step,
+    and ``weight`` the y1_k chosen (what :func:`fit_weights` fits the next w with).
     """
     n = pb.shape[0]
     total = 0.0
@@ -509,6 +512,8 @@ def lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, 
             p = _argmin_power(model, k, m, y1, wk, q, lo, hi)
             t = fphi_terms(model, k, m, p)
         y2 = -y1 * t[1]
+        omega[k] = -c * fphi_terms(model, k, m, pb[k])[3]
+        weight[k] = y1
         g = y1 * t[3] + wk
         slack = min(g * (lo - p), g * (hi - p))
         val = y1 * t[0] + y2 * m + wk * p + (slack if slack < 0.0 else 0.0)
@@ -523,55 +528,132 @@ def lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, 
 
 
 @njit(cache=True)
-def plan_weights(model, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, phi_up, e_lo, e_up,
-                 step, w):  # type: ignore[no-untyped-def]
-    """Energy weights w from a plan: between the steps where E touches a bound, the battery's
-    marginal value c_k (-df/dP_b) is the same at every step with P_b and phi strictly inside
-    their bounds; take its median there (segments without such a step borrow a neighbour's)."""
-    n = pb.shape[0]
-    omega = np.empty(n)
-    free = np.zeros(n, dtype=np.bool_)
-    big_y = 0.0
-    for k in range(n - 1, -1, -1):
-        c = step * (1.0 + big_y)
-        t = fphi_terms(model, k, mass[k], pb[k])
-        omega[k] = -c * t[3]
-        span = pb_up[k] - pb_lo[k]
-        free[k] = (pb[k] > pb_lo[k] + 1e-6 * span and pb[k] < pb_up[k] - 1e-6 * span
-                   and phi[k] > phi_lo[k] * (1.0 + 1e-7) and phi[k] < phi_up[k] * (1.0 - 1e-7))
-        y1 = c if phi[k] > phi_lo[k] * (1.0 + 1e-7) else 0.0
-        big_y -= y1 * t[1]
-    tol = 1e-6 * (e_up - e_lo) + 1e-9
-    seg_value = np.full(n, np.nan)
-    seg_end = np.empty(n, dtype=np.int64)
-    n_seg = 0
-    start = 0
-    for k in range(n):
-        touch = abs(energy[k] - e_lo) <= tol or abs(energy[k] - e_up) <= tol
-        if touch or k == n - 1:
-            vals = omega[start:k + 1][free[start:k + 1]]
-            if not touch:
-                seg_value[n_seg] = 0.0  # E ends inside its bounds: energy has no value
-            elif vals.size > 0:
-                seg_value[n_seg] = np.median(vals)
-            seg_end[n_seg] = k + 1
-            n_seg += 1
-            start = k + 1
-    nxt = np.nan
-    for j in range(n_seg - 1, -1, -1):
-        if np.isnan(seg_value[j]):
-            seg_value[j] = nxt
+def _segment_weight(model, weight, pb, mass, pb_lo, pb_up, start, stop, target,
+                    v):  # type: ignore[no-untyped-def]
+    """The constant w over steps start..stop-1 at which the per-step minimisers of
+    y1 f_phi + w P_b use exactly ``target`` (sum of P_b): the dual's best value for the
+    segment; safeguarded Newton from v (sum of P_b* decreases in w). Returns the value with
+    the sum and its slope there (for merging segments)."""
+    lo_v = -np.inf
+    hi_v = np.inf
+    for _ in range(12):
+        total = 0.0
+        slope = 0.0
+        for k in range(start, stop):
+            p = _argmin_power(model, k, mass[k], weight[k], v, pb[k], pb_lo[k], pb_up[k])
+            total += p
+            if weight[k] > 0.0 and pb_lo[k] < p < pb_up[k]:
+                h = weight[k] * fphi_terms(model, k, mass[k], p)[4]
+                if h > 0.0:
+                    slope -= 1.0 / h
+        g = total - target
+        if abs(g) <= 1e-12 * (stop - start + abs(target)):
+            return v, total, slope
+        if g > 0.0:
+            lo_v = max(lo_v, v)
         else:
-            nxt = seg_value[j]
-    prev = 0.0
+            hi_v = min(hi_v, v)
+        nxt = v - g / slope if slope < 0.0 else np.nan
+        if not (lo_v < nxt < hi_v):
+            if math.isfinite(lo_v) and math.isfinite(hi_v):
+                nxt = 0.5 * (lo_v + hi_v)
+            else:
+                return v, total, slope
+        v = nxt
+    return v, total, slope
+
+
+@njit(cache=True)
+def _median_free(omega, pb, phi, pb_lo, pb_up, phi_lo, phi_up, start, stop,
+                 default):  # type: ignore[no-untyped-def]
+    """Median of omega over the steps with P_b and phi strictly inside their bounds."""
+    free = np.empty(stop - start)
+    n_free = 0
+    for j in range(start, stop):
+        span = pb_up[j] - pb_lo[j]
+        if (pb[j] > pb_lo[j] + 1e-6 * span and pb[j] < pb_up[j] - 1e-6 * span
+                and phi_lo[j] * (1.0 + 1e-7) < phi[j] < phi_up[j] * (1.0 - 1e-7)):
+            free[n_free] = omega[j]
+            n_free += 1
+    return np.median(free[:n_free]) if n_free > 0 else default
+
+
+@njit(cache=True)
+def fit_weights(model, weight, omega, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, phi_up, e0,
+                e_lo, e_up, delta, w):  # type: ignore[no-untyped-def]
+    """Energy weights w fitted to a plan.
+
+    w is constant between the steps where E touches a bound; each segment's value is the one
+    at which the per-step minimisers spend the segment's energy (from the median marginal
+    value ``omega`` of its free steps). Across a touch of E_low w may only fall, across one of
+    E_up only rise (the sign of that step's energy multiplier): adjacent segments that break
+    this are merged and refitted (pool-adjacent-violators), and after the last touch, when E
+    ends inside its bounds, w is 0 (the energy left has no value).
+    """
+    n = pb.shape[0]
+    tol = 1e-6 * (e_up - e_lo) + 1e-9
+    # Stack of segments: start, stop, energy to spend (MJ/delta), value, the sum of P_b* and
+    # its slope at that value, end kind, and whether it was merged (then refitted at the end).
+    seg_start = np.empty(n, dtype=np.int64)
+    seg_stop = np.empty(n, dtype=np.int64)
+    seg_use = np.empty(n)
+    seg_v = np.empty(n)
+    seg_sum = np.empty(n)
+    seg_slope = np.empty(n)
+    seg_kind = np.empty(n, dtype=np.int64)  # +1 ends at E_low, -1 at E_up, 0 free end
+    seg_merged = np.zeros(n, dtype=np.bool_)
+    top = 0
     start = 0
-    for j in range(n_seg):
-        if np.isnan(seg_value[j]):
-            seg_value[j] = prev
-        prev = seg_value[j]
-        for k in range(start, seg_end[j]):
-            w[k] = seg_value[j]
-        start = seg_end[j]
+    e_start = e0
+    for k in range(n):
+        kind = 1 if abs(energy[k] - e_lo) <= tol else (-1 if abs(energy[k] - e_up) <= tol
+                                                       else 0)
+        if kind == 0 and k < n - 1:
+            continue
+        use = (e_start - energy[k]) / delta
+        stop = k + 1
+        total = 0.0
+        slope = 0.0
+        if kind == 0:
+            v = 0.0
+        else:
+            v0 = _median_free(omega, pb, phi, pb_lo, pb_up, phi_lo, phi_up, start, stop,
+                              seg_v[top - 1] if top > 0 else omega[k])
+            v, total, slope = _segment_weight(model, weight, pb, mass, pb_lo, pb_up, start,
+                                              stop, use, v0)
+        merged = False
+        while top > 0 and ((seg_kind[top - 1] == 1 and seg_v[top - 1] < v)
+                           or (seg_kind[top - 1] == -1 and seg_v[top - 1] > v)):
+            # Merge with the segment below, its value from the sums' linear models (O(1));
+            # the merged segment is refitted exactly once the stack is final.
+            top -= 1
+            merged = True
+            start = seg_start[top]
+            use += seg_use[top]
+            if kind != 0:
+                s_all = slope + seg_slope[top]
+                rest = total + seg_sum[top] - slope * v - seg_slope[top] * seg_v[top]
+                v = (use - rest) / s_all if s_all < 0.0 else 0.5 * (v + seg_v[top])
+                total = use
+                slope = s_all
+        seg_start[top] = start
+        seg_stop[top] = stop
+        seg_use[top] = use
+        seg_v[top] = v
+        seg_sum[top] = total
+        seg_slope[top] = slope
+        seg_kind[top] = kind
+        seg_merged[top] = merged
+        top += 1
+        start = stop
+        e_start = energy[k]
+    for j in range(top):
+        if seg_merged[j] and seg_kind[j] != 0:
+            seg_v[j] = _segment_weight(model, weight, pb, mass, pb_lo, pb_up, seg_start[j],
+                                       seg_stop[j], seg_use[j], seg_v[j])[0]
+    for j in range(top):
+        for k in range(seg_start[j], seg_stop[j]):
+            w[k] = seg_v[j]
 
 
 # ------------------------------------------------------------------------ the whole solve
@@ -600,18 +682,23 @@ def _norm(x):  # type: ignore[no-untyped-def]
 @njit(cache=True)
 def _bound_of(model, sigma3, lam3, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, phi_up, m0, e0,
               e_lo, e_up, step, delta, w):  # type: ignore[no-untyped-def]
-    """The better of the bounds with ADMM's energy multipliers and with the plan's."""
+    """The best of the bounds with ADMM's energy multipliers and with weights refitted twice
+    to the plan's marginal values."""
     n = pb.shape[0]
     acc = 0.0
     for k in range(n - 1, -1, -1):
         acc += sigma3 * lam3[k]
         w[k] = delta * acc
-    best = lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up,
-                       step, delta)
-    plan_weights(model, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, phi_up, e_lo, e_up, step, w)
-    other = lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up,
-                        step, delta)
-    return max(best, other)
+    omega = np.empty(n)
+    weight = np.empty(n)
+    best = -np.inf
+    for _ in range(3):
+        bound = lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo,
+                            e_up, step, delta, omega, weight)
+        best = max(best, bound)
+        fit_weights(model, weight, omega, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, phi_up,
+                    e0, e_lo, e_up, delta, w)
+    return best
 
 
 @njit(cache=True)

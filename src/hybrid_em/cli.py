@@ -15,8 +15,10 @@ The NLP with alpha as variables needs the mission (``hybrid_em.nlp.solve_nlp(Mis
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
+import time
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, NoReturn
 
@@ -61,17 +63,22 @@ def _one_line(text: str) -> str:
 
 
 def _load_solver(name: str) -> Callable[[HorizonProgram], SolveResult]:
+    """The solver function, with everything it imports loaded and the ADMM kernel compiled."""
     if name == "oracle":
+        import clarabel  # noqa: F401 - CVXPY imports its backend lazily: load it now
+        import cvxpy  # noqa: F401
+
         from .oracle import solve_oracle
         return solve_oracle
     if name == "nlp":
         from .nlp import solve_nlp
         return solve_nlp
     try:
-        from .admm import solve_admm  # type: ignore[import-not-found, attr-defined]
+        from .admm import compile_kernel, solve_admm  # type: ignore[import-not-found, attr-defined]
     except ImportError as exc:
         raise CliError(f"solver 'admm' is not available: hybrid_em.admm cannot be imported "
                        f"({_one_line(str(exc))}); use --solver oracle or nlp") from None
+    compile_kernel()
     return solve_admm  # type: ignore[no-any-return]
 
 
@@ -79,12 +86,22 @@ def _load_solver(name: str) -> Callable[[HorizonProgram], SolveResult]:
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
+    """Solve one problem; the clock runs from the program in memory to the result.
+
+    Reading the problem, the imports and the ADMM kernel's compilation come before it and are
+    reported as load_time_s.
+    """
+    start = time.perf_counter()
     from .problem_format import dumps, load_problem, result_to_json
 
     program = load_problem(args.problem)
     solve = _load_solver(args.solver)
+    loaded = time.perf_counter()
     result = solve(program)
-    sys.stdout.write(dumps(result_to_json(result)) + "\n")
+    result = dataclasses.replace(result, solve_time_s=time.perf_counter() - loaded)
+    doc = result_to_json(result)
+    doc["load_time_s"] = loaded - start
+    sys.stdout.write(dumps(doc) + "\n")
     return EXIT_OK if result.success else EXIT_UNSOLVED
 
 
@@ -162,6 +179,38 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    """ADMM against CVXPY + Clarabel (and the NLP) on the same instances; see hybrid_em.bench."""
+    import json
+    from pathlib import Path
+
+    from . import bench
+
+    given = {"sizes": tuple(args.sizes) if args.sizes else None, "repeat": args.repeat,
+             "mpc_steps": args.mpc_steps}
+    options = dict(bench.QUICK) if args.quick else {}
+    options.update({k: v for k, v in given.items() if v is not None})
+    if args.mpc_deltas is not None:
+        options["mpc_deltas_s"] = tuple(args.mpc_deltas)
+    try:
+        config = bench.BenchConfig(params=args.params, architectures=tuple(args.arch),
+                                   repeat_large=args.repeat_large, nlp=not args.no_nlp,
+                                   seed=args.seed, **options)
+        doc = bench.run_bench(config, progress=lambda line: print(
+            f"hybrid-em bench: {line}", file=sys.stderr, flush=True))
+    except bench.BenchError as exc:
+        raise CliError(str(exc)) from None
+    print(bench.format_table(doc))
+    path = Path(args.json)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f"--json {path}: {exc.strerror}") from None
+    _write_text(str(path), json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    print(f"written {path}")
+    return EXIT_OK
+
+
 def _write_text(path: str, text: str) -> None:
     try:
         with open(path, "w", encoding="utf-8") as fh:
@@ -180,6 +229,16 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
     if not value > 0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
     return value
 
 
@@ -240,6 +299,38 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--output", "-o", metavar="FILE",
                           help="time series to FILE (.csv or .json)")
     simulate.set_defaults(func=_cmd_simulate)
+
+    bench = sub.add_parser(
+        "bench", help="ADMM vs CVXPY + Clarabel (and the NLP): times, accuracy, scaling and "
+                      "the warm MPC, on the same instances",
+        description="Times (median, min, max over repeats), iterations, fuel error against a "
+                    "tight Clarabel solve, duality gap, bound violations, fitted exponents, and "
+                    "a noisy closed loop with warm-started ADMM against Clarabel step by step. "
+                    "A table on stdout, the figures as JSON; no assertion on any timing.")
+    bench.add_argument("--params", default="paper",
+                       help="parameter set: paper, authors-code, or a YAML path")
+    bench.add_argument("--sizes", type=_positive_int, nargs="+", metavar="N",
+                       help="horizons N, delta = mission duration / N (default 60 360 3600)")
+    bench.add_argument("--arch", nargs="+", choices=("parallel", "series"),
+                       default=["parallel", "series"], help="architectures (default both)")
+    bench.add_argument("--repeat", type=_positive_int, metavar="R",
+                       help="repeats per instance (default 5)")
+    bench.add_argument("--repeat-large", type=_positive_int, default=3, metavar="R",
+                       help="at most R repeats at N >= 1000 (default 3)")
+    bench.add_argument("--no-nlp", action="store_true", help="skip the NLP (run at N = 60 only)")
+    bench.add_argument("--mpc-deltas", type=_positive_float, nargs="*", metavar="S",
+                       help="sample intervals of the warm-MPC closed loops (default 60 10; "
+                            "none: no closed loop)")
+    bench.add_argument("--mpc-steps", type=_positive_int, metavar="K",
+                       help="fly only the first K steps of each closed loop (default: all)")
+    bench.add_argument("--seed", type=_nonnegative_int, default=0,
+                       help="seed of the closed loop's sensor noise (default 0)")
+    bench.add_argument("--quick", action="store_true",
+                       help="smoke run: sizes 60, one repeat, 5 closed-loop steps (explicit "
+                            "options win)")
+    bench.add_argument("--json", default=os.path.join("runs", "bench.json"), metavar="PATH",
+                       help="write the figures to PATH (default runs/bench.json)")
+    bench.set_defaults(func=_cmd_bench)
     return parser
 
 

@@ -8,6 +8,8 @@ deviation from m(k delta) in tonnes so that every coefficient is of order one.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import time
 
 import numpy as np
@@ -29,7 +31,11 @@ def _monotone_quadratic(cp, c0: float, c1: float, c2: float, x):  # type: ignore
 
 def solve_oracle(program: HorizonProgram, solver: str = "CLARABEL",
                  **solver_options: object) -> SolveResult:
-    """Solve (30) with CVXPY; the plan is re-simulated like every other solver's."""
+    """Solve (30) with CVXPY; the plan is re-simulated like every other solver's.
+
+    ``solve_time_s`` covers CVXPY's model build and compilation and the solve;
+    ``backend_time_s`` is the backend's own solve time (``problem.solver_stats.solve_time``).
+    """
     import cvxpy as cp
 
     start = time.perf_counter()
@@ -108,16 +114,19 @@ def solve_oracle(program: HorizonProgram, solver: str = "CLARABEL",
     elapsed = time.perf_counter() - start
     stats = problem.solver_stats
     iterations = int(stats.num_iters or 0) if stats is not None else 0
+    own = stats.solve_time if stats is not None else None
+    backend = float(own) if own is not None and math.isfinite(own) else float("nan")
     if problem.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
         return failed_result(p, name, SolverStatus.INFEASIBLE,
                              f"{solver} reports the program infeasible", iterations=iterations,
-                             solve_time_s=elapsed)
+                             solve_time_s=elapsed, backend_time_s=backend)
     if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or pb.value is None:
         return failed_result(p, name, SolverStatus.ERROR, f"{solver} status {problem.status}",
-                             iterations=iterations, solve_time_s=elapsed)
+                             iterations=iterations, solve_time_s=elapsed, backend_time_s=backend)
     status = SolverStatus.OPTIMAL if problem.status == cp.OPTIMAL else SolverStatus.INACCURATE
     # Interior-point iterates sit a hair inside or outside the bounds: clip to them.
     plan = repair_battery_plan(p, pb.value)
-    return make_result(p, name, status, f"{solver}: {problem.status}", plan,
-                       iterations=iterations, solve_time_s=elapsed,
-                       objective_iterate_kg=float(problem.value))
+    result = make_result(p, name, status, f"{solver}: {problem.status}", plan,
+                         iterations=iterations, solve_time_s=elapsed,
+                         objective_iterate_kg=float(problem.value))
+    return dataclasses.replace(result, backend_time_s=backend)

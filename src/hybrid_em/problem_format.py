@@ -329,5 +329,8 @@ def result_to_json(result: SolveResult) -> dict[str, Any]:
         "primal_residual": _finite_or_none(r.primal_residual),
         "dual_residual": _finite_or_none(r.dual_residual),
         "solve_time_s": _finite_or_none(r.solve_time_s),
+        "backend_time_s": _finite_or_none(r.backend_time_s),
+        "lower_bound_kg": _finite_or_none(r.lower_bound_kg),
+        "duality_gap_kg": _finite_or_none(r.duality_gap_kg),
     })
     return doc

@@ -1,0 +1,417 @@
+"""``hybrid-em bench``: ADMM and the interior-point oracle timed on the same instances, one run.
+
+Instances: the reference mission on N steps (delta = mission duration / N: N = 60, 360, 3600 is
+delta = 60, 10, 1 s), in each architecture. Per instance, R repeats (at most ``repeat_large`` at
+N >= LARGE_N), the solvers interleaved within each repeat so that a change of load on the
+machine hits all of them alike:
+
+- ADMM from its cold start (``solve_admm``): iterations, time per iteration, the relative
+  duality gap ``duality_gap_kg / fuel_kg`` (null while the solver reports no bound);
+- the oracle (``solve_oracle``, CVXPY + Clarabel): Clarabel's own time (``backend_time_s``) and
+  the whole call (CVXPY's model build and compilation included, as an MPC step pays them);
+- the NLP (``solve_nlp`` on the program, SLSQP) at N <= NLP_MAX_N only.
+
+Every time is a result's ``solve_time_s`` (from the program in memory to the plan, before the
+common re-simulation) or, for Clarabel's own, ``backend_time_s``; the ADMM kernel is compiled and
+CVXPY warmed up before any of them. Accuracy: each solver's fuel relative to a tight oracle solve
+(Clarabel tolerances TIGHT; the default solve when the tight one does not end optimal), and the
+worst bound violation of its plan re-simulated through the program. Scaling: least-squares
+slopes of log(median time) on log(N), per architecture.
+
+Warm MPC: the shrinking-horizon closed loop (``ShrinkingHorizonMPC``: ADMM warm-started from the
+previous step's shifted state) flown on the prediction-model plant seen through seeded Gaussian
+sensor noise on mass and energy (``plant.MeasuredPlant``), so that the shifted plan is not
+already optimal. Clarabel solves the same step program at every step. The first (cold) step is
+reported apart; the warm statistics use the later steps where both returned a usable plan and
+the controller had a state to start from (a trivial or failed ADMM solve leaves none: the step
+after it is a cold restart, reported apart too).
+
+Figures to compare, never assertions.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import statistics
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from .admm import compile_kernel, solve_admm
+from .mission import Mission
+from .mpc import ShrinkingHorizonMPC
+from .nlp import solve_nlp
+from .oracle import solve_oracle
+from .params import load_scenario
+from .plant import MeasuredPlant, PredictionModelPlant, SensorNoise
+from .program import HorizonProgram
+from .result import SolveResult, SolverStatus
+
+BENCH_FORMAT = "hybrid-em/bench-v1"
+SIZES = (60, 360, 3600)
+ARCHITECTURES = ("parallel", "series")
+MPC_DELTAS_S = (60.0, 10.0)
+LARGE_N = 1000
+NLP_MAX_N = 60
+TIGHT = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+"""Clarabel settings of the reference solve (its defaults are 1e-8)."""
+QUICK: dict[str, Any] = {"sizes": (60,), "repeat": 1, "mpc_steps": 5}
+"""What ``--quick`` sets unless given explicitly: a smoke run of a few seconds."""
+
+Solver = Callable[[HorizonProgram], SolveResult]
+SOLVERS: dict[str, Solver] = {"admm": solve_admm, "oracle": solve_oracle, "nlp": solve_nlp}
+
+
+class BenchError(ValueError):
+    """A configuration the bench cannot run (the CLI reports it as a usage error)."""
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    params: str = "paper"
+    sizes: tuple[int, ...] = SIZES
+    architectures: tuple[str, ...] = ARCHITECTURES
+    repeat: int = 5
+    repeat_large: int = 3
+    """Repeats at N >= LARGE_N (the smaller of this and ``repeat``)."""
+    nlp: bool = True
+    mpc_deltas_s: tuple[float, ...] = MPC_DELTAS_S
+    """Sample intervals of the warm-MPC closed loops (empty: none)."""
+    mpc_steps: int | None = None
+    """Steps flown per closed loop (None: the whole mission)."""
+    mass_noise_kg: float = 1.0
+    energy_noise_mj: float = 0.5
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.sizes or min(self.sizes) < 1:
+            raise BenchError(f"sizes {list(self.sizes)}: need at least one horizon, each >= 1")
+        bad = sorted(set(self.architectures) - set(ARCHITECTURES))
+        if bad or not self.architectures:
+            raise BenchError(f"architectures {bad or '[]'}: must be among {list(ARCHITECTURES)}")
+        if self.repeat < 1 or self.repeat_large < 1:
+            raise BenchError("repeat and repeat_large must be >= 1")
+        if self.mpc_steps is not None and self.mpc_steps < 1:
+            raise BenchError(f"mpc_steps {self.mpc_steps}: must be >= 1")
+
+    def repeats(self, n: int) -> int:
+        return min(self.repeat, self.repeat_large) if n >= LARGE_N else self.repeat
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _num(x: float) -> float | None:
+    """A JSON number: None for NaN and infinities."""
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _ratio(x: float, y: float) -> float | None:
+    return _num(x / y) if y else None
+
+
+def _rel(x: float, ref: float) -> float | None:
+    return _ratio(x - ref, ref)
+
+
+def _spread(values: Sequence[float]) -> dict[str, float | None]:
+    v = [float(x) for x in values if math.isfinite(x)]
+    if not v:
+        return {"median": None, "min": None, "max": None}
+    return {"median": statistics.median(v), "min": min(v), "max": max(v)}
+
+
+def _moments(values: Sequence[float]) -> dict[str, float | None]:
+    v = [float(x) for x in values if math.isfinite(x)]
+    if not v:
+        return {"mean": None, "median": None, "max": None}
+    return {"mean": statistics.fmean(v), "median": statistics.median(v), "max": max(v)}
+
+
+def _violation(program: HorizonProgram, result: SolveResult) -> float | None:
+    """Worst bound violation of the plan re-simulated through the program (None: no plan)."""
+    if result.horizon != program.horizon:
+        return None
+    return float(program.simulate(result.battery_power_mw).max_violation)
+
+
+def _slope(ns: Sequence[int], times: Sequence[float | None]) -> float | None:
+    """Least-squares slope of log(time) on log(N): the empirical exponent."""
+    pts = [(math.log(n), math.log(t)) for n, t in zip(ns, times) if t is not None and t > 0]
+    if len({x for x, _ in pts}) < 2:
+        return None
+    x, y = np.array(pts).T
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def _duration_s(params: str) -> float:
+    mission = Mission(load_scenario(params))
+    return mission.n_steps * mission.delta
+
+
+def _program(params: str, architecture: str, n: int, duration_s: float) -> HorizonProgram:
+    delta = duration_s / n
+    mission = Mission(load_scenario(params, architecture=architecture, sample_interval_s=delta))
+    if mission.n_steps != n:
+        raise BenchError(f"size {n}: delta = {delta:g} s gives {mission.n_steps} steps, not {n} "
+                         f"(the mission lasts {duration_s:g} s)")
+    return mission.program
+
+
+def _reference(program: HorizonProgram) -> tuple[SolveResult, str]:
+    """The tight oracle solve, or the default one when the tight one does not end optimal."""
+    try:
+        tight: SolveResult | None = solve_oracle(program, "CLARABEL", **TIGHT)
+    except Exception:  # noqa: BLE001 - whatever fails (a setting, the solver): fall back
+        tight = None
+    if tight is not None and tight.status == SolverStatus.OPTIMAL:
+        return tight, "tight"
+    return solve_oracle(program), "default"
+
+
+# --------------------------------------------------------------------------- one instance
+
+
+def _solver_entry(program: HorizonProgram, runs: list[SolveResult],
+                  ref_fuel: float) -> dict[str, Any]:
+    last = runs[-1]
+    return {"status": last.status.label, "time_s": _spread([r.solve_time_s for r in runs]),
+            "iterations": int(last.iterations), "fuel_kg": _num(last.fuel_kg),
+            "fuel_rel_error": _rel(last.fuel_kg, ref_fuel),
+            "max_violation": _violation(program, last)}
+
+
+def bench_instance(program: HorizonProgram, repeats: int, nlp: bool) -> dict[str, Any]:
+    """Every solver on one program, ``repeats`` times, against the tight reference."""
+    ref, kind = _reference(program)
+    names = ["admm", "oracle"] + (["nlp"] if nlp else [])
+    runs: dict[str, list[SolveResult]] = {name: [] for name in names}
+    for _ in range(repeats):
+        for name in names:
+            runs[name].append(SOLVERS[name](program))
+    solvers = {name: _solver_entry(program, runs[name], ref.fuel_kg) for name in names}
+    admm = runs["admm"]
+    solvers["admm"].update(
+        time_per_iteration_s=_spread([r.solve_time_s / r.iterations for r in admm
+                                      if r.iterations]),
+        lower_bound_kg=_num(admm[-1].lower_bound_kg),
+        duality_gap_rel=_ratio(admm[-1].duality_gap_kg, admm[-1].fuel_kg))
+    solvers["oracle"]["backend_time_s"] = _spread([r.backend_time_s for r in runs["oracle"]])
+    return {"architecture": program.architecture, "n": program.horizon,
+            "delta_s": program.sample_interval_s, "repeats": repeats,
+            "reference": {"kind": kind, "status": ref.status.label, "fuel_kg": _num(ref.fuel_kg),
+                          "settings": TIGHT if kind == "tight" else {}},
+            "solvers": solvers}
+
+
+EXPONENTS = {"admm_time_per_iteration": ("admm", "time_per_iteration_s"),
+             "admm_time": ("admm", "time_s"), "clarabel_time": ("oracle", "backend_time_s"),
+             "cvxpy_clarabel_time": ("oracle", "time_s")}
+
+
+def exponents(instances: Sequence[dict[str, Any]]) -> dict[str, dict[str, float | None]]:
+    """Per architecture, the slope of log(median time) on log(N) of each timing."""
+    out: dict[str, dict[str, float | None]] = {}
+    for arch in dict.fromkeys(d["architecture"] for d in instances):
+        rows = [d for d in instances if d["architecture"] == arch]
+        out[arch] = {key: _slope([d["n"] for d in rows],
+                                 [d["solvers"][s][field]["median"] for d in rows])
+                     for key, (s, field) in EXPONENTS.items()}
+    return out
+
+
+# --------------------------------------------------------------------------- warm MPC
+
+
+def _compare(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Mean, median and max of each step time over ``rows``, and the ratio of the means."""
+    def col(key: str) -> list[float]:
+        return [math.nan if s[key] is None else float(s[key]) for s in rows]
+
+    admm, clarabel = _moments(col("admm_time_s")), _moments(col("clarabel_time_s"))
+    ratio = admm["mean"] / clarabel["mean"] if admm["mean"] is not None and clarabel["mean"] \
+        else None
+    return {"steps": len(rows), "trivial": sum(s["admm_status"] == "trivial" for s in rows),
+            "admm_time_s": admm, "admm_iterations": _moments(col("admm_iterations")),
+            "clarabel_time_s": clarabel,
+            "cvxpy_clarabel_time_s": _moments(col("cvxpy_clarabel_time_s")),
+            "admm_over_clarabel_mean": ratio}
+
+
+def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[str, Any]:
+    """A noisy closed loop; per step the warm ADMM solve and Clarabel on the same program."""
+    mission = Mission(load_scenario(config.params, architecture=architecture,
+                                    sample_interval_s=delta_s))
+    noise = SensorNoise(config.mass_noise_kg, config.energy_noise_mj, config.seed)
+    plant = MeasuredPlant(PredictionModelPlant(mission), noise)
+    mpc = ShrinkingHorizonMPC(mission)
+    state = plant.reset()
+    steps: list[dict[str, Any]] = []
+    while not state.final and (config.mpc_steps is None or len(steps) < config.mpc_steps):
+        k = state.step
+        # The controller warm-starts from its last ADMM state; a trivial or failed solve
+        # leaves none, so the next step starts cold (a restart).
+        warm_started = mpc._state is not None
+        decision = mpc.step(k, state.mass_kg, state.energy_mj)
+        admm = decision.primary
+        oracle = solve_oracle(mission.program_at(k, state.mass_kg, state.energy_mj))
+        steps.append({"step": k, "horizon": mission.n_steps - k, "warm_started": warm_started,
+                      "admm_status": admm.status.label, "admm_time_s": admm.solve_time_s,
+                      "admm_iterations": int(admm.iterations),
+                      "oracle_status": oracle.status.label,
+                      "clarabel_time_s": _num(oracle.backend_time_s),
+                      "cvxpy_clarabel_time_s": oracle.solve_time_s,
+                      "fuel_rel_diff": _rel(admm.fuel_kg, oracle.fuel_kg),
+                      "compared": admm.success and oracle.success})
+        state = plant.advance(decision.setpoint)
+    later = [s for s in steps[1:] if s["compared"]]
+    warm = [s for s in later if s["warm_started"]]
+    solved = [s for s in warm if s["admm_status"] != "trivial"]
+    diffs = [abs(s["fuel_rel_diff"]) for s in warm if s["fuel_rel_diff"] is not None]
+    first = steps[0] if steps else {}
+    return {
+        "architecture": architecture, "delta_s": delta_s, "n_steps": mission.n_steps,
+        "steps_flown": len(steps), "fuel_kg": mission.scenario.aircraft.initial_mass_kg
+        - plant.true_state.mass_kg,
+        "noise": {"mass_std_kg": config.mass_noise_kg, "energy_std_mj": config.energy_noise_mj,
+                  "seed": config.seed},
+        "first_step": {k: first.get(k) for k in ("admm_status", "admm_time_s",
+                                                 "admm_iterations", "clarabel_time_s",
+                                                 "cvxpy_clarabel_time_s")},
+        "warm": {**_compare(warm), "skipped": max(len(steps) - 1 - len(later), 0),
+                 "max_abs_fuel_rel_diff": max(diffs) if diffs else None},
+        "warm_nontrivial": _compare(solved),
+        "restarts": _compare([s for s in later if not s["warm_started"]]),
+        "steps": steps,
+    }
+
+
+# --------------------------------------------------------------------------- the run
+
+
+def _platform() -> dict[str, Any]:
+    import clarabel
+    import cvxpy
+    import numba
+
+    return {"python": platform.python_version(), "system": platform.platform(),
+            "cpus": os.cpu_count(), "numpy": np.__version__,
+            "cvxpy": getattr(cvxpy, "__version__", None),
+            "clarabel": getattr(clarabel, "__version__", None),
+            "numba": getattr(numba, "__version__", None),
+            "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS")}
+
+
+def run_bench(config: BenchConfig,
+              progress: Callable[[str], None] = lambda _: None) -> dict[str, Any]:
+    """The whole benchmark as a JSON-ready document (see the module docstring)."""
+    duration = _duration_s(config.params)
+    programs = [_program(config.params, arch, n, duration)
+                for arch in config.architectures for n in config.sizes]
+    compile_s = compile_kernel()
+    solve_oracle(Mission(load_scenario(config.params, sample_interval_s=600.0)).program)
+    instances = []
+    for program in programs:
+        n = program.horizon
+        progress(f"{program.architecture} N={n}: {config.repeats(n)} repeat(s)")
+        instances.append(bench_instance(program, config.repeats(n),
+                                        config.nlp and n <= NLP_MAX_N))
+    mpc = []
+    for arch in config.architectures:
+        for delta in config.mpc_deltas_s:
+            progress(f"{arch} warm MPC, delta = {delta:g} s")
+            mpc.append(bench_mpc(config, arch, delta))
+    return {"format": BENCH_FORMAT, "config": asdict(config), "platform": _platform(),
+            "compile_time_s": compile_s, "instances": instances,
+            "exponents": exponents(instances), "mpc": mpc}
+
+
+# --------------------------------------------------------------------------- the table
+
+
+def _ms(x: float | None) -> str:
+    if x is None:
+        return "-"
+    ms = 1e3 * x
+    return f"{ms:.0f}" if ms >= 100 else f"{ms:.1f}" if ms >= 10 else f"{ms:.2f}"
+
+
+def _ms_spread(s: dict[str, float | None] | None) -> str:
+    if s is None or s["median"] is None:
+        return "-"
+    if s["min"] == s["max"]:
+        return _ms(s["median"])
+    return f"{_ms(s['median'])} ({_ms(s['min'])}-{_ms(s['max'])})"
+
+
+def _trio(t: dict[str, float | None]) -> str:
+    return " / ".join(_ms(t[k]) for k in ("mean", "median", "max"))
+
+
+def _e(x: float | None, fmt: str = ".1e") -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+def format_table(doc: dict[str, Any]) -> str:
+    """The benchmark document as text tables."""
+    lines = [f"solve times in ms, median (min-max) over the repeats; ADMM kernel compiled in "
+             f"{doc['compile_time_s']:.2f} s before any timing",
+             f"{'arch':<9}{'N':>5}  {'ADMM':<20}{'iters':>6}{'us/iter':>9}  "
+             f"{'Clarabel':<20}{'CVXPY+Clarabel':<20}{'NLP':<18}{'reps':>4}"]
+    for d in doc["instances"]:
+        s = d["solvers"]
+        a, o = s["admm"], s["oracle"]
+        per = a["time_per_iteration_s"]["median"]
+        lines.append(
+            f"{d['architecture']:<9}{d['n']:>5}  {_ms_spread(a['time_s']):<20}"
+            f"{a['iterations']:>6}{'-' if per is None else f'{1e6 * per:.1f}':>9}  "
+            f"{_ms_spread(o['backend_time_s']):<20}{_ms_spread(o['time_s']):<20}"
+            f"{_ms_spread(s['nlp']['time_s']) if 'nlp' in s else '-':<18}{d['repeats']:>4}")
+    lines += ["", "fuel error relative to the reference solve, ADMM's relative duality gap, "
+                  "worst bound violation after re-simulation",
+              f"{'arch':<9}{'N':>5}  {'ref':<8}{'fuel kg':>10}  {'err ADMM':>9}{'Clarabel':>9}"
+              f"{'NLP':>9}  {'gap ADMM':>9}  {'viol ADMM':>9}{'Clarabel':>9}{'NLP':>9}"]
+    for d in doc["instances"]:
+        s = d["solvers"]
+        nlp = s.get("nlp", {})
+        ref = d["reference"]["fuel_kg"]
+        lines.append(
+            f"{d['architecture']:<9}{d['n']:>5}  {d['reference']['kind']:<8}"
+            f"{_e(ref, '.3f'):>10}  {_e(s['admm']['fuel_rel_error'], '+.1e'):>9}"
+            f"{_e(s['oracle']['fuel_rel_error'], '+.1e'):>9}"
+            f"{_e(nlp.get('fuel_rel_error'), '+.1e'):>9}  "
+            f"{_e(s['admm']['duality_gap_rel']):>9}  {_e(s['admm']['max_violation']):>9}"
+            f"{_e(s['oracle']['max_violation']):>9}{_e(nlp.get('max_violation')):>9}")
+    lines += ["", "fitted exponents: slope of log(median time) on log(N)",
+              f"{'arch':<9}{'ADMM/iter':>10}{'ADMM':>8}{'Clarabel':>10}{'CVXPY+Clarabel':>16}"]
+    for arch, ex in doc["exponents"].items():
+        lines.append(f"{arch:<9}{_e(ex['admm_time_per_iteration'], '.2f'):>10}"
+                     f"{_e(ex['admm_time'], '.2f'):>8}{_e(ex['clarabel_time'], '.2f'):>10}"
+                     f"{_e(ex['cvxpy_clarabel_time'], '.2f'):>16}")
+    if doc["mpc"]:
+        noise = doc["mpc"][0]["noise"]
+        lines += ["", f"warm MPC closed loop (sensor noise {noise['mass_std_kg']:g} kg, "
+                      f"{noise['energy_std_mj']:g} MJ, seed {noise['seed']}): ms per step, "
+                      "mean / median / max over the warm-started steps;",
+                  "triv: of them, ADMM's trivial shortcut; cold: later steps without a state "
+                  "to start from; ratio: of the means (ADMM / Clarabel), also without triv",
+                  f"{'arch':<9}{'delta':>6}{'warm':>5}{'triv':>5}{'cold':>5}  {'ADMM warm':<20}"
+                  f"{'iters':>6}  {'Clarabel':<20}{'ratio':>6}{'w/o triv':>9}  "
+                  "first step ADMM / Clarabel"]
+        for m in doc["mpc"]:
+            w, f = m["warm"], m["first_step"]
+            iters = w["admm_iterations"]["mean"]
+            skipped = f"  ({w['skipped']} steps skipped: no usable plan)" if w["skipped"] else ""
+            lines.append(
+                f"{m['architecture']:<9}{m['delta_s']:>6g}{w['steps']:>5}{w['trivial']:>5}"
+                f"{m['restarts']['steps']:>5}  "
+                f"{_trio(w['admm_time_s']):<20}{'-' if iters is None else f'{iters:.0f}':>6}  "
+                f"{_trio(w['clarabel_time_s']):<20}{_e(w['admm_over_clarabel_mean'], '.2f'):>6}"
+                f"{_e(m['warm_nontrivial']['admm_over_clarabel_mean'], '.2f'):>9}  "
+                f"{_ms(f.get('admm_time_s'))} / {_ms(f.get('clarabel_time_s'))}{skipped}")
+    return "\n".join(lines)

@@ -1,0 +1,59 @@
+"""Smoke test of ``hybrid-em bench --quick``: the document's shape, never a timing."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from hybrid_em import bench, cli
+
+pytest.importorskip("hybrid_em.admm")
+
+
+def test_quick_bench_writes_the_figures(tmp_path: Path,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "sub" / "bench.json"
+    assert cli.main(["bench", "--quick", "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "CVXPY+Clarabel" in printed and "warm MPC" in printed
+    doc = json.loads(out.read_text(encoding="utf-8"))
+    assert doc["format"] == bench.BENCH_FORMAT
+    assert set(doc) == {"format", "config", "platform", "compile_time_s", "instances",
+                        "exponents", "mpc"}
+    assert doc["config"]["sizes"] == [60] and doc["config"]["repeat"] == 1
+    assert {(d["architecture"], d["n"]) for d in doc["instances"]} == {("parallel", 60),
+                                                                       ("series", 60)}
+    for d in doc["instances"]:
+        assert set(d["solvers"]) == {"admm", "oracle", "nlp"}
+        for name, s in d["solvers"].items():
+            assert math.isfinite(s["fuel_rel_error"]), (name, s)
+            assert s["max_violation"] is not None and s["time_s"]["median"] is not None
+        assert set(d["solvers"]["admm"]) >= {"iterations", "time_per_iteration_s",
+                                             "duality_gap_rel", "lower_bound_kg"}
+        assert d["solvers"]["oracle"]["backend_time_s"]["median"] is not None
+    assert set(doc["exponents"]) == {"parallel", "series"}  # one size: no slope to fit
+    assert {(m["architecture"], m["delta_s"]) for m in doc["mpc"]} == {
+        (a, d) for a in ("parallel", "series") for d in (60.0, 10.0)}
+    for m in doc["mpc"]:
+        assert m["steps_flown"] == 5 and len(m["steps"]) == 5
+        assert m["first_step"]["admm_time_s"] is not None
+        assert set(m["warm"]) >= {"admm_time_s", "clarabel_time_s", "admm_over_clarabel_mean"}
+        assert set(m["warm"]["admm_time_s"]) == {"mean", "median", "max"}
+
+
+def test_exponent_fit() -> None:
+    assert bench._slope([60, 360, 3600], [1.0, 6.0, 60.0]) == pytest.approx(1.0)
+    assert bench._slope([60], [1.0]) is None
+    assert bench._slope([60, 360], [1.0, None]) is None
+
+
+def test_bad_options_are_usage_errors(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["bench", "--sizes", "0"]) == 2
+    assert cli.main(["bench", "--repeat", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "--sizes" in err[0] and "--repeat" in err[1]
+    with pytest.raises(bench.BenchError, match="architectures"):
+        bench.BenchConfig(architectures=("tandem",))
