@@ -106,9 +106,9 @@ def test_structured_solve_matches_dense() -> None:
     for a, b, mat in ((2.5, 0.7, strict), (0.3, 11.0, lower)):
         dense = a * np.eye(n) + b * mat.T @ mat
         c = rng.normal(size=n)
-        ld, le = kernel.tridiagonal_factor(a, b, mat is strict, n)
+        inv_d, le = kernel.tridiagonal_factor(a, b, mat is strict, n)
         out = np.empty(n)
-        kernel.structured_solve(ld, le, c, out)
+        kernel.structured_solve(inv_d, le, c, out, np.empty(n))
         np.testing.assert_allclose(out, np.linalg.solve(dense, c), rtol=1e-9, atol=1e-12)
 
 

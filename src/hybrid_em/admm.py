@@ -32,11 +32,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import admm_kernel as kernel
-from .plan import (failed_result, infeasibility_reason, make_result, repair_battery_plan,
-                   trivial_plan)
-from .program import HorizonProgram
+from .plan import (FEASIBILITY_TOL_MJ, failed_result, infeasibility_reason, make_result,
+                   repair_battery_plan)
+from .program import HorizonProgram, Trajectory, summarise_violations
 from .result import SolveResult, SolverStatus
 
+NAME = "admm"
 FEASIBILITY_TOL_KG_S = 1e-12
 """A repaired plan whose fuel rate exceeds its upper bound by more is not a candidate."""
 
@@ -61,11 +62,12 @@ class AdmmSettings:
     penalty_scaling: str = "scaled"
     """'scaled': penalties from delta and the problem's magnitudes (times penalty_weights);
     'paper': R^0 of Section V; 'authors-code': the sigma values of the authors' code."""
-    penalty_weights: tuple[float, float, float, float, float] = (10.0, 0.1, 1e-3, 10.0, 0.1)
+    penalty_weights: tuple[float, float, float, float, float] = (10.0, 0.1, 0.03, 10.0, 0.1)
     """Multipliers of the scaled penalties (tuned on the reference missions, both
-    architectures, delta from 10 to 120 s)."""
+    architectures, N = 60, 360 and 3600)."""
     newton_steps: int = 2
-    over_relaxation: float = 1.0
+    over_relaxation: float = 1.6
+    """alpha of over-relaxation (1 = none); 1.6 cut iterations 10-40 % (tuned as above)."""
     repair: bool = True
     """Repair the final iterate to feasibility before re-simulating it."""
     stall_window: int = 2000
@@ -163,58 +165,33 @@ class _Scales:
     def penalties(self, program: HorizonProgram, weights: tuple[float, ...]) -> np.ndarray:
         """Each term of the augmented Lagrangian of the order of one step's fuel at the start.
 
-        Residual scales per step: fuel rate phi_s (rows 1 and 4), the mass burnt in a step
-        n*delta*phi_s (row 2), the energy used in a step delta*P_s (row 3), the battery power P_s
-        (row 5); each penalty is (step fuel)/(scale)^2.
+        Residual scales: fuel rate phi_s (rows 1 and 4), battery power P_s (row 5); the mass
+        and energy rows are running sums over the horizon, whose errors add up like a random
+        walk, so their scales are sqrt(N) times one step's mass burnt n*delta*phi_s (row 2) and
+        energy used delta*P_s (row 3). Each penalty is (step fuel)/(scale)^2. Scaled by the
+        step alone, sigma_2 and sigma_3 grew as 1/delta and iterations grew with N.
         """
         step = program.n_systems * program.delta
+        root = math.sqrt(program.horizon)
         j = step * self.fuel_rate_kg_s
         s_phi = self.fuel_rate_kg_s
-        s_m = step * self.fuel_rate_kg_s
-        s_e = program.delta * self.power_mw
+        s_m = root * step * self.fuel_rate_kg_s
+        s_e = root * program.delta * self.power_mw
         s_p = self.power_mw
         base = np.array([j / s_phi**2, j / s_m**2, j / s_e**2, j / s_phi**2, j / s_p**2])
         return base * np.asarray(weights, dtype=float)
 
 
-def _scales(program: HorizonProgram) -> _Scales:
-    b = program.bounds
-    n = program.horizon
-    conventional = np.maximum(
-        program.fuel_rate(np.full(n, program.initial_mass_kg), np.zeros(n)),
-        b.fuel_rate_low_kg_s)
-    phi_s = max(float(np.mean(conventional)), 1e-6)
-    lo = program.energy_bounds_mj[0]
-    avail = max(program.initial_energy_mj - lo, 0.0) / (n * program.delta)
-    p_s = max(avail, 0.1 * float(np.mean(np.abs(b.battery_power_up_mw))), 1e-3)
-    return _Scales(phi_s, p_s, program.n_systems * program.delta * n * phi_s)
-
-
 # -------------------------------------------------------------------------------- solver
 
 
-def _initial_state(program: HorizonProgram, sigma: np.ndarray) -> AdmmState:
-    """Section V's start: the battery at its upper bound, the fuel rate at its lower bound."""
-    b = program.bounds
-    step = program.n_systems * program.delta
-    lo, up = program.energy_bounds_mj
-    pb = b.battery_power_up_mw.copy()
-    xi = b.fuel_rate_low_kg_s.copy()
-    mass = program.initial_mass_kg - step * np.concatenate(([0.0], np.cumsum(xi[:-1])))
-    energy = np.clip(program.initial_energy_mj - program.delta * np.cumsum(pb), lo, up)
-    f = program.fuel_rate(mass, pb)
-    chi = np.maximum(xi - f, 0.0)
-    n = program.horizon
-    return AdmmState(chi, xi, pb.copy(), energy, xi.copy(), mass, pb,
-                     [np.zeros(n) for _ in range(5)], sigma.copy())
-
-
-def _initial_penalties(program: HorizonProgram, settings: AdmmSettings) -> np.ndarray:
+def _initial_penalties(program: HorizonProgram, settings: AdmmSettings,
+                       scales: _Scales) -> np.ndarray:
     if settings.penalty_scaling == "paper":
         return np.array(PAPER_PENALTIES)
     if settings.penalty_scaling == "authors-code":
         return np.array(AUTHORS_CODE_PENALTIES)
-    return _scales(program).penalties(program, settings.penalty_weights)
+    return scales.penalties(program, settings.penalty_weights)
 
 
 def compile_kernel() -> float:
@@ -242,38 +219,48 @@ def solve_admm(program: HorizonProgram, settings: AdmmSettings | None = None,
 
 def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None = None,
                           warm_start: AdmmState | None = None) -> AdmmOutcome:
-    """Solve (30) by ADMM from the paper's start or a warm start; return the final state too."""
+    """Solve (30) by ADMM from the paper's start or a warm start; return the final state too.
+
+    Set-up, the iterations with the certificate, and the flown plan's figures are three
+    compiled calls: a warm-started step costs little more than its iterations.
+    """
     settings = settings or AdmmSettings()
     t0 = time.perf_counter()
-    name = "admm"
     p = program
     n = p.horizon
     b = p.bounds
-    reason = infeasibility_reason(p)
-    if reason is not None:
-        return AdmmOutcome(failed_result(p, name, SolverStatus.INFEASIBLE, reason,
-                                         solve_time_s=time.perf_counter() - t0))
-    plan = trivial_plan(p)
-    if plan is not None:
-        res = make_result(p, name, SolverStatus.TRIVIAL,
-                          "battery at its upper bound throughout (Section V shortcut)", plan,
-                          primal_residual=0.0, dual_residual=0.0,
-                          solve_time_s=time.perf_counter() - t0)
-        return AdmmOutcome(res, None)
-
-    sigma0 = _initial_penalties(p, settings)
-    if warm_start is not None and len(warm_start.pb) == n:
-        st = warm_start.shifted(0)
-        st.pb = np.clip(st.pb, b.battery_power_low_mw, b.battery_power_up_mw)
-        st.phi = np.clip(st.phi, b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s)
-    else:
-        st = _initial_state(p, sigma0)
     step = p.n_systems * p.delta
-    m0 = p.initial_mass_kg
+    m0, e0 = p.initial_mass_kg, p.initial_energy_mj
     e_lo, e_up = p.energy_bounds_mj
     pb_lo, pb_up = b.battery_power_low_mw, b.battery_power_up_mw
     phi_lo, phi_up = b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s
-    m_floor = m0 - step * float(np.sum(phi_up)) - 1.0
+    code, where = kernel.energy_check(pb_lo, pb_up, e0, e_lo, e_up, p.delta, FEASIBILITY_TOL_MJ)
+    if code in (1, 2):
+        return AdmmOutcome(failed_result(p, NAME, SolverStatus.INFEASIBLE,
+                                         infeasibility_reason(p) or f"step {where}",
+                                         solve_time_s=time.perf_counter() - t0))
+    model = kernel.model_arrays(p)
+    if code == 3:
+        best = np.empty((4, n))
+        kernel.simulate_plan(model, pb_up, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up,
+                             step, p.delta, best[0], best[1], best[2], best[3])
+        res = _result(p, model, SolverStatus.TRIVIAL,
+                      "battery at its upper bound throughout (Section V shortcut)", best, t0,
+                      primal_residual=0.0, dual_residual=0.0)
+        return AdmmOutcome(res, None)
+    warm = warm_start is not None and len(warm_start.pb) == n
+    start = np.empty((7, n))
+    phi_s, p_s = kernel.start_values(model, m0, e0, e_lo, e_up, pb_up, phi_lo, step, p.delta,
+                                     not warm, start)
+    sigma0 = _initial_penalties(p, settings, _Scales(phi_s, p_s, step * n * phi_s))
+    if warm_start is not None and warm:
+        st = warm_start.shifted(0)
+        np.clip(st.pb, pb_lo, pb_up, out=st.pb)
+        np.clip(st.phi, phi_lo, phi_up, out=st.phi)
+    else:
+        st = AdmmState(*start, lam=[np.zeros(n) for _ in range(5)],  # type: ignore[misc]
+                       sigma=sigma0.copy())
+    m_floor = m0 - step * float(phi_up.sum()) - 1.0
     sigma = np.array(st.sigma, dtype=float)
     fset = np.array([settings.eps_abs, settings.eps_rel, settings.eps_gap,
                      settings.over_relaxation, settings.tau_max, settings.mu,
@@ -284,16 +271,15 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     best = np.empty((4, n))
     info = np.empty(8)
     lam = st.lam
-    code = kernel.run(
-        kernel.model_arrays(p), st.chi, st.xi, st.zeta, st.energy, st.phi, st.mass, st.pb,
+    stop = kernel.run(
+        model, st.chi, st.xi, st.zeta, st.energy, st.phi, st.mass, st.pb,
         lam[0], lam[1], lam[2], lam[3], lam[4], sigma, sigma0 / settings.sigma_range,
-        sigma0 * settings.sigma_range, m0, p.initial_energy_mj, e_lo, e_up, pb_lo, pb_up,
+        sigma0 * settings.sigma_range, m0, e0, e_lo, e_up, pb_lo, pb_up,
         phi_lo, phi_up, step, p.delta, m_floor, fset, iset, best, info)
     st.sigma = sigma
     iteration = int(info[kernel.O_ITER])
-    r_norm, s_norm = float(info[kernel.O_R]), float(info[kernel.O_S])
-    if code == kernel.STOP_NON_FINITE:
-        res = failed_result(p, name, SolverStatus.ERROR,
+    if stop == kernel.STOP_NON_FINITE:
+        res = failed_result(p, NAME, SolverStatus.ERROR,
                             f"iterate became non-finite by iteration {iteration}",
                             iterations=iteration, solve_time_s=time.perf_counter() - t0)
         return AdmmOutcome(res, None)
@@ -308,20 +294,43 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
         kernel.STOP_STALL: (SolverStatus.INACCURATE,
                             f"stalled: best plan unchanged for {settings.stall_window} "
                             f"iterations ({gap_text})"),
-    }.get(code, (SolverStatus.MAX_ITERATIONS,
+    }.get(stop, (SolverStatus.MAX_ITERATIONS,
                  f"reached the iteration limit ({settings.max_iterations}; {gap_text})"))
+    extra = dict(iterations=iteration, primal_residual=float(info[kernel.O_R]),
+                 dual_residual=float(info[kernel.O_S]),
+                 objective_iterate_kg=float(info[kernel.O_OBJECTIVE]))
     if math.isfinite(fuel):  # the best feasible repaired plan seen
-        traj = p.trajectory(best[0].copy(), best[2].copy(), best[1].copy(),
-                            float(best[1, -1] - step * best[2, -1]))
+        res = _result(p, model, status, message, best, t0, lower_bound_kg=bound,
+                      duality_gap_kg=gap, **extra)
     else:  # no feasible plan: report what the last iterate breaks
-        traj = p.simulate(repair_battery_plan(p, st.pb) if settings.repair
-                          else np.clip(st.pb, pb_lo, pb_up))
-        bound = gap = float("nan")
-    res = make_result(p, name, status, message, traj.battery_power_mw, iterations=iteration,
-                      primal_residual=r_norm, dual_residual=s_norm,
-                      solve_time_s=time.perf_counter() - t0,
-                      objective_iterate_kg=float(info[kernel.O_OBJECTIVE]), trajectory=traj)
-    res = replace(res, lower_bound_kg=bound, duality_gap_kg=gap)
+        plan = repair_battery_plan(p, st.pb) if settings.repair else np.clip(st.pb, pb_lo,
+                                                                              pb_up)
+        res = make_result(p, NAME, status, message, plan, **extra,  # type: ignore[arg-type]
+                          solve_time_s=time.perf_counter() - t0)
     if res.status == SolverStatus.INFEASIBLE:
         res = replace(res, message=res.message + " (ADMM did not reach a feasible plan)")
     return AdmmOutcome(res, st)
+
+
+def _result(p: HorizonProgram, model: tuple[np.ndarray, np.ndarray], status: SolverStatus,
+            message: str, flown: np.ndarray, t0: float, **extra: float) -> SolveResult:
+    """The result of a plan flown by the kernel (rows P_b, m, phi, E), its figures compiled."""
+    n = p.horizon
+    b = p.bounds
+    lo, up = p.energy_bounds_mj
+    energy = np.empty(n)
+    split = np.empty((6, n))
+    viol = np.empty(5)
+    pb, mass, phi = flown[0].copy(), flown[1].copy(), flown[2].copy()
+    kernel.finish(model, pb, phi, b.battery_power_low_mw, b.battery_power_up_mw,
+                  b.fuel_rate_up_kg_s, mass, p.initial_energy_mj, lo, up, p.delta, energy,
+                  split, viol)
+    worst, why = summarise_violations(viol)
+    step = p.n_systems * p.delta
+    traj = Trajectory(pb, phi, mass, float(mass[-1] - step * phi[-1]), energy,
+                      step * float(phi.sum()), worst, why)
+    names = ("drive_power_mw", "battery_output_power_mw", "motor_power_mw",
+             "gas_turbine_power_mw", "generator_power_mw", "electrical_power_mw")
+    return make_result(p, NAME, status, message, pb, trajectory=traj,
+                       split=dict(zip(names, split)), solve_time_s=time.perf_counter() - t0,
+                       **extra)  # type: ignore[arg-type]

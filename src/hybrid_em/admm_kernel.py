@@ -23,7 +23,7 @@ f_phi = K + a_m * P_drv(m) - a_p * g^-1(P_b), separable in m and P_b (the Table 
 
 # Columns of the per-step coefficient table and entries of the scalar table of a model.
 C_ETA2, C_ETA1, C_ETA0, C_FLOOR, C_K0, C_K1, C_K2, C_LIN_K, C_LIN_AM, C_LIN_AP = range(10)
-S_ARCH, S_A_BAT, S_NU0, S_NU1, S_NU2, S_B0, S_B1, S_B2 = range(8)
+S_ARCH, S_A_BAT, S_NU0, S_NU1, S_NU2, S_B0, S_B1, S_B2, S_SERIES = range(9)
 
 
 def model_arrays(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
@@ -31,30 +31,47 @@ def model_arrays(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
     per step, so a step's coefficients share a cache line) and a table of scalars. Two arrays
     rather than a long tuple: LLVM keeps a small argument list in registers."""
     p = program
-    n = p.horizon
-    k0 = np.broadcast_to(np.asarray(p.motor_map.c0, dtype=float), (n,))
-    k1 = np.broadcast_to(np.asarray(p.motor_map.c1, dtype=float), (n,))
-    k2 = np.broadcast_to(np.asarray(p.motor_map.c2, dtype=float), (n,))
-    nu0, nu1, nu2 = (float(np.asarray(c)) for c in (p.generator_map.c0, p.generator_map.c1,
-                                                   p.generator_map.c2))
-    b0, b1, b2 = (float(np.asarray(c)) for c in (p.fuel_map.c0, p.fuel_map.c1, p.fuel_map.c2))
-    linear = not np.any(k2 != 0.0) and b2 == 0.0 and (p.architecture == "parallel"
-                                                      or nu2 == 0.0)
-    coef = np.empty((n, 10))
-    coef[:, C_ETA2] = p.drive.eta2_mw_per_kg2
-    coef[:, C_ETA1] = p.drive.eta1_mw_per_kg
-    coef[:, C_ETA0] = p.drive.eta0_mw
-    coef[:, C_FLOOR] = p.bounds.floor_drive_power
-    coef[:, C_K0], coef[:, C_K1], coef[:, C_K2] = k0, k1, k2
-    if p.architecture == "parallel":
-        coef[:, C_LIN_K], coef[:, C_LIN_AM], coef[:, C_LIN_AP] = b0 + b1 * k0 / k1, b1, b1 / k1
-    else:
-        coef[:, C_LIN_K] = b0 + b1 * nu0 + b1 * nu1 * k0
-        coef[:, C_LIN_AM], coef[:, C_LIN_AP] = b1 * nu1 * k1, b1 * nu1
-    arch = LINEAR if linear else (PARALLEL if p.architecture == "parallel" else SERIES)
-    scal = np.array([arch, 1.0 / (p.voltage_v**2 / p.resistance_ohm * 1e-6), nu0, nu1, nu2,
-                     b0, b1, b2])
+    nu0, nu1, nu2 = (float(c) for c in (p.generator_map.c0, p.generator_map.c1,
+                                        p.generator_map.c2))
+    b0, b1, b2 = (float(c) for c in (p.fuel_map.c0, p.fuel_map.c1, p.fuel_map.c2))
+    series = p.architecture == "series"
+    scal = np.array([PARALLEL, 1.0 / (p.voltage_v**2 / p.resistance_ohm * 1e-6), nu0, nu1,
+                     nu2, b0, b1, b2, float(series)])
+    d = p.drive
+    motor = p.motor_map  # arrays of the horizon's length (HorizonProgram makes them so)
+    coef = _table(d.eta2_mw_per_kg2, d.eta1_mw_per_kg, d.eta0_mw, p.bounds.floor_drive_power,
+                  motor.c0, motor.c1, motor.c2, scal)
     return coef, scal
+
+
+@njit(cache=True)
+def _table(eta2, eta1, eta0, floor, k0, k1, k2, scal):  # type: ignore[no-untyped-def]
+    """The per-step table of model_arrays; sets scal's architecture code (LINEAR when the
+    motor, generator and fuel maps are all linear)."""
+    n = eta0.shape[0]
+    nu0, nu1, b0, b1 = scal[S_NU0], scal[S_NU1], scal[S_B0], scal[S_B1]
+    series = scal[S_SERIES] != 0.0
+    linear = scal[S_B2] == 0.0 and (not series or scal[S_NU2] == 0.0)
+    coef = np.empty((n, 10))
+    for i in range(n):
+        linear = linear and k2[i] == 0.0
+        coef[i, C_ETA2] = eta2[i]
+        coef[i, C_ETA1] = eta1[i]
+        coef[i, C_ETA0] = eta0[i]
+        coef[i, C_FLOOR] = 1.0 if floor[i] else 0.0
+        coef[i, C_K0] = k0[i]
+        coef[i, C_K1] = k1[i]
+        coef[i, C_K2] = k2[i]
+        if series:
+            coef[i, C_LIN_K] = b0 + b1 * nu0 + b1 * nu1 * k0[i]
+            coef[i, C_LIN_AM] = b1 * nu1 * k1[i]
+            coef[i, C_LIN_AP] = b1 * nu1
+        else:
+            coef[i, C_LIN_K] = b0 + b1 * k0[i] / k1[i]
+            coef[i, C_LIN_AM] = b1
+            coef[i, C_LIN_AP] = b1 / k1[i]
+    scal[S_ARCH] = LINEAR if linear else (SERIES if series else PARALLEL)
+    return coef
 
 
 @njit(cache=True, inline="always")
@@ -135,37 +152,42 @@ def fphi(model, i, m, pb):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def tridiagonal_factor(a, b, strict, n):  # type: ignore[no-untyped-def]
-    """Cholesky factor (diagonal, sub-diagonal) of T = a*D^T D + b*S, S = I or diag(1..1, 0)."""
-    ld = np.empty(n)
+    """Cholesky factor of T = a*D^T D + b*S, S = I or diag(1..1, 0): the reciprocals of its
+    diagonal and its sub-diagonal (solves multiply rather than divide)."""
+    inv_d = np.empty(n)
     le = np.zeros(n)
+    prev = 1.0
     for i in range(n):
         di = (2.0 * a if i < n - 1 else a) + (0.0 if (strict and i == n - 1) else b)
         if i > 0:
-            le[i] = -a / ld[i - 1]
+            le[i] = -a * prev
             di -= le[i] * le[i]
-        ld[i] = math.sqrt(di)
-    return ld, le
+        prev = 1.0 / math.sqrt(di)
+        inv_d[i] = prev
+    return inv_d, le
 
 
 @njit(cache=True)
-def structured_solve(ld, le, c, out):  # type: ignore[no-untyped-def]
-    """x = D T^-1 D^T c for the factor (ld, le) of T; written into out."""
+def structured_solve(inv_d, le, c, out, y):  # type: ignore[no-untyped-def]
+    """x = D T^-1 D^T c for the factor (inv_d, le) of T, into out; y is workspace. Two passes:
+    forward substitution of D^T c, then back substitution fused with applying D."""
     n = c.shape[0]
-    y = np.empty(n)
+    prev = 0.0
     for i in range(n):
-        w = c[i] - (c[i + 1] if i < n - 1 else 0.0)
-        if i > 0:
-            w -= le[i] * y[i - 1]
-        y[i] = w / ld[i]
+        v = c[i] - (c[i + 1] if i < n - 1 else 0.0) - le[i] * prev
+        prev = v * inv_d[i]
+        y[i] = prev
+    nxt = 0.0
     for i in range(n - 1, -1, -1):
         v = y[i]
         if i < n - 1:
-            v -= le[i + 1] * y[i + 1]
-        y[i] = v / ld[i]
-    prev = 0.0
-    for i in range(n):
-        out[i] = y[i] - prev
-        prev = y[i]
+            v -= le[i + 1] * nxt
+            v *= inv_d[i]
+            out[i + 1] = nxt - v
+        else:
+            v *= inv_d[i]
+        nxt = v
+    out[0] = nxt
 
 
 # ------------------------------------------------------------------------ iterations
@@ -295,6 +317,7 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
     fp = np.empty(n)
     fpp = np.empty(n)
     rhs = np.empty(n)
+    work = np.empty(n)
     burnt = np.empty(n)
     used = np.empty(n)
     prev_slack = np.empty(n)
@@ -321,12 +344,12 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
             rhs[i] = (-step + s1 * (chi[i] + f[i] + lam1[i]) - s2 * step * acc
                       + s4 * (phi[i] - lam4[i]))
             acc += mass[i] - m0 + lam2[i]
-        structured_solve(fac_xi_d, fac_xi_e, rhs, xi)
+        structured_solve(fac_xi_d, fac_xi_e, rhs, xi, work)
         acc = 0.0
         for i in range(n - 1, -1, -1):
             acc += energy[i] - e0 + lam3[i]
             rhs[i] = -s3 * delta * acc + s5 * (pb[i] - lam5[i])
-        structured_solve(fac_zeta_d, fac_zeta_e, rhs, zeta)
+        structured_solve(fac_zeta_d, fac_zeta_e, rhs, zeta, work)
         acc_b = 0.0
         acc_u = 0.0
         for i in range(n):
@@ -432,6 +455,115 @@ def simulate_plan(model, pb_in, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up
     return fuel, m, excess
 
 
+# ------------------------------------------------------------------------ set-up and results
+
+
+@njit(cache=True)
+def energy_check(pb_lo, pb_up, e0, e_lo, e_up, delta, tol):  # type: ignore[no-untyped-def]
+    """Necessary feasibility conditions and Section V's shortcut in one pass: (code, step).
+
+    code 1: E falls below E_low (by more than tol) at that step even with P_b at its lower
+    bound; 2: E rises above E_up at that step even with P_b at its upper bound; 3: P_b at its
+    upper bound throughout keeps E within its bounds (the trivial plan); 0: none of these.
+    """
+    n = pb_lo.shape[0]
+    low = 0.0
+    high = 0.0
+    trivial = True
+    for i in range(n):
+        low += pb_lo[i]
+        high += pb_up[i]
+        if e0 - delta * low < e_lo - tol:
+            return 1, i
+        e = e0 - delta * high
+        if e > e_up + tol:
+            return 2, i
+        if e < e_lo - 1e-12 or e > e_up + 1e-12:
+            trivial = False
+    return (3, -1) if trivial else (0, -1)
+
+
+@njit(cache=True)
+def start_values(model, m0, e0, e_lo, e_up, pb_up, phi_lo, step, delta, cold,
+                 state):  # type: ignore[no-untyped-def]
+    """The magnitudes the penalties are scaled by: the mean fuel rate of the conventional
+    flight at the initial mass (P_b = 0) and the battery power that would spend the usable
+    energy evenly. With ``cold``, also Section V's start in ``state`` (rows chi, xi, zeta, E,
+    phi, m, P_b): the battery at its upper bound, the fuel rate at its lower bound."""
+    n = pb_up.shape[0]
+    rate = 0.0
+    spread = 0.0
+    for i in range(n):
+        rate += max(fphi(model, i, m0, 0.0), phi_lo[i])
+        spread += abs(pb_up[i])
+    phi_s = max(rate / n, 1e-6)
+    p_s = max(max(e0 - e_lo, 0.0) / (n * delta), 0.1 * spread / n, 1e-3)
+    if cold:
+        m = m0
+        e = e0
+        for i in range(n):
+            p = pb_up[i]
+            e -= delta * p
+            state[1, i] = phi_lo[i]
+            state[2, i] = p
+            state[3, i] = min(max(e, e_lo), e_up)
+            state[4, i] = phi_lo[i]
+            state[5, i] = m
+            state[6, i] = p
+            state[0, i] = max(phi_lo[i] - fphi(model, i, m, p), 0.0)
+            m -= step * phi_lo[i]
+    return phi_s, p_s
+
+
+@njit(cache=True)
+def finish(model, pb, phi, pb_lo, pb_up, phi_up, mass, e0, e_lo, e_up, delta, energy, split,
+           violation):  # type: ignore[no-untyped-def]
+    """What a result reports of a flown plan: E_1..E_N, the power split (rows: drive, battery
+    output, motor, gas turbine, generator, electrical; as HorizonProgram.power_split) and the
+    largest violation of each bound (as HorizonProgram.trajectory)."""
+    coef, scal = model
+    n = pb.shape[0]
+    ab = scal[S_A_BAT]
+    for k in range(5):
+        violation[k] = 0.0
+    e = e0
+    acc = 0.0
+    for i in range(n):
+        acc += pb[i]
+        e = e0 - delta * acc
+        energy[i] = e
+        violation[0] = max(violation[0], e_lo - e)
+        violation[1] = max(violation[1], e - e_up)
+        violation[2] = max(violation[2], pb_lo[i] - pb[i])
+        violation[3] = max(violation[3], pb[i] - pb_up[i])
+        violation[4] = max(violation[4], phi[i] - phi_up[i])
+        m = mass[i]
+        d = (coef[i, C_ETA2] * m + coef[i, C_ETA1]) * m + coef[i, C_ETA0]
+        if coef[i, C_FLOOR] != 0.0 and d < 0.0:
+            d = 0.0
+        pc = pb[i] - ab * pb[i] * pb[i]
+        k0, k1, k2 = coef[i, C_K0], coef[i, C_K1], coef[i, C_K2]
+        split[0, i] = d
+        split[1, i] = pc
+        if scal[S_SERIES] == 0.0:
+            if k2 > 0.0:
+                disc = max(k1 * k1 - 4.0 * k2 * (k0 - pc), 0.0)
+                em = 2.0 * (pc - k0) / (k1 + math.sqrt(disc))
+            else:
+                em = (pc - k0) / k1
+            split[2, i] = em
+            split[3, i] = d - em
+            split[4, i] = 0.0
+            split[5, i] = 0.0
+        else:
+            el = k0 + (k1 + k2 * d) * d
+            gen = el - pc
+            split[2, i] = d
+            split[3, i] = scal[S_NU0] + (scal[S_NU1] + scal[S_NU2] * gen) * gen
+            split[4, i] = gen
+            split[5, i] = el
+
+
 # ------------------------------------------------------------------------ certificate
 
 
@@ -441,6 +573,13 @@ def _argmin_power(model, i, m, y1, w, p, lo, hi):  # type: ignore[no-untyped-def
     step for linear maps, whose f_phi is quadratic in P_b)."""
     if y1 <= 0.0:
         return lo if w > 0.0 else hi
+    coef, scal = model
+    if scal[S_ARCH] == LINEAR:  # -y1 a_p (1 - 2 a_bat P) + w = 0
+        ab = scal[S_A_BAT]
+        if ab <= 0.0:
+            return lo if w > y1 * coef[i, C_LIN_AP] else hi
+        q = (1.0 - w / (y1 * coef[i, C_LIN_AP])) / (2.0 * ab)
+        return lo if q < lo else (hi if q > hi else q)
     for _ in range(6):
         t = fphi_terms(model, i, m, p)
         g = y1 * t[3] + w
@@ -458,6 +597,13 @@ def _argmin_power(model, i, m, y1, w, p, lo, hi):  # type: ignore[no-untyped-def
 @njit(cache=True, inline="always")
 def _power_at_rate(model, i, m, target, p, lo, hi):  # type: ignore[no-untyped-def]
     """P_b in [lo, hi] with f_phi(m, P_b) = target (f_phi decreasing in P_b), Newton from p."""
+    coef, scal = model
+    if scal[S_ARCH] == LINEAR:  # a_p (P - a_bat P^2) = f(m, 0) - target, the root below the peak
+        ab = scal[S_A_BAT]
+        rhs = (fphi(model, i, m, 0.0) - target) / coef[i, C_LIN_AP]
+        disc = 1.0 - 4.0 * ab * rhs
+        q = 2.0 * rhs / (1.0 + math.sqrt(disc)) if disc > 0.0 else 0.5 / ab
+        return lo if q < lo else (hi if q > hi else q)
     for _ in range(8):
         t = fphi_terms(model, i, m, p)
         if t[3] >= 0.0:
@@ -536,7 +682,7 @@ def _segment_weight(model, weight, pb, mass, pb_lo, pb_up, start, stop, target,
     the sum and its slope there (for merging segments)."""
     lo_v = -np.inf
     hi_v = np.inf
-    for _ in range(12):
+    for _ in range(10):
         total = 0.0
         slope = 0.0
         for k in range(start, stop):
@@ -547,7 +693,7 @@ def _segment_weight(model, weight, pb, mass, pb_lo, pb_up, start, stop, target,
                 if h > 0.0:
                     slope -= 1.0 / h
         g = total - target
-        if abs(g) <= 1e-12 * (stop - start + abs(target)):
+        if abs(g) <= 1e-10 * (stop - start + abs(target)):
             return v, total, slope
         if g > 0.0:
             lo_v = max(lo_v, v)
@@ -563,19 +709,26 @@ def _segment_weight(model, weight, pb, mass, pb_lo, pb_up, start, stop, target,
     return v, total, slope
 
 
+@njit(cache=True, inline="always")
+def _is_free(pb, phi, pb_lo, pb_up, phi_lo, phi_up, j):  # type: ignore[no-untyped-def]
+    """P_b and phi strictly inside their bounds at step j."""
+    span = pb_up[j] - pb_lo[j]
+    return (pb_lo[j] + 1e-6 * span < pb[j] < pb_up[j] - 1e-6 * span
+            and phi_lo[j] * (1.0 + 1e-7) < phi[j] < phi_up[j] * (1.0 - 1e-7))
+
+
 @njit(cache=True)
-def _median_free(omega, pb, phi, pb_lo, pb_up, phi_lo, phi_up, start, stop,
-                 default):  # type: ignore[no-untyped-def]
-    """Median of omega over the steps with P_b and phi strictly inside their bounds."""
-    free = np.empty(stop - start)
+def _mean_free(omega, pb, phi, pb_lo, pb_up, phi_lo, phi_up, start, stop,
+               default):  # type: ignore[no-untyped-def]
+    """Mean of omega over the free steps of start..stop-1 (default if none): the start of
+    the segment's Newton iteration."""
+    total = 0.0
     n_free = 0
     for j in range(start, stop):
-        span = pb_up[j] - pb_lo[j]
-        if (pb[j] > pb_lo[j] + 1e-6 * span and pb[j] < pb_up[j] - 1e-6 * span
-                and phi_lo[j] * (1.0 + 1e-7) < phi[j] < phi_up[j] * (1.0 - 1e-7)):
-            free[n_free] = omega[j]
+        if _is_free(pb, phi, pb_lo, pb_up, phi_lo, phi_up, j):
+            total += omega[j]
             n_free += 1
-    return np.median(free[:n_free]) if n_free > 0 else default
+    return total / n_free if n_free > 0 else default
 
 
 @njit(cache=True)
@@ -584,7 +737,7 @@ def fit_weights(model, weight, omega, pb, mass, phi, energy, pb_lo, pb_up, phi_l
     """Energy weights w fitted to a plan.
 
     w is constant between the steps where E touches a bound; each segment's value is the one
-    at which the per-step minimisers spend the segment's energy (from the median marginal
+    at which the per-step minimisers spend the segment's energy (from the mean marginal
     value ``omega`` of its free steps). Across a touch of E_low w may only fall, across one of
     E_up only rise (the sign of that step's energy multiplier): adjacent segments that break
     this are merged and refitted (pool-adjacent-violators), and after the last touch, when E
@@ -617,8 +770,8 @@ def fit_weights(model, weight, omega, pb, mass, phi, energy, pb_lo, pb_up, phi_l
         if kind == 0:
             v = 0.0
         else:
-            v0 = _median_free(omega, pb, phi, pb_lo, pb_up, phi_lo, phi_up, start, stop,
-                              seg_v[top - 1] if top > 0 else omega[k])
+            v0 = _mean_free(omega, pb, phi, pb_lo, pb_up, phi_lo, phi_up, start, stop,
+                            seg_v[top - 1] if top > 0 else omega[k])
             v, total, slope = _segment_weight(model, weight, pb, mass, pb_lo, pb_up, start,
                                               stop, use, v0)
         merged = False
@@ -681,9 +834,10 @@ def _norm(x):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def _bound_of(model, sigma3, lam3, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, phi_up, m0, e0,
-              e_lo, e_up, step, delta, w):  # type: ignore[no-untyped-def]
-    """The best of the bounds with ADMM's energy multipliers and with weights refitted twice
-    to the plan's marginal values."""
+              e_lo, e_up, step, delta, w, enough):  # type: ignore[no-untyped-def]
+    """The best of the bounds with ADMM's energy multipliers and with weights refitted (up
+    to twice) to the plan's marginal values; the refits are skipped once a bound reaches
+    ``enough``."""
     n = pb.shape[0]
     acc = 0.0
     for k in range(n - 1, -1, -1):
@@ -696,6 +850,8 @@ def _bound_of(model, sigma3, lam3, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, 
         bound = lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo,
                             e_up, step, delta, omega, weight)
         best = max(best, bound)
+        if best >= enough:
+            break
         fit_weights(model, weight, omega, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, phi_up,
                     e0, e_lo, e_up, delta, w)
     return best
@@ -765,7 +921,8 @@ def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam
             best[:, :] = trial
         if iset[I_USE_GAP] and iteration % gap_every < batch:
             bound = _bound_of(model, sigma[2], lam3, trial[0], trial[1], trial[2], trial[3],
-                              pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta, w)
+                              pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta, w,
+                              best_fuel - eps_gap * abs(best_fuel))
             if bound > best_bound:
                 best_bound = bound
             if best_fuel - best_bound <= eps_gap * abs(best_fuel):
@@ -812,9 +969,11 @@ def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam
                 s1, s2, s3, s4, s5 = sigma[0], sigma[1], sigma[2], sigma[3], sigma[4]
                 fx_d, fx_e = tridiagonal_factor(s1 + s4, s2 * step * step, True, n)
                 fz_d, fz_e = tridiagonal_factor(s5, s3 * delta * delta, False, n)
-    if status != STOP_NON_FINITE and math.isfinite(best_fuel):
+    if status != STOP_NON_FINITE and status != STOP_GAP and math.isfinite(best_fuel):
+        # The bound at the plan returned (certified already when the gap stopped the solve).
         bound = _bound_of(model, sigma[2], lam3, best[0], best[1], best[2], best[3], pb_lo,
-                          pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta, w)
+                          pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta, w,
+                          best_fuel - eps_gap * abs(best_fuel))
         if bound > best_bound:
             best_bound = bound
     obj = 0.0

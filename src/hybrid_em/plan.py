@@ -36,7 +36,8 @@ def make_result(program: HorizonProgram, solver: str, status: SolverStatus, mess
                 battery_power_mw: np.ndarray, *, iterations: int = 0,
                 primal_residual: float = float("nan"), dual_residual: float = float("nan"),
                 solve_time_s: float = 0.0, objective_iterate_kg: float = float("nan"),
-                trajectory: Trajectory | None = None) -> SolveResult:
+                trajectory: Trajectory | None = None,
+                split: dict[str, Any] | None = None, **extra: Any) -> SolveResult:
     """A result from a battery plan: re-simulated forward, so E, m, phi and fuel are consistent.
 
     A plan whose re-simulation breaks a bound by more than the tolerance is reported INFEASIBLE
@@ -47,13 +48,14 @@ def make_result(program: HorizonProgram, solver: str, status: SolverStatus, mess
             traj.max_violation > FEASIBILITY_TOL_MJ):
         status = SolverStatus.INFEASIBLE
         message = f"plan breaks a bound after re-simulation: {traj.violation_message}"
-    split: dict[str, Any] = program.power_split(traj.mass_kg, traj.battery_power_mw)
+    if split is None:
+        split = program.power_split(traj.mass_kg, traj.battery_power_mw)
     return SolveResult(
         solver=solver, status=status, message=message, architecture=program.architecture,
         fuel_kg=traj.fuel_kg, battery_power_mw=traj.battery_power_mw,
         fuel_rate_kg_s=traj.fuel_rate_kg_s, mass_kg=traj.mass_kg, energy_mj=traj.energy_mj,
         iterations=iterations, primal_residual=primal_residual, dual_residual=dual_residual,
-        solve_time_s=solve_time_s, objective_iterate_kg=objective_iterate_kg, **split)
+        solve_time_s=solve_time_s, objective_iterate_kg=objective_iterate_kg, **split, **extra)
 
 
 def failed_result(program: HorizonProgram, solver: str, status: SolverStatus, message: str,
@@ -65,12 +67,8 @@ def failed_result(program: HorizonProgram, solver: str, status: SolverStatus, me
 
 def trivial_plan(program: HorizonProgram) -> np.ndarray | None:
     """Section V's shortcut: P_b at its upper bound throughout if the energy stays in bounds."""
-    pb = program.bounds.battery_power_up_mw
-    energy = program.energy_trajectory(pb)
-    lo, up = program.energy_bounds_mj
-    if np.all(energy >= lo - 1e-12) and np.all(energy <= up + 1e-12):
-        return pb.copy()
-    return None
+    code, _ = _energy_check(program)
+    return program.bounds.battery_power_up_mw.copy() if code == 3 else None
 
 
 def infeasibility_reason(program: HorizonProgram) -> str | None:
@@ -79,16 +77,22 @@ def infeasibility_reason(program: HorizonProgram) -> str | None:
     - Spending the least battery power allowed must keep E >= E_low (and spending the most
       must keep E <= E_up).
     """
-    b = program.bounds
+    code, i = _energy_check(program)
     lo, up = program.energy_bounds_mj
-    e_min_use = program.energy_trajectory(b.battery_power_low_mw)
-    e_max_use = program.energy_trajectory(b.battery_power_up_mw)
-    if np.any(e_min_use < lo - FEASIBILITY_TOL_MJ):
-        i = int(np.argmax(e_min_use < lo - FEASIBILITY_TOL_MJ))
+    if code == 1:
         return (f"energy_bounds_mj: E would fall below E_low={lo:.6g} MJ at step {i} even with "
                 f"the battery at its lower power bound")
-    if np.any(e_max_use > up + FEASIBILITY_TOL_MJ):
-        i = int(np.argmax(e_max_use > up + FEASIBILITY_TOL_MJ))
+    if code == 2:
         return (f"energy_bounds_mj: E would rise above E_up={up:.6g} MJ at step {i} even with "
                 f"the battery at its upper power bound")
     return None
+
+
+def _energy_check(program: HorizonProgram) -> tuple[int, int]:
+    from .admm_kernel import energy_check
+
+    b = program.bounds
+    lo, up = program.energy_bounds_mj
+    code, i = energy_check(b.battery_power_low_mw, b.battery_power_up_mw,
+                           program.initial_energy_mj, lo, up, program.delta, FEASIBILITY_TOL_MJ)
+    return int(code), int(i)

@@ -72,6 +72,19 @@ class Trajectory:
     violation_message: str
 
 
+VIOLATIONS = ("energy below E_low (MJ)", "energy above E_up (MJ)",
+              "battery power below its bound (MW)", "battery power above its bound (MW)",
+              "fuel rate above its bound (kg/s)")
+"""The bounds a flown plan is checked against, in the order of every violation tuple."""
+
+
+def summarise_violations(values: tuple[float, ...] | np.ndarray) -> tuple[float, str]:
+    """The largest of the violations (ordered as VIOLATIONS) and a message naming it."""
+    k = max(range(len(VIOLATIONS)), key=lambda i: values[i])
+    worst = max(float(values[k]), 0.0)
+    return worst, (f"{VIOLATIONS[k]}: {worst:.3g}" if worst > 0 else "")
+
+
 @dataclass(frozen=True)
 class HorizonProgram:
     """One instance of (30): per-system powers (MW), fuel rates (kg/s), energies (MJ)."""
@@ -342,19 +355,12 @@ class HorizonProgram:
         energy = self.energy_trajectory(pb)
         fuel = self.n_systems * self.delta * float(np.sum(phi))
         lo, up = self.energy_bounds_mj
-        viol = {
-            "energy below E_low (MJ)": float(np.max(lo - energy, initial=0.0)),
-            "energy above E_up (MJ)": float(np.max(energy - up, initial=0.0)),
-            "battery power below its bound (MW)": float(
-                np.max(b.battery_power_low_mw - pb, initial=0.0)),
-            "battery power above its bound (MW)": float(
-                np.max(pb - b.battery_power_up_mw, initial=0.0)),
-            "fuel rate above its bound (kg/s)": float(
-                np.max(phi - b.fuel_rate_up_kg_s, initial=0.0)),
-        }
-        worst = max(viol, key=lambda k: viol[k])
-        message = f"{worst}: {viol[worst]:.3g}" if viol[worst] > 0 else ""
-        return Trajectory(pb, phi, mass_kg, final_mass_kg, energy, fuel, viol[worst], message)
+        worst, message = summarise_violations((
+            float(np.max(lo - energy, initial=0.0)), float(np.max(energy - up, initial=0.0)),
+            float(np.max(b.battery_power_low_mw - pb, initial=0.0)),
+            float(np.max(pb - b.battery_power_up_mw, initial=0.0)),
+            float(np.max(phi - b.fuel_rate_up_kg_s, initial=0.0))))
+        return Trajectory(pb, phi, mass_kg, final_mass_kg, energy, fuel, worst, message)
 
     def _simulate_sequential(self, pb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = self.horizon
