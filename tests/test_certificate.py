@@ -153,6 +153,7 @@ def _random_walk(rng: np.random.Generator, n: int, scale: float) -> np.ndarray:
     return scale * walk / max(float(np.max(np.abs(walk))), 1e-12)
 
 
+@pytest.mark.filterwarnings("ignore:Solution may be inaccurate")  # the quadratic-map cases
 def test_bound_is_valid_for_any_plan_and_multipliers() -> None:
     """Every bound stays below the optimum: random plans (flown, with their own or perturbed
     masses), energy weights near ADMM's, perturbed, constant, rough and zero, and ``_bound_of``
@@ -258,10 +259,6 @@ def test_bound_is_tight_at_the_optimum(architecture: str, delta: float) -> None:
     assert rel <= TIGHT_RTOL
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "ADMM reports a certified stop before it has any feasible plan (best fuel = inf passes "
-    "inf - bound <= eps_gap * inf at the first gap check, iteration 20) and ends INFEASIBLE: "
-    "held-out seed 3 (series, delta 45 s); also seeds 112 and 162 beyond this range"))
 def test_admm_certified_on_held_out_instances() -> None:
     failures = []
     rows = []

@@ -84,30 +84,46 @@ def _monotone(c0, c1, c2, x):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
-def fphi_terms(model, i, m, pb):  # type: ignore[no-untyped-def]
-    """(f, f_m, f_mm, f_p, f_pp) of step i at (m, P_b)."""
-    coef, scal = model
-    a_bat = scal[S_A_BAT]
-    eta2 = coef[i, C_ETA2]
-    d = (eta2 * m + coef[i, C_ETA1]) * m + coef[i, C_ETA0]
-    d1 = 2.0 * eta2 * m + coef[i, C_ETA1]
+def row(model, i):  # type: ignore[no-untyped-def]
+    """Step i's coefficients as a tuple of floats. Hot helpers take this and scalars() rather
+    than arrays: numba reference-counts array arguments of a helper with branches on every
+    call (~90 ns here), which dominated the inner loops."""
+    c = model[0]
+    return (c[i, 0], c[i, 1], c[i, 2], c[i, 3], c[i, 4], c[i, 5], c[i, 6], c[i, 7], c[i, 8],
+            c[i, 9])
+
+
+@njit(cache=True, inline="always")
+def scalars(model):  # type: ignore[no-untyped-def]
+    """The model's scalar table as a tuple of floats (see row)."""
+    s = model[1]
+    return (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8])
+
+
+@njit(cache=True, inline="always")
+def terms(r, sc, m, pb):  # type: ignore[no-untyped-def]
+    """(f, f_m, f_mm, f_p, f_pp) at (m, P_b) of the step whose coefficients are r = row(...)."""
+    a_bat = sc[S_A_BAT]
+    eta2 = r[C_ETA2]
+    d = (eta2 * m + r[C_ETA1]) * m + r[C_ETA0]
+    d1 = 2.0 * eta2 * m + r[C_ETA1]
     d2 = 2.0 * eta2
-    if coef[i, C_FLOOR] != 0.0 and d < 0.0:
+    if r[C_FLOOR] != 0.0 and d < 0.0:
         d = 0.0
         d1 = 0.0
         d2 = 0.0
     c = pb - a_bat * pb * pb
     c1 = 1.0 - 2.0 * a_bat * pb
     c2 = -2.0 * a_bat
-    arch = scal[S_ARCH]
+    arch = sc[S_ARCH]
     if arch == LINEAR:
-        am = coef[i, C_LIN_AM]
-        ap = coef[i, C_LIN_AP]
-        return coef[i, C_LIN_K] + am * d - ap * c, am * d1, am * d2, -ap * c1, -ap * c2
-    k0 = coef[i, C_K0]
-    k1 = coef[i, C_K1]
-    k2 = coef[i, C_K2]
-    b0, b1, b2 = scal[S_B0], scal[S_B1], scal[S_B2]
+        am = r[C_LIN_AM]
+        ap = r[C_LIN_AP]
+        return r[C_LIN_K] + am * d - ap * c, am * d1, am * d2, -ap * c1, -ap * c2
+    k0 = r[C_K0]
+    k1 = r[C_K1]
+    k2 = r[C_K2]
+    b0, b1, b2 = sc[S_B0], sc[S_B1], sc[S_B2]
     if arch == PARALLEL:
         if k2 > 0.0:
             disc = k1 * k1 - 4.0 * k2 * (k0 - c)
@@ -134,12 +150,18 @@ def fphi_terms(model, i, m, pb):  # type: ignore[no-untyped-def]
         ymm = e2 * d1 * d1 + e1 * d2
         yp = -c1
         ypp = -c2
-        h0, h1, h2 = _monotone(scal[S_NU0], scal[S_NU1], scal[S_NU2], y)
+        h0, h1, h2 = _monotone(sc[S_NU0], sc[S_NU1], sc[S_NU2], y)
         f0, f1, f2 = _monotone(b0, b1, b2, h0)
         g0 = f0
         g1 = f1 * h1
         g2 = f2 * h1 * h1 + f1 * h2
     return g0, g1 * ym, g2 * ym * ym + g1 * ymm, g1 * yp, g2 * yp * yp + g1 * ypp
+
+
+@njit(cache=True, inline="always")
+def fphi_terms(model, i, m, pb):  # type: ignore[no-untyped-def]
+    """(f, f_m, f_mm, f_p, f_pp) of step i at (m, P_b)."""
+    return terms(row(model, i), scalars(model), m, pb)
 
 
 @njit(cache=True, inline="always")
@@ -194,18 +216,18 @@ def structured_solve(inv_d, le, c, out, y):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
-def _scalar_newton(model, i, m, pb, a, s1, s2, target, lo, hi, wrt_mass, steps,
-                   terms):  # type: ignore[no-untyped-def]
+def _scalar_newton(r, sc, m, pb, a, s1, s2, target, lo, hi, wrt_mass, steps,
+                   now):  # type: ignore[no-untyped-def]
     """Safeguarded Newton on s1/2 (a + f)^2 + s2/2 (x - target)^2 over x = m or P_b.
 
-    ``terms`` are f_phi's (f, f_m, f_mm, f_p, f_pp) at (m, P_b); returns the new x and the terms
+    ``now`` are f_phi's (f, f_m, f_mm, f_p, f_pp) at (m, P_b); returns the new x and the terms
     there, so that every evaluation serves both the line search and the next step.
     """
     x = m if wrt_mass else pb
     for _ in range(steps):
-        f = terms[0]
-        g = terms[1] if wrt_mass else terms[3]
-        gg = terms[2] if wrt_mass else terms[4]
+        f = now[0]
+        g = now[1] if wrt_mass else now[3]
+        gg = now[2] if wrt_mass else now[4]
         resid = a + f
         q0 = 0.5 * s1 * resid * resid + 0.5 * s2 * (x - target) ** 2
         grad = s1 * resid * g + s2 * (x - target)
@@ -220,13 +242,13 @@ def _scalar_newton(model, i, m, pb, a, s1, s2, target, lo, hi, wrt_mass, steps,
             elif cand > hi:
                 cand = hi
             if wrt_mass:
-                trial = fphi_terms(model, i, cand, pb)
+                trial = terms(r, sc, cand, pb)
             else:
-                trial = fphi_terms(model, i, m, cand)
+                trial = terms(r, sc, m, cand)
             q1 = 0.5 * s1 * (a + trial[0]) ** 2 + 0.5 * s2 * (cand - target) ** 2
             if q1 <= q0 + 1e-15 * abs(q0):
                 x = cand
-                terms = trial
+                now = trial
                 accepted = True
                 break
             t *= 0.5
@@ -236,29 +258,26 @@ def _scalar_newton(model, i, m, pb, a, s1, s2, target, lo, hi, wrt_mass, steps,
             m = x
         else:
             pb = x
-    return x, terms
+    return x, now
 
 
 @njit(cache=True, inline="always")
-def _drive(model, i, m):  # type: ignore[no-untyped-def]
+def _drive(r, m):  # type: ignore[no-untyped-def]
     """P_drv at mass m with its first and second derivative (zero where floored)."""
-    coef = model[0]
-    eta2 = coef[i, C_ETA2]
-    d = (eta2 * m + coef[i, C_ETA1]) * m + coef[i, C_ETA0]
-    if coef[i, C_FLOOR] != 0.0 and d < 0.0:
+    eta2 = r[C_ETA2]
+    d = (eta2 * m + r[C_ETA1]) * m + r[C_ETA0]
+    if r[C_FLOOR] != 0.0 and d < 0.0:
         return 0.0, 0.0, 0.0
-    return d, 2.0 * eta2 * m + coef[i, C_ETA1], 2.0 * eta2
+    return d, 2.0 * eta2 * m + r[C_ETA1], 2.0 * eta2
 
 
 @njit(cache=True, inline="always")
-def _linear_power(model, i, m, p, a, s1, s5, target, lo, hi, steps):  # type: ignore
+def _linear_power(rw, ab, m, p, a, s1, s5, target, lo, hi, steps):  # type: ignore
     """The P_b sub-problem for linear maps: min s1/2 r^2 + s5/2 (P - target)^2 with
     r = a + f_phi(m, P) = base - a_p (P - a_bat P^2). Projected Gauss-Newton steps (curvature
     kept positive), no line search; the result is kept only if it lowers the objective."""
-    coef, scal = model
-    ab = scal[S_A_BAT]
-    ap = coef[i, C_LIN_AP]
-    base = a + coef[i, C_LIN_K] + coef[i, C_LIN_AM] * _drive(model, i, m)[0]
+    ap = rw[C_LIN_AP]
+    base = a + rw[C_LIN_K] + rw[C_LIN_AM] * _drive(rw, m)[0]
     r = base - ap * (p - ab * p * p)
     q0 = 0.5 * s1 * r * r + 0.5 * s5 * (p - target) ** 2
     x = p
@@ -277,17 +296,15 @@ def _linear_power(model, i, m, p, a, s1, s5, target, lo, hi, steps):  # type: ig
 
 
 @njit(cache=True, inline="always")
-def _linear_mass(model, i, m, p, a, s1, s2, target, lo, steps):  # type: ignore
+def _linear_mass(rw, ab, m, p, a, s1, s2, target, lo, steps):  # type: ignore
     """The m sub-problem for linear maps: r = base + a_m P_drv(m), as :func:`_linear_power`."""
-    coef, scal = model
-    ab = scal[S_A_BAT]
-    am = coef[i, C_LIN_AM]
-    base = a + coef[i, C_LIN_K] - coef[i, C_LIN_AP] * (p - ab * p * p)
-    r = base + am * _drive(model, i, m)[0]
+    am = rw[C_LIN_AM]
+    base = a + rw[C_LIN_K] - rw[C_LIN_AP] * (p - ab * p * p)
+    r = base + am * _drive(rw, m)[0]
     q0 = 0.5 * s1 * r * r + 0.5 * s2 * (m - target) ** 2
     x = m
     for _ in range(steps):
-        d, d1, d2 = _drive(model, i, x)
+        d, d1, d2 = _drive(rw, x)
         r = base + am * d
         r1 = am * d1
         g = s1 * r * r1 + s2 * (x - target)
@@ -295,7 +312,7 @@ def _linear_mass(model, i, m, p, a, s1, s2, target, lo, steps):  # type: ignore
         x -= g / h
         if x < lo:
             x = lo
-    r = base + am * _drive(model, i, x)[0]
+    r = base + am * _drive(rw, x)[0]
     if 0.5 * s1 * r * r + 0.5 * s2 * (x - target) ** 2 > q0:
         return m
     return x
@@ -309,7 +326,9 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
     iteration: r1..r5 (rows 0-4), s_m, s_p (rows 5-6), f, f_m, f_p (rows 7-9), burnt, used
     (rows 10-11)."""
     n = xi.shape[0]
-    linear = model[1][S_ARCH] == LINEAR
+    sc = scalars(model)
+    linear = sc[S_ARCH] == LINEAR
+    ab = sc[S_A_BAT]
     s1, s2, s3, s4, s5 = sigma[0], sigma[1], sigma[2], sigma[3], sigma[4]
     f = np.empty(n)
     fm = np.empty(n)
@@ -324,7 +343,7 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
     prev_burnt = np.empty(n)
     prev_zeta = np.empty(n)
     for i in range(n):
-        f[i], fm[i], fmm[i], fp[i], fpp[i] = fphi_terms(model, i, mass[i], pb[i])
+        f[i], fm[i], fmm[i], fp[i], fpp[i] = terms(row(model, i), sc, mass[i], pb[i])
     for it in range(iters):
         last = it == iters - 1
         if last:
@@ -374,20 +393,21 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
             v = xi_r + lam4[i]
             phi[i] = phi_lo[i] if v < phi_lo[i] else (phi_up[i] if v > phi_up[i] else v)
             c_m = m0 - burnt_r - lam2[i]
+            rw = row(model, i)
             if linear:
-                pb[i] = _linear_power(model, i, mass[i], pb[i], a, s1, s5, zeta_r + lam5[i],
+                pb[i] = _linear_power(rw, ab, mass[i], pb[i], a, s1, s5, zeta_r + lam5[i],
                                       pb_lo[i], pb_up[i], newton_steps)
-                mass[i] = _linear_mass(model, i, mass[i], pb[i], a, s1, s2, c_m, m_floor,
+                mass[i] = _linear_mass(rw, ab, mass[i], pb[i], a, s1, s2, c_m, m_floor,
                                        newton_steps)
-                terms = fphi_terms(model, i, mass[i], pb[i])
+                now = terms(rw, sc, mass[i], pb[i])
             else:
-                terms = (f[i], fm[i], fmm[i], fp[i], fpp[i])
-                pb[i], terms = _scalar_newton(model, i, mass[i], pb[i], a, s1, s5,
-                                              zeta_r + lam5[i], pb_lo[i], pb_up[i], False,
-                                              newton_steps, terms)
-                mass[i], terms = _scalar_newton(model, i, mass[i], pb[i], a, s1, s2, c_m,
-                                                m_floor, 1e300, True, newton_steps, terms)
-            f[i], fm[i], fmm[i], fp[i], fpp[i] = terms
+                now = (f[i], fm[i], fmm[i], fp[i], fpp[i])
+                pb[i], now = _scalar_newton(rw, sc, mass[i], pb[i], a, s1, s5,
+                                            zeta_r + lam5[i], pb_lo[i], pb_up[i], False,
+                                            newton_steps, now)
+                mass[i], now = _scalar_newton(rw, sc, mass[i], pb[i], a, s1, s2, c_m,
+                                              m_floor, 1e300, True, newton_steps, now)
+            f[i], fm[i], fmm[i], fp[i], fpp[i] = now
             r1 = chi[i] - xi[i] + f[i]
             r2 = mass[i] - m0 + burnt_r
             r3 = energy[i] - e0 + used_r
@@ -688,7 +708,7 @@ def _segment_weight(model, weight, pb, mass, pb_lo, pb_up, start, stop, target,
         for k in range(start, stop):
             p = _argmin_power(model, k, mass[k], weight[k], v, pb[k], pb_lo[k], pb_up[k])
             total += p
-            if weight[k] > 0.0 and pb_lo[k] < p < pb_up[k]:
+            if weight[k] > 0.0 and p > pb_lo[k] and p < pb_up[k]:
                 h = weight[k] * fphi_terms(model, k, mass[k], p)[4]
                 if h > 0.0:
                     slope -= 1.0 / h
@@ -700,7 +720,7 @@ def _segment_weight(model, weight, pb, mass, pb_lo, pb_up, start, stop, target,
         else:
             hi_v = min(hi_v, v)
         nxt = v - g / slope if slope < 0.0 else np.nan
-        if not (lo_v < nxt < hi_v):
+        if not (nxt > lo_v and nxt < hi_v):
             if math.isfinite(lo_v) and math.isfinite(hi_v):
                 nxt = 0.5 * (lo_v + hi_v)
             else:
@@ -712,9 +732,13 @@ def _segment_weight(model, weight, pb, mass, pb_lo, pb_up, start, stop, target,
 @njit(cache=True, inline="always")
 def _is_free(pb, phi, pb_lo, pb_up, phi_lo, phi_up, j):  # type: ignore[no-untyped-def]
     """P_b and phi strictly inside their bounds at step j."""
+    # Plain comparisons in ifs: numba compiles chained ones (a < b < c) into slow code.
     span = pb_up[j] - pb_lo[j]
-    return (pb_lo[j] + 1e-6 * span < pb[j] < pb_up[j] - 1e-6 * span
-            and phi_lo[j] * (1.0 + 1e-7) < phi[j] < phi_up[j] * (1.0 - 1e-7))
+    if pb[j] <= pb_lo[j] + 1e-6 * span or pb[j] >= pb_up[j] - 1e-6 * span:
+        return False
+    if phi[j] <= phi_lo[j] * (1.0 + 1e-7) or phi[j] >= phi_up[j] * (1.0 - 1e-7):
+        return False
+    return True
 
 
 @njit(cache=True)
@@ -825,6 +849,14 @@ O_ITER, O_R, O_S, O_FUEL, O_BOUND, O_CHANGES, O_OBJECTIVE, O_BEST_ITER = range(8
 
 
 @njit(cache=True, inline="always")
+def certified(fuel, bound, eps_gap):  # type: ignore[no-untyped-def]
+    """fuel - bound <= eps_gap * bound with a finite fuel (a feasible plan) and a bound > 0."""
+    if not math.isfinite(fuel) or bound <= 0.0:
+        return False
+    return fuel - bound <= eps_gap * bound
+
+
+@njit(cache=True, inline="always")
 def _norm(x):  # type: ignore[no-untyped-def]
     acc = 0.0
     for v in x:
@@ -922,10 +954,12 @@ def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam
         if iset[I_USE_GAP] and iteration % gap_every < batch:
             bound = _bound_of(model, sigma[2], lam3, trial[0], trial[1], trial[2], trial[3],
                               pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta, w,
-                              best_fuel - eps_gap * abs(best_fuel))
+                              best_fuel / (1.0 + eps_gap) if math.isfinite(best_fuel) else np.inf)
             if bound > best_bound:
                 best_bound = bound
-            if best_fuel - best_bound <= eps_gap * abs(best_fuel):
+            # Relative to the bound (<= the optimum), so that the error is within eps_gap of
+            # the optimum itself; only once a feasible plan exists (best_fuel is finite).
+            if certified(best_fuel, best_bound, eps_gap):
                 status = STOP_GAP
                 break
         # Residual rule: per-block primal tolerances, per-term dual normaliser.
@@ -973,7 +1007,7 @@ def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam
         # The bound at the plan returned (certified already when the gap stopped the solve).
         bound = _bound_of(model, sigma[2], lam3, best[0], best[1], best[2], best[3], pb_lo,
                           pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta, w,
-                          best_fuel - eps_gap * abs(best_fuel))
+                          best_fuel / (1.0 + eps_gap))
         if bound > best_bound:
             best_bound = bound
     obj = 0.0
@@ -998,7 +1032,7 @@ def _adapt(sigma, r_blocks, eps_p, s_rel, r_tot, tau_max, mu, sig_lo, sig_hi, la
     gamma = math.sqrt(r_tot / s_rel) if s_rel > 0.0 and r_tot > 0.0 else tau_max
     if 1.0 <= gamma < tau_max:
         tau = gamma
-    elif 1.0 / tau_max < gamma < 1.0:
+    elif gamma > 1.0 / tau_max and gamma < 1.0:
         tau = 1.0 / gamma
     else:
         tau = tau_max

@@ -1,4 +1,9 @@
-"""Seeded random problem instances around the reference scenario (tests, benchmarks, studies)."""
+"""Seeded random problem instances around the reference scenario (tests, benchmarks, studies).
+
+:func:`random_program` draws from the set the solver's settings were tuned on;
+:func:`held_out_program` from a wider one outside it (other sample intervals, a saturating gas
+turbine, windmilling), redrawing infeasible draws.
+"""
 
 from __future__ import annotations
 
