@@ -14,6 +14,14 @@ from numba import njit
 
 from .program import HorizonProgram
 
+
+def kernel(**options: object):  # type: ignore[no-untyped-def]
+    """numba's njit as every function here uses it: cached on disk, and with numpy's error
+    model (a float division by zero gives inf/nan, which the solver checks for, instead of a
+    branch to raise ZeroDivisionError at every division, which kept the loops from being
+    vectorised)."""
+    return njit(cache=True, error_model="numpy", **options)
+
 PARALLEL = 0
 SERIES = 1
 LINEAR = 2
@@ -27,9 +35,10 @@ S_ARCH, S_A_BAT, S_NU0, S_NU1, S_NU2, S_B0, S_B1, S_B2, S_SERIES = range(9)
 
 
 def model_arrays(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
-    """The coefficients f_phi needs for the compiled code: a per-step table (N x 10, one row
-    per step, so a step's coefficients share a cache line) and a table of scalars. Two arrays
-    rather than a long tuple: LLVM keeps a small argument list in registers."""
+    """The coefficients f_phi needs for the compiled code: a per-step table (10 x N, each
+    coefficient contiguous over the horizon, so that the linear-map loops vectorise) and a
+    table of scalars. Two arrays rather than a long tuple: LLVM keeps a small argument list
+    in registers."""
     p = program
     nu0, nu1, nu2 = (float(c) for c in (p.generator_map.c0, p.generator_map.c1,
                                         p.generator_map.c2))
@@ -44,7 +53,7 @@ def model_arrays(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
     return coef, scal
 
 
-@njit(cache=True)
+@kernel()
 def _table(eta2, eta1, eta0, floor, k0, k1, k2, scal):  # type: ignore[no-untyped-def]
     """The per-step table of model_arrays; sets scal's architecture code (LINEAR when the
     motor, generator and fuel maps are all linear)."""
@@ -52,29 +61,29 @@ def _table(eta2, eta1, eta0, floor, k0, k1, k2, scal):  # type: ignore[no-untype
     nu0, nu1, b0, b1 = scal[S_NU0], scal[S_NU1], scal[S_B0], scal[S_B1]
     series = scal[S_SERIES] != 0.0
     linear = scal[S_B2] == 0.0 and (not series or scal[S_NU2] == 0.0)
-    coef = np.empty((n, 10))
+    coef = np.empty((10, n))
     for i in range(n):
         linear = linear and k2[i] == 0.0
-        coef[i, C_ETA2] = eta2[i]
-        coef[i, C_ETA1] = eta1[i]
-        coef[i, C_ETA0] = eta0[i]
-        coef[i, C_FLOOR] = 1.0 if floor[i] else 0.0
-        coef[i, C_K0] = k0[i]
-        coef[i, C_K1] = k1[i]
-        coef[i, C_K2] = k2[i]
+        coef[C_ETA2, i] = eta2[i]
+        coef[C_ETA1, i] = eta1[i]
+        coef[C_ETA0, i] = eta0[i]
+        coef[C_FLOOR, i] = 1.0 if floor[i] else 0.0
+        coef[C_K0, i] = k0[i]
+        coef[C_K1, i] = k1[i]
+        coef[C_K2, i] = k2[i]
         if series:
-            coef[i, C_LIN_K] = b0 + b1 * nu0 + b1 * nu1 * k0[i]
-            coef[i, C_LIN_AM] = b1 * nu1 * k1[i]
-            coef[i, C_LIN_AP] = b1 * nu1
+            coef[C_LIN_K, i] = b0 + b1 * nu0 + b1 * nu1 * k0[i]
+            coef[C_LIN_AM, i] = b1 * nu1 * k1[i]
+            coef[C_LIN_AP, i] = b1 * nu1
         else:
-            coef[i, C_LIN_K] = b0 + b1 * k0[i] / k1[i]
-            coef[i, C_LIN_AM] = b1
-            coef[i, C_LIN_AP] = b1 / k1[i]
+            coef[C_LIN_K, i] = b0 + b1 * k0[i] / k1[i]
+            coef[C_LIN_AM, i] = b1
+            coef[C_LIN_AP, i] = b1 / k1[i]
     scal[S_ARCH] = LINEAR if linear else (SERIES if series else PARALLEL)
     return coef
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _monotone(c0, c1, c2, x):  # type: ignore[no-untyped-def]
     if c2 > 0.0:
         xv = -c1 / (2.0 * c2)
@@ -83,24 +92,24 @@ def _monotone(c0, c1, c2, x):  # type: ignore[no-untyped-def]
     return c0 + (c1 + c2 * x) * x, c1 + 2.0 * c2 * x, 2.0 * c2
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def row(model, i):  # type: ignore[no-untyped-def]
     """Step i's coefficients as a tuple of floats. Hot helpers take this and scalars() rather
     than arrays: numba reference-counts array arguments of a helper with branches on every
     call (~90 ns here), which dominated the inner loops."""
     c = model[0]
-    return (c[i, 0], c[i, 1], c[i, 2], c[i, 3], c[i, 4], c[i, 5], c[i, 6], c[i, 7], c[i, 8],
-            c[i, 9])
+    return (c[0, i], c[1, i], c[2, i], c[3, i], c[4, i], c[5, i], c[6, i], c[7, i], c[8, i],
+            c[9, i])
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def scalars(model):  # type: ignore[no-untyped-def]
     """The model's scalar table as a tuple of floats (see row)."""
     s = model[1]
     return (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8])
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def terms(r, sc, m, pb):  # type: ignore[no-untyped-def]
     """(f, f_m, f_mm, f_p, f_pp) at (m, P_b) of the step whose coefficients are r = row(...)."""
     a_bat = sc[S_A_BAT]
@@ -158,13 +167,13 @@ def terms(r, sc, m, pb):  # type: ignore[no-untyped-def]
     return g0, g1 * ym, g2 * ym * ym + g1 * ymm, g1 * yp, g2 * yp * yp + g1 * ypp
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def fphi_terms(model, i, m, pb):  # type: ignore[no-untyped-def]
     """(f, f_m, f_mm, f_p, f_pp) of step i at (m, P_b)."""
     return terms(row(model, i), scalars(model), m, pb)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def fphi(model, i, m, pb):  # type: ignore[no-untyped-def]
     return fphi_terms(model, i, m, pb)[0]
 
@@ -172,7 +181,7 @@ def fphi(model, i, m, pb):  # type: ignore[no-untyped-def]
 # ------------------------------------------------------------------------ structured solves
 
 
-@njit(cache=True)
+@kernel()
 def tridiagonal_factor(a, b, strict, n):  # type: ignore[no-untyped-def]
     """Cholesky factor of T = a*D^T D + b*S, S = I or diag(1..1, 0): the reciprocals of its
     diagonal and its sub-diagonal (solves multiply rather than divide)."""
@@ -189,7 +198,7 @@ def tridiagonal_factor(a, b, strict, n):  # type: ignore[no-untyped-def]
     return inv_d, le
 
 
-@njit(cache=True)
+@kernel()
 def structured_solve(inv_d, le, c, out, y):  # type: ignore[no-untyped-def]
     """x = D T^-1 D^T c for the factor (inv_d, le) of T, into out; y is workspace. Two passes:
     forward substitution of D^T c, then back substitution fused with applying D."""
@@ -215,7 +224,7 @@ def structured_solve(inv_d, le, c, out, y):  # type: ignore[no-untyped-def]
 # ------------------------------------------------------------------------ iterations
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _scalar_newton(r, sc, m, pb, a, s1, s2, target, lo, hi, wrt_mass, steps,
                    now):  # type: ignore[no-untyped-def]
     """Safeguarded Newton on s1/2 (a + f)^2 + s2/2 (x - target)^2 over x = m or P_b.
@@ -261,7 +270,7 @@ def _scalar_newton(r, sc, m, pb, a, s1, s2, target, lo, hi, wrt_mass, steps,
     return x, now
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _drive(r, m):  # type: ignore[no-untyped-def]
     """P_drv at mass m with its first and second derivative (zero where floored)."""
     eta2 = r[C_ETA2]
@@ -271,7 +280,7 @@ def _drive(r, m):  # type: ignore[no-untyped-def]
     return d, 2.0 * eta2 * m + r[C_ETA1], 2.0 * eta2
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _linear_power(rw, ab, m, p, a, s1, s5, target, lo, hi, steps):  # type: ignore
     """The P_b sub-problem for linear maps: min s1/2 r^2 + s5/2 (P - target)^2 with
     r = a + f_phi(m, P) = base - a_p (P - a_bat P^2). Projected Gauss-Newton steps (curvature
@@ -295,7 +304,7 @@ def _linear_power(rw, ab, m, p, a, s1, s5, target, lo, hi, steps):  # type: igno
     return x
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _linear_mass(rw, ab, m, p, a, s1, s2, target, lo, steps):  # type: ignore
     """The m sub-problem for linear maps: r = base + a_m P_drv(m), as :func:`_linear_power`."""
     am = rw[C_LIN_AM]
@@ -318,7 +327,122 @@ def _linear_mass(rw, ab, m, p, a, s1, s2, target, lo, steps):  # type: ignore
     return x
 
 
-@njit(cache=True)
+@kernel()
+def _linear_sweep(coef, ab, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam5,
+                  burnt, used, f, fm, fmm, fp, fpp, s1, s2, s5, m0, e0, e_lo, e_up, pb_lo,
+                  pb_up, phi_lo, phi_up, alpha, m_floor, out, last,
+                  work):  # type: ignore[no-untyped-def]
+    """The z-updates and multipliers of one iteration for linear maps, as stages over the
+    horizon: each loop is short, branch-free (selects) and without loop-carried
+    dependencies, so the core overlaps the Gauss-Newton latency chains of many steps.
+
+    Two projected Gauss-Newton steps per sub-problem (curvature kept positive), each result
+    kept only if it lowers its sub-problem's objective.
+    """
+    n = xi.shape[0]
+    keep = 1.0 - alpha
+    a_, tp, cm, br, ur, zr, xr = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
+    for i in range(n):  # relaxed x-block values, E and phi (projections), sub-problem data
+        br[i] = alpha * burnt[i] + keep * (m0 - mass[i])
+        ur[i] = alpha * used[i] + keep * (e0 - energy[i])
+        zr[i] = alpha * zeta[i] + keep * pb[i]
+        xr[i] = alpha * xi[i] + keep * phi[i]
+        e = e0 - ur[i] - lam3[i]
+        e = e_lo if e < e_lo else e
+        energy[i] = e_up if e > e_up else e
+        v = xr[i] + lam4[i]
+        v = phi_lo[i] if v < phi_lo[i] else v
+        phi[i] = phi_up[i] if v > phi_up[i] else v
+        a_[i] = chi[i] - xi[i] + lam1[i]
+        tp[i] = zr[i] + lam5[i]
+        cm[i] = m0 - br[i] - lam2[i]
+    for i in range(n):  # P_b: min s1/2 (base - a_p c(P))^2 + s5/2 (P - t)^2
+        m = mass[i]
+        d = (coef[C_ETA2, i] * m + coef[C_ETA1, i]) * m + coef[C_ETA0, i]
+        d = 0.0 if (coef[C_FLOOR, i] != 0.0) & (d < 0.0) else d
+        ap = coef[C_LIN_AP, i]
+        base = a_[i] + coef[C_LIN_K, i] + coef[C_LIN_AM, i] * d
+        t = tp[i]
+        lo = pb_lo[i]
+        hi = pb_up[i]
+        p = pb[i]
+        curv = 2.0 * ab * ap
+        r = base - ap * (p - ab * p * p)
+        q0 = 0.5 * s1 * r * r + 0.5 * s5 * (p - t) * (p - t)
+        x = p
+        for _ in range(2):
+            r = base - ap * (x - ab * x * x)
+            r1 = -ap * (1.0 - 2.0 * ab * x)
+            h = s1 * (r1 * r1 + (r * curv if r > 0.0 else 0.0)) + s5
+            x -= (s1 * r * r1 + s5 * (x - t)) / h
+            x = lo if x < lo else x
+            x = hi if x > hi else x
+        r = base - ap * (x - ab * x * x)
+        q1 = 0.5 * s1 * r * r + 0.5 * s5 * (x - t) * (x - t)
+        pb[i] = x if q1 <= q0 else p
+    for i in range(n):  # m: min s1/2 (base + a_m P_drv(m))^2 + s2/2 (m - c)^2
+        p = pb[i]
+        am = coef[C_LIN_AM, i]
+        e2 = coef[C_ETA2, i]
+        e1 = coef[C_ETA1, i]
+        e0_ = coef[C_ETA0, i]
+        fl = coef[C_FLOOR, i] != 0.0
+        base = a_[i] + coef[C_LIN_K, i] - coef[C_LIN_AP, i] * (p - ab * p * p)
+        t = cm[i]
+        m = mass[i]
+        d = (e2 * m + e1) * m + e0_
+        d = 0.0 if fl & (d < 0.0) else d
+        r = base + am * d
+        q0 = 0.5 * s1 * r * r + 0.5 * s2 * (m - t) * (m - t)
+        x = m
+        for _ in range(2):
+            d = (e2 * x + e1) * x + e0_
+            off = fl & (d < 0.0)
+            d = 0.0 if off else d
+            d1 = 0.0 if off else 2.0 * e2 * x + e1
+            d2 = 0.0 if off else 2.0 * e2
+            r = base + am * d
+            r1 = am * d1
+            h = s1 * (r1 * r1 + (r * am * d2 if r > 0.0 else 0.0)) + s2
+            x -= (s1 * r * r1 + s2 * (x - t)) / h
+            x = m_floor if x < m_floor else x
+        d = (e2 * x + e1) * x + e0_
+        d = 0.0 if fl & (d < 0.0) else d
+        r = base + am * d
+        q1 = 0.5 * s1 * r * r + 0.5 * s2 * (x - t) * (x - t)
+        mass[i] = x if q1 <= q0 else m
+    for i in range(n):  # f_phi's terms at the new (m, P_b), residuals, multipliers
+        m = mass[i]
+        p = pb[i]
+        e2 = coef[C_ETA2, i]
+        d = (e2 * m + coef[C_ETA1, i]) * m + coef[C_ETA0, i]
+        off = (coef[C_FLOOR, i] != 0.0) & (d < 0.0)
+        am = coef[C_LIN_AM, i]
+        ap = coef[C_LIN_AP, i]
+        f[i] = coef[C_LIN_K, i] + am * (0.0 if off else d) - ap * (p - ab * p * p)
+        fm[i] = 0.0 if off else am * (2.0 * e2 * m + coef[C_ETA1, i])
+        fmm[i] = 0.0 if off else am * 2.0 * e2
+        fp[i] = -ap * (1.0 - 2.0 * ab * p)
+        fpp[i] = 2.0 * ap * ab
+        r1 = chi[i] - xi[i] + f[i]
+        r2 = m - m0 + br[i]
+        r3 = energy[i] - e0 + ur[i]
+        r4 = xr[i] - phi[i]
+        r5 = zr[i] - p
+        lam1[i] += r1
+        lam2[i] += r2
+        lam3[i] += r3
+        lam4[i] += r4
+        lam5[i] += r5
+        if last:
+            out[0, i] = r1
+            out[1, i] = r2
+            out[2, i] = r3
+            out[3, i] = r4
+            out[4, i] = r5
+
+
+@kernel()
 def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam5,
             sigma, fac_xi_d, fac_xi_e, fac_zeta_d, fac_zeta_e, m0, e0, e_lo, e_up, pb_lo, pb_up,
             phi_lo, phi_up, step, delta, alpha, newton_steps, m_floor, out):  # type: ignore
@@ -342,6 +466,7 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
     prev_slack = np.empty(n)
     prev_burnt = np.empty(n)
     prev_zeta = np.empty(n)
+    sweep = np.empty((7, n))
     for i in range(n):
         f[i], fm[i], fmm[i], fp[i], fpp[i] = terms(row(model, i), sc, mass[i], pb[i])
     for it in range(iters):
@@ -376,6 +501,12 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
             acc_b += step * xi[i]
             acc_u += delta * zeta[i]
             used[i] = acc_u
+        if linear:
+            _linear_sweep(model[0], ab, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3,
+                          lam4, lam5, burnt, used, f, fm, fmm, fp, fpp, s1, s2, s5, m0, e0,
+                          e_lo, e_up, pb_lo, pb_up, phi_lo, phi_up, alpha, m_floor, out, last,
+                          sweep)
+            continue
         for i in range(n):
             if alpha != 1.0:
                 burnt_r = alpha * burnt[i] + (1.0 - alpha) * (m0 - mass[i])
@@ -438,7 +569,7 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
         out[11, i] = used[i]
 
 
-@njit(cache=True)
+@kernel()
 def simulate_plan(model, pb_in, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta,
                   pb, mass, phi, energy):  # type: ignore[no-untyped-def]
     """Repair a battery plan (clip, then keep E within its bounds walking forward, as
@@ -478,7 +609,7 @@ def simulate_plan(model, pb_in, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up
 # ------------------------------------------------------------------------ set-up and results
 
 
-@njit(cache=True)
+@kernel()
 def energy_check(pb_lo, pb_up, e0, e_lo, e_up, delta, tol):  # type: ignore[no-untyped-def]
     """Necessary feasibility conditions and Section V's shortcut in one pass: (code, step).
 
@@ -503,7 +634,7 @@ def energy_check(pb_lo, pb_up, e0, e_lo, e_up, delta, tol):  # type: ignore[no-u
     return (3, -1) if trivial else (0, -1)
 
 
-@njit(cache=True)
+@kernel()
 def start_values(model, m0, e0, e_lo, e_up, pb_up, phi_lo, step, delta, cold,
                  state):  # type: ignore[no-untyped-def]
     """The magnitudes the penalties are scaled by: the mean fuel rate of the conventional
@@ -535,7 +666,7 @@ def start_values(model, m0, e0, e_lo, e_up, pb_up, phi_lo, step, delta, cold,
     return phi_s, p_s
 
 
-@njit(cache=True)
+@kernel()
 def finish(model, pb, phi, pb_lo, pb_up, phi_up, mass, e0, e_lo, e_up, delta, energy, split,
            violation):  # type: ignore[no-untyped-def]
     """What a result reports of a flown plan: E_1..E_N, the power split (rows: drive, battery
@@ -558,11 +689,11 @@ def finish(model, pb, phi, pb_lo, pb_up, phi_up, mass, e0, e_lo, e_up, delta, en
         violation[3] = max(violation[3], pb[i] - pb_up[i])
         violation[4] = max(violation[4], phi[i] - phi_up[i])
         m = mass[i]
-        d = (coef[i, C_ETA2] * m + coef[i, C_ETA1]) * m + coef[i, C_ETA0]
-        if coef[i, C_FLOOR] != 0.0 and d < 0.0:
+        d = (coef[C_ETA2, i] * m + coef[C_ETA1, i]) * m + coef[C_ETA0, i]
+        if coef[C_FLOOR, i] != 0.0 and d < 0.0:
             d = 0.0
         pc = pb[i] - ab * pb[i] * pb[i]
-        k0, k1, k2 = coef[i, C_K0], coef[i, C_K1], coef[i, C_K2]
+        k0, k1, k2 = coef[C_K0, i], coef[C_K1, i], coef[C_K2, i]
         split[0, i] = d
         split[1, i] = pc
         if scal[S_SERIES] == 0.0:
@@ -587,7 +718,7 @@ def finish(model, pb, phi, pb_lo, pb_up, phi_up, mass, e0, e_lo, e_up, delta, en
 # ------------------------------------------------------------------------ certificate
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _argmin_power(model, i, m, y1, w, p, lo, hi):  # type: ignore[no-untyped-def]
     """P_b minimising y1 f_phi(m, P_b) + w P_b over [lo, hi] (Newton from p; exact in one
     step for linear maps, whose f_phi is quadratic in P_b)."""
@@ -597,8 +728,8 @@ def _argmin_power(model, i, m, y1, w, p, lo, hi):  # type: ignore[no-untyped-def
     if scal[S_ARCH] == LINEAR:  # -y1 a_p (1 - 2 a_bat P) + w = 0
         ab = scal[S_A_BAT]
         if ab <= 0.0:
-            return lo if w > y1 * coef[i, C_LIN_AP] else hi
-        q = (1.0 - w / (y1 * coef[i, C_LIN_AP])) / (2.0 * ab)
+            return lo if w > y1 * coef[C_LIN_AP, i] else hi
+        q = (1.0 - w / (y1 * coef[C_LIN_AP, i])) / (2.0 * ab)
         return lo if q < lo else (hi if q > hi else q)
     for _ in range(6):
         t = fphi_terms(model, i, m, p)
@@ -614,13 +745,13 @@ def _argmin_power(model, i, m, y1, w, p, lo, hi):  # type: ignore[no-untyped-def
     return p
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _power_at_rate(model, i, m, target, p, lo, hi):  # type: ignore[no-untyped-def]
     """P_b in [lo, hi] with f_phi(m, P_b) = target (f_phi decreasing in P_b), Newton from p."""
     coef, scal = model
     if scal[S_ARCH] == LINEAR:  # a_p (P - a_bat P^2) = f(m, 0) - target, the root below the peak
         ab = scal[S_A_BAT]
-        rhs = (fphi(model, i, m, 0.0) - target) / coef[i, C_LIN_AP]
+        rhs = (fphi(model, i, m, 0.0) - target) / coef[C_LIN_AP, i]
         disc = 1.0 - 4.0 * ab * rhs
         q = 2.0 * rhs / (1.0 + math.sqrt(disc)) if disc > 0.0 else 0.5 / ab
         return lo if q < lo else (hi if q > hi else q)
@@ -636,7 +767,7 @@ def _power_at_rate(model, i, m, target, p, lo, hi):  # type: ignore[no-untyped-d
     return p
 
 
-@njit(cache=True)
+@kernel()
 def lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step,
                 delta, omega, weight):  # type: ignore[no-untyped-def]
     """A lower bound on the optimum of (30): the Lagrangian dual function at multipliers built
@@ -693,7 +824,7 @@ def lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, 
     return total - m0 * sum_y2
 
 
-@njit(cache=True)
+@kernel()
 def _segment_weight(model, weight, pb, mass, pb_lo, pb_up, start, stop, target,
                     v):  # type: ignore[no-untyped-def]
     """The constant w over steps start..stop-1 at which the per-step minimisers of
@@ -729,7 +860,7 @@ def _segment_weight(model, weight, pb, mass, pb_lo, pb_up, start, stop, target,
     return v, total, slope
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _is_free(pb, phi, pb_lo, pb_up, phi_lo, phi_up, j):  # type: ignore[no-untyped-def]
     """P_b and phi strictly inside their bounds at step j."""
     # Plain comparisons in ifs: numba compiles chained ones (a < b < c) into slow code.
@@ -741,7 +872,7 @@ def _is_free(pb, phi, pb_lo, pb_up, phi_lo, phi_up, j):  # type: ignore[no-untyp
     return True
 
 
-@njit(cache=True)
+@kernel()
 def _mean_free(omega, pb, phi, pb_lo, pb_up, phi_lo, phi_up, start, stop,
                default):  # type: ignore[no-untyped-def]
     """Mean of omega over the free steps of start..stop-1 (default if none): the start of
@@ -755,7 +886,7 @@ def _mean_free(omega, pb, phi, pb_lo, pb_up, phi_lo, phi_up, start, stop,
     return total / n_free if n_free > 0 else default
 
 
-@njit(cache=True)
+@kernel()
 def fit_weights(model, weight, omega, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, phi_up, e0,
                 e_lo, e_up, delta, w):  # type: ignore[no-untyped-def]
     """Energy weights w fitted to a plan.
@@ -848,7 +979,7 @@ I_MAX_ITER, I_CHECK, I_GAP, I_PENALTY, I_NEWTON, I_STALL, I_USE_GAP = range(7)
 O_ITER, O_R, O_S, O_FUEL, O_BOUND, O_CHANGES, O_OBJECTIVE, O_BEST_ITER = range(8)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def certified(fuel, bound, eps_gap):  # type: ignore[no-untyped-def]
     """fuel - bound <= eps_gap * bound with a finite fuel (a feasible plan) and a bound > 0."""
     if not math.isfinite(fuel) or bound <= 0.0:
@@ -856,7 +987,7 @@ def certified(fuel, bound, eps_gap):  # type: ignore[no-untyped-def]
     return fuel - bound <= eps_gap * bound
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _norm(x):  # type: ignore[no-untyped-def]
     acc = 0.0
     for v in x:
@@ -864,7 +995,7 @@ def _norm(x):  # type: ignore[no-untyped-def]
     return math.sqrt(acc)
 
 
-@njit(cache=True)
+@kernel()
 def _bound_of(model, sigma3, lam3, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, phi_up, m0, e0,
               e_lo, e_up, step, delta, w, enough):  # type: ignore[no-untyped-def]
     """The best of the bounds with ADMM's energy multipliers and with weights refitted (up
@@ -889,7 +1020,7 @@ def _bound_of(model, sigma3, lam3, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, 
     return best
 
 
-@njit(cache=True)
+@kernel()
 def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam5, sigma,
         sig_lo, sig_hi, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo, phi_up, step, delta, m_floor,
         fset, iset, best, info):  # type: ignore[no-untyped-def]
@@ -1024,7 +1155,7 @@ def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam
     return status
 
 
-@njit(cache=True)
+@kernel()
 def _adapt(sigma, r_blocks, eps_p, s_rel, r_tot, tau_max, mu, sig_lo, sig_hi, lam1, lam2, lam3,
            lam4, lam5):  # type: ignore[no-untyped-def]
     """Section V's penalty rule on normalised residuals (the blocks have different units),
@@ -1062,7 +1193,7 @@ def _adapt(sigma, r_blocks, eps_p, s_rel, r_tot, tau_max, mu, sig_lo, sig_hi, la
     return changed
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _rescale(a, ratio):  # type: ignore[no-untyped-def]
     for i in range(a.shape[0]):
         a[i] *= ratio
