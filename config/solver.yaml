@@ -8,7 +8,9 @@ accept_max_iterations: true   # use an iteration-limited plan if its repaired ve
 energy_reserve_mj: 0.0        # plan against E_low + reserve (noise, model mismatch), per system
 admm:
   eps_abs: 0.0
-  eps_rel: 1.0e-6             # the paper's closed loop used 5e-6 with its own normalisers
+  eps_gap: 1.0e-5             # certified stop: (fuel - Lagrangian bound) / bound; 0 switches it off
+  gap_interval: 40            # iterations between evaluations of the bound (and at every check once the fuel settles)
+  eps_rel: 1.0e-6             # residual rule (fall-back); the paper used 5e-6 with its own normalisers
   max_iterations: 20000
   check_interval: 10          # residuals every 10 iterations
   penalty_update_interval: 20 # F_sigma; 0 switches the adaptive rule off
@@ -16,9 +18,9 @@ admm:
   mu: 5.0                     # as in the authors' code
   sigma_range: 1000.0         # adapted penalties stay within [1/1000, 1000] x their start
   penalty_scaling: scaled     # scaled | paper | authors-code
-  penalty_weights: [10.0, 0.1, 0.001, 10.0, 0.1]
+  penalty_weights: null       # per architecture (hybrid_em.admm.DEFAULT_WEIGHTS); or five numbers
   newton_steps: 2             # one step stalls near 1e-4 (errata)
-  over_relaxation: 1.0
+  over_relaxation: 1.6
   repair: true
   stall_window: 2000
   stall_tolerance: 1.0e-9

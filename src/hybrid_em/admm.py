@@ -62,9 +62,8 @@ class AdmmSettings:
     penalty_scaling: str = "scaled"
     """'scaled': penalties from delta and the problem's magnitudes (times penalty_weights);
     'paper': R^0 of Section V; 'authors-code': the sigma values of the authors' code."""
-    penalty_weights: tuple[float, float, float, float, float] = (10.0, 0.1, 0.03, 10.0, 0.1)
-    """Multipliers of the scaled penalties (tuned on the reference missions, both
-    architectures, N = 60, 360 and 3600)."""
+    penalty_weights: tuple[float, float, float, float, float] | None = None
+    """Multipliers of the scaled penalties; None: DEFAULT_WEIGHTS of the architecture."""
     newton_steps: int = 2
     over_relaxation: float = 1.6
     """alpha of over-relaxation (1 = none); 1.6 cut iterations 10-40 % (tuned as above)."""
@@ -77,7 +76,7 @@ class AdmmSettings:
     eps_gap: float = 1e-5
     """Certified stop: the best repaired plan's fuel minus the Lagrangian lower bound, relative
     to the fuel; 0 switches the certificate off (residual rule and limits only)."""
-    gap_interval: int = 20
+    gap_interval: int = 40
     """Iterations between evaluations of the lower bound (a multiple of check_interval)."""
 
     def __post_init__(self) -> None:
@@ -107,8 +106,8 @@ class AdmmSettings:
         if self.penalty_scaling not in ("scaled", "paper", "authors-code"):
             bad("penalty_scaling", self.penalty_scaling,
                 "must be 'scaled', 'paper' or 'authors-code'")
-        if len(self.penalty_weights) != 5 or not all(
-                math.isfinite(w) and w > 0 for w in self.penalty_weights):
+        if self.penalty_weights is not None and (len(self.penalty_weights) != 5 or not all(
+                math.isfinite(w) and w > 0 for w in self.penalty_weights)):
             bad("penalty_weights", self.penalty_weights, "must be five numbers > 0")
         if not 0 < self.over_relaxation < 2:
             bad("over_relaxation", self.over_relaxation, "must be in (0, 2)")
@@ -116,6 +115,10 @@ class AdmmSettings:
             bad("stall_tolerance", self.stall_tolerance, "must be >= 0")
 
 
+DEFAULT_WEIGHTS = {"parallel": (10.0, 0.1, 0.03, 10.0, 0.1),
+                   "series": (10.0, 0.3, 1.0, 10.0, 0.3)}
+"""Penalty weights (rows 1-5) tuned on the reference missions at N = 60, 360 and 3600; the
+series missions want heavier energy and battery-power rows (E_up binds at take-off there)."""
 PAPER_PENALTIES = (50.0, 3.69e-7, 6.96e-7, 20.29, 0.83)
 AUTHORS_CODE_PENALTIES = (50.0, 0.36905, 6.9621e-5, 0.202857, 0.829)
 
@@ -191,7 +194,8 @@ def _initial_penalties(program: HorizonProgram, settings: AdmmSettings,
         return np.array(PAPER_PENALTIES)
     if settings.penalty_scaling == "authors-code":
         return np.array(AUTHORS_CODE_PENALTIES)
-    return scales.penalties(program, settings.penalty_weights)
+    weights = settings.penalty_weights or DEFAULT_WEIGHTS[program.architecture]
+    return scales.penalties(program, weights)
 
 
 def compile_kernel() -> float:

@@ -1051,6 +1051,7 @@ def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam
     best_iter = 0
     stall_fuel = np.inf
     stall_iter = 0
+    last_fuel = np.inf
     changes = 0
     status = STOP_MAX_ITERATIONS
     r_norm = np.nan
@@ -1082,7 +1083,13 @@ def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam
             best_fuel = fuel
             best_iter = iteration
             best[:, :] = trial
-        if iset[I_USE_GAP] and iteration % gap_every < batch:
+        # The bound costs a few iterations: evaluate it at the first check (a warm start may
+        # be certified at once), every gap_every iterations, and at every check once the
+        # repaired plan's fuel has settled (moved by less than 10 eps_gap since the last
+        # check), when a certificate is likely.
+        settled = abs(fuel - last_fuel) <= 10.0 * eps_gap * abs(fuel)
+        last_fuel = fuel
+        if iset[I_USE_GAP] and (iteration <= check or settled or iteration % gap_every < batch):
             bound = _bound_of(model, sigma[2], lam3, trial[0], trial[1], trial[2], trial[3],
                               pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta, w,
                               best_fuel / (1.0 + eps_gap) if math.isfinite(best_fuel) else np.inf)
