@@ -16,7 +16,7 @@ from hybrid_em.params import ModelOptions, PowertrainParams, Scenario
 from hybrid_em.result import SolverStatus
 
 N_INSTANCES = 200
-FUEL_RTOL = 1e-4
+FUEL_RTOL = 1e-5
 ENERGY_TOL_MJ = 1e-6
 
 
@@ -53,10 +53,17 @@ def test_admm_matches_oracle_on_random_instances() -> None:
         oracle = solve_oracle(program)
         res = solve_admm(program)
         assert oracle.status == SolverStatus.OPTIMAL, oracle.message
-        assert res.success, f"instance {i}: {res.status.label}: {res.message}"
+        where = f"instance {i} ({program.architecture}, delta={program.delta})"
+        assert res.status in (SolverStatus.OPTIMAL, SolverStatus.TRIVIAL), (
+            f"{where}: {res.status.label}: {res.message}")
         rel = abs(res.fuel_kg - oracle.fuel_kg) / oracle.fuel_kg
         worst = max(worst, rel)
-        assert rel <= FUEL_RTOL, f"instance {i} ({program.architecture}, delta={program.delta})"
+        assert rel <= FUEL_RTOL, where
+        # The certificate: a bound no higher than the optimum, a gap covering the error.
+        assert res.lower_bound_kg <= oracle.fuel_kg * (1 + 1e-9), where
+        assert res.fuel_kg - oracle.fuel_kg <= res.duality_gap_kg + 1e-9 * oracle.fuel_kg, where
+        assert res.duality_gap_kg <= 1.0001e-5 * res.lower_bound_kg or res.status != (
+            SolverStatus.OPTIMAL) or "residuals" in res.message, where
         _assert_dynamics_and_bounds(program, res)
         # Re-simulating ADMM's P_b forward gives the same fuel.
         assert program.simulate(res.battery_power_mw).fuel_kg == pytest.approx(res.fuel_kg,

@@ -85,6 +85,10 @@ def test_state_answered_with_setpoint_and_diagnostics(ros_context, ros_executor)
     assert diag.status in (SolverDiagnostics.STATUS_OPTIMAL, SolverDiagnostics.STATUS_TRIVIAL,
                            SolverDiagnostics.STATUS_INACCURATE)
     assert diag.horizon_length == 12 and diag.predicted_fuel > 0 and diag.solve_time > 0
+    # The certificate: a bound below the plan's fuel, the gap within the solver's eps_gap.
+    assert 0 < diag.lower_bound <= diag.predicted_fuel
+    assert diag.duality_gap == pytest.approx(diag.predicted_fuel - diag.lower_bound)
+    assert diag.duality_gap <= 1e-5 * diag.lower_bound
 
     # A re-sent copy of the same step gets the same answer again, without a new solve.
     plant.send(state0)

@@ -142,6 +142,9 @@ def diagnostics_to_msg(step: int, result: SolveResult, msg: Any, *, fallback: bo
     msg.solve_time = float(result.solve_time_s)
     msg.horizon_length = int(result.horizon)
     msg.predicted_fuel = _nan_to_zero(result.fuel_kg)
+    # Without a certificate, 0 kg is the (trivially valid) bound and the gap is the whole fuel.
+    msg.lower_bound = _nan_to_zero(result.lower_bound_kg)
+    msg.duality_gap = msg.predicted_fuel - msg.lower_bound
     msg.fallback = bool(fallback)
     msg.fallback_reason = str(fallback_reason)
     del n_systems

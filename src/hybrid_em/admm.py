@@ -248,9 +248,13 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
         best = np.empty((4, n))
         kernel.simulate_plan(model, pb_up, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up,
                              step, p.delta, best[0], best[1], best[2], best[3])
+        # Optimal by construction (each step's fuel rate is least at the largest P_b, which
+        # also leaves the lightest aircraft): the plan is its own certificate.
+        fuel = p.n_systems * p.delta * float(best[2].sum())
         res = _result(p, model, SolverStatus.TRIVIAL,
                       "battery at its upper bound throughout (Section V shortcut)", best, t0,
-                      primal_residual=0.0, dual_residual=0.0)
+                      primal_residual=0.0, dual_residual=0.0, lower_bound_kg=fuel,
+                      duality_gap_kg=0.0)
         return AdmmOutcome(res, None)
     warm = warm_start is not None and len(warm_start.pb) == n
     start = np.empty((7, n))
