@@ -123,29 +123,57 @@ PAPER_PENALTIES = (50.0, 3.69e-7, 6.96e-7, 20.29, 0.83)
 AUTHORS_CODE_PENALTIES = (50.0, 0.36905, 6.9621e-5, 0.202857, 0.829)
 
 
+DEFAULT_SETTINGS = AdmmSettings()
+
+
 @dataclass
 class AdmmState:
-    """Iterate of the solver: primal blocks, scaled multipliers and penalties (warm starts)."""
+    """Iterate of the solver: primal blocks, scaled multipliers and penalties (warm starts).
 
-    chi: np.ndarray
-    xi: np.ndarray
-    zeta: np.ndarray
-    energy: np.ndarray
-    phi: np.ndarray
-    mass: np.ndarray
-    pb: np.ndarray
-    lam: list[np.ndarray]
+    One 12 x N array holds chi, xi, zeta, E, phi, m, P_b and the five scaled multipliers (the
+    attributes are views of its rows), so a shifted copy for the next MPC step is one copy.
+    """
+
+    data: np.ndarray
     sigma: np.ndarray
+
+    ROWS = ("chi", "xi", "zeta", "energy", "phi", "mass", "pb")
+
+    @property
+    def chi(self) -> np.ndarray:
+        return self.data[0]
+
+    @property
+    def xi(self) -> np.ndarray:
+        return self.data[1]
+
+    @property
+    def zeta(self) -> np.ndarray:
+        return self.data[2]
+
+    @property
+    def energy(self) -> np.ndarray:
+        return self.data[3]
+
+    @property
+    def phi(self) -> np.ndarray:
+        return self.data[4]
+
+    @property
+    def mass(self) -> np.ndarray:
+        return self.data[5]
+
+    @property
+    def pb(self) -> np.ndarray:
+        return self.data[6]
+
+    @property
+    def lam(self) -> list[np.ndarray]:
+        return [self.data[7 + k] for k in range(5)]
 
     def shifted(self, k: int = 1) -> "AdmmState":
         """A copy with its first k steps dropped (the next shrinking-horizon problem)."""
-        def cut(a: np.ndarray) -> np.ndarray:
-            return np.array(a[k:], dtype=float)
-
-        return AdmmState(cut(self.chi), cut(self.xi), cut(self.zeta), cut(self.energy),
-                         cut(self.phi), cut(self.mass), cut(self.pb),
-                         lam=[cut(lam) for lam in self.lam],
-                         sigma=np.array(self.sigma, dtype=float))
+        return AdmmState(np.ascontiguousarray(self.data[:, k:]), self.sigma.copy())
 
 
 @dataclass(frozen=True)
@@ -228,8 +256,8 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     Set-up, the iterations with the certificate, and the flown plan's figures are three
     compiled calls: a warm-started step costs little more than its iterations.
     """
-    settings = settings or AdmmSettings()
     t0 = time.perf_counter()
+    settings = settings or DEFAULT_SETTINGS
     p = program
     n = p.horizon
     b = p.bounds
@@ -262,12 +290,13 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
                                      not warm, start)
     sigma0 = _initial_penalties(p, settings, _Scales(phi_s, p_s, step * n * phi_s))
     if warm_start is not None and warm:
-        st = warm_start.shifted(0)
+        st = AdmmState(warm_start.data.copy(), warm_start.sigma.copy())
         np.clip(st.pb, pb_lo, pb_up, out=st.pb)
         np.clip(st.phi, phi_lo, phi_up, out=st.phi)
     else:
-        st = AdmmState(*start, lam=[np.zeros(n) for _ in range(5)],  # type: ignore[misc]
-                       sigma=sigma0.copy())
+        data = np.zeros((12, n))
+        data[:7] = start
+        st = AdmmState(data, sigma0.copy())
     m_floor = m0 - step * float(phi_up.sum()) - 1.0
     sigma = np.array(st.sigma, dtype=float)
     fset = np.array([settings.eps_abs, settings.eps_rel, settings.eps_gap,

@@ -719,20 +719,19 @@ def finish(model, pb, phi, pb_lo, pb_up, phi_up, mass, e0, e_lo, e_up, delta, en
 
 
 @kernel(inline="always")
-def _argmin_power(model, i, m, y1, w, p, lo, hi):  # type: ignore[no-untyped-def]
-    """P_b minimising y1 f_phi(m, P_b) + w P_b over [lo, hi] (Newton from p; exact in one
-    step for linear maps, whose f_phi is quadratic in P_b)."""
+def _argmin_power(r, sc, m, y1, w, p, lo, hi):  # type: ignore[no-untyped-def]
+    """P_b minimising y1 f_phi(m, P_b) + w P_b over [lo, hi] for the step whose coefficients
+    are r (Newton from p; closed form for linear maps, whose f_phi is quadratic in P_b)."""
     if y1 <= 0.0:
         return lo if w > 0.0 else hi
-    coef, scal = model
-    if scal[S_ARCH] == LINEAR:  # -y1 a_p (1 - 2 a_bat P) + w = 0
-        ab = scal[S_A_BAT]
+    if sc[S_ARCH] == LINEAR:  # -y1 a_p (1 - 2 a_bat P) + w = 0
+        ab = sc[S_A_BAT]
         if ab <= 0.0:
-            return lo if w > y1 * coef[C_LIN_AP, i] else hi
-        q = (1.0 - w / (y1 * coef[C_LIN_AP, i])) / (2.0 * ab)
+            return lo if w > y1 * r[C_LIN_AP] else hi
+        q = (1.0 - w / (y1 * r[C_LIN_AP])) / (2.0 * ab)
         return lo if q < lo else (hi if q > hi else q)
     for _ in range(6):
-        t = fphi_terms(model, i, m, p)
+        t = terms(r, sc, m, p)
         g = y1 * t[3] + w
         h = y1 * t[4]
         if h <= 0.0:
@@ -746,17 +745,16 @@ def _argmin_power(model, i, m, y1, w, p, lo, hi):  # type: ignore[no-untyped-def
 
 
 @kernel(inline="always")
-def _power_at_rate(model, i, m, target, p, lo, hi):  # type: ignore[no-untyped-def]
+def _power_at_rate(r, sc, m, target, p, lo, hi):  # type: ignore[no-untyped-def]
     """P_b in [lo, hi] with f_phi(m, P_b) = target (f_phi decreasing in P_b), Newton from p."""
-    coef, scal = model
-    if scal[S_ARCH] == LINEAR:  # a_p (P - a_bat P^2) = f(m, 0) - target, the root below the peak
-        ab = scal[S_A_BAT]
-        rhs = (fphi(model, i, m, 0.0) - target) / coef[C_LIN_AP, i]
+    if sc[S_ARCH] == LINEAR:  # a_p (P - a_bat P^2) = f(m, 0) - target, the root below the peak
+        ab = sc[S_A_BAT]
+        rhs = (terms(r, sc, m, 0.0)[0] - target) / r[C_LIN_AP]
         disc = 1.0 - 4.0 * ab * rhs
         q = 2.0 * rhs / (1.0 + math.sqrt(disc)) if disc > 0.0 else 0.5 / ab
         return lo if q < lo else (hi if q > hi else q)
     for _ in range(8):
-        t = fphi_terms(model, i, m, p)
+        t = terms(r, sc, m, p)
         if t[3] >= 0.0:
             break
         q = p - (t[0] - target) / t[3]
@@ -785,31 +783,33 @@ def lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, 
     and ``weight`` the y1_k chosen (what :func:`fit_weights` fits the next w with).
     """
     n = pb.shape[0]
+    sc = scalars(model)
     total = 0.0
     sum_y2 = 0.0
     big_y = 0.0  # sum_{i>k} y2_i
     for k in range(n - 1, -1, -1):
         c = step * (1.0 + big_y)
+        rk = row(model, k)
         m = mass[k]
         wk = w[k]
         lo = pb_lo[k]
         hi = pb_up[k]
         y1 = c
-        p = _argmin_power(model, k, m, y1, wk, pb[k], lo, hi)
-        t = fphi_terms(model, k, m, p)
+        p = _argmin_power(rk, sc, m, y1, wk, pb[k], lo, hi)
+        t = terms(rk, sc, m, p)
         if t[0] < phi_lo[k] or t[0] > phi_up[k]:
             target = phi_lo[k] if t[0] < phi_lo[k] else phi_up[k]
-            q = _power_at_rate(model, k, m, target, p, lo, hi)
-            tq = fphi_terms(model, k, m, q)
+            q = _power_at_rate(rk, sc, m, target, p, lo, hi)
+            tq = terms(rk, sc, m, q)
             y = wk / -tq[3] if tq[3] < 0.0 else 0.0
             if t[0] < phi_lo[k]:
                 y1 = 0.0 if y < 0.0 else (c if y > c else y)
             else:
                 y1 = c if y < c else y
-            p = _argmin_power(model, k, m, y1, wk, q, lo, hi)
-            t = fphi_terms(model, k, m, p)
+            p = _argmin_power(rk, sc, m, y1, wk, q, lo, hi)
+            t = terms(rk, sc, m, p)
         y2 = -y1 * t[1]
-        omega[k] = -c * fphi_terms(model, k, m, pb[k])[3]
+        omega[k] = -c * terms(rk, sc, m, pb[k])[3]
         weight[k] = y1
         g = y1 * t[3] + wk
         slack = min(g * (lo - p), g * (hi - p))
@@ -831,16 +831,18 @@ def _segment_weight(model, weight, pb, mass, pb_lo, pb_up, start, stop, target,
     y1 f_phi + w P_b use exactly ``target`` (sum of P_b): the dual's best value for the
     segment; safeguarded Newton from v (sum of P_b* decreases in w). Returns the value with
     the sum and its slope there (for merging segments)."""
+    sc = scalars(model)
     lo_v = -np.inf
     hi_v = np.inf
     for _ in range(10):
         total = 0.0
         slope = 0.0
         for k in range(start, stop):
-            p = _argmin_power(model, k, mass[k], weight[k], v, pb[k], pb_lo[k], pb_up[k])
+            rk = row(model, k)
+            p = _argmin_power(rk, sc, mass[k], weight[k], v, pb[k], pb_lo[k], pb_up[k])
             total += p
             if weight[k] > 0.0 and p > pb_lo[k] and p < pb_up[k]:
-                h = weight[k] * fphi_terms(model, k, mass[k], p)[4]
+                h = weight[k] * terms(rk, sc, mass[k], p)[4]
                 if h > 0.0:
                     slope -= 1.0 / h
         g = total - target
@@ -861,13 +863,12 @@ def _segment_weight(model, weight, pb, mass, pb_lo, pb_up, start, stop, target,
 
 
 @kernel(inline="always")
-def _is_free(pb, phi, pb_lo, pb_up, phi_lo, phi_up, j):  # type: ignore[no-untyped-def]
-    """P_b and phi strictly inside their bounds at step j."""
-    # Plain comparisons in ifs: numba compiles chained ones (a < b < c) into slow code.
-    span = pb_up[j] - pb_lo[j]
-    if pb[j] <= pb_lo[j] + 1e-6 * span or pb[j] >= pb_up[j] - 1e-6 * span:
+def _is_free(pb, phi, pb_lo, pb_up, phi_lo, phi_up):  # type: ignore[no-untyped-def]
+    """P_b and phi strictly inside their bounds (scalars: see row)."""
+    span = pb_up - pb_lo
+    if pb <= pb_lo + 1e-6 * span or pb >= pb_up - 1e-6 * span:
         return False
-    if phi[j] <= phi_lo[j] * (1.0 + 1e-7) or phi[j] >= phi_up[j] * (1.0 - 1e-7):
+    if phi <= phi_lo * (1.0 + 1e-7) or phi >= phi_up * (1.0 - 1e-7):
         return False
     return True
 
@@ -880,7 +881,7 @@ def _mean_free(omega, pb, phi, pb_lo, pb_up, phi_lo, phi_up, start, stop,
     total = 0.0
     n_free = 0
     for j in range(start, stop):
-        if _is_free(pb, phi, pb_lo, pb_up, phi_lo, phi_up, j):
+        if _is_free(pb[j], phi[j], pb_lo[j], pb_up[j], phi_lo[j], phi_up[j]):
             total += omega[j]
             n_free += 1
     return total / n_free if n_free > 0 else default
