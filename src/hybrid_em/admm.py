@@ -283,7 +283,14 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
                       "battery at its upper bound throughout (Section V shortcut)", best, t0,
                       primal_residual=0.0, dual_residual=0.0, lower_bound_kg=fuel,
                       duality_gap_kg=0.0)
-        return AdmmOutcome(res, None)
+        # A state at the plan (multipliers 0) lets the next MPC step start warm.
+        phi_s, p_s = kernel.start_values(model, m0, e0, e_lo, e_up, pb_up, phi_lo, step,
+                                         p.delta, False, best)
+        data = np.zeros((12, n))
+        data[1], data[2], data[3], data[4], data[5], data[6] = (best[2], best[0], best[3],
+                                                                best[2], best[1], best[0])
+        sigma0 = _initial_penalties(p, settings, _Scales(phi_s, p_s, step * n * phi_s))
+        return AdmmOutcome(res, AdmmState(data, sigma0))
     warm = warm_start is not None and len(warm_start.pb) == n
     start = np.empty((7, n))
     phi_s, p_s = kernel.start_values(model, m0, e0, e_lo, e_up, pb_up, phi_lo, step, p.delta,
