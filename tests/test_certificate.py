@@ -233,10 +233,7 @@ def test_bound_is_valid_for_any_plan_and_multipliers() -> None:
 
 TIGHTNESS_CASES = [
     ("parallel", 60.0), ("parallel", 10.0), ("series", 60.0),
-    pytest.param("series", 10.0, marks=pytest.mark.xfail(
-        strict=False, reason="ADMM stops at the default eps_gap=1e-5 with energy multipliers "
-        "that, refitted at the oracle's plan, bound it only to ~1.5e-6 (1e-6 needs "
-        "eps_gap <= 1e-6)")),
+    ("series", 10.0),
 ]
 
 

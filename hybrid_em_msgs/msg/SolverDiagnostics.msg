@@ -19,6 +19,6 @@ float64 solve_time          # wall-clock solve time (s)
 uint32 horizon_length       # number of samples in the horizon (1)
 float64 predicted_fuel      # fuel predicted to be burnt over the horizon, whole aircraft (kg)
 float64 lower_bound         # certified lower bound on the horizon's optimal fuel (kg); 0 if none
-float64 duality_gap         # predicted_fuel - lower_bound (kg): the plan is within this of optimal
+float64 duality_gap         # plan's distance to optimal at most, predicted_fuel - lower_bound (kg)
 bool fallback               # true if the setpoint came from a fallback rule, not this solve
 string fallback_reason      # why the fallback was used; empty when fallback is false
