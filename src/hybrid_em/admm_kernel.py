@@ -270,99 +270,53 @@ def _scalar_newton(r, sc, m, pb, a, s1, s2, target, lo, hi, wrt_mass, steps,
     return x, now
 
 
-@kernel(inline="always")
-def _drive(r, m):  # type: ignore[no-untyped-def]
-    """P_drv at mass m with its first and second derivative (zero where floored)."""
-    eta2 = r[C_ETA2]
-    d = (eta2 * m + r[C_ETA1]) * m + r[C_ETA0]
-    if r[C_FLOOR] != 0.0 and d < 0.0:
-        return 0.0, 0.0, 0.0
-    return d, 2.0 * eta2 * m + r[C_ETA1], 2.0 * eta2
-
-
-@kernel(inline="always")
-def _linear_power(rw, ab, m, p, a, s1, s5, target, lo, hi, steps):  # type: ignore
-    """The P_b sub-problem for linear maps: min s1/2 r^2 + s5/2 (P - target)^2 with
-    r = a + f_phi(m, P) = base - a_p (P - a_bat P^2). Projected Gauss-Newton steps (curvature
-    kept positive), no line search; the result is kept only if it lowers the objective."""
-    ap = rw[C_LIN_AP]
-    base = a + rw[C_LIN_K] + rw[C_LIN_AM] * _drive(rw, m)[0]
-    r = base - ap * (p - ab * p * p)
-    q0 = 0.5 * s1 * r * r + 0.5 * s5 * (p - target) ** 2
-    x = p
-    curv = 2.0 * ab * ap
-    for _ in range(steps):
-        r = base - ap * (x - ab * x * x)
-        r1 = -ap * (1.0 - 2.0 * ab * x)
-        g = s1 * r * r1 + s5 * (x - target)
-        h = s1 * (r1 * r1 + (r * curv if r > 0.0 else 0.0)) + s5
-        x -= g / h
-        x = lo if x < lo else (hi if x > hi else x)
-    r = base - ap * (x - ab * x * x)
-    if 0.5 * s1 * r * r + 0.5 * s5 * (x - target) ** 2 > q0:
-        return p
-    return x
-
-
-@kernel(inline="always")
-def _linear_mass(rw, ab, m, p, a, s1, s2, target, lo, steps):  # type: ignore
-    """The m sub-problem for linear maps: r = base + a_m P_drv(m), as :func:`_linear_power`."""
-    am = rw[C_LIN_AM]
-    base = a + rw[C_LIN_K] - rw[C_LIN_AP] * (p - ab * p * p)
-    r = base + am * _drive(rw, m)[0]
-    q0 = 0.5 * s1 * r * r + 0.5 * s2 * (m - target) ** 2
-    x = m
-    for _ in range(steps):
-        d, d1, d2 = _drive(rw, x)
-        r = base + am * d
-        r1 = am * d1
-        g = s1 * r * r1 + s2 * (x - target)
-        h = s1 * (r1 * r1 + (r * am * d2 if r > 0.0 else 0.0)) + s2
-        x -= g / h
-        if x < lo:
-            x = lo
-    r = base + am * _drive(rw, x)[0]
-    if 0.5 * s1 * r * r + 0.5 * s2 * (x - target) ** 2 > q0:
-        return m
-    return x
+# The z-updates and multipliers of an iteration run as stages over the horizon: each loop is
+# short, branch-free (selects) and without loop-carried dependencies, so the core overlaps the
+# latency chains of many steps and the linear-map loops vectorise. Rows of the work array:
+# a = chi - xi + lam1, the P_b and m sub-problems' targets, and the relaxed x-block values.
+W_A, W_TARGET_P, W_TARGET_M, W_BURNT, W_USED, W_ZETA, W_XI = range(7)
 
 
 @kernel()
-def _linear_sweep(coef, ab, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam5,
-                  burnt, used, f, fm, fmm, fp, fpp, s1, s2, s5, m0, e0, e_lo, e_up, pb_lo,
-                  pb_up, phi_lo, phi_up, alpha, m_floor, out, last,
-                  work):  # type: ignore[no-untyped-def]
-    """The z-updates and multipliers of one iteration for linear maps, as stages over the
-    horizon: each loop is short, branch-free (selects) and without loop-carried
-    dependencies, so the core overlaps the Gauss-Newton latency chains of many steps.
-
-    Two projected Gauss-Newton steps per sub-problem (curvature kept positive), each result
-    kept only if it lowers its sub-problem's objective.
-    """
-    n = xi.shape[0]
+def _relax_stage(chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam5, burnt,
+                 used, m0, e0, e_lo, e_up, phi_lo, phi_up, alpha,
+                 work):  # type: ignore[no-untyped-def]
+    """Over-relaxed x-block values (rows 2-5), E and phi (projections), sub-problem data."""
     keep = 1.0 - alpha
-    a_, tp, cm, br, ur, zr, xr = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
-    for i in range(n):  # relaxed x-block values, E and phi (projections), sub-problem data
-        br[i] = alpha * burnt[i] + keep * (m0 - mass[i])
-        ur[i] = alpha * used[i] + keep * (e0 - energy[i])
-        zr[i] = alpha * zeta[i] + keep * pb[i]
-        xr[i] = alpha * xi[i] + keep * phi[i]
-        e = e0 - ur[i] - lam3[i]
+    for i in range(xi.shape[0]):
+        br = alpha * burnt[i] + keep * (m0 - mass[i])
+        ur = alpha * used[i] + keep * (e0 - energy[i])
+        zr = alpha * zeta[i] + keep * pb[i]
+        xr = alpha * xi[i] + keep * phi[i]
+        e = e0 - ur - lam3[i]
         e = e_lo if e < e_lo else e
         energy[i] = e_up if e > e_up else e
-        v = xr[i] + lam4[i]
+        v = xr + lam4[i]
         v = phi_lo[i] if v < phi_lo[i] else v
         phi[i] = phi_up[i] if v > phi_up[i] else v
-        a_[i] = chi[i] - xi[i] + lam1[i]
-        tp[i] = zr[i] + lam5[i]
-        cm[i] = m0 - br[i] - lam2[i]
+        work[W_A, i] = chi[i] - xi[i] + lam1[i]
+        work[W_TARGET_P, i] = zr + lam5[i]
+        work[W_TARGET_M, i] = m0 - br - lam2[i]
+        work[W_BURNT, i] = br
+        work[W_USED, i] = ur
+        work[W_ZETA, i] = zr
+        work[W_XI, i] = xr
+
+
+@kernel()
+def _linear_z_stage(coef, ab, mass, pb, f, fm, fmm, fp, fpp, s1, s2, s5, pb_lo, pb_up, m_floor,
+                    work):  # type: ignore[no-untyped-def]
+    """The P_b and m sub-problems for linear maps and f_phi's terms at the result: two
+    projected Gauss-Newton steps each (curvature kept positive), each result kept only if it
+    lowers its sub-problem's objective."""
+    n = pb.shape[0]
     for i in range(n):  # P_b: min s1/2 (base - a_p c(P))^2 + s5/2 (P - t)^2
         m = mass[i]
         d = (coef[C_ETA2, i] * m + coef[C_ETA1, i]) * m + coef[C_ETA0, i]
         d = 0.0 if (coef[C_FLOOR, i] != 0.0) & (d < 0.0) else d
         ap = coef[C_LIN_AP, i]
-        base = a_[i] + coef[C_LIN_K, i] + coef[C_LIN_AM, i] * d
-        t = tp[i]
+        base = work[W_A, i] + coef[C_LIN_K, i] + coef[C_LIN_AM, i] * d
+        t = work[W_TARGET_P, i]
         lo = pb_lo[i]
         hi = pb_up[i]
         p = pb[i]
@@ -387,8 +341,8 @@ def _linear_sweep(coef, ab, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, la
         e1 = coef[C_ETA1, i]
         e0_ = coef[C_ETA0, i]
         fl = coef[C_FLOOR, i] != 0.0
-        base = a_[i] + coef[C_LIN_K, i] - coef[C_LIN_AP, i] * (p - ab * p * p)
-        t = cm[i]
+        base = work[W_A, i] + coef[C_LIN_K, i] - coef[C_LIN_AP, i] * (p - ab * p * p)
+        t = work[W_TARGET_M, i]
         m = mass[i]
         d = (e2 * m + e1) * m + e0_
         d = 0.0 if fl & (d < 0.0) else d
@@ -411,7 +365,7 @@ def _linear_sweep(coef, ab, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, la
         r = base + am * d
         q1 = 0.5 * s1 * r * r + 0.5 * s2 * (x - t) * (x - t)
         mass[i] = x if q1 <= q0 else m
-    for i in range(n):  # f_phi's terms at the new (m, P_b), residuals, multipliers
+    for i in range(n):  # f_phi's terms at the new (m, P_b)
         m = mass[i]
         p = pb[i]
         e2 = coef[C_ETA2, i]
@@ -424,11 +378,19 @@ def _linear_sweep(coef, ab, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, la
         fmm[i] = 0.0 if off else am * 2.0 * e2
         fp[i] = -ap * (1.0 - 2.0 * ab * p)
         fpp[i] = 2.0 * ap * ab
+
+
+@kernel()
+def _multiplier_stage(chi, xi, energy, phi, mass, pb, f, lam1, lam2, lam3, lam4, lam5, m0, e0,
+                      out, last, work):  # type: ignore[no-untyped-def]
+    """Residuals of the five rows at the new iterate and the scaled multiplier steps (the
+    residuals into out's rows 0-4 on the last iteration of a batch)."""
+    for i in range(xi.shape[0]):
         r1 = chi[i] - xi[i] + f[i]
-        r2 = m - m0 + br[i]
-        r3 = energy[i] - e0 + ur[i]
-        r4 = xr[i] - phi[i]
-        r5 = zr[i] - p
+        r2 = mass[i] - m0 + work[W_BURNT, i]
+        r3 = energy[i] - e0 + work[W_USED, i]
+        r4 = work[W_XI, i] - phi[i]
+        r5 = work[W_ZETA, i] - pb[i]
         lam1[i] += r1
         lam2[i] += r2
         lam3[i] += r3
@@ -501,60 +463,24 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
             acc_b += step * xi[i]
             acc_u += delta * zeta[i]
             used[i] = acc_u
+        _relax_stage(chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam5, burnt,
+                     used, m0, e0, e_lo, e_up, phi_lo, phi_up, alpha, sweep)
         if linear:
-            _linear_sweep(model[0], ab, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3,
-                          lam4, lam5, burnt, used, f, fm, fmm, fp, fpp, s1, s2, s5, m0, e0,
-                          e_lo, e_up, pb_lo, pb_up, phi_lo, phi_up, alpha, m_floor, out, last,
-                          sweep)
-            continue
-        for i in range(n):
-            if alpha != 1.0:
-                burnt_r = alpha * burnt[i] + (1.0 - alpha) * (m0 - mass[i])
-                used_r = alpha * used[i] + (1.0 - alpha) * (e0 - energy[i])
-                zeta_r = alpha * zeta[i] + (1.0 - alpha) * pb[i]
-                xi_r = alpha * xi[i] + (1.0 - alpha) * phi[i]
-            else:
-                burnt_r = burnt[i]
-                used_r = used[i]
-                zeta_r = zeta[i]
-                xi_r = xi[i]
-            e = e0 - used_r - lam3[i]
-            energy[i] = e_lo if e < e_lo else (e_up if e > e_up else e)
-            a = chi[i] - xi[i] + lam1[i]
-            v = xi_r + lam4[i]
-            phi[i] = phi_lo[i] if v < phi_lo[i] else (phi_up[i] if v > phi_up[i] else v)
-            c_m = m0 - burnt_r - lam2[i]
-            rw = row(model, i)
-            if linear:
-                pb[i] = _linear_power(rw, ab, mass[i], pb[i], a, s1, s5, zeta_r + lam5[i],
-                                      pb_lo[i], pb_up[i], newton_steps)
-                mass[i] = _linear_mass(rw, ab, mass[i], pb[i], a, s1, s2, c_m, m_floor,
-                                       newton_steps)
-                now = terms(rw, sc, mass[i], pb[i])
-            else:
+            _linear_z_stage(model[0], ab, mass, pb, f, fm, fmm, fp, fpp, s1, s2, s5, pb_lo,
+                            pb_up, m_floor, sweep)
+        else:
+            for i in range(n):
+                rw = row(model, i)
                 now = (f[i], fm[i], fmm[i], fp[i], fpp[i])
-                pb[i], now = _scalar_newton(rw, sc, mass[i], pb[i], a, s1, s5,
-                                            zeta_r + lam5[i], pb_lo[i], pb_up[i], False,
+                pb[i], now = _scalar_newton(rw, sc, mass[i], pb[i], sweep[0, i], s1, s5,
+                                            sweep[1, i], pb_lo[i], pb_up[i], False,
                                             newton_steps, now)
-                mass[i], now = _scalar_newton(rw, sc, mass[i], pb[i], a, s1, s2, c_m,
-                                              m_floor, 1e300, True, newton_steps, now)
-            f[i], fm[i], fmm[i], fp[i], fpp[i] = now
-            r1 = chi[i] - xi[i] + f[i]
-            r2 = mass[i] - m0 + burnt_r
-            r3 = energy[i] - e0 + used_r
-            r4 = xi_r - phi[i]
-            r5 = zeta_r - pb[i]
-            lam1[i] += r1
-            lam2[i] += r2
-            lam3[i] += r3
-            lam4[i] += r4
-            lam5[i] += r5
-            if last:
-                out[0, i] = r1
-                out[1, i] = r2
-                out[2, i] = r3
-                out[3, i] = r4
-                out[4, i] = r5
+                mass[i], now = _scalar_newton(rw, sc, mass[i], pb[i], sweep[0, i], s1, s2,
+                                              sweep[2, i], m_floor, 1e300, True, newton_steps,
+                                              now)
+                f[i], fm[i], fmm[i], fp[i], fpp[i] = now
+        _multiplier_stage(chi, xi, energy, phi, mass, pb, f, lam1, lam2, lam3, lam4, lam5, m0,
+                          e0, out, last, sweep)
     # Dual residual and the quantities the stopping rule normalises by.
     for i in range(n):
         d_slack = (chi[i] - xi[i]) - prev_slack[i]
