@@ -14,7 +14,7 @@ from typing import cast
 import numpy as np
 
 from .mission import Mission
-from .params import Scenario
+from .params import AircraftParams, BatteryParams, PowertrainParams, Scenario
 from .program import Architecture, HorizonProgram, ProgramError
 
 SAMPLE_INTERVALS_S = (10.0, 30.0, 60.0, 120.0)
@@ -24,17 +24,25 @@ def random_scenario(rng: np.random.Generator, base: Scenario | None = None,
                     architecture: str | None = None) -> Scenario:
     """A scenario with battery mass, initial mass, beta1, R and delta drawn at random."""
     base = base or Scenario()
-    arch = cast(Architecture, architecture or str(rng.choice(["parallel", "series"])))
-    battery = dataclasses.replace(
-        base.battery, mass_kg=float(rng.uniform(300.0, 3000.0)),
-        resistance_ohm=float(rng.uniform(0.01, 0.08)))
-    aircraft = dataclasses.replace(base.aircraft,
-                                   initial_mass_kg=float(rng.uniform(36000.0, 46000.0)))
-    powertrain = dataclasses.replace(base.powertrain,
-                                     fuel_beta1_kg_mj=float(rng.uniform(0.05, 0.12)))
+    arch, battery, aircraft, powertrain = _draw(rng, base, architecture, (300.0, 3000.0),
+                                                (0.01, 0.08), (36000.0, 46000.0), (0.05, 0.12))
     return dataclasses.replace(
         base, name="random", architecture=arch, battery=battery, aircraft=aircraft,
         powertrain=powertrain, sample_interval_s=float(rng.choice(SAMPLE_INTERVALS_S)))
+
+
+def _draw(rng: np.random.Generator, base: Scenario, architecture: str | None,
+          battery_kg: tuple[float, float], resistance_ohm: tuple[float, float],
+          mass_kg: tuple[float, float], beta1_kg_mj: tuple[float, float]
+          ) -> tuple[Architecture, BatteryParams, AircraftParams, PowertrainParams]:
+    """The architecture and the battery, aircraft and powertrain drawn uniformly in ranges."""
+    arch = cast(Architecture, architecture or str(rng.choice(["parallel", "series"])))
+    battery = dataclasses.replace(base.battery, mass_kg=float(rng.uniform(*battery_kg)),
+                                  resistance_ohm=float(rng.uniform(*resistance_ohm)))
+    aircraft = dataclasses.replace(base.aircraft, initial_mass_kg=float(rng.uniform(*mass_kg)))
+    powertrain = dataclasses.replace(base.powertrain,
+                                     fuel_beta1_kg_mj=float(rng.uniform(*beta1_kg_mj)))
+    return arch, battery, aircraft, powertrain
 
 
 def random_program(rng: np.random.Generator, base: Scenario | None = None,
@@ -63,16 +71,11 @@ def held_out_scenario(rng: np.random.Generator, base: Scenario | None = None,
     :func:`held_out_program` redraws such scenarios.
     """
     base = base or Scenario()
-    arch = cast(Architecture, architecture or str(rng.choice(["parallel", "series"])))
-    battery = dataclasses.replace(
-        base.battery, mass_kg=float(rng.uniform(200.0, 4000.0)),
-        resistance_ohm=float(rng.uniform(0.005, 0.12)))
-    aircraft = dataclasses.replace(base.aircraft,
-                                   initial_mass_kg=float(rng.uniform(34000.0, 48000.0)))
+    arch, battery, aircraft, drawn = _draw(rng, base, architecture, (200.0, 4000.0),
+                                           (0.005, 0.12), (34000.0, 48000.0), (0.04, 0.14))
     gt_low = base.powertrain.gas_turbine_power_bounds_mw[0]
     powertrain = dataclasses.replace(
-        base.powertrain, fuel_beta1_kg_mj=float(rng.uniform(0.04, 0.14)),
-        gas_turbine_power_bounds_mw=(gt_low, float(rng.uniform(3.0, 5.0))))
+        drawn, gas_turbine_power_bounds_mw=(gt_low, float(rng.uniform(3.0, 5.0))))
     options = dataclasses.replace(
         base.options, windmilling=bool(rng.random() < HELD_OUT_WINDMILLING_PROBABILITY))
     return dataclasses.replace(
