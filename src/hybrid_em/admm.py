@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -78,6 +79,16 @@ class AdmmSettings:
     to the fuel; 0 switches the certificate off (residual rule and limits only)."""
     gap_interval: int = 40
     """Iterations between evaluations of the lower bound (a multiple of check_interval)."""
+
+    @cached_property
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """The settings as admm_kernel.run takes them (F_* and I_* layouts); built once."""
+        fset = np.array([self.eps_abs, self.eps_rel, self.eps_gap, self.over_relaxation,
+                         self.tau_max, self.mu, self.stall_tolerance, FEASIBILITY_TOL_KG_S])
+        iset = np.array([self.max_iterations, self.check_interval, self.gap_interval,
+                         self.penalty_update_interval, self.newton_steps, self.stall_window,
+                         int(self.eps_gap > 0)], dtype=np.int64)
+        return fset, iset
 
     def __post_init__(self) -> None:
         def bad(key: str, value: object, rule: str) -> None:
@@ -278,40 +289,28 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
                              step, p.delta, best[0], best[1], best[2], best[3])
         # Optimal by construction (each step's fuel rate is least at the largest P_b, which
         # also leaves the lightest aircraft): the plan is its own certificate.
-        fuel = p.n_systems * p.delta * float(best[2].sum())
+        fuel = step * float(best[2].sum())
         res = _result(p, model, SolverStatus.TRIVIAL,
                       "battery at its upper bound throughout (Section V shortcut)", best, t0,
                       primal_residual=0.0, dual_residual=0.0, lower_bound_kg=fuel,
                       duality_gap_kg=0.0)
         # A state at the plan (multipliers 0) lets the next MPC step start warm.
-        phi_s, p_s = kernel.start_values(model, m0, e0, e_lo, e_up, pb_up, phi_lo, step,
-                                         p.delta, False, best)
         data = np.zeros((12, n))
         data[1], data[2], data[3], data[4], data[5], data[6] = (best[2], best[0], best[3],
                                                                 best[2], best[1], best[0])
+        phi_s, p_s, _ = kernel.start_values(model, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo,
+                                            phi_up, step, p.delta, False, data)
         sigma0 = _initial_penalties(p, settings, _Scales(phi_s, p_s, step * n * phi_s))
         return AdmmOutcome(res, AdmmState(data, sigma0))
     warm = warm_start is not None and len(warm_start.pb) == n
-    start = np.empty((7, n))
-    phi_s, p_s = kernel.start_values(model, m0, e0, e_lo, e_up, pb_up, phi_lo, step, p.delta,
-                                     not warm, start)
+    data = warm_start.data.copy() if warm_start is not None and warm else np.zeros((12, n))
+    phi_s, p_s, m_floor = kernel.start_values(model, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo,
+                                              phi_up, step, p.delta, not warm, data)
     sigma0 = _initial_penalties(p, settings, _Scales(phi_s, p_s, step * n * phi_s))
-    if warm_start is not None and warm:
-        st = AdmmState(warm_start.data.copy(), warm_start.sigma.copy())
-        np.clip(st.pb, pb_lo, pb_up, out=st.pb)
-        np.clip(st.phi, phi_lo, phi_up, out=st.phi)
-    else:
-        data = np.zeros((12, n))
-        data[:7] = start
-        st = AdmmState(data, sigma0.copy())
-    m_floor = m0 - step * float(phi_up.sum()) - 1.0
+    st = AdmmState(data, warm_start.sigma.copy() if warm_start is not None and warm
+                   else sigma0.copy())
     sigma = np.array(st.sigma, dtype=float)
-    fset = np.array([settings.eps_abs, settings.eps_rel, settings.eps_gap,
-                     settings.over_relaxation, settings.tau_max, settings.mu,
-                     settings.stall_tolerance, FEASIBILITY_TOL_KG_S])
-    iset = np.array([settings.max_iterations, settings.check_interval, settings.gap_interval,
-                     settings.penalty_update_interval, settings.newton_steps,
-                     settings.stall_window, int(settings.eps_gap > 0)], dtype=np.int64)
+    fset, iset = settings.kernel_arrays
     best = np.empty((4, n))
     info = np.empty(8)
     lam = st.lam
@@ -358,23 +357,27 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
 
 def _result(p: HorizonProgram, model: tuple[np.ndarray, np.ndarray], status: SolverStatus,
             message: str, flown: np.ndarray, t0: float, **extra: float) -> SolveResult:
-    """The result of a plan flown by the kernel (rows P_b, m, phi, E), its figures compiled."""
+    """The result of a plan flown by the kernel (rows P_b, m, phi, E, which it keeps), its
+    figures compiled."""
     n = p.horizon
     b = p.bounds
     lo, up = p.energy_bounds_mj
     energy = np.empty(n)
     split = np.empty((6, n))
     viol = np.empty(5)
-    pb, mass, phi = flown[0].copy(), flown[1].copy(), flown[2].copy()
-    kernel.finish(model, pb, phi, b.battery_power_low_mw, b.battery_power_up_mw,
-                  b.fuel_rate_up_kg_s, mass, p.initial_energy_mj, lo, up, p.delta, energy,
-                  split, viol)
+    pb, mass, phi = flown[0], flown[1], flown[2]
+    rates = kernel.finish(model, pb, phi, b.battery_power_low_mw, b.battery_power_up_mw,
+                          b.fuel_rate_up_kg_s, mass, p.initial_energy_mj, lo, up, p.delta,
+                          energy, split, viol)
     worst, why = summarise_violations(viol)
     step = p.n_systems * p.delta
-    traj = Trajectory(pb, phi, mass, float(mass[-1] - step * phi[-1]), energy,
-                      step * float(phi.sum()), worst, why)
-    names = ("drive_power_mw", "battery_output_power_mw", "motor_power_mw",
-             "gas_turbine_power_mw", "generator_power_mw", "electrical_power_mw")
+    traj = Trajectory(pb, phi, mass, float(mass[-1] - step * phi[-1]), energy, step * rates,
+                      worst, why)
     return make_result(p, NAME, status, message, pb, trajectory=traj,
-                       split=dict(zip(names, split)), solve_time_s=time.perf_counter() - t0,
-                       **extra)  # type: ignore[arg-type]
+                       split=dict(zip(SPLIT_NAMES, split)),
+                       solve_time_s=time.perf_counter() - t0, **extra)  # type: ignore[arg-type]
+
+
+SPLIT_NAMES = ("drive_power_mw", "battery_output_power_mw", "motor_power_mw",
+               "gas_turbine_power_mw", "generator_power_mw", "electrical_power_mw")
+"""The rows of admm_kernel.finish's power split, as SolveResult names them."""

@@ -561,18 +561,22 @@ def energy_check(pb_lo, pb_up, e0, e_lo, e_up, delta, tol):  # type: ignore[no-u
 
 
 @kernel()
-def start_values(model, m0, e0, e_lo, e_up, pb_up, phi_lo, step, delta, cold,
+def start_values(model, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo, phi_up, step, delta, cold,
                  state):  # type: ignore[no-untyped-def]
-    """The magnitudes the penalties are scaled by: the mean fuel rate of the conventional
-    flight at the initial mass (P_b = 0) and the battery power that would spend the usable
-    energy evenly. With ``cold``, also Section V's start in ``state`` (rows chi, xi, zeta, E,
-    phi, m, P_b): the battery at its upper bound, the fuel rate at its lower bound."""
+    """The magnitudes the penalties are scaled by (the mean fuel rate of the conventional
+    flight at the initial mass, P_b = 0, and the battery power that would spend the usable
+    energy evenly) and the floor of the mass sub-problem. ``state`` is a solver state (rows
+    chi, xi, zeta, E, phi, m, P_b, then the multipliers): with ``cold`` it receives Section V's
+    start (the battery at its upper bound, the fuel rate at its lower bound), otherwise (a warm
+    start) its P_b and phi are clipped to this problem's bounds."""
     n = pb_up.shape[0]
     rate = 0.0
     spread = 0.0
+    burn = 0.0
     for i in range(n):
         rate += max(fphi(model, i, m0, 0.0), phi_lo[i])
         spread += abs(pb_up[i])
+        burn += phi_up[i]
     phi_s = max(rate / n, 1e-6)
     p_s = max(max(e0 - e_lo, 0.0) / (n * delta), 0.1 * spread / n, 1e-3)
     if cold:
@@ -589,7 +593,11 @@ def start_values(model, m0, e0, e_lo, e_up, pb_up, phi_lo, step, delta, cold,
             state[6, i] = p
             state[0, i] = max(phi_lo[i] - fphi(model, i, m, p), 0.0)
             m -= step * phi_lo[i]
-    return phi_s, p_s
+    else:
+        for i in range(n):
+            state[6, i] = min(max(state[6, i], pb_lo[i]), pb_up[i])
+            state[4, i] = min(max(state[4, i], phi_lo[i]), phi_up[i])
+    return phi_s, p_s, m0 - step * burn - 1.0
 
 
 @kernel()
@@ -597,7 +605,8 @@ def finish(model, pb, phi, pb_lo, pb_up, phi_up, mass, e0, e_lo, e_up, delta, en
            violation):  # type: ignore[no-untyped-def]
     """What a result reports of a flown plan: E_1..E_N, the power split (rows: drive, battery
     output, motor, gas turbine, generator, electrical; as HorizonProgram.power_split) and the
-    largest violation of each bound (as HorizonProgram.trajectory)."""
+    largest violation of each bound (as HorizonProgram.trajectory); returns the plan's fuel
+    per unit n*delta (the sum of the fuel rates)."""
     coef, scal = model
     n = pb.shape[0]
     ab = scal[S_A_BAT]
@@ -605,7 +614,9 @@ def finish(model, pb, phi, pb_lo, pb_up, phi_up, mass, e0, e_lo, e_up, delta, en
         violation[k] = 0.0
     e = e0
     acc = 0.0
+    rates = 0.0
     for i in range(n):
+        rates += phi[i]
         acc += pb[i]
         e = e0 - delta * acc
         energy[i] = e
@@ -639,6 +650,7 @@ def finish(model, pb, phi, pb_lo, pb_up, phi_up, mass, e0, e_lo, e_up, delta, en
             split[3, i] = scal[S_NU0] + (scal[S_NU1] + scal[S_NU2] * gen) * gen
             split[4, i] = gen
             split[5, i] = el
+    return rates
 
 
 # ------------------------------------------------------------------------ certificate

@@ -80,9 +80,11 @@ VIOLATIONS = ("energy below E_low (MJ)", "energy above E_up (MJ)",
 
 def summarise_violations(values: tuple[float, ...] | np.ndarray) -> tuple[float, str]:
     """The largest of the violations (ordered as VIOLATIONS) and a message naming it."""
-    k = max(range(len(VIOLATIONS)), key=lambda i: values[i])
-    worst = max(float(values[k]), 0.0)
-    return worst, (f"{VIOLATIONS[k]}: {worst:.3g}" if worst > 0 else "")
+    worst = max(values)
+    if not worst > 0:
+        return 0.0, ""
+    k = list(values).index(worst)
+    return float(worst), f"{VIOLATIONS[k]}: {float(worst):.3g}"
 
 
 @dataclass(frozen=True)
