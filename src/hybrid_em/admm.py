@@ -25,6 +25,7 @@ reported fuel is that plan's, never the iterate's own objective.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -251,6 +252,11 @@ def compile_kernel() -> float:
     res = solve_admm(program, AdmmSettings(max_iterations=10, check_interval=10))
     if res.iterations == 0:  # pragma: no cover - the instance above always iterates
         raise RuntimeError(f"kernel warm-up did not iterate: {res.message}")
+    # The trivial path's compiled calls too (else the first trivial MPC step loads them).
+    big = Scenario(sample_interval_s=600.0)
+    big = dataclasses.replace(big, battery=dataclasses.replace(big.battery, mass_kg=20000.0))
+    if solve_admm(Mission(big).program).status != SolverStatus.TRIVIAL:  # pragma: no cover
+        raise RuntimeError("kernel warm-up: the trivial instance was not trivial")
     return time.perf_counter() - t0
 
 
