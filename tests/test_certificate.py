@@ -14,7 +14,6 @@ Run with -s to see the worst figures.
 
 from __future__ import annotations
 
-import inspect
 from dataclasses import dataclass
 from functools import cache, cached_property
 
@@ -95,10 +94,8 @@ class _Case:
                  w: np.ndarray | None = None) -> float:
         """``_bound_of`` with every refit (no early exit); the last weights go into w."""
         w = np.empty(self.program.horizon) if w is None else w
-        extra = (np.inf,) if "enough" in inspect.signature(
-            kernel._bound_of.py_func).parameters else ()
         return float(kernel._bound_of(self.model, float(sigma3), np.ascontiguousarray(lam3),
-                                      *plan, *self.data, w, *extra))
+                                      *plan, *self.data, w, np.inf, kernel.FINAL_PASSES))
 
     @property
     def saturates(self) -> bool:

@@ -905,6 +905,12 @@ def fit_weights(model, weight, omega, pb, mass, phi, energy, pb_lo, pb_up, phi_l
 
 # ------------------------------------------------------------------------ the whole solve
 
+CHECK_PASSES = 2
+"""Bound evaluations per check (ADMM's weights, one refit): a second refit tightens the bound
+a little more but costs about what it saves in iterations."""
+FINAL_PASSES = 3
+"""Bound evaluations for the bound reported when the solve ends without a certificate."""
+
 STOP_GAP = 0
 STOP_RESIDUALS = 1
 STOP_MAX_ITERATIONS = 2
@@ -936,10 +942,10 @@ def _norm(x):  # type: ignore[no-untyped-def]
 
 @kernel()
 def _bound_of(model, sigma3, lam3, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, phi_up, m0, e0,
-              e_lo, e_up, step, delta, w, enough):  # type: ignore[no-untyped-def]
-    """The best of the bounds with ADMM's energy multipliers and with weights refitted (up
-    to twice) to the plan's marginal values; the refits are skipped once a bound reaches
-    ``enough``."""
+              e_lo, e_up, step, delta, w, enough, passes):  # type: ignore[no-untyped-def]
+    """The best of the bounds with ADMM's energy multipliers and with weights refitted to the
+    plan's marginal values, ``passes`` evaluations in all; the refits stop once a bound
+    reaches ``enough``."""
     n = pb.shape[0]
     acc = 0.0
     for k in range(n - 1, -1, -1):
@@ -948,7 +954,7 @@ def _bound_of(model, sigma3, lam3, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, 
     omega = np.empty(n)
     weight = np.empty(n)
     best = -np.inf
-    for _ in range(3):
+    for _ in range(passes):
         bound = lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo,
                             e_up, step, delta, omega, weight)
         best = max(best, bound)
@@ -1031,7 +1037,8 @@ def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam
         if iset[I_USE_GAP] and (iteration <= check or settled or iteration % gap_every < batch):
             bound = _bound_of(model, sigma[2], lam3, trial[0], trial[1], trial[2], trial[3],
                               pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta, w,
-                              best_fuel / (1.0 + eps_gap) if math.isfinite(best_fuel) else np.inf)
+                              best_fuel / (1.0 + eps_gap) if math.isfinite(best_fuel) else np.inf,
+                              CHECK_PASSES)
             if bound > best_bound:
                 best_bound = bound
             # Relative to the bound (<= the optimum), so that the error is within eps_gap of
@@ -1084,7 +1091,7 @@ def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam
         # The bound at the plan returned (certified already when the gap stopped the solve).
         bound = _bound_of(model, sigma[2], lam3, best[0], best[1], best[2], best[3], pb_lo,
                           pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta, w,
-                          best_fuel / (1.0 + eps_gap))
+                          best_fuel / (1.0 + eps_gap), FINAL_PASSES)
         if bound > best_bound:
             best_bound = bound
     obj = 0.0
