@@ -53,6 +53,11 @@ def model_arrays(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
     return coef, scal
 
 
+def linear_maps(program: HorizonProgram) -> bool:
+    """Whether the kernel takes its linear-map path for this program."""
+    return bool(model_arrays(program)[1][S_ARCH] == LINEAR)
+
+
 @kernel()
 def _table(eta2, eta1, eta0, floor, k0, k1, k2, scal):  # type: ignore[no-untyped-def]
     """The per-step table of model_arrays; sets scal's architecture code (LINEAR when the

@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from .admm import compile_kernel, solve_admm
+from .admm_kernel import linear_maps
 from .mission import Mission
 from .mpc import ShrinkingHorizonMPC
 from .nlp import solve_nlp
@@ -199,6 +200,11 @@ def bench_instance(program: HorizonProgram, repeats: int, nlp: bool) -> dict[str
     solvers["admm"].update(
         time_per_iteration_s=_spread([r.solve_time_s / r.iterations for r in admm
                                       if r.iterations]),
+        # Per horizon step and iteration: the cost of the kernel's loop (the linear-map path
+        # on the Table I instances), its checks and set-up included.
+        time_per_step_iteration_s=_spread([r.solve_time_s / r.iterations / program.horizon
+                                           for r in admm if r.iterations]),
+        linear_maps=linear_maps(program),
         lower_bound_kg=_num(admm[-1].lower_bound_kg),
         duality_gap_rel=_ratio(admm[-1].duality_gap_kg, admm[-1].fuel_kg))
     solvers["oracle"]["backend_time_s"] = _spread([r.backend_time_s for r in runs["oracle"]])
@@ -361,15 +367,17 @@ def format_table(doc: dict[str, Any]) -> str:
     """The benchmark document as text tables."""
     lines = [f"solve times in ms, median (min-max) over the repeats; ADMM kernel compiled in "
              f"{doc['compile_time_s']:.2f} s before any timing",
-             f"{'arch':<9}{'N':>5}  {'ADMM':<20}{'iters':>6}{'us/iter':>9}  "
+             f"{'arch':<9}{'N':>5}  {'ADMM':<20}{'iters':>6}{'us/iter':>9}{'ns/step':>8}  "
              f"{'Clarabel':<20}{'CVXPY+Clarabel':<20}{'NLP':<18}{'reps':>4}"]
     for d in doc["instances"]:
         s = d["solvers"]
         a, o = s["admm"], s["oracle"]
         per = a["time_per_iteration_s"]["median"]
+        per_step = "-" if per is None else f"{1e9 * per / d['n']:.0f}"
         lines.append(
             f"{d['architecture']:<9}{d['n']:>5}  {_ms_spread(a['time_s']):<20}"
-            f"{a['iterations']:>6}{'-' if per is None else f'{1e6 * per:.1f}':>9}  "
+            f"{a['iterations']:>6}{'-' if per is None else f'{1e6 * per:.1f}':>9}"
+            f"{per_step:>8}  "
             f"{_ms_spread(o['backend_time_s']):<20}{_ms_spread(o['time_s']):<20}"
             f"{_ms_spread(s['nlp']['time_s']) if 'nlp' in s else '-':<18}{d['repeats']:>4}")
     lines += ["", "fuel error relative to the reference solve, ADMM's relative duality gap, "
