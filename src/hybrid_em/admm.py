@@ -14,13 +14,15 @@ E, P_b, phi, m, then the multipliers. The xi and zeta systems have the structure
 a*I + b*L^T L, which factors as L^T (a*D^T D + b*S) L with D = L^-1 bidiagonal: a tridiagonal
 Cholesky factor, kept until a penalty changes, solves them in O(N). The scalar P_b and m
 sub-problems are not convex when chi - xi + f_phi + lambda_1 < 0, so they take safeguarded
-Newton steps (Gauss-Newton curvature, backtracking, projection).
+(Gauss-Newton) steps; with linear maps as branch-free loops over the horizon.
 
-Penalties start scaled by delta and the problem's magnitudes; the adaptive rule (F_sigma, tau_max,
-mu) is guarded by bounds on sigma and rescales the scaled multipliers by sigma_old/sigma_new.
-Stopping uses per-block primal tolerances and per-term dual normalisers (the printed normaliser
-vanishes at the optimum). The final iterate is repaired (O(N)) and re-simulated forward; the
-reported fuel is that plan's, never the iterate's own objective.
+Penalties start scaled by the problem's magnitudes (the running-sum rows by sqrt(N) times one
+step's); the adaptive rule (F_sigma, tau_max, mu) is bounded and rescales the scaled multipliers
+by sigma_old/sigma_new. The solve stops on a certificate: the best feasible repaired plan's fuel
+minus a Lagrangian lower bound within eps_gap of the bound (the residual rule, a stall and the
+iteration cap are fall-backs). The plan returned is that best plan, re-simulated forward; the
+reported fuel is that plan's, never the iterate's own objective. The whole solve is one call
+into :mod:`hybrid_em.admm_kernel`.
 """
 
 from __future__ import annotations

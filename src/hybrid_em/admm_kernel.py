@@ -1,10 +1,12 @@
-"""Compiled inner loop of the ADMM solver (numba): element-wise f_phi, tridiagonal solves and
-the iteration itself. :mod:`hybrid_em.admm` drives it and owns stopping, penalties and results.
+"""The compiled ADMM solve (numba): f_phi per step, the structured solves, the iteration stages,
+the certificate (a Lagrangian lower bound and the fit of its energy weights), and the set-up and
+result figures around them. :mod:`hybrid_em.admm` calls :func:`run` once per solve and builds
+the result.
 
 ``fphi_terms`` mirrors :meth:`hybrid_em.program.HorizonProgram.fuel_rate_terms` element by
-element (a test keeps the two equal); the model is passed as a tuple of coefficient arrays.
+element (a test keeps the two equal); the model is a per-step coefficient table and a table of
+scalars (:func:`model_arrays`).
 """
-
 from __future__ import annotations
 
 import math
