@@ -248,3 +248,22 @@ def test_compile_kernel_runs_the_kernel() -> None:
     from hybrid_em.admm import compile_kernel
 
     assert compile_kernel() > 0.0
+
+
+def test_compiled_result_figures_match_the_program() -> None:
+    """The power split and energies ADMM reports (admm_kernel.finish) are the program's own
+    (HorizonProgram.power_split and energy_trajectory), for every architecture and map kind."""
+    for arch in ("parallel", "series"):
+        for kappa2, nu2, beta2 in ((0.0, 0.0, 0.0), (0.01, 0.02, 0.003)):
+            pt = PowertrainParams(motor_kappa2_per_mw=kappa2, generator_nu2_per_mw=nu2,
+                                  fuel_beta2_kg_s_mw2=beta2)
+            program = Mission(Scenario(architecture=arch, powertrain=pt)).program
+            res = solve_admm(program)
+            assert res.success, res.message
+            split = program.power_split(res.mass_kg, res.battery_power_mw)
+            for key, want in split.items():
+                np.testing.assert_allclose(getattr(res, key), want, rtol=1e-12, atol=1e-12,
+                                           err_msg=f"{arch} {key}")
+            np.testing.assert_allclose(
+                res.energy_mj, program.energy_trajectory(res.battery_power_mw), rtol=0,
+                atol=1e-12)

@@ -36,7 +36,7 @@ from functools import cached_property
 import numpy as np
 
 from . import admm_kernel as kernel
-from .plan import (FEASIBILITY_TOL_MJ, failed_result, infeasibility_reason, make_result,
+from .plan import (FEASIBILITY_TOL_MJ, energy_check_message, failed_result, make_result,
                    repair_battery_plan)
 from .program import HorizonProgram, Trajectory, summarise_violations
 from .result import SolveResult, SolverStatus
@@ -79,9 +79,11 @@ class AdmmSettings:
     stall_tolerance: float = 1e-9
     eps_gap: float = 1e-5
     """Certified stop: the best repaired plan's fuel minus the Lagrangian lower bound, relative
-    to the fuel; 0 switches the certificate off (residual rule and limits only)."""
+    to the bound (so the plan is within eps_gap of the optimum); 0 switches the certificate off
+    (residual rule and limits only)."""
     gap_interval: int = 40
-    """Iterations between evaluations of the lower bound (a multiple of check_interval)."""
+    """Iterations between evaluations of the lower bound; it is also evaluated at the first
+    check and at every check once the plan's fuel has settled."""
 
     @cached_property
     def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray]:
@@ -151,8 +153,6 @@ class AdmmState:
     data: np.ndarray
     sigma: np.ndarray
 
-    ROWS = ("chi", "xi", "zeta", "energy", "phi", "mass", "pb")
-
     @property
     def chi(self) -> np.ndarray:
         return self.data[0]
@@ -198,46 +198,33 @@ class AdmmOutcome:
     state: AdmmState | None = field(default=None, compare=False)
 
 
-# -------------------------------------------------------------------------------- scaling
-
-
-@dataclass(frozen=True)
-class _Scales:
-    fuel_rate_kg_s: float
-    power_mw: float
-    objective_kg: float
-
-    def penalties(self, program: HorizonProgram, weights: tuple[float, ...]) -> np.ndarray:
-        """Each term of the augmented Lagrangian of the order of one step's fuel at the start.
-
-        Residual scales: fuel rate phi_s (rows 1 and 4), battery power P_s (row 5); the mass
-        and energy rows are running sums over the horizon, whose errors add up like a random
-        walk, so their scales are sqrt(N) times one step's mass burnt n*delta*phi_s (row 2) and
-        energy used delta*P_s (row 3). Each penalty is (step fuel)/(scale)^2. Scaled by the
-        step alone, sigma_2 and sigma_3 grew as 1/delta and iterations grew with N.
-        """
-        step = program.n_systems * program.delta
-        root = math.sqrt(program.horizon)
-        j = step * self.fuel_rate_kg_s
-        s_phi = self.fuel_rate_kg_s
-        s_m = root * step * self.fuel_rate_kg_s
-        s_e = root * program.delta * self.power_mw
-        s_p = self.power_mw
-        base = np.array([j / s_phi**2, j / s_m**2, j / s_e**2, j / s_phi**2, j / s_p**2])
-        return base * np.asarray(weights, dtype=float)
-
-
 # -------------------------------------------------------------------------------- solver
 
 
-def _initial_penalties(program: HorizonProgram, settings: AdmmSettings,
-                       scales: _Scales) -> np.ndarray:
+def _initial_penalties(program: HorizonProgram, settings: AdmmSettings, fuel_rate_kg_s: float,
+                       power_mw: float) -> np.ndarray:
+    """Each term of the augmented Lagrangian of the order of one step's fuel at the start.
+
+    Residual scales: the fuel rate phi_s (rows 1 and 4) and battery power P_s (row 5) of the
+    problem (admm_kernel.start_values); the mass and energy rows are running sums over the
+    horizon, whose errors add up like a random walk, so their scales are sqrt(N) times one
+    step's mass burnt n*delta*phi_s (row 2) and energy used delta*P_s (row 3). Each penalty is
+    (step fuel)/(scale)^2 times its weight. Scaled by the step alone, sigma_2 and sigma_3 grew
+    as 1/delta and iterations grew with N.
+    """
     if settings.penalty_scaling == "paper":
         return np.array(PAPER_PENALTIES)
     if settings.penalty_scaling == "authors-code":
         return np.array(AUTHORS_CODE_PENALTIES)
     weights = settings.penalty_weights or DEFAULT_WEIGHTS[program.architecture]
-    return scales.penalties(program, weights)
+    step = program.n_systems * program.delta
+    root = math.sqrt(program.horizon)
+    j = step * fuel_rate_kg_s
+    s_m = root * step * fuel_rate_kg_s
+    s_e = root * program.delta * power_mw
+    base = (j / fuel_rate_kg_s**2, j / s_m**2, j / s_e**2, j / fuel_rate_kg_s**2,
+            j / power_mw**2)
+    return np.array([b * w for b, w in zip(base, weights)])
 
 
 def compile_kernel() -> float:
@@ -288,38 +275,36 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     code, where = kernel.energy_check(pb_lo, pb_up, e0, e_lo, e_up, p.delta, FEASIBILITY_TOL_MJ)
     if code in (1, 2):
         return AdmmOutcome(failed_result(p, NAME, SolverStatus.INFEASIBLE,
-                                         infeasibility_reason(p) or f"step {where}",
+                                         energy_check_message(p, code, where),
                                          solve_time_s=time.perf_counter() - t0))
     model = kernel.model_arrays(p)
-    if code == 3:
-        best = np.empty((4, n))
+    trivial = code == 3
+    warm = warm_start if (warm_start is not None and not trivial
+                          and len(warm_start.pb) == n) else None
+    data = warm.data.copy() if warm is not None else np.zeros((12, n))
+    best = np.empty((4, n))
+    if trivial:
+        # Section V's shortcut, optimal by construction (each step's fuel rate is least at the
+        # largest P_b, which also leaves the lightest aircraft); the plan is its own
+        # certificate, and a state at it (multipliers 0) lets the next MPC step start warm.
         kernel.simulate_plan(model, pb_up, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up,
                              step, p.delta, best[0], best[1], best[2], best[3])
-        # Optimal by construction (each step's fuel rate is least at the largest P_b, which
-        # also leaves the lightest aircraft): the plan is its own certificate.
+        data[1], data[2], data[3], data[4], data[5], data[6] = (best[2], best[0], best[3],
+                                                                best[2], best[1], best[0])
+    phi_s, p_s, m_floor = kernel.start_values(model, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo,
+                                              phi_up, step, p.delta,
+                                              warm is None and not trivial, data)
+    sigma0 = _initial_penalties(p, settings, phi_s, p_s)
+    if trivial:
         fuel = step * float(best[2].sum())
         res = _result(p, model, SolverStatus.TRIVIAL,
                       "battery at its upper bound throughout (Section V shortcut)", best, t0,
                       primal_residual=0.0, dual_residual=0.0, lower_bound_kg=fuel,
                       duality_gap_kg=0.0)
-        # A state at the plan (multipliers 0) lets the next MPC step start warm.
-        data = np.zeros((12, n))
-        data[1], data[2], data[3], data[4], data[5], data[6] = (best[2], best[0], best[3],
-                                                                best[2], best[1], best[0])
-        phi_s, p_s, _ = kernel.start_values(model, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo,
-                                            phi_up, step, p.delta, False, data)
-        sigma0 = _initial_penalties(p, settings, _Scales(phi_s, p_s, step * n * phi_s))
         return AdmmOutcome(res, AdmmState(data, sigma0))
-    warm = warm_start is not None and len(warm_start.pb) == n
-    data = warm_start.data.copy() if warm_start is not None and warm else np.zeros((12, n))
-    phi_s, p_s, m_floor = kernel.start_values(model, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo,
-                                              phi_up, step, p.delta, not warm, data)
-    sigma0 = _initial_penalties(p, settings, _Scales(phi_s, p_s, step * n * phi_s))
-    st = AdmmState(data, warm_start.sigma.copy() if warm_start is not None and warm
-                   else sigma0.copy())
+    st = AdmmState(data, warm.sigma.copy() if warm is not None else sigma0.copy())
     sigma = np.array(st.sigma, dtype=float)
     fset, iset = settings.kernel_arrays
-    best = np.empty((4, n))
     info = np.empty(8)
     lam = st.lam
     stop = kernel.run(

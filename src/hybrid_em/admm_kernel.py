@@ -411,33 +411,39 @@ def _multiplier_stage(chi, xi, energy, phi, mass, pb, f, lam1, lam2, lam3, lam4,
             out[4, i] = r5
 
 
+SCRATCH_ROWS = 19
+"""Rows of iterate's scratch: f_phi's five terms, the right-hand side and work row of the
+structured solves, mass burnt and energy used, the previous iteration's Bx (3), the stages' 7."""
+
+
+@kernel()
+def fill_terms(model, mass, pb, scratch):  # type: ignore[no-untyped-def]
+    """f_phi's terms at (m, P_b) into scratch's first five rows (before the first iterate)."""
+    sc = scalars(model)
+    for i in range(mass.shape[0]):
+        t = terms(row(model, i), sc, mass[i], pb[i])
+        for k in range(5):
+            scratch[k, i] = t[k]
+
+
 @kernel()
 def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam5,
             sigma, fac_xi_d, fac_xi_e, fac_zeta_d, fac_zeta_e, m0, e0, e_lo, e_up, pb_lo, pb_up,
-            phi_lo, phi_up, step, delta, alpha, newton_steps, m_floor, out):  # type: ignore
+            phi_lo, phi_up, step, delta, alpha, newton_steps, m_floor, out,
+            scratch):  # type: ignore
     """Run ``iters`` ADMM iterations in place. On return ``out`` rows hold, for the last
     iteration: r1..r5 (rows 0-4), s_m, s_p (rows 5-6), f, f_m, f_p (rows 7-9), burnt, used
-    (rows 10-11)."""
+    (rows 10-11). ``scratch`` (SCRATCH_ROWS x N, kept by the caller across calls) holds f_phi's
+    terms at the current (m, P_b) in its first five rows (see :func:`fill_terms`)."""
     n = xi.shape[0]
     sc = scalars(model)
     linear = sc[S_ARCH] == LINEAR
     ab = sc[S_A_BAT]
     s1, s2, s3, s4, s5 = sigma[0], sigma[1], sigma[2], sigma[3], sigma[4]
-    f = np.empty(n)
-    fm = np.empty(n)
-    fmm = np.empty(n)
-    fp = np.empty(n)
-    fpp = np.empty(n)
-    rhs = np.empty(n)
-    work = np.empty(n)
-    burnt = np.empty(n)
-    used = np.empty(n)
-    prev_slack = np.empty(n)
-    prev_burnt = np.empty(n)
-    prev_zeta = np.empty(n)
-    sweep = np.empty((7, n))
-    for i in range(n):
-        f[i], fm[i], fmm[i], fp[i], fpp[i] = terms(row(model, i), sc, mass[i], pb[i])
+    f, fm, fmm, fp, fpp = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4]
+    rhs, work, burnt, used = scratch[5], scratch[6], scratch[7], scratch[8]
+    prev_slack, prev_burnt, prev_zeta = scratch[9], scratch[10], scratch[11]
+    sweep = scratch[12:]
     for it in range(iters):
         last = it == iters - 1
         if last:
@@ -503,20 +509,11 @@ def iterate(model, iters, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3
 
 
 @kernel()
-def simulate_plan(model, pb_in, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta,
-                  pb, mass, phi, energy):  # type: ignore[no-untyped-def]
-    """Repair a battery plan (clip, then keep E within its bounds walking forward, as
-    :func:`hybrid_em.plan.repair_battery_plan`) and fly it (as :meth:`HorizonProgram.simulate`).
-
-    Writes the plan, the mass at the start of each step, the fuel rates and E_1..E_N; returns
-    (fuel, final mass, largest fuel-rate excess over its upper bound).
-    """
-    n = pb_in.shape[0]
+def repair_plan(pb_in, pb_lo, pb_up, e0, e_lo, e_up, delta, pb):  # type: ignore[no-untyped-def]
+    """O(N) repair into pb: clip P_b to its bounds, then lower (raise) it wherever the energy
+    would cross E_low (E_up), walking forward so every later state sees the corrected energy."""
     e = e0
-    m = m0
-    fuel = 0.0
-    excess = 0.0
-    for i in range(n):
+    for i in range(pb_in.shape[0]):
         p = pb_in[i]
         p = pb_lo[i] if p < pb_lo[i] else (pb_up[i] if p > pb_up[i] else p)
         nxt = e - delta * p
@@ -525,12 +522,32 @@ def simulate_plan(model, pb_in, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up
         elif nxt > e_up:
             p = min((e - e_up) / delta, pb_up[i])
         e -= delta * p
+        pb[i] = p
+
+
+@kernel()
+def simulate_plan(model, pb_in, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta,
+                  pb, mass, phi, energy):  # type: ignore[no-untyped-def]
+    """Repair a battery plan (:func:`repair_plan`) and fly it (as
+    :meth:`HorizonProgram.simulate`).
+
+    Writes the plan, the mass at the start of each step, the fuel rates and E_1..E_N; returns
+    (fuel, final mass, largest fuel-rate excess over its upper bound).
+    """
+    n = pb_in.shape[0]
+    repair_plan(pb_in, pb_lo, pb_up, e0, e_lo, e_up, delta, pb)
+    e = e0
+    m = m0
+    fuel = 0.0
+    excess = 0.0
+    for i in range(n):
+        p = pb[i]
+        e -= delta * p
         rate = fphi(model, i, m, p)
         if rate < phi_lo[i]:
             rate = phi_lo[i]
         if rate - phi_up[i] > excess:
             excess = rate - phi_up[i]
-        pb[i] = p
         mass[i] = m
         phi[i] = rate
         energy[i] = e
@@ -993,6 +1010,8 @@ def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam
     eps_rel = fset[F_EPS_REL]
     eps_gap = fset[F_EPS_GAP]
     out = np.zeros((12, n))
+    scratch = np.empty((SCRATCH_ROWS, n))
+    fill_terms(model, mass, pb, scratch)
     trial = np.empty((4, n))
     w = np.empty(n)
     r_blocks = np.empty(5)
@@ -1016,7 +1035,7 @@ def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam
         batch = min(check, max_iter - iteration)
         iterate(model, batch, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4,
                 lam5, sigma, fx_d, fx_e, fz_d, fz_e, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo,
-                phi_up, step, delta, fset[F_ALPHA], iset[I_NEWTON], m_floor, out)
+                phi_up, step, delta, fset[F_ALPHA], iset[I_NEWTON], m_floor, out, scratch)
         iteration += batch
         r2 = 0.0
         for k in range(5):

@@ -15,20 +15,15 @@ FEASIBILITY_TOL_MJ = 1e-6
 
 def repair_battery_plan(program: HorizonProgram, battery_power_mw: np.ndarray) -> np.ndarray:
     """O(N) repair: clip P_b to its bounds, then lower (raise) it wherever the energy would cross
-    E_low (E_up), walking forward so every later state sees the corrected energy."""
+    E_low (E_up), walking forward so every later state sees the corrected energy (compiled:
+    admm_kernel.repair_plan, which the ADMM's checks use too)."""
+    from .admm_kernel import repair_plan
+
     b = program.bounds
-    pb = np.clip(np.asarray(battery_power_mw, dtype=float),
-                 b.battery_power_low_mw, b.battery_power_up_mw)
     lo, up = program.energy_bounds_mj
-    delta = program.delta
-    energy = program.initial_energy_mj
-    for i in range(program.horizon):
-        nxt = energy - delta * pb[i]
-        if nxt < lo:
-            pb[i] = max((energy - lo) / delta, b.battery_power_low_mw[i])
-        elif nxt > up:
-            pb[i] = min((energy - up) / delta, b.battery_power_up_mw[i])
-        energy -= delta * pb[i]
+    pb = np.empty(program.horizon)
+    repair_plan(np.ascontiguousarray(battery_power_mw, dtype=float), b.battery_power_low_mw,
+                b.battery_power_up_mw, program.initial_energy_mj, lo, up, program.delta, pb)
     return pb
 
 
@@ -78,14 +73,17 @@ def infeasibility_reason(program: HorizonProgram) -> str | None:
       must keep E <= E_up).
     """
     code, i = _energy_check(program)
+    return energy_check_message(program, code, i) if code in (1, 2) else None
+
+
+def energy_check_message(program: HorizonProgram, code: int, step: int) -> str:
+    """The message of a failed admm_kernel.energy_check (code 1: E_low, 2: E_up)."""
     lo, up = program.energy_bounds_mj
     if code == 1:
-        return (f"energy_bounds_mj: E would fall below E_low={lo:.6g} MJ at step {i} even with "
-                f"the battery at its lower power bound")
-    if code == 2:
-        return (f"energy_bounds_mj: E would rise above E_up={up:.6g} MJ at step {i} even with "
-                f"the battery at its upper power bound")
-    return None
+        return (f"energy_bounds_mj: E would fall below E_low={lo:.6g} MJ at step {step} even "
+                f"with the battery at its lower power bound")
+    return (f"energy_bounds_mj: E would rise above E_up={up:.6g} MJ at step {step} even with "
+            f"the battery at its upper power bound")
 
 
 def _energy_check(program: HorizonProgram) -> tuple[int, int]:
