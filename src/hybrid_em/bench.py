@@ -23,8 +23,8 @@ previous step's shifted state) flown on the prediction-model plant seen through 
 sensor noise on mass and energy (``plant.MeasuredPlant``), so that the shifted plan is not
 already optimal. Clarabel solves the same step program at every step. The first (cold) step is
 reported apart; the warm statistics use the later steps where both returned a usable plan and
-the controller had a state to start from (a trivial or failed ADMM solve leaves none: the step
-after it is a cold restart, reported apart too).
+the controller had a state to start from (a failed ADMM solve leaves none: the step after it
+is a cold restart, reported apart too; a trivial one leaves its plan).
 
 Figures to compare, never assertions.
 """
@@ -49,6 +49,7 @@ from .nlp import solve_nlp
 from .oracle import solve_oracle
 from .params import load_scenario
 from .plant import MeasuredPlant, PredictionModelPlant, SensorNoise
+from .problem_format import finite_or_none
 from .program import HorizonProgram
 from .result import SolveResult, SolverStatus
 
@@ -106,14 +107,8 @@ class BenchConfig:
 # --------------------------------------------------------------------------- helpers
 
 
-def _num(x: float) -> float | None:
-    """A JSON number: None for NaN and infinities."""
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
 def _ratio(x: float, y: float) -> float | None:
-    return _num(x / y) if y else None
+    return finite_or_none(x / y) if y else None
 
 
 def _rel(x: float, ref: float) -> float | None:
@@ -182,7 +177,7 @@ def _solver_entry(program: HorizonProgram, runs: list[SolveResult],
                   ref_fuel: float) -> dict[str, Any]:
     last = runs[-1]
     return {"status": last.status.label, "time_s": _spread([r.solve_time_s for r in runs]),
-            "iterations": int(last.iterations), "fuel_kg": _num(last.fuel_kg),
+            "iterations": int(last.iterations), "fuel_kg": finite_or_none(last.fuel_kg),
             "fuel_rel_error": _rel(last.fuel_kg, ref_fuel),
             "max_violation": _violation(program, last)}
 
@@ -205,12 +200,13 @@ def bench_instance(program: HorizonProgram, repeats: int, nlp: bool) -> dict[str
         time_per_step_iteration_s=_spread([r.solve_time_s / r.iterations / program.horizon
                                            for r in admm if r.iterations]),
         linear_maps=linear_maps(program),
-        lower_bound_kg=_num(admm[-1].lower_bound_kg),
+        lower_bound_kg=finite_or_none(admm[-1].lower_bound_kg),
         duality_gap_rel=_ratio(admm[-1].duality_gap_kg, admm[-1].fuel_kg))
     solvers["oracle"]["backend_time_s"] = _spread([r.backend_time_s for r in runs["oracle"]])
     return {"architecture": program.architecture, "n": program.horizon,
             "delta_s": program.sample_interval_s, "repeats": repeats,
-            "reference": {"kind": kind, "status": ref.status.label, "fuel_kg": _num(ref.fuel_kg),
+            "reference": {"kind": kind, "status": ref.status.label,
+                          "fuel_kg": finite_or_none(ref.fuel_kg),
                           "settings": TIGHT if kind == "tight" else {}},
             "solvers": solvers}
 
@@ -260,9 +256,9 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
     steps: list[dict[str, Any]] = []
     while not state.final and (config.mpc_steps is None or len(steps) < config.mpc_steps):
         k = state.step
-        # The controller warm-starts from its last ADMM state; a trivial or failed solve
+        # The controller warm-starts from its last ADMM state; a failed solve
         # leaves none, so the next step starts cold (a restart).
-        warm_started = mpc._state is not None
+        warm_started = mpc.has_warm_state
         decision = mpc.step(k, state.mass_kg, state.energy_mj)
         admm = decision.primary
         oracle = solve_oracle(mission.program_at(k, state.mass_kg, state.energy_mj))
@@ -270,7 +266,7 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
                       "admm_status": admm.status.label, "admm_time_s": admm.solve_time_s,
                       "admm_iterations": int(admm.iterations),
                       "oracle_status": oracle.status.label,
-                      "clarabel_time_s": _num(oracle.backend_time_s),
+                      "clarabel_time_s": finite_or_none(oracle.backend_time_s),
                       "cvxpy_clarabel_time_s": oracle.solve_time_s,
                       "fuel_rel_diff": _rel(admm.fuel_kg, oracle.fuel_kg),
                       "compared": admm.success and oracle.success})

@@ -107,6 +107,11 @@ class ShrinkingHorizonMPC:
         self._last_step: int | None = None
 
     @property
+    def has_warm_state(self) -> bool:
+        """Whether the next ADMM solve can start from the last one's state."""
+        return self._state is not None
+
+    @property
     def n_steps(self) -> int:
         return self.mission.n_steps
 

@@ -293,13 +293,13 @@ def dumps(obj: Mapping[str, Any]) -> str:
 # --------------------------------------------------------------------------- result-v1
 
 
-def _finite_or_none(x: float) -> float | None:
+def finite_or_none(x: float) -> float | None:
     x = float(x)
     return x if math.isfinite(x) else None
 
 
 def _values(x: Any) -> list[float | None]:
-    return [_finite_or_none(v) for v in np.asarray(x, dtype=float).ravel()]
+    return [finite_or_none(v) for v in np.asarray(x, dtype=float).ravel()]
 
 
 def result_to_json(result: SolveResult) -> dict[str, Any]:
@@ -313,7 +313,7 @@ def result_to_json(result: SolveResult) -> dict[str, Any]:
         "solver": r.solver,
         "status": r.status.label,
         "message": r.message if r.message else r.status.label,
-        "fuel_kg": _finite_or_none(r.fuel_kg),
+        "fuel_kg": finite_or_none(r.fuel_kg),
         "battery_power_mw": _values(r.battery_power_mw),
         "fuel_rate_kg_s": _values(r.fuel_rate_kg_s),
         "mass_kg": _values(r.mass_kg),
@@ -326,11 +326,11 @@ def result_to_json(result: SolveResult) -> dict[str, Any]:
         doc["electrical_power_mw"] = _values(r.electrical_power_mw)
     doc.update({
         "iterations": int(r.iterations),
-        "primal_residual": _finite_or_none(r.primal_residual),
-        "dual_residual": _finite_or_none(r.dual_residual),
-        "solve_time_s": _finite_or_none(r.solve_time_s),
-        "backend_time_s": _finite_or_none(r.backend_time_s),
-        "lower_bound_kg": _finite_or_none(r.lower_bound_kg),
-        "duality_gap_kg": _finite_or_none(r.duality_gap_kg),
+        "primal_residual": finite_or_none(r.primal_residual),
+        "dual_residual": finite_or_none(r.dual_residual),
+        "solve_time_s": finite_or_none(r.solve_time_s),
+        "backend_time_s": finite_or_none(r.backend_time_s),
+        "lower_bound_kg": finite_or_none(r.lower_bound_kg),
+        "duality_gap_kg": finite_or_none(r.duality_gap_kg),
     })
     return doc
