@@ -15,7 +15,6 @@ The NLP with alpha as variables needs the mission (``hybrid_em.nlp.solve_nlp(Mis
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import sys
 import time
@@ -86,10 +85,9 @@ def _load_solver(name: str) -> Callable[[HorizonProgram], SolveResult]:
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
-    """Solve one problem; the clock runs from the program in memory to the result.
-
-    Reading the problem, the imports and the ADMM kernel's compilation come before it and are
-    reported as load_time_s.
+    """Solve one problem; the solver's solve_time_s runs from the program in memory to the
+    result. Reading the problem, the imports and the ADMM kernel's compilation come before it
+    and are reported as load_time_s.
     """
     start = time.perf_counter()
     from .problem_format import dumps, load_problem, result_to_json
@@ -98,7 +96,6 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     solve = _load_solver(args.solver)
     loaded = time.perf_counter()
     result = solve(program)
-    result = dataclasses.replace(result, solve_time_s=time.perf_counter() - loaded)
     doc = result_to_json(result)
     doc["load_time_s"] = loaded - start
     sys.stdout.write(dumps(doc) + "\n")
