@@ -1,5 +1,5 @@
 # Solver settings of the shrinking-horizon MPC (hybrid_em.mpc.MpcSettings) and its ADMM
-# (hybrid_em.admm.AdmmSettings). Load with hybrid_em.mpc.load_mpc_settings("config/solver.yaml").
+# (hybrid_em.solvers.admm.AdmmSettings). Load with hybrid_em.mpc.load_mpc_settings("config/solver.yaml").
 # Unknown keys and out-of-range values are errors naming the key.
 solver: admm                  # admm | oracle | constant_mass
 warm_start: true              # start each step from the previous solution shifted by one
@@ -18,7 +18,7 @@ admm:
   mu: 5.0                     # as in the authors' code
   sigma_range: 1000.0         # adapted penalties stay within [1/1000, 1000] x their start
   penalty_scaling: scaled     # scaled | paper | authors-code
-  penalty_weights: null       # per architecture (hybrid_em.admm.DEFAULT_WEIGHTS); or five numbers
+  penalty_weights: null       # per architecture (hybrid_em.solvers.admm.DEFAULT_WEIGHTS); or five numbers
   newton_steps: 2             # one step stalls near 1e-4 (errata)
   over_relaxation: 1.6
   repair: true

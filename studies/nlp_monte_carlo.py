@@ -1,8 +1,8 @@
 """Section VI-C's Monte Carlo: the nonconvex NLP against a convex solver over random batteries.
 
 Each instance draws the battery mass per system uniformly (default 1000-3000 kg), solves the
-whole-flight program once with the NLP (SLSQP, hybrid_em.nlp) and once with the convex solver,
-and records the mean absolute difference of the battery plans P_b. The paper reports the
+whole-flight program once with the NLP (SLSQP, hybrid_em.solvers.nlp) and once with the convex
+solver, and records the mean absolute difference of the battery plans P_b. The paper reports the
 variance of that error distribution over 100 instances as 9.3e-5 MW^2 (fmincon against ADMM).
 
 Run from the repository root:
@@ -23,12 +23,12 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 def _solver(name: str) -> Callable:  # type: ignore[type-arg]
     if name == "oracle":
-        from hybrid_em.oracle import solve_oracle
+        from hybrid_em.solvers.oracle import solve_oracle
         return solve_oracle
     try:
-        from hybrid_em.admm import solve_admm  # type: ignore[attr-defined]
+        from hybrid_em.solvers.admm import solve_admm  # type: ignore[attr-defined]
     except ImportError as exc:
-        sys.exit(f"nlp_monte_carlo: --solver admm needs hybrid_em.admm.solve_admm ({exc})")
+        sys.exit(f"nlp_monte_carlo: --solver admm needs hybrid_em.solvers.admm.solve_admm ({exc})")
     return solve_admm  # type: ignore[no-any-return]
 
 
@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import numpy as np
 
-    from hybrid_em.nlp import NlpSettings, monte_carlo_battery_sizes
+    from hybrid_em.solvers.nlp import NlpSettings, monte_carlo_battery_sizes
 
     mc = monte_carlo_battery_sizes(
         args.instances, args.seed, args.architecture, scenario=args.params,

@@ -7,13 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hybrid_em import admm_kernel as kernel
-from hybrid_em.admm import AdmmSettings, solve_admm, solve_admm_with_state
-from hybrid_em.instances import random_program
 from hybrid_em.mission import Mission
-from hybrid_em.oracle import solve_oracle
 from hybrid_em.params import ModelOptions, PowertrainParams, Scenario
 from hybrid_em.result import SolverStatus
+from hybrid_em.solvers import admm_kernel as kernel
+from hybrid_em.solvers.admm import AdmmSettings, solve_admm, solve_admm_with_state
+from hybrid_em.solvers.oracle import solve_oracle
+from hybrid_em.studies.instances import random_program
 
 N_INSTANCES = 200
 FUEL_RTOL = 1e-5
@@ -245,7 +245,7 @@ def test_oracle_status_error_when_its_solver_is_missing() -> None:
 
 
 def test_compile_kernel_runs_the_kernel() -> None:
-    from hybrid_em.admm import compile_kernel
+    from hybrid_em.solvers.admm import compile_kernel
 
     assert compile_kernel() > 0.0
 

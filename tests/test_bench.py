@@ -8,9 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from hybrid_em import bench, cli
+from hybrid_em import cli
+from hybrid_em.studies import bench
 
-pytest.importorskip("hybrid_em.admm")
+pytest.importorskip("hybrid_em.solvers.admm")
 
 
 def test_quick_bench_writes_the_figures(tmp_path: Path,

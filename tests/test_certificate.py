@@ -20,15 +20,15 @@ from functools import cache, cached_property
 import numpy as np
 import pytest
 
-from hybrid_em import admm_kernel as kernel
-from hybrid_em.admm import solve_admm, solve_admm_with_state
-from hybrid_em.bench import TIGHT
-from hybrid_em.instances import held_out_program, random_program
 from hybrid_em.mission import Mission
-from hybrid_em.oracle import solve_oracle
 from hybrid_em.params import ModelOptions, PowertrainParams, Scenario, load_scenario
 from hybrid_em.program import HorizonProgram, ProgramError
 from hybrid_em.result import SolveResult, SolverStatus
+from hybrid_em.solvers import admm_kernel as kernel
+from hybrid_em.solvers.admm import solve_admm, solve_admm_with_state
+from hybrid_em.solvers.oracle import solve_oracle
+from hybrid_em.studies.bench import TIGHT
+from hybrid_em.studies.instances import held_out_program, random_program
 
 VALID_RTOL = 1e-9
 """A bound may exceed the oracle's optimum by this much (relative): the oracle's tolerance."""

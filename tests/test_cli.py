@@ -13,9 +13,9 @@ import pytest
 
 from hybrid_em import cli
 from hybrid_em.mission import Mission
-from hybrid_em.oracle import solve_oracle
 from hybrid_em.params import load_scenario
 from hybrid_em.problem_format import dumps, program_from_json, program_to_json
+from hybrid_em.solvers.oracle import solve_oracle
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 RESULT_KEYS = {"format", "solver", "status", "message", "fuel_kg", "battery_power_mw",
@@ -159,14 +159,15 @@ def test_solve_nlp_from_problem_json(problem_file: Path, parallel_doc: dict[str,
 
 def test_admm_missing_is_a_clear_error(problem_file: Path, monkeypatch: pytest.MonkeyPatch,
                                        capsys: pytest.CaptureFixture[str]) -> None:
-    monkeypatch.setitem(sys.modules, "hybrid_em.admm", None)  # import now raises ImportError
+    # the import now raises ImportError
+    monkeypatch.setitem(sys.modules, "hybrid_em.solvers.admm", None)
     assert cli.main(["solve", "--solver", "admm", str(problem_file)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "admm" in err and "--solver oracle" in err
 
 
 def test_admm_when_present(problem_file: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    pytest.importorskip("hybrid_em.admm")
+    pytest.importorskip("hybrid_em.solvers.admm")
     code = cli.main(["solve", str(problem_file)])  # admm is the default solver
     out = capsys.readouterr().out
     assert code in (0, 1)
@@ -179,7 +180,7 @@ def test_solve_reports_load_and_solve_times(problem_file: Path, solver: str,
                                             capsys: pytest.CaptureFixture[str]) -> None:
     """load_time_s (imports, kernel, problem) apart from solve_time_s; no threshold on either."""
     if solver == "admm":
-        pytest.importorskip("hybrid_em.admm")
+        pytest.importorskip("hybrid_em.solvers.admm")
     assert cli.main(["solve", "--solver", solver, str(problem_file)]) in (0, 1)
     doc = json.loads(capsys.readouterr().out)
     assert set(doc) == RESULT_KEYS

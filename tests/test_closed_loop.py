@@ -7,13 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hybrid_em.admm import AdmmSettings
-from hybrid_em.closed_loop import STRATEGIES, fly
 from hybrid_em.mission import Mission
 from hybrid_em.mpc import MpcSettings, ShrinkingHorizonMPC
 from hybrid_em.params import Scenario
 from hybrid_em.result import SolverStatus
-from hybrid_em.table2 import format_table2, reproduce_table2
+from hybrid_em.solvers.admm import AdmmSettings
+from hybrid_em.studies.closed_loop import STRATEGIES, fly
+from hybrid_em.studies.table2 import format_table2, reproduce_table2
 
 TOL_MJ = 1e-6
 
@@ -68,7 +68,7 @@ def test_table2_orderings(params: str) -> None:
 def test_closed_loop_matches_open_loop_plan_with_a_perfect_model() -> None:
     """Shrinking horizon with the prediction model: the first plan is optimal throughout."""
     sc = Scenario()
-    from hybrid_em.oracle import solve_oracle
+    from hybrid_em.solvers.oracle import solve_oracle
 
     open_loop = solve_oracle(Mission(sc).program)
     closed = fly(sc, "oracle")

@@ -15,7 +15,7 @@ from ros_helpers import import_or_skip, spin_until
 rclpy = import_or_skip("rclpy")
 import_or_skip("hybrid_em_msgs.msg")
 
-from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint, SolverDiagnostics  # noqa: E402
+from hybrid_em_node.energy_manager import EnergyManagerNode  # noqa: E402
 from rclpy.exceptions import InvalidParameterValueException  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
@@ -23,8 +23,8 @@ from hybrid_em.mission import Mission  # noqa: E402
 from hybrid_em.mpc import MpcSettings, ShrinkingHorizonMPC  # noqa: E402
 from hybrid_em.params import load_scenario  # noqa: E402
 from hybrid_em.plant import PredictionModelPlant  # noqa: E402
+from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint, SolverDiagnostics  # noqa: E402
 from hybrid_em_node import conversions, interfaces  # noqa: E402
-from hybrid_em_node.energy_manager import EnergyManagerNode  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent.parent / "config" / "energy_manager.yaml"
 DELTA = 300.0  # a short mission keeps each solve fast

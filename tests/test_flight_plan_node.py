@@ -10,14 +10,14 @@ from ros_helpers import import_or_skip, spin_until
 rclpy = import_or_skip("rclpy")
 import_or_skip("hybrid_em_msgs.msg")
 
-from hybrid_em_msgs.msg import GuidanceProfile  # noqa: E402
-from hybrid_em_msgs.srv import GetGuidance  # noqa: E402
+from hybrid_em_node.flight_plan import FlightPlanNode  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from hybrid_em.params import config_dir, load_flight_plan  # noqa: E402
 from hybrid_em.profile import FlightProfile  # noqa: E402
+from hybrid_em_msgs.msg import GuidanceProfile  # noqa: E402
+from hybrid_em_msgs.srv import GetGuidance  # noqa: E402
 from hybrid_em_node import interfaces  # noqa: E402
-from hybrid_em_node.flight_plan import FlightPlanNode  # noqa: E402
 
 FIELDS = {  # response field -> SampledProfile attribute
     "time": "time_s", "airspeed": "airspeed_m_s", "flight_path_angle": "flight_path_angle_rad",

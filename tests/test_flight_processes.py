@@ -16,12 +16,12 @@ from ros_helpers import import_or_skip
 import_or_skip("rclpy")
 import_or_skip("plant_sim.node")
 
+from hybrid_em_node.flight import FlightOptions, run_flight  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
 from hybrid_em.params import load_scenario  # noqa: E402
-from hybrid_em_node.flight import FlightOptions, run_flight  # noqa: E402
 
 DELTA = 300.0
 STEPS = 4

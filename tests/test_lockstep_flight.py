@@ -1,8 +1,8 @@
 """A whole lockstep flight in one process: PlantSimNode and EnergyManagerNode in one executor.
 
 The plant (prediction-model physics) waits for each step's setpoint, so the flight is the offline
-closed loop of hybrid_em.closed_loop.fly over ROS: the fuel must agree to 0.1 %, every state must
-keep the battery energy within [E_low, E_up] and every applied power within its bounds.
+closed loop of hybrid_em.studies.closed_loop.fly over ROS: the fuel must agree to 0.1 %, every
+state must keep the battery energy within [E_low, E_up] and every applied power within its bounds.
 """
 
 from __future__ import annotations
@@ -14,14 +14,14 @@ rclpy = import_or_skip("rclpy")
 import_or_skip("hybrid_em_msgs.msg")
 plant_node = import_or_skip("plant_sim.node")
 
-from hybrid_em_msgs.msg import SolverDiagnostics  # noqa: E402
+from hybrid_em_node.energy_manager import EnergyManagerNode  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from hybrid_em.closed_loop import fly  # noqa: E402
 from hybrid_em.mission import Mission  # noqa: E402
 from hybrid_em.params import load_scenario  # noqa: E402
+from hybrid_em.studies.closed_loop import fly  # noqa: E402
+from hybrid_em_msgs.msg import SolverDiagnostics  # noqa: E402
 from hybrid_em_node import interfaces  # noqa: E402
-from hybrid_em_node.energy_manager import EnergyManagerNode  # noqa: E402
 
 DELTA = 60.0
 TOL_MW = 1e-6  # power bounds, per system

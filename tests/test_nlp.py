@@ -18,16 +18,16 @@ import numpy as np
 import pytest
 
 from hybrid_em.mission import Mission
-from hybrid_em.nlp import (
+from hybrid_em.params import load_scenario
+from hybrid_em.result import SolveResult, SolverStatus
+from hybrid_em.solvers.nlp import (
     NlpInputs,
     NlpSettings,
     _Nlp,
     monte_carlo_battery_sizes,
     solve_nlp,
 )
-from hybrid_em.oracle import solve_oracle
-from hybrid_em.params import load_scenario
-from hybrid_em.result import SolveResult, SolverStatus
+from hybrid_em.solvers.oracle import solve_oracle
 
 FUEL_RTOL = 1e-6
 PLAN_ATOL_MW = 2e-3
@@ -156,7 +156,7 @@ def test_monte_carlo_three_battery_sizes() -> None:
 
 
 def test_single_threaded_blas_restores_thread_counts() -> None:
-    from hybrid_em.blas import _controls, single_threaded
+    from hybrid_em.solvers.blas import _controls, single_threaded
 
     before = [get() for get, _ in _controls()]
     with single_threaded():

@@ -7,7 +7,6 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hybrid_em.baselines import cdcs_plan
 from hybrid_em.mission import Mission
 from hybrid_em.params import ConfigError, Scenario, load_scenario
 from hybrid_em.plant import (
@@ -17,8 +16,9 @@ from hybrid_em.plant import (
     PredictionModelPlant,
     make_plant,
 )
-from hybrid_em.point_mass import GuidanceReference, PointMassPlant
+from hybrid_em.plant.point_mass import GuidanceReference, PointMassPlant
 from hybrid_em.setpoint import Setpoint
+from hybrid_em.solvers.baselines import cdcs_plan
 
 POINT_MASS = PlantSettings(physics="point_mass")
 
@@ -99,7 +99,7 @@ def test_factory_builds_each_physics() -> None:
 
 def test_perfect_model_plant_reproduces_the_offline_closed_loop() -> None:
     """make_plant's default is the prediction model: fly() with it equals fly() bit for bit."""
-    from hybrid_em.closed_loop import fly
+    from hybrid_em.studies.closed_loop import fly
 
     scenario = _scenario(sample_interval_s=300.0)
     reference = fly(scenario, "cdcs")

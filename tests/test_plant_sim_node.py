@@ -22,21 +22,21 @@ rclpy = import_or_skip("rclpy")
 import_or_skip("hybrid_em_msgs.msg")
 import_or_skip("plant_sim.node")
 
-from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint  # noqa: E402
+from plant_sim.node import PARAMETERS, Phase, PlantSimNode  # noqa: E402
 from rclpy.exceptions import InvalidParameterValueException  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
 from hybrid_em import battery  # noqa: E402
-from hybrid_em.baselines import cdcs_plan  # noqa: E402
 from hybrid_em.mission import Mission  # noqa: E402
 from hybrid_em.params import ConfigError, load_scenario  # noqa: E402
 from hybrid_em.plant import PlantSettings, PredictionModelPlant, make_plant  # noqa: E402
 from hybrid_em.result import SolveResult, SolverStatus  # noqa: E402
 from hybrid_em.setpoint import Setpoint  # noqa: E402
+from hybrid_em.solvers.baselines import cdcs_plan  # noqa: E402
+from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint  # noqa: E402
 from hybrid_em_node import conversions, interfaces  # noqa: E402
-from plant_sim.node import PARAMETERS, Phase, PlantSimNode  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 CONFIG = REPO / "config" / "plant_sim.yaml"

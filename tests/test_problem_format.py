@@ -13,9 +13,7 @@ import numpy as np
 import pytest
 
 from hybrid_em.mission import Mission
-from hybrid_em.oracle import solve_oracle
 from hybrid_em.params import load_scenario
-from hybrid_em.plan import failed_result
 from hybrid_em.problem_format import (
     PROBLEM_FORMAT,
     RESULT_FORMAT,
@@ -28,6 +26,8 @@ from hybrid_em.problem_format import (
 )
 from hybrid_em.program import HorizonProgram, ProgramError
 from hybrid_em.result import SolverStatus
+from hybrid_em.solvers.oracle import solve_oracle
+from hybrid_em.solvers.plan import failed_result
 
 RESULT_KEYS = {"format", "solver", "status", "message", "fuel_kg", "battery_power_mw",
                "fuel_rate_kg_s", "mass_kg", "energy_mj", "gas_turbine_power_mw",

@@ -16,13 +16,13 @@ rclpy = import_or_skip("rclpy")
 import_or_skip("hybrid_em_msgs.msg")
 
 from builtin_interfaces.msg import Time  # noqa: E402
-from hybrid_em_msgs.msg import AircraftState, GuidanceProfile, PowerSplitSetpoint  # noqa: E402
+from hybrid_em_node.recorder import CLOCK_QOS, RecorderNode, jazzy_typestore  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
+from hybrid_em_msgs.msg import AircraftState, GuidanceProfile, PowerSplitSetpoint  # noqa: E402
 from hybrid_em_node import interfaces  # noqa: E402
-from hybrid_em_node.recorder import CLOCK_QOS, RecorderNode, jazzy_typestore  # noqa: E402
 
 
 def test_records_all_topics_and_stops_after_final(ros_context, ros_executor, tmp_path) -> None:

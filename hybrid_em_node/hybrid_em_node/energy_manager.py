@@ -31,17 +31,17 @@ import threading
 from dataclasses import dataclass
 from typing import Any
 
-from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint, SolverDiagnostics
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 
-from hybrid_em.admm import AdmmSettings, compile_kernel
 from hybrid_em.mission import Mission
 from hybrid_em.mpc import PLANNERS, MpcDecision, MpcSettings, ShrinkingHorizonMPC
 from hybrid_em.params import ConfigError, load_scenario
 from hybrid_em.result import SolveResult, SolverStatus
 from hybrid_em.setpoint import Setpoint
+from hybrid_em.solvers.admm import AdmmSettings, compile_kernel
+from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint, SolverDiagnostics
 
 from . import conversions, interfaces, parameters
 from .node_main import run_node

@@ -82,7 +82,7 @@ class FlightOptions:
     solver: str = "admm"
     """energy_manager solver."""
     compare_offline: bool = True
-    """Also fly the mission offline (hybrid_em.closed_loop.fly) and report the difference."""
+    """Also fly the mission offline (hybrid_em.studies.closed_loop.fly); report the difference."""
     stop_timeout_s: float = 5.0
     """Per-signal wait when stopping processes (SIGINT, then SIGTERM, then SIGKILL)."""
     extra_args: dict[str, list[str]] = field(default_factory=dict)
@@ -437,7 +437,7 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
     }
     summary.update(summarize(scenario, run_dir / "bag"))
     if opts.compare_offline and opts.max_steps == 0:
-        from hybrid_em.closed_loop import fly
+        from hybrid_em.studies.closed_loop import fly
 
         offline = fly(scenario, opts.solver)
         summary["offline_fuel_burnt_kg"] = float(offline.fuel_kg)

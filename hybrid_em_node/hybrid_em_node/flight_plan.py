@@ -13,13 +13,19 @@ import sys
 from dataclasses import dataclass
 from typing import Any
 
-from hybrid_em_msgs.msg import GuidanceProfile
-from hybrid_em_msgs.srv import GetGuidance
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-from hybrid_em.params import ConfigError, FlightPlan, HorizonGrid, config_dir, load_flight_plan
+from hybrid_em.params import (
+    ConfigError,
+    FlightPlan,
+    HorizonGrid,
+    config_dir,
+    load_flight_plan,
+)
 from hybrid_em.profile import FlightProfile, SampledProfile
+from hybrid_em_msgs.msg import GuidanceProfile
+from hybrid_em_msgs.srv import GetGuidance
 
 from . import conversions, interfaces, parameters
 from .node_main import run_node

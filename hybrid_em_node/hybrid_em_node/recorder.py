@@ -22,14 +22,19 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from hybrid_em_msgs.msg import AircraftState, GuidanceProfile, PowerSplitSetpoint, \
-    SolverDiagnostics
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
+
+from hybrid_em_msgs.msg import (
+    AircraftState,
+    GuidanceProfile,
+    PowerSplitSetpoint,
+    SolverDiagnostics,
+)
 
 from . import interfaces, parameters
 from .parameters import ParamSpec
@@ -124,8 +129,14 @@ def jazzy_typestore(msg_dirs: list[Path] | None = None) -> Any:
 
 def rosbags_qos(profile: Any) -> Any:
     """An rclpy QoSProfile as rosbags' Qos (the enums share the rmw values)."""
-    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, \
-        QosReliability, QosTime
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
 
     def t(duration: Any) -> QosTime:
         ns = int(duration.nanoseconds)

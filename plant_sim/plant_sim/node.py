@@ -35,7 +35,7 @@ import sys
 from dataclasses import dataclass
 from typing import Any
 
-from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint
+from hybrid_em_node.parameters import ParamSpec
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -47,8 +47,8 @@ from hybrid_em.mission import Mission
 from hybrid_em.params import Scenario, load_flight_plan, load_scenario
 from hybrid_em.plant import PHYSICS, Plant, PlantSettings, PlantState, make_plant
 from hybrid_em.setpoint import Setpoint
+from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint
 from hybrid_em_node import conversions, interfaces, parameters
-from hybrid_em_node.parameters import ParamSpec
 
 #: Period of the state machine's timer (wall s): the resolution of timeouts and free running.
 TICK_S = 0.005

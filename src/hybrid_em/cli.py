@@ -9,7 +9,8 @@ error, never a traceback).
 coefficients of eq. (26) and no angle-of-attack data, so it solves the nonconvex program in the
 (m, P) variables: the power balance as an equality and the battery nonlinearity in the energy
 dynamics, without relaxation or change of variables, but with the drive power as (26) gives it.
-The NLP with alpha as variables needs the mission (``hybrid_em.nlp.solve_nlp(Mission(...))``).
+The NLP with alpha as variables needs the mission
+(``hybrid_em.solvers.nlp.solve_nlp(Mission(...))``).
 """
 
 from __future__ import annotations
@@ -67,15 +68,16 @@ def _load_solver(name: str) -> Callable[[HorizonProgram], SolveResult]:
         import clarabel  # noqa: F401 - CVXPY imports its backend lazily: load it now
         import cvxpy  # noqa: F401
 
-        from .oracle import solve_oracle
+        from .solvers.oracle import solve_oracle
         return solve_oracle
     if name == "nlp":
-        from .nlp import solve_nlp
+        from .solvers.nlp import solve_nlp
         return solve_nlp
     try:
-        from .admm import compile_kernel, solve_admm  # type: ignore[import-not-found, attr-defined]
+        from .solvers.admm import compile_kernel, solve_admm  # type: ignore[import-not-found, attr-defined]
     except ImportError as exc:
-        raise CliError(f"solver 'admm' is not available: hybrid_em.admm cannot be imported "
+        raise CliError("solver 'admm' is not available: hybrid_em.solvers.admm cannot be "
+                       f"imported "
                        f"({_one_line(str(exc))}); use --solver oracle or nlp") from None
     compile_kernel()
     return solve_admm  # type: ignore[no-any-return]
@@ -141,7 +143,7 @@ def _cmd_table2(args: argparse.Namespace) -> int:
     """Table II: closed-loop fuel of CDCS, constant and variable mass, and conventional."""
     import json
 
-    from .table2 import format_table2, reproduce_table2
+    from .studies.table2 import format_table2, reproduce_table2
 
     table = reproduce_table2(args.params)
     print(format_table2(table))
@@ -153,8 +155,8 @@ def _cmd_table2(args: argparse.Namespace) -> int:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     """One closed-loop flight; the time series to CSV or JSON, the fuel burnt on stdout."""
-    from .closed_loop import fly
     from .params import load_scenario
+    from .studies.closed_loop import fly
 
     overrides: dict[str, object] = {"architecture": args.architecture}
     if args.delta is not None:
@@ -177,11 +179,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    """ADMM against CVXPY + Clarabel (and the NLP) on the same instances; see hybrid_em.bench."""
+    """ADMM against CVXPY + Clarabel (and the NLP) on the same instances (studies.bench)."""
     import json
     from pathlib import Path
 
-    from . import bench
+    from .studies import bench
 
     given = {"sizes": tuple(args.sizes) if args.sizes else None, "repeat": args.repeat,
              "mpc_steps": args.mpc_steps}

@@ -7,11 +7,15 @@ from functools import cached_property
 
 import numpy as np
 
-from .aircraft import DrivePowerCoefficients, angle_of_attack_deg, drive_power_coefficients
+from .aircraft import (
+    DrivePowerCoefficients,
+    angle_of_attack_deg,
+    drive_power_coefficients,
+)
 from .params import Scenario
 from .powertrain import QuadraticMap
-from .program import HorizonProgram
 from .profile import FlightProfile, SampledProfile
+from .program import HorizonProgram
 
 
 @dataclass(frozen=True)

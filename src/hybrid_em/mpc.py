@@ -12,18 +12,18 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from pathlib import Path
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from .admm import AdmmSettings, AdmmState, solve_admm_with_state
 from .mission import Mission
 from .params import ConfigError, from_mapping, load_yaml
-from .plan import make_result, repair_battery_plan
 from .program import HorizonProgram, ProgramError
 from .result import SolveResult, SolverStatus
 from .setpoint import Setpoint
+from .solvers.admm import AdmmSettings, AdmmState, solve_admm_with_state
+from .solvers.plan import make_result, repair_battery_plan
 
 PLANNERS = ("admm", "oracle", "constant_mass")
 
@@ -147,7 +147,7 @@ class ShrinkingHorizonMPC:
 
     def _solve(self, program: HorizonProgram, k: int) -> SolveResult:
         if self.settings.solver == "oracle":
-            from .oracle import solve_oracle
+            from .solvers.oracle import solve_oracle
 
             return solve_oracle(program)
         warm = None
@@ -171,7 +171,7 @@ class ShrinkingHorizonMPC:
         if held is not None:
             return held, f"{why}; holding the previous plan"
         if self.settings.fallback_solver == "oracle" and not primary.solver.startswith("oracle"):
-            from .oracle import solve_oracle
+            from .solvers.oracle import solve_oracle
 
             alt = solve_oracle(program)
             if alt.success:

@@ -10,13 +10,13 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .baselines import cdcs_plan, conventional_plan
-from .mission import Mission
-from .mpc import MpcSettings, ShrinkingHorizonMPC
-from .params import Scenario
-from .plant import PlantState, PredictionModelPlant
-from .result import SolveResult
-from .setpoint import Setpoint
+from ..mission import Mission
+from ..mpc import MpcSettings, ShrinkingHorizonMPC
+from ..params import Scenario
+from ..plant.base import PlantState, PredictionModelPlant
+from ..result import SolveResult
+from ..setpoint import Setpoint
+from ..solvers.baselines import cdcs_plan, conventional_plan
 
 STRATEGIES = ("admm", "oracle", "constant_mass", "cdcs", "conventional")
 

@@ -41,17 +41,17 @@ from typing import Any
 
 import numpy as np
 
-from .admm import compile_kernel, solve_admm
-from .admm_kernel import linear_maps
-from .mission import Mission
-from .mpc import ShrinkingHorizonMPC
-from .nlp import solve_nlp
-from .oracle import solve_oracle
-from .params import load_scenario
-from .plant import MeasuredPlant, PredictionModelPlant, SensorNoise
-from .problem_format import finite_or_none
-from .program import HorizonProgram
-from .result import SolveResult, SolverStatus
+from ..mission import Mission
+from ..mpc import ShrinkingHorizonMPC
+from ..params import load_scenario
+from ..plant.base import MeasuredPlant, PredictionModelPlant, SensorNoise
+from ..problem_format import finite_or_none
+from ..program import HorizonProgram
+from ..result import SolveResult, SolverStatus
+from ..solvers.admm import compile_kernel, solve_admm
+from ..solvers.admm_kernel import linear_maps
+from ..solvers.nlp import solve_nlp
+from ..solvers.oracle import solve_oracle
 
 BENCH_FORMAT = "hybrid-em/bench-v1"
 SIZES = (60, 360, 3600)

@@ -13,9 +13,9 @@ import time
 
 import numpy as np
 
+from ..program import HorizonProgram
+from ..result import SolveResult, SolverStatus
 from .plan import make_result
-from .program import HorizonProgram
-from .result import SolveResult, SolverStatus
 
 
 def cdcs_plan(program: HorizonProgram) -> SolveResult:

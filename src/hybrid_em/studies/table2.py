@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from ..mpc import MpcSettings
+from ..params import Scenario, load_scenario
 from .closed_loop import ClosedLoopResult, fly
-from .mpc import MpcSettings
-from .params import Scenario, load_scenario
 
 PAPER_TABLE2_KG: dict[str, Any] = {
     "parallel": {"cdcs": 2152.0, "constant_mass": 2123.0, "variable_mass": 2115.0},

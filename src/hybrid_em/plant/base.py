@@ -5,8 +5,9 @@ start of the step, held over [k delta, (k+1) delta), the battery supplying what 
 and the gas turbine the balance within its limits (series: through generator and motor). With it
 a closed loop reproduces the planner's own predictions exactly.
 
-The alternative physics, :class:`hybrid_em.point_mass.PointMassPlant`, integrates the continuous
-point-mass dynamics of Section II-A with an inner flight loop, optionally with model mismatch.
+The alternative physics, :class:`hybrid_em.plant.point_mass.PointMassPlant`, integrates the
+continuous point-mass dynamics of Section II-A with an inner flight loop, optionally with model
+mismatch.
 :class:`PlantSettings` chooses between them and :func:`make_plant` builds either; sensor noise on
 the measured mass and energy (:class:`MeasuredPlant`) can be added to both.
 """
@@ -19,11 +20,11 @@ from typing import Literal, Protocol
 
 import numpy as np
 
-from . import battery
-from .mission import Mission
-from .params import ConfigError
-from .powertrain import QuadraticMap
-from .setpoint import Setpoint
+from .. import battery
+from ..mission import Mission
+from ..params import ConfigError
+from ..powertrain import QuadraticMap
+from ..setpoint import Setpoint
 
 Physics = Literal["prediction_model", "point_mass"]
 PHYSICS = ("prediction_model", "point_mass")

@@ -52,15 +52,15 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from scipy.optimize import Bounds, minimize
 
-from . import battery
-from .aircraft import air_density_kg_m3, kinetic_rate_m2_s3
+from .. import battery
+from ..aircraft import air_density_kg_m3, kinetic_rate_m2_s3
+from ..program import HorizonProgram
+from ..result import SolveResult, SolverStatus
 from .blas import single_threaded
 from .plan import failed_result, infeasibility_reason, make_result, repair_battery_plan
-from .program import HorizonProgram
-from .result import SolveResult, SolverStatus
 
 if TYPE_CHECKING:
-    from .mission import Mission
+    from ..mission import Mission
 
 SOLVER_NAME = "nlp-slsqp"
 StartPlan = Literal["cdcs", "uniform"]
@@ -652,9 +652,9 @@ def monte_carlo_battery_sizes(n_instances: int = 100, seed: int = 0,
     The battery's energy window scales with its mass (same state-of-charge fractions), the rest
     of the scenario is unchanged.
     """
-    from .mission import Mission
+    from ..mission import Mission
+    from ..params import load_scenario
     from .oracle import solve_oracle
-    from .params import load_scenario
 
     solve = solver or solve_oracle
     rng = np.random.default_rng(seed)

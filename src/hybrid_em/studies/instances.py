@@ -13,9 +13,9 @@ from typing import cast
 
 import numpy as np
 
-from .mission import Mission
-from .params import AircraftParams, BatteryParams, PowertrainParams, Scenario
-from .program import Architecture, HorizonProgram, ProgramError
+from ..mission import Mission
+from ..params import AircraftParams, BatteryParams, PowertrainParams, Scenario
+from ..program import Architecture, HorizonProgram, ProgramError
 
 SAMPLE_INTERVALS_S = (10.0, 30.0, 60.0, 120.0)
 
@@ -87,8 +87,8 @@ def held_out_scenario(rng: np.random.Generator, base: Scenario | None = None,
 def oracle_feasible(program: HorizonProgram) -> bool:
     """False when the interior-point oracle (default tolerances) finds the program infeasible
     (its necessary conditions included); any other outcome counts as feasible."""
-    from .oracle import solve_oracle
-    from .result import SolverStatus
+    from ..result import SolverStatus
+    from ..solvers.oracle import solve_oracle
 
     return solve_oracle(program).status != SolverStatus.INFEASIBLE
 

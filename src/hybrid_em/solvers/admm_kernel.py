@@ -1,7 +1,7 @@
 """The compiled ADMM solve (numba): f_phi per step, the structured solves, the iteration stages,
 the certificate (a Lagrangian lower bound and the fit of its energy weights), and the set-up and
-result figures around them. :mod:`hybrid_em.admm` calls :func:`run` once per solve and builds
-the result.
+result figures around them. :mod:`hybrid_em.solvers.admm` calls :func:`run` once per solve and
+builds the result.
 
 ``fphi_terms`` mirrors :meth:`hybrid_em.program.HorizonProgram.fuel_rate_terms` element by
 element (a test keeps the two equal); the model is a per-step coefficient table and a table of
@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .program import HorizonProgram
+from ..program import HorizonProgram
 
 
 def kernel(inline: str = "never"):  # type: ignore[no-untyped-def]
@@ -941,7 +941,7 @@ STOP_MAX_ITERATIONS = 2
 STOP_STALL = 3
 STOP_NON_FINITE = 4
 
-# Layout of the settings arrays of :func:`run` (hybrid_em.admm fills them).
+# Layout of the settings arrays of :func:`run` (hybrid_em.solvers.admm fills them).
 F_EPS_ABS, F_EPS_REL, F_EPS_GAP, F_ALPHA, F_TAU_MAX, F_MU, F_STALL_TOL, F_FEAS_TOL = range(8)
 I_MAX_ITER, I_CHECK, I_GAP, I_PENALTY, I_NEWTON, I_STALL, I_USE_GAP = range(7)
 # Layout of its info array.

@@ -22,7 +22,7 @@ by sigma_old/sigma_new. The solve stops on a certificate: the best feasible repa
 minus a Lagrangian lower bound within eps_gap of the bound (the residual rule, a stall and the
 iteration cap are fall-backs). The plan returned is that best plan, re-simulated forward; the
 reported fuel is that plan's, never the iterate's own objective. The whole solve is one call
-into :mod:`hybrid_em.admm_kernel`.
+into :mod:`hybrid_em.solvers.admm_kernel`.
 """
 
 from __future__ import annotations
@@ -35,11 +35,16 @@ from functools import cached_property
 
 import numpy as np
 
+from ..program import HorizonProgram, Trajectory, summarise_violations
+from ..result import SolveResult, SolverStatus
 from . import admm_kernel as kernel
-from .plan import (FEASIBILITY_TOL_MJ, energy_check_message, failed_result, make_result,
-                   repair_battery_plan)
-from .program import HorizonProgram, Trajectory, summarise_violations
-from .result import SolveResult, SolverStatus
+from .plan import (
+    FEASIBILITY_TOL_MJ,
+    energy_check_message,
+    failed_result,
+    make_result,
+    repair_battery_plan,
+)
 
 NAME = "admm"
 FEASIBILITY_TOL_KG_S = 1e-12
@@ -233,8 +238,8 @@ def compile_kernel() -> float:
     The first solve in a process otherwise pays it (several seconds on a fresh machine, then
     cached on disk): a node calls this at start-up, before the first state arrives.
     """
-    from .mission import Mission
-    from .params import Scenario
+    from ..mission import Mission
+    from ..params import Scenario
 
     t0 = time.perf_counter()
     program = Mission(Scenario(sample_interval_s=600.0)).program  # 6 steps, not trivial

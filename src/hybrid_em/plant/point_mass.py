@@ -35,13 +35,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
-from . import battery
-from .atmosphere import isa_density_kg_m3, troposphere_density_kg_m3
-from .mission import Mission
-from .params import FlightPlan
-from .plant import PlantSettings, PlantState, SensorNoise
-from .powertrain import QuadraticMap
-from .setpoint import Setpoint
+from .. import battery
+from ..atmosphere import isa_density_kg_m3, troposphere_density_kg_m3
+from ..mission import Mission
+from ..params import FlightPlan
+from ..powertrain import QuadraticMap
+from ..setpoint import Setpoint
+from .base import PlantSettings, PlantState, SensorNoise
 
 W_PER_MW = 1e6
 

@@ -14,9 +14,9 @@ import time
 
 import numpy as np
 
+from ..program import HorizonProgram
+from ..result import SolveResult, SolverStatus
 from .plan import failed_result, infeasibility_reason, make_result, repair_battery_plan
-from .program import HorizonProgram
-from .result import SolveResult, SolverStatus
 
 MASS_UNIT_KG = 1000.0
 

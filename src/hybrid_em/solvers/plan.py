@@ -6,8 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from .program import HorizonProgram, Trajectory
-from .result import SolveResult, SolverStatus
+from ..program import HorizonProgram, Trajectory
+from ..result import SolveResult, SolverStatus
 
 FEASIBILITY_TOL_MJ = 1e-6
 """Energy-bound tolerance for a plan to count as feasible (MJ per system)."""
