@@ -218,3 +218,56 @@ def test_unsolved_exit_1(tmp_path: Path, parallel_doc: dict[str, Any],
     path.write_text(dumps(doc), encoding="utf-8")
     assert cli.main(["solve", "--solver", "oracle", str(path)]) == 1
     assert json.loads(capsys.readouterr().out)["status"] == "infeasible"
+
+
+def test_inaccurate_exit_4_with_the_result(problem_file: Path,
+                                           capsys: pytest.CaptureFixture[str],
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """A feasible plan of unproven accuracy is written, with its own non-zero status."""
+    import dataclasses
+
+    from hybrid_em.result import SolverStatus
+    from hybrid_em.solvers import oracle
+
+    def unproven(program: Any) -> Any:
+        result = solve_oracle(program)
+        return dataclasses.replace(result, status=SolverStatus.INACCURATE)
+
+    monkeypatch.setattr(oracle, "solve_oracle", unproven)
+    assert cli.main(["solve", "--solver", "oracle", str(problem_file)]) == cli.EXIT_INACCURATE
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == "inaccurate" and out["fuel_kg"] > 0
+
+
+def test_iteration_limit_is_never_exit_0(problem_file: Path, monkeypatch: pytest.MonkeyPatch,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    """ADMM stopped by its iteration limit: exit 1 (no usable plan) or 4 (a feasible plan of
+    unproven accuracy) as its status says, and the result JSON is still written."""
+    import dataclasses
+
+    from hybrid_em.solvers import admm
+
+    settings = dataclasses.replace(admm.DEFAULT_SETTINGS, max_iterations=3, eps_gap=0.0)
+    monkeypatch.setattr(cli, "_load_solver",
+                        lambda name: lambda program: admm.solve_admm(program, settings))
+    code = cli.main(["solve", str(problem_file)])
+    status = json.loads(capsys.readouterr().out)["status"]
+    assert status in ("max_iterations", "inaccurate")
+    assert code == (cli.EXIT_UNSOLVED if status == "max_iterations" else cli.EXIT_INACCURATE)
+
+
+def test_limits_exit_2(problem_file: Path, parallel_doc: dict[str, Any], tmp_path: Path) -> None:
+    assert_bad_input(run_cli("solve", "--solver", "oracle", "--max-horizon", "50",
+                             str(problem_file)), "drive_power", "limit of 50 steps")
+    assert_bad_input(run_cli("solve", "--max-bytes", "100", str(problem_file)),
+                     "larger than the limit of 100 bytes")
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000, encoding="utf-8")
+    assert_bad_input(run_cli("solve", str(deep)), "nested too deeply")
+    huge = json.loads(json.dumps(parallel_doc))
+    huge["initial_mass_kg"] = 1e300
+    path = tmp_path / "huge.json"
+    path.write_text(json.dumps(huge), encoding="utf-8")
+    proc = run_cli("solve", str(path))
+    assert_bad_input(proc, "initial_mass_kg", "physical range")
+    assert "Warning" not in proc.stderr

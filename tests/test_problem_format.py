@@ -96,17 +96,50 @@ def test_default_program_writes_plain_problem_v1(parallel_doc: dict[str, Any]) -
     assert all(len(v) == n for v in parallel_doc["motor_map"].values())
 
 
-def test_missing_optional_keys_take_defaults(parallel_doc: dict[str, Any]) -> None:
-    """The reference scenario is the default: only the required keys give the same program."""
-    required = ("format", "architecture", "initial_mass_kg", "initial_energy_mj",
-                "energy_bounds_mj", "drive_power")
-    minimal = {k: parallel_doc[k] for k in required}
-    _assert_same_program(program_from_json(minimal), program_from_json(parallel_doc))
+def test_only_neutral_keys_are_optional(parallel_doc: dict[str, Any]) -> None:
+    """Without windmilling, options and (parallel) generator_map, the program is the same: the
+    parallel architecture has no generator, and the others default to off / the defaults."""
+    minimal = {k: v for k, v in parallel_doc.items()
+               if k not in ("windmilling", "options", "generator_map")}
+    full = program_from_json(parallel_doc)
+    lean = program_from_json(minimal)
+    _assert_same_program(lean, dataclasses.replace(full, generator_map=lean.generator_map))
+    assert lean.fuel_rate(np.full(lean.horizon, lean.initial_mass_kg),
+                          np.zeros(lean.horizon)).tolist() == \
+        full.fuel_rate(np.full(full.horizon, full.initial_mass_kg),
+                       np.zeros(full.horizon)).tolist()
+
+
+PHYSICAL_KEYS = ["n_systems", "sample_interval_s", "battery", "fuel_map",
+                 "gas_turbine_power_bounds_mw", "motor_power_bounds_mw", "motor_map",
+                 "battery.resistance_ohm", "fuel_map.beta0_kg_s", "motor_map.kappa1"]
+
+
+@pytest.mark.parametrize("key", PHYSICAL_KEYS)
+def test_physical_inputs_are_required(parallel_doc: dict[str, Any], key: str) -> None:
+    doc = copy.deepcopy(parallel_doc)
+    _delete(key)(doc)
+    with pytest.raises(ProgramError, match=f"^{key}: missing required key"):
+        program_from_json(doc)
+
+
+def test_series_needs_its_generator_map() -> None:
+    doc = program_to_json(_mission(architecture="series").program)
+    del doc["generator_map"]
+    with pytest.raises(ProgramError, match="^generator_map: missing required key"):
+        program_from_json(doc)
+
+
+def test_windmilling_efficiency_required_when_enabled(parallel_doc: dict[str, Any]) -> None:
+    doc = copy.deepcopy(parallel_doc)
+    doc["windmilling"] = {"enabled": True}
+    with pytest.raises(ProgramError, match="windmilling.efficiency: required"):
+        program_from_json(doc)
 
 
 def test_scalar_motor_map_broadcasts(parallel_doc: dict[str, Any]) -> None:
     doc = copy.deepcopy(parallel_doc)
-    doc["motor_map"] = {"kappa0_mw": 0.0, "kappa1": 1.0}
+    doc["motor_map"] = {"kappa0_mw": 0.0, "kappa1": 1.0, "kappa2_per_mw": 0.0}
     _assert_same_program(program_from_json(doc), program_from_json(parallel_doc))
 
 
@@ -210,6 +243,17 @@ MALFORMED = [
      "lower bound"),
     (_set("windmilling.enabled", "yes"), "windmilling.enabled", "true or false"),
     (_set("windmilling.efficiency", 1.5), "windmilling.efficiency", "[0, 1]"),
+    # beyond any aircraft: values that would overflow or make masses negative downstream
+    (_set("initial_mass_kg", 1e300), "initial_mass_kg", "physical range"),
+    (_set("n_systems", 1000), "n_systems", "physical range"),
+    (_set("initial_mass_kg", 400.0), "initial_mass_kg", "mass would turn negative"),
+    (_set("sample_interval_s", 1e9), "sample_interval_s", "physical range"),
+    (_set("battery.open_circuit_voltage_v", 1e12), "battery.open_circuit_voltage_v",
+     "physical range"),
+    (_set("energy_bounds_mj", [350.0, 1e200]), "energy_bounds_mj", "physical range"),
+    (_set("fuel_map.beta1_kg_mj", 1e50), "fuel_map", "physical range"),
+    (_edit_array("drive_power.eta1_mw_per_kg", 2, 1e10), "drive_power[2]",
+     "drive power at the initial mass"),
 ]
 
 
@@ -228,6 +272,26 @@ def test_malformed_input_names_key_and_rule(parallel_doc: dict[str, Any],
         assert key in message, message
         assert rule in message, message
         assert "\n" not in message
+
+
+def test_horizon_and_size_limits(parallel_doc: dict[str, Any], tmp_path: Path) -> None:
+    text = json.dumps(parallel_doc)
+    with pytest.raises(ProgramError, match="drive_power.*exceeds the limit of 59 steps"):
+        parse_problem(text, max_horizon=59)
+    assert parse_problem(text, max_horizon=60).horizon == 60
+    path = tmp_path / "p.json"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(ProgramError, match="larger than the limit of 1000 bytes"):
+        load_problem(path, max_bytes=1000)
+    assert load_problem(path, max_bytes=len(text.encode())).horizon == 60
+
+
+def test_deep_nesting_is_an_error_not_a_crash() -> None:
+    deep = "[" * 100_000 + "]" * 100_000
+    with pytest.raises(ProgramError, match="nested too deeply"):
+        parse_problem(deep)
+    with pytest.raises(ProgramError, match="nested too deeply"):
+        parse_problem('{"format": ' + deep + "}")
 
 
 def test_not_an_object_and_bad_text() -> None:

@@ -1,9 +1,10 @@
 """The ``hybrid-em`` command line: solve problem-v1 instances and write them for the scenarios.
 
-Exit status: 0 when the command did its work (for ``solve``: the solver returned a usable plan),
-1 when a solve ended without one (infeasible, iteration limit, solver error; the result JSON is
-still printed), 2 for bad input or usage, 3 for an internal error (both: one line on standard
-error, never a traceback).
+Exit status: 0 when the command did its work (for ``solve``: an optimal or trivial result), 1
+when a solve ended without a usable plan (infeasible, iteration limit, solver error), 4 when it
+ended with a feasible plan of unproven accuracy (inaccurate) — in both cases the result JSON is
+still printed —, 2 for bad input or usage (malformed, non-physical or oversized problems
+included), 3 for an internal error (2 and 3: one line on standard error, never a traceback).
 
 ``solve --solver nlp`` reads only the problem document, which holds the drive-power
 coefficients of eq. (26) and no angle-of-attack data, so it solves the nonconvex program in the
@@ -32,6 +33,7 @@ EXIT_OK = 0
 EXIT_UNSOLVED = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 3
+EXIT_INACCURATE = 4
 
 SOLVERS = ("admm", "oracle", "nlp")
 
@@ -93,15 +95,18 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     """
     start = time.perf_counter()
     from .problem_format import dumps, load_problem, result_to_json
+    from .result import SolverStatus
 
-    program = load_problem(args.problem)
+    program = load_problem(args.problem, max_horizon=args.max_horizon, max_bytes=args.max_bytes)
     solve = _load_solver(args.solver)
     loaded = time.perf_counter()
     result = solve(program)
     doc = result_to_json(result)
     doc["load_time_s"] = loaded - start
     sys.stdout.write(dumps(doc) + "\n")
-    return EXIT_OK if result.success else EXIT_UNSOLVED
+    if result.status in (SolverStatus.OPTIMAL, SolverStatus.TRIVIAL):
+        return EXIT_OK
+    return EXIT_INACCURATE if result.success else EXIT_UNSOLVED
 
 
 def _cmd_problem(args: argparse.Namespace) -> int:
@@ -250,6 +255,8 @@ _nonnegative_int = _int_at_least(0)
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .problem_format import MAX_HORIZON, MAX_PROBLEM_BYTES  # after _single_threaded_blas
+
     parser = _Parser(prog="hybrid-em", description=(
         "Predictive energy management of hybrid-electric aircraft: solve instances of the "
         "convex program (30) and write them for the reference scenarios."))
@@ -261,6 +268,11 @@ def build_parser() -> argparse.ArgumentParser:
                        help="admm (default), oracle (CVXPY + Clarabel) or nlp (SLSQP on the "
                             "nonconvex (m, P) form)")
     solve.add_argument("problem", metavar="PROBLEM.json", help="problem file, '-' for stdin")
+    solve.add_argument("--max-horizon", type=_positive_int, default=MAX_HORIZON, metavar="N",
+                       help=f"refuse problems longer than N steps (default {MAX_HORIZON})")
+    solve.add_argument("--max-bytes", type=_positive_int, default=MAX_PROBLEM_BYTES,
+                       metavar="B", help=f"refuse problem text over B bytes (default "
+                                         f"{MAX_PROBLEM_BYTES})")
     solve.set_defaults(func=_cmd_solve)
 
     prob = sub.add_parser("problem", help="write the problem-v1 JSON of a scenario to stdout")

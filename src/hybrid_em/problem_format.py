@@ -7,10 +7,14 @@ the horizon are errors, each a ``ProgramError`` whose one-line message names the
 rule. Physical rules (positive mass, E_low <= E_up, drive power within reach, ...) are those of
 ``HorizonProgram`` itself, whose messages already name the key.
 
-Defaults of optional keys are the reference scenario's (Table I): n_systems 4, delta 60 s, the
-battery, fuel map, generator map and power bounds of the paper, the identity motor map, no
-windmilling. Required: format, architecture, initial_mass_kg, initial_energy_mj,
-energy_bounds_mj and drive_power.
+Every physical input is required, so that every solver sees exactly the same data; optional
+are only the keys whose default is physically neutral: ``windmilling`` (off), ``options`` (the
+program's defaults) and, for the parallel architecture, ``generator_map`` (unused there).
+Numbers must also lie within physical ranges (:data:`LIMITS`: an airliner's mass, a battery's
+voltage, powers of a few hundred MW at most) so that nothing overflows downstream, and the
+minimum fuel burn over the horizon must leave a positive mass. Size limits guard the reader:
+:data:`MAX_HORIZON` steps and :data:`MAX_PROBLEM_BYTES` of text (both can be raised by the
+caller), and nesting deeper than Python's parser allows is a ProgramError, not a crash.
 
 Two liberties, both backwards compatible with strict readers of the documented format:
 - a motor_map coefficient may be a single number, meaning the same value at every step (written
@@ -41,20 +45,38 @@ from .result import SolveResult
 PROBLEM_FORMAT = "hybrid-em/problem-v1"
 RESULT_FORMAT = "hybrid-em/result-v1"
 
-_REQUIRED = ("format", "architecture", "initial_mass_kg", "initial_energy_mj",
-             "energy_bounds_mj", "drive_power")
+#: Largest horizon read by default (a 10 h flight at delta = 2 s); callers may raise it.
+MAX_HORIZON = 20_000
+#: Largest problem text read by default (a document at MAX_HORIZON is ~5 MB).
+MAX_PROBLEM_BYTES = 64 * 2**20
+
+_REQUIRED = ("format", "architecture", "n_systems", "sample_interval_s", "initial_mass_kg",
+             "initial_energy_mj", "energy_bounds_mj", "battery", "fuel_map",
+             "gas_turbine_power_bounds_mw", "motor_power_bounds_mw", "motor_map", "drive_power")
 _DEFAULTS: dict[str, Any] = {
-    "n_systems": 4,
-    "sample_interval_s": 60.0,
-    "battery": {"open_circuit_voltage_v": 1500.0, "resistance_ohm": 0.035},
-    "fuel_map": {"beta0_kg_s": 0.0327, "beta1_kg_mj": 0.0821, "beta2_kg_s_mw2": 0.0},
-    "gas_turbine_power_bounds_mw": [0.0, 5.0],
-    "motor_power_bounds_mw": [0.0, 5.0],
-    "motor_map": {"kappa0_mw": 0.0, "kappa1": 1.0, "kappa2_per_mw": 0.0},
-    "generator_map": {"nu0_mw": 0.08, "nu1": 1.0, "nu2_per_mw": 0.0},
-    "windmilling": {"enabled": False, "efficiency": 0.5},
+    # Physically neutral defaults only: the parallel architecture has no generator.
+    "generator_map": {"nu0_mw": 0.0, "nu1": 1.0, "nu2_per_mw": 0.0},
+    "windmilling": {"enabled": False},
     "options": {},
 }
+#: Largest magnitudes of the scalar inputs: beyond any aircraft, and where arithmetic
+#: downstream would overflow. Signs and lower bounds are the program's own rules.
+LIMITS: dict[str, float] = {
+    "n_systems": 64,
+    "sample_interval_s": 86_400.0,
+    "initial_mass_kg": 1e6,
+    "initial_energy_mj": 1e6,
+    "energy_bounds_mj": 1e6,
+    "battery.open_circuit_voltage_v": 1e5,
+    "battery.resistance_ohm": 1e3,
+    "gas_turbine_power_bounds_mw": 1e3,
+    "motor_power_bounds_mw": 1e3,
+    "fuel_map": 1e3,
+    "generator_map": 1e3,
+    "motor_map": 1e3,
+}
+#: Largest drive power per system at the initial mass (MW).
+MAX_DRIVE_POWER_MW = 1e3
 _OPTION_DEFAULTS: dict[str, Any] = {
     "battery_upper_bound": "drive_power_prior",
     "series_generator_floor": "monotonicity",
@@ -129,6 +151,15 @@ def _array(key: str, value: Any, length: int | None) -> np.ndarray:
     return np.array([_number(f"{key}[{i}]", v) for i, v in enumerate(value)], dtype=float)
 
 
+def _within(key: str, value: Any, limit: float) -> None:
+    """Every number in ``value`` (a number or an array) of magnitude at most ``limit``."""
+    values = np.atleast_1d(np.asarray(value, dtype=float))
+    worst = int(np.argmax(np.abs(values)))
+    if abs(values[worst]) > limit:
+        raise _bad(key, float(values[worst]),
+                   f"outside the physical range [-{limit:g}, {limit:g}]")
+
+
 def _pair(key: str, value: Any) -> tuple[float, float]:
     if not isinstance(value, (list, tuple)) or len(value) != 2:
         raise _bad(key, value, "must be an array [lower, upper] of two numbers")
@@ -147,9 +178,13 @@ def _array_or_number(key: str, value: Any, length: int) -> np.ndarray:
 # --------------------------------------------------------------------------- problem-v1
 
 
-def program_from_json(obj: Any) -> HorizonProgram:
+def program_from_json(obj: Any, max_horizon: int = MAX_HORIZON) -> HorizonProgram:
     """Build the instance a problem-v1 object describes; malformed input raises ProgramError."""
-    top = _object("", obj, _TOP_KEYS, _REQUIRED, _DEFAULTS)
+    if not isinstance(obj, Mapping):
+        raise _bad("problem", obj, "must be a JSON object")
+    series = obj.get("architecture") == "series"
+    required = _REQUIRED + (("generator_map",) if series else ())
+    top = _object("", obj, _TOP_KEYS, required, _DEFAULTS)
     if top["format"] != PROBLEM_FORMAT:
         raise _bad("format", top["format"], f"must be {PROBLEM_FORMAT!r}")
     architecture = _string("architecture", top["architecture"], ARCHITECTURES)
@@ -160,18 +195,22 @@ def program_from_json(obj: Any) -> HorizonProgram:
     # The horizon is the length most drive arrays agree on, so that the odd one is named.
     lengths = [len(drive_obj[k]) for k in _DRIVE_KEYS]
     n = max(lengths[::-1], key=lengths.count)
+    if n > max_horizon:
+        raise _bad("drive_power", f"{n} steps",
+                   f"horizon exceeds the limit of {max_horizon} steps (raise it explicitly)")
     drive = DrivePowerCoefficients(
         *(_array(f"drive_power.{k}", drive_obj[k], n) for k in _DRIVE_KEYS))
     bat = _object("battery", top["battery"], ("open_circuit_voltage_v", "resistance_ohm"),
-                  defaults=_DEFAULTS["battery"])
-    fuel = _object("fuel_map", top["fuel_map"], ("beta0_kg_s", "beta1_kg_mj", "beta2_kg_s_mw2"),
-                   defaults=_DEFAULTS["fuel_map"])
-    motor = _object("motor_map", top["motor_map"], ("kappa0_mw", "kappa1", "kappa2_per_mw"),
-                    defaults=_DEFAULTS["motor_map"])
-    gen = _object("generator_map", top["generator_map"], ("nu0_mw", "nu1", "nu2_per_mw"),
-                  defaults=_DEFAULTS["generator_map"])
-    wind = _object("windmilling", top["windmilling"], ("enabled", "efficiency"),
-                   defaults=_DEFAULTS["windmilling"])
+                  ("open_circuit_voltage_v", "resistance_ohm"))
+    fuel_keys = ("beta0_kg_s", "beta1_kg_mj", "beta2_kg_s_mw2")
+    fuel = _object("fuel_map", top["fuel_map"], fuel_keys, fuel_keys)
+    motor_keys = ("kappa0_mw", "kappa1", "kappa2_per_mw")
+    motor = _object("motor_map", top["motor_map"], motor_keys, motor_keys)
+    gen_keys = ("nu0_mw", "nu1", "nu2_per_mw")
+    gen = _object("generator_map", top["generator_map"], gen_keys, gen_keys)
+    wind = _object("windmilling", top["windmilling"], ("enabled", "efficiency"), ("enabled",))
+    if _boolean("windmilling.enabled", wind["enabled"]) and "efficiency" not in wind:
+        raise ProgramError("windmilling.efficiency: required when windmilling is enabled")
     opts = _object("options", top["options"], tuple(_OPTION_DEFAULTS),
                    defaults=_OPTION_DEFAULTS)
     lo, up = _pair("energy_bounds_mj", top["energy_bounds_mj"])
@@ -195,19 +234,57 @@ def program_from_json(obj: Any) -> HorizonProgram:
         "motor_power_bounds_mw": _pair("motor_power_bounds_mw", top["motor_power_bounds_mw"]),
         "drive": drive,
         "windmilling": _boolean("windmilling.enabled", wind["enabled"]),
-        "windmilling_efficiency": _number("windmilling.efficiency", wind["efficiency"]),
+        "windmilling_efficiency": _number("windmilling.efficiency",
+                                          wind.get("efficiency", 0.5)),
         "battery_upper_bound": _string("options.battery_upper_bound", opts["battery_upper_bound"],
                                     ("drive_power_prior", "motor_rating")),
         "series_generator_floor": _string("options.series_generator_floor",
                                        opts["series_generator_floor"],
                                        ("monotonicity", "zero_generator_power")),
     }
+    _check_ranges(kwargs)
     try:
-        return HorizonProgram(**kwargs)
+        program = HorizonProgram(**kwargs)
     except ProgramError:
         raise
     except (ValueError, TypeError, ArithmeticError) as exc:
         raise ProgramError(f"problem: {exc}") from None
+    _check_mass_budget(program)
+    return program
+
+
+def _check_ranges(kwargs: Mapping[str, Any]) -> None:
+    """Scalar inputs within :data:`LIMITS`, and the drive power within reach of any aircraft."""
+    maps = {"fuel_map": kwargs["fuel_map"], "generator_map": kwargs["generator_map"],
+            "motor_map": kwargs["motor_map"]}
+    plain = {"battery.open_circuit_voltage_v": kwargs["voltage_v"],
+             "battery.resistance_ohm": kwargs["resistance_ohm"]}
+    for key, limit in LIMITS.items():
+        if key in maps:
+            q = maps[key]
+            for value in (q.c0, q.c1, q.c2):
+                _within(key, value, limit)
+        else:
+            _within(key, plain[key] if key in plain else kwargs[key], limit)
+    d = kwargs["drive"]
+    m = kwargs["initial_mass_kg"]
+    with np.errstate(all="ignore"):
+        power = (np.asarray(d.eta2_mw_per_kg2) * m + np.asarray(d.eta1_mw_per_kg)) * m \
+            + np.asarray(d.eta0_mw)
+    worst = int(np.argmax(np.abs(power)))
+    if not abs(power[worst]) <= MAX_DRIVE_POWER_MW:
+        raise _bad(f"drive_power[{worst}]", float(power[worst]),
+                   f"drive power at the initial mass beyond +-{MAX_DRIVE_POWER_MW:g} MW")
+
+
+def _check_mass_budget(program: HorizonProgram) -> None:
+    """The smallest possible fuel burn must leave the aircraft a positive mass."""
+    p = program
+    burn = p.n_systems * p.sample_interval_s * float(np.sum(p.bounds.fuel_rate_low_kg_s))
+    if not burn < p.initial_mass_kg:
+        raise _bad("initial_mass_kg", p.initial_mass_kg,
+                   f"is below the smallest fuel burn over the horizon ({burn:.6g} kg with "
+                   f"n_systems={p.n_systems}): the mass would turn negative")
 
 
 def _floats(x: Any) -> list[float]:
@@ -260,29 +337,44 @@ def _reject_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def parse_problem(text: str) -> HorizonProgram:
-    """Parse problem-v1 text; invalid JSON and duplicate keys are ProgramErrors too."""
+def parse_problem(text: str, max_horizon: int = MAX_HORIZON) -> HorizonProgram:
+    """Parse problem-v1 text; invalid JSON, duplicate keys and nesting too deep for the parser
+    are ProgramErrors too."""
     try:
         obj = json.loads(text, object_pairs_hook=_reject_duplicates)
     except json.JSONDecodeError as exc:
         raise ProgramError(f"problem: not valid JSON ({exc.msg} at line {exc.lineno}, "
                            f"column {exc.colno})") from None
-    return program_from_json(obj)
+    except RecursionError:
+        raise ProgramError("problem: JSON nested too deeply (a problem-v1 document has three "
+                           "levels)") from None
+    return program_from_json(obj, max_horizon)
 
 
-def load_problem(path: str | Path) -> HorizonProgram:
-    """Read a problem-v1 file ('-' reads standard input)."""
-    if str(path) == "-":
-        import sys
-        return parse_problem(sys.stdin.read())
-    p = Path(path)
+def load_problem(path: str | Path, max_horizon: int = MAX_HORIZON,
+                 max_bytes: int = MAX_PROBLEM_BYTES) -> HorizonProgram:
+    """Read a problem-v1 file ('-' reads standard input), at most ``max_bytes`` of it."""
+    name = "standard input" if str(path) == "-" else str(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        if str(path) == "-":
+            import sys
+            raw = sys.stdin.buffer.read(max_bytes + 1)
+        else:
+            with Path(path).open("rb") as f:
+                raw = f.read(max_bytes + 1)
+        if len(raw) > max_bytes:
+            raise ProgramError(f"{name}: larger than the limit of {max_bytes} bytes (raise it "
+                               "explicitly)")
+        text = raw.decode("utf-8")
     except FileNotFoundError:
-        raise ProgramError(f"{p}: file not found") from None
+        raise ProgramError(f"{name}: file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ProgramError(f"{p}: cannot be read ({exc})") from None
-    return parse_problem(text)
+        raise ProgramError(f"{name}: cannot be read ({_first_line(exc)})") from None
+    return parse_problem(text, max_horizon)
+
+
+def _first_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
 
 
 def dumps(obj: Mapping[str, Any]) -> str:
