@@ -53,10 +53,11 @@ def test_records_all_topics_and_stops_after_final(ros_context, ros_executor, tmp
         clock_pub.publish(Clock(clock=Time(sec=60 * k)))
     assert spin_until(ros_executor, lambda: recorder.counts["/aircraft/state"] == 3
                       and recorder.counts["/energy_manager/setpoint"] == 2, 10.0)
-    # Flushed while still open: the MCAP file holds the messages before close.
-    spin_until(ros_executor, lambda: False, 0.25)
-    mcap_file = bag / "bag.mcap"
-    assert mcap_file.stat().st_size > 1000 and not (bag / "metadata.yaml").exists()
+    # Flushed while still open (after every state): the MCAP file holds the messages and
+    # metadata.yaml counts them before close.
+    assert spin_until(ros_executor, lambda: _metadata_counts(bag).get("/aircraft/state") == 3,
+                      5.0)
+    assert (bag / "bag.mcap").stat().st_size > 1000
     assert spin_until(ros_executor, lambda: recorder.done, 5.0)
     recorder.close()
     recorder.close()  # idempotent
@@ -82,6 +83,16 @@ def test_records_all_topics_and_stops_after_final(ros_context, ros_executor, tmp
                   reader.messages(connections=[by_topic["/aircraft/state"]])]
     assert [s.step for s in states] == [0, 1, 2] and states[-1].final
     assert states[1].mass == pytest.approx(41999.0)
+
+
+def _metadata_counts(bag: Path) -> dict[str, int]:
+    """Messages per topic as the bag's metadata.yaml says now (empty if not there yet)."""
+    meta = bag / "metadata.yaml"
+    if not meta.is_file():
+        return {}
+    info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+    return {t["topic_metadata"]["name"]: t["message_count"]
+            for t in info["topics_with_message_count"]}
 
 
 def test_refuses_existing_bag_path(ros_context, tmp_path) -> None:
@@ -136,7 +147,8 @@ def test_process_closes_bag_cleanly_on_signal(ros_context, ros_executor, tmp_pat
     proc = _recorder_process(bag, flush_interval=0.2)
     try:
         _publish_states(ros_context, ros_executor, proc, bag, 20)
-        spin_until(ros_executor, lambda: False, 0.5)  # let the last ones arrive
+        assert spin_until(ros_executor,  # all recorded before the signal
+                          lambda: _metadata_counts(bag).get("/aircraft/state") == 20, 10.0)
         proc.send_signal(sig)
         proc.wait(timeout=15.0)
     finally:
@@ -152,30 +164,27 @@ def test_process_closes_bag_cleanly_on_signal(ros_context, ros_executor, tmp_pat
 
 
 def test_process_crash_keeps_what_was_flushed(ros_context, ros_executor, tmp_path) -> None:
-    """SIGKILL (no chance to close): the MCAP file, without footer or metadata.yaml, still
-    holds every message written before the last periodic flush."""
-    from mcap.data_stream import EndOfFile
-    from mcap.records import Message
-    from mcap.stream_reader import StreamReader
+    """SIGKILL (no chance to close): metadata.yaml is current and the MCAP file, without
+    footer, holds every state (a flush after each); `hybrid-em bag repair` makes the bag
+    readable with all of them."""
+    from hybrid_em import cli
+    from hybrid_em.recording import readable
 
     bag = tmp_path / "bag"
-    proc = _recorder_process(bag, flush_interval=0.1)
+    proc = _recorder_process(bag, flush_interval=60.0)  # only the per-state flushes
     try:
         _publish_states(ros_context, ros_executor, proc, bag, 20)
-        spin_until(ros_executor, lambda: False, 0.8)  # several flush periods
+        assert spin_until(ros_executor,
+                          lambda: _metadata_counts(bag).get("/aircraft/state") == 20, 10.0)
         proc.kill()
         proc.wait(timeout=5.0)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait(timeout=5.0)
-    assert not (bag / "metadata.yaml").exists()
-    messages = []
-    with (bag / "bag.mcap").open("rb") as fh:
-        try:  # the file ends without footer: read records until the data runs out
-            for record in StreamReader(fh, skip_magic=False, emit_chunks=False).records:
-                if isinstance(record, Message):
-                    messages.append(record)
-        except EndOfFile:
-            pass
-    assert len(messages) == 20
+    assert readable(bag) is None  # no MCAP footer: not readable as it is
+    assert cli.main(["bag", "repair", str(bag)]) == 0
+    with AnyReader([bag]) as reader:
+        steps = [reader.deserialize(raw, c.msgtype).step for c, _, raw in reader.messages()
+                 if c.topic == "/aircraft/state"]
+    assert steps == list(range(20))

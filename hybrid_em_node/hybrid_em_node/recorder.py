@@ -7,10 +7,12 @@ tools read. The custom interfaces are registered from the installed
 ``share/hybrid_em_msgs/msg/*.msg`` into rosbags' Jazzy typestore, so each connection carries the
 message definition, the RIHS01 type hash and the publishers' offered QoS profiles.
 
-The bag is flushed every ``flush_interval`` seconds (MCAP chunk closed and written), so a crash
-loses at most that much; SIGINT and SIGTERM close it cleanly (metadata.yaml written). With
-``stop_on_final`` the node closes the bag and exits ``stop_delay`` seconds after it recorded an
-AircraftState with ``final=True``.
+Crash-safe (:mod:`hybrid_em.recording`): the bag is flushed (MCAP chunk closed and written,
+``metadata.yaml`` brought up to date) after every AircraftState — a step of a lockstep flight —
+and every ``flush_interval`` seconds, so a crash loses at most the messages since; ``hybrid-em
+bag repair BAG`` then makes the footer-less bag readable. ``metadata.yaml`` exists from the
+start. SIGINT and SIGTERM close the bag cleanly. With ``stop_on_final`` the node closes the bag
+and exits ``stop_delay`` seconds after it recorded an AircraftState with ``final=True``.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 
+from hybrid_em.recording import flush, write_metadata
 from hybrid_em_msgs.msg import (
     AircraftState,
     GuidanceProfile,
@@ -79,8 +82,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("stop_delay", 0.5,
               "Wall time to keep recording after the final state, for late messages (s)",
               read_only=True, low=0.0, high=60.0),
-    ParamSpec("flush_interval", 1.0,
-              "Wall time between flushes of the bag to disk; a crash loses at most this (s)",
+    ParamSpec("flush_interval", 0.25,
+              "Wall time between flushes of the bag to disk, besides the flush after every "
+              "AircraftState; a crash loses at most this (s)",
               read_only=True, low=0.05, high=3600.0),
 )
 
@@ -149,19 +153,6 @@ def rosbags_qos(profile: Any) -> Any:
                bool(profile.avoid_ros_namespace_conventions))
 
 
-def flush(writer: Any) -> None:
-    """Push everything written so far to disk (rosbags buffers up to 1 MiB per MCAP chunk)."""
-    storage = writer.storage
-    if storage is None:
-        return
-    if hasattr(storage, "close_chunk"):  # MCAP: close the pending chunk if it holds messages
-        if storage.chunk.msgs:
-            storage.close_chunk()
-        storage.bio.flush()
-    elif hasattr(storage, "conn"):  # sqlite3
-        storage.conn.commit()
-
-
 class RecorderNode(Node):
     """Subscribes to the hybrid-em topics (raw CDR) and writes them to a rosbag2 bag."""
 
@@ -178,6 +169,7 @@ class RecorderNode(Node):
         self.config.bag_path.parent.mkdir(parents=True, exist_ok=True)
         self.writer = Writer(self.config.bag_path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
+        write_metadata(self.writer)
         self.counts: dict[str, int] = {}
         self.final_recorded_at: float | None = None
         self.closed = False
@@ -216,10 +208,10 @@ class RecorderNode(Node):
             conn = self._add_connection(name, type_name, qos)
         self.writer.write(conn, time.time_ns(), data)
         self.counts[name] = self.counts.get(name, 0) + 1
-        if type_name.endswith("/AircraftState") and self.final_recorded_at is None:
-            if deserialize_message(data, AircraftState).final:
+        if type_name.endswith("/AircraftState"):
+            self._flush()  # a step boundary: what a crash could lose is at most this step
+            if self.final_recorded_at is None and deserialize_message(data, AircraftState).final:
                 self.final_recorded_at = time.monotonic()
-                self._flush()
                 self.get_logger().info("final state recorded")
 
     def _add_connection(self, name: str, type_name: str, qos: QoSProfile) -> Any:
@@ -231,6 +223,7 @@ class RecorderNode(Node):
                                           rihs01=self.typestore.hash_rihs01(type_name),
                                           offered_qos_profiles=offered)
         self._connections[name] = conn
+        write_metadata(self.writer)
         return conn
 
     def _check_matches(self) -> None:
