@@ -8,15 +8,12 @@ from pathlib import Path
 
 import pytest
 import yaml
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
 
-rosbags = pytest.importorskip("rosbags")
-
-from rosbags.highlevel import AnyReader  # noqa: E402
-from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
-from rosbags.typesys import Stores, get_typestore  # noqa: E402
-
-from hybrid_em import cli  # noqa: E402
-from hybrid_em.recording import BagError, flush, readable, repair_bag  # noqa: E402
+from hybrid_em import cli
+from hybrid_em.recording import BagError, flush, readable, repair_bag
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 Float64 = STORE.types["std_msgs/msg/Float64"]

@@ -284,6 +284,8 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], path: str = "") -> T:
 
 
 def _join(path: str, key: str) -> str:
+    if not str(key).isidentifier():  # quoted: a key may hold anything, newlines included
+        return f"{path or '<root>'}[{str(key)!r}]"
     return f"{path}.{key}" if path else key
 
 

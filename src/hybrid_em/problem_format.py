@@ -105,8 +105,8 @@ def _object(key: str, value: Any, allowed: tuple[str, ...], required: tuple[str,
         raise _bad(key, value, "must be a JSON object")
     unknown = sorted(set(value) - set(allowed))
     if unknown:
-        name = f"{key}.{unknown[0]}" if key else unknown[0]
-        raise ProgramError(f"{name}: unknown key (allowed: {', '.join(allowed)})")
+        raise ProgramError(f"{_key_path(key, unknown[0])}: unknown key (allowed: "
+                           f"{', '.join(allowed)})")
     for req in required:
         if req not in value:
             name = f"{key}.{req}" if key else req
@@ -114,6 +114,13 @@ def _object(key: str, value: Any, allowed: tuple[str, ...], required: tuple[str,
     out = dict(defaults or {})
     out.update(value)
     return out
+
+
+def _key_path(parent: str, key: str) -> str:
+    """``parent.key``; a key that is not a plain name is quoted (it may hold anything)."""
+    if not key.isidentifier():
+        return f"{parent or 'problem'}[{key!r}]"
+    return f"{parent}.{key}" if parent else key
 
 
 def _number(key: str, value: Any) -> float:
