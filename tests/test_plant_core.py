@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
+from hybrid_em import battery
 from hybrid_em.mission import Mission
 from hybrid_em.params import ConfigError, Scenario, load_scenario
 from hybrid_em.plant import (
@@ -15,6 +18,7 @@ from hybrid_em.plant import (
     PlantState,
     PredictionModelPlant,
     make_plant,
+    step_inputs,
 )
 from hybrid_em.plant.point_mass import GuidanceReference, PointMassPlant
 from hybrid_em.setpoint import Setpoint
@@ -45,6 +49,14 @@ def _replay(plant, setpoints: list[Setpoint | None]) -> list[PlantState]:  # noq
     for setpoint in setpoints:
         states.append(plant.advance(setpoint))
     return states
+
+
+def _asking(step: int, architecture: str, battery_output_power_mw: float) -> Setpoint:
+    """A setpoint asking for a battery output power (the other fields do not matter here)."""
+    return Setpoint(step=step, architecture=architecture, battery_power_mw=0.0,
+                    battery_output_power_mw=battery_output_power_mw, gas_turbine_power_mw=0.0,
+                    motor_power_mw=0.0, generator_power_mw=0.0, fuel_rate_kg_s=0.0,
+                    drive_power_mw=0.0)
 
 
 def _fuel(scenario: Scenario, state: PlantState) -> float:
@@ -95,6 +107,64 @@ def test_factory_builds_each_physics() -> None:
     assert type(make_plant(mission, POINT_MASS)) is PointMassPlant
     with pytest.raises(ValueError, match="physics"):
         PointMassPlant(mission, PlantSettings())
+    noisy = make_plant(mission, dataclasses.replace(POINT_MASS, energy_noise_std_mj=1.0))
+    assert type(noisy) is MeasuredPlant and type(noisy.plant) is PointMassPlant
+    with pytest.raises(ValueError, match="noise"):   # the noise is make_plant's, not the physics'
+        PointMassPlant(mission, dataclasses.replace(POINT_MASS, mass_noise_std_kg=1.0))
+
+
+@pytest.mark.parametrize("module", ["state", "settings", "inputs", "noise", "prediction",
+                                    "point_mass", "stepping"])
+def test_each_plant_module_imports_on_its_own(module: str) -> None:
+    """No import cycles: every module of the package can be the first one imported."""
+    done = subprocess.run([sys.executable, "-c", f"import hybrid_em.plant.{module}"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+
+
+@pytest.mark.parametrize("physics", ["prediction_model", "point_mass"])
+def test_noise_free_plants_report_their_true_state(physics: str) -> None:
+    plant = make_plant(Mission(_scenario(sample_interval_s=300.0)),
+                       PlantSettings(physics=physics))
+    assert plant.true_state is plant.state
+    plant.advance(None)
+    assert plant.true_state is plant.state and plant.state.step == 1
+
+
+@pytest.mark.parametrize("architecture", ["parallel", "series"])
+def test_step_inputs_clip_and_idle(architecture: str) -> None:
+    """The held inputs of a step: P_c clipped at U^2/4R, P_b = g(P_c), h^-1(P_c) in parallel."""
+    program = Mission(_scenario(architecture, sample_interval_s=300.0)).program
+    u, r = program.voltage_v, program.resistance_ohm
+    k = 3
+    k0, k1, k2 = (float(np.asarray(c)[k]) for c in (program.motor_map.c0, program.motor_map.c1,
+                                                     program.motor_map.c2))
+    pc_max = battery.max_output_power_mw(u, r)
+    huge = step_inputs(program, k, _asking(k, architecture, 10.0 * pc_max))
+    assert huge.battery_output_power_mw == pc_max
+    assert huge.battery_power_mw == pytest.approx(float(battery.chemical_power_mw(pc_max, u, r)))
+    held = step_inputs(program, k, _asking(k, architecture, 0.8))
+    assert held.battery_power_mw == pytest.approx(float(battery.chemical_power_mw(0.8, u, r)))
+    assert held.motor_coefficients == (k0, k1, k2)
+    assert held.fuel_rate_low_kg_s == float(program.bounds.fuel_rate_low_kg_s[k])
+    idle = step_inputs(program, k, None)
+    if architecture == "parallel":
+        # h(P_em) = P_c: the motor's shaft power for the battery's output; idle: P_em = 0.
+        assert held.motor_map(held.motor_power_mw) == pytest.approx(0.8, rel=1e-12)
+        assert idle.battery_output_power_mw == k0 and idle.motor_power_mw == pytest.approx(0.0)
+    else:
+        assert held.motor_power_mw == 0.0 and idle.battery_output_power_mw == 0.0
+    assert idle.demand_mw(-1.0) == (0.0 if idle.floored else -1.0)
+
+
+def test_measured_plant_continues_from_a_true_state() -> None:
+    mission = Mission(_scenario(sample_interval_s=300.0))
+    clean = make_plant(mission)
+    clean.advance(None)
+    noisy = make_plant(mission, PlantSettings(mass_noise_std_kg=5.0, seed=1))
+    noisy.with_state(clean.state)
+    assert noisy.true_state == clean.state and noisy.state.mass_kg != clean.state.mass_kg
+    assert noisy.advance(None).step == 2 and noisy.true_state == clean.advance(None)
 
 
 def test_perfect_model_plant_reproduces_the_offline_closed_loop() -> None:
@@ -115,16 +185,16 @@ def test_perfect_model_plant_reproduces_the_offline_closed_loop() -> None:
 def test_guidance_reference_equals_the_flight_profile() -> None:
     mission = Mission(_scenario())
     t = np.linspace(0.0, mission.scenario.flight_plan.duration_s, 721)
-    ref = GuidanceReference(mission.scenario.flight_plan).sample(t)
+    ref = GuidanceReference(mission.flight_profile).sample(t)
     np.testing.assert_allclose(ref.airspeed_m_s, mission.flight_profile.airspeed_m_s(t),
                                rtol=1e-14)
     np.testing.assert_allclose(ref.altitude_m, mission.flight_profile.altitude_m(t), atol=1e-9)
     # gamma's rate is the derivative of gamma (central differences, away from the knots).
     h = 1e-3
     tm = np.array([250.0, 700.0, 1500.0, 2600.0, 3300.0])
-    up, dn = (GuidanceReference(mission.scenario.flight_plan).sample(tm + s * h)
+    up, dn = (GuidanceReference(mission.flight_profile).sample(tm + s * h)
               for s in (1.0, -1.0))
-    rate = GuidanceReference(mission.scenario.flight_plan).sample(tm).flight_path_angle_rate_rad_s
+    rate = GuidanceReference(mission.flight_profile).sample(tm).flight_path_angle_rate_rad_s
     np.testing.assert_allclose(rate, (up.flight_path_angle_rad - dn.flight_path_angle_rad)
                                / (2 * h), rtol=1e-5, atol=1e-10)
 

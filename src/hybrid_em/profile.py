@@ -35,18 +35,21 @@ class FlightProfile:
         self.plan = plan
         ts, vs = zip(*plan.speed_waypoints)
         th, hs = zip(*plan.altitude_waypoints)
-        self._v = PchipInterpolator(np.array(ts), np.array(vs), extrapolate=True)
-        self._h = PchipInterpolator(np.array(th), np.array(hs), extrapolate=True)
+        self.airspeed_curve = PchipInterpolator(np.array(ts), np.array(vs), extrapolate=True)
+        """v(t) through the waypoints, unclipped (the guidance of the point-mass plant also
+        takes its derivatives)."""
+        self.altitude_curve = PchipInterpolator(np.array(th), np.array(hs), extrapolate=True)
+        """h(t) through the waypoints, unclipped."""
 
     @property
     def duration_s(self) -> float:
         return self.plan.duration_s
 
     def airspeed_m_s(self, t_s: np.ndarray | float) -> np.ndarray:
-        return self._v(np.clip(t_s, 0.0, self.duration_s))
+        return self.airspeed_curve(np.clip(t_s, 0.0, self.duration_s))
 
     def altitude_m(self, t_s: np.ndarray | float) -> np.ndarray:
-        return self._h(np.clip(t_s, 0.0, self.duration_s))
+        return self.altitude_curve(np.clip(t_s, 0.0, self.duration_s))
 
     def n_steps(self, sample_interval_s: float, grid: HorizonGrid = "paper") -> int:
         """Decision steps of the mission: ceil(T/delta), or T/delta + 1 on the code's grid."""

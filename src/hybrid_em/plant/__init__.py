@@ -1,15 +1,40 @@
-"""The plant: the aircraft flown one sample interval at a time (prediction model or point mass)."""
+"""The plant: the aircraft flown one sample interval at a time.
 
-from .base import (
-                   PHYSICS,
-                   MeasuredPlant,
-                   Plant,
-                   PlantSettings,
-                   PlantState,
-                   PredictionModelPlant,
-                   SensorNoise,
-                   make_plant,
-)
+Two physics, both noise-free and both starting every step from the same held inputs
+(:mod:`.inputs`): the MPC's prediction model (:class:`PredictionModelPlant`, the default, with
+which a closed loop reproduces the planner's predictions) and the continuous point-mass dynamics
+with an inner flight loop and optional model mismatch (:class:`PointMassPlant`). Sensor noise on
+the measured mass and energy is one wrapper, :class:`MeasuredPlant`, for either. The stepping
+policy of a plant flown against a controller over wall time is :mod:`.stepping`'s.
+"""
 
-__all__ = ["PHYSICS", "MeasuredPlant", "Plant", "PlantSettings", "PlantState",
-           "PredictionModelPlant", "SensorNoise", "make_plant"]
+from dataclasses import replace
+
+from ..mission import Mission
+from .inputs import StepInputs, step_inputs
+from .noise import MeasuredPlant, SensorNoise
+from .point_mass import PointMassPlant
+from .prediction import PredictionModelPlant
+from .settings import PHYSICS, Physics, PlantSettings
+from .state import Plant, PlantState
+
+
+def make_plant(mission: Mission, settings: PlantSettings | None = None) -> Plant:
+    """The plant that ``settings`` describe, reset to the start of the mission: the physics,
+    seen through :class:`MeasuredPlant` when the settings ask for sensor noise."""
+    settings = settings or PlantSettings()
+    plant: Plant
+    if settings.physics == "point_mass":
+        plant = PointMassPlant(mission, replace(settings, mass_noise_std_kg=0.0,
+                                                energy_noise_std_mj=0.0))
+    else:
+        plant = PredictionModelPlant(mission)
+    if settings.noisy:
+        plant = MeasuredPlant(plant, SensorNoise(
+            settings.mass_noise_std_kg, settings.energy_noise_std_mj, settings.seed))
+    return plant
+
+
+__all__ = ["PHYSICS", "MeasuredPlant", "Physics", "Plant", "PlantSettings", "PlantState",
+           "PointMassPlant", "PredictionModelPlant", "SensorNoise", "StepInputs", "make_plant",
+           "step_inputs"]

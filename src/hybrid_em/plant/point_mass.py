@@ -8,13 +8,15 @@ of eq. (26) at the start-of-step mass over a whole sample interval, this plant i
     dh/dt = v sin(gamma),   dm/dt = -n phi,   dE/dt = -P_b
 
 with fixed RK4 sub-steps. An inner loop makes airspeed and flight-path angle follow the guidance
-(the flight plan's PCHIP v(t) and gamma(t) = asin(hdot/v)) by feedback linearisation: it asks
+(the flight profile's PCHIP v(t) and gamma(t) = asin(hdot/v)) by feedback linearisation: it asks
 for the accelerations
 
     dv/dt = vdot_ref + k_v (v_ref - v),   dgamma/dt = gammadot_ref + k_gamma (gamma_ref - gamma),
 
 takes alpha from the lift balance and the thrust (drive power P_drv = T cos(alpha) v) from the
-drag balance. The setpoint's battery output power P_c is held over the step; the gas turbine
+drag balance. The step's held inputs (:func:`hybrid_em.plant.inputs.step_inputs`, as for the
+prediction model: the setpoint's battery output power P_c and the maps of step k) are held
+over the step; the gas turbine
 supplies the balance within its limits (parallel: P_gt = P_drv - h^-1(P_c); series: through
 motor and generator), exactly as the prediction model splits power. Should the gas turbine
 saturate, the aircraft gets the power available and falls behind the guidance; a negative
@@ -24,7 +26,8 @@ Model mismatch (:class:`hybrid_em.plant.PlantSettings`): the atmosphere (the fai
 instead of the authors' single cruise density), the thrust's normal component T sin(alpha) in the
 lift balance, and fractional biases on C_D and on the fuel flow. The angle of attack is not
 clipped to the aerodynamic range (the paper checks it a posteriori); the time spent outside the
-range is counted in :attr:`PointMassPlant.alpha_excursion_s`.
+range is counted in :attr:`PointMassPlant.alpha_excursion_s`. The plant is noise-free; sensor
+noise is :class:`hybrid_em.plant.noise.MeasuredPlant`'s.
 """
 
 from __future__ import annotations
@@ -33,15 +36,15 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
 
-from .. import battery
 from ..atmosphere import isa_density_kg_m3, troposphere_density_kg_m3
 from ..mission import Mission
-from ..params import FlightPlan
 from ..powertrain import QuadraticMap
+from ..profile import FlightProfile
 from ..setpoint import Setpoint
-from .base import PlantSettings, PlantState, SensorNoise
+from .inputs import StepInputs, step_inputs
+from .settings import PlantSettings
+from .state import PlantState
 
 W_PER_MW = 1e6
 
@@ -58,19 +61,16 @@ class GuidanceSample:
 
 
 class GuidanceReference:
-    """Continuous v(t), h(t) and gamma(t) = asin(hdot/v), with rates, from a flight plan.
+    """Continuous v(t), h(t) and gamma(t) = asin(hdot/v), with rates, from a flight profile.
 
-    The same shape-preserving interpolants as :class:`hybrid_em.profile.FlightProfile` (whose
-    values these equal); beyond the mission's end the guidance holds its final values with zero
-    rates (FlightProfile clips the time).
+    The profile's own interpolants, with their derivatives; beyond the mission's end the guidance
+    holds its final values with zero rates (FlightProfile clips the time).
     """
 
-    def __init__(self, plan: FlightPlan) -> None:
-        self.duration_s = plan.duration_s
-        ts, vs = zip(*plan.speed_waypoints)
-        th, hs = zip(*plan.altitude_waypoints)
-        self._v = PchipInterpolator(np.array(ts), np.array(vs), extrapolate=True)
-        self._h = PchipInterpolator(np.array(th), np.array(hs), extrapolate=True)
+    def __init__(self, profile: FlightProfile) -> None:
+        self.duration_s = profile.duration_s
+        self._v = profile.airspeed_curve
+        self._h = profile.altitude_curve
         self._dv = self._v.derivative()
         self._dh = self._h.derivative()
         self._ddh = self._h.derivative(2)
@@ -90,28 +90,11 @@ class GuidanceReference:
         return GuidanceSample(v, dv, self._h(tc), gamma, gamma_rate)
 
 
-@dataclass(frozen=True)
-class _StepInputs:
-    """What is held over one sample interval: the battery's output and the maps of step k."""
-
-    pc_mw: float
-    pb_mw: float
-    motor_power_mw: float
-    """Parallel: h^-1(P_c), the motor's shaft power."""
-    floored: bool
-    fuel_rate_low_kg_s: float
-    k0: float
-    k1: float
-    k2: float
-
-
 class PointMassPlant:
     """Flies a mission with the continuous point-mass dynamics (see the module docstring).
 
-    Same interface as :class:`hybrid_em.plant.PredictionModelPlant`: ``reset()``,
-    ``advance(setpoint)`` and ``state`` (the measured state: with sensor noise when the settings
-    ask for it; ``true_state`` is the noise-free one). Powers in a state are the averages over
-    the step that led to it.
+    Same interface as :class:`hybrid_em.plant.PredictionModelPlant` (noise-free: ``true_state``
+    is ``state``). Powers in a state are the averages over the step that led to it.
     """
 
     def __init__(self, mission: Mission, settings: PlantSettings | None = None) -> None:
@@ -119,10 +102,13 @@ class PointMassPlant:
         if settings.physics != "point_mass":
             raise ValueError(f"plant.physics={settings.physics!r}: PointMassPlant needs "
                              "'point_mass' (use make_plant)")
+        if settings.noisy:
+            raise ValueError("plant.mass_noise_std_kg/energy_noise_std_mj: PointMassPlant is "
+                             "noise-free; make_plant adds the sensor noise")
         self.mission = mission
         self.settings = settings
         s = mission.scenario
-        self.guidance = GuidanceReference(s.flight_plan)
+        self.guidance = GuidanceReference(mission.flight_profile)
         self.n_substeps = max(1, math.ceil(mission.delta / settings.integration_step_s - 1e-9))
         atmosphere = settings.atmosphere or s.options.atmosphere
         self._isa = atmosphere == "isa"
@@ -133,15 +119,18 @@ class PointMassPlant:
         self._gen = _coefficients(prog.generator_map)
         self._gt_bounds = (float(prog.gas_turbine_power_bounds_mw[0]),
                            float(prog.gas_turbine_power_bounds_mw[1]))
-        self.noise = SensorNoise(settings.mass_noise_std_kg, settings.energy_noise_std_mj,
-                                 settings.seed)
         self.reset()
 
     # ------------------------------------------------------------------ interface
 
+    @property
+    def true_state(self) -> PlantState:
+        """The state itself: this plant has no sensor noise."""
+        return self.state
+
     def reset(self) -> PlantState:
         g0 = self.guidance.sample(np.array([0.0]))
-        self.true_state = PlantState.at_take_off(
+        self.state = PlantState.at_take_off(
             self.mission, float(g0.airspeed_m_s[0]), float(g0.flight_path_angle_rad[0]),
             float(g0.altitude_m[0]))
         self.alpha_deg = float("nan")
@@ -150,8 +139,6 @@ class PointMassPlant:
         """Time flown so far with alpha outside the aircraft's range (s)."""
         self.max_tracking_error = (0.0, 0.0)
         """Largest |v - v_ref| (m/s) and |gamma - gamma_ref| (rad) at the sub-steps so far."""
-        self.noise.reset()
-        self.state = self.noise.measure(self.true_state)
         return self.state
 
     def advance(self, setpoint: Setpoint | None) -> PlantState:
@@ -159,11 +146,11 @@ class PointMassPlant:
 
         None means no battery power (gas turbine alone), as for the prediction model.
         """
-        st = self.true_state
+        st = self.state
         if st.final:
             raise RuntimeError("the mission is over: no step left to fly")
         k = st.step
-        inputs = self._step_inputs(k, setpoint)
+        inputs = step_inputs(self.mission.program, k, setpoint)
         delta = self.mission.delta
         n_sub = self.n_substeps
         dt = delta / n_sub
@@ -203,51 +190,33 @@ class PointMassPlant:
         burnt = st.mass_kg - m
         nxt = k + 1
         n_sys = self.mission.scenario.aircraft.n_systems
-        self.true_state = PlantState(
+        self.state = PlantState(
             step=nxt, time_s=nxt * delta, mass_kg=m, fuel_mass_kg=st.fuel_mass_kg - burnt,
-            energy_mj=st.energy_mj - delta * inputs.pb_mw, airspeed_m_s=v,
+            energy_mj=st.energy_mj - delta * inputs.battery_power_mw, airspeed_m_s=v,
             flight_path_angle_rad=gamma, altitude_m=h,
             drive_power_mw=acc[0] / delta, gas_turbine_power_mw=acc[1] / delta,
             motor_power_mw=acc[2] / delta, generator_power_mw=acc[3] / delta,
-            battery_power_mw=inputs.pb_mw, battery_output_power_mw=inputs.pc_mw,
+            battery_power_mw=inputs.battery_power_mw,
+            battery_output_power_mw=inputs.battery_output_power_mw,
             fuel_rate_kg_s=burnt / (n_sys * delta), final=nxt >= self.mission.n_steps,
             demand_shortfall_mw=acc[4] / delta)
-        self.state = self.noise.measure(self.true_state)
         return self.state
 
     # ------------------------------------------------------------------ physics
-
-    def _step_inputs(self, k: int, setpoint: Setpoint | None) -> _StepInputs:
-        """The battery power held over step k and that step's loss-map coefficients."""
-        prog = self.mission.program
-        u, r = prog.voltage_v, prog.resistance_ohm
-        motor = prog.motor_map
-        k0, k1, k2 = (float(np.asarray(c)[k]) for c in (motor.c0, motor.c1, motor.c2))
-        if setpoint is None:
-            pc_request = 0.0 if prog.architecture == "series" else k0
-        else:
-            pc_request = float(setpoint.battery_output_power_mw)
-        pc = min(pc_request, battery.max_output_power_mw(u, r))
-        p_em = 0.0
-        if prog.architecture == "parallel":
-            p_em = float(motor.inverse(np.array([pc]))[k]) if k2 > 0 else (pc - k0) / k1
-        return _StepInputs(
-            pc_mw=pc, pb_mw=float(battery.chemical_power_mw(pc, u, r)), motor_power_mw=p_em,
-            floored=bool(prog.bounds.floor_drive_power[k]),
-            fuel_rate_low_kg_s=float(prog.bounds.fuel_rate_low_kg_s[k]), k0=k0, k1=k1, k2=k2)
 
     def _density(self, altitude_m: float) -> float:
         if self._isa:
             return float(isa_density_kg_m3(altitude_m))
         return self._rho_const
 
-    def _powertrain(self, drive_mw: float, inp: _StepInputs
+    def _powertrain(self, drive_mw: float, inp: StepInputs
                     ) -> tuple[float, float, float, float, float, float]:
         """Split a drive-power demand (MW per system): (P_gt, motor, P_gen, deficit, shortfall,
         phi). ``deficit`` is the drive power that cannot be delivered (gas turbine saturated);
         ``shortfall`` is the gas-turbine power missing, as the prediction model reports it."""
         gt_lo, gt_up = self._gt_bounds
-        demand = max(drive_mw, 0.0) if inp.floored else drive_mw
+        demand = inp.demand_mw(drive_mw)
+        pc = inp.battery_output_power_mw
         deficit = 0.0
         if self._parallel:
             p_gt = demand - inp.motor_power_mw
@@ -256,14 +225,15 @@ class PointMassPlant:
             motor = inp.motor_power_mw
             p_gen = 0.0
         else:
-            p_gen = inp.k0 + (inp.k1 + inp.k2 * demand) * demand - inp.pc_mw
+            k0, k1, k2 = inp.motor_coefficients
+            p_gen = k0 + (k1 + k2 * demand) * demand - pc
             p_gt = _monotone(self._gen, p_gen)
             shortfall = max(p_gt - gt_up, 0.0)
             motor = demand
             if shortfall > 0.0:
                 # The generator at the gas turbine's maximum, the motor at what that feeds it.
                 p_gen = _inverse(self._gen, gt_up)
-                motor = _inverse((inp.k0, inp.k1, inp.k2), p_gen + inp.pc_mw)
+                motor = _inverse(inp.motor_coefficients, p_gen + pc)
                 deficit = demand - motor
         p_gt = min(max(p_gt, gt_lo), gt_up)
         phi = max(_monotone(self._fuel, p_gt), inp.fuel_rate_low_kg_s)
@@ -271,7 +241,7 @@ class PointMassPlant:
         return p_gt, motor, p_gen, deficit, shortfall, phi
 
     def _rhs(self, x: tuple[float, ...], ref: tuple[float, float, float, float],
-             inp: _StepInputs) -> tuple[tuple[float, float, float, float], tuple[float, ...]]:
+             inp: StepInputs) -> tuple[tuple[float, float, float, float], tuple[float, ...]]:
         """Closed-loop derivatives (v, gamma, h, m) and the step integrands
         (P_drv, P_gt, motor, P_gen, shortfall; MW per system) plus alpha (deg)."""
         v, gamma, h, m = x
@@ -315,9 +285,8 @@ class PointMassPlant:
         return derivatives, (drive_mw, p_gt, motor, p_gen, shortfall, alpha)
 
     def with_state(self, state: PlantState) -> "PointMassPlant":
-        """Continue from a given (true) state, e.g. to fly the second half of a mission."""
-        self.true_state = replace(state)
-        self.state = self.noise.measure(self.true_state)
+        """Continue from a given state, e.g. to fly the second half of a mission."""
+        self.state = replace(state)
         return self
 
 

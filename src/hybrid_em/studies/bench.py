@@ -44,7 +44,7 @@ import numpy as np
 from ..mission import Mission
 from ..mpc import ShrinkingHorizonMPC
 from ..params import load_scenario
-from ..plant.base import MeasuredPlant, PredictionModelPlant, SensorNoise
+from ..plant import MeasuredPlant, PredictionModelPlant, SensorNoise
 from ..problem_format import finite_or_none
 from ..program import HorizonProgram
 from ..result import SolveResult, SolverStatus

@@ -13,7 +13,7 @@ import numpy as np
 from ..mission import Mission
 from ..mpc import MpcSettings, ShrinkingHorizonMPC
 from ..params import Scenario
-from ..plant.base import PlantState, PredictionModelPlant
+from ..plant import Plant, PlantState, PredictionModelPlant
 from ..result import SolveResult
 from ..setpoint import Setpoint
 from ..solvers.baselines import cdcs_plan, conventional_plan
@@ -118,7 +118,7 @@ def make_planner(mission: Mission, strategy: str, settings: MpcSettings | None =
 
 
 def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None = None,
-        plant: PredictionModelPlant | None = None) -> ClosedLoopResult:
+        plant: Plant | None = None) -> ClosedLoopResult:
     """Fly the mission in closed loop: measure, plan, apply the first setpoint, repeat."""
     mission = Mission(scenario)
     plant = plant or PredictionModelPlant(mission)

@@ -1,0 +1,72 @@
+"""Sensor noise: the one way a plant's measured state differs from its true state.
+
+:func:`hybrid_em.plant.make_plant` wraps either physics in a :class:`MeasuredPlant` when the
+settings ask for noise; the physics themselves are noise-free.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..setpoint import Setpoint
+from .state import Plant, PlantState
+
+
+class SensorNoise:
+    """Seeded Gaussian noise on the measured mass (also fuel mass) and battery energy."""
+
+    def __init__(self, mass_std_kg: float, energy_std_mj: float, seed: int) -> None:
+        self.mass_std_kg = float(mass_std_kg)
+        self.energy_std_mj = float(energy_std_mj)
+        self.seed = int(seed)
+        self.reset()
+
+    def reset(self) -> None:
+        self._rng = np.random.default_rng(self.seed)
+
+    def measure(self, true: PlantState) -> PlantState:
+        """The state as measured: the fuel gauge's error shows in both mass and fuel mass.
+
+        Each measurement draws two normals (mass, then energy), none when both deviations are 0.
+        """
+        if self.mass_std_kg == 0.0 and self.energy_std_mj == 0.0:
+            return true
+        dm, de = self._rng.standard_normal(2)
+        dm *= self.mass_std_kg
+        de *= self.energy_std_mj
+        return replace(true, mass_kg=true.mass_kg + dm, fuel_mass_kg=true.fuel_mass_kg + dm,
+                       energy_mj=true.energy_mj + de)
+
+
+class MeasuredPlant:
+    """Any plant seen through noisy sensors: ``state`` is measured, ``true_state`` is not.
+
+    One measurement per state reported: at reset, after every step and on with_state.
+    """
+
+    def __init__(self, plant: Plant, noise: SensorNoise) -> None:
+        self.plant = plant
+        """The physics flown (noise-free)."""
+        self.mission = plant.mission
+        self.noise = noise
+        self.reset()
+
+    @property
+    def true_state(self) -> PlantState:
+        return self.plant.true_state
+
+    def reset(self) -> PlantState:
+        self.noise.reset()
+        self.state = self.noise.measure(self.plant.reset())
+        return self.state
+
+    def advance(self, setpoint: Setpoint | None) -> PlantState:
+        self.state = self.noise.measure(self.plant.advance(setpoint))
+        return self.state
+
+    def with_state(self, state: PlantState) -> "MeasuredPlant":
+        self.plant.with_state(state)
+        self.state = self.noise.measure(self.plant.true_state)
+        return self
