@@ -28,5 +28,5 @@ plant_sim:
 
     # sensors (the measured state published; the truth is flown)
     mass_noise_std: 0.0         # kg, on mass and fuel mass
-    energy_noise_std: 0.0       # MJ per system, on the battery energy
+    energy_noise_std: 0.0       # J per system, on the battery energy
     seed: 0

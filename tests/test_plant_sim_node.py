@@ -32,6 +32,7 @@ from hybrid_em import battery  # noqa: E402
 from hybrid_em.mission import Mission  # noqa: E402
 from hybrid_em.params import ConfigError, load_scenario  # noqa: E402
 from hybrid_em.plant import PlantSettings, PredictionModelPlant, make_plant  # noqa: E402
+from hybrid_em.plant.stepping import SteppingSettings  # noqa: E402
 from hybrid_em.result import SolveResult, SolverStatus  # noqa: E402
 from hybrid_em.setpoint import Setpoint  # noqa: E402
 from hybrid_em.solvers.baselines import cdcs_plan  # noqa: E402
@@ -247,12 +248,13 @@ def test_parameters_from_the_config_file(ros_context) -> None:
             if name not in ("sample_interval", "physics", "drag_error", "seed"):
                 assert node.get_parameter(name).value == value, name
         assert node.config.sample_interval_s == 120.0 and node.mission.n_steps == 30
-        settings = node.config.plant_settings()
-        assert settings == PlantSettings(physics="point_mass", drag_error=0.03, seed=7)
+        assert node.config.plant == PlantSettings(physics="point_mass", drag_error=0.03, seed=7)
+        assert node.config.stepping == SteppingSettings()          # the file's are the defaults
         assert type(node.plant).__name__ == "PointMassPlant"
         descriptor = node.describe_parameter("setpoint_timeout")
         assert "(s)" in descriptor.description and descriptor.floating_point_range
         assert node.describe_parameter("physics").read_only
+        assert node.describe_parameter("energy_noise_std").description.endswith("(J)")
     finally:
         node.destroy_node()
 
@@ -265,12 +267,13 @@ def test_out_of_range_and_read_only_values_are_refused(ros_context) -> None:
                             ("physics", "point_mass"), ("max_steps", 3)):
             result = node.set_parameters([Parameter(name, value=value)])[0]
             assert not result.successful, (name, value)
-        assert node.config.setpoint_timeout_s == 10.0
+        assert node.config.stepping.setpoint_timeout_s == 10.0
         result = node.set_parameters([Parameter("setpoint_timeout", value=2.5),
                                       Parameter("timeout_policy", value="battery_idle")])
         assert all(r.successful for r in result)
-        assert node.config.setpoint_timeout_s == 2.5
-        assert node.config.timeout_policy == "battery_idle"
+        assert node.config.stepping.setpoint_timeout_s == 2.5
+        assert node.config.stepping.timeout_policy == "battery_idle"
+        assert node.stepper.settings == node.config.stepping        # the stepper follows
     finally:
         node.destroy_node()
 
@@ -279,8 +282,8 @@ def test_out_of_range_and_read_only_values_are_refused(ros_context) -> None:
     ("sample_interval", -5.0, InvalidParameterValueException, "sample_interval"),
     ("drag_error", 0.9, InvalidParameterValueException, "drag_error"),
     ("seed", -1, InvalidParameterValueException, "seed"),
-    ("timeout_policy", "retry", InvalidParameterValueException, "timeout_policy"),
-    ("physics", "rigid_body", InvalidParameterValueException, "physics"),
+    ("timeout_policy", "retry", ConfigError, "timeout_policy"),   # choices: the core's check
+    ("physics", "rigid_body", ConfigError, "physics"),
     ("drag_error", 0.03, ConfigError, "drag_error"),       # mismatch needs point_mass
     ("params_set", "/nonexistent/set.yaml", ConfigError, "file not found"),
 ])
@@ -296,7 +299,7 @@ def test_bad_overrides_raise_at_declaration(ros_context, name: str, value: objec
 def test_point_mass_with_noise_publishes_the_cores_measured_states(
         ros_context, ros_executor) -> None:
     overrides = {"physics": "point_mass", "drag_error": 0.03, "mass_noise_std": 5.0,
-                 "energy_noise_std": 1.0, "seed": 11, "max_steps": 3}
+                 "energy_noise_std": 1e6, "seed": 11, "max_steps": 3}
     node, manager = _setup(ros_context, ros_executor,
                            answer=lambda m: _setpoint_msg(m.step, 1.0), **overrides)
     assert spin_until(ros_executor, lambda: manager.final() is not None, 10.0)
