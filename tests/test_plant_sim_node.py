@@ -1,7 +1,9 @@
 """plant_sim node: publishes state 0 and /clock, advances once per setpoint in lockstep, applies
 the timeout policy, rejects NaN setpoints holding the last valid one, takes its parameters from
 config/plant_sim.yaml and refuses bad ones, free-runs on sim time, flies a whole short mission
-exactly as the prediction-model plant does, and ends cleanly on SIGTERM."""
+exactly as the prediction-model plant does, and ends cleanly on SIGTERM. The stepping policy in
+detail (every timeout policy, the free-running schedule, setpoint edge cases) is tested without
+DDS in tests/test_plant_stepping.py."""
 
 from __future__ import annotations
 
@@ -195,10 +197,9 @@ def test_whole_lockstep_flight_matches_the_prediction_model(ros_context, ros_exe
     assert not spin_until(ros_executor, lambda: len(manager.states) > count, 0.3)
 
 
-@pytest.mark.parametrize("policy, held_power_mw", [("hold_last", 1.0), ("battery_idle", 0.0)])
-def test_timeout_policy_applies_after_setpoint_timeout(ros_context, ros_executor, policy: str,
-                                                       held_power_mw: float) -> None:
-    timeout = 0.3
+def test_timeout_policy_applies_after_setpoint_timeout(ros_context, ros_executor) -> None:
+    """Over DDS with one policy; both policies are tests/test_plant_stepping.py's."""
+    timeout, policy, held_power_mw = 0.3, "hold_last", 1.0
     node, manager = _setup(ros_context, ros_executor, setpoint_timeout=timeout,
                            timeout_policy=policy)
     assert spin_until(ros_executor, lambda: manager.has(0), 10.0)
