@@ -164,7 +164,8 @@ def _chunk_bytes(chunk: Any) -> Any:
     return BytesIO(chunk.data)
 
 
-def _keep(out: _Recovered, record: Any, schema: type, channel: type, message: type) -> None:
+def _keep(out: _Recovered, record: Any, schema: type[Any], channel: type[Any],
+          message: type[Any]) -> None:
     if isinstance(record, schema):
         out.schemas[record.id] = record
     elif isinstance(record, channel):
