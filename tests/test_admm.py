@@ -3,19 +3,37 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
+from collections.abc import Sequence
 
 import numpy as np
 import pytest
 
 from hybrid_em.mission import Mission
 from hybrid_em.params import ModelOptions, PowertrainParams, Scenario
+from hybrid_em.program import HorizonProgram
 from hybrid_em.result import SolverStatus
 from hybrid_em.solvers import admm_kernel as kernel
 from hybrid_em.solvers.admm import AdmmSettings, solve_admm, solve_admm_with_state
 from hybrid_em.solvers.oracle import solve_oracle
-from hybrid_em.studies.instances import random_program
+from hybrid_em.studies.instances import (
+    SAMPLE_INTERVALS_S,
+    held_out_program,
+    oracle_feasible,
+    random_program,
+)
 
+ARCHS = ("parallel", "series")
+TUNED_SEED = 20261213
 N_INSTANCES = 200
+"""Instances drawn from the tuning set (instances.random_program), architectures alternating."""
+N_QUICK = 30
+"""The first N_QUICK of them run by default, the rest are marked slow (`make test` runs both)."""
+HELD_OUT_SEED = 4590
+HELD_OUT_DELTAS_S = (45.0, 90.0)
+"""Sample intervals outside the tuning set (instances.held_out_program), in the quick set."""
+HELD_OUT_PER_CASE = 2
+"""Held-out instances per (delta, architecture)."""
 FUEL_RTOL = 1e-5
 ENERGY_TOL_MJ = 1e-6
 
@@ -43,17 +61,37 @@ def _assert_dynamics_and_bounds(program, result) -> None:  # type: ignore[no-unt
     assert result.fuel_kg == pytest.approx(step * float(np.sum(result.fuel_rate_kg_s)), rel=1e-12)
 
 
-def test_admm_matches_oracle_on_random_instances() -> None:
-    rng = np.random.default_rng(20261213)
+@functools.cache
+def _tuned_instances() -> tuple[HorizonProgram, ...]:
+    """The seeded draw of N_INSTANCES tuning-set programs, in order (the split keeps it)."""
+    rng = np.random.default_rng(TUNED_SEED)
+    return tuple(random_program(rng, architecture=ARCHS[i % 2]) for i in range(N_INSTANCES))
+
+
+@functools.cache
+def _held_out_instances() -> tuple[HorizonProgram, ...]:
+    """HELD_OUT_PER_CASE feasible held-out programs per delta in HELD_OUT_DELTAS_S and
+    architecture: the generator's own draws, keeping those with the wanted delta."""
+    rng = np.random.default_rng(HELD_OUT_SEED)
+    out = []
+    for delta in HELD_OUT_DELTAS_S:
+        def wanted(program: HorizonProgram, delta: float = delta) -> bool:
+            return program.delta == delta and oracle_feasible(program)
+
+        for arch in ARCHS:
+            out += [held_out_program(rng, arch, feasible=wanted, max_tries=400)
+                    for _ in range(HELD_OUT_PER_CASE)]
+    return tuple(out)
+
+
+def _assert_matches_oracle(programs: Sequence[HorizonProgram], label: str) -> None:
+    """ADMM optimal (or trivial) within FUEL_RTOL of the oracle, certified, feasible."""
     worst = 0.0
-    archs = {"parallel": 0, "series": 0}
-    deltas: set[float] = set()
-    for i in range(N_INSTANCES):
-        program = random_program(rng, architecture=("parallel", "series")[i % 2])
+    for i, program in enumerate(programs):
         oracle = solve_oracle(program)
         res = solve_admm(program)
-        assert oracle.status == SolverStatus.OPTIMAL, oracle.message
-        where = f"instance {i} ({program.architecture}, delta={program.delta})"
+        where = f"{label} instance {i} ({program.architecture}, delta={program.delta})"
+        assert oracle.status == SolverStatus.OPTIMAL, f"{where}: {oracle.message}"
         assert res.status in (SolverStatus.OPTIMAL, SolverStatus.TRIVIAL), (
             f"{where}: {res.status.label}: {res.message}")
         rel = abs(res.fuel_kg - oracle.fuel_kg) / oracle.fuel_kg
@@ -68,11 +106,37 @@ def test_admm_matches_oracle_on_random_instances() -> None:
         # Re-simulating ADMM's P_b forward gives the same fuel.
         assert program.simulate(res.battery_power_mw).fuel_kg == pytest.approx(res.fuel_kg,
                                                                                rel=1e-12)
-        archs[program.architecture] += 1
-        deltas.add(program.delta)
-    assert archs["parallel"] == archs["series"] == N_INSTANCES // 2
-    assert deltas == {10.0, 30.0, 60.0, 120.0}
-    print(f"worst relative fuel difference ADMM vs oracle over {N_INSTANCES}: {worst:.2e}")
+    print(f"worst relative fuel difference ADMM vs oracle over {len(programs)} {label} "
+          f"instances: {worst:.2e}")
+
+
+def test_random_instances_cover_both_architectures_and_every_delta() -> None:
+    """The draw the sweep runs on, and its quick part alone, span the tuning set."""
+    programs = _tuned_instances()
+    for part in (programs, programs[:N_QUICK]):
+        archs = [p.architecture for p in part]
+        assert archs.count("parallel") == archs.count("series") == len(part) // 2
+        assert {p.delta for p in part} == set(SAMPLE_INTERVALS_S)
+    held_out = _held_out_instances()
+    assert [(p.delta, p.architecture) for p in held_out] == [
+        (d, a) for d in HELD_OUT_DELTAS_S for a in ARCHS for _ in range(HELD_OUT_PER_CASE)]
+    assert not set(HELD_OUT_DELTAS_S) & set(SAMPLE_INTERVALS_S)
+
+
+def test_admm_matches_oracle_on_random_instances() -> None:
+    """The quick part of the sweep: the first N_QUICK tuning-set instances."""
+    _assert_matches_oracle(_tuned_instances()[:N_QUICK], "tuning-set")
+
+
+@pytest.mark.slow
+def test_admm_matches_oracle_on_the_rest_of_the_random_instances() -> None:
+    _assert_matches_oracle(_tuned_instances()[N_QUICK:], "tuning-set (rest)")
+
+
+def test_admm_matches_oracle_on_held_out_sample_intervals() -> None:
+    """delta = 45 s and 90 s, outside the tuning set (with its wider draws: saturating gas
+    turbine, windmilling)."""
+    _assert_matches_oracle(_held_out_instances(), "held-out")
 
 
 @pytest.mark.parametrize("architecture", ["parallel", "series"])

@@ -8,6 +8,7 @@ key (as a dotted path), the offending value and the rule it breaks.
 from __future__ import annotations
 
 import dataclasses
+import importlib.resources
 import math
 import os
 import types
@@ -334,15 +335,48 @@ def _coerce(hint: Any, value: Any, key: str) -> Any:
     raise ConfigError(f"{key}: unsupported type {hint}")  # pragma: no cover
 
 
+PARAMETER_SETS = {"paper": "params_paper.yaml", "authors-code": "params_authors_code.yaml"}
+
+CONFIG_PACKAGE_DIR = "config"
+"""The core's YAML files (parameter sets, flight plan, solver settings): package data of
+``hybrid_em``, listed in pyproject's [tool.setuptools.package-data]."""
+
+
+def packaged_config_dir() -> Path:
+    """The YAML directory shipped inside the installed ``hybrid_em`` package."""
+    found = importlib.resources.files("hybrid_em") / CONFIG_PACKAGE_DIR
+    if not isinstance(found, Path) or not found.is_dir():
+        # A zipped install would give a Traversable without a directory on disk.
+        raise ConfigError(f"hybrid_em/{CONFIG_PACKAGE_DIR}={found!r}: must be a directory "
+                          "on disk (the package's data files are missing or zipped)")
+    return found
+
+
+def _checkout_config_dir(packaged: Path) -> Path | None:
+    """The repository's config/ when this package runs from a source checkout (src/hybrid_em,
+    an editable install) and that directory links to this package's own files; it also holds
+    the ROS nodes' parameter files, which the flight launcher looks for beside the core's.
+    None otherwise (an installed wheel)."""
+    probe = PARAMETER_SETS["paper"]
+    mine = (packaged / probe).resolve()
+    if len(mine.parents) < 4:
+        return None
+    candidate = mine.parents[3] / "config"  # <root>/src/hybrid_em/config/<probe>
+    try:
+        linked = (candidate / probe).resolve(strict=True)
+    except OSError:
+        return None
+    return candidate if linked == mine else None
+
+
 def config_dir() -> Path:
-    """The YAML directory: $HYBRID_EM_CONFIG_DIR, else the repository's config/."""
+    """The YAML directory: $HYBRID_EM_CONFIG_DIR; else, in a source checkout, the repository's
+    config/ (whose core files link to the package's); else the package's own data directory."""
     env = os.environ.get("HYBRID_EM_CONFIG_DIR")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[2] / "config"
-
-
-PARAMETER_SETS = {"paper": "params_paper.yaml", "authors-code": "params_authors_code.yaml"}
+    packaged = packaged_config_dir()
+    return _checkout_config_dir(packaged) or packaged
 
 
 def load_yaml(path: str | Path) -> Any:

@@ -1,0 +1,26 @@
+# Solver settings of the shrinking-horizon MPC (hybrid_em.mpc.MpcSettings) and its ADMM
+# (hybrid_em.solvers.admm.AdmmSettings). Load with hybrid_em.mpc.load_mpc_settings("config/solver.yaml").
+# Unknown keys and out-of-range values are errors naming the key.
+solver: admm                  # admm | oracle | constant_mass
+warm_start: true              # start each step from the previous solution shifted by one
+fallback_solver: oracle       # oracle | none: tried when the primary solve is unusable
+accept_max_iterations: true   # use an iteration-limited plan if its repaired version is feasible
+energy_reserve_mj: 0.0        # plan against E_low + reserve (noise, model mismatch), per system
+admm:
+  eps_abs: 0.0
+  eps_gap: 1.0e-5             # certified stop: (fuel - Lagrangian bound) / bound; 0 switches it off
+  gap_interval: 40            # iterations between evaluations of the bound (and at every check once the fuel settles)
+  eps_rel: 1.0e-6             # residual rule (fall-back); the paper used 5e-6 with its own normalisers
+  max_iterations: 20000
+  check_interval: 10          # residuals every 10 iterations
+  penalty_update_interval: 20 # F_sigma; 0 switches the adaptive rule off
+  tau_max: 2.0                # as in the authors' code
+  mu: 5.0                     # as in the authors' code
+  sigma_range: 1000.0         # adapted penalties stay within [1/1000, 1000] x their start
+  penalty_scaling: scaled     # scaled | paper | authors-code
+  penalty_weights: null       # per architecture (hybrid_em.solvers.admm.DEFAULT_WEIGHTS); or five numbers
+  newton_steps: 2             # one step stalls near 1e-4 (errata)
+  over_relaxation: 1.6
+  repair: true
+  stall_window: 2000
+  stall_tolerance: 1.0e-9
