@@ -165,7 +165,7 @@ def test_kernel_fuel_rate_matches_program() -> None:
             want = program.fuel_rate_terms(m, pb)
             got = np.array([kernel.fphi_terms(model, i, m[i], pb[i])
                             for i in range(program.horizon)]).T
-            for w, g in zip(want, got):
+            for w, g in zip(want, got, strict=True):
                 np.testing.assert_allclose(g, w, rtol=1e-10, atol=1e-14)
 
 

@@ -1,8 +1,10 @@
-"""House style as a test: ruff (pyflakes and pycodestyle at 99 columns) on every package and
-mypy on the core. Skipped only where the tools are not installed (make test installs both)."""
+"""House style as a test: ruff (the rules in RUFF_RULES at 99 columns, for the oldest Python the
+project supports) on every package and mypy on the core. Skipped only where the tools are not
+installed (make test installs both)."""
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 import sys
@@ -12,6 +14,16 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PYTHON_TREES = ["src", "tests", "hybrid_em_node", "plant_sim", "studies"]
+RUFF_RULES = ("E", "F", "W", "I")
+"""pycodestyle, pyflakes, import sorting. Next: B, UP, SIM (bugbear, pyupgrade, simplify)."""
+
+
+def _target_version() -> str:
+    """ruff's target from pyproject's requires-python (">=3.10" -> "py310")."""
+    text = (ROOT / "pyproject.toml").read_text(encoding="utf-8")
+    found = re.search(r'^requires-python\s*=\s*">=\s*3\.(\d+)', text, re.MULTILINE)
+    assert found, "pyproject.toml: requires-python must read \">=3.N\""
+    return f"py3{found.group(1)}"
 
 
 def _tool(name: str) -> str:
@@ -24,8 +36,9 @@ def _tool(name: str) -> str:
 
 def test_ruff_clean() -> None:
     proc = subprocess.run(
-        [_tool("ruff"), "check", "--isolated", "--line-length", "99", "--select", "E,F,W",
-         "--no-cache", *PYTHON_TREES], cwd=ROOT, capture_output=True, text=True, timeout=120)
+        [_tool("ruff"), "check", "--isolated", "--line-length", "99", "--target-version",
+         _target_version(), "--select", ",".join(RUFF_RULES), "--no-cache", *PYTHON_TREES],
+        cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 

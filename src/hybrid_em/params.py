@@ -13,9 +13,10 @@ import math
 import os
 import types
 import typing
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, Mapping, TypeVar
+from typing import Any, Literal, TypeVar
 
 import yaml
 
@@ -311,7 +312,8 @@ def _coerce(hint: Any, value: Any, key: str) -> Any:
             return tuple(_coerce(args[0], v, f"{key}[{i}]") for i, v in enumerate(value))
         if len(value) != len(args):
             _fail(key, value, f"must have {len(args)} elements")
-        return tuple(_coerce(a, v, f"{key}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+        pairs = zip(args, value, strict=True)
+        return tuple(_coerce(a, v, f"{key}[{i}]") for i, (a, v) in enumerate(pairs))
     if hint is bool:
         if not isinstance(value, bool):
             _fail(key, value, "must be true or false")
