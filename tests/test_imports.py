@@ -18,14 +18,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src"
 CORE = "hybrid_em"
-ROS_TOP_LEVEL = ("rclpy", "rosbags", "rosidl", "rcl_interfaces", "builtin_interfaces",
-                 "ament_index_python", "launch", "launch_ros", "mcap_ros2", "rosbag2_py")
-"""Top-level names of ROS packages, beside everything ending in ``_msgs`` (or ``_srvs``)."""
-KNOWN_LAZY_EDGES = {("hybrid_em.plant.base", "hybrid_em.plant.point_mass")}
-"""Function-level imports that close a cycle and are left out of the graph until they go:
-``plant.base.make_plant`` imports ``point_mass``, which imports ``base`` (due to go with the
-split of plant/ into modules). The test fails once such an edge is gone from the sources, so
-that it is dropped from here too."""
+ROS_TOP_LEVEL = ("rclpy", "rosidl", "rcl_interfaces", "builtin_interfaces",
+                 "ament_index_python", "launch", "launch_ros", "rosbag2_py")
+"""Top-level names of ROS packages, beside everything ending in ``_msgs`` (or ``_srvs``).
+``rosbags`` and ``mcap`` are not among them: pure-Python libraries of the bag format (no ROS
+runtime), which the core uses lazily to write, repair and read bags."""
+KNOWN_LAZY_EDGES: set[tuple[str, str]] = set()
+"""Function-level imports that close a cycle and are left out of the graph until they go (none
+now). The test fails once such an edge is gone from the sources, so that it is dropped from
+here too."""
 
 
 def _is_ros(name: str) -> bool:
