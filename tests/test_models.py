@@ -123,3 +123,40 @@ def test_authors_code_cruise_angle_of_attack() -> None:
         m = Mission(sc)
         alpha = angle_of_attack_deg(sc.aircraft, sc.options, m.profile, 41000.0)[25]
         assert alpha == pytest.approx(expected, abs=0.35)
+
+
+@pytest.mark.parametrize("architecture", ["parallel", "series"])
+def test_tail_equals_a_fully_validated_program(architecture: str) -> None:
+    """The shrinking-horizon program re-checks only the state's rules; it is field for field
+    the program a full validation builds, and a bad state is still refused."""
+    import dataclasses
+
+    from hybrid_em.program import HorizonProgram, ProgramError
+
+    program = Mission(_paper(architecture)).program
+    for k in (0, 1, 17, program.horizon - 1):
+        tail = program.tail(k, 40_000.0 - k, 1000.0)
+        full = HorizonProgram(**{f.name: getattr(tail, f.name)
+                                 for f in dataclasses.fields(HorizonProgram)})
+        for f in dataclasses.fields(HorizonProgram):
+            a, b = getattr(tail, f.name), getattr(full, f.name)
+            if dataclasses.is_dataclass(a):
+                for g in dataclasses.fields(a):
+                    assert np.array_equal(getattr(a, g.name), getattr(b, g.name)), f.name
+            else:
+                assert a == b, f.name
+        assert np.array_equal(tail.bounds.battery_power_up_mw, full.bounds.battery_power_up_mw)
+    for mass, energy, words in ((float("nan"), 1000.0, "initial_mass_kg"),
+                                (-1.0, 1000.0, "initial_mass_kg"),
+                                (40_000.0, -5.0, "initial_energy_mj"),
+                                (4e6, 1000.0, "exceeds what the gas turbine")):
+        with pytest.raises(ProgramError, match=words):
+            program.tail(3, mass, energy)
+    with pytest.raises(ProgramError, match="step=60"):
+        program.tail(program.horizon, 40_000.0, 1000.0)
+
+
+def _paper(architecture: str) -> Scenario:
+    from hybrid_em.params import load_scenario
+
+    return load_scenario("paper", architecture=architecture)

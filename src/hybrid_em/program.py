@@ -135,13 +135,10 @@ class HorizonProgram:
         if self.n_systems < 1:
             bad("n_systems", self.n_systems, "must be >= 1")
         for key, value in (("sample_interval_s", self.sample_interval_s),
-                           ("initial_mass_kg", self.initial_mass_kg),
                            ("battery.open_circuit_voltage_v", self.voltage_v),
                            ("battery.resistance_ohm", self.resistance_ohm)):
             if not (math.isfinite(value) and value > 0):
                 bad(key, value, "must be a finite number > 0")
-        if not math.isfinite(self.initial_energy_mj) or self.initial_energy_mj < 0:
-            bad("initial_energy_mj", self.initial_energy_mj, "must be a finite number >= 0")
         lo, up = self.energy_bounds_mj
         if not (math.isfinite(lo) and math.isfinite(up)) or lo > up or lo < 0:
             bad("energy_bounds_mj", [lo, up], "must be finite with 0 <= E_low <= E_up")
@@ -198,6 +195,19 @@ class HorizonProgram:
         if np.any(bnd.fuel_rate_low_kg_s > bnd.fuel_rate_up_kg_s + 1e-12):
             bad("gas_turbine_power_bounds_mw", list(self.gas_turbine_power_bounds_mw),
                 "upper bound lies below the gas turbine's effective minimum")
+        self._validate_state()
+
+    def _validate_state(self) -> None:
+        """The rules that depend on the initial state (all a shrinking horizon can change)."""
+        def bad(key: str, value: object, rule: str) -> None:
+            raise ProgramError(f"{key}={value!r}: {rule}")
+
+        if not (math.isfinite(self.initial_mass_kg) and self.initial_mass_kg > 0):
+            bad("initial_mass_kg", self.initial_mass_kg, "must be a finite number > 0")
+        if not math.isfinite(self.initial_energy_mj) or self.initial_energy_mj < 0:
+            bad("initial_energy_mj", self.initial_energy_mj, "must be a finite number >= 0")
+        n = self.horizon
+        bnd = self.bounds
         # Demand that cannot be met even with the battery flat out and the turbine at maximum.
         phi_min = self.fuel_rate(np.full(n, self.initial_mass_kg), bnd.battery_power_up_mw)
         worst = int(np.argmax(phi_min - bnd.fuel_rate_up_kg_s))
@@ -404,6 +414,17 @@ class HorizonProgram:
 
         motor = QuadraticMap(cut(self.motor_map.c0), cut(self.motor_map.c1),
                              cut(self.motor_map.c2))
-        return dataclasses.replace(
-            self, drive=self.drive[k:], motor_map=motor, initial_mass_kg=initial_mass_kg,
-            initial_energy_mj=initial_energy_mj, step_offset=self.step_offset + k)
+        if not 0 <= k < self.horizon:
+            raise ProgramError(f"step={k}: must be in [0, {self.horizon - 1}]")
+        # The parent passed every rule that does not depend on the state (a slice of valid
+        # arrays is valid): only the state's rules are checked again, which makes a
+        # shrinking-horizon step several times cheaper than a full validation.
+        changes = {"drive": self.drive[k:], "motor_map": motor,
+                   "initial_mass_kg": float(initial_mass_kg),
+                   "initial_energy_mj": float(initial_energy_mj),
+                   "step_offset": self.step_offset + k}
+        child = object.__new__(HorizonProgram)
+        for f in dataclasses.fields(self):
+            object.__setattr__(child, f.name, changes.get(f.name, getattr(self, f.name)))
+        child._validate_state()
+        return child
