@@ -7,11 +7,14 @@ energy_manager:
     params_set: paper           # 'paper', 'authors-code' or the path of a scenario YAML
     architecture: parallel      # 'parallel' or 'series'
     sample_interval: 60.0       # delta (s)
-    # planner (settable at run time; applied from the next step on)
-    solver: admm                # 'admm', 'oracle' or 'constant_mass'
-    eps_rel: 1.0e-6             # ADMM relative residual tolerance (1)
-    max_iterations: 20000       # ADMM iteration limit per solve
-    penalty_update_interval: 20 # ADMM iterations between penalty updates; 0 = off
-    warm_start: true            # warm-start ADMM from the previous step's iterate
-    fallback_solver: oracle     # 'oracle' or 'none'
-    energy_reserve: 0.0         # battery energy per system kept above E_low when planning (J)
+    solver_config: ""           # MPC/ADMM settings file; empty: the package's solver.yaml
+    autostart: true             # configure and activate at start-up (no lifecycle transitions)
+    # Planner settings come from solver_config (config/solver.yaml). A parameter given here,
+    # with -p or set at run time overrides that file's key; one left out does not, e.g.
+    #   solver: admm                # 'admm', 'oracle' or 'constant_mass'  (solver)
+    #   eps_rel: 1.0e-6             # ADMM relative residual tolerance     (admm.eps_rel)
+    #   max_iterations: 20000       # ADMM iteration limit per solve       (admm.max_iterations)
+    #   penalty_update_interval: 20 # 0 = off                 (admm.penalty_update_interval)
+    #   warm_start: true            #                                      (warm_start)
+    #   fallback_solver: oracle     # 'oracle' or 'none'                   (fallback_solver)
+    #   energy_reserve: 0.0         # per system, J                        (energy_reserve_mj, MJ)

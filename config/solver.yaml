@@ -1,5 +1,6 @@
 # Solver settings of the shrinking-horizon MPC (hybrid_em.mpc.MpcSettings) and its ADMM
 # (hybrid_em.solvers.admm.AdmmSettings). Load with hybrid_em.mpc.load_mpc_settings("config/solver.yaml").
+# The energy_manager node reads this file (its parameter solver_config); its ROS parameters override keys.
 # Unknown keys and out-of-range values are errors naming the key.
 solver: admm                  # admm | oracle | constant_mass
 warm_start: true              # start each step from the previous solution shifted by one

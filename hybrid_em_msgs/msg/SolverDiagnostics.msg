@@ -1,24 +1,33 @@
-# Outcome of one energy-management solve. Status values mirror the core library's status enum.
+# Outcome of one energy-management step: the solver's status (the values mirror the core
+# library's hybrid_em.result.SolverStatus) and where the applied plan came from (source, the
+# values mirror hybrid_em.result.PlanSource).
 
-uint8 STATUS_OPTIMAL=0          # solved to the requested tolerance
-uint8 STATUS_TRIVIAL=1          # nothing to optimise (e.g. empty or fixed horizon)
+uint8 STATUS_OPTIMAL=0          # converged (ADMM's certified gap or residual rule, Clarabel optimal)
+uint8 STATUS_TRIVIAL=1          # battery at its upper power bound throughout is feasible: optimal without iterating
 uint8 STATUS_MAX_ITERATIONS=2   # iteration limit reached before convergence
-uint8 STATUS_INFEASIBLE=3       # problem found infeasible
-uint8 STATUS_ERROR=4            # solver failed
-uint8 STATUS_INACCURATE=5       # solved, but only to a reduced accuracy
+uint8 STATUS_INFEASIBLE=3       # no feasible plan, or the plan breaks a bound once re-simulated
+uint8 STATUS_ERROR=4            # the solve failed, or was not made: the measured state was refused
+uint8 STATUS_INACCURATE=5       # the solver's own reduced-accuracy stop (Clarabel inaccurate, ADMM stall)
+
+uint8 SOURCE_SOLVER=0           # the applied plan is this step's solve
+uint8 SOURCE_HELD=1             # the last valid plan, shifted to this step
+uint8 SOURCE_FALLBACK=2         # the fallback solver's plan (the oracle)
+uint8 SOURCE_IDLE=3             # the safe default: battery idle, gas turbine alone
+uint8 SOURCE_NONE=4             # no plan: no setpoint sent for this step
 
 std_msgs/Header header
 uint32 step                 # plant step the solve was made for (1)
-string solver               # solver name
+string solver               # the primary solver's name; empty if no solve was made
 uint8 status                # STATUS_* constant (1)
-string message              # solver's status message
+uint8 source                # SOURCE_* constant (1)
+string message              # solver's status message, or why the measured state was refused
 uint32 iterations           # iterations used (1)
 float64 primal_residual     # final primal residual (problem units)
 float64 dual_residual       # final dual residual (problem units)
 float64 solve_time          # wall-clock solve time (s)
-uint32 horizon_length       # number of samples in the horizon (1)
+uint32 horizon_length       # number of samples in the applied plan's horizon (1)
 float64 predicted_fuel      # fuel predicted to be burnt over the horizon, whole aircraft (kg)
 float64 lower_bound         # certified lower bound on the horizon's optimal fuel (kg); 0 if none
 float64 duality_gap         # plan's distance to optimal at most, predicted_fuel - lower_bound (kg)
-bool fallback               # true if the setpoint came from a fallback rule, not this solve
-string fallback_reason      # why the fallback was used; empty when fallback is false
+bool fallback               # true if source is not SOURCE_SOLVER
+string fallback_reason      # why the plan is not this step's solve; empty when fallback is false

@@ -1,12 +1,17 @@
 """Parameter specifications of the hybrid-em nodes: one table per node, declared in one place.
 
-A :class:`ParamSpec` carries the default, a description with units, a numeric range or a set of
-string choices, and whether the parameter is structural (``read_only``: fixed once the node is
-up). :func:`declare` turns a table into ``declare_parameter`` calls with ``ParameterDescriptor``s
-(rclpy then enforces ranges and read-only itself), and :func:`check` is the shared part of an
-on-set callback: it refuses unknown choices and out-of-range numbers with a reason naming the
-parameter, so a bad value is refused whether it comes from a params file, ``-p`` or a
-``set_parameters`` call.
+A :class:`ParamSpec` carries the default (or none: the parameter is then declared with its type
+only and stays unset until given), a description with units, a numeric range or a set of string
+choices, and whether the parameter is structural (``read_only``: fixed once the node is up).
+:func:`declare` turns a table into ``declare_parameter`` calls with ``ParameterDescriptor``s.
+
+rclpy (Jazzy) enforces the descriptors itself, for a params file and ``-p`` at declaration
+(InvalidParameterValueException / InvalidParameterTypeException) and for ``set_parameters``
+(a refusal with a reason naming the parameter), before any on-set callback runs: numeric ranges
+(NaN and infinities included: they are out of every range), the type (no integer for a float,
+no float for an integer), and read-only. What it does not check is left here: string choices
+(:meth:`ParamSpec.problem`, checked by :func:`declare` and :func:`check`) and whether the whole
+configuration makes sense (the node's ``validate`` in :func:`on_set_result`).
 """
 
 from __future__ import annotations
@@ -25,7 +30,8 @@ class ParamSpec:
     """One ROS parameter: default, description (with units), constraints."""
 
     name: str
-    default: Value
+    default: Value | None
+    """None: declared with ``value_type`` only, and unset until a value is given."""
     description: str
     read_only: bool = False
     """Structural: only settable at start-up (params file, ``-p``, parameter_overrides)."""
@@ -37,30 +43,32 @@ class ParamSpec:
     """Allowed values of a string parameter (empty: any string)."""
     constraints: str = ""
     """Extra rule in words, shown in the descriptor (e.g. 'or a path to a YAML file')."""
+    value_type: type | None = None
+    """The type of a parameter without a default (bool, int, float or str)."""
 
     def __post_init__(self) -> None:
         if (self.low is None) != (self.high is None):
             raise ValueError(f"{self.name}: give both low and high, or neither")
-        if self.low is not None and not isinstance(self.default, (int, float)):
-            raise ValueError(f"{self.name}: a range needs a numeric default")
-        if self.choices and not isinstance(self.default, str):
-            raise ValueError(f"{self.name}: choices need a string default")
+        if (self.default is None) == (self.value_type is None):
+            raise ValueError(f"{self.name}: give a default or a value_type, not both")
+        if self.low is not None and self.kind not in (int, float):
+            raise ValueError(f"{self.name}: a range needs a numeric parameter")
+        if self.choices and self.kind is not str:
+            raise ValueError(f"{self.name}: choices need a string parameter")
+
+    @property
+    def kind(self) -> type:
+        """The parameter's type."""
+        return self.value_type if self.value_type is not None else type(self.default)
 
     def problem(self, value: Any) -> str | None:
-        """Why ``value`` is not acceptable for this parameter, or None if it is."""
-        expected = type(self.default)
-        if expected is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        if type(value) is not expected:
-            return (f"{self.name}={value!r}: must be of type {expected.__name__}")
-        if isinstance(value, float) and not math.isfinite(value):
-            return f"{self.name}={value!r}: must be finite"
-        if self.low is not None and self.high is not None and not (
-                self.low <= value <= self.high):
-            return f"{self.name}={value!r}: must be in [{self.low:g}, {self.high:g}]"
+        """Why ``value`` is not acceptable for this parameter, or None if it is: the rules
+        rclpy's descriptors do not make (see the module's docstring)."""
         if self.choices and value not in self.choices:
             allowed = ", ".join(repr(c) for c in self.choices)
             return f"{self.name}={value!r}: must be one of {allowed}"
+        if isinstance(value, float) and self.low is None and not math.isfinite(value):
+            return f"{self.name}={value!r}: must be finite"  # no range to refuse it
         return None
 
 
@@ -76,9 +84,7 @@ def descriptor(spec: ParamSpec) -> Any:
     d = ParameterDescriptor(description=spec.description, read_only=spec.read_only,
                             additional_constraints="; ".join(rules))
     if spec.low is not None and spec.high is not None:
-        if isinstance(spec.default, bool):
-            pass
-        elif isinstance(spec.default, int):
+        if spec.kind is int:
             d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
                                             step=0)]
         else:
@@ -88,9 +94,20 @@ def descriptor(spec: ParamSpec) -> Any:
 
 
 def declare(node: Any, specs: Iterable[ParamSpec]) -> None:
-    """Declare every parameter of a table on ``node`` (overrides are applied and checked)."""
+    """Declare every parameter of a table on ``node``: overrides (params file, ``-p``) are
+    applied and checked, by rclpy's descriptors and then by :meth:`ParamSpec.problem`; a bad
+    one raises rclpy's InvalidParameterValueException naming the parameter."""
+    from rclpy.exceptions import InvalidParameterValueException
+    from rclpy.parameter import Parameter
+
+    types = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER,
+             float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING}
     for spec in specs:
-        node.declare_parameter(spec.name, spec.default, descriptor(spec))
+        initial = types[spec.kind] if spec.default is None else spec.default
+        value = node.declare_parameter(spec.name, initial, descriptor(spec)).value
+        why = None if value is None else spec.problem(value)
+        if why is not None:
+            raise InvalidParameterValueException(spec.name, value, why)
 
 
 def check(specs: Sequence[ParamSpec], parameters: Iterable[Any]) -> str | None:
@@ -109,14 +126,23 @@ def check(specs: Sequence[ParamSpec], parameters: Iterable[Any]) -> str | None:
     return None
 
 
+def _value(node: Any, name: str) -> Value | None:
+    from rclpy.exceptions import ParameterUninitializedException
+
+    try:
+        return node.get_parameter(name).value
+    except ParameterUninitializedException:
+        return None
+
+
 def values(node: Any, specs: Iterable[ParamSpec],
-           changed: Iterable[Any] = ()) -> dict[str, Value]:
+           changed: Iterable[Any] = ()) -> dict[str, Value | None]:
     """Current values of a table's parameters, with ``changed`` (rclpy Parameters) on top.
 
     On-set callbacks run before the new values are stored: pass the proposed ones as
-    ``changed`` to validate the whole resulting configuration.
+    ``changed`` to validate the whole resulting configuration. An unset parameter is None.
     """
-    out: dict[str, Value] = {s.name: node.get_parameter(s.name).value for s in specs}
+    out: dict[str, Value | None] = {s.name: _value(node, s.name) for s in specs}
     for p in changed:
         if p.name in out:
             out[p.name] = p.value
@@ -124,10 +150,11 @@ def values(node: Any, specs: Iterable[ParamSpec],
 
 
 def on_set_result(node: Any, specs: Sequence[ParamSpec], parameters: Iterable[Any],
-                  declared: bool, validate: Callable[[dict[str, Value]], object]) -> Any:
+                  declared: bool, validate: Callable[[dict[str, Value | None]], object]) -> Any:
     """The SetParametersResult for an on-set callback: every value against its spec, then (once
-    the node has declared its parameters) the whole resulting configuration through
-    ``validate``, which raises ValueError to refuse it. A refusal is logged with its reason."""
+    the node has declared its parameters: ``declared``; a node that adds its callbacks after
+    declaring passes True) the whole resulting configuration through ``validate``, which raises
+    ValueError to refuse it. A refusal is logged with its reason."""
     from rcl_interfaces.msg import SetParametersResult
 
     parameters = list(parameters)

@@ -22,6 +22,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -64,6 +65,8 @@ def recorded_topics() -> list[tuple[str, Any, str, QoSProfile]]:
          "hybrid_em_msgs/msg/SolverDiagnostics", stream),
         (interfaces.PROFILE_TOPIC, GuidanceProfile, "hybrid_em_msgs/msg/GuidanceProfile",
          latched),
+        (interfaces.ROS_DIAGNOSTICS_TOPIC, DiagnosticArray,
+         "diagnostic_msgs/msg/DiagnosticArray", stream),
         (interfaces.CLOCK_TOPIC, ClockMsg, "rosgraph_msgs/msg/Clock", CLOCK_QOS),
     ]
 

@@ -4,7 +4,8 @@
 Defined behaviour when the solve does not give a usable plan: the previous plan, shifted by one
 step and re-simulated from the measured state, is held (when it is still feasible); otherwise a
 fallback solver (the oracle) is tried; otherwise the battery is left idle and the gas turbine
-carries the demand. Each decision says whether it fell back and why.
+carries the demand. Each decision says where its plan came from (:class:`PlanSource`) and why;
+its statuses stay the solvers' own.
 """
 
 from __future__ import annotations
@@ -12,18 +13,20 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from .mission import Mission
 from .params import ConfigError, from_mapping, load_yaml
 from .program import HorizonProgram, ProgramError
-from .result import SolveResult, SolverStatus
+from .result import PlanSource, SolveResult, SolverStatus
 from .setpoint import Setpoint
 from .solvers.admm import AdmmSettings, AdmmState, solve_admm_with_state
-from .solvers.plan import make_result, repair_battery_plan
+from .solvers.plan import bound_violations, make_result, repair_battery_plan
 
 PLANNERS = ("admm", "oracle", "constant_mass")
 
@@ -63,12 +66,20 @@ class MpcDecision:
     step: int
     setpoint: Setpoint
     result: SolveResult
-    """The plan over the remaining horizon (the one applied, after any fallback)."""
+    """The plan over the remaining horizon (the one applied, after any fallback). A held or
+    idle plan is no solver's: it carries the primary's status (why it is applied)."""
     primary: SolveResult
     """What the primary solver returned."""
-    fallback: bool = False
+    source: PlanSource = PlanSource.SOLVER
+    """Where ``result`` came from."""
     fallback_reason: str = ""
+    """Why the plan is not the primary solve's ('' when it is)."""
     wall_time_s: float = 0.0
+
+    @property
+    def fallback(self) -> bool:
+        """Whether the applied plan is not this step's primary solve."""
+        return self.source is not PlanSource.SOLVER
 
 
 def constant_mass_program(program: HorizonProgram) -> HorizonProgram:
@@ -80,11 +91,22 @@ def constant_mass_program(program: HorizonProgram) -> HorizonProgram:
     return dataclasses.replace(program, drive=frozen)
 
 
-def load_mpc_settings(path: str | Path) -> MpcSettings:
-    """MPC and ADMM settings from YAML (see config/solver.yaml); errors name the key."""
+def load_mpc_settings(path: str | Path,
+                      overrides: Mapping[str, Any] | None = None) -> MpcSettings:
+    """MPC and ADMM settings from YAML (see config/solver.yaml), with ``overrides`` on top: keys
+    as in the YAML, ``admm.<key>`` for the ADMM's; errors name the key."""
     data = load_yaml(path)
     if data is None:
         data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: must be a mapping of settings")
+    for key, value in (overrides or {}).items():
+        section, _, name = key.rpartition(".")
+        target = data
+        if section:
+            sub = data.get(section)
+            target = data[section] = dict(sub) if isinstance(sub, dict) else {}
+        target[name] = value
     try:
         return from_mapping(MpcSettings, data, "mpc")
     except ConfigError:
@@ -102,8 +124,11 @@ class ShrinkingHorizonMPC:
         self.reset()
 
     def reset(self) -> None:
+        """Forget the last solve and plan (a new flight)."""
         self._state: AdmmState | None = None
         self._last_plan: SolveResult | None = None
+        """The last valid plan (None after an idle one): what is held."""
+        self._last_plan_step: int | None = None
         self._last_step: int | None = None
 
     @property
@@ -136,12 +161,21 @@ class ShrinkingHorizonMPC:
                                   primal_residual=primary.primal_residual,
                                   dual_residual=primary.dual_residual,
                                   solve_time_s=primary.solve_time_s)
-        chosen, reason = self._choose(program, primary, k)
-        self._last_plan = chosen
+        chosen, source, reason = self._choose(program, primary, k)
+        valid = source is not PlanSource.IDLE and (chosen.success or source is PlanSource.HELD)
+        self._last_plan, self._last_plan_step = (chosen, k) if valid else (None, None)
         self._last_step = k
         setpoint = Setpoint.from_result(chosen, k)
-        return MpcDecision(k, setpoint, chosen, primary, fallback=bool(reason),
-                           fallback_reason=reason, wall_time_s=time.perf_counter() - t0)
+        return MpcDecision(k, setpoint, chosen, primary, source=source, fallback_reason=reason,
+                           wall_time_s=time.perf_counter() - t0)
+
+    def plan_for(self, k: int) -> SolveResult | None:
+        """The last valid plan as seen from step k (its first ``k - step`` steps dropped), or
+        None if there is none or it does not reach step k; not re-simulated."""
+        plan, at = self._last_plan, self._last_plan_step
+        if plan is None or at is None or not 0 <= k - at < plan.horizon:
+            return None
+        return plan_tail(plan, k - at)
 
     # ------------------------------------------------------------------ internals
 
@@ -160,46 +194,58 @@ class ShrinkingHorizonMPC:
         return outcome.result
 
     def _choose(self, program: HorizonProgram, primary: SolveResult,
-                k: int) -> tuple[SolveResult, str]:
+                k: int) -> tuple[SolveResult, PlanSource, str]:
         if primary.success:
-            return primary, ""
+            return primary, PlanSource.SOLVER, ""
         if (primary.status == SolverStatus.MAX_ITERATIONS and self.settings.accept_max_iterations
                 and primary.horizon == program.horizon):
-            return primary, ""
+            return primary, PlanSource.SOLVER, ""
         why = f"{primary.solver} {primary.status.label}: {primary.message}"
-        held = self._held_plan(program, k)
+        held = self._held_plan(program, k, primary.status)
         if held is not None:
-            return held, f"{why}; holding the previous plan"
+            return held, PlanSource.HELD, f"{why}; holding the previous plan"
         if self.settings.fallback_solver == "oracle" and not primary.solver.startswith("oracle"):
             from .solvers.oracle import solve_oracle
 
             alt = solve_oracle(program)
             if alt.success:
-                return alt, f"{why}; fell back to {alt.solver}"
-        idle = battery_idle_result(program, why)
-        return idle, f"{why}; battery idle, gas turbine alone"
+                return alt, PlanSource.FALLBACK, f"{why}; fell back to {alt.solver}"
+        idle = battery_idle_result(program, why, primary.status)
+        return idle, PlanSource.IDLE, f"{why}; battery idle, gas turbine alone"
 
-    def _held_plan(self, program: HorizonProgram, k: int) -> SolveResult | None:
-        last = self._last_plan
-        if last is None or self._last_step is None or not last.success:
+    def _held_plan(self, program: HorizonProgram, k: int,
+                   status: SolverStatus) -> SolveResult | None:
+        """The last valid plan from step k, repaired and re-simulated from the measured state;
+        None unless it covers exactly the remaining horizon and stays within every bound."""
+        tail, at = self.plan_for(k), self._last_plan_step
+        if tail is None or at is None or k == at or tail.horizon != program.horizon:
             return None
-        shift = k - self._last_step
-        if shift < 1 or last.horizon - shift != program.horizon:
+        traj = program.simulate(repair_battery_plan(program, tail.battery_power_mw))
+        if bound_violations(traj):
             return None
-        plan = repair_battery_plan(program, last.battery_power_mw[shift:])
-        held = make_result(program, "held-plan", SolverStatus.INACCURATE,
-                           f"previous plan shifted by {shift}", plan)
-        return held if held.success else None
+        return make_result(program, "held-plan", status, f"previous plan shifted by {k - at}",
+                           traj.battery_power_mw, trajectory=traj)
 
 
-def battery_idle_result(program: HorizonProgram, why: str) -> SolveResult:
-    """The safe default: the battery at its lowest allowed power, the gas turbine the rest."""
+def plan_tail(plan: SolveResult, shift: int) -> SolveResult:
+    """A plan with its first ``shift`` steps dropped (as seen ``shift`` steps later); its fuel
+    is then unknown (NaN), the dropped steps' fuel being part of it."""
+    if shift == 0:
+        return plan
+    cut = {f.name: getattr(plan, f.name)[shift:] for f in dataclasses.fields(plan)
+           if isinstance(getattr(plan, f.name), np.ndarray)
+           and len(getattr(plan, f.name)) == plan.horizon}
+    return dataclasses.replace(plan, fuel_kg=float("nan"), **cut)
+
+
+def battery_idle_result(program: HorizonProgram, why: str,
+                        status: SolverStatus = SolverStatus.ERROR) -> SolveResult:
+    """The safe default: the battery at its lowest allowed power, the gas turbine the rest.
+    It is no solver's plan: ``status`` is that of the failed solve it replaces."""
     pb = np.clip(np.zeros(program.horizon), program.bounds.battery_power_low_mw,
                  program.bounds.battery_power_up_mw)
-    res = make_result(program, "battery-idle", SolverStatus.INACCURATE, f"safe default ({why})",
-                      pb)
-    return res
+    return make_result(program, "battery-idle", status, f"safe default ({why})", pb)
 
 
 __all__ = ["MpcSettings", "MpcDecision", "ShrinkingHorizonMPC", "constant_mass_program",
-           "battery_idle_result", "ProgramError"]
+           "battery_idle_result", "plan_tail", "load_mpc_settings", "PlanSource", "ProgramError"]

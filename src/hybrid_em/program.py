@@ -55,6 +55,58 @@ class ProgramBounds:
     """Steps where negative drive power counts as zero."""
 
 
+VIOLATIONS = ("energy below E_low (MJ)", "energy above E_up (MJ)",
+              "battery power below its bound (MW)", "battery power above its bound (MW)",
+              "fuel rate above its bound (kg/s)")
+"""The bounds a flown plan is checked against, in the order of every violation tuple."""
+_UNITS = (0, 0, 1, 1, 2)
+"""Which unit each of VIOLATIONS is in: 0 MJ, 1 MW, 2 kg/s."""
+
+
+@dataclass(frozen=True)
+class Violations:
+    """Largest violation of each bound of a flown plan (ordered as VIOLATIONS; 0 where it holds).
+
+    The units differ, so there is no single "worst": each is compared with its own tolerance.
+    """
+
+    by_bound: tuple[float, float, float, float, float]
+
+    @property
+    def energy_mj(self) -> float:
+        """Energy outside [E_low, E_up] (MJ per system)."""
+        return max(self.by_bound[0], self.by_bound[1])
+
+    @property
+    def battery_power_mw(self) -> float:
+        """Battery power outside its per-step bounds (MW per system)."""
+        return max(self.by_bound[2], self.by_bound[3])
+
+    @property
+    def fuel_rate_kg_s(self) -> float:
+        """Fuel rate above its bound (kg/s per system)."""
+        return self.by_bound[4]
+
+    @property
+    def message(self) -> str:
+        """Every violated bound and by how much ('' if none is)."""
+        return self.beyond(0.0, 0.0, 0.0)
+
+    def beyond(self, tol_mj: float, tol_mw: float, tol_kg_s: float) -> str:
+        """The bounds violated by more than their unit's tolerance, in words ('' if none)."""
+        tol = (tol_mj, tol_mw, tol_kg_s)
+        return "; ".join(f"{name}: {x:.3g}" for name, x, u in zip(VIOLATIONS, self.by_bound,
+                                                                  _UNITS) if not x <= tol[u])
+
+
+def summarise_violations(values: tuple[float, ...] | np.ndarray) -> Violations:
+    """The violations (ordered as VIOLATIONS; negative counts as 0, NaN as violated)."""
+    v = tuple(0.0 if x <= 0 else float(x) for x in values)
+    if len(v) != len(VIOLATIONS):
+        raise ValueError(f"violations: {len(v)} values, must be {len(VIOLATIONS)}")
+    return Violations(v)  # type: ignore[arg-type]
+
+
 @dataclass(frozen=True)
 class Trajectory:
     """A battery plan simulated forward through the dynamics (30)."""
@@ -67,24 +119,8 @@ class Trajectory:
     energy_mj: np.ndarray
     """After each step (E_1 ... E_N)."""
     fuel_kg: float
-    max_violation: float
-    """Largest bound violation: energy (MJ), fuel rate (kg/s, scaled to MJ-equivalent 0)."""
-    violation_message: str
-
-
-VIOLATIONS = ("energy below E_low (MJ)", "energy above E_up (MJ)",
-              "battery power below its bound (MW)", "battery power above its bound (MW)",
-              "fuel rate above its bound (kg/s)")
-"""The bounds a flown plan is checked against, in the order of every violation tuple."""
-
-
-def summarise_violations(values: tuple[float, ...] | np.ndarray) -> tuple[float, str]:
-    """The largest of the violations (ordered as VIOLATIONS) and a message naming it."""
-    worst = max(values)
-    if not worst > 0:
-        return 0.0, ""
-    k = list(values).index(worst)
-    return float(worst), f"{VIOLATIONS[k]}: {float(worst):.3g}"
+    violations: Violations
+    """Largest violation of each kind of bound, per unit."""
 
 
 @dataclass(frozen=True)
@@ -351,18 +387,18 @@ class HorizonProgram:
 
     def trajectory(self, battery_power_mw: np.ndarray, fuel_rate_kg_s: np.ndarray,
                    mass_kg: np.ndarray, final_mass_kg: float) -> Trajectory:
-        """A flown plan with its energies, fuel and worst bound violation."""
+        """A flown plan with its energies, fuel and bound violations."""
         b = self.bounds
         pb, phi = battery_power_mw, fuel_rate_kg_s
         energy = self.energy_trajectory(pb)
         fuel = self.n_systems * self.delta * float(np.sum(phi))
         lo, up = self.energy_bounds_mj
-        worst, message = summarise_violations((
+        violations = summarise_violations((
             float(np.max(lo - energy, initial=0.0)), float(np.max(energy - up, initial=0.0)),
             float(np.max(b.battery_power_low_mw - pb, initial=0.0)),
             float(np.max(pb - b.battery_power_up_mw, initial=0.0)),
             float(np.max(phi - b.fuel_rate_up_kg_s, initial=0.0))))
-        return Trajectory(pb, phi, mass_kg, final_mass_kg, energy, fuel, worst, message)
+        return Trajectory(pb, phi, mass_kg, final_mass_kg, energy, fuel, violations)
 
     def _simulate_sequential(self, pb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = self.horizon

@@ -9,16 +9,44 @@ import numpy as np
 
 
 class SolverStatus(IntEnum):
-    """Outcome of a solve; the values are mirrored by hybrid_em_msgs/SolverDiagnostics."""
+    """Outcome of a solve, as the solver itself ended it (never where an applied plan came from:
+    that is :class:`PlanSource`); mirrored by hybrid_em_msgs/SolverDiagnostics."""
 
     OPTIMAL = 0
+    """Converged: ADMM's certified gap or residual rule, Clarabel's optimal."""
     TRIVIAL = 1
-    """Section V's shortcut: the battery may run at its upper bound throughout."""
+    """Section V's shortcut: the battery at its upper power bound throughout keeps the energy
+    within its bounds, so that plan is optimal without iterating."""
     MAX_ITERATIONS = 2
+    """The iteration limit came first."""
     INFEASIBLE = 3
+    """The program has no feasible plan, or the solver's plan breaks a bound once re-simulated."""
     ERROR = 4
+    """The solve failed (an exception, a non-finite iterate), or was not made because its input
+    (the measured state) was refused."""
     INACCURATE = 5
-    """Stopped (stall or iteration limit) with a feasible repaired plan of unproven accuracy."""
+    """The solver's own reduced-accuracy stop with a feasible plan: Clarabel's
+    optimal_inaccurate, ADMM's stall rule (best plan unchanged over its window)."""
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+
+class PlanSource(IntEnum):
+    """Where an applied plan came from; mirrored by hybrid_em_msgs/SolverDiagnostics.source."""
+
+    SOLVER = 0
+    """This step's solve (the configured solver)."""
+    HELD = 1
+    """The last valid plan, shifted to this step (this step's solve unusable, or its measured
+    state refused)."""
+    FALLBACK = 2
+    """The fallback solver's plan (the oracle), the primary's being unusable."""
+    IDLE = 3
+    """The safe default: battery idle, gas turbine alone."""
+    NONE = 4
+    """No plan at all: nothing is applied (a refused state and no plan to hold)."""
 
     @property
     def label(self) -> str:

@@ -367,10 +367,9 @@ def _result(p: HorizonProgram, model: tuple[np.ndarray, np.ndarray], status: Sol
     rates = kernel.finish(model, pb, phi, b.battery_power_low_mw, b.battery_power_up_mw,
                           b.fuel_rate_up_kg_s, mass, p.initial_energy_mj, lo, up, p.delta,
                           energy, split, viol)
-    worst, why = summarise_violations(viol)
     step = p.n_systems * p.delta
     traj = Trajectory(pb, phi, mass, float(mass[-1] - step * phi[-1]), energy, step * rates,
-                      worst, why)
+                      summarise_violations(viol))
     return make_result(p, NAME, status, message, pb, trajectory=traj,
                        split=dict(zip(SPLIT_NAMES, split)),
                        solve_time_s=time.perf_counter() - t0, **extra)  # type: ignore[arg-type]

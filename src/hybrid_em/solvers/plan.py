@@ -7,10 +7,20 @@ from typing import Any
 import numpy as np
 
 from ..program import HorizonProgram, Trajectory
-from ..result import SolveResult, SolverStatus
+from ..result import USABLE, SolveResult, SolverStatus
 
 FEASIBILITY_TOL_MJ = 1e-6
 """Energy-bound tolerance for a plan to count as feasible (MJ per system)."""
+FEASIBILITY_TOL_MW = 1e-6
+"""Battery-power-bound tolerance (MW per system)."""
+FEASIBILITY_TOL_KG_S = 1e-6
+"""Fuel-rate-bound tolerance (kg/s per system)."""
+
+
+def bound_violations(trajectory: Trajectory) -> str:
+    """The bounds a flown plan breaks beyond the feasibility tolerances ('' if none)."""
+    return trajectory.violations.beyond(FEASIBILITY_TOL_MJ, FEASIBILITY_TOL_MW,
+                                        FEASIBILITY_TOL_KG_S)
 
 
 def repair_battery_plan(program: HorizonProgram, battery_power_mw: np.ndarray) -> np.ndarray:
@@ -39,10 +49,10 @@ def make_result(program: HorizonProgram, solver: str, status: SolverStatus, mess
     (with what it breaks), whatever the solver said.
     """
     traj = trajectory if trajectory is not None else program.simulate(battery_power_mw)
-    if status in (SolverStatus.OPTIMAL, SolverStatus.TRIVIAL, SolverStatus.INACCURATE) and (
-            traj.max_violation > FEASIBILITY_TOL_MJ):
+    broken = bound_violations(traj) if status in USABLE else ""
+    if broken:
         status = SolverStatus.INFEASIBLE
-        message = f"plan breaks a bound after re-simulation: {traj.violation_message}"
+        message = f"plan breaks a bound after re-simulation: {broken}"
     if split is None:
         split = program.power_split(traj.mass_kg, traj.battery_power_mw)
     return SolveResult(

@@ -130,10 +130,11 @@ def _moments(values: Sequence[float]) -> dict[str, float | None]:
 
 
 def _violation(program: HorizonProgram, result: SolveResult) -> float | None:
-    """Worst bound violation of the plan re-simulated through the program (None: no plan)."""
+    """Largest energy-bound violation (MJ) of the plan re-simulated through the program (None:
+    no plan); the other bounds are in other units (Trajectory.violations has them)."""
     if result.horizon != program.horizon:
         return None
-    return float(program.simulate(result.battery_power_mw).max_violation)
+    return float(program.simulate(result.battery_power_mw).violations.energy_mj)
 
 
 def _slope(ns: Sequence[int], times: Sequence[float | None]) -> float | None:
@@ -377,7 +378,7 @@ def format_table(doc: dict[str, Any]) -> str:
             f"{_ms_spread(o['backend_time_s']):<20}{_ms_spread(o['time_s']):<20}"
             f"{_ms_spread(s['nlp']['time_s']) if 'nlp' in s else '-':<18}{d['repeats']:>4}")
     lines += ["", "fuel error relative to the reference solve, ADMM's relative duality gap, "
-                  "worst bound violation after re-simulation",
+                  "energy-bound violation after re-simulation (MJ)",
               f"{'arch':<9}{'N':>5}  {'ref':<8}{'fuel kg':>10}  {'err ADMM':>9}{'Clarabel':>9}"
               f"{'NLP':>9}  {'gap ADMM':>9}  {'viol ADMM':>9}{'Clarabel':>9}{'NLP':>9}"]
     for d in doc["instances"]:

@@ -14,7 +14,7 @@ from ..mission import Mission
 from ..mpc import MpcSettings, ShrinkingHorizonMPC
 from ..params import Scenario
 from ..plant.base import PlantState, PredictionModelPlant
-from ..result import SolveResult
+from ..result import PlanSource, SolveResult
 from ..setpoint import Setpoint
 from ..solvers.baselines import cdcs_plan, conventional_plan
 
@@ -38,6 +38,9 @@ class StepRecord:
     fuel_rate_kg_s: float
     solver: str
     status: str
+    """The status of the applied plan's solve (a held or idle plan: the failed primary's)."""
+    source: str
+    """Where the applied plan came from (hybrid_em.result.PlanSource, lower case)."""
     iterations: int
     solve_time_s: float
     predicted_fuel_kg: float
@@ -90,28 +93,30 @@ class ClosedLoopResult:
                                          indent=1), encoding="utf-8")
 
 
-Planner = Callable[[int, float, float], tuple[Setpoint, SolveResult, bool, str]]
+Planner = Callable[[int, float, float], tuple[Setpoint, SolveResult, PlanSource, str]]
 
 
 def make_planner(mission: Mission, strategy: str, settings: MpcSettings | None = None) -> Planner:
-    """A function (k, mass, energy) -> (setpoint, plan, fallback, reason) for a strategy."""
+    """A function (k, mass, energy) -> (setpoint, plan, its source, reason) for a strategy."""
     if strategy in ("admm", "oracle", "constant_mass"):
         base = settings or MpcSettings()
         import dataclasses
 
         mpc = ShrinkingHorizonMPC(mission, dataclasses.replace(base, solver=strategy))
 
-        def plan_mpc(k: int, m: float, e: float) -> tuple[Setpoint, SolveResult, bool, str]:
+        def plan_mpc(k: int, m: float, e: float) -> tuple[Setpoint, SolveResult, PlanSource,
+                                                          str]:
             d = mpc.step(k, m, e)
-            return d.setpoint, d.result, d.fallback, d.fallback_reason
+            return d.setpoint, d.result, d.source, d.fallback_reason
 
         return plan_mpc
     if strategy in ("cdcs", "conventional"):
         policy = cdcs_plan if strategy == "cdcs" else conventional_plan
 
-        def plan_policy(k: int, m: float, e: float) -> tuple[Setpoint, SolveResult, bool, str]:
+        def plan_policy(k: int, m: float, e: float) -> tuple[Setpoint, SolveResult, PlanSource,
+                                                             str]:
             res = policy(mission.program_at(k, m, e))
-            return Setpoint.from_result(res, k), res, False, ""
+            return Setpoint.from_result(res, k), res, PlanSource.SOLVER, ""
 
         return plan_policy
     raise ValueError(f"strategy={strategy!r}: must be one of {list(STRATEGIES)}")
@@ -131,7 +136,7 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
     shortfall = 0.0
     while not state.final:
         k = state.step
-        setpoint, plan, fallback, reason = planner(k, state.mass_kg, state.energy_mj)
+        setpoint, plan, source, reason = planner(k, state.mass_kg, state.energy_mj)
         prog_k = mission.program_at(k, state.mass_kg, state.energy_mj)
         b = prog_k.bounds
         p_margin = min(p_margin, setpoint.battery_power_mw - b.battery_power_low_mw[0] + 0.0,
@@ -143,9 +148,10 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
             battery_output_power_mw=nxt.battery_output_power_mw,
             gas_turbine_power_mw=nxt.gas_turbine_power_mw, motor_power_mw=nxt.motor_power_mw,
             generator_power_mw=nxt.generator_power_mw, fuel_rate_kg_s=nxt.fuel_rate_kg_s,
-            solver=plan.solver, status=plan.status.label, iterations=plan.iterations,
-            solve_time_s=plan.solve_time_s, predicted_fuel_kg=plan.fuel_kg,
-            fallback=fallback, fallback_reason=reason))
+            solver=plan.solver, status=plan.status.label, source=source.label,
+            iterations=plan.iterations, solve_time_s=plan.solve_time_s,
+            predicted_fuel_kg=plan.fuel_kg, fallback=source is not PlanSource.SOLVER,
+            fallback_reason=reason))
         e_margin = min(e_margin, nxt.energy_mj - lo, up - nxt.energy_mj)
         shortfall = max(shortfall, nxt.demand_shortfall_mw)
         state = nxt
