@@ -111,3 +111,41 @@ def spin_until(
         if remaining <= 0.0:
             return False
         executor.spin_once(timeout_sec=min(step_s, remaining))
+
+
+def lifecycle_call(executor: Executor, client_node: object, node_name: str, service: str,
+                   request: object, timeout_s: float = 10.0) -> object:
+    """Call one of a managed node's standard lifecycle services (``/<node>/change_state``,
+    ``/<node>/get_state``) from ``client_node`` and return the response; spins ``executor``
+    (which must hold both nodes) until it comes, failing the test after ``timeout_s``."""
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    kind = {"change_state": ChangeState, "get_state": GetState}[service]
+    client = client_node.create_client(kind, f"/{node_name}/{service}")  # type: ignore[attr-defined]
+    try:
+        assert spin_until(executor, client.service_is_ready, timeout_s), f"no {service} service"
+        future = client.call_async(request)
+        assert spin_until(executor, future.done, timeout_s), f"{service}: no response"
+        return future.result()
+    finally:
+        client_node.destroy_client(client)  # type: ignore[attr-defined]
+
+
+def lifecycle_transition(executor: Executor, client_node: object, node_name: str,
+                         label: str) -> bool:
+    """Ask a managed node for a transition by label ('configure', 'activate', 'deactivate',
+    'cleanup', 'shutdown') over its change_state service; whether it succeeded."""
+    from lifecycle_msgs.srv import ChangeState
+
+    request = ChangeState.Request()
+    request.transition.label = label
+    response = lifecycle_call(executor, client_node, node_name, "change_state", request)
+    return bool(response.success)  # type: ignore[attr-defined]
+
+
+def lifecycle_state(executor: Executor, client_node: object, node_name: str) -> str:
+    """A managed node's current state label ('unconfigured', 'inactive', 'active', ...)."""
+    from lifecycle_msgs.srv import GetState
+
+    response = lifecycle_call(executor, client_node, node_name, "get_state", GetState.Request())
+    return str(response.current_state.label)  # type: ignore[attr-defined]

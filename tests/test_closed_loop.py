@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ import pytest
 from hybrid_em.mission import Mission
 from hybrid_em.mpc import MpcSettings, ShrinkingHorizonMPC
 from hybrid_em.params import Scenario
-from hybrid_em.result import SolverStatus
+from hybrid_em.result import PlanSource, SolverStatus
 from hybrid_em.solvers.admm import AdmmSettings
 from hybrid_em.studies.closed_loop import STRATEGIES, fly
 from hybrid_em.studies.table2 import format_table2, reproduce_table2
@@ -35,7 +36,7 @@ def _check_flight(scenario: Scenario, strategy: str) -> float:
             assert pt.motor_power_bounds_mw[0] - 1e-9 <= s.motor_power_mw
             assert s.motor_power_mw <= pt.motor_power_bounds_mw[1] + 1e-9
         assert s.fuel_rate_kg_s >= 0
-        assert not s.fallback, s.fallback_reason
+        assert not s.fallback and s.source == "solver", s.fallback_reason
     assert res.max_shortfall_mw == 0.0
     assert res.min_energy_margin_mj >= -TOL_MJ
     assert res.min_power_margin_mw >= -1e-9
@@ -94,6 +95,8 @@ def test_mpc_holds_the_previous_plan_when_the_solver_fails() -> None:
     nxt = good.step(1, m1, e1)
     assert nxt.primary.status == SolverStatus.MAX_ITERATIONS
     assert nxt.fallback and "holding the previous plan" in nxt.fallback_reason
+    # Where the plan came from is its source; its status stays the failed solve's own.
+    assert nxt.source is PlanSource.HELD and nxt.result.status == SolverStatus.MAX_ITERATIONS
     np.testing.assert_allclose(nxt.result.battery_power_mw, first.result.battery_power_mw[1:],
                                atol=1e-9)
 
@@ -106,10 +109,15 @@ def test_mpc_falls_back_to_the_oracle_then_to_battery_idle() -> None:
     d = mpc.step(0, 42000.0, 1487.5)
     assert d.fallback and "fell back to oracle" in d.fallback_reason
     assert d.result.solver.startswith("oracle")
+    assert d.source is PlanSource.FALLBACK and d.primary.status == SolverStatus.MAX_ITERATIONS
+    assert d.result.status in (SolverStatus.OPTIMAL, SolverStatus.INACCURATE)
     idle = ShrinkingHorizonMPC(mission, dataclasses.replace(settings, fallback_solver="none"))
     d2 = idle.step(0, 42000.0, 1487.5)
     assert d2.fallback and "battery idle" in d2.fallback_reason
     assert d2.setpoint.battery_power_mw == pytest.approx(0.0)
+    assert d2.source is PlanSource.IDLE and d2.result.status == SolverStatus.MAX_ITERATIONS
+    # An idle plan is not held at the next step: the controller tries to solve again.
+    assert idle.plan_for(1) is None
 
 
 def test_energy_reserve_keeps_the_true_energy_above_e_low_under_noise() -> None:
@@ -128,3 +136,19 @@ def test_energy_reserve_keeps_the_true_energy_above_e_low_under_noise() -> None:
     assert finals[1] - finals[0] == pytest.approx(6.0, abs=1.0)
     with pytest.raises(ValueError, match="mpc.energy_reserve_mj"):
         MpcSettings(energy_reserve_mj=-1.0)
+
+
+def test_bound_violations_are_per_unit() -> None:
+    """MJ, MW and kg/s are compared each with its own tolerance, never against one another."""
+    from hybrid_em.program import summarise_violations
+
+    v = summarise_violations((0.0, 2e-6, 0.5, 0.0, 3e-7))
+    assert (v.energy_mj, v.battery_power_mw, v.fuel_rate_kg_s) == (2e-6, 0.5, 3e-7)
+    assert v.beyond(1e-6, 1.0, 1e-6) == "energy above E_up (MJ): 2e-06"
+    assert "battery power below its bound (MW)" in v.beyond(1e-3, 1e-3, 1e-3)
+    assert v.beyond(1e-3, 1.0, 1e-6) == ""
+    assert summarise_violations((math.nan, 0, 0, 0, 0)).beyond(1.0, 1.0, 1.0) != ""
+    # A flown plan: the solver's tolerance per unit decides INFEASIBLE.
+    program = Mission(Scenario()).program
+    traj = program.simulate(program.bounds.battery_power_up_mw)
+    assert traj.violations.battery_power_mw == 0.0 and traj.violations.fuel_rate_kg_s == 0.0

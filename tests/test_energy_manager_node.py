@@ -1,6 +1,7 @@
-"""energy_manager node: answers a state with a setpoint and diagnostics (the core MPC's numbers),
-rejects a NaN state while holding the last plan, applies config/energy_manager.yaml, and refuses
-out-of-range parameters."""
+"""energy_manager node: answers a state with a setpoint and diagnostics (the core MPC's numbers,
+/diagnostics once per step), rejects a NaN state while holding the last plan, takes its planner
+settings from config/solver.yaml with ROS parameters on top, refuses bad parameters with a
+reason, and follows the lifecycle (also over its services, mid-flight with the plant)."""
 
 from __future__ import annotations
 
@@ -10,18 +11,29 @@ from pathlib import Path
 
 import pytest
 import yaml
-from ros_helpers import import_or_skip, spin_until
+from ros_helpers import (
+    import_or_skip,
+    lifecycle_state,
+    lifecycle_transition,
+    spin_until,
+)
 
 rclpy = import_or_skip("rclpy")
 import_or_skip("hybrid_em_msgs.msg")
 
-from hybrid_em_node.energy_manager import EnergyManagerNode  # noqa: E402
-from rclpy.exceptions import InvalidParameterValueException  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from hybrid_em_node.energy_manager import EnergyManagerNode, start  # noqa: E402
+from rclpy.exceptions import (  # noqa: E402
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterUninitializedException,
+)
+from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from hybrid_em.mission import Mission  # noqa: E402
-from hybrid_em.mpc import MpcSettings, ShrinkingHorizonMPC  # noqa: E402
-from hybrid_em.params import load_scenario  # noqa: E402
+from hybrid_em.mpc import MpcSettings, ShrinkingHorizonMPC, load_mpc_settings  # noqa: E402
+from hybrid_em.params import ConfigError, config_dir, load_scenario  # noqa: E402
 from hybrid_em.plant import PredictionModelPlant  # noqa: E402
 from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint, SolverDiagnostics  # noqa: E402
 from hybrid_em_node import conversions, interfaces  # noqa: E402
@@ -39,10 +51,13 @@ class FakePlant:
         self.pub = self.node.create_publisher(AircraftState, interfaces.STATE_TOPIC, stream)
         self.setpoints: list[PowerSplitSetpoint] = []
         self.diagnostics: list[SolverDiagnostics] = []
+        self.arrays: list[DiagnosticArray] = []
         self.node.create_subscription(PowerSplitSetpoint, interfaces.SETPOINT_TOPIC,
                                       self.setpoints.append, stream)
         self.node.create_subscription(SolverDiagnostics, interfaces.DIAGNOSTICS_TOPIC,
                                       self.diagnostics.append, stream)
+        self.node.create_subscription(DiagnosticArray, interfaces.ROS_DIAGNOSTICS_TOPIC,
+                                      self.arrays.append, stream)
 
     def connected(self) -> bool:
         return (self.pub.get_subscription_count() > 0
@@ -82,19 +97,30 @@ def test_state_answered_with_setpoint_and_diagnostics(ros_context, ros_executor)
     assert len(sp.battery_power_plan) == mission.n_steps == 12
     assert sp.sample_interval == DELTA
     assert diag.solver == "admm" and not diag.fallback and diag.fallback_reason == ""
-    assert diag.status in (SolverDiagnostics.STATUS_OPTIMAL, SolverDiagnostics.STATUS_TRIVIAL,
-                           SolverDiagnostics.STATUS_INACCURATE)
+    assert diag.status in (SolverDiagnostics.STATUS_OPTIMAL, SolverDiagnostics.STATUS_TRIVIAL)
+    assert diag.source == SolverDiagnostics.SOURCE_SOLVER
     assert diag.horizon_length == 12 and diag.predicted_fuel > 0 and diag.solve_time > 0
     # The certificate: a bound below the plan's fuel, the gap within the solver's eps_gap.
     assert 0 < diag.lower_bound <= diag.predicted_fuel
     assert diag.duality_gap == pytest.approx(diag.predicted_fuel - diag.lower_bound)
     assert diag.duality_gap <= 1e-5 * diag.lower_bound
 
+    # The same step on /diagnostics: one status, OK, with the figures as key-values.
+    assert spin_until(ros_executor, lambda: plant.arrays, 5.0)
+    (status,) = plant.arrays[0].status
+    assert status.name == "energy_manager: solver" and status.level == DiagnosticStatus.OK
+    values = {kv.key: kv.value for kv in status.values}
+    assert values["step"] == "0" and values["source"] == "solver"
+    assert float(values["predicted_fuel_kg"]) == pytest.approx(diag.predicted_fuel, rel=1e-5)
+    assert int(values["iterations"]) == diag.iterations
+    assert float(values["min_margin_to_energy_low_j"]) >= -1.0  # J, within the tolerance
+
     # A re-sent copy of the same step gets the same answer again, without a new solve.
     plant.send(state0)
     assert spin_until(ros_executor, lambda: len(plant.setpoints) >= 2, 5.0)
     assert plant.setpoints[1].battery_power == sp.battery_power
     assert node.solves == 1 and len(plant.diagnostics) == 1
+    assert not spin_until(ros_executor, lambda: len(plant.arrays) > 1, 0.3)
     # The final state asks for nothing.
     final = dataclasses.replace(state0, step=12, final=True)
     plant.send(final)
@@ -120,6 +146,9 @@ def test_nan_state_rejected_and_last_plan_held(ros_context, ros_executor) -> Non
     assert diag.step == 1 and diag.status == SolverDiagnostics.STATUS_ERROR
     assert "AircraftState.mass=nan" in diag.message and "finite" in diag.message
     assert diag.fallback and "holding the last valid plan" in diag.fallback_reason
+    assert diag.source == SolverDiagnostics.SOURCE_HELD
+    assert spin_until(ros_executor, lambda: len(plant.arrays) >= 2, 5.0)
+    assert plant.arrays[1].status[0].level == DiagnosticStatus.WARN
     # The held setpoint is the previous plan's element for step 1.
     assert held.step == 1
     assert held.battery_power == pytest.approx(plan0.battery_power_plan[1])
@@ -144,6 +173,7 @@ def test_nan_state_without_plan_gets_diagnostics_only(ros_context, ros_executor)
     assert spin_until(ros_executor, lambda: plant.diagnostics, 10.0)
     diag = plant.diagnostics[0]
     assert "battery_energy" in diag.message and "no valid plan" in diag.fallback_reason
+    assert diag.source == SolverDiagnostics.SOURCE_NONE
     # Wrong architecture is refused too.
     plant.send(state0, "series")
     assert not spin_until(ros_executor, lambda: plant.setpoints, 0.3)
@@ -157,53 +187,187 @@ def test_params_file_applied(ros_context, tmp_path) -> None:
     try:
         for name, value in values.items():
             assert node.get_parameter(name).value == value, name
+        # The planner settings are solver.yaml's: no parameter overrides them.
+        assert node.config.overrides == {}
+        assert node.mpc.settings == load_mpc_settings(config_dir() / "solver.yaml")
     finally:
         node.destroy_node()
 
     changed = {**values, "architecture": "series", "solver": "constant_mass",
                "eps_rel": 1e-5, "max_iterations": 777, "warm_start": False,
-               "sample_interval": 120.0}
+               "sample_interval": 120.0, "energy_reserve": 2.5e6}
     path = tmp_path / "em.yaml"
     path.write_text(yaml.safe_dump({"energy_manager": {"ros__parameters": changed}}))
     node = EnergyManagerNode(context=ros_context,
                              cli_args=["--ros-args", "--params-file", str(path)])
     try:
-        cfg = node.config
-        assert (cfg.architecture, cfg.solver, cfg.warm_start) == ("series", "constant_mass",
-                                                                  False)
+        settings = node.mpc.settings
+        assert (settings.solver, settings.warm_start) == ("constant_mass", False)
         assert node.scenario.architecture == "series"
         assert node.mission.n_steps == 30
-        assert node.mpc.settings.admm.eps_rel == 1e-5
-        assert node.mpc.settings.admm.max_iterations == 777
+        assert settings.admm.eps_rel == 1e-5 and settings.admm.max_iterations == 777
+        assert settings.energy_reserve_mj == pytest.approx(2.5)  # the parameter is in J
+        # Keys without a parameter keep the file's values.
+        assert settings.fallback_solver == "oracle" and settings.admm.penalty_update_interval == 20
     finally:
         node.destroy_node()
 
 
-def test_out_of_range_parameters_refused(ros_context) -> None:
+def test_solver_config_file_is_the_default_and_parameters_override_it(ros_context,
+                                                                        tmp_path) -> None:
+    own = tmp_path / "solver.yaml"
+    own.write_text("fallback_solver: none\nadmm:\n  max_iterations: 1234\n  eps_rel: 1.0e-5\n")
+    node = EnergyManagerNode(context=ros_context, parameter_overrides=[
+        Parameter("solver_config", value=str(own)), Parameter("sample_interval", value=DELTA),
+        Parameter("eps_rel", value=1e-7)])
+    try:
+        settings = node.mpc.settings
+        assert settings.fallback_solver == "none" and settings.admm.max_iterations == 1234
+        assert settings.admm.eps_rel == 1e-7  # set: overrides the file
+        assert settings.solver == "admm"  # in neither: MpcSettings' own default
+        with pytest.raises(ParameterUninitializedException):
+            node.get_parameter("max_iterations")  # unset parameters stay unset
+    finally:
+        node.destroy_node()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("admm:\n  max_iterations: 0\n")
+    with pytest.raises(ConfigError, match=r"admm\.max_iterations"):
+        EnergyManagerNode(context=ros_context,
+                          parameter_overrides=[Parameter("solver_config", value=str(bad))])
+
+
+def test_bad_parameters_refused_with_a_reason(ros_context) -> None:
     node = EnergyManagerNode(context=ros_context,
                              parameter_overrides=[Parameter("sample_interval", value=DELTA)])
     try:
+        # rclpy's descriptors refuse ranges (NaN and infinities too), types and read-only;
+        # the node refuses unknown string choices. Each reason names the parameter, except
+        # rclpy's for a wrong type, which names the types only.
         for name, value, words in [("eps_rel", 0.5, "eps_rel"),
+                                   ("eps_rel", math.nan, "eps_rel"),
+                                   ("energy_reserve", -math.inf, "energy_reserve"),
                                    ("max_iterations", 0, "max_iterations"),
+                                   ("max_iterations", 2.5, "Wrong parameter type"),
                                    ("penalty_update_interval", -1, "penalty_update_interval"),
-                                   ("solver", "simplex", "must be one of"),
-                                   ("fallback_solver", "cvx", "must be one of"),
+                                   ("solver", "simplex", "solver='simplex': must be one of"),
+                                   ("fallback_solver", "cvx", "fallback_solver='cvx'"),
                                    ("architecture", "series", "read-only"),
-                                   ("sample_interval", 30.0, "read-only")]:
+                                   ("sample_interval", 30.0, "read-only"),
+                                   ("autostart", False, "read-only")]:
             result = node.set_parameters([Parameter(name, value=value)])[0]
             assert not result.successful, name
             assert words in result.reason, result.reason
-        assert node.get_parameter("eps_rel").value == 1e-6
+        assert node.mpc.settings.admm.eps_rel == 1e-6 and node.config.overrides == {}
         # In-range run-time changes are accepted and reach the MPC before its next solve.
         result = node.set_parameters([Parameter("eps_rel", value=1e-4),
                                       Parameter("solver", value="oracle")])[0]
         assert result.successful, result.reason
-        assert node.config.eps_rel == 1e-4 and node.config.solver == "oracle"
+        assert node.config.overrides == {"admm.eps_rel": 1e-4, "solver": "oracle"}
+        state0 = PredictionModelPlant(Mission(load_scenario("paper",
+                                                            sample_interval_s=DELTA))).reset()
+        answer = node.session.handle(0, state0.mass_kg, state0.energy_mj)
+        assert node.mpc.settings.solver == "oracle" and node.mpc.settings.admm.eps_rel == 1e-4
+        assert answer.decision.primary.solver.startswith("oracle")
     finally:
         node.destroy_node()
-    with pytest.raises(InvalidParameterValueException):
+    for name, value, error in [("eps_rel", 2.0, InvalidParameterValueException),
+                               ("eps_rel", 1, InvalidParameterTypeException),
+                               ("solver", "simplex", InvalidParameterValueException)]:
+        with pytest.raises(error, match=name):
+            EnergyManagerNode(context=ros_context,
+                              parameter_overrides=[Parameter(name, value=value)])
+
+
+# ---------------------------------------------------------------------------- lifecycle
+
+
+def test_lifecycle_transitions_and_a_refused_configure(ros_context) -> None:
+    node = EnergyManagerNode(context=ros_context, parameter_overrides=[
+        Parameter("sample_interval", value=DELTA), Parameter("autostart", value=False)])
+    try:
+        assert node.session is None and not node.active
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        assert node.session is not None and not node.active
+        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS and node.active
+        assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS and not node.active
+        assert node.trigger_cleanup() == TransitionCallbackReturn.SUCCESS
+        assert node.session is None
+        assert all(s.topic_name != "/" + interfaces.STATE_TOPIC for s in node.subscriptions)
+        start(node)  # configure and activate again, in-process
+        assert node.active and node.session is not None
+        assert node.trigger_shutdown() == TransitionCallbackReturn.SUCCESS
+        assert node.session is None and not node.active
+    finally:
+        node.destroy_node()
+
+    bad = EnergyManagerNode(context=ros_context, parameter_overrides=[
+        Parameter("params_set", value="/nonexistent/set.yaml"),
+        Parameter("autostart", value=False)])
+    try:
+        assert bad.trigger_configure() == TransitionCallbackReturn.FAILURE
+        assert "params_set" in bad.configure_error and "file not found" in bad.configure_error
+        assert bad.session is None
+    finally:
+        bad.destroy_node()
+    with pytest.raises(ConfigError, match="params_set"):
         EnergyManagerNode(context=ros_context,
-                          parameter_overrides=[Parameter("eps_rel", value=2.0)])
-    with pytest.raises(InvalidParameterValueException):
-        EnergyManagerNode(context=ros_context,
-                          parameter_overrides=[Parameter("solver", value="simplex")])
+                          parameter_overrides=[Parameter("params_set", value="/nonexistent.yaml")])
+
+
+def test_lifecycle_services_mid_flight_with_the_plant(ros_context, ros_executor) -> None:
+    """configure -> activate -> deactivate -> activate over the standard services while a
+    lockstep plant flies: the inactive steps are flown by the plant's safe default."""
+    plant_node = import_or_skip("plant_sim.node")
+    manager = EnergyManagerNode(context=ros_context, parameter_overrides=[
+        Parameter("sample_interval", value=DELTA), Parameter("autostart", value=False)])
+    client = rclpy.create_node("lifecycle_client", context=ros_context)
+    setpoints: list[PowerSplitSetpoint] = []
+    diagnostics: list[SolverDiagnostics] = []
+    arrays: list[DiagnosticArray] = []
+    stream = interfaces.qos("stream")
+    client.create_subscription(PowerSplitSetpoint, interfaces.SETPOINT_TOPIC, setpoints.append,
+                               stream)
+    client.create_subscription(SolverDiagnostics, interfaces.DIAGNOSTICS_TOPIC,
+                               diagnostics.append, stream)
+    client.create_subscription(DiagnosticArray, interfaces.ROS_DIAGNOSTICS_TOPIC, arrays.append,
+                               stream)
+    for node in (manager, client):
+        ros_executor.add_node(node)
+    name = "energy_manager"
+    assert lifecycle_state(ros_executor, client, name) == "unconfigured"
+    assert lifecycle_transition(ros_executor, client, name, "configure")
+    assert lifecycle_state(ros_executor, client, name) == "inactive"
+    assert lifecycle_transition(ros_executor, client, name, "activate")
+    assert lifecycle_state(ros_executor, client, name) == "active"
+
+    plant = plant_node.PlantSimNode(context=ros_context, parameter_overrides=[
+        Parameter("sample_interval", value=DELTA), Parameter("lockstep", value=True),
+        Parameter("start_delay", value=0.3), Parameter("republish_period", value=0.05),
+        Parameter("setpoint_timeout", value=0.2),
+        Parameter("timeout_policy", value="battery_idle")])
+    ros_executor.add_node(plant)
+    assert spin_until(ros_executor, lambda: plant.state.step >= 3, 60.0)
+    assert lifecycle_transition(ros_executor, client, name, "deactivate")
+    assert lifecycle_state(ros_executor, client, name) == "inactive"
+    assert spin_until(ros_executor, lambda: plant.stats.timeouts >= 2, 30.0)
+    assert lifecycle_transition(ros_executor, client, name, "activate")
+    assert spin_until(ros_executor, lambda: plant.phase is plant_node.Phase.DONE, 60.0), \
+        f"flight stuck at step {plant.state.step} ({plant.phase})"
+    assert spin_until(ros_executor, lambda: len(arrays) >= manager.solves
+                      and len(diagnostics) >= manager.solves, 5.0)
+
+    summary = plant.summary()
+    n = plant.n_steps
+    assert summary["steps"] == n == 12 and plant.states[-1].final
+    # Every step flown either with the energy manager's setpoint or, inactive, idle.
+    assert summary["timeouts"] >= 2 and summary["idle"] == summary["timeouts"]
+    assert summary["setpoints_applied"] + summary["timeouts"] == n
+    assert summary["rejected"] == 0 and manager.rejections == 0
+    assert manager.solves == len(diagnostics) == len(arrays) >= summary["setpoints_applied"]
+    answered = [d.step for d in diagnostics]
+    assert len(set(answered)) == len(answered)  # one answer per step
+    assert {sp.step for sp in setpoints} == set(answered)
+    # /diagnostics: one array per answered step, for that step.
+    assert [int({kv.key: kv.value for kv in a.status[0].values}["step"]) for a in arrays] \
+        == answered
+    assert all(d.source == SolverDiagnostics.SOURCE_SOLVER for d in diagnostics)
