@@ -26,7 +26,7 @@ from hybrid_em.params import load_scenario  # noqa: E402
 DELTA = 300.0
 STEPS = 4
 TOPICS = {"/aircraft/state", "/energy_manager/setpoint", "/energy_manager/diagnostics",
-          "/flight_plan/profile", "/clock"}
+          "/diagnostics", "/flight_plan/profile", "/clock"}
 
 
 @pytest.fixture(scope="module")
@@ -50,6 +50,7 @@ def test_flight_completes_and_stops_its_processes(flight) -> None:  # noqa: ANN0
     assert summary["steps_flown"] == STEPS and summary["solves"] == STEPS
     assert summary["fallbacks"] == 0
     assert set(summary["message_counts"]) == TOPICS
+    assert summary["message_counts"]["/diagnostics"] == STEPS  # one DiagnosticArray per step
     assert summary["min_energy_margin_j"] >= 0.0
     assert summary["min_battery_power_margin_w"] >= -1e-6
     assert 0.0 < summary["fuel_burnt_kg"] < 4000.0

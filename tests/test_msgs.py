@@ -98,6 +98,18 @@ def test_solver_status_constants_mirror_core_enum() -> None:
     assert constants == {member.name: member.value for member in result.SolverStatus}
 
 
+def test_plan_source_constants_mirror_core_enum() -> None:
+    """Every member of the core's PlanSource has a SOURCE_<NAME> constant of the same value."""
+    result = pytest.importorskip("hybrid_em.result")
+    constants = {
+        name.removeprefix("SOURCE_"): value
+        for name, value in vars(msg.SolverDiagnostics).items()
+        if name.startswith("SOURCE_") and isinstance(value, int)
+    }
+    assert constants == {member.name: member.value for member in result.PlanSource}
+    assert msg.SolverDiagnostics.get_fields_and_field_types()["source"] == "uint8"
+
+
 def test_guidance_service_matches_profile() -> None:
     request = srv.GetGuidance.Request.get_fields_and_field_types()
     assert request == {

@@ -27,3 +27,18 @@ def test_bad_solver_settings_name_the_key(tmp_path: Path, text: str, key: str) -
     path.write_text(text, encoding="utf-8")
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_mpc_settings(path)
+
+
+def test_overrides_replace_single_keys(tmp_path: Path) -> None:
+    path = config_dir() / "solver.yaml"
+    settings = load_mpc_settings(path, {"solver": "oracle", "admm.max_iterations": 77})
+    default = MpcSettings()
+    assert settings.solver == "oracle" and settings.admm.max_iterations == 77
+    # Every other key, the ADMM's included, keeps the file's value.
+    assert settings.admm.eps_rel == default.admm.eps_rel
+    assert settings.fallback_solver == default.fallback_solver
+    with pytest.raises(ConfigError, match=r"admm\.max_iterations=0: must be >= 1"):
+        load_mpc_settings(path, {"admm.max_iterations": 0})
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("", encoding="utf-8")
+    assert load_mpc_settings(empty, {"admm.eps_rel": 1e-4}).admm.eps_rel == 1e-4
