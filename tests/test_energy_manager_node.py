@@ -189,7 +189,7 @@ def test_params_file_applied(ros_context, tmp_path) -> None:
             assert node.get_parameter(name).value == value, name
         # The planner settings are solver.yaml's: no parameter overrides them.
         assert node.config.overrides == {}
-        assert node.mpc.settings == load_mpc_settings(config_dir() / "solver.yaml")
+        assert node.session.mpc.settings == load_mpc_settings(config_dir() / "solver.yaml")
     finally:
         node.destroy_node()
 
@@ -201,10 +201,10 @@ def test_params_file_applied(ros_context, tmp_path) -> None:
     node = EnergyManagerNode(context=ros_context,
                              cli_args=["--ros-args", "--params-file", str(path)])
     try:
-        settings = node.mpc.settings
+        settings = node.session.mpc.settings
         assert (settings.solver, settings.warm_start) == ("constant_mass", False)
         assert node.scenario.architecture == "series"
-        assert node.mission.n_steps == 30
+        assert node.session.mpc.n_steps == 30
         assert settings.admm.eps_rel == 1e-5 and settings.admm.max_iterations == 777
         assert settings.energy_reserve_mj == pytest.approx(2.5)  # the parameter is in J
         # Keys without a parameter keep the file's values.
@@ -221,7 +221,7 @@ def test_solver_config_file_is_the_default_and_parameters_override_it(ros_contex
         Parameter("solver_config", value=str(own)), Parameter("sample_interval", value=DELTA),
         Parameter("eps_rel", value=1e-7)])
     try:
-        settings = node.mpc.settings
+        settings = node.session.mpc.settings
         assert settings.fallback_solver == "none" and settings.admm.max_iterations == 1234
         assert settings.admm.eps_rel == 1e-7  # set: overrides the file
         assert settings.solver == "admm"  # in neither: MpcSettings' own default
@@ -257,7 +257,7 @@ def test_bad_parameters_refused_with_a_reason(ros_context) -> None:
             result = node.set_parameters([Parameter(name, value=value)])[0]
             assert not result.successful, name
             assert words in result.reason, result.reason
-        assert node.mpc.settings.admm.eps_rel == 1e-6 and node.config.overrides == {}
+        assert node.session.mpc.settings.admm.eps_rel == 1e-6 and node.config.overrides == {}
         # In-range run-time changes are accepted and reach the MPC before its next solve.
         result = node.set_parameters([Parameter("eps_rel", value=1e-4),
                                       Parameter("solver", value="oracle")])[0]
@@ -266,7 +266,8 @@ def test_bad_parameters_refused_with_a_reason(ros_context) -> None:
         state0 = PredictionModelPlant(Mission(load_scenario("paper",
                                                             sample_interval_s=DELTA))).reset()
         answer = node.session.handle(0, state0.mass_kg, state0.energy_mj)
-        assert node.mpc.settings.solver == "oracle" and node.mpc.settings.admm.eps_rel == 1e-4
+        settings = node.session.mpc.settings
+        assert settings.solver == "oracle" and settings.admm.eps_rel == 1e-4
         assert answer.decision.primary.solver.startswith("oracle")
     finally:
         node.destroy_node()

@@ -129,79 +129,62 @@ def setpoint_from_msg(msg: Any) -> Setpoint:
 
 # ------------------------------------------------------------------------ diagnostics
 
-#: diagnostic_msgs/DiagnosticStatus levels (OK, WARN, ERROR).
-LEVEL_OK, LEVEL_WARN, LEVEL_ERROR = 0, 1, 2
 #: DiagnosticStatus.name of the energy manager's per-step status.
 DIAGNOSTIC_NAME = "energy_manager: solver"
 
 
 def diagnostics_to_msg(answer: Answer, msg: Any) -> Any:
     """Fill a SolverDiagnostics message from a session's answer (header left to the caller):
-    the primary solve's outcome, and the applied plan's horizon and predicted fuel."""
-    solve = answer.decision.primary if answer.decision is not None else None
-    plan = answer.plan
-    msg.step = int(answer.step)
-    msg.solver = solve.solver if solve is not None else ""
-    msg.status = int(answer.status)
-    msg.source = int(answer.source)
-    msg.message = str(answer.message)
-    msg.iterations = int(max(solve.iterations, 0)) if solve is not None else 0
-    msg.primal_residual = _nan_to_zero(solve.primal_residual if solve is not None else 0.0)
-    msg.dual_residual = _nan_to_zero(solve.dual_residual if solve is not None else 0.0)
-    msg.solve_time = float(solve.solve_time_s) if solve is not None else 0.0
-    msg.horizon_length = int(plan.horizon) if plan is not None else 0
-    msg.predicted_fuel = _nan_to_zero(plan.fuel_kg if plan is not None else 0.0)
-    # The bound certifies this step's program: only for this step's own plan. Without one,
-    # 0 kg is the (trivially valid) bound and the gap is the whole fuel.
-    bound = solve.lower_bound_kg if solve is not None and answer.source is PlanSource.SOLVER \
-        else 0.0
-    msg.lower_bound = _nan_to_zero(bound)
+    the primary solve's outcome, the applied plan's horizon and predicted fuel."""
+    none = SolveResult("", answer.status, answer.message)  # no solve / no plan: zeros
+    solve = answer.decision.primary if answer.decision is not None else none
+    plan = answer.plan if answer.plan is not None else none
+    msg.step, msg.solver, msg.message = int(answer.step), solve.solver, answer.message
+    msg.status, msg.source = int(answer.status), int(answer.source)
+    msg.iterations = int(max(solve.iterations, 0))
+    msg.primal_residual = _nan_to_zero(solve.primal_residual)
+    msg.dual_residual = _nan_to_zero(solve.dual_residual)
+    msg.solve_time = float(solve.solve_time_s)
+    msg.horizon_length = int(plan.horizon)
+    msg.predicted_fuel = _nan_to_zero(plan.fuel_kg)
+    # The bound certifies this step's own plan only; without one, 0 kg is the (trivially
+    # valid) bound and the gap is the whole fuel.
+    own = answer.source is PlanSource.SOLVER
+    msg.lower_bound = _nan_to_zero(solve.lower_bound_kg) if own else 0.0
     msg.duality_gap = msg.predicted_fuel - msg.lower_bound
-    msg.fallback = answer.source is not PlanSource.SOLVER
-    msg.fallback_reason = str(answer.reason)
+    msg.fallback, msg.fallback_reason = not own, answer.reason
     return msg
 
 
 def diagnostic_level(status: SolverStatus, source: PlanSource) -> int:
-    """OK for this step's converged solve; WARN for a plan of unproven accuracy or one that is
-    not this step's solve (held, fallback); ERROR for the safe default or no plan at all."""
+    """DiagnosticStatus level: OK (0) for this step's converged solve; WARN (1) for a plan of
+    unproven accuracy or not this step's (held, fallback); ERROR (2) for idle or none."""
     if source in (PlanSource.IDLE, PlanSource.NONE):
-        return LEVEL_ERROR
-    if source is PlanSource.SOLVER and status in (SolverStatus.OPTIMAL, SolverStatus.TRIVIAL):
-        return LEVEL_OK
-    return LEVEL_WARN
+        return 2
+    ok = source is PlanSource.SOLVER and status in (SolverStatus.OPTIMAL, SolverStatus.TRIVIAL)
+    return 0 if ok else 1
 
 
-def diagnostic_values(answer: Answer, diagnostics: Any,
-                      energy_bounds_mj: tuple[float, float]) -> list[tuple[str, str]]:
-    """The key-values of the /diagnostics status (SI units, named in the key)."""
-    values = [("step", str(answer.step)), ("status", answer.status.label),
-              ("source", answer.source.label), ("solver", diagnostics.solver),
-              ("iterations", str(diagnostics.iterations)),
-              ("solve_time_s", f"{diagnostics.solve_time:.6g}"),
-              ("duality_gap_kg", f"{diagnostics.duality_gap:.6g}"),
-              ("predicted_fuel_kg", f"{diagnostics.predicted_fuel:.6g}"),
-              ("fallback_reason", answer.reason)]
-    plan = answer.plan
-    if plan is not None and len(plan.energy_mj):
-        lo, up = energy_bounds_mj
-        e = np.asarray(plan.energy_mj, dtype=float)
-        values += [("min_margin_to_energy_low_j", f"{float(np.min(e - lo)) * J_PER_MJ:.6g}"),
-                   ("min_margin_to_energy_up_j", f"{float(np.min(up - e)) * J_PER_MJ:.6g}")]
-    return values
-
-
-def fill_diagnostic_status(status_msg: Any, answer: Answer, diagnostics: Any,
-                           energy_bounds_mj: tuple[float, float], key_value: Any) -> Any:
-    """Fill a diagnostic_msgs/DiagnosticStatus (``key_value``: the KeyValue class)."""
-    status_msg.level = bytes([diagnostic_level(answer.status, answer.source)])
-    status_msg.name = DIAGNOSTIC_NAME
-    status_msg.hardware_id = ""
-    text = f"step {answer.step}: {answer.status.label}, plan from {answer.source.label}"
-    status_msg.message = f"{text} ({answer.reason})" if answer.reason else text
-    status_msg.values = [key_value(key=k, value=v)
-                         for k, v in diagnostic_values(answer, diagnostics, energy_bounds_mj)]
-    return status_msg
+def diagnostic_status(answer: Answer, diagnostics: Any, msg: Any, key_value: Any,
+                      energy_bounds_mj: tuple[float, float]) -> Any:
+    """Fill a diagnostic_msgs/DiagnosticStatus (``key_value``: the KeyValue class) from an
+    answer and its SolverDiagnostics; key-values in SI units, named in the key."""
+    d = diagnostics
+    values = {"step": answer.step, "status": answer.status.label,
+              "source": answer.source.label, "solver": d.solver, "iterations": d.iterations,
+              "solve_time_s": d.solve_time, "duality_gap_kg": d.duality_gap,
+              "predicted_fuel_kg": d.predicted_fuel, "fallback_reason": answer.reason}
+    if answer.plan is not None and answer.plan.horizon:
+        e = np.asarray(answer.plan.energy_mj, dtype=float)
+        values["min_margin_to_energy_low_j"] = float(np.min(e - energy_bounds_mj[0])) * J_PER_MJ
+        values["min_margin_to_energy_up_j"] = float(np.min(energy_bounds_mj[1] - e)) * J_PER_MJ
+    msg.level = bytes([diagnostic_level(answer.status, answer.source)])
+    msg.name = DIAGNOSTIC_NAME
+    msg.message = f"step {answer.step}: {answer.status.label}, plan from {answer.source.label}" \
+        + (f" ({answer.reason})" if answer.reason else "")
+    msg.values = [key_value(key=k, value=f"{v:.6g}" if isinstance(v, float) else str(v))
+                  for k, v in values.items()]
+    return msg
 
 
 def _nan_to_zero(x: float) -> float:

@@ -1,25 +1,19 @@
 """Node ``energy_manager``: the shrinking-horizon MPC of the paper as a ROS 2 managed node.
 
-On every AircraftState on :data:`interfaces.STATE_TOPIC` it asks the core's
-:class:`hybrid_em.session.MpcSession` (one solve per step, a new flight on a lower step, a
-refused state holding the last valid plan) and publishes the answer as a PowerSplitSetpoint, a
-SolverDiagnostics and a diagnostic_msgs/DiagnosticArray on /diagnostics; the final state asks
-for nothing. This node only converts messages to the core and back.
+Each AircraftState goes to the core's :class:`hybrid_em.session.MpcSession` (one solve per step,
+a new flight on a lower step, a refused state holding the last valid plan); its answer goes out
+as a PowerSplitSetpoint, a SolverDiagnostics and a DiagnosticArray on /diagnostics.
 
-Lifecycle (rclpy's managed node): ``configure`` loads and checks the scenario and the settings
-and compiles the ADMM kernel (a failure is logged and refused: the node stays unconfigured);
-``activate`` starts answering, ``deactivate`` stops (the plant's timeout policy then flies the
-steps); ``cleanup`` and ``shutdown`` release everything. With ``autostart`` (read-only) the node
-configures and activates itself at start-up. Transitions: ``ros2 lifecycle set`` or the services
-``/energy_manager/change_state`` and ``/energy_manager/get_state``.
+Lifecycle: ``configure`` loads and checks the scenario and settings and compiles the ADMM kernel
+(refused, with the reason logged, on a bad one); ``activate`` starts answering; ``deactivate``
+stops (the plant's timeout policy flies the steps); ``cleanup``/``shutdown`` release everything.
+``autostart`` (read-only) configures and activates at start-up; otherwise ``ros2 lifecycle set``
+or the services ``/energy_manager/change_state`` and ``/energy_manager/get_state``.
 
-Settings: config/solver.yaml (parameter ``solver_config``) is the one default; each planner
-parameter given (params file, ``-p``, set_parameters) overrides its key, one left unset does
-not. Run-time changes apply from the next solve on.
-
-The solve runs in the subscription callback (blocking; a lockstep plant waits for the answer).
-``main`` spins a SingleThreadedExecutor: rclpy's MultiThreadedExecutor was measured to add
-0.1-2 s of latency to single messages.
+Planner settings: the ``solver_config`` YAML is the one default; a planner parameter that is set
+overrides its key, one left unset does not. Changes apply from the next solve on. The solve runs
+in the subscription callback, under a SingleThreadedExecutor (rclpy's MultiThreadedExecutor was
+measured to add 0.1-2 s of latency to single messages).
 """
 
 from __future__ import annotations
@@ -42,42 +36,36 @@ from . import conversions, interfaces, parameters
 from .node_main import run_node
 from .parameters import ParamSpec
 
-#: Planner parameters: ROS name -> (key in solver.yaml, factor from the ROS unit to the YAML's).
-OVERRIDES: dict[str, tuple[str, float]] = {
-    "solver": ("solver", 1.0), "warm_start": ("warm_start", 1.0),
-    "fallback_solver": ("fallback_solver", 1.0),
-    "energy_reserve": ("energy_reserve_mj", 1.0 / conversions.J_PER_MJ),
-    "eps_rel": ("admm.eps_rel", 1.0), "max_iterations": ("admm.max_iterations", 1.0),
-    "penalty_update_interval": ("admm.penalty_update_interval", 1.0),
-}
-_UNSET = " Unset: the solver_config file's value."
+_UNSET = " Unset: solver_config's value."
+#: Planner parameters: (ROS name, key in solver.yaml, factor from the ROS unit to the YAML's).
+OVERRIDES = (("solver", "solver", 1), ("eps_rel", "admm.eps_rel", 1),
+             ("max_iterations", "admm.max_iterations", 1),
+             ("penalty_update_interval", "admm.penalty_update_interval", 1),
+             ("warm_start", "warm_start", 1), ("fallback_solver", "fallback_solver", 1),
+             ("energy_reserve", "energy_reserve_mj", 1 / conversions.J_PER_MJ))
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     *parameters.scenario_specs("plant"),
-    ParamSpec("solver_config", "",
-              "MPC and ADMM settings (hybrid_em.mpc.load_mpc_settings); empty: the package's "
-              "solver.yaml (path)", read_only=True),
-    ParamSpec("autostart", True,
-              "Configure and activate at start-up, without lifecycle transitions (1)",
-              read_only=True),
+    ParamSpec("solver_config", "", "MPC and ADMM settings (hybrid_em.mpc.load_mpc_settings); "
+              "empty: the package's solver.yaml (path)", read_only=True),
+    ParamSpec("autostart", True, "Configure and activate at start-up (1)", read_only=True),
     ParamSpec("solver", None, "Planner: 'admm' (Section V), 'oracle' (CVXPY reference) or "
-              "'constant_mass' (ADMM with the mass frozen over the horizon) (1)." + _UNSET,
+              "'constant_mass' (ADMM, mass frozen over the horizon) (1)." + _UNSET,
               value_type=str, choices=PLANNERS),
-    ParamSpec("eps_rel", None, "ADMM relative tolerance on the primal and dual residuals (1)."
-              + _UNSET, value_type=float, low=1e-12, high=1e-1),
+    ParamSpec("eps_rel", None, "ADMM relative tolerance on the residuals (1)." + _UNSET,
+              value_type=float, low=1e-12, high=1e-1),
     ParamSpec("max_iterations", None, "ADMM iteration limit per solve (1)." + _UNSET,
               value_type=int, low=1, high=10_000_000),
     ParamSpec("penalty_update_interval", None, "ADMM iterations between adaptive penalty "
-              "updates; 0 switches them off (1)." + _UNSET, value_type=int, low=0,
-              high=1_000_000),
-    ParamSpec("warm_start", None, "Start each ADMM solve from the previous step's iterate, "
-              "shifted (1)." + _UNSET, value_type=bool),
-    ParamSpec("fallback_solver", None, "Solver tried when the primary plan is unusable and no "
-              "previous plan can be held; 'none' goes straight to battery idle (1)." + _UNSET,
-              value_type=str, choices=("oracle", "none")),
+              "updates; 0: none (1)." + _UNSET, value_type=int, low=0, high=1_000_000),
+    ParamSpec("warm_start", None, "Start each ADMM solve from the previous step's iterate (1)."
+              + _UNSET, value_type=bool),
+    ParamSpec("fallback_solver", None, "Tried when the primary plan is unusable and none can be "
+              "held; 'none': battery idle (1)." + _UNSET, value_type=str,
+              choices=("oracle", "none")),
     ParamSpec("energy_reserve", None, "Battery energy per system kept above E_low when "
-              "planning, a margin for measurement noise and model mismatch (J)." + _UNSET,
-              value_type=float, low=0.0, high=1e12),
+              "planning, for noise and model mismatch (J)." + _UNSET, value_type=float,
+              low=0.0, high=1e12),
 )
 
 
@@ -88,19 +76,17 @@ class EnergyManagerConfig:
     params_set: str
     """Parameter set name or scenario YAML path."""
     architecture: str
-    """'parallel' or 'series'."""
     sample_interval_s: float
-    """Decision interval delta (s)."""
     solver_config: Path
     """The MPC settings file."""
     overrides: dict[str, Any]
-    """solver.yaml keys set by ROS parameters (in the YAML's units)."""
+    """Its keys set by ROS parameters (in the YAML's units)."""
 
     @classmethod
     def from_values(cls, v: dict[str, Any]) -> "EnergyManagerConfig":
         path = Path(v["solver_config"]) if v["solver_config"] else config_dir() / "solver.yaml"
-        overrides = {key: v[name] if factor == 1.0 else v[name] * factor
-                     for name, (key, factor) in OVERRIDES.items() if v[name] is not None}
+        overrides = {key: v[name] if factor == 1 else v[name] * factor
+                     for name, key, factor in OVERRIDES if v[name] is not None}
         return cls(str(v["params_set"]), str(v["architecture"]), float(v["sample_interval"]),
                    path, overrides)
 
@@ -109,7 +95,6 @@ class EnergyManagerConfig:
         return load_mpc_settings(self.solver_config, self.overrides)
 
     def scenario(self) -> Scenario:
-        """The scenario planned for (ConfigError naming the key or file)."""
         try:
             return load_scenario(self.params_set, architecture=self.architecture,
                                  sample_interval_s=self.sample_interval_s)
@@ -118,41 +103,47 @@ class EnergyManagerConfig:
 
 
 class EnergyManagerNode(LifecycleNode):
-    """Answers every AircraftState with a PowerSplitSetpoint and diagnostics while active."""
+    """Answers every AircraftState with a setpoint and diagnostics while active."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("energy_manager", **kwargs)
         parameters.declare(self, PARAMETERS)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(lambda params: parameters.on_set_result(
+            self, PARAMETERS, params, True, lambda v: self._config(v).mpc_settings()))
         self.add_post_set_parameters_callback(self._on_parameters_set)
-        self.config = EnergyManagerConfig.from_values(parameters.values(self, PARAMETERS))
+        self.config = self._config()
         self.session: MpcSession | None = None
         self.active = False
         self.configure_error = ""
         """Why the last configure was refused ('' if it was not)."""
-        self._flight_over = False
         self._entities: list[Any] = []
         if self.get_parameter("autostart").value:
             start(self)
 
     @property
-    def mpc(self) -> ShrinkingHorizonMPC | None:
-        return None if self.session is None else self.session.mpc
-
-    @property
     def solves(self) -> int:
-        return 0 if self.session is None else self.session.solves
+        return self.session.solves if self.session else 0
 
     @property
     def rejections(self) -> int:
-        return 0 if self.session is None else self.session.rejections
+        return self.session.rejections if self.session else 0
+
+    def _config(self, v: dict[str, Any] | None = None) -> EnergyManagerConfig:
+        return EnergyManagerConfig.from_values(v or parameters.values(self, PARAMETERS))
+
+    def _on_parameters_set(self, params: list[Any]) -> None:
+        self.config = self._config()
+        if self.session is not None:
+            self.session.update_settings(self.config.mpc_settings())
+        self.get_logger().info("parameters set: " + ", ".join(f"{p.name}={p.value!r}"
+                                                               for p in params))
 
     # ------------------------------------------------------------------ lifecycle
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         from hybrid_em.solvers.admm import compile_kernel
 
-        config = EnergyManagerConfig.from_values(parameters.values(self, PARAMETERS))
+        config = self._config()
         try:
             scenario = config.scenario()
             mission = Mission(scenario)
@@ -162,20 +153,16 @@ class EnergyManagerNode(LifecycleNode):
             self.configure_error = str(exc)
             self.get_logger().error(f"configure refused: {exc}")
             return TransitionCallbackReturn.FAILURE
-        self.configure_error = ""
-        self.config, self.scenario, self.mission = config, scenario, mission
+        self.config, self.scenario, self.configure_error = config, scenario, ""
         self.session = MpcSession(ShrinkingHorizonMPC(mission, settings))
         seconds = compile_kernel()
         stream = interfaces.qos("stream")
-        self._setpoint_pub = self.create_lifecycle_publisher(
-            PowerSplitSetpoint, interfaces.SETPOINT_TOPIC, stream)
-        self._diagnostics_pub = self.create_lifecycle_publisher(
-            SolverDiagnostics, interfaces.DIAGNOSTICS_TOPIC, stream)
-        self._ros_diagnostics_pub = self.create_lifecycle_publisher(
-            DiagnosticArray, interfaces.ROS_DIAGNOSTICS_TOPIC, stream)
-        self._entities = [self._setpoint_pub, self._diagnostics_pub, self._ros_diagnostics_pub,
-                          self.create_subscription(AircraftState, interfaces.STATE_TOPIC,
-                                                   self._on_state, stream)]
+        self._entities = [self.create_lifecycle_publisher(cls, topic, stream) for cls, topic in (
+            (PowerSplitSetpoint, interfaces.SETPOINT_TOPIC),
+            (SolverDiagnostics, interfaces.DIAGNOSTICS_TOPIC),
+            (DiagnosticArray, interfaces.ROS_DIAGNOSTICS_TOPIC))]
+        self._entities.append(self.create_subscription(AircraftState, interfaces.STATE_TOPIC,
+                                                       self._on_state, stream))
         self.get_logger().info(
             f"configured: {scenario.name} {scenario.architecture}, delta "
             f"{scenario.sample_interval_s:g} s, {mission.n_steps} steps, solver "
@@ -184,63 +171,30 @@ class EnergyManagerNode(LifecycleNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.active = True
-        self.get_logger().info("active: answering states")
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.active = False
-        self.get_logger().info("inactive: states are not answered")
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
-        return super().on_cleanup(state)
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
-        return super().on_shutdown(state)
-
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
-        return TransitionCallbackReturn.SUCCESS
-
-    def _release(self) -> None:
+        """Release the session, publishers and subscription (also on shutdown and error)."""
         self.active = False
         for entity in self._entities:
             if entity in self.subscriptions:
                 self.destroy_subscription(entity)
             else:
                 self.destroy_lifecycle_publisher(entity)
-        self._entities = []
-        self.session = None
+        self._entities, self.session = [], None
+        return TransitionCallbackReturn.SUCCESS
 
-    # ------------------------------------------------------------------ parameters
-
-    def _on_set_parameters(self, params: list[Any]) -> Any:
-        return parameters.on_set_result(
-            self, PARAMETERS, params, True,
-            lambda v: EnergyManagerConfig.from_values(v).mpc_settings())
-
-    def _on_parameters_set(self, params: list[Any]) -> None:
-        self.config = EnergyManagerConfig.from_values(parameters.values(self, PARAMETERS))
-        if self.session is not None:
-            self.session.update_settings(self.config.mpc_settings())
-        names = ", ".join(f"{p.name}={p.value!r}" for p in params)
-        self.get_logger().info(f"parameters set: {names}")
+    on_shutdown = on_error = on_cleanup
 
     # ------------------------------------------------------------------ states
 
     def _on_state(self, msg: AircraftState) -> None:
-        if not self.active or self.session is None:
+        if not self.active or self.session is None or msg.final:  # the final asks for nothing
             return
-        if msg.final:
-            if not self._flight_over:
-                self._flight_over = True
-                self.get_logger().info(
-                    f"final state at step {msg.step}: flight over after {self.solves} solves, "
-                    f"{self.rejections} rejected states")
-            return
-        self._flight_over = False
         step = int(msg.step)
         try:
             state = conversions.state_from_msg(msg)
@@ -252,23 +206,20 @@ class EnergyManagerNode(LifecycleNode):
         self._publish(answer)
 
     def _publish(self, answer: Answer) -> None:
+        setpoint_pub, diagnostics_pub, array_pub = self._entities[:3]
         if answer.setpoint is not None and answer.plan is not None:
-            self._setpoint_pub.publish(self._stamp(conversions.setpoint_to_msg(
+            setpoint_pub.publish(self._stamp(conversions.setpoint_to_msg(
                 answer.setpoint, answer.plan, PowerSplitSetpoint(),
                 self.scenario.sample_interval_s)))
         if answer.repeated:  # a re-sent state: its diagnostics are out already
             return
         diagnostics = self._stamp(conversions.diagnostics_to_msg(answer, SolverDiagnostics()))
-        self._diagnostics_pub.publish(diagnostics)
-        status = conversions.fill_diagnostic_status(
-            DiagnosticStatus(), answer, diagnostics, self.scenario.battery.energy_bounds_mj,
-            KeyValue)
-        self._ros_diagnostics_pub.publish(DiagnosticArray(header=diagnostics.header,
-                                                          status=[status]))
+        diagnostics_pub.publish(diagnostics)
+        status = conversions.diagnostic_status(answer, diagnostics, DiagnosticStatus(), KeyValue,
+                                               self.scenario.battery.energy_bounds_mj)
+        array_pub.publish(DiagnosticArray(header=diagnostics.header, status=[status]))
         if answer.reason:
-            log = self.get_logger().error if answer.decision is None else \
-                self.get_logger().warning
-            log(f"step {answer.step}: {answer.message}; {answer.reason}")
+            self.get_logger().warning(f"step {answer.step}: {answer.message}; {answer.reason}")
 
     def _stamp(self, msg: Any) -> Any:
         msg.header.stamp = self.get_clock().now().to_msg()
@@ -281,8 +232,7 @@ def start(node: EnergyManagerNode) -> None:
     the reason if it refuses to configure."""
     if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
         raise ConfigError(node.configure_error or "configure failed")
-    if node.trigger_activate() != TransitionCallbackReturn.SUCCESS:
-        raise ConfigError("energy_manager: activate failed")
+    node.trigger_activate()
 
 
 def main(args: list[str] | None = None) -> int:
