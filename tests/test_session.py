@@ -72,6 +72,13 @@ def test_a_lower_step_starts_a_new_flight(mission: Mission) -> None:
     # Solved from scratch, as a fresh controller would (the old plan is not held either).
     fresh = ShrinkingHorizonMPC(mission).step(0, s0.mass_kg, s0.energy_mj)
     assert restart.setpoint == fresh.setpoint
+    # A refused state follows the same rules: its answered step again is that answer, ...
+    assert session.refuse(0, "bad field") == dataclasses.replace(restart, repeated=True)
+    # ... a lower step than the last answered is a new flight, with no plan to hold.
+    later = plant.advance(session.handle(1, s1.mass_kg, s1.energy_mj).setpoint)
+    assert session.handle(later.step, later.mass_kg, later.energy_mj).solved
+    refused = session.refuse(0, "bad field")
+    assert refused.source is PlanSource.NONE and session.last_step is None
 
 
 def test_refused_state_holds_the_last_plan_and_a_later_valid_one_is_solved(

@@ -84,11 +84,9 @@ class MpcSession:
                architecture: str | None = None) -> Answer:
         """Answer the measured state at ``step`` (mass in kg, battery energy per system in MJ,
         the plant's architecture if known)."""
-        if self._answer is not None:
-            if step == self._answer.step:
-                return _again(self._answer)
-            if step < self._answer.step:
-                self.reset()
+        answered = self._answered(step)
+        if answered is not None:
+            return answered
         if architecture is not None and architecture != self.architecture:
             return self.refuse(step, f"architecture={architecture!r}: this energy manager plans "
                                      f"for {self.architecture!r}")
@@ -111,6 +109,9 @@ class MpcSession:
     def refuse(self, step: int, why: str) -> Answer:
         """Refuse the state at ``step`` for the reason ``why`` (a message naming the field and
         the rule): hold the last valid plan's element for that step, if there is one."""
+        answered = self._answered(step)
+        if answered is not None:
+            return answered
         if self._refused is not None and self._refused.step == step:
             return _again(self._refused)  # a re-sent copy: reported once
         self.rejections += 1
@@ -123,6 +124,16 @@ class MpcSession:
                             SolverStatus.ERROR, why, "holding the last valid plan")
         self._refused = answer
         return answer
+
+
+    def _answered(self, step: int) -> Answer | None:
+        """The answer already given for ``step``, if any; a lower step resets (a new flight)."""
+        if self._answer is not None:
+            if step == self._answer.step:
+                return _again(self._answer)
+            if step < self._answer.step:
+                self.reset()
+        return None
 
 
 def _again(answer: Answer) -> Answer:
