@@ -125,7 +125,6 @@ class MpcSession:
         self._refused = answer
         return answer
 
-
     def _answered(self, step: int) -> Answer | None:
         """The answer already given for ``step``, if any; a lower step resets (a new flight)."""
         if self._answer is not None:
