@@ -14,7 +14,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from hybrid_em.plant import PlantState
-from hybrid_em.result import SolveResult, SolverStatus
+from hybrid_em.result import PlanSource, SolveResult, SolverStatus
+from hybrid_em.session import Answer
 from hybrid_em.setpoint import Setpoint
 
 W_PER_MW = 1e6
@@ -128,26 +129,61 @@ def setpoint_from_msg(msg: Any) -> Setpoint:
 
 # ------------------------------------------------------------------------ diagnostics
 
+#: DiagnosticStatus.name of the energy manager's per-step status.
+DIAGNOSTIC_NAME = "energy_manager: solver"
 
-def diagnostics_to_msg(step: int, result: SolveResult, msg: Any, *, fallback: bool = False,
-                       fallback_reason: str = "", n_systems: int = 1) -> Any:
-    """Fill a SolverDiagnostics message from a solve (the applied plan's predicted fuel)."""
-    msg.step = int(step)
-    msg.solver = str(result.solver)
-    msg.status = int(SolverStatus(result.status))
-    msg.message = str(result.message)
-    msg.iterations = int(max(result.iterations, 0))
-    msg.primal_residual = _nan_to_zero(result.primal_residual)
-    msg.dual_residual = _nan_to_zero(result.dual_residual)
-    msg.solve_time = float(result.solve_time_s)
-    msg.horizon_length = int(result.horizon)
-    msg.predicted_fuel = _nan_to_zero(result.fuel_kg)
-    # Without a certificate, 0 kg is the (trivially valid) bound and the gap is the whole fuel.
-    msg.lower_bound = _nan_to_zero(result.lower_bound_kg)
+
+def diagnostics_to_msg(answer: Answer, msg: Any) -> Any:
+    """Fill a SolverDiagnostics message from a session's answer (header left to the caller):
+    the primary solve's outcome, the applied plan's horizon and predicted fuel."""
+    none = SolveResult("", answer.status, answer.message)  # no solve / no plan: zeros
+    solve = answer.decision.primary if answer.decision is not None else none
+    plan = answer.plan if answer.plan is not None else none
+    msg.step, msg.solver, msg.message = int(answer.step), solve.solver, answer.message
+    msg.status, msg.source = int(answer.status), int(answer.source)
+    msg.iterations = int(max(solve.iterations, 0))
+    msg.primal_residual = _nan_to_zero(solve.primal_residual)
+    msg.dual_residual = _nan_to_zero(solve.dual_residual)
+    msg.solve_time = float(solve.solve_time_s)
+    msg.horizon_length = int(plan.horizon)
+    msg.predicted_fuel = _nan_to_zero(plan.fuel_kg)
+    # The bound certifies this step's own plan only; without one, 0 kg is the (trivially
+    # valid) bound and the gap is the whole fuel.
+    own = answer.source is PlanSource.SOLVER
+    msg.lower_bound = _nan_to_zero(solve.lower_bound_kg) if own else 0.0
     msg.duality_gap = msg.predicted_fuel - msg.lower_bound
-    msg.fallback = bool(fallback)
-    msg.fallback_reason = str(fallback_reason)
-    del n_systems
+    msg.fallback, msg.fallback_reason = not own, answer.reason
+    return msg
+
+
+def diagnostic_level(status: SolverStatus, source: PlanSource) -> int:
+    """DiagnosticStatus level: OK (0) for this step's converged solve; WARN (1) for a plan of
+    unproven accuracy or not this step's (held, fallback); ERROR (2) for idle or none."""
+    if source in (PlanSource.IDLE, PlanSource.NONE):
+        return 2
+    ok = source is PlanSource.SOLVER and status in (SolverStatus.OPTIMAL, SolverStatus.TRIVIAL)
+    return 0 if ok else 1
+
+
+def diagnostic_status(answer: Answer, diagnostics: Any, msg: Any, key_value: Any,
+                      energy_bounds_mj: tuple[float, float]) -> Any:
+    """Fill a diagnostic_msgs/DiagnosticStatus (``key_value``: the KeyValue class) from an
+    answer and its SolverDiagnostics; key-values in SI units, named in the key."""
+    d = diagnostics
+    values = {"step": answer.step, "status": answer.status.label,
+              "source": answer.source.label, "solver": d.solver, "iterations": d.iterations,
+              "solve_time_s": d.solve_time, "duality_gap_kg": d.duality_gap,
+              "predicted_fuel_kg": d.predicted_fuel, "fallback_reason": answer.reason}
+    if answer.plan is not None and answer.plan.horizon:
+        e = np.asarray(answer.plan.energy_mj, dtype=float)
+        values["min_margin_to_energy_low_j"] = float(np.min(e - energy_bounds_mj[0])) * J_PER_MJ
+        values["min_margin_to_energy_up_j"] = float(np.min(energy_bounds_mj[1] - e)) * J_PER_MJ
+    msg.level = bytes([diagnostic_level(answer.status, answer.source)])
+    msg.name = DIAGNOSTIC_NAME
+    msg.message = f"step {answer.step}: {answer.status.label}, plan from {answer.source.label}" \
+        + (f" ({answer.reason})" if answer.reason else "")
+    msg.values = [key_value(key=k, value=f"{v:.6g}" if isinstance(v, float) else str(v))
+                  for k, v in values.items()]
     return msg
 
 
