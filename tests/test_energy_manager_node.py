@@ -358,7 +358,7 @@ def test_lifecycle_services_mid_flight_with_the_plant(ros_context, ros_executor)
                       and len(diagnostics) >= manager.solves, 5.0)
 
     summary = plant.summary()
-    n = plant.n_steps
+    n = plant.stepper.n_steps
     assert summary["steps"] == n == 12 and plant.states[-1].final
     # Every step flown either with the energy manager's setpoint or, inactive, idle.
     assert summary["timeouts"] >= 2 and summary["idle"] == summary["timeouts"]

@@ -283,8 +283,8 @@ def test_out_of_range_and_read_only_values_are_refused(ros_context) -> None:
     ("sample_interval", -5.0, InvalidParameterValueException, "sample_interval"),
     ("drag_error", 0.9, InvalidParameterValueException, "drag_error"),
     ("seed", -1, InvalidParameterValueException, "seed"),
-    ("timeout_policy", "retry", ConfigError, "timeout_policy"),   # choices: the core's check
-    ("physics", "rigid_body", ConfigError, "physics"),
+    ("timeout_policy", "retry", InvalidParameterValueException, "timeout_policy"),
+    ("physics", "rigid_body", InvalidParameterValueException, "physics"),  # choices
     ("drag_error", 0.03, ConfigError, "drag_error"),       # mismatch needs point_mass
     ("params_set", "/nonexistent/set.yaml", ConfigError, "file not found"),
 ])

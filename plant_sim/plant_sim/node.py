@@ -218,8 +218,11 @@ class PlantSimNode(Node):
             elif isinstance(action, PublishClock):
                 self._clock_pub.publish(ClockMsg(clock=_stamp(action.time_s)))
             elif isinstance(action, Log):
-                log = self.get_logger()
-                (log.warning if action.warning else log.info)(action.text)
+                # One call site per severity: rclpy refuses a second severity at a call site.
+                if action.warning:
+                    self.get_logger().warning(action.text)
+                else:
+                    self.get_logger().info(action.text)
 
     def _publish(self, state: PlantState) -> None:
         msg = conversions.state_to_msg(state, AircraftState(), self.scenario.architecture,
