@@ -1,7 +1,8 @@
 """The separate-process flight (plant_sim, flight_plan, energy_manager, recorder as their own
-processes, exactly as `make flight` runs them) on a short mission, then its bag read back with
-two independent readers (rosbags AnyReader; the mcap package's reader with the mcap_ros2
-decoder) and checked against summary.json."""
+processes, exactly as `make flight` runs them, started in order of their readiness in the ROS
+graph) on a short mission, then its bag read back with two independent readers (rosbags
+AnyReader; the mcap package's reader with the mcap_ros2 decoder) and checked against
+summary.json."""
 
 from __future__ import annotations
 
@@ -16,7 +17,8 @@ from ros_helpers import import_or_skip
 import_or_skip("rclpy")
 import_or_skip("plant_sim.node")
 
-from hybrid_em_node.flight import FlightOptions, run_flight  # noqa: E402
+from hybrid_em_node.flight import run_flight  # noqa: E402
+from hybrid_em_node.flight_launch import FlightOptions  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
@@ -45,7 +47,16 @@ def test_flight_completes_and_stops_its_processes(flight) -> None:  # noqa: ANN0
     assert (runs / "latest").resolve() == (runs / "short").resolve()
     assert summary["exit_codes"] == {"plant_sim": 0, "energy_manager": 0, "flight_plan": 0,
                                      "recorder": 0}
-    assert summary["recorder_matched_before_flight"]
+    # Every endpoint was in the graph before the first state, which went out once.
+    assert summary["ready_before_first_state"]
+    tl = summary["timeline_s"]
+    assert 0 < tl["ready_s"] <= tl["plant_started_s"] <= tl["plant_ready_s"]
+    assert tl["plant_ready_s"] <= tl["first_state_s"] <= tl["final_state_s"]
+    assert summary["lifecycle"] in ("not managed (configures itself)",
+                                    "managed: configure, activate")
+    latency = summary["latency_state_to_setpoint"]
+    assert latency["count"] == STEPS
+    assert 0.0 <= latency["p50_ms"] <= latency["p90_ms"] <= latency["max_ms"]
     assert summary["final_state_recorded"] and summary["states_complete"]
     assert summary["steps_flown"] == STEPS and summary["solves"] == STEPS
     assert summary["fallbacks"] == 0
@@ -78,14 +89,20 @@ def test_bag_read_back_by_two_readers(flight) -> None:  # noqa: ANN001
     # mcap + mcap_ros2, straight from the .mcap file
     mc_counts: Counter[str] = Counter()
     mc_states, mc_diags, mc_profile = [], [], []
+    state_ns: dict[int, int] = {}  # first receive (log) time of each step's state, setpoint
+    setpoint_ns: dict[int, int] = {}
     (mcap_file,) = bag.glob("*.mcap")
     with mcap_file.open("rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-        for schema, channel, _, decoded in reader.iter_decoded_messages():
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
             mc_counts[channel.topic] += 1
             if channel.topic == "/aircraft/state":
                 assert schema.name == "hybrid_em_msgs/msg/AircraftState"
                 mc_states.append(decoded)
+                if not decoded.final:
+                    state_ns.setdefault(decoded.step, message.log_time)
+            elif channel.topic == "/energy_manager/setpoint":
+                setpoint_ns.setdefault(decoded.step, message.log_time)
             elif channel.topic == "/energy_manager/diagnostics":
                 mc_diags.append(decoded)
             elif channel.topic == "/flight_plan/profile":
@@ -114,9 +131,16 @@ def test_bag_read_back_by_two_readers(flight) -> None:  # noqa: ANN001
     assert len(mc_profile) == 1 and mc_profile[0].sample_interval == DELTA
     assert len(mc_profile[0].time) == 12
 
+    # Latency state -> setpoint, recomputed from the mcap log times.
+    assert sorted(state_ns) == sorted(setpoint_ns) == list(range(STEPS))
+    lat_ms = sorted((setpoint_ns[k] - state_ns[k]) * 1e-6 for k in range(STEPS))
+    assert summary["latency_state_to_setpoint"]["max_ms"] == pytest.approx(lat_ms[-1])
+    assert summary["latency_state_to_setpoint"]["p50_ms"] == pytest.approx(
+        (lat_ms[1] + lat_ms[2]) / 2)  # STEPS = 4: the mean of the middle two
+
 
 def test_commands_are_what_ros2_run_execs(tmp_path) -> None:
-    from hybrid_em_node.flight import commands
+    from hybrid_em_node.flight_launch import commands
 
     cmds = commands(FlightOptions(architecture="series", params_set="authors-code",
                                   sample_interval_s=60, max_steps=3), tmp_path / "bag")

@@ -30,6 +30,20 @@
           <transport_id>hybrid_em_shm</transport_id>
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
+        <builtin>
+          <discovery_config>
+            <!-- Participant announcements every 0.1 s instead of 3 s. A participant started
+                 after another is found only when the earlier one next announces itself (the
+                 late joiner's own initial announcements were measured not to make the match:
+                 1.6-2.1 s with 3 s, 0.04-0.13 s with 0.2 s), so this period bounds the
+                 discovery of every node started late, such as the plant of `make flight`.
+                 Cost: about 0.7 % of a core per idle participant (0.15 % with 3 s). -->
+            <leaseAnnouncement>
+              <sec>0</sec>
+              <nanosec>100000000</nanosec>
+            </leaseAnnouncement>
+          </discovery_config>
+        </builtin>
       </rtps>
     </participant>
   </profiles>

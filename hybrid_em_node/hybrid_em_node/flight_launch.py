@@ -1,0 +1,329 @@
+"""Launching a flight's node processes: environment, command lines, start, readiness, stop.
+
+Each node runs as its own process exactly as ``ros2 run`` would exec it
+(``install/<pkg>/lib/<pkg>/<exe> --ros-args ...``), all with the same loopback-only DDS
+environment and ROS_DOMAIN_ID. :func:`fly_processes`:
+
+1. starts ``recorder``, ``flight_plan`` and ``energy_manager`` at once;
+2. brings the energy manager to ACTIVE through its lifecycle services if it offers them
+   (:func:`graph_readiness.activate_if_managed`; a plain node configures itself);
+3. waits until the launcher's graph probe sees every endpoint of the three (the recorder's five
+   subscriptions, the profile publisher, the energy manager's state subscription and its two
+   publishers);
+4. only then starts ``plant_sim`` (lockstep): everyone it talks to is up and announcing, so its
+   own discovery is one round (about 0.1 s, see tools/dds/fastdds_loopback.xml), which its
+   ``start_delay`` covers; the wait for its endpoints is reported, and its lockstep
+   re-publication is the safety net if its first state still finds no subscriber;
+5. waits for the recorder to exit (it stops after the final state), then stops every process
+   still running by PID: SIGINT, then SIGTERM, then SIGKILL after timeouts.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import signal
+import subprocess
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from hybrid_em.params import config_dir
+
+from . import interfaces
+from .graph_readiness import Endpoint, GraphProbe, activate_if_managed, wait_for_endpoints
+
+
+class FlightError(RuntimeError):
+    """The flight could not be completed (a process failed, or the time ran out)."""
+
+
+#: Node processes: name -> (package, executable), in start order.
+PROCESSES = {
+    "recorder": ("hybrid_em_node", "recorder"),
+    "flight_plan": ("hybrid_em_node", "flight_plan"),
+    "energy_manager": ("hybrid_em_node", "energy_manager"),
+    "plant_sim": ("plant_sim", "plant_sim"),
+}
+
+
+def _topic(name: str) -> str:
+    return name if name.startswith("/") else "/" + name
+
+
+STATE, SETPOINT, DIAGNOSTICS, PROFILE, CLOCK = (_topic(t) for t in (
+    interfaces.STATE_TOPIC, interfaces.SETPOINT_TOPIC, interfaces.DIAGNOSTICS_TOPIC,
+    interfaces.PROFILE_TOPIC, interfaces.CLOCK_TOPIC))
+
+#: What each node must have in the graph before the flight may start.
+ENDPOINTS: dict[str, tuple[Endpoint, ...]] = {
+    "recorder": tuple(Endpoint("recorder", "subscription", t)
+                      for t in (STATE, SETPOINT, DIAGNOSTICS, PROFILE, CLOCK)),
+    "flight_plan": (Endpoint("flight_plan", "publisher", PROFILE),),
+    "energy_manager": (Endpoint("energy_manager", "subscription", STATE),
+                       Endpoint("energy_manager", "publisher", SETPOINT),
+                       Endpoint("energy_manager", "publisher", DIAGNOSTICS)),
+    "plant_sim": (Endpoint("plant_sim", "publisher", STATE),
+                  Endpoint("plant_sim", "publisher", CLOCK),
+                  Endpoint("plant_sim", "subscription", SETPOINT)),
+}
+
+
+@dataclass(frozen=True)
+class FlightOptions:
+    """What to fly and where to put it."""
+
+    architecture: str = "parallel"
+    """'parallel' or 'series'."""
+    params_set: str = "paper"
+    """Parameter set name or scenario YAML path."""
+    sample_interval_s: float = 60.0
+    """delta (s)."""
+    max_steps: int = 0
+    """Plant steps to fly; 0 = the whole mission."""
+    name: str = ""
+    """Run name (directory under runs_dir); empty: <arch>-<params>-d<delta>-<date>-<time>."""
+    runs_dir: Path = Path("runs")
+    timeout_s: float = 600.0
+    """Wall-time budget for the flight itself (launch to final state recorded)."""
+    ready_timeout_s: float = 60.0
+    """Budget for the processes to come up (launch to every endpoint in the graph)."""
+    start_delay_s: float = 1.0
+    """The plant's start_delay: time for its discovery by the (already running) others before
+    its first state (s); a few of the profile's 0.1 s announcement periods."""
+    setpoint_timeout_s: float = 60.0
+    """The plant's setpoint_timeout: generous, so that a slow first solve (JIT compilation,
+    a loaded machine) is waited for rather than flown with the timeout policy (s)."""
+    solver: str = "admm"
+    """energy_manager solver."""
+    compare_offline: bool = True
+    """Also fly the mission offline (hybrid_em.studies.closed_loop.fly); report the difference."""
+    stop_timeout_s: float = 5.0
+    """Per-signal wait when stopping processes (SIGINT, then SIGTERM, then SIGKILL)."""
+    extra_args: dict[str, list[str]] = field(default_factory=dict)
+    """More ``--ros-args`` arguments per process name (e.g. ``{"plant_sim": ["-p", "x:=1"]}``)."""
+
+    def __post_init__(self) -> None:
+        if self.architecture not in ("parallel", "series"):
+            raise ValueError(f"architecture={self.architecture!r}: must be parallel or series")
+        if not (math.isfinite(self.sample_interval_s) and self.sample_interval_s > 0):
+            raise ValueError(f"sample_interval_s={self.sample_interval_s!r}: must be > 0")
+        if self.max_steps < 0:
+            raise ValueError(f"max_steps={self.max_steps}: must be >= 0")
+        for name in ("timeout_s", "ready_timeout_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}={getattr(self, name)}: must be > 0")
+        if not self.start_delay_s >= 0:
+            raise ValueError(f"start_delay_s={self.start_delay_s}: must be >= 0")
+        unknown = set(self.extra_args) - set(PROCESSES)
+        if unknown:
+            raise ValueError(f"extra_args: unknown process(es) {sorted(unknown)}; "
+                             f"must be among {list(PROCESSES)}")
+
+    def run_name(self) -> str:
+        if self.name:
+            return self.name
+        params = Path(self.params_set).stem if self.params_set.endswith(".yaml") \
+            else self.params_set
+        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+        return f"{self.architecture}-{params}-d{self.sample_interval_s:g}-{stamp}"
+
+
+# ---------------------------------------------------------------------------- environment
+
+
+def ros_environment(base: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment of every child: loopback-only DDS and one ROS_DOMAIN_ID (kept if set)."""
+    env = dict(os.environ if base is None else base)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    profile = config_dir().parent / "tools" / "dds" / "fastdds_loopback.xml"
+    if not env.get("FASTRTPS_DEFAULT_PROFILES_FILE") and profile.is_file():
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+    if not env.get("FASTRTPS_DEFAULT_PROFILES_FILE"):
+        raise FlightError("FASTRTPS_DEFAULT_PROFILES_FILE is unset and the loopback profile "
+                          f"{profile} is missing: refusing to start DDS without it")
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    env.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 100)))
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def executable(package: str, name: str) -> Path:
+    """``<prefix>/lib/<package>/<name>``, what ``ros2 run <package> <name>`` execs."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        prefix = Path(get_package_prefix(package))
+    except PackageNotFoundError:
+        raise FlightError(f"package {package!r} is not installed (run `make build` and "
+                          "source tools/ros_env.sh)") from None
+    exe = prefix / "lib" / package / name
+    if not os.access(exe, os.X_OK):
+        raise FlightError(f"{exe}: not an executable")
+    return exe
+
+
+def _float(x: float) -> str:
+    """A ROS parameter literal that parses as a double (60 -> '60.0')."""
+    s = repr(float(x))
+    return s if any(c in s for c in ".en") else s + ".0"
+
+
+def commands(opts: FlightOptions, bag_dir: Path) -> dict[str, list[str]]:
+    """The command line of each process."""
+    cfg = config_dir()
+    delta = _float(opts.sample_interval_s)
+    common_sim = ["-p", "use_sim_time:=true"]
+
+    def params_file(name: str) -> list[str]:
+        path = cfg / name
+        return ["--params-file", str(path)] if path.is_file() else []
+
+    args = {
+        "recorder": ["-p", f"bag_path:={bag_dir}", "-p", "stop_on_final:=true"],
+        "flight_plan": params_file("flight_plan_node.yaml") + common_sim + [
+            "-p", f"sample_interval:={delta}"],
+        # autostart:=false: a managed energy manager waits for the launcher's configure and
+        # activate (activate_if_managed) instead of racing it; a plain one has no such
+        # parameter and ignores the override.
+        "energy_manager": params_file("energy_manager.yaml") + common_sim + [
+            "-p", f"params_set:={opts.params_set}", "-p", f"architecture:={opts.architecture}",
+            "-p", f"sample_interval:={delta}", "-p", f"solver:={opts.solver}",
+            "-p", "autostart:=false"],
+        "plant_sim": params_file("plant_sim.yaml") + [
+            "-p", f"params_set:={opts.params_set}", "-p", f"architecture:={opts.architecture}",
+            "-p", f"sample_interval:={delta}", "-p", "lockstep:=true",
+            "-p", f"max_steps:={opts.max_steps}",
+            "-p", f"setpoint_timeout:={_float(opts.setpoint_timeout_s)}",
+            "-p", f"start_delay:={_float(opts.start_delay_s)}"],
+    }
+    return {name: [str(executable(package, exe)), "--ros-args", *args[name],
+                   *opts.extra_args.get(name, [])]
+            for name, (package, exe) in PROCESSES.items()}
+
+
+# ---------------------------------------------------------------------------- processes
+
+
+@dataclass
+class Child:
+    """A started process and its log file."""
+
+    name: str
+    popen: subprocess.Popen[bytes]
+    log_path: Path
+
+    def tail(self, lines: int = 15) -> str:
+        try:
+            text = self.log_path.read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            return ""
+        return "\n".join(text.splitlines()[-lines:])
+
+
+def start(name: str, cmd: list[str], env: dict[str, str], log_dir: Path) -> Child:
+    log_path = log_dir / f"{name}.log"
+    with log_path.open("wb") as log:
+        log.write((" ".join(cmd) + "\n").encode())
+        log.flush()
+        # A session of its own: a Ctrl-C in the terminal reaches this script, which then stops
+        # the children in order, rather than every process at once.
+        popen = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=log,
+                                 stderr=subprocess.STDOUT, start_new_session=True)
+    return Child(name, popen, log_path)
+
+
+def stop(children: list[Child], timeout_s: float) -> dict[str, int | None]:
+    """Stop every child still running, by PID: SIGINT, then SIGTERM, then SIGKILL."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        running = [c for c in children if c.popen.poll() is None]
+        if not running:
+            break
+        for c in running:
+            try:
+                c.popen.send_signal(sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + timeout_s
+        for c in running:
+            try:
+                c.popen.wait(timeout=max(deadline - time.monotonic(), 0.01))
+            except subprocess.TimeoutExpired:
+                pass
+    return {c.name: c.popen.poll() for c in children}
+
+
+def _none_exited(children: list[Child], allowed: tuple[int | None, ...] = (None,)) -> None:
+    """Raise FlightError for the first child whose exit status is not in ``allowed``."""
+    for c in children:
+        rc = c.popen.poll()
+        if rc not in allowed:
+            raise FlightError(f"{c.name} exited with {rc}:\n{c.tail()}")
+
+
+def _interrupt(signum: int, _frame: Any) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
+    """Run the four processes until the recorder has the final state; returns timing facts.
+
+    Times in the facts are seconds since the launch (the first process started); the launch
+    itself is ``launch_time_ns`` (wall clock, the bag's time base).
+    """
+    bag_dir = run_dir / "bag"
+    log_dir = run_dir / "logs"
+    log_dir.mkdir(parents=True, exist_ok=True)
+    env = ros_environment()
+    cmds = commands(opts, bag_dir)
+    children: list[Child] = []
+    probe: GraphProbe | None = None
+    launch_ns = time.time_ns()
+    t0 = time.monotonic()
+    deadline = t0 + opts.timeout_s
+    ready_deadline = min(deadline, t0 + opts.ready_timeout_s)
+    previous = signal.signal(signal.SIGTERM, _interrupt)  # a SIGTERM stops the children too
+    try:
+        for name in ("recorder", "flight_plan", "energy_manager"):
+            children.append(start(name, cmds[name], env, log_dir))
+        probe = GraphProbe(env)  # made while the children start up
+
+        def alive() -> None:
+            _none_exited(children)
+
+        lifecycle = activate_if_managed(probe, "energy_manager", ENDPOINTS["energy_manager"],
+                                        ready_deadline, alive)
+        others = [e for name in ("recorder", "flight_plan", "energy_manager")
+                  for e in ENDPOINTS[name]]
+        ready = wait_for_endpoints(probe.node, others, ready_deadline, check=alive,
+                                   what="recorder, flight_plan and energy_manager")
+        children.append(start("plant_sim", cmds["plant_sim"], env, log_dir))
+        plant_started = time.monotonic()
+        plant_ready = wait_for_endpoints(probe.node, ENDPOINTS["plant_sim"], ready_deadline,
+                                         check=alive, what="plant_sim")
+        recorder = children[0]
+
+        def flying() -> None:
+            _none_exited(children[1:], allowed=(None, 0))
+
+        if not probe.spin_until(lambda: recorder.popen.poll() is not None, deadline, flying):
+            raise FlightError(f"no final state recorded within {opts.timeout_s:g} s; "
+                              f"plant log:\n{children[-1].tail()}")
+        if recorder.popen.returncode != 0:
+            raise FlightError(f"recorder exited with {recorder.popen.returncode}:\n"
+                              f"{recorder.tail()}")
+        flight_s = time.monotonic() - t0
+    finally:
+        codes = stop(list(reversed(children)), opts.stop_timeout_s)
+        if probe is not None:
+            probe.close()
+        signal.signal(signal.SIGTERM, previous)
+    return {"launch_time_ns": launch_ns, "flight_wall_time_s": flight_s,
+            "ready_s": ready - t0, "plant_started_s": plant_started - t0,
+            "plant_ready_s": plant_ready - t0,
+            "lifecycle": lifecycle, "exit_codes": codes,
+            "ros_domain_id": int(env["ROS_DOMAIN_ID"]),
+            "commands": {k: " ".join(v) for k, v in cmds.items()}}

@@ -1,0 +1,215 @@
+"""Readiness of a set of node processes, read from the ROS graph (not from their log lines).
+
+A :class:`GraphProbe` is a small rclpy node, in a Context of its own, that the launcher runs
+in its own process with the children's loopback DDS environment and domain. Its graph view
+(``get_publishers_info_by_topic`` / ``get_subscriptions_info_by_topic``) lists every endpoint
+the DDS discovery has announced to it, with the node that owns it; :func:`wait_for_endpoints`
+polls it until each expected (node, publisher|subscription, topic) is there, or fails at a
+deadline naming what is still missing.
+
+The probe is one more participant: an endpoint it sees has been announced by its owner, and the
+other participants receive the same announcements over the same loopback transports, so once
+both ends of a topic are in the probe's view their own match follows within one discovery round
+(see tools/dds/fastdds_loopback.xml for the announcement period).
+
+:func:`activate_if_managed` drives a managed (lifecycle) node through its standard services
+(configure, then activate) when it offers them, and does nothing to a plain node.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any, Literal, Protocol
+
+#: Period of the graph polls (s): short against the DDS discovery round it waits for.
+POLL_S = 0.01
+
+EndpointKind = Literal["publisher", "subscription"]
+
+#: Environment variables the probe's own participant must share with the children.
+DDS_ENVIRONMENT = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
+                   "FASTRTPS_DEFAULT_PROFILES_FILE", "RMW_IMPLEMENTATION")
+
+
+class ReadinessError(RuntimeError):
+    """The processes did not come up as expected in time (or one of them died)."""
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    """A publisher or subscription that a node must have on a topic."""
+
+    node: str
+    """Node name (root namespace)."""
+    kind: EndpointKind
+    topic: str
+    """Fully qualified topic name."""
+
+    def __str__(self) -> str:
+        return f"{self.node}'s {self.kind} on {self.topic}"
+
+
+class GraphView(Protocol):
+    """What the waits read: the graph queries of an rclpy Node."""
+
+    def get_publishers_info_by_topic(self, topic_name: str) -> list[Any]: ...
+
+    def get_subscriptions_info_by_topic(self, topic_name: str) -> list[Any]: ...
+
+
+def missing_endpoints(graph: GraphView, expected: Iterable[Endpoint]) -> list[Endpoint]:
+    """The expected endpoints not (yet) in the graph, in the order given."""
+    seen: dict[tuple[EndpointKind, str], set[str]] = {}
+    missing = []
+    for e in expected:
+        key = (e.kind, e.topic)
+        if key not in seen:
+            query = graph.get_publishers_info_by_topic if e.kind == "publisher" \
+                else graph.get_subscriptions_info_by_topic
+            seen[key] = {info.node_name for info in query(e.topic)}
+        if e.node not in seen[key]:
+            missing.append(e)
+    return missing
+
+
+def wait_for_endpoints(graph: GraphView, expected: Iterable[Endpoint], deadline: float, *,
+                       check: Callable[[], None] | None = None, what: str = "the graph",
+                       poll_s: float = POLL_S) -> float:
+    """Poll until every expected endpoint is in the graph; returns the (monotonic) time.
+
+    ``check`` runs on every poll and may raise (a child that exited). At ``deadline``
+    (monotonic) raises ReadinessError naming each endpoint still missing.
+    """
+    expected = list(expected)
+    while True:
+        if check is not None:
+            check()
+        missing = missing_endpoints(graph, expected)
+        now = time.monotonic()
+        if not missing:
+            return now
+        if now >= deadline:
+            raise ReadinessError(f"{what} not ready in time: missing "
+                                 + ", ".join(str(e) for e in missing))
+        time.sleep(min(poll_s, max(deadline - now, 0.0)))
+
+
+class GraphProbe:
+    """An rclpy node of the launcher's, on a private Context, in the children's DDS domain."""
+
+    def __init__(self, env: Mapping[str, str], name: str = "flight_launcher") -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        # This process's participant reads the loopback profile and discovery range from the
+        # environment, like the children's: give it exactly theirs.
+        for key in DDS_ENVIRONMENT:
+            if key in env:
+                os.environ[key] = env[key]
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=int(env["ROS_DOMAIN_ID"]),
+                   signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            self.node = rclpy.create_node(name, context=self.context,
+                                          start_parameter_services=False)
+            self.executor = SingleThreadedExecutor(context=self.context)
+            self.executor.add_node(self.node)
+        except BaseException:
+            rclpy.try_shutdown(context=self.context)
+            raise
+
+    def spin_until(self, done: Callable[[], bool], deadline: float,
+                   check: Callable[[], None] | None = None) -> bool:
+        """Spin the probe's executor until ``done()`` or the (monotonic) deadline."""
+        while not done():
+            if check is not None:
+                check()
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            self.executor.spin_once(timeout_sec=min(POLL_S, left))
+        return True
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.remove_node(self.node)
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+# ---------------------------------------------------------------------------- lifecycle
+
+
+def activate_if_managed(probe: GraphProbe, node: str, plain_endpoints: Iterable[Endpoint],
+                        deadline: float, check: Callable[[], None] | None = None) -> str:
+    """Bring ``node`` to ACTIVE through its lifecycle services if it offers them.
+
+    Waits until either ``/<node>/change_state`` is available (a managed node: get_state, then
+    configure if unconfigured and activate if inactive, each through the standard
+    lifecycle_msgs services) or the node's ``plain_endpoints`` are all in the graph without it
+    (a plain node, which configures itself: nothing to do; a LifecycleNode creates its services
+    before anything of its own constructor, and discovery announces endpoints in creation
+    order). Returns what was done, for the summary; raises ReadinessError on a refused
+    transition or at the deadline.
+    """
+    from lifecycle_msgs.msg import State, Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    change = probe.node.create_client(ChangeState, f"/{node}/change_state")
+    get = probe.node.create_client(GetState, f"/{node}/get_state")
+    plain = list(plain_endpoints)
+    try:
+        managed: list[bool] = []
+
+        def decided() -> bool:
+            if change.service_is_ready():
+                managed.append(True)
+            elif not missing_endpoints(probe.node, plain):
+                managed.append(False)
+            return bool(managed)
+
+        if not probe.spin_until(decided, deadline, check):
+            missing = ", ".join(str(e) for e in missing_endpoints(probe.node, plain))
+            raise ReadinessError(f"{node}: neither its lifecycle service /{node}/change_state "
+                                 f"nor its endpoints came up in time (missing {missing})")
+        if not managed[0]:
+            return "not managed (configures itself)"
+
+        def call(client: Any, request: Any, what: str) -> Any:
+            if not probe.spin_until(client.service_is_ready, deadline, check):
+                raise ReadinessError(f"{node}: service {client.srv_name} not available in time")
+            future = client.call_async(request)
+            if not probe.spin_until(future.done, deadline, check):
+                raise ReadinessError(f"{node}: no answer to {what} in time")
+            return future.result()
+
+        done = []
+        state = call(get, GetState.Request(), "get_state").current_state
+        steps = {State.PRIMARY_STATE_UNCONFIGURED: (Transition.TRANSITION_CONFIGURE, "configure"),
+                 State.PRIMARY_STATE_INACTIVE: (Transition.TRANSITION_ACTIVATE, "activate")}
+        while state.id != State.PRIMARY_STATE_ACTIVE:
+            if state.id >= State.TRANSITION_STATE_CONFIGURING:  # moving on its own: ask again
+                probe.spin_until(lambda: False, min(deadline, time.monotonic() + POLL_S), check)
+                state = call(get, GetState.Request(), "get_state").current_state
+                continue
+            if state.id not in steps:
+                raise ReadinessError(f"{node}: lifecycle state {state.label!r} ({state.id}); "
+                                     "expected unconfigured, inactive or active")
+            transition, label = steps[state.id]
+            req = ChangeState.Request()
+            req.transition.id = transition
+            if not call(change, req, label).success:
+                raise ReadinessError(f"{node}: lifecycle transition {label!r} refused")
+            done.append(label)
+            state = call(get, GetState.Request(), "get_state").current_state
+        return "managed: " + (", ".join(done) if done else "already active")
+    finally:
+        probe.node.destroy_client(change)
+        probe.node.destroy_client(get)

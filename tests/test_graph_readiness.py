@@ -1,0 +1,140 @@
+"""Readiness from the ROS graph: the wait's error names what is missing (a fake graph, no
+DDS), and the lifecycle bring-up of activate_if_managed (in-process nodes on the probe's own
+Context)."""
+
+from __future__ import annotations
+
+import os
+import time
+from types import SimpleNamespace
+
+import pytest
+from ros_helpers import import_or_skip
+
+import_or_skip("rclpy")
+
+from hybrid_em_node.graph_readiness import (  # noqa: E402
+    Endpoint,
+    GraphProbe,
+    ReadinessError,
+    activate_if_managed,
+    missing_endpoints,
+    wait_for_endpoints,
+)
+
+
+class FakeGraph:
+    """Endpoints by (kind, topic): the node names that have one."""
+
+    def __init__(self, pubs: dict[str, list[str]], subs: dict[str, list[str]]) -> None:
+        self.pubs, self.subs = pubs, subs
+
+    def get_publishers_info_by_topic(self, topic_name: str) -> list[SimpleNamespace]:
+        return [SimpleNamespace(node_name=n) for n in self.pubs.get(topic_name, [])]
+
+    def get_subscriptions_info_by_topic(self, topic_name: str) -> list[SimpleNamespace]:
+        return [SimpleNamespace(node_name=n) for n in self.subs.get(topic_name, [])]
+
+
+EXPECTED = [Endpoint("plant_sim", "publisher", "/aircraft/state"),
+            Endpoint("energy_manager", "subscription", "/aircraft/state"),
+            Endpoint("recorder", "subscription", "/aircraft/state"),
+            Endpoint("energy_manager", "publisher", "/energy_manager/setpoint")]
+
+
+def test_the_error_names_each_missing_endpoint_and_no_other() -> None:
+    graph = FakeGraph(pubs={"/aircraft/state": ["plant_sim"]},
+                      subs={"/aircraft/state": ["recorder", "someone_else"]})
+    assert missing_endpoints(graph, EXPECTED) == [EXPECTED[1], EXPECTED[3]]
+    with pytest.raises(ReadinessError) as err:
+        wait_for_endpoints(graph, EXPECTED, deadline=time.monotonic(), what="the test nodes")
+    assert str(err.value) == (
+        "the test nodes not ready in time: missing energy_manager's subscription on "
+        "/aircraft/state, energy_manager's publisher on /energy_manager/setpoint")
+
+
+def test_wait_returns_once_everything_is_there_and_runs_the_check() -> None:
+    graph = FakeGraph(pubs={"/aircraft/state": ["plant_sim"],
+                            "/energy_manager/setpoint": ["energy_manager"]},
+                      subs={"/aircraft/state": ["energy_manager", "recorder"]})
+    checks = []
+    t = wait_for_endpoints(graph, EXPECTED, deadline=time.monotonic() + 5.0,
+                           check=lambda: checks.append(1))
+    assert t <= time.monotonic() and checks == [1]
+
+    def died() -> None:
+        raise RuntimeError("recorder exited with 1")
+
+    with pytest.raises(RuntimeError, match="recorder exited"):
+        wait_for_endpoints(graph, EXPECTED, deadline=time.monotonic() + 5.0, check=died)
+
+
+@pytest.fixture
+def probe():  # noqa: ANN201
+    p = GraphProbe(dict(os.environ), name="readiness_probe")
+    try:
+        yield p
+    finally:
+        p.close()
+
+
+def _lifecycle_node(probe: GraphProbe, name: str, configure_ok: bool = True):  # noqa: ANN202
+    from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+
+    calls: list[str] = []
+
+    class Managed(LifecycleNode):
+        def on_configure(self, state):  # noqa: ANN001, ANN201
+            calls.append("configure")
+            return TransitionCallbackReturn.SUCCESS if configure_ok \
+                else TransitionCallbackReturn.FAILURE
+
+        def on_activate(self, state):  # noqa: ANN001, ANN201
+            calls.append("activate")
+            return TransitionCallbackReturn.SUCCESS
+
+    node = Managed(name, context=probe.context)
+    probe.executor.add_node(node)
+    return node, calls
+
+
+def test_a_managed_node_is_configured_then_activated(probe: GraphProbe) -> None:
+    node, calls = _lifecycle_node(probe, "managed_subject")
+    done = activate_if_managed(probe, "managed_subject", [], time.monotonic() + 20.0)
+    assert done == "managed: configure, activate" and calls == ["configure", "activate"]
+    # Already active: nothing more to do.
+    assert activate_if_managed(probe, "managed_subject", [], time.monotonic() + 20.0) == \
+        "managed: already active"
+    assert calls == ["configure", "activate"]
+    probe.executor.remove_node(node)
+    node.destroy_node()
+
+
+def test_a_refused_transition_is_an_error(probe: GraphProbe) -> None:
+    node, calls = _lifecycle_node(probe, "refusing_subject", configure_ok=False)
+    with pytest.raises(ReadinessError, match="refusing_subject: lifecycle transition "
+                                             "'configure' refused"):
+        activate_if_managed(probe, "refusing_subject", [], time.monotonic() + 20.0)
+    assert calls == ["configure"]
+    probe.executor.remove_node(node)
+    node.destroy_node()
+
+
+def test_a_plain_node_is_left_alone(probe: GraphProbe) -> None:
+    import rclpy
+    from std_msgs.msg import String
+
+    node = rclpy.create_node("plain_subject", context=probe.context)
+    node.create_publisher(String, "/plain_subject/out", 10)
+    endpoints = [Endpoint("plain_subject", "publisher", "/plain_subject/out")]
+    assert activate_if_managed(probe, "plain_subject", endpoints, time.monotonic() + 20.0) \
+        == "not managed (configures itself)"
+    node.destroy_node()
+
+
+def test_neither_services_nor_endpoints_is_an_error_naming_both(probe: GraphProbe) -> None:
+    endpoints = [Endpoint("absent_subject", "publisher", "/absent_subject/out")]
+    with pytest.raises(ReadinessError) as err:
+        activate_if_managed(probe, "absent_subject", endpoints, time.monotonic() + 0.2)
+    assert "/absent_subject/change_state" in str(err.value)
+    assert "absent_subject's publisher on /absent_subject/out" in str(err.value)
