@@ -34,8 +34,10 @@ TOPICS = {"/aircraft/state", "/energy_manager/setpoint", "/energy_manager/diagno
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):  # noqa: ANN201
     runs = tmp_path_factory.mktemp("runs")
+    # A generous start_delay: the test checks that the graph was complete before the first
+    # state, which a loaded machine may make take longer than the CLI's default allows for.
     opts = FlightOptions(sample_interval_s=DELTA, max_steps=STEPS, name="short", runs_dir=runs,
-                         timeout_s=120.0, compare_offline=False)
+                         timeout_s=120.0, compare_offline=False, start_delay_s=2.0)
     summary = run_flight(opts)
     return runs, summary
 

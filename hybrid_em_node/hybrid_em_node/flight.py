@@ -159,6 +159,9 @@ def format_summary(s: dict[str, Any]) -> str:
             f"  timeline            up {tl['ready_s']:.2f} s, plant up {tl['plant_ready_s']:.2f} s"
             f", first state {tl['first_state_s']:.2f} s, final state {tl['final_state_s']:.2f} s"
             " after launch")
+    if not s["ready_before_first_state"]:
+        lines.append("  WARNING             the first state went out before the graph was "
+                     "complete (re-sent, or before the probe saw the plant): raise start_delay_s")
     lines.append(f"  wall time           {s['wall_time_s']:.1f} s "
                  f"(flight {s['flight_wall_time_s']:.1f} s), ROS_DOMAIN_ID {s['ros_domain_id']}"
                  f", energy manager {s['lifecycle']}")

@@ -10,10 +10,14 @@ environment and ROS_DOMAIN_ID. :func:`fly_processes`:
 3. waits until the launcher's graph probe sees every endpoint of the three (the recorder's five
    subscriptions, the profile publisher, the energy manager's state subscription and its two
    publishers);
-4. only then starts ``plant_sim`` (lockstep): everyone it talks to is up and announcing, so its
-   own discovery is one round (about 0.1 s, see tools/dds/fastdds_loopback.xml), which its
-   ``start_delay`` covers; the wait for its endpoints is reported, and its lockstep
-   re-publication is the safety net if its first state still finds no subscriber;
+4. only then lets ``plant_sim`` (lockstep) join the graph: everyone it talks to is up and
+   announcing, so its discovery takes a few announcement rounds (tools/dds/fastdds_loopback.xml),
+   which its ``start_delay`` covers; the wait for its endpoints is reported, and its lockstep
+   re-publication is the safety net if its first state still finds no subscriber. With
+   ``preload_plant`` (the default) its process was started in step 1 already, by a stub that
+   imports the node's modules (1-2 s of a node's start-up, scipy and the core) and then waits
+   for the launcher's go on stdin before it runs the installed executable itself, unchanged;
+   without it the executable is started only now, exactly as ``ros2 run`` would;
 5. waits for the recorder to exit (it stops after the final state), then stops every process
    still running by PID: SIGINT, then SIGTERM, then SIGKILL after timeouts.
 """
@@ -40,6 +44,20 @@ from .graph_readiness import Endpoint, GraphProbe, activate_if_managed, wait_for
 class FlightError(RuntimeError):
     """The flight could not be completed (a process failed, or the time ran out)."""
 
+
+#: A stub that imports a node's module, waits for a line on stdin (the launcher's go; EOF:
+#: give up), then runs the installed executable as ``__main__`` with the ros2-run argv.
+#: Usage: <python> -c PRELOAD_STUB <module> <executable> [args...]
+PRELOAD_STUB = (
+    "import importlib, runpy, sys\n"
+    "importlib.import_module(sys.argv[1])\n"
+    "if not sys.stdin.readline():\n"
+    "    sys.exit('preload: no go from the launcher')\n"
+    "sys.argv = sys.argv[2:]\n"
+    "runpy.run_path(sys.argv[0], run_name='__main__')\n")
+
+#: The module whose import a preloaded plant does ahead of the go.
+PLANT_MODULE = "plant_sim.node"
 
 #: Node processes: name -> (package, executable), in start order.
 PROCESSES = {
@@ -91,9 +109,11 @@ class FlightOptions:
     """Wall-time budget for the flight itself (launch to final state recorded)."""
     ready_timeout_s: float = 60.0
     """Budget for the processes to come up (launch to every endpoint in the graph)."""
-    start_delay_s: float = 1.0
-    """The plant's start_delay: time for its discovery by the (already running) others before
-    its first state (s); a few of the profile's 0.1 s announcement periods."""
+    start_delay_s: float = 0.6
+    """The plant's start_delay: time for the discovery of its endpoints by the (already
+    running) others before its first state (s). Measured on a loaded 2-core machine: a
+    participant joining three running ones matched them 0-0.4 s after creating its endpoints
+    with the loopback profile's 0.1 s announcements (up to 2.1 s with Fast DDS's 3 s)."""
     setpoint_timeout_s: float = 60.0
     """The plant's setpoint_timeout: generous, so that a slow first solve (JIT compilation,
     a loaded machine) is waited for rather than flown with the timeout policy (s)."""
@@ -101,6 +121,12 @@ class FlightOptions:
     """energy_manager solver."""
     compare_offline: bool = True
     """Also fly the mission offline (hybrid_em.studies.closed_loop.fly); report the difference."""
+    republish_period_s: float = 0.25
+    """The plant's republish_period: how soon a state nobody answered goes out again (s), the
+    cost of a first state that found the energy manager not yet matched."""
+    preload_plant: bool = True
+    """Start the plant's process with the others, held after its imports until the others are
+    ready (see the module docstring); False: start its executable only then."""
     stop_timeout_s: float = 5.0
     """Per-signal wait when stopping processes (SIGINT, then SIGTERM, then SIGKILL)."""
     extra_args: dict[str, list[str]] = field(default_factory=dict)
@@ -113,7 +139,7 @@ class FlightOptions:
             raise ValueError(f"sample_interval_s={self.sample_interval_s!r}: must be > 0")
         if self.max_steps < 0:
             raise ValueError(f"max_steps={self.max_steps}: must be >= 0")
-        for name in ("timeout_s", "ready_timeout_s"):
+        for name in ("timeout_s", "ready_timeout_s", "republish_period_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}={getattr(self, name)}: must be > 0")
         if not self.start_delay_s >= 0:
@@ -198,7 +224,8 @@ def commands(opts: FlightOptions, bag_dir: Path) -> dict[str, list[str]]:
             "-p", f"sample_interval:={delta}", "-p", "lockstep:=true",
             "-p", f"max_steps:={opts.max_steps}",
             "-p", f"setpoint_timeout:={_float(opts.setpoint_timeout_s)}",
-            "-p", f"start_delay:={_float(opts.start_delay_s)}"],
+            "-p", f"start_delay:={_float(opts.start_delay_s)}",
+            "-p", f"republish_period:={_float(opts.republish_period_s)}"],
     }
     return {name: [str(executable(package, exe)), "--ros-args", *args[name],
                    *opts.extra_args.get(name, [])]
@@ -223,16 +250,40 @@ class Child:
             return ""
         return "\n".join(text.splitlines()[-lines:])
 
+    def go(self) -> None:
+        """Release a preloaded process (see PRELOAD_STUB)."""
+        if self.popen.stdin is None:
+            raise FlightError(f"{self.name}: not a preloaded process")
+        try:
+            self.popen.stdin.write(b"go\n")
+            self.popen.stdin.close()
+        except BrokenPipeError:
+            raise FlightError(f"{self.name} exited before its go:\n{self.tail()}") from None
 
-def start(name: str, cmd: list[str], env: dict[str, str], log_dir: Path) -> Child:
+
+def preload_command(cmd: list[str], module: str) -> list[str]:
+    """``cmd`` (an installed Python executable and its arguments) run by PRELOAD_STUB, with the
+    interpreter of the executable's own shebang line."""
+    with open(cmd[0], "rb") as fh:
+        first = fh.readline().decode(errors="replace").strip()
+    if not first.startswith("#!"):
+        raise FlightError(f"{cmd[0]}: no shebang line, cannot preload it")
+    return [*first[2:].split(), "-c", PRELOAD_STUB, module, *cmd]
+
+
+def start(name: str, cmd: list[str], env: dict[str, str], log_dir: Path,
+          held: bool = False) -> Child:
+    """Start ``cmd`` with its output in ``log_dir/<name>.log``; ``held``: with a stdin pipe,
+    for :meth:`Child.go`."""
     log_path = log_dir / f"{name}.log"
     with log_path.open("wb") as log:
         log.write((" ".join(cmd) + "\n").encode())
         log.flush()
         # A session of its own: a Ctrl-C in the terminal reaches this script, which then stops
         # the children in order, rather than every process at once.
-        popen = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=log,
-                                 stderr=subprocess.STDOUT, start_new_session=True)
+        popen = subprocess.Popen(cmd, env=env,
+                                 stdin=subprocess.PIPE if held else subprocess.DEVNULL,
+                                 stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     return Child(name, popen, log_path)
 
 
@@ -280,7 +331,9 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
     env = ros_environment()
     cmds = commands(opts, bag_dir)
     children: list[Child] = []
-    probe: GraphProbe | None = None
+    # The launcher's own participant first: it is announcing before any child exists, and
+    # its start-up does not compete with theirs for the CPU.
+    probe = GraphProbe(env)
     launch_ns = time.time_ns()
     t0 = time.monotonic()
     deadline = t0 + opts.timeout_s
@@ -289,7 +342,10 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
     try:
         for name in ("recorder", "flight_plan", "energy_manager"):
             children.append(start(name, cmds[name], env, log_dir))
-        probe = GraphProbe(env)  # made while the children start up
+        if opts.preload_plant:
+            cmds["plant_sim"] = preload_command(cmds["plant_sim"], PLANT_MODULE)
+            held = start("plant_sim", cmds["plant_sim"], env, log_dir, held=True)
+            children.append(held)
 
         def alive() -> None:
             _none_exited(children)
@@ -300,7 +356,10 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
                   for e in ENDPOINTS[name]]
         ready = wait_for_endpoints(probe.node, others, ready_deadline, check=alive,
                                    what="recorder, flight_plan and energy_manager")
-        children.append(start("plant_sim", cmds["plant_sim"], env, log_dir))
+        if opts.preload_plant:
+            held.go()
+        else:
+            children.append(start("plant_sim", cmds["plant_sim"], env, log_dir))
         plant_started = time.monotonic()
         plant_ready = wait_for_endpoints(probe.node, ENDPOINTS["plant_sim"], ready_deadline,
                                          check=alive, what="plant_sim")
@@ -318,8 +377,7 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
         flight_s = time.monotonic() - t0
     finally:
         codes = stop(list(reversed(children)), opts.stop_timeout_s)
-        if probe is not None:
-            probe.close()
+        probe.close()
         signal.signal(signal.SIGTERM, previous)
     return {"launch_time_ns": launch_ns, "flight_wall_time_s": flight_s,
             "ready_s": ready - t0, "plant_started_s": plant_started - t0,
