@@ -159,3 +159,36 @@ def test_commands_are_what_ros2_run_execs(tmp_path) -> None:
     assert "lockstep:=true" in " ".join(cmds["plant_sim"])
     assert "max_steps:=3" in " ".join(cmds["plant_sim"])
     assert f"bag_path:={tmp_path / 'bag'}" in cmds["recorder"]
+
+
+def test_a_preloaded_plant_runs_its_installed_executable(tmp_path) -> None:
+    from hybrid_em_node.flight_launch import PLANT_MODULE, PRELOAD_STUB, commands, preload_command
+
+    cmd = commands(FlightOptions(max_steps=3), tmp_path / "bag")["plant_sim"]
+    wrapped = preload_command(cmd, PLANT_MODULE)
+    shebang = Path(cmd[0]).read_text().splitlines()[0]
+    n = len(shebang[2:].split())
+    # The executable's own interpreter, the stub, the module it imports ahead of the go, then
+    # the ros2-run command line unchanged (the stub runs that executable as __main__).
+    assert wrapped[:n] == shebang[2:].split()
+    assert wrapped[n:n + 3] == ["-c", PRELOAD_STUB, "plant_sim.node"]
+    assert wrapped[n + 3:] == cmd
+
+
+def test_the_preload_stub_waits_for_its_go(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    from hybrid_em_node.flight_launch import PRELOAD_STUB
+
+    out = tmp_path / "argv.txt"
+    exe = tmp_path / "exe"
+    exe.write_text("import sys\nif __name__ == '__main__':\n"
+                   f"    open({str(out)!r}, 'w').write(' '.join(sys.argv[1:]))\n")
+    cmd = [sys.executable, "-c", PRELOAD_STUB, "json", str(exe), "--ros-args", "-p", "x:=1"]
+    # No go (stdin at EOF): it gives up without running the executable.
+    gave_up = subprocess.run(cmd, stdin=subprocess.DEVNULL, capture_output=True, timeout=60)
+    assert gave_up.returncode != 0 and b"no go" in gave_up.stderr and not out.exists()
+    ran = subprocess.run(cmd, input=b"go\n", capture_output=True, timeout=60)
+    assert ran.returncode == 0, ran.stderr
+    assert out.read_text() == "--ros-args -p x:=1"
