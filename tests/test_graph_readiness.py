@@ -20,6 +20,7 @@ from hybrid_em_node.graph_readiness import (  # noqa: E402
     activate_if_managed,
     missing_endpoints,
     wait_for_endpoints,
+    wait_until_responsive,
 )
 
 
@@ -138,3 +139,22 @@ def test_neither_services_nor_endpoints_is_an_error_naming_both(probe: GraphProb
         activate_if_managed(probe, "absent_subject", endpoints, time.monotonic() + 0.2)
     assert "/absent_subject/change_state" in str(err.value)
     assert "absent_subject's publisher on /absent_subject/out" in str(err.value)
+
+
+def test_a_node_is_responsive_once_its_start_up_timer_has_run(probe: GraphProbe) -> None:
+    import rclpy
+
+    node = rclpy.create_node("busy_subject", context=probe.context)
+    warmed: list[float] = []
+    timer = node.create_timer(0.0, lambda: (warmed.append(time.monotonic()), timer.cancel()))
+    probe.executor.add_node(node)
+    answered = wait_until_responsive(probe, "busy_subject", time.monotonic() + 20.0)
+    assert len(warmed) == 1 and warmed[0] <= answered
+    probe.executor.remove_node(node)
+    node.destroy_node()
+
+
+def test_an_absent_node_is_not_responsive(probe: GraphProbe) -> None:
+    with pytest.raises(ReadinessError, match="absent_subject: service "
+                                             "/absent_subject/get_parameters not available"):
+        wait_until_responsive(probe, "absent_subject", time.monotonic() + 0.2)

@@ -9,7 +9,8 @@ environment and ROS_DOMAIN_ID. :func:`fly_processes`:
    (:func:`graph_readiness.activate_if_managed`; a plain node configures itself);
 3. waits until the launcher's graph probe sees every endpoint of the three (the recorder's five
    subscriptions, the profile publisher, the energy manager's state subscription and its two
-   publishers);
+   publishers), and until the energy manager answers a parameter request (it is spinning and
+   its solver kernel is warm: :func:`graph_readiness.wait_until_responsive`);
 4. only then lets ``plant_sim`` (lockstep) join the graph: everyone it talks to is up and
    announcing, so its discovery takes a few announcement rounds (tools/dds/fastdds_loopback.xml),
    which its ``start_delay`` covers; the wait for its endpoints is reported, and its lockstep
@@ -38,7 +39,13 @@ from typing import Any
 from hybrid_em.params import config_dir
 
 from . import interfaces
-from .graph_readiness import Endpoint, GraphProbe, activate_if_managed, wait_for_endpoints
+from .graph_readiness import (
+    Endpoint,
+    GraphProbe,
+    activate_if_managed,
+    wait_for_endpoints,
+    wait_until_responsive,
+)
 
 
 class FlightError(RuntimeError):
@@ -354,8 +361,11 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
                                         ready_deadline, alive)
         others = [e for name in ("recorder", "flight_plan", "energy_manager")
                   for e in ENDPOINTS[name]]
-        ready = wait_for_endpoints(probe.node, others, ready_deadline, check=alive,
-                                   what="recorder, flight_plan and energy_manager")
+        wait_for_endpoints(probe.node, others, ready_deadline, check=alive,
+                           what="recorder, flight_plan and energy_manager")
+        # The energy manager answers only after its start-up (the solver kernel's warm-up),
+        # so that the first state does not wait for it.
+        ready = wait_until_responsive(probe, "energy_manager", ready_deadline, alive)
         if opts.preload_plant:
             held.go()
         else:

@@ -12,8 +12,10 @@ other participants receive the same announcements over the same loopback transpo
 both ends of a topic are in the probe's view their own match follows within one discovery round
 (see tools/dds/fastdds_loopback.xml for the announcement period).
 
-:func:`activate_if_managed` drives a managed (lifecycle) node through its standard services
-(configure, then activate) when it offers them, and does nothing to a plain node.
+:func:`wait_until_responsive` is one round trip to a node's parameter service: the node's
+executor is spinning and through its start-up callbacks. :func:`activate_if_managed` drives a
+managed (lifecycle) node through its standard services (configure, then activate) when it
+offers them, and does nothing to a plain node.
 """
 
 from __future__ import annotations
@@ -142,6 +144,31 @@ class GraphProbe:
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def wait_until_responsive(probe: GraphProbe, node: str, deadline: float,
+                          check: Callable[[], None] | None = None) -> float:
+    """One round trip to ``/<node>/get_parameters`` (every rclpy node serves it); returns the
+    (monotonic) time of the answer.
+
+    Answered only once the node's executor spins and is through the callbacks that were ready
+    before the request: rclpy's executors take ready timers before services, so a start-up
+    timer (the energy manager compiles its solver kernel in one that fires at the first spin)
+    has run by then. Raises ReadinessError at the deadline.
+    """
+    from rcl_interfaces.srv import GetParameters
+
+    client = probe.node.create_client(GetParameters, f"/{node}/get_parameters")
+    try:
+        if not probe.spin_until(client.service_is_ready, deadline, check):
+            raise ReadinessError(f"{node}: service {client.srv_name} not available in time")
+        future = client.call_async(GetParameters.Request(names=[]))
+        if not probe.spin_until(future.done, deadline, check):
+            raise ReadinessError(f"{node}: no answer from {client.srv_name} in time (its "
+                                 "executor is not spinning, or is stuck in a callback)")
+        return time.monotonic()
+    finally:
+        probe.node.destroy_client(client)
 
 
 # ---------------------------------------------------------------------------- lifecycle
