@@ -75,6 +75,10 @@ PROCESSES = {
 }
 
 
+#: Slice of the wait for the recorder's exit (s): how soon another child's failure is seen.
+EXIT_POLL_S = 0.1
+
+
 def _topic(name: str) -> str:
     return name if name.startswith("/") else "/" + name
 
@@ -378,9 +382,19 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
         def flying() -> None:
             _none_exited(children[1:], allowed=(None, 0))
 
-        if not probe.spin_until(lambda: recorder.popen.poll() is not None, deadline, flying):
-            raise FlightError(f"no final state recorded within {opts.timeout_s:g} s; "
-                              f"plant log:\n{children[-1].tail()}")
+        # Nothing for the probe to do meanwhile: block on the recorder's exit, in slices that
+        # let the others' exits be noticed too (the launcher must not take CPU from the nodes).
+        while True:
+            flying()
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise FlightError(f"no final state recorded within {opts.timeout_s:g} s; "
+                                  f"plant log:\n{children[-1].tail()}")
+            try:
+                recorder.popen.wait(timeout=min(EXIT_POLL_S, left))
+                break
+            except subprocess.TimeoutExpired:
+                pass
         if recorder.popen.returncode != 0:
             raise FlightError(f"recorder exited with {recorder.popen.returncode}:\n"
                               f"{recorder.tail()}")
