@@ -8,7 +8,7 @@ energy_manager:
     architecture: parallel      # 'parallel' or 'series'
     sample_interval: 60.0       # delta (s)
     solver_config: ""           # MPC/ADMM settings file; empty: the package's solver.yaml
-    autostart: true             # configure and activate at start-up (no lifecycle transitions)
+    autostart: false            # true: configure and activate at start-up (no lifecycle transitions)
     # Planner settings come from solver_config (config/solver.yaml). A parameter given here,
     # with -p or set at run time overrides that file's key; one left out does not, e.g.
     #   solver: admm                # 'admm', 'oracle' or 'constant_mass'  (solver)

@@ -68,7 +68,7 @@ class FakePlant:
 
 
 def _setup(context, executor, **overrides):  # noqa: ANN001, ANN202
-    params = [Parameter("sample_interval", value=DELTA)]
+    params = [Parameter("sample_interval", value=DELTA), Parameter("autostart", value=True)]
     params += [Parameter(k, value=v) for k, v in overrides.items()]
     node = EnergyManagerNode(context=context, parameter_overrides=params)
     plant = FakePlant(context)
@@ -187,6 +187,8 @@ def test_params_file_applied(ros_context, tmp_path) -> None:
     try:
         for name, value in values.items():
             assert node.get_parameter(name).value == value, name
+        assert node.session is None  # a managed node: unconfigured until told
+        start(node)
         # The planner settings are solver.yaml's: no parameter overrides them.
         assert node.config.overrides == {}
         assert node.session.mpc.settings == load_mpc_settings(config_dir() / "solver.yaml")
@@ -201,6 +203,7 @@ def test_params_file_applied(ros_context, tmp_path) -> None:
     node = EnergyManagerNode(context=ros_context,
                              cli_args=["--ros-args", "--params-file", str(path)])
     try:
+        start(node)
         settings = node.session.mpc.settings
         assert (settings.solver, settings.warm_start) == ("constant_mass", False)
         assert node.scenario.architecture == "series"
@@ -219,7 +222,7 @@ def test_solver_config_file_is_the_default_and_parameters_override_it(ros_contex
     own.write_text("fallback_solver: none\nadmm:\n  max_iterations: 1234\n  eps_rel: 1.0e-5\n")
     node = EnergyManagerNode(context=ros_context, parameter_overrides=[
         Parameter("solver_config", value=str(own)), Parameter("sample_interval", value=DELTA),
-        Parameter("eps_rel", value=1e-7)])
+        Parameter("eps_rel", value=1e-7), Parameter("autostart", value=True)])
     try:
         settings = node.session.mpc.settings
         assert settings.fallback_solver == "none" and settings.admm.max_iterations == 1234
@@ -233,12 +236,14 @@ def test_solver_config_file_is_the_default_and_parameters_override_it(ros_contex
     bad.write_text("admm:\n  max_iterations: 0\n")
     with pytest.raises(ConfigError, match=r"admm\.max_iterations"):
         EnergyManagerNode(context=ros_context,
-                          parameter_overrides=[Parameter("solver_config", value=str(bad))])
+                          parameter_overrides=[Parameter("solver_config", value=str(bad)),
+                                               Parameter("autostart", value=True)])
 
 
 def test_bad_parameters_refused_with_a_reason(ros_context) -> None:
     node = EnergyManagerNode(context=ros_context,
-                             parameter_overrides=[Parameter("sample_interval", value=DELTA)])
+                             parameter_overrides=[Parameter("sample_interval", value=DELTA),
+                                                  Parameter("autostart", value=True)])
     try:
         # rclpy's descriptors refuse ranges (NaN and infinities too), types and read-only;
         # the node refuses unknown string choices. Each reason names the parameter, except
@@ -312,7 +317,8 @@ def test_lifecycle_transitions_and_a_refused_configure(ros_context) -> None:
         bad.destroy_node()
     with pytest.raises(ConfigError, match="params_set"):
         EnergyManagerNode(context=ros_context,
-                          parameter_overrides=[Parameter("params_set", value="/nonexistent.yaml")])
+                          parameter_overrides=[Parameter("params_set", value="/nonexistent.yaml"),
+                                               Parameter("autostart", value=True)])
 
 
 def test_lifecycle_services_mid_flight_with_the_plant(ros_context, ros_executor) -> None:

@@ -54,8 +54,7 @@ def test_flight_completes_and_stops_its_processes(flight) -> None:  # noqa: ANN0
     tl = summary["timeline_s"]
     assert 0 < tl["ready_s"] <= tl["plant_started_s"] <= tl["plant_ready_s"]
     assert tl["plant_ready_s"] <= tl["first_state_s"] <= tl["final_state_s"]
-    assert summary["lifecycle"] in ("not managed (configures itself)",
-                                    "managed: configure, activate")
+    assert summary["lifecycle"] == "configure, activate"  # through the lifecycle services
     latency = summary["latency_state_to_setpoint"]
     assert latency["count"] == STEPS
     assert 0.0 <= latency["p50_ms"] <= latency["p90_ms"] <= latency["max_ms"]

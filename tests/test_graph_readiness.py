@@ -1,5 +1,5 @@
 """Readiness from the ROS graph: the wait's error names what is missing (a fake graph, no
-DDS), and the lifecycle bring-up of activate_if_managed (in-process nodes on the probe's own
+DDS), and the lifecycle bring-up of activate_managed (in-process nodes on the probe's own
 Context)."""
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from hybrid_em_node.graph_readiness import (  # noqa: E402
     Endpoint,
     GraphProbe,
     ReadinessError,
-    activate_if_managed,
+    activate_managed,
     missing_endpoints,
     wait_for_endpoints,
     wait_until_responsive,
@@ -101,11 +101,11 @@ def _lifecycle_node(probe: GraphProbe, name: str, configure_ok: bool = True):  #
 
 def test_a_managed_node_is_configured_then_activated(probe: GraphProbe) -> None:
     node, calls = _lifecycle_node(probe, "managed_subject")
-    done = activate_if_managed(probe, "managed_subject", [], time.monotonic() + 20.0)
-    assert done == "managed: configure, activate" and calls == ["configure", "activate"]
+    done = activate_managed(probe, "managed_subject", time.monotonic() + 20.0)
+    assert done == "configure, activate" and calls == ["configure", "activate"]
     # Already active: nothing more to do.
-    assert activate_if_managed(probe, "managed_subject", [], time.monotonic() + 20.0) == \
-        "managed: already active"
+    assert activate_managed(probe, "managed_subject", time.monotonic() + 20.0) == \
+        "already active"
     assert calls == ["configure", "activate"]
     probe.executor.remove_node(node)
     node.destroy_node()
@@ -115,30 +115,20 @@ def test_a_refused_transition_is_an_error(probe: GraphProbe) -> None:
     node, calls = _lifecycle_node(probe, "refusing_subject", configure_ok=False)
     with pytest.raises(ReadinessError, match="refusing_subject: lifecycle transition "
                                              "'configure' refused"):
-        activate_if_managed(probe, "refusing_subject", [], time.monotonic() + 20.0)
+        activate_managed(probe, "refusing_subject", time.monotonic() + 20.0)
     assert calls == ["configure"]
     probe.executor.remove_node(node)
     node.destroy_node()
 
 
-def test_a_plain_node_is_left_alone(probe: GraphProbe) -> None:
+def test_a_node_without_lifecycle_services_is_an_error(probe: GraphProbe) -> None:
+    """The energy manager is a managed node: a plain node of that name is not what we expect."""
     import rclpy
-    from std_msgs.msg import String
 
     node = rclpy.create_node("plain_subject", context=probe.context)
-    node.create_publisher(String, "/plain_subject/out", 10)
-    endpoints = [Endpoint("plain_subject", "publisher", "/plain_subject/out")]
-    assert activate_if_managed(probe, "plain_subject", endpoints, time.monotonic() + 20.0) \
-        == "not managed (configures itself)"
+    with pytest.raises(ReadinessError, match="/plain_subject/change_state did not come up"):
+        activate_managed(probe, "plain_subject", time.monotonic() + 0.5)
     node.destroy_node()
-
-
-def test_neither_services_nor_endpoints_is_an_error_naming_both(probe: GraphProbe) -> None:
-    endpoints = [Endpoint("absent_subject", "publisher", "/absent_subject/out")]
-    with pytest.raises(ReadinessError) as err:
-        activate_if_managed(probe, "absent_subject", endpoints, time.monotonic() + 0.2)
-    assert "/absent_subject/change_state" in str(err.value)
-    assert "absent_subject's publisher on /absent_subject/out" in str(err.value)
 
 
 def test_a_node_is_responsive_once_its_start_up_timer_has_run(probe: GraphProbe) -> None:

@@ -35,7 +35,8 @@ def test_lockstep_flight_matches_offline_closed_loop(ros_context, ros_executor,
     plant = plant_node.PlantSimNode(context=ros_context, parameter_overrides=common + [
         Parameter("lockstep", value=True), Parameter("start_delay", value=0.3),
         Parameter("republish_period", value=0.2), Parameter("setpoint_timeout", value=30.0)])
-    manager = EnergyManagerNode(context=ros_context, parameter_overrides=common)
+    manager = EnergyManagerNode(context=ros_context, parameter_overrides=common + [
+        Parameter("autostart", value=True)])
     listener = rclpy.create_node("diagnostics_listener", context=ros_context)
     diagnostics: list[SolverDiagnostics] = []
     listener.create_subscription(SolverDiagnostics, interfaces.DIAGNOSTICS_TOPIC,

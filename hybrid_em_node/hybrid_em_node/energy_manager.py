@@ -48,7 +48,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     *parameters.scenario_specs("plant"),
     ParamSpec("solver_config", "", "MPC and ADMM settings (hybrid_em.mpc.load_mpc_settings); "
               "empty: the package's solver.yaml (path)", read_only=True),
-    ParamSpec("autostart", True, "Configure and activate at start-up (1)", read_only=True),
+    ParamSpec("autostart", False, "Configure and activate at start-up, without lifecycle "
+              "transitions (1)", read_only=True),
     ParamSpec("solver", None, "Planner: 'admm' (Section V), 'oracle' (CVXPY reference) or "
               "'constant_mass' (ADMM, mass frozen over the horizon) (1)." + _UNSET,
               value_type=str, choices=PLANNERS),

@@ -5,8 +5,8 @@ Each node runs as its own process exactly as ``ros2 run`` would exec it
 environment and ROS_DOMAIN_ID. :func:`fly_processes`:
 
 1. starts ``recorder``, ``flight_plan`` and ``energy_manager`` at once;
-2. brings the energy manager to ACTIVE through its lifecycle services if it offers them
-   (:func:`graph_readiness.activate_if_managed`; a plain node configures itself);
+2. brings the energy manager (a managed node) to ACTIVE through its lifecycle services
+   (:func:`graph_readiness.activate_managed`: configure, then activate);
 3. waits until the launcher's graph probe sees every endpoint of the three (the recorder's five
    subscriptions, the profile publisher, the energy manager's state subscription and its two
    publishers), and until the energy manager answers a parameter request (it is spinning and
@@ -42,7 +42,7 @@ from . import interfaces
 from .graph_readiness import (
     Endpoint,
     GraphProbe,
-    activate_if_managed,
+    activate_managed,
     wait_for_endpoints,
     wait_until_responsive,
 )
@@ -223,9 +223,8 @@ def commands(opts: FlightOptions, bag_dir: Path) -> dict[str, list[str]]:
         "recorder": ["-p", f"bag_path:={bag_dir}", "-p", "stop_on_final:=true"],
         "flight_plan": params_file("flight_plan_node.yaml") + common_sim + [
             "-p", f"sample_interval:={delta}"],
-        # autostart:=false: a managed energy manager waits for the launcher's configure and
-        # activate (activate_if_managed) instead of racing it; a plain one has no such
-        # parameter and ignores the override.
+        # autostart:=false: the energy manager waits for the launcher's configure and
+        # activate (activate_managed) through the lifecycle services.
         "energy_manager": params_file("energy_manager.yaml") + common_sim + [
             "-p", f"params_set:={opts.params_set}", "-p", f"architecture:={opts.architecture}",
             "-p", f"sample_interval:={delta}", "-p", f"solver:={opts.solver}",
@@ -361,8 +360,7 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
         def alive() -> None:
             _none_exited(children)
 
-        lifecycle = activate_if_managed(probe, "energy_manager", ENDPOINTS["energy_manager"],
-                                        ready_deadline, alive)
+        lifecycle = activate_managed(probe, "energy_manager", ready_deadline, alive)
         others = [e for name in ("recorder", "flight_plan", "energy_manager")
                   for e in ENDPOINTS[name]]
         wait_for_endpoints(probe.node, others, ready_deadline, check=alive,

@@ -13,9 +13,8 @@ both ends of a topic are in the probe's view their own match follows within one 
 (see tools/dds/fastdds_loopback.xml for the announcement period).
 
 :func:`wait_until_responsive` is one round trip to a node's parameter service: the node's
-executor is spinning and through its start-up callbacks. :func:`activate_if_managed` drives a
-managed (lifecycle) node through its standard services (configure, then activate) when it
-offers them, and does nothing to a plain node.
+executor is spinning and through its start-up callbacks. :func:`activate_managed` drives a
+managed (lifecycle) node through its standard services (configure, then activate).
 """
 
 from __future__ import annotations
@@ -174,40 +173,21 @@ def wait_until_responsive(probe: GraphProbe, node: str, deadline: float,
 # ---------------------------------------------------------------------------- lifecycle
 
 
-def activate_if_managed(probe: GraphProbe, node: str, plain_endpoints: Iterable[Endpoint],
-                        deadline: float, check: Callable[[], None] | None = None) -> str:
-    """Bring ``node`` to ACTIVE through its lifecycle services if it offers them.
-
-    Waits until either ``/<node>/change_state`` is available (a managed node: get_state, then
-    configure if unconfigured and activate if inactive, each through the standard
-    lifecycle_msgs services) or the node's ``plain_endpoints`` are all in the graph without it
-    (a plain node, which configures itself: nothing to do; a LifecycleNode creates its services
-    before anything of its own constructor, and discovery announces endpoints in creation
-    order). Returns what was done, for the summary; raises ReadinessError on a refused
-    transition or at the deadline.
-    """
+def activate_managed(probe: GraphProbe, node: str, deadline: float,
+                     check: Callable[[], None] | None = None) -> str:
+    """Bring the managed (lifecycle) ``node`` to ACTIVE through the standard lifecycle_msgs
+    services: get_state, then configure if unconfigured and activate if inactive. Returns what
+    was done, for the summary; raises ReadinessError on a refused transition, or when the
+    services do not come up by the deadline."""
     from lifecycle_msgs.msg import State, Transition
     from lifecycle_msgs.srv import ChangeState, GetState
 
     change = probe.node.create_client(ChangeState, f"/{node}/change_state")
     get = probe.node.create_client(GetState, f"/{node}/get_state")
-    plain = list(plain_endpoints)
     try:
-        managed: list[bool] = []
-
-        def decided() -> bool:
-            if change.service_is_ready():
-                managed.append(True)
-            elif not missing_endpoints(probe.node, plain):
-                managed.append(False)
-            return bool(managed)
-
-        if not probe.spin_until(decided, deadline, check):
-            missing = ", ".join(str(e) for e in missing_endpoints(probe.node, plain))
-            raise ReadinessError(f"{node}: neither its lifecycle service /{node}/change_state "
-                                 f"nor its endpoints came up in time (missing {missing})")
-        if not managed[0]:
-            return "not managed (configures itself)"
+        if not probe.spin_until(change.service_is_ready, deadline, check):
+            raise ReadinessError(f"{node}: its lifecycle service /{node}/change_state did not "
+                                 "come up in time")
 
         def call(client: Any, request: Any, what: str) -> Any:
             if not probe.spin_until(client.service_is_ready, deadline, check):
@@ -236,7 +216,7 @@ def activate_if_managed(probe: GraphProbe, node: str, plain_endpoints: Iterable[
                 raise ReadinessError(f"{node}: lifecycle transition {label!r} refused")
             done.append(label)
             state = call(get, GetState.Request(), "get_state").current_state
-        return "managed: " + (", ".join(done) if done else "already active")
+        return ", ".join(done) if done else "already active"
     finally:
         probe.node.destroy_client(change)
         probe.node.destroy_client(get)
