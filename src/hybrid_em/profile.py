@@ -6,9 +6,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
 
 from .params import FlightPlan, HorizonGrid
+from .pchip import Pchip
 
 
 @dataclass(frozen=True)
@@ -35,10 +35,10 @@ class FlightProfile:
         self.plan = plan
         ts, vs = zip(*plan.speed_waypoints)
         th, hs = zip(*plan.altitude_waypoints)
-        self.airspeed_curve = PchipInterpolator(np.array(ts), np.array(vs), extrapolate=True)
+        self.airspeed_curve = Pchip(np.array(ts), np.array(vs))
         """v(t) through the waypoints, unclipped (the guidance of the point-mass plant also
         takes its derivatives)."""
-        self.altitude_curve = PchipInterpolator(np.array(th), np.array(hs), extrapolate=True)
+        self.altitude_curve = Pchip(np.array(th), np.array(hs))
         """h(t) through the waypoints, unclipped."""
 
     @property
