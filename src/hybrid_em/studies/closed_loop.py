@@ -8,8 +8,6 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
-
 from ..mission import Mission
 from ..mpc import MpcSettings, ShrinkingHorizonMPC
 from ..params import Scenario
@@ -17,6 +15,7 @@ from ..plant import Plant, PlantState, PredictionModelPlant
 from ..result import PlanSource, SolveResult
 from ..setpoint import Setpoint
 from ..solvers.baselines import cdcs_plan, conventional_plan
+from .margins import FlownStep, flight_margins
 
 STRATEGIES = ("admm", "oracle", "constant_mass", "cdcs", "conventional")
 
@@ -130,18 +129,14 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
     state = plant.reset()
     planner = make_planner(mission, strategy, settings)
     records: list[StepRecord] = []
-    lo, up = scenario.battery.energy_bounds_mj
-    e_margin = min(state.energy_mj - lo, up - state.energy_mj)
-    p_margin = np.inf
+    energies = [state.energy_mj]
+    flown: list[FlownStep] = []
     shortfall = 0.0
     while not state.final:
         k = state.step
         setpoint, plan, source, reason = planner(k, state.mass_kg, state.energy_mj)
-        prog_k = mission.program_at(k, state.mass_kg, state.energy_mj)
-        b = prog_k.bounds
-        p_margin = min(p_margin, setpoint.battery_power_mw - b.battery_power_low_mw[0] + 0.0,
-                       b.battery_power_up_mw[0] - setpoint.battery_power_mw)
         nxt = plant.advance(setpoint)
+        flown.append(FlownStep(k, state.mass_kg, state.energy_mj, nxt.battery_power_mw))
         records.append(StepRecord(
             step=k, time_s=state.time_s, mass_kg=state.mass_kg, energy_mj=state.energy_mj,
             drive_power_mw=nxt.drive_power_mw, battery_power_mw=nxt.battery_power_mw,
@@ -152,9 +147,11 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
             iterations=plan.iterations, solve_time_s=plan.solve_time_s,
             predicted_fuel_kg=plan.fuel_kg, fallback=source is not PlanSource.SOLVER,
             fallback_reason=reason))
-        e_margin = min(e_margin, nxt.energy_mj - lo, up - nxt.energy_mj)
+        energies.append(nxt.energy_mj)
         shortfall = max(shortfall, nxt.demand_shortfall_mw)
         state = nxt
     fuel = scenario.aircraft.initial_mass_kg - state.mass_kg
-    return ClosedLoopResult(scenario, strategy, records, state, fuel, float(e_margin),
-                            float(p_margin), float(shortfall))
+    margins = flight_margins(mission, energies, flown)
+    return ClosedLoopResult(scenario, strategy, records, state, fuel,
+                            margins.min_energy_margin_mj, margins.min_power_margin_mw,
+                            float(shortfall))
