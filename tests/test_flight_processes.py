@@ -162,7 +162,9 @@ def test_commands_are_what_ros2_run_execs(tmp_path) -> None:
 
 
 def test_a_preloaded_plant_runs_its_installed_executable(tmp_path) -> None:
-    from hybrid_em_node.flight_launch import PLANT_MODULE, PRELOAD_STUB, commands, preload_command
+    from hybrid_em_node.flight_launch import PLANT_MODULE, commands
+
+    from hybrid_em.processes import PRELOAD_STUB, preload_command
 
     cmd = commands(FlightOptions(max_steps=3), tmp_path / "bag")["plant_sim"]
     wrapped = preload_command(cmd, PLANT_MODULE)
@@ -179,7 +181,7 @@ def test_the_preload_stub_waits_for_its_go(tmp_path) -> None:
     import subprocess
     import sys
 
-    from hybrid_em_node.flight_launch import PRELOAD_STUB
+    from hybrid_em.processes import PRELOAD_STUB
 
     out = tmp_path / "argv.txt"
     exe = tmp_path / "exe"

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import math
 import os
-import random
 import signal
 import subprocess
 import time
@@ -37,6 +36,15 @@ from pathlib import Path
 from typing import Any
 
 from hybrid_em.params import config_dir
+from hybrid_em.processes import (
+    Child,
+    FlightError,
+    check_running,
+    preload_command,
+    ros_environment,
+    start,
+    stop,
+)
 
 from . import interfaces
 from .graph_readiness import (
@@ -46,22 +54,6 @@ from .graph_readiness import (
     wait_for_endpoints,
     wait_until_responsive,
 )
-
-
-class FlightError(RuntimeError):
-    """The flight could not be completed (a process failed, or the time ran out)."""
-
-
-#: A stub that imports a node's module, waits for a line on stdin (the launcher's go; EOF:
-#: give up), then runs the installed executable as ``__main__`` with the ros2-run argv.
-#: Usage: <python> -c PRELOAD_STUB <module> <executable> [args...]
-PRELOAD_STUB = (
-    "import importlib, runpy, sys\n"
-    "importlib.import_module(sys.argv[1])\n"
-    "if not sys.stdin.readline():\n"
-    "    sys.exit('preload: no go from the launcher')\n"
-    "sys.argv = sys.argv[2:]\n"
-    "runpy.run_path(sys.argv[0], run_name='__main__')\n")
 
 #: The module whose import a preloaded plant does ahead of the go.
 PLANT_MODULE = "plant_sim.node"
@@ -172,22 +164,6 @@ class FlightOptions:
 # ---------------------------------------------------------------------------- environment
 
 
-def ros_environment(base: dict[str, str] | None = None) -> dict[str, str]:
-    """The environment of every child: loopback-only DDS and one ROS_DOMAIN_ID (kept if set)."""
-    env = dict(os.environ if base is None else base)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    profile = config_dir().parent / "tools" / "dds" / "fastdds_loopback.xml"
-    if not env.get("FASTRTPS_DEFAULT_PROFILES_FILE") and profile.is_file():
-        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
-    if not env.get("FASTRTPS_DEFAULT_PROFILES_FILE"):
-        raise FlightError("FASTRTPS_DEFAULT_PROFILES_FILE is unset and the loopback profile "
-                          f"{profile} is missing: refusing to start DDS without it")
-    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    env.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 100)))
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
-
-
 def executable(package: str, name: str) -> Path:
     """``<prefix>/lib/<package>/<name>``, what ``ros2 run <package> <name>`` execs."""
     from ament_index_python.packages import PackageNotFoundError, get_package_prefix
@@ -242,89 +218,6 @@ def commands(opts: FlightOptions, bag_dir: Path) -> dict[str, list[str]]:
             for name, (package, exe) in PROCESSES.items()}
 
 
-# ---------------------------------------------------------------------------- processes
-
-
-@dataclass
-class Child:
-    """A started process and its log file."""
-
-    name: str
-    popen: subprocess.Popen[bytes]
-    log_path: Path
-
-    def tail(self, lines: int = 15) -> str:
-        try:
-            text = self.log_path.read_text(encoding="utf-8", errors="replace")
-        except OSError:
-            return ""
-        return "\n".join(text.splitlines()[-lines:])
-
-    def go(self) -> None:
-        """Release a preloaded process (see PRELOAD_STUB)."""
-        if self.popen.stdin is None:
-            raise FlightError(f"{self.name}: not a preloaded process")
-        try:
-            self.popen.stdin.write(b"go\n")
-            self.popen.stdin.close()
-        except BrokenPipeError:
-            raise FlightError(f"{self.name} exited before its go:\n{self.tail()}") from None
-
-
-def preload_command(cmd: list[str], module: str) -> list[str]:
-    """``cmd`` (an installed Python executable and its arguments) run by PRELOAD_STUB, with the
-    interpreter of the executable's own shebang line."""
-    with open(cmd[0], "rb") as fh:
-        first = fh.readline().decode(errors="replace").strip()
-    if not first.startswith("#!"):
-        raise FlightError(f"{cmd[0]}: no shebang line, cannot preload it")
-    return [*first[2:].split(), "-c", PRELOAD_STUB, module, *cmd]
-
-
-def start(name: str, cmd: list[str], env: dict[str, str], log_dir: Path,
-          held: bool = False) -> Child:
-    """Start ``cmd`` with its output in ``log_dir/<name>.log``; ``held``: with a stdin pipe,
-    for :meth:`Child.go`."""
-    log_path = log_dir / f"{name}.log"
-    with log_path.open("wb") as log:
-        log.write((" ".join(cmd) + "\n").encode())
-        log.flush()
-        # A session of its own: a Ctrl-C in the terminal reaches this script, which then stops
-        # the children in order, rather than every process at once.
-        popen = subprocess.Popen(cmd, env=env,
-                                 stdin=subprocess.PIPE if held else subprocess.DEVNULL,
-                                 stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-    return Child(name, popen, log_path)
-
-
-def stop(children: list[Child], timeout_s: float) -> dict[str, int | None]:
-    """Stop every child still running, by PID: SIGINT, then SIGTERM, then SIGKILL."""
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-        running = [c for c in children if c.popen.poll() is None]
-        if not running:
-            break
-        for c in running:
-            try:
-                c.popen.send_signal(sig)
-            except ProcessLookupError:
-                pass
-        deadline = time.monotonic() + timeout_s
-        for c in running:
-            try:
-                c.popen.wait(timeout=max(deadline - time.monotonic(), 0.01))
-            except subprocess.TimeoutExpired:
-                pass
-    return {c.name: c.popen.poll() for c in children}
-
-
-def _none_exited(children: list[Child], allowed: tuple[int | None, ...] = (None,)) -> None:
-    """Raise FlightError for the first child whose exit status is not in ``allowed``."""
-    for c in children:
-        rc = c.popen.poll()
-        if rc not in allowed:
-            raise FlightError(f"{c.name} exited with {rc}:\n{c.tail()}")
-
-
 def _interrupt(signum: int, _frame: Any) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
 
@@ -338,7 +231,7 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
     bag_dir = run_dir / "bag"
     log_dir = run_dir / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
-    env = ros_environment()
+    env = ros_environment(config_dir().parent / "tools" / "dds" / "fastdds_loopback.xml")
     cmds = commands(opts, bag_dir)
     children: list[Child] = []
     # The launcher's own participant first: it is announcing before any child exists, and
@@ -358,7 +251,7 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
             children.append(held)
 
         def alive() -> None:
-            _none_exited(children)
+            check_running(children)
 
         lifecycle = activate_managed(probe, "energy_manager", ready_deadline, alive)
         others = [e for name in ("recorder", "flight_plan", "energy_manager")
@@ -378,7 +271,7 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
         recorder = children[0]
 
         def flying() -> None:
-            _none_exited(children[1:], allowed=(None, 0))
+            check_running(children[1:], allowed=(None, 0))
 
         # Nothing for the probe to do meanwhile: block on the recorder's exit, in slices that
         # let the others' exits be noticed too (the launcher must not take CPU from the nodes).

@@ -194,3 +194,54 @@ def summarise_flight(scenario: Scenario, record: FlightRecord) -> dict[str, Any]
         "message_counts": dict(record.message_counts),
         "bag_size_bytes": int(record.size_bytes),
     }
+
+
+def _margin(value: float | None, unit: str, tol: float) -> str:
+    if value is None:
+        return "n/a"
+    verdict = "within bounds" if value >= -tol else "BOUND VIOLATED"
+    # A margin within the tolerance is the optimum sitting on its bound: print it as 0.
+    shown = 0.0 if abs(value) <= tol else value
+    return f"{shown:.6g} {unit} ({verdict})"
+
+
+def _ms(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.2f} ms"
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """The summary as a few human-readable lines."""
+    lat = s["latency_state_to_setpoint"]
+    tl = s["timeline_s"]
+    lines = [
+        f"flight {s['name']}: {s['architecture']}, {s['params_set']}, "
+        f"delta {s['sample_interval_s']:g} s, {s['steps_flown']} steps "
+        f"(final state {'recorded' if s['final_state_recorded'] else 'MISSING'})",
+        f"  fuel burnt          {s['fuel_burnt_kg']:.3f} kg"
+        + (f"  (offline {s['offline_fuel_burnt_kg']:.3f} kg, "
+           f"{100 * s['fuel_vs_offline_rel']:+.4f} %)" if "offline_fuel_burnt_kg" in s else ""),
+        f"  final battery       {s['final_battery_energy_mj']:.3f} MJ per system",
+        f"  min energy margin   {_margin(s['min_energy_margin_mj'], 'MJ', 1e-9)}, "
+        f"E in [{s['energy_bounds_j'][0] / 1e6:g}, {s['energy_bounds_j'][1] / 1e6:g}] MJ",
+        f"  min power margin    {_margin(s['min_battery_power_margin_mw'], 'MW', 1e-9)}, "
+        "battery power bounds",
+        f"  solver              {s['solves']} solves, {s['solver_iterations_total']} iterations "
+        f"(max {s['solver_iterations_max']}), {s['solve_time_total_s']:.2f} s "
+        f"(max {s['solve_time_max_s']:.3f} s), {s['fallbacks']} fallbacks",
+        f"  state -> setpoint   p50 {_ms(lat['p50_ms'])}, p90 {_ms(lat['p90_ms'])}, "
+        f"max {_ms(lat['max_ms'])} over {lat['count']} steps (recorder receive times)",
+        f"  bag                 {s['bag']} ({s['bag_size_bytes'] / 1024:.1f} KiB)",
+    ]
+    lines += [f"    {topic:32s} {n:6d}" for topic, n in s["message_counts"].items()]
+    if "final_state_s" in tl:
+        lines.append(
+            f"  timeline            up {tl['ready_s']:.2f} s, plant up {tl['plant_ready_s']:.2f} s"
+            f", first state {tl['first_state_s']:.2f} s, final state {tl['final_state_s']:.2f} s"
+            " after launch")
+    if not s["ready_before_first_state"]:
+        lines.append("  WARNING             the first state went out before the graph was "
+                     "complete (re-sent, or before the probe saw the plant): raise start_delay_s")
+    lines.append(f"  wall time           {s['wall_time_s']:.1f} s "
+                 f"(flight {s['flight_wall_time_s']:.1f} s), ROS_DOMAIN_ID {s['ros_domain_id']}"
+                 f", energy manager {s['lifecycle']}")
+    return "\n".join(lines)
