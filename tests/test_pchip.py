@@ -15,8 +15,8 @@ from hybrid_em.pchip import Pchip
 def _cases() -> list[tuple[np.ndarray, np.ndarray]]:
     rng = np.random.default_rng(7)
     plan = load_scenario("paper").flight_plan
-    out = [tuple(np.array(v) for v in zip(*plan.speed_waypoints)),
-           tuple(np.array(v) for v in zip(*plan.altitude_waypoints)),
+    out = [tuple(np.array(v) for v in zip(*plan.speed_waypoints, strict=True)),
+           tuple(np.array(v) for v in zip(*plan.altitude_waypoints, strict=True)),
            (np.array([0.0, 1.0]), np.array([2.0, -3.0]))]
     for n in (3, 4, 7, 20):
         for _ in range(10):

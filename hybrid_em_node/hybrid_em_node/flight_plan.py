@@ -65,7 +65,7 @@ class FlightPlanConfig:
     """Which decision grid the published profile uses."""
 
     @classmethod
-    def from_values(cls, v: dict[str, Any]) -> "FlightPlanConfig":
+    def from_values(cls, v: dict[str, Any]) -> FlightPlanConfig:
         return cls(str(v["flight_plan_file"]), float(v["sample_interval"]),
                    v["horizon_grid"])  # type: ignore[arg-type]
 

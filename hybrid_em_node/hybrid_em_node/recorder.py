@@ -106,7 +106,7 @@ class RecorderConfig:
     """Flush period (wall, s)."""
 
     @classmethod
-    def from_values(cls, v: dict[str, Any]) -> "RecorderConfig":
+    def from_values(cls, v: dict[str, Any]) -> RecorderConfig:
         path = str(v["bag_path"]) or datetime.now().strftime("hybrid_em_%Y%m%d_%H%M%S")
         return cls(Path(path), bool(v["stop_on_final"]), float(v["stop_delay"]),
                    float(v["flush_interval"]))

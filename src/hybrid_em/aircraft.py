@@ -26,7 +26,7 @@ class DrivePowerCoefficients:
     def derivative_mw_per_kg(self, mass_kg: np.ndarray | float) -> np.ndarray:
         return 2.0 * self.eta2_mw_per_kg2 * np.asarray(mass_kg, dtype=float) + self.eta1_mw_per_kg
 
-    def __getitem__(self, index: slice) -> "DrivePowerCoefficients":
+    def __getitem__(self, index: slice) -> DrivePowerCoefficients:
         return DrivePowerCoefficients(
             self.eta2_mw_per_kg2[index], self.eta1_mw_per_kg[index], self.eta0_mw[index])
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.resources
+import itertools
 import math
 import os
 import types
@@ -226,7 +227,7 @@ class FlightPlan:
             for t, v in pts:
                 _finite(key, t)
                 _finite(key, v)
-            if any(b <= a for a, b in zip(times, times[1:])):
+            if any(b <= a for a, b in itertools.pairwise(times)):
                 _fail(key, times, "times must be strictly increasing")
             if times[0] > 0.0 or times[-1] < self.duration_s:
                 _fail(key, [times[0], times[-1]], "must cover [0, duration_s]")
@@ -253,7 +254,7 @@ class Scenario:
         if self.sample_interval_s > self.flight_plan.duration_s:
             _fail("sample_interval_s", self.sample_interval_s, "must not exceed the flight time")
 
-    def replace(self, **changes: Any) -> "Scenario":
+    def replace(self, **changes: Any) -> Scenario:
         return dataclasses.replace(self, **changes)
 
 

@@ -304,7 +304,7 @@ def program_to_json(program: HorizonProgram) -> dict[str, Any]:
     n = p.horizon
     motor = {k: _floats(np.broadcast_to(np.asarray(c, dtype=float), (n,)))
              for k, c in zip(("kappa0_mw", "kappa1", "kappa2_per_mw"),
-                             (p.motor_map.c0, p.motor_map.c1, p.motor_map.c2))}
+                             (p.motor_map.c0, p.motor_map.c1, p.motor_map.c2), strict=True)}
     doc: dict[str, Any] = {
         "format": PROBLEM_FORMAT,
         "architecture": p.architecture,

@@ -5,6 +5,7 @@ nothing here talks to ROS), so it serves the flight launcher and any other super
 
 from __future__ import annotations
 
+import contextlib
 import os
 import random
 import signal
@@ -109,16 +110,12 @@ def stop(children: list[Child], timeout_s: float) -> dict[str, int | None]:
         if not running:
             break
         for c in running:
-            try:
+            with contextlib.suppress(ProcessLookupError):  # exited meanwhile
                 c.popen.send_signal(sig)
-            except ProcessLookupError:
-                pass
         deadline = time.monotonic() + timeout_s
         for c in running:
-            try:
+            with contextlib.suppress(subprocess.TimeoutExpired):  # the next signal follows
                 c.popen.wait(timeout=max(deadline - time.monotonic(), 0.01))
-            except subprocess.TimeoutExpired:
-                pass
     return {c.name: c.popen.poll() for c in children}
 
 

@@ -33,8 +33,8 @@ class FlightProfile:
 
     def __init__(self, plan: FlightPlan) -> None:
         self.plan = plan
-        ts, vs = zip(*plan.speed_waypoints)
-        th, hs = zip(*plan.altitude_waypoints)
+        ts, vs = zip(*plan.speed_waypoints, strict=True)
+        th, hs = zip(*plan.altitude_waypoints, strict=True)
         self.airspeed_curve = Pchip(np.array(ts), np.array(vs))
         """v(t) through the waypoints, unclipped (the guidance of the point-mass plant also
         takes its derivatives)."""

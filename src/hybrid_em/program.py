@@ -95,8 +95,8 @@ class Violations:
     def beyond(self, tol_mj: float, tol_mw: float, tol_kg_s: float) -> str:
         """The bounds violated by more than their unit's tolerance, in words ('' if none)."""
         tol = (tol_mj, tol_mw, tol_kg_s)
-        return "; ".join(f"{name}: {x:.3g}" for name, x, u in zip(VIOLATIONS, self.by_bound,
-                                                                  _UNITS) if not x <= tol[u])
+        rows = zip(VIOLATIONS, self.by_bound, _UNITS, strict=True)
+        return "; ".join(f"{name}: {x:.3g}" for name, x, u in rows if not x <= tol[u])
 
 
 def summarise_violations(values: tuple[float, ...] | np.ndarray) -> Violations:
@@ -443,7 +443,7 @@ class HorizonProgram:
                 "motor_power_mw": drive, "gas_turbine_power_mw": self.generator_map(p_gen),
                 "generator_power_mw": p_gen, "electrical_power_mw": p_el}
 
-    def tail(self, k: int, initial_mass_kg: float, initial_energy_mj: float) -> "HorizonProgram":
+    def tail(self, k: int, initial_mass_kg: float, initial_energy_mj: float) -> HorizonProgram:
         """The program from step k on, with a new initial state (shrinking horizon)."""
         def cut(x: np.ndarray | float) -> np.ndarray | float:
             return np.asarray(x)[k:] if np.ndim(x) else x

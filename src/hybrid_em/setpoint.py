@@ -25,7 +25,7 @@ class Setpoint:
     drive_power_mw: float
 
     @classmethod
-    def from_result(cls, result: SolveResult, step: int) -> "Setpoint":
+    def from_result(cls, result: SolveResult, step: int) -> Setpoint:
         """The first element of a solved plan."""
         return cls(
             step=step,

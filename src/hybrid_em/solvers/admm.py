@@ -190,7 +190,7 @@ class AdmmState:
     def lam(self) -> list[np.ndarray]:
         return [self.data[7 + k] for k in range(5)]
 
-    def shifted(self, k: int = 1) -> "AdmmState":
+    def shifted(self, k: int = 1) -> AdmmState:
         """A copy with its first k steps dropped (the next shrinking-horizon problem)."""
         return AdmmState(np.ascontiguousarray(self.data[:, k:]), self.sigma.copy())
 
@@ -229,7 +229,7 @@ def _initial_penalties(program: HorizonProgram, settings: AdmmSettings, fuel_rat
     s_e = root * program.delta * power_mw
     base = (j / fuel_rate_kg_s**2, j / s_m**2, j / s_e**2, j / fuel_rate_kg_s**2,
             j / power_mw**2)
-    return np.array([b * w for b, w in zip(base, weights)])
+    return np.array([b * w for b, w in zip(base, weights, strict=True)])
 
 
 def compile_kernel() -> float:
@@ -371,7 +371,7 @@ def _result(p: HorizonProgram, model: tuple[np.ndarray, np.ndarray], status: Sol
     traj = Trajectory(pb, phi, mass, float(mass[-1] - step * phi[-1]), energy, step * rates,
                       summarise_violations(viol))
     return make_result(p, NAME, status, message, pb, trajectory=traj,
-                       split=dict(zip(SPLIT_NAMES, split)),
+                       split=dict(zip(SPLIT_NAMES, split, strict=True)),
                        solve_time_s=time.perf_counter() - t0, **extra)  # type: ignore[arg-type]
 
 

@@ -257,10 +257,7 @@ def _scalar_newton(r, sc, m, pb, a, s1, s2, target, lo, hi, wrt_mass, steps,
                 cand = lo
             elif cand > hi:
                 cand = hi
-            if wrt_mass:
-                trial = terms(r, sc, cand, pb)
-            else:
-                trial = terms(r, sc, m, cand)
+            trial = terms(r, sc, cand, pb) if wrt_mass else terms(r, sc, m, cand)
             q1 = 0.5 * s1 * (a + trial[0]) ** 2 + 0.5 * s2 * (cand - target) ** 2
             if q1 <= q0 + 1e-15 * abs(q0):
                 x = cand
@@ -764,7 +761,7 @@ def lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, 
             q = _power_at_rate(rk, sc, m, target, p, lo, hi)
             tq = terms(rk, sc, m, q)
             y = wk / -tq[3] if tq[3] < 0.0 else 0.0
-            if t[0] < phi_lo[k]:
+            if t[0] < phi_lo[k]:  # noqa: SIM108 - two clamps read better apart
                 y1 = 0.0 if y < 0.0 else (c if y > c else y)
             else:
                 y1 = c if y < c else y
@@ -830,9 +827,7 @@ def _is_free(pb, phi, pb_lo, pb_up, phi_lo, phi_up):  # type: ignore[no-untyped-
     span = pb_up - pb_lo
     if pb <= pb_lo + 1e-6 * span or pb >= pb_up - 1e-6 * span:
         return False
-    if phi <= phi_lo * (1.0 + 1e-7) or phi >= phi_up * (1.0 - 1e-7):
-        return False
-    return True
+    return not (phi <= phi_lo * (1.0 + 1e-7) or phi >= phi_up * (1.0 - 1e-7))
 
 
 @kernel()

@@ -62,5 +62,5 @@ def single_threaded() -> Iterator[None]:
         yield
     finally:
         with _lock:
-            for (_, put), n in zip(controls, before):
+            for (_, put), n in zip(controls, before, strict=True):
                 put(n)  # type: ignore[operator]

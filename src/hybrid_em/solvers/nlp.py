@@ -497,10 +497,7 @@ class _Nlp:
         d_eff = np.where(self.floored, np.maximum(d, 0.0), d)
         dem, _ = self.demand(d_eff)
         lo, up = self.z_lo, self.z_up
-        if self.series:
-            p2 = pc
-        else:
-            p2 = p.motor_map.inverse(pc)
+        p2 = pc if self.series else p.motor_map.inverse(pc)
         p2 = np.clip(p2, lo[self._s("p2")], up[self._s("p2")])
         p1 = np.clip(dem - p2, lo[self._s("p1")], up[self._s("p1")])
         z = np.zeros(self.nz)

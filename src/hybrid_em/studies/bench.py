@@ -139,7 +139,8 @@ def _violation(program: HorizonProgram, result: SolveResult) -> float | None:
 
 def _slope(ns: Sequence[int], times: Sequence[float | None]) -> float | None:
     """Least-squares slope of log(time) on log(N): the empirical exponent."""
-    pts = [(math.log(n), math.log(t)) for n, t in zip(ns, times) if t is not None and t > 0]
+    pts = [(math.log(n), math.log(t)) for n, t in zip(ns, times, strict=True)
+           if t is not None and t > 0]
     if len({x for x, _ in pts}) < 2:
         return None
     x, y = np.array(pts).T

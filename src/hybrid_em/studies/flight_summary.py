@@ -75,7 +75,7 @@ class Percentiles:
     max_s: float
 
     @classmethod
-    def of(cls, values: Sequence[float]) -> "Percentiles":
+    def of(cls, values: Sequence[float]) -> Percentiles:
         if not values:
             return cls(0, math.nan, math.nan, math.nan)
         a = np.asarray(values, dtype=float)
