@@ -26,8 +26,11 @@ from typing import TYPE_CHECKING, NoReturn
 from .params import PARAMETER_SETS, ConfigError  # no numpy: see _single_threaded_blas
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
     from .program import HorizonProgram
     from .result import SolveResult
+    from .studies.campaign import CampaignReport, CampaignSettings
 
 EXIT_OK = 0
 EXIT_UNSOLVED = 1
@@ -215,6 +218,67 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _campaign_settings(args: argparse.Namespace) -> CampaignSettings:
+    from .studies.campaign import CampaignError, CampaignSettings
+
+    scheduler = args.scheduler or "process"
+    try:
+        return CampaignSettings(scheduler=scheduler, workers=args.workers,
+                                progress=not args.no_progress, retry_failed=args.retry_failed)
+    except CampaignError as exc:
+        raise CliError(f"--scheduler/--workers: {exc}") from None
+
+
+def _campaign_line(name: str, r: CampaignReport, paths: dict[str, Path]) -> str:
+    return (f"{name}: {len(r.records)} cases ({r.ran} run now, {r.skipped} already done, "
+            f"{r.failed} failed) in {r.wall_time_s:.1f} s; written "
+            + ", ".join(str(p) for p in paths.values()))
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    """One study of Section VI: its cases as a campaign, then NAME.csv/.json/.png in --out."""
+    from .studies.campaign import CampaignError
+    from .studies.cases import CaseError
+    from .studies.sweeps import StudyOptions, run_study
+
+    if args.params not in PARAMETER_SETS and not os.path.isfile(args.params):
+        raise CliError(f"--params {args.params!r}: neither a parameter set "
+                       f"({', '.join(PARAMETER_SETS)}) nor a YAML file")
+    options = StudyOptions(params=args.params, architecture=args.architecture,
+                           quick=args.quick, closed_loop=args.closed_loop,
+                           instances=args.instances, seed=args.seed,
+                           windmilling_efficiency=args.windmilling_efficiency)
+    try:
+        out = run_study(args.name, args.out, options, _campaign_settings(args))
+    except (CampaignError, CaseError) as exc:
+        raise CliError(str(exc)) from None
+    print(_campaign_line(args.name, out.report, dict(out.paths)))
+    return EXIT_UNSOLVED if out.report.failed else EXIT_OK
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    """A user grid: every combination as a case; table.csv, NAME.png and cases/ in --out."""
+    from pathlib import Path  # noqa: F811 - the TYPE_CHECKING import is not there at run time
+
+    from .studies import figures
+    from .studies.campaign import CampaignError, grid_table, load_grid, run_campaign
+    from .studies.sweeps import write_csv
+
+    try:
+        name, cases = load_grid(args.grid)
+        report = run_campaign(cases, args.out, _campaign_settings(args), desc=name)
+    except CampaignError as exc:
+        raise CliError(f"{args.grid}: {exc}") from None
+    rows = grid_table(cases, report)
+    out = Path(args.out)
+    paths = {"table": out / "table.csv", "figure": out / f"{name}.png"}
+    write_csv(paths["table"], rows)
+    x = next(iter(cases[0].spec.get("label") or {}), "delta") if cases else "delta"
+    figures.save(figures.grid_figure(rows, x, f"campaign {name}"), paths["figure"])
+    print(_campaign_line(name, report, paths))
+    return EXIT_UNSOLVED if report.failed else EXIT_OK
+
+
 def _write_text(path: str, text: str) -> None:
     try:
         with open(path, "w", encoding="utf-8") as fh:
@@ -340,6 +404,55 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", default=os.path.join("runs", "bench.json"), metavar="PATH",
                        help="write the figures to PATH (default runs/bench.json)")
     bench.set_defaults(func=_cmd_bench)
+
+    from .studies.sweeps import STUDIES
+
+    def executor_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--out", required=True, metavar="DIR",
+                       help="output directory (a rerun skips the cases already in DIR/cases)")
+        p.add_argument("--scheduler", metavar="WHERE",
+                       help="'local': a Dask LocalCluster on 127.0.0.1; 'tcp://HOST:PORT': a "
+                            "running Dask scheduler; 'serial': in this process (default: a "
+                            "local process pool)")
+        p.add_argument("--workers", type=_positive_int, default=2, metavar="N",
+                       help="worker processes of the pool or LocalCluster (default 2)")
+        p.add_argument("--retry-failed", action="store_true",
+                       help="run again the cases recorded as failed")
+        p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+    study = sub.add_parser(
+        "study", help="one study of Section VI: a table (CSV, JSON) and a figure (PNG)",
+        description="Studies: " + "; ".join(f"{k}: {v.title}" for k, v in STUDIES.items()))
+    study.add_argument("name", choices=list(STUDIES), metavar="NAME",
+                       help=", ".join(STUDIES))
+    executor_options(study)
+    study.add_argument("--params", default="paper",
+                       help="parameter set: paper, authors-code, or a YAML path")
+    study.add_argument("--architecture", choices=("parallel", "series"), default="parallel",
+                       help="architecture (battery-sizing flies both)")
+    study.add_argument("--quick", action="store_true",
+                       help="reduced size: fewer values, delta = 300 s where the paper has 10 s")
+    study.add_argument("--closed-loop", action="store_true",
+                       help="fly the MPC closed loop (beta0, resistance, "
+                            "saturation-windmilling, battery-sizing)")
+    study.add_argument("--instances", type=_positive_int, metavar="K",
+                       help="monte-carlo instances (default 100, --quick 3)")
+    study.add_argument("--seed", type=_nonnegative_int, default=0,
+                       help="monte-carlo seed (default 0)")
+    study.add_argument("--windmilling-efficiency", type=float, default=0.5, metavar="ETA",
+                       help="eta_w of saturation-windmilling (default 0.5, the authors' code)")
+    study.set_defaults(func=_cmd_study)
+
+    campaign = sub.add_parser(
+        "campaign", help="a user grid (YAML) of parameters, strategies and deltas",
+        description="GRID.yaml keys: name, params, architecture, strategy, delta, mode "
+                    "(open_loop, closed_loop), battery_moves_aircraft, admm, oracle, and grid: "
+                    "dotted scenario keys (battery.mass_kg, powertrain.fuel_beta1_kg_mj, ...) "
+                    "mapped to lists of values. architecture, strategy, delta and mode may be "
+                    "lists too; the cases are the product of all lists.")
+    campaign.add_argument("grid", metavar="GRID.yaml")
+    executor_options(campaign)
+    campaign.set_defaults(func=_cmd_campaign)
     return parser
 
 
