@@ -135,17 +135,19 @@ def battery_sizing(rows: Rows, conventional_kg: float | None, break_even: dict[s
     """Fuel (top) and final state of charge (bottom) against battery mass, per architecture."""
     fig, (top, bottom) = new_figure(2, 1, height=3.0)
     masses = _floats(rows, "battery_mass_kg")
+    colours = {}
     for (arch,), part in groups(rows, "architecture").items():
         m = _floats(part, "battery_mass_kg")
         line, = top.plot(m, _floats(part, "fuel_kg"), label=arch)
         bottom.plot(m, _floats(part, "final_soc"), label=arch, color=line.get_color())
-        mass_be = break_even.get(arch)
-        if mass_be is not None:
-            top.axvline(mass_be, ls=":", color=line.get_color(),
-                        label=f"break-even {arch}: {mass_be:.0f} kg")
+        colours[arch] = line.get_color()
     if conventional_kg is not None and masses:
         top.plot([min(masses), max(masses)], [conventional_kg] * 2, ls="--", color="k",
                  label="conventional (no battery)")
+    for arch, mass_be in break_even.items():
+        if mass_be is not None:
+            top.axvline(mass_be, ls=":", color=colours.get(arch, "k"),
+                        label=f"break-even {arch}: {mass_be:.0f} kg")
     top.set(ylabel="fuel burnt (kg)", title=title)
     bottom.set(xlabel="battery mass per system (kg; take-off mass follows)",
                ylabel="final state of charge")
