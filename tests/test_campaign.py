@@ -189,14 +189,6 @@ def test_process_pool_equals_the_serial_run(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_dask_local_cluster_is_loopback_and_equals_the_serial_run(tmp_path: Path) -> None:
-    cluster = local_cluster(1)
-    try:
-        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-        workers = cluster.scheduler_info["workers"]
-        assert workers and all(addr.startswith("tcp://127.0.0.1:") for addr in workers)
-        assert "127.0.0.1" in cluster.dashboard_link
-    finally:
-        cluster.close()
     cases = grid_cases(_grid(strategy=["admm", "oracle"]))
     serial = run_campaign(cases, tmp_path / "serial", SERIAL)
     dask = run_campaign(cases, tmp_path / "dask",
@@ -206,6 +198,22 @@ def test_dask_local_cluster_is_loopback_and_equals_the_serial_run(tmp_path: Path
     # the workers ran the cases (their own processes) and logged each once
     assert os.getpid() not in {r["worker_pid"] for r in dask.records.values()}
     assert _log_lines(tmp_path / "dask", "end") == Counter({c.key: 1 for c in cases})
+    # a running scheduler by address (here our own loopback cluster): the same results
+    cluster = local_cluster(1)
+    try:
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://127.0.0.1:")
+        workers = cluster.scheduler_info["workers"]
+        assert workers and all(addr.startswith("tcp://127.0.0.1:") for addr in workers)
+        assert "127.0.0.1" in cluster.dashboard_link
+        remote = run_campaign(cases[:3], tmp_path / "remote",
+                              CampaignSettings(scheduler=address, progress=False))
+    finally:
+        cluster.close()
+    assert remote.ran == 3
+    assert _results(remote) == {k: v for k, v in _results(serial).items()
+                                if k in {c.key for c in cases[:3]}}
+    assert not (tmp_path / "remote" / LOG_NAME).exists()  # remote workers log nothing here
 
 
 def test_cli_campaign_writes_its_table_and_reports_failures(tmp_path: Path,

@@ -227,6 +227,8 @@ def _sw_assemble(cases: list[Case], report: CampaignReport, opts: StudyOptions
         name = c.spec["label"]["case"]
         part = [r for r in rows if r["case"] == name]
         gt_up = 3.0 if "gt_3mw" in name else None
+        at_limit = [] if gt_up is None else [r for r in part
+                                             if r["gas_turbine_power_mw"] >= gt_up - 1e-3]
         soc = np.array([r["soc"] for r in part] + [res["final_soc"]], dtype=float)
         descent = np.array([r["drive_power_mw"] < 0 for r in part] + [False])
         # SOC gained over the steps with negative drive power (windmilling recharges there)
@@ -236,8 +238,10 @@ def _sw_assemble(cases: list[Case], report: CampaignReport, opts: StudyOptions
                     "min_soc": float(np.nanmin(soc)), "soc_gain_in_descent": rise,
                     "steps_negative_drive": int(descent.sum()),
                     "gas_turbine_max_mw": max(r["gas_turbine_power_mw"] for r in part),
-                    "steps_at_gas_turbine_limit": None if gt_up is None else int(sum(
-                        r["gas_turbine_power_mw"] >= gt_up - 1e-6 for r in part))})
+                    "steps_at_gas_turbine_limit": None if gt_up is None else len(at_limit),
+                    "motor_power_at_limit_mw": float(np.mean([r["motor_power_mw"]
+                                                              for r in at_limit]))
+                    if at_limit else None})
     fig = figures.saturation_windmilling(
         rows, f"Gas turbine limit 3 MW and windmilling (eta_w = {opts.windmilling_efficiency:g})")
     return rows, {"cases": per, "windmilling_efficiency": opts.windmilling_efficiency,
@@ -350,6 +354,8 @@ def _horizon_cases(opts: StudyOptions) -> list[Case]:
                                    admm=PAPER_CONVERGENCE), f"admm_N={n}"))
         out.append(make_case(_spec(opts, "oracle", {"solver": "oracle", "N": n}, delta=delta),
                              f"oracle_N={n}"))
+        out.append(make_case(_spec(opts, "oracle", {"solver": "reference", "N": n}, delta=delta,
+                                   oracle=TIGHT_ORACLE), f"reference_N={n}"))
     return out
 
 
@@ -360,7 +366,7 @@ def _horizon_assemble(cases: list[Case], report: CampaignReport, opts: StudyOpti
     reference = {}
     for c in cases:
         res = _result(report, c)
-        if res is not None and c.spec["label"]["solver"] == "oracle":
+        if res is not None and c.spec["label"]["solver"] == "reference":
             reference[c.spec["label"]["N"]] = res["fuel_kg"]
     rows = _scalar_rows(cases, report, reference, lambda c: c.spec["label"]["N"])
     oracle = [r for r in rows if r["solver"] == "oracle"]
