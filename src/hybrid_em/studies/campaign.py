@@ -1,9 +1,9 @@
 """Campaigns: independent cases run in parallel, one result file per case, resumable.
 
 Each case is a JSON spec (:mod:`hybrid_em.studies.cases`) with a key derived from its content.
-Its record goes to ``OUT/cases/<key>.json`` (written whole, then renamed, so a file is either
-absent or complete); a restarted campaign skips every case whose file is there, so no finished
-case runs twice. A case that raises is recorded with its error and traceback and the campaign
+Its record goes to ``OUT/cases/<key>.json`` as soon as it finishes (written whole, then renamed,
+so a file is either absent or complete); a restarted campaign skips every case whose file is
+there, so no finished case runs twice. A case that raises is recorded with its error and traceback and the campaign
 goes on; an interrupt (Ctrl-C, a killed driver) loses only the cases in flight.
 
 Executors: a local process pool (default), the driver's own process (``serial``), or Dask
@@ -120,8 +120,12 @@ def _log(path: str | None, line: str) -> None:
 
 
 def execute(key: str, spec: Mapping[str, Any], log_path: str | None = None,
-            runner: Runner | None = None) -> dict[str, Any]:
-    """Run one case and return its record; an Exception becomes an error record."""
+            runner: Runner | None = None, out_dir: str | None = None) -> dict[str, Any]:
+    """Run one case and return its record; an Exception becomes an error record.
+
+    With ``out_dir`` (local executors) the worker writes the record file itself before it logs
+    the end, so a case that finished is on disk even if the driver dies before it hears of it.
+    """
     for var in BLAS_VARS:  # effective only where numpy is not loaded yet (fresh workers)
         os.environ.setdefault(var, "1")
     if runner is None:
@@ -138,6 +142,8 @@ def execute(key: str, spec: Mapping[str, Any], log_path: str | None = None,
         record.update(status="error", result=None, error=f"{type(exc).__name__}: {exc}",
                       traceback=traceback.format_exc())
     record["elapsed_s"] = time.perf_counter() - t0
+    if out_dir is not None:
+        write_json(Path(out_dir) / "cases" / f"{key}.json", record)
     _log(log_path, f"end\t{key}\t{pid}\t{record['status']}")
     return record
 
@@ -180,7 +186,8 @@ def run_campaign(cases: Sequence[Case], out_dir: str | Path,
     """Run the cases not finished yet under ``out_dir``; return every case's record.
 
     ``runner`` replaces :func:`hybrid_em.studies.cases.run_case` (it must be importable by the
-    workers: a module-level function). Records are written by the driver as cases complete.
+    workers: a module-level function). Local workers write each record as they finish it
+    (remote ones return it and the driver writes it).
     """
     settings = settings or CampaignSettings()
     t0 = time.perf_counter()
@@ -201,6 +208,7 @@ def run_campaign(cases: Sequence[Case], out_dir: str | Path,
             todo.append(case)
     remote = settings.scheduler.startswith("tcp://")
     log_path = None if remote else str((out / LOG_NAME).resolve())
+    local_dir = None if remote else str(out.resolve())
     for var in BLAS_VARS:  # inherited by the workers started below
         os.environ.setdefault(var, "1")
 
@@ -210,7 +218,8 @@ def run_campaign(cases: Sequence[Case], out_dir: str | Path,
                file=sys.stderr, disable=not settings.progress, dynamic_ncols=True)
 
     def done(rec: dict[str, Any]) -> None:
-        write_json(out / "cases" / f"{rec['key']}.json", rec)
+        if remote:  # local workers wrote it themselves
+            write_json(out / "cases" / f"{rec['key']}.json", rec)
         report.records[rec["key"]] = rec
         report.ran += 1
         report.failed += rec["status"] != "ok"
@@ -221,7 +230,8 @@ def run_campaign(cases: Sequence[Case], out_dir: str | Path,
     try:
         if todo:
             _DISPATCH["dask" if settings.scheduler in ("local",) or remote
-                      else settings.scheduler](todo, settings, log_path, runner, done)
+                      else settings.scheduler](todo, settings, (log_path, local_dir), runner,
+                                               done)
     finally:
         bar.close()
     report.failed = sum(r["status"] != "ok" for r in report.records.values())
@@ -232,13 +242,17 @@ def run_campaign(cases: Sequence[Case], out_dir: str | Path,
 Done = Callable[[dict[str, Any]], None]
 
 
-def _run_serial(todo: Sequence[Case], settings: CampaignSettings, log_path: str | None,
+Where = tuple[str | None, str | None]
+"""The executions log and the directory the workers write records to (None: remote)."""
+
+
+def _run_serial(todo: Sequence[Case], settings: CampaignSettings, where: Where,
                 runner: Runner | None, done: Done) -> None:
     for case in todo:
-        done(execute(case.key, case.spec, log_path, runner))
+        done(execute(case.key, case.spec, where[0], runner, where[1]))
 
 
-def _run_pool(todo: Sequence[Case], settings: CampaignSettings, log_path: str | None,
+def _run_pool(todo: Sequence[Case], settings: CampaignSettings, where: Where,
               runner: Runner | None, done: Done) -> None:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -247,7 +261,8 @@ def _run_pool(todo: Sequence[Case], settings: CampaignSettings, log_path: str | 
     pool = ProcessPoolExecutor(max_workers=min(settings.workers, len(todo)),
                                mp_context=multiprocessing.get_context("spawn"))
     try:
-        futures = [pool.submit(execute, c.key, c.spec, log_path, runner) for c in todo]
+        futures = [pool.submit(execute, c.key, c.spec, where[0], runner, where[1])
+                   for c in todo]
         for fut in as_completed(futures):
             done(fut.result())
     except BaseException:
@@ -265,7 +280,7 @@ def local_cluster(workers: int) -> Any:
                         worker_dashboard_address=None, silence_logs=logging.ERROR)
 
 
-def _run_dask(todo: Sequence[Case], settings: CampaignSettings, log_path: str | None,
+def _run_dask(todo: Sequence[Case], settings: CampaignSettings, where: Where,
               runner: Runner | None, done: Done) -> None:
     from distributed import Client, as_completed
 
@@ -274,7 +289,7 @@ def _run_dask(todo: Sequence[Case], settings: CampaignSettings, log_path: str | 
     futures: list[Any] = []
     try:
         futures = client.map(execute, [c.key for c in todo], [c.spec for c in todo],
-                             log_path=log_path, runner=runner, pure=False,
+                             log_path=where[0], runner=runner, out_dir=where[1], pure=False,
                              key=[f"case-{c.key}" for c in todo])
         for fut in as_completed(futures):
             done(fut.result())

@@ -150,7 +150,7 @@ def battery_sizing(rows: Rows, conventional_kg: float | None, break_even: dict[s
                         label=f"break-even {arch}: {mass_be:.0f} kg")
     top.set(ylabel="fuel burnt (kg)", title=title)
     bottom.set(xlabel="battery mass per system (kg; take-off mass follows)",
-               ylabel="final state of charge")
+               ylabel="final state of charge", ylim=(0.0, 1.0))
     for ax in (top, bottom):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
