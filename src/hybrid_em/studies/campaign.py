@@ -3,8 +3,9 @@
 Each case is a JSON spec (:mod:`hybrid_em.studies.cases`) with a key derived from its content.
 Its record goes to ``OUT/cases/<key>.json`` as soon as it finishes (written whole, then renamed,
 so a file is either absent or complete); a restarted campaign skips every case whose file is
-there, so no finished case runs twice. A case that raises is recorded with its error and traceback and the campaign
-goes on; an interrupt (Ctrl-C, a killed driver) loses only the cases in flight.
+there, so no finished case runs twice. A case that raises is recorded with its error and
+traceback and the campaign goes on; an interrupt (Ctrl-C, a killed driver) loses only the cases
+in flight.
 
 Executors: a local process pool (default), the driver's own process (``serial``), or Dask
 distributed: ``local`` starts a LocalCluster bound to 127.0.0.1 (its dashboard too), and
