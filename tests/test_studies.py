@@ -35,7 +35,7 @@ def _lines(ax) -> list:  # noqa: ANN001 - a matplotlib Axes
 
 
 def test_every_study_writes_its_table_summary_and_figure(outputs: dict) -> None:
-    assert set(outputs) == {"beta0", "resistance", "saturation-windmilling", "tolerance",
+    assert set(outputs) == {"beta0", "beta1", "resistance", "saturation-windmilling", "tolerance",
                             "penalty-interval", "horizon", "battery-mass", "altitude",
                             "airspeed", "monte-carlo", "battery-sizing"}
     for name, out in outputs.items():
@@ -53,7 +53,8 @@ def test_every_study_writes_its_table_summary_and_figure(outputs: dict) -> None:
         assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000, name
 
 
-@pytest.mark.parametrize("name,key", [("beta0", "beta0"), ("resistance", "resistance_ohm")])
+@pytest.mark.parametrize("name,key", [("beta0", "beta0"), ("beta1", "beta1"),
+                                      ("resistance", "resistance_ohm")])
 def test_profile_figures_plot_the_table(outputs: dict, name: str, key: str) -> None:
     out = outputs[name]
     (ax,) = out.figure.axes
@@ -65,6 +66,16 @@ def test_profile_figures_plot_the_table(outputs: dict, name: str, key: str) -> N
                                       _column(out.rows, "time_s", **{key: value}))
         np.testing.assert_array_equal(
             line.get_ydata(), _column(out.rows, "battery_output_power_mw", **{key: value}))
+
+
+def test_fuel_map_slope_moves_the_electrical_power_later(outputs: dict) -> None:
+    """Section VI-B: a dearer gas turbine (beta1) shifts the electrical energy later; the
+    battery's resistance flattens the profile (Fig. 8)."""
+    by_beta1 = {c["beta1"]: c for c in outputs["beta1"].summary["cases"]}
+    assert by_beta1[0.16]["electric_energy_mean_time_s"] > (
+        by_beta1[0.0821]["electric_energy_mean_time_s"] + 50.0)
+    by_r = {c["resistance_ohm"]: c for c in outputs["resistance"].summary["cases"]}
+    assert by_r[0.2]["electric_power_std_mw"] < 0.8 * by_r[0.035]["electric_power_std_mw"]
 
 
 def test_saturation_windmilling_figure_and_findings(outputs: dict) -> None:

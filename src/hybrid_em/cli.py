@@ -433,7 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--quick", action="store_true",
                        help="reduced size: fewer values, delta = 300 s where the paper has 10 s")
     study.add_argument("--closed-loop", action="store_true",
-                       help="fly the MPC closed loop (beta0, resistance, "
+                       help="fly the MPC closed loop (beta0, beta1, resistance, "
                             "saturation-windmilling, battery-sizing)")
     study.add_argument("--instances", type=_positive_int, metavar="K",
                        help="monte-carlo instances (default 100, --quick 3)")

@@ -153,6 +153,13 @@ def _late_minus_early(rows: Rows, key: str) -> float | None:
     return float(y[t >= mid].mean() - y[t < mid].mean())
 
 
+def _mean_time(rows: Rows) -> float | None:
+    """Energy-weighted mean time of the electrical power P_c (late plans: large)."""
+    t = np.array([r["time_s"] for r in rows], dtype=float)
+    p = np.array([r["battery_output_power_mw"] for r in rows], dtype=float)
+    return float((t * p).sum() / p.sum()) if p.sum() > 0 else None
+
+
 # --------------------------------------------------------------------- Figs. 7 and 8
 
 
@@ -186,6 +193,7 @@ def _profile_assemble(name: str, unit: str, title: str
                         "electric_late_minus_early_mw": _late_minus_early(
                             part, "battery_output_power_mw"),
                         "electric_power_std_mw": float(pc.std()) if pc.size else None,
+                        "electric_energy_mean_time_s": _mean_time(part),
                         "electric_power_max_mw": float(pc.max()) if pc.size else None})
         fig = figures.profiles(rows, name, "battery_output_power_mw",
                                "electrical power P_c per system (MW)", title,
@@ -573,6 +581,9 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
     Study("beta0", "Fig. 7: fuel map offset beta0",
           _profile_cases("powertrain.fuel_beta0_kg_s", (0.0, 0.0327, 0.1, 0.2), "beta0"),
           _profile_assemble("beta0", "kg/s", "Electrical power for several beta0 (Fig. 7)")),
+    Study("beta1", "Beside Fig. 7: fuel map slope beta1 (fuel per MJ of turbine work)",
+          _profile_cases("powertrain.fuel_beta1_kg_mj", (0.04, 0.0821, 0.16), "beta1"),
+          _profile_assemble("beta1", "kg/MJ", "Electrical power for several beta1")),
     Study("resistance", "Fig. 8: battery resistance R",
           _profile_cases("battery.resistance_ohm", (0.01, 0.035, 0.1, 0.2), "resistance_ohm"),
           _profile_assemble("resistance_ohm", "ohm",
