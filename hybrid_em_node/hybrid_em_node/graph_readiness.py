@@ -27,6 +27,8 @@ from typing import Any, Literal, Protocol
 
 #: Period of the graph polls (s): short against the DDS discovery round it waits for.
 POLL_S = 0.01
+#: How long one request to a service waits for its reply before it is sent again (s).
+ATTEMPT_S = 2.0
 
 EndpointKind = Literal["publisher", "subscription"]
 
@@ -189,22 +191,34 @@ def activate_managed(probe: GraphProbe, node: str, deadline: float,
             raise ReadinessError(f"{node}: its lifecycle service /{node}/change_state did not "
                                  "come up in time")
 
-        def call(client: Any, request: Any, what: str) -> Any:
+        def ask(client: Any, request: Any, what: str) -> Any:
+            """One request; None when no answer comes within ATTEMPT_S. A reply can be lost
+            when it is sent before the server has matched the client's reply reader (the
+            client only knows that its requests are heard), so callers ask again."""
             if not probe.spin_until(client.service_is_ready, deadline, check):
                 raise ReadinessError(f"{node}: service {client.srv_name} not available in time")
             future = client.call_async(request)
-            if not probe.spin_until(future.done, deadline, check):
+            if probe.spin_until(future.done, min(deadline, time.monotonic() + ATTEMPT_S),
+                                check):
+                return future.result()
+            client.remove_pending_request(future)
+            if time.monotonic() >= deadline:
                 raise ReadinessError(f"{node}: no answer to {what} in time")
-            return future.result()
+            return None
 
-        done = []
-        state = call(get, GetState.Request(), "get_state").current_state
+        def current() -> Any:
+            while (answer := ask(get, GetState.Request(), "get_state")) is None:
+                pass
+            return answer.current_state
+
+        state = current()
+        first = state.id
         steps = {State.PRIMARY_STATE_UNCONFIGURED: (Transition.TRANSITION_CONFIGURE, "configure"),
                  State.PRIMARY_STATE_INACTIVE: (Transition.TRANSITION_ACTIVATE, "activate")}
         while state.id != State.PRIMARY_STATE_ACTIVE:
             if state.id >= State.TRANSITION_STATE_CONFIGURING:  # moving on its own: ask again
                 probe.spin_until(lambda: False, min(deadline, time.monotonic() + POLL_S), check)
-                state = call(get, GetState.Request(), "get_state").current_state
+                state = current()
                 continue
             if state.id not in steps:
                 raise ReadinessError(f"{node}: lifecycle state {state.label!r} ({state.id}); "
@@ -212,10 +226,11 @@ def activate_managed(probe: GraphProbe, node: str, deadline: float,
             transition, label = steps[state.id]
             req = ChangeState.Request()
             req.transition.id = transition
-            if not call(change, req, label).success:
+            answer = ask(change, req, label)
+            if answer is not None and not answer.success:
                 raise ReadinessError(f"{node}: lifecycle transition {label!r} refused")
-            done.append(label)
-            state = call(get, GetState.Request(), "get_state").current_state
+            state = current()  # without an answer, the state says whether it happened
+        done = [label for s, (_, label) in steps.items() if s >= first]
         return ", ".join(done) if done else "already active"
     finally:
         probe.node.destroy_client(change)
