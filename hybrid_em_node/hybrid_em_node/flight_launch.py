@@ -110,8 +110,10 @@ class FlightOptions:
     runs_dir: Path = Path("runs")
     timeout_s: float = 600.0
     """Wall-time budget for the flight itself (launch to final state recorded)."""
-    ready_timeout_s: float = 60.0
-    """Budget for the processes to come up (launch to every endpoint in the graph)."""
+    ready_timeout_s: float = 300.0
+    """Budget for the processes to come up (launch to every endpoint in the graph and the
+    energy manager active): generous, since its configure compiles the ADMM kernel when numba's
+    cache does not hold it yet (a minute or more on two loaded cores)."""
     start_delay_s: float = 0.6
     """The plant's start_delay: time for the discovery of its endpoints by the (already
     running) others before its first state (s). Measured on a loaded 2-core machine: a
