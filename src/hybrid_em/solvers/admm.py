@@ -32,6 +32,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -147,6 +148,11 @@ AUTHORS_CODE_PENALTIES = (50.0, 0.36905, 6.9621e-5, 0.202857, 0.829)
 DEFAULT_SETTINGS = AdmmSettings()
 
 
+def _row(i: int, doc: str) -> Any:
+    """A property viewing row ``i`` of ``AdmmState.data``."""
+    return property(lambda self: self.data[i], doc=doc)
+
+
 @dataclass
 class AdmmState:
     """Iterate of the solver: primal blocks, scaled multipliers and penalties (warm starts).
@@ -158,33 +164,13 @@ class AdmmState:
     data: np.ndarray
     sigma: np.ndarray
 
-    @property
-    def chi(self) -> np.ndarray:
-        return self.data[0]
-
-    @property
-    def xi(self) -> np.ndarray:
-        return self.data[1]
-
-    @property
-    def zeta(self) -> np.ndarray:
-        return self.data[2]
-
-    @property
-    def energy(self) -> np.ndarray:
-        return self.data[3]
-
-    @property
-    def phi(self) -> np.ndarray:
-        return self.data[4]
-
-    @property
-    def mass(self) -> np.ndarray:
-        return self.data[5]
-
-    @property
-    def pb(self) -> np.ndarray:
-        return self.data[6]
+    chi = _row(0, "chi, the epigraph slack of constraint 1")
+    xi = _row(1, "xi, the fuel rates of the objective and the mass recursion")
+    zeta = _row(2, "zeta, the battery powers of the energy recursion")
+    energy = _row(3, "E_1 ... E_N (MJ)")
+    phi = _row(4, "phi, the fuel rates within their bounds (kg/s)")
+    mass = _row(5, "m, the masses at the start of each step (kg)")
+    pb = _row(6, "P_b, the battery powers within their bounds (MW)")
 
     @property
     def lam(self) -> list[np.ndarray]:

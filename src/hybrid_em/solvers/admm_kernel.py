@@ -1118,14 +1118,9 @@ def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam
     obj = 0.0
     for i in range(n):
         obj += step * xi[i]
-    info[O_ITER] = iteration
-    info[O_R] = r_norm
-    info[O_S] = s_norm
-    info[O_FUEL] = best_fuel
-    info[O_BOUND] = best_bound
-    info[O_CHANGES] = changes
-    info[O_OBJECTIVE] = obj
-    info[O_BEST_ITER] = best_iter
+    (info[O_ITER], info[O_R], info[O_S], info[O_FUEL], info[O_BOUND], info[O_CHANGES],
+     info[O_OBJECTIVE], info[O_BEST_ITER]) = (iteration, r_norm, s_norm, best_fuel, best_bound,
+                                              changes, obj, best_iter)
     return status
 
 

@@ -29,12 +29,13 @@ class StepRecord:
     time_s: float
     mass_kg: float
     energy_mj: float
+    # The powers applied over the step, per system, in the order the power flows.
     drive_power_mw: float
-    battery_power_mw: float
-    battery_output_power_mw: float
     gas_turbine_power_mw: float
     motor_power_mw: float
     generator_power_mw: float
+    battery_output_power_mw: float
+    battery_power_mw: float
     fuel_rate_kg_s: float
     solver: str
     status: str

@@ -304,13 +304,19 @@ def _slopes(rows: Rows, x: str, keys: Sequence[str]) -> dict[str, dict[str, floa
     return out
 
 
+def _against_first(cases: list[Case], report: CampaignReport
+                   ) -> tuple[Rows, dict[Any, float]]:
+    """The scalar rows of a convergence sweep, against the first case (the tight reference)."""
+    ref = _result(report, cases[0])
+    reference = {None: ref["fuel_kg"]} if ref else {}
+    return _scalar_rows(cases, report, reference, lambda c: None), reference
+
+
 def _tolerance_assemble(cases: list[Case], report: CampaignReport, opts: StudyOptions
                         ) -> tuple[Rows, dict[str, Any], Any]:
     from . import figures
 
-    ref = _result(report, cases[0])
-    reference = {None: ref["fuel_kg"]} if ref else {}
-    rows = _scalar_rows(cases, report, reference, lambda c: None)
+    rows, reference = _against_first(cases, report)
     summary = {"delta_s": _fine_delta(opts), "reference_fuel_kg": reference.get(None),
                "exponents_vs_eps_rel": _slopes(rows, "eps_rel",
                                                ("rel_error", "iterations", "solve_time_s")),
@@ -338,9 +344,7 @@ def _penalty_assemble(cases: list[Case], report: CampaignReport, opts: StudyOpti
                       ) -> tuple[Rows, dict[str, Any], Any]:
     from . import figures
 
-    ref = _result(report, cases[0])
-    reference = {None: ref["fuel_kg"]} if ref else {}
-    rows = _scalar_rows(cases, report, reference, lambda c: None)
+    rows, reference = _against_first(cases, report)
     admm = [r for r in rows if r["solver"] == "admm"]
     oracle = [r for r in rows if r["solver"] == "oracle"]
     summary = {"delta_s": _fine_delta(opts), "reference_fuel_kg": reference.get(None),
