@@ -32,13 +32,13 @@ def state(step: int, *, final: bool = False, mass: float = 0.0, energy_j: float 
                            battery_power=battery_power_w, time=time_s)
 
 
-def setpoint(step: int) -> SimpleNamespace:
-    return SimpleNamespace(step=step)
+def setpoint(step: int, battery_power_w: float = 0.0) -> SimpleNamespace:
+    return SimpleNamespace(step=step, battery_power=battery_power_w)
 
 
 def diag(step: int, iterations: int = 10, solve_time: float = 0.001) -> SimpleNamespace:
     return SimpleNamespace(step=step, iterations=iterations, solve_time=solve_time,
-                           fallback=False, status=0)
+                           fallback=False, status=0, source=0)
 
 
 def test_latency_uses_the_first_copy_of_each_state_and_setpoint() -> None:

@@ -8,7 +8,14 @@ effort, state-to-setpoint latency, message counts, bag size, wall times. ``runs/
 to the run; each process's output is in ``runs/<name>/logs/``.
 
 Usage: ``flight [--arch parallel|series] [--params paper|authors-code|FILE] [--delta S]
-[--max-steps N] [--solver NAME] [--name NAME] [--runs-dir DIR] [--timeout S] [--no-offline]``.
+[--max-steps N] [--solver NAME] [--name NAME] [--runs-dir DIR] [--timeout S] [--no-offline]
+[--kill NODE@STEP[+RESTART_S]]... [--drop TOPIC=FRACTION]... [--delay TOPIC=MS]... [--seed N]
+[--fault-setpoint-timeout S] [--timeout-policy hold_last|battery_idle]``.
+
+With faults (:mod:`hybrid_em.faults`, carried out by :mod:`hybrid_em_node.faults`) the summary
+has a ``faults`` section (each kill as it happened, each link's received/dropped/delayed
+counts), ``bags`` (every bag written; a killed recorder's is repaired, ``repairs``) and how the
+steps were flown (``steps_flown_on``, ``plan_source_counts``).
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from hybrid_em.faults import FaultPlan, FaultPlanError
 from hybrid_em.mission import Mission
 from hybrid_em.params import Scenario, load_scenario
 from hybrid_em.studies.flight_summary import (
@@ -27,6 +35,7 @@ from hybrid_em.studies.flight_summary import (
     FlightRecordError,
     first_by_step,
     format_summary,
+    merge_records,
     read_bag,
     summarise_flight,
 )
@@ -40,6 +49,7 @@ from .flight_launch import (
     commands,
     fly_processes,
 )
+from .faults import RELAYABLE
 from .graph_readiness import ReadinessError
 
 __all__ = ["FlightError", "FlightOptions", "commands", "format_summary", "main", "read_record",
@@ -88,7 +98,9 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
                                        sample_interval_s=opts.sample_interval_s)
     run_dir.mkdir(parents=True)
     facts = fly_processes(opts, run_dir)
-    record = read_record(run_dir / "bag")
+    bags = [Path(b) for b in facts.get("bags", [run_dir / "bag"])]
+    # A recorder killed before it wrote anything leaves no bag to read.
+    record = merge_records([read_record(b) for b in bags if b.is_dir()])
     summary: dict[str, Any] = {
         "name": name, "architecture": opts.architecture, "params_set": opts.params_set,
         "sample_interval_s": opts.sample_interval_s, "max_steps": opts.max_steps,
@@ -103,6 +115,11 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
         summary["offline_fuel_burnt_kg"] = float(offline.fuel_kg)
         summary["fuel_vs_offline_rel"] = float(summary["fuel_burnt_kg"] / offline.fuel_kg - 1.0)
     summary["bag"] = str(run_dir / "bag")
+    if opts.faults:
+        summary["faults"] = facts["faults"]
+        summary["fault_setpoint_timeout_s"] = opts.fault_setpoint_timeout_s
+        summary["bags"] = facts["bags"]
+        summary["repairs"] = facts["repairs"]
     summary["timeline_s"] = _start_facts(record, facts)
     summary["ready_before_first_state"] = summary["timeline_s"]["ready_before_first_state"]
     summary["flight_wall_time_s"] = facts["flight_wall_time_s"]
@@ -131,12 +148,33 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--timeout", type=float, default=600.0, help="flight time budget (s)")
     p.add_argument("--no-offline", action="store_true",
                    help="skip the offline reference flight")
+    f = p.add_argument_group("faults (each option repeatable)")
+    f.add_argument("--kill", action="append", default=[], metavar="NODE@STEP[+RESTART_S]",
+                   help="SIGKILL NODE (energy_manager, plant_sim, flight_plan, recorder) when "
+                   "the flight reaches STEP; restart it RESTART_S wall seconds later")
+    topics = ", ".join(RELAYABLE)
+    f.add_argument("--drop", action="append", default=[], metavar="TOPIC=FRACTION",
+                   help=f"drop that fraction of TOPIC's messages to its consumer ({topics})")
+    f.add_argument("--delay", action="append", default=[], metavar="TOPIC=MS",
+                   help="deliver TOPIC's messages to its consumer MS milliseconds late")
+    f.add_argument("--seed", type=int, default=0, help="seed of the drop decisions")
+    f.add_argument("--fault-setpoint-timeout", type=float, default=1.0, metavar="S",
+                   help="the plant's setpoint timeout in a fault flight (s)")
+    f.add_argument("--timeout-policy", default="", choices=("", "hold_last", "battery_idle"),
+                   help="the plant's timeout policy (default: its configured one)")
     a = p.parse_args(argv)
     try:
+        plan = FaultPlan.from_options(a.kill, a.drop, a.delay, a.seed, topics=list(RELAYABLE))
         opts = FlightOptions(architecture=a.arch, params_set=a.params, sample_interval_s=a.delta,
                              max_steps=a.max_steps, solver=a.solver, name=a.name,
                              runs_dir=a.runs_dir, timeout_s=a.timeout,
-                             compare_offline=not a.no_offline)
+                             compare_offline=not a.no_offline, faults=plan,
+                             fault_setpoint_timeout_s=a.fault_setpoint_timeout,
+                             timeout_policy=a.timeout_policy)
+    except (FaultPlanError, ValueError) as exc:
+        print(f"flight: {exc}", file=sys.stderr)
+        return 2
+    try:
         summary = run_flight(opts)
     except (FlightError, ReadinessError, FlightRecordError, ValueError) as exc:
         print(f"flight: {exc}", file=sys.stderr)

@@ -21,6 +21,13 @@ environment and ROS_DOMAIN_ID. :func:`fly_processes`:
    without it the executable is started only now, exactly as ``ros2 run`` would;
 5. waits for the recorder to exit (it stops after the final state), then stops every process
    still running by PID: SIGINT, then SIGTERM, then SIGKILL after timeouts.
+
+With a fault plan (``FlightOptions.faults``) the probe also relays the faulted links and watches
+the step, and the wait of step 5 spins it while :class:`faults.FaultSupervisor` kills and
+restarts nodes (see :mod:`hybrid_em_node.faults`); the flight ends when the recorder exits, or,
+with no recorder left running, when the probe sees the final state. The plant's setpoint
+timeout is then short (``fault_setpoint_timeout_s``), so that a dead energy manager costs a
+second per step, not a minute. The bags of killed recorders are repaired at the end.
 """
 
 from __future__ import annotations
@@ -35,6 +42,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from hybrid_em.faults import FaultPlan
 from hybrid_em.params import config_dir
 from hybrid_em.processes import (
     Child,
@@ -45,7 +53,9 @@ from hybrid_em.processes import (
     start,
     stop,
 )
+from hybrid_em.recording import BagError, repair_bag
 
+from . import faults as fault_injection
 from . import interfaces
 from .graph_readiness import (
     Endpoint,
@@ -69,6 +79,10 @@ PROCESSES = {
 
 #: Slice of the wait for the recorder's exit (s): how soon another child's failure is seen.
 EXIT_POLL_S = 0.1
+#: Fault flights: the probe's spin slice (s), the resolution of kills and restarts.
+FAULT_POLL_S = 0.01
+#: Name of the launcher's probe node (the relays' endpoints are its own).
+PROBE_NODE = "flight_launcher"
 
 
 def _topic(name: str) -> str:
@@ -136,6 +150,13 @@ class FlightOptions:
     """Per-signal wait when stopping processes (SIGINT, then SIGTERM, then SIGKILL)."""
     extra_args: dict[str, list[str]] = field(default_factory=dict)
     """More ``--ros-args`` arguments per process name (e.g. ``{"plant_sim": ["-p", "x:=1"]}``)."""
+    faults: FaultPlan = field(default_factory=FaultPlan)
+    """Kills, drops and delays to inject (hybrid_em.faults); empty: a clean flight."""
+    fault_setpoint_timeout_s: float = 1.0
+    """The plant's setpoint_timeout in a fault flight (s): short, so that steps without an
+    energy manager are flown on the timeout policy within a bounded wall time."""
+    timeout_policy: str = ""
+    """The plant's timeout_policy ('hold_last' or 'battery_idle'); empty: its configured one."""
 
     def __post_init__(self) -> None:
         if self.architecture not in ("parallel", "series"):
@@ -144,11 +165,19 @@ class FlightOptions:
             raise ValueError(f"sample_interval_s={self.sample_interval_s!r}: must be > 0")
         if self.max_steps < 0:
             raise ValueError(f"max_steps={self.max_steps}: must be >= 0")
-        for name in ("timeout_s", "ready_timeout_s", "republish_period_s"):
+        for name in ("timeout_s", "ready_timeout_s", "republish_period_s",
+                     "fault_setpoint_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}={getattr(self, name)}: must be > 0")
         if not self.start_delay_s >= 0:
             raise ValueError(f"start_delay_s={self.start_delay_s}: must be >= 0")
+        if self.timeout_policy not in ("", "hold_last", "battery_idle"):
+            raise ValueError(f"timeout_policy={self.timeout_policy!r}: must be hold_last or "
+                             "battery_idle (or empty: the plant's own)")
+        unknown = {f.topic for f in self.faults.links} - set(fault_injection.RELAYABLE)
+        if unknown:
+            raise ValueError(f"faults: no relay for {sorted(unknown)}; topics with one: "
+                             f"{list(fault_injection.RELAYABLE)}")
         unknown = set(self.extra_args) - set(PROCESSES)
         if unknown:
             raise ValueError(f"extra_args: unknown process(es) {sorted(unknown)}; "
@@ -192,6 +221,9 @@ def commands(opts: FlightOptions, bag_dir: Path) -> dict[str, list[str]]:
     cfg = config_dir()
     delta = _float(opts.sample_interval_s)
     common_sim = ["-p", "use_sim_time:=true"]
+    timeout = opts.fault_setpoint_timeout_s if opts.faults else opts.setpoint_timeout_s
+    policy = ["-p", f"timeout_policy:={opts.timeout_policy}"] if opts.timeout_policy else []
+    remaps = fault_injection.remap_args(opts.faults)
 
     def params_file(name: str) -> list[str]:
         path = cfg / name
@@ -211,12 +243,12 @@ def commands(opts: FlightOptions, bag_dir: Path) -> dict[str, list[str]]:
             "-p", f"params_set:={opts.params_set}", "-p", f"architecture:={opts.architecture}",
             "-p", f"sample_interval:={delta}", "-p", "lockstep:=true",
             "-p", f"max_steps:={opts.max_steps}",
-            "-p", f"setpoint_timeout:={_float(opts.setpoint_timeout_s)}",
+            "-p", f"setpoint_timeout:={_float(timeout)}",
             "-p", f"start_delay:={_float(opts.start_delay_s)}",
-            "-p", f"republish_period:={_float(opts.republish_period_s)}"],
+            "-p", f"republish_period:={_float(opts.republish_period_s)}", *policy],
     }
     return {name: [str(executable(package, exe)), "--ros-args", *args[name],
-                   *opts.extra_args.get(name, [])]
+                   *remaps.get(name, []), *opts.extra_args.get(name, [])]
             for name, (package, exe) in PROCESSES.items()}
 
 
@@ -228,21 +260,32 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
     """Run the four processes until the recorder has the final state; returns timing facts.
 
     Times in the facts are seconds since the launch (the first process started); the launch
-    itself is ``launch_time_ns`` (wall clock, the bag's time base).
+    itself is ``launch_time_ns`` (wall clock, the bag's time base). A fault flight adds
+    ``faults`` (what was injected, :meth:`faults.FaultSupervisor.report`), ``bags`` (every bag
+    directory written) and ``repairs`` (the killed recorders' bags, repaired).
     """
     bag_dir = run_dir / "bag"
     log_dir = run_dir / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
     env = ros_environment(config_dir().parent / "tools" / "dds" / "fastdds_loopback.xml")
     cmds = commands(opts, bag_dir)
+    plain = {k: list(v) for k, v in cmds.items()}  # what a restart runs (never the preload)
+    expected = fault_injection.endpoints(opts.faults, ENDPOINTS, PROBE_NODE) if opts.faults \
+        else dict(ENDPOINTS)
     children: list[Child] = []
     # The launcher's own participant first: it is announcing before any child exists, and
     # its start-up does not compete with theirs for the CPU.
-    probe = GraphProbe(env)
+    probe = GraphProbe(env, PROBE_NODE)
     launch_ns = time.time_ns()
     t0 = time.monotonic()
     deadline = t0 + opts.timeout_s
     ready_deadline = min(deadline, t0 + opts.ready_timeout_s)
+    supervisor: fault_injection.FaultSupervisor | None = None
+    if opts.faults:
+        supervisor = fault_injection.FaultSupervisor(
+            opts.faults, probe, {}, plain, env, log_dir, run_dir, t0, deadline,
+            children=children, bags=[bag_dir])
+        supervisor.start_relays()
     previous = signal.signal(signal.SIGTERM, _interrupt)  # a SIGTERM stops the children too
     try:
         for name in ("recorder", "flight_plan", "energy_manager"):
@@ -256,8 +299,8 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
             check_running(children)
 
         lifecycle = activate_managed(probe, "energy_manager", ready_deadline, alive)
-        others = [e for name in ("recorder", "flight_plan", "energy_manager")
-                  for e in ENDPOINTS[name]]
+        others = [e for name in ("recorder", "flight_plan", "energy_manager", PROBE_NODE)
+                  for e in expected.get(name, ())]
         wait_for_endpoints(probe.node, others, ready_deadline, check=alive,
                            what="recorder, flight_plan and energy_manager")
         # The energy manager answers only after its start-up (the solver kernel's warm-up),
@@ -268,37 +311,81 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
         else:
             children.append(start("plant_sim", cmds["plant_sim"], env, log_dir))
         plant_started = time.monotonic()
-        plant_ready = wait_for_endpoints(probe.node, ENDPOINTS["plant_sim"], ready_deadline,
+        plant_ready = wait_for_endpoints(probe.node, expected["plant_sim"], ready_deadline,
                                          check=alive, what="plant_sim")
-        recorder = children[0]
-
-        def flying() -> None:
-            check_running(children[1:], allowed=(None, 0))
-
-        # Nothing for the probe to do meanwhile: block on the recorder's exit, in slices that
-        # let the others' exits be noticed too (the launcher must not take CPU from the nodes).
-        while True:
-            flying()
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise FlightError(f"no final state recorded within {opts.timeout_s:g} s; "
-                                  f"plant log:\n{children[-1].tail()}")
-            try:
-                recorder.popen.wait(timeout=min(EXIT_POLL_S, left))
-                break
-            except subprocess.TimeoutExpired:
-                pass
-        if recorder.popen.returncode != 0:
-            raise FlightError(f"recorder exited with {recorder.popen.returncode}:\n"
-                              f"{recorder.tail()}")
+        if supervisor is None:
+            _wait_for_recorder(children, deadline, opts.timeout_s)
+        else:
+            supervisor.current.update({c.name: c for c in children})
+            _fly_with_faults(supervisor, deadline, opts.timeout_s)
         flight_s = time.monotonic() - t0
     finally:
         codes = stop(list(reversed(children)), opts.stop_timeout_s)
         probe.close()
         signal.signal(signal.SIGTERM, previous)
-    return {"launch_time_ns": launch_ns, "flight_wall_time_s": flight_s,
-            "ready_s": ready - t0, "plant_started_s": plant_started - t0,
-            "plant_ready_s": plant_ready - t0,
-            "lifecycle": lifecycle, "exit_codes": codes,
-            "ros_domain_id": int(env["ROS_DOMAIN_ID"]),
-            "commands": {k: " ".join(v) for k, v in cmds.items()}}
+    facts: dict[str, Any] = {
+        "launch_time_ns": launch_ns, "flight_wall_time_s": flight_s,
+        "ready_s": ready - t0, "plant_started_s": plant_started - t0,
+        "plant_ready_s": plant_ready - t0,
+        "lifecycle": lifecycle, "exit_codes": codes,
+        "ros_domain_id": int(env["ROS_DOMAIN_ID"]),
+        "commands": {k: " ".join(v) for k, v in cmds.items()}}
+    if supervisor is not None:
+        facts["faults"] = supervisor.report()
+        facts["bags"] = [str(b) for b in supervisor.bags]
+        facts["repairs"] = [_repair(b) for b in supervisor.killed_bags]
+    return facts
+
+
+def _wait_for_recorder(children: list[Child], deadline: float, timeout_s: float) -> None:
+    """A clean flight: block on the recorder's exit (children[0]), in slices that let the
+    others' exits be noticed too (the launcher must not take CPU from the nodes)."""
+    recorder = children[0]
+    while True:
+        check_running(children[1:], allowed=(None, 0))
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise FlightError(f"no final state recorded within {timeout_s:g} s; "
+                              f"plant log:\n{children[-1].tail()}")
+        try:
+            recorder.popen.wait(timeout=min(EXIT_POLL_S, left))
+            break
+        except subprocess.TimeoutExpired:
+            pass
+    if recorder.popen.returncode != 0:
+        raise FlightError(f"recorder exited with {recorder.popen.returncode}:\n"
+                          f"{recorder.tail()}")
+
+
+def _fly_with_faults(sup: fault_injection.FaultSupervisor, deadline: float,
+                     timeout_s: float) -> None:
+    """A fault flight: spin the probe (relays, step watch) and fire the kills and restarts
+    until the current recorder exits after the final state, or, with no recorder left or to
+    come, until the probe has seen the final state."""
+    watch = sup.watch
+    if watch is None:
+        raise FlightError("fault flight: the supervisor's relays were not started")
+    while True:
+        sup.check()
+        sup.poll()
+        recorder = sup.current["recorder"]
+        if recorder.popen.poll() == 0:
+            return
+        recorder_gone = "recorder" in sup.down() and not sup.restart_pending("recorder")
+        if recorder_gone and watch.final_at is not None:
+            return
+        if time.monotonic() >= deadline:
+            raise FlightError(f"no final state within {timeout_s:g} s (last step seen "
+                              f"{watch.step}); plant log:\n{sup.current['plant_sim'].tail()}")
+        sup.probe.executor.spin_once(timeout_sec=FAULT_POLL_S)
+
+
+def _repair(bag: Path) -> dict[str, Any]:
+    """Repair a killed recorder's bag (hybrid_em.recording.repair_bag); what it found."""
+    try:
+        report = repair_bag(bag)
+    except BagError as exc:
+        return {"bag": str(bag), "repaired": False, "error": str(exc)}
+    return {"bag": str(bag), "repaired": report.repaired, "messages": report.messages,
+            "lost_bytes": report.lost_bytes,
+            "backup": None if report.backup is None else str(report.backup)}

@@ -88,10 +88,10 @@ def preload_command(cmd: list[str], module: str) -> list[str]:
 
 
 def start(name: str, cmd: list[str], env: dict[str, str], log_dir: Path,
-          held: bool = False) -> Child:
-    """Start ``cmd`` with its output in ``log_dir/<name>.log``; ``held``: with a stdin pipe,
-    for :meth:`Child.go`."""
-    log_path = log_dir / f"{name}.log"
+          held: bool = False, log_name: str = "") -> Child:
+    """Start ``cmd`` with its output in ``log_dir/<log_name or name>.log``; ``held``: with a
+    stdin pipe, for :meth:`Child.go`."""
+    log_path = log_dir / f"{log_name or name}.log"
     with log_path.open("wb") as log:
         log.write((" ".join(cmd) + "\n").encode())
         log.flush()
@@ -101,6 +101,25 @@ def start(name: str, cmd: list[str], env: dict[str, str], log_dir: Path,
                                  stdin=subprocess.PIPE if held else subprocess.DEVNULL,
                                  stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     return Child(name, popen, log_path)
+
+
+def kill(child: Child, timeout_s: float = 5.0) -> int | None:
+    """SIGKILL ``child`` by its PID (a fault injected, not a stop: it gets no chance to clean
+    up) and reap it; returns its exit status (None if it did not die within ``timeout_s``)."""
+    with contextlib.suppress(ProcessLookupError):  # exited meanwhile
+        child.popen.send_signal(signal.SIGKILL)
+    with contextlib.suppress(subprocess.TimeoutExpired):
+        child.popen.wait(timeout=timeout_s)
+    return child.popen.poll()
+
+
+def restart(child: Child, cmd: list[str], env: dict[str, str], log_dir: Path,
+            generation: int) -> Child:
+    """Start ``child``'s process again (it must have exited) with ``cmd``, its output in
+    ``log_dir/<name>-<generation>.log``; the returned Child keeps the name."""
+    if child.popen.poll() is None:
+        raise FlightError(f"{child.name}: still running (PID {child.popen.pid}), not restarted")
+    return start(child.name, cmd, env, log_dir, log_name=f"{child.name}-{generation}")
 
 
 def stop(children: list[Child], timeout_s: float) -> dict[str, int | None]:

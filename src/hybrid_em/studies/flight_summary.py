@@ -11,6 +11,12 @@ Messages are used by attribute (``msg.step``, ``msg.battery_energy``, ...) in th
 hybrid_em_msgs (SI: kg, J, W, s), so rosbags' decoded messages, rclpy's and plain test objects
 all work.
 
+A fault flight (``flight --kill/--drop/--delay``) may leave several bags (a restarted recorder
+writes a new one: :func:`merge_records`) and several flights in one bag (a restarted plant
+starts again at step 0: :func:`split_flights`; the last flight is summarised). Its summary says
+how each step was flown (:func:`step_sources`): on the energy manager's setpoint, on a held
+plan or on the safe default, from the diagnostics' ``source`` and from the plant's behaviour.
+
 Latency: the time from the recorder receiving the first copy of state k to it receiving the
 first setpoint answering step k. The headers cannot give it: they carry simulated time (the
 state is stamped with the mission time, the setpoint with the energy manager's /clock time),
@@ -32,7 +38,7 @@ import numpy as np
 
 from ..mission import Mission
 from ..params import Scenario
-from ..result import SolverStatus
+from ..result import PlanSource, SolverStatus
 from .margins import FlownStep, flight_margins
 
 J_PER_MJ = 1e6
@@ -112,6 +118,68 @@ def read_bag(bag_dir: Path, *, state_topic: str, setpoint_topic: str, diagnostic
     return record
 
 
+def merge_records(records: Sequence[FlightRecord]) -> FlightRecord:
+    """One record of several bags of a flight (a restarted recorder's new bag, say)."""
+    out = FlightRecord()
+    counts: Counter[str] = Counter()
+    for r in records:
+        out.states += r.states
+        out.setpoints += r.setpoints
+        out.diagnostics += r.diagnostics
+        counts.update(r.message_counts)
+        out.size_bytes += r.size_bytes
+    for items in (out.states, out.setpoints, out.diagnostics):
+        items.sort(key=lambda r: r.receive_ns)
+    out.message_counts = dict(sorted(counts.items()))
+    return out
+
+
+def split_flights(states: Iterable[Received]) -> list[list[Received]]:
+    """The states of each flight in a record, in receive order: within one flight the step
+    never decreases (re-sent copies repeat it), so a lower step starts a new flight (a
+    restarted plant)."""
+    flights: list[list[Received]] = []
+    last = -1
+    for r in sorted(states, key=lambda r: r.receive_ns):
+        step = int(r.msg.step)
+        if not flights or step < last:
+            flights.append([])
+        flights[-1].append(r)
+        last = step
+    return flights
+
+
+def _after(items: Iterable[Received], t_ns: int) -> list[Received]:
+    return [r for r in items if r.receive_ns >= t_ns]
+
+
+#: Relative and absolute tolerance (W) of "the plant flew this setpoint's battery power".
+FLOWN_RTOL, FLOWN_ATOL_W = 1e-6, 1e-3
+
+
+def step_sources(states: dict[int, Received], setpoints: Iterable[Received]) -> dict[str, int]:
+    """How each flown step k (states k and k+1 recorded) was flown, from the plant's behaviour:
+    'setpoint' when a setpoint for k was recorded before state k+1 and the plant flew its battery
+    power; otherwise 'idle' when the battery was idle, 'held' when it flew another (the last
+    valid) setpoint. Steps without an energy-manager setpoint are 'held' + 'idle'."""
+    answers = first_by_step(setpoints)
+    out = {"setpoint": 0, "held": 0, "idle": 0}
+    for k, s in states.items():
+        nxt = states.get(k + 1)
+        if nxt is None or bool(s.msg.final):
+            continue
+        flown = float(nxt.msg.battery_power)
+        a = answers.get(k)
+        if a is not None and a.receive_ns <= nxt.receive_ns and math.isclose(
+                flown, float(a.msg.battery_power), rel_tol=FLOWN_RTOL, abs_tol=FLOWN_ATOL_W):
+            out["setpoint"] += 1
+        elif abs(flown) <= FLOWN_ATOL_W:
+            out["idle"] += 1
+        else:
+            out["held"] += 1
+    return out
+
+
 def first_by_step(items: Iterable[Received]) -> dict[int, Received]:
     """The first message received for each step (re-sent copies dropped), in step order."""
     first: dict[int, Received] = {}
@@ -148,11 +216,16 @@ def flown_steps(states: dict[int, Any]) -> list[FlownStep]:
 
 
 def summarise_flight(scenario: Scenario, record: FlightRecord) -> dict[str, Any]:
-    """The summary figures of a recorded flight (JSON-ready)."""
-    states = {k: r.msg for k, r in first_by_step(record.states).items()}
-    if not states:
+    """The summary figures of a recorded flight (JSON-ready); of its last flight, when the
+    record holds several (a restarted plant)."""
+    flights = split_flights(record.states)
+    if not flights:
         raise FlightRecordError("no AircraftState recorded: nothing to summarise")
-    diagnostics = [r.msg for r in first_by_step(record.diagnostics).values()]
+    start_ns = flights[-1][0].receive_ns
+    received = first_by_step(flights[-1])
+    setpoints = _after(record.setpoints, start_ns)
+    states = {k: r.msg for k, r in received.items()}
+    diagnostics = [r.msg for r in first_by_step(_after(record.diagnostics, start_ns)).values()]
     mission = Mission(scenario)
     steps = [s for s in flown_steps(states) if s.step < mission.n_steps]
     margins = flight_margins(mission, (float(s.battery_energy) / J_PER_MJ
@@ -166,7 +239,8 @@ def summarise_flight(scenario: Scenario, record: FlightRecord) -> dict[str, Any]
     e_margin = margins.min_energy_margin_mj
     p_margin = margins.min_power_margin_mw if math.isfinite(margins.min_power_margin_mw) \
         else None
-    latency = Percentiles.of(latencies_s(record.states, record.setpoints))
+    latency = Percentiles.of(latencies_s(flights[-1], setpoints))
+    sources = Counter(PlanSource(int(d.source)).name.lower() for d in diagnostics)
     return {
         "steps_flown": int(last.step),
         "final_state_recorded": bool(last.final),
@@ -190,6 +264,9 @@ def summarise_flight(scenario: Scenario, record: FlightRecord) -> dict[str, Any]
         "fallbacks": int(sum(bool(d.fallback) for d in diagnostics)),
         "solver_status_counts": dict(Counter(SolverStatus(int(d.status)).label
                                              for d in diagnostics)),
+        "plan_source_counts": dict(sorted(sources.items())),
+        "steps_flown_on": step_sources(received, setpoints),
+        "flights_recorded": len(flights),
         "latency_state_to_setpoint": latency.as_ms(),
         "message_counts": dict(record.message_counts),
         "bag_size_bytes": int(record.size_bytes),
@@ -233,6 +310,15 @@ def format_summary(s: dict[str, Any]) -> str:
         f"  bag                 {s['bag']} ({s['bag_size_bytes'] / 1024:.1f} KiB)",
     ]
     lines += [f"    {topic:32s} {n:6d}" for topic, n in s["message_counts"].items()]
+    on = s.get("steps_flown_on")
+    if on is not None and (on["held"] or on["idle"]):
+        lines.append(f"  steps flown on      setpoint {on['setpoint']}, held plan {on['held']}, "
+                     f"safe default (idle) {on['idle']}; plan sources {s['plan_source_counts']}")
+    if s.get("flights_recorded", 1) > 1:
+        lines.append(f"  plant restarted     {s['flights_recorded']} flights recorded; the last "
+                     "one (from step 0) is summarised")
+    if "faults" in s:
+        lines += format_faults(s["faults"])
     if "final_state_s" in tl:
         lines.append(
             f"  timeline            up {tl['ready_s']:.2f} s, plant up {tl['plant_ready_s']:.2f} s"
@@ -245,3 +331,20 @@ def format_summary(s: dict[str, Any]) -> str:
                  f"(flight {s['flight_wall_time_s']:.1f} s), ROS_DOMAIN_ID {s['ros_domain_id']}"
                  f", energy manager {s['lifecycle']}")
     return "\n".join(lines)
+
+
+def format_faults(f: dict[str, Any]) -> list[str]:
+    """The summary's ``faults`` as lines: each kill as it happened, each link's counts."""
+    lines = [f"  faults              {' '.join(f['plan'])} (seed {f['seed']})"]
+    for k in f["kills"]:
+        if not k["fired"]:
+            lines.append(f"    kill {k['node']}@{k['step']}: not fired (step not reached)")
+            continue
+        back = "not restarted" if k["restarted_at_s"] is None \
+            else f"restarted at {k['restarted_at_s']:.2f} s"
+        lines.append(f"    kill {k['node']} at step {k['killed_at_step']} "
+                     f"({k['killed_at_s']:.2f} s), {back}")
+    for link in f["links"]:
+        lines.append(f"    {link['topic']}: {link['received']} received, {link['dropped']} "
+                     f"dropped, {link['delayed']} delayed {link['delay_ms']:g} ms")
+    return lines
