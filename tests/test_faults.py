@@ -128,12 +128,12 @@ def test_split_flights_at_a_restarted_plant() -> None:
 
 
 def test_step_sources_from_the_plants_behaviour() -> None:
-    # Step 0 flown on its setpoint, 1 with no setpoint and the battery idle, 2 with no
-    # setpoint in time and the last one's power held; 3 is the final state.
+    # Step 0 flown on its setpoint, 1 with no setpoint and the battery idle, 2 with the last
+    # valid power held (its own setpoint, recorded, was not flown); 3 is the final state.
     states = {0: Received(0, _state(0)), 1: Received(10, _state(1, -2e5)),
               2: Received(20, _state(2, 0.0)), 3: Received(30, _state(3, -2e5, final=True))}
     setpoints = [Received(5, SimpleNamespace(step=0, battery_power=-2e5)),
-                 Received(35, SimpleNamespace(step=2, battery_power=-1e5))]  # too late
+                 Received(35, SimpleNamespace(step=2, battery_power=-1e5))]
     assert step_sources(states, setpoints) == {"setpoint": 1, "held": 1, "idle": 1}
 
 

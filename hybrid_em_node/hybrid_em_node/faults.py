@@ -144,7 +144,9 @@ class StepWatch:
     """The flight's progress as the probe sees the plant's states: the step, the final state,
     and how many flights the plant started (a restarted plant starts again at step 0)."""
 
-    def __init__(self, probe: GraphProbe) -> None:
+    def __init__(self, probe: GraphProbe, on_state: Callable[[], None] | None = None) -> None:
+        self.on_state = on_state
+        """Called after each state (the supervisor fires a kill the moment its step is seen)."""
         self.step = -1
         """The step of the last state seen (-1: none yet)."""
         self.final_at: float | None = None
@@ -162,6 +164,8 @@ class StepWatch:
         self.step = step
         if bool(msg.final) and self.final_at is None:
             self.final_at = time.monotonic()
+        if self.on_state is not None:
+            self.on_state()
 
 
 @dataclass
@@ -217,11 +221,18 @@ class FaultSupervisor:
     def __post_init__(self) -> None:
         self.events = [KillEvent(k) for k in self.plan.kills]
         self._generation: dict[str, int] = {}
+        self._busy = False
 
     def start_relays(self) -> None:
         """The relays and the step watch (before any state is published)."""
         self.relays = [Relay(self.probe, Link(f, self.plan.seed)) for f in self.plan.links]
-        self.watch = StepWatch(self.probe)
+        self.watch = StepWatch(self.probe, self._on_state)
+
+    def _on_state(self) -> None:
+        # Kills only: a restart may bring up an energy manager, which spins the probe, and a
+        # spin inside the probe's own callback would never see the replies.
+        if not self._busy:
+            self.poll(restarts=False)
 
     def down(self) -> set[str]:
         """Nodes killed and not (yet) restarted."""
@@ -239,8 +250,11 @@ class FaultSupervisor:
             if name not in down and rc not in (None, 0):
                 raise FlightError(f"{c.name} exited with {rc}:\n{c.tail()}")
 
-    def poll(self) -> None:
-        """Fire the kills whose step is reached and the restarts that are due."""
+    def poll(self, restarts: bool = True) -> None:
+        """Fire the kills whose step is reached and (``restarts``) the restarts that are due;
+        never from inside a callback of the probe's executor with ``restarts``."""
+        if self._busy:
+            return
         now = time.monotonic()
         step = -1 if self.watch is None else self.watch.step
         down = self.down()
@@ -250,7 +264,7 @@ class FaultSupervisor:
                     and self._first_pending(node) is e:
                 self._kill(e, step, now)
                 down.add(node)
-            elif e.restart_due is not None and now >= e.restart_due:
+            elif restarts and e.restart_due is not None and now >= e.restart_due:
                 self._restart(e)
 
     def _first_pending(self, node: str) -> KillEvent | None:
@@ -282,7 +296,11 @@ class FaultSupervisor:
         e.restarted_at_s = time.monotonic() - self.t0
         if node == "energy_manager":
             # A new process starts unconfigured: bring it up as at the launch.
-            e.lifecycle = activate_managed(self.probe, node, self.deadline, self.check)
+            self._busy = True
+            try:
+                e.lifecycle = activate_managed(self.probe, node, self.deadline, self.check)
+            finally:
+                self._busy = False
 
     def report(self) -> dict[str, Any]:
         """The summary's ``faults``, as injected (the counts of the relays included)."""

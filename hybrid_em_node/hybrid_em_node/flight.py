@@ -40,6 +40,7 @@ from hybrid_em.studies.flight_summary import (
     summarise_flight,
 )
 
+from .faults import RELAYABLE
 from .flight_launch import (
     DIAGNOSTICS,
     SETPOINT,
@@ -49,7 +50,6 @@ from .flight_launch import (
     commands,
     fly_processes,
 )
-from .faults import RELAYABLE
 from .graph_readiness import ReadinessError
 
 __all__ = ["FlightError", "FlightOptions", "commands", "format_summary", "main", "read_record",

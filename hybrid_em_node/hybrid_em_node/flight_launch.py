@@ -81,6 +81,9 @@ PROCESSES = {
 EXIT_POLL_S = 0.1
 #: Fault flights: the probe's spin slice (s), the resolution of kills and restarts.
 FAULT_POLL_S = 0.01
+#: Fault flights: how long after the probe saw the final state a recorder may take to exit
+#: before the flight is ended anyway (a recorder restarted too late never sees it).
+FINAL_GRACE_S = 5.0
 #: Name of the launcher's probe node (the relays' endpoints are its own).
 PROBE_NODE = "flight_launcher"
 
@@ -311,8 +314,15 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
         else:
             children.append(start("plant_sim", cmds["plant_sim"], env, log_dir))
         plant_started = time.monotonic()
+
+        def alive_and_watching() -> None:
+            alive()
+            # A fault flight's probe relays and watches states from the first one on.
+            if supervisor is not None:
+                probe.executor.spin_once(timeout_sec=0.0)
+
         plant_ready = wait_for_endpoints(probe.node, expected["plant_sim"], ready_deadline,
-                                         check=alive, what="plant_sim")
+                                         check=alive_and_watching, what="plant_sim")
         if supervisor is None:
             _wait_for_recorder(children, deadline, opts.timeout_s)
         else:
@@ -320,7 +330,9 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
             _fly_with_faults(supervisor, deadline, opts.timeout_s)
         flight_s = time.monotonic() - t0
     finally:
-        codes = stop(list(reversed(children)), opts.stop_timeout_s)
+        stop(list(reversed(children)), opts.stop_timeout_s)
+        # Per node, its last process (a restarted one's, not the killed one's).
+        codes = {c.name: c.popen.poll() for c in children}
         probe.close()
         signal.signal(signal.SIGTERM, previous)
     facts: dict[str, Any] = {
@@ -361,7 +373,7 @@ def _fly_with_faults(sup: fault_injection.FaultSupervisor, deadline: float,
                      timeout_s: float) -> None:
     """A fault flight: spin the probe (relays, step watch) and fire the kills and restarts
     until the current recorder exits after the final state, or, with no recorder left or to
-    come, until the probe has seen the final state."""
+    come, until the probe has seen the final state (FINAL_GRACE_S after it at the latest)."""
     watch = sup.watch
     if watch is None:
         raise FlightError("fault flight: the supervisor's relays were not started")
@@ -372,7 +384,8 @@ def _fly_with_faults(sup: fault_injection.FaultSupervisor, deadline: float,
         if recorder.popen.poll() == 0:
             return
         recorder_gone = "recorder" in sup.down() and not sup.restart_pending("recorder")
-        if recorder_gone and watch.final_at is not None:
+        if watch.final_at is not None and (
+                recorder_gone or time.monotonic() - watch.final_at >= FINAL_GRACE_S):
             return
         if time.monotonic() >= deadline:
             raise FlightError(f"no final state within {timeout_s:g} s (last step seen "

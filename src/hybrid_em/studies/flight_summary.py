@@ -158,10 +158,12 @@ FLOWN_RTOL, FLOWN_ATOL_W = 1e-6, 1e-3
 
 
 def step_sources(states: dict[int, Received], setpoints: Iterable[Received]) -> dict[str, int]:
-    """How each flown step k (states k and k+1 recorded) was flown, from the plant's behaviour:
-    'setpoint' when a setpoint for k was recorded before state k+1 and the plant flew its battery
-    power; otherwise 'idle' when the battery was idle, 'held' when it flew another (the last
-    valid) setpoint. Steps without an energy-manager setpoint are 'held' + 'idle'."""
+    """How each flown step k (states k and k+1 recorded) was flown, from the plant's behaviour
+    (state k+1 reports the battery power flown over step k): 'setpoint' when a setpoint for k
+    was recorded and the plant flew its battery power; otherwise 'idle' when the battery was
+    idle, 'held' when it flew another (the last valid) setpoint. Steps without an
+    energy-manager setpoint are 'held' + 'idle'. Receive times are not compared: the recorder
+    may take a state k+1 before the setpoint k that caused it (its readers are independent)."""
     answers = first_by_step(setpoints)
     out = {"setpoint": 0, "held": 0, "idle": 0}
     for k, s in states.items():
@@ -170,7 +172,7 @@ def step_sources(states: dict[int, Received], setpoints: Iterable[Received]) -> 
             continue
         flown = float(nxt.msg.battery_power)
         a = answers.get(k)
-        if a is not None and a.receive_ns <= nxt.receive_ns and math.isclose(
+        if a is not None and math.isclose(
                 flown, float(a.msg.battery_power), rel_tol=FLOWN_RTOL, abs_tol=FLOWN_ATOL_W):
             out["setpoint"] += 1
         elif abs(flown) <= FLOWN_ATOL_W:
