@@ -37,6 +37,7 @@ from hybrid_em.studies.flight_summary import (
     format_summary,
     merge_records,
     read_bag,
+    split_flights,
     summarise_flight,
 )
 
@@ -67,18 +68,22 @@ def read_record(bag_dir: Path) -> FlightRecord:
 def _start_facts(record: FlightRecord, facts: dict[str, Any]) -> dict[str, Any]:
     """When the flight started and ended, from the bag's receive times (s since launch)."""
     launch = facts["launch_time_ns"]
-    first = first_by_step(record.states)
+    # The launch's flight: a restarted plant's later one starts again at step 0.
+    flights = split_flights(record.states)
+    launched = flights[0] if flights else []
+    first = first_by_step(launched)
     out: dict[str, Any] = {"launch_time_ns": launch, "ready_s": facts["ready_s"],
                            "plant_started_s": facts["plant_started_s"],
                            "plant_ready_s": facts["plant_ready_s"]}
     if first:
-        k0, k1 = min(first), max(first)
+        k0 = min(first)
+        ending = first_by_step(flights[-1])  # the flight that ended (the last one)
         out["first_state_s"] = (first[k0].receive_ns - launch) * 1e-9
-        out["final_state_s"] = (first[k1].receive_ns - launch) * 1e-9
+        out["final_state_s"] = (ending[max(ending)].receive_ns - launch) * 1e-9
         # The first state went out once, to a graph already complete: the energy manager
         # answered that copy (else the plant re-publishes it) and the probe saw the plant's
         # endpoints before it arrived.
-        copies = sum(1 for r in record.states if int(r.msg.step) == k0)
+        copies = sum(1 for r in launched if int(r.msg.step) == k0)
         out["ready_before_first_state"] = bool(
             copies == 1 and facts["plant_ready_s"] <= out["first_state_s"])
     else:
