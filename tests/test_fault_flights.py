@@ -141,3 +141,14 @@ def test_dropped_states_and_delayed_setpoints(runs: Path, clean: dict[str, Any])
     # The plant re-sends a state nobody answered, so a dropped one costs a re-send, and the
     # delayed setpoints still arrive within the timeout: every step on the energy manager's.
     assert s["steps_flown_on"]["setpoint"] >= STEPS - 2
+
+
+def test_plant_killed_and_restarted(runs: Path, clean: dict[str, Any]) -> None:
+    plan = FaultPlan.from_options(kills=["plant_sim@4+0.5"], delays=[SLOW_STEPS])
+    s = fly(runs, "plant-restart", plan)
+    # The restarted plant flew a new flight from step 0, recorded in the same bag, and the
+    # summary is of that one: complete, like the clean flight.
+    assert s["flights_recorded"] == 2 and s["faults"]["plant_flights_seen"] == 2
+    check_flight(s, clean)
+    assert s["states_complete"]
+    assert s["exit_codes"]["plant_sim"] == 0
