@@ -103,9 +103,12 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
                                        sample_interval_s=opts.sample_interval_s)
     run_dir.mkdir(parents=True)
     facts = fly_processes(opts, run_dir)
+    # A recorder killed before it wrote a complete record leaves no bag to read (its repair
+    # says so in the summary's repairs).
+    unreadable = {r["bag"] for r in facts.get("repairs", []) if "error" in r}
     bags = [Path(b) for b in facts.get("bags", [run_dir / "bag"])]
-    # A recorder killed before it wrote anything leaves no bag to read.
-    record = merge_records([read_record(b) for b in bags if b.is_dir()])
+    record = merge_records([read_record(b) for b in bags
+                            if b.is_dir() and str(b) not in unreadable])
     summary: dict[str, Any] = {
         "name": name, "architecture": opts.architecture, "params_set": opts.params_set,
         "sample_interval_s": opts.sample_interval_s, "max_steps": opts.max_steps,
