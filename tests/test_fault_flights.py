@@ -36,8 +36,11 @@ pytestmark = pytest.mark.slow
 
 
 def fly(runs: Path, name: str, plan: FaultPlan | None = None, **kw: Any) -> dict[str, Any]:
+    # A generous start_delay (as in test_flight_processes): on a loaded machine the recorder
+    # may otherwise match the plant only after state 0, and the checks count every step.
     opts = FlightOptions(sample_interval_s=DELTA, name=name, runs_dir=runs, timeout_s=150.0,
-                         compare_offline=False, faults=plan or FaultPlan(), **kw)
+                         compare_offline=False, faults=plan or FaultPlan(), start_delay_s=2.0,
+                         **kw)
     return run_flight(opts)
 
 
@@ -103,8 +106,9 @@ def test_energy_manager_killed_for_good(runs: Path, clean: dict[str, Any]) -> No
     (kill,) = s["faults"]["kills"]
     assert kill["fired"] and kill["restarted_at_s"] is None
     assert s["exit_codes"]["energy_manager"] == -9
-    # Every step from the kill on flown on the plant's safe default.
-    assert s["steps_flown_on"]["idle"] >= STEPS - kill["killed_at_step"]
+    # Every step after the kill's flown on the plant's safe default (the energy manager sees
+    # state STEP when the probe does, so it may have answered that one before it died).
+    assert s["steps_flown_on"]["idle"] >= STEPS - kill["killed_at_step"] - 1
     assert s["solves"] <= kill["killed_at_step"] + 1
 
 
