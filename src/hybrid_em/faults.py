@@ -20,6 +20,7 @@ import math
 import random
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from itertools import pairwise
 from typing import Any
 
 #: Node processes a kill may name.
@@ -125,7 +126,7 @@ class FaultPlan:
         for k in self.kills:
             by_node.setdefault(k.node, []).append(k)
         for node, kills in by_node.items():
-            for earlier, later in zip(kills, kills[1:], strict=False):
+            for earlier, later in pairwise(kills):
                 if earlier.restart_s is None:
                     raise FaultPlanError(f"--kill {later}: {node} is not restarted after "
                                          f"--kill {earlier}, so it cannot be killed again")
