@@ -37,7 +37,7 @@ def _lines(ax) -> list:  # noqa: ANN001 - a matplotlib Axes
 def test_every_study_writes_its_table_summary_and_figure(outputs: dict) -> None:
     assert set(outputs) == {"beta0", "beta1", "resistance", "saturation-windmilling", "tolerance",
                             "penalty-interval", "horizon", "battery-mass", "altitude",
-                            "airspeed", "monte-carlo", "battery-sizing"}
+                            "airspeed", "monte-carlo", "battery-sizing", "disturbed-flights"}
     for name, out in outputs.items():
         assert out.report.failed == 0, (name, out.summary.get("failures"))
         assert out.rows, name
@@ -219,3 +219,22 @@ def test_groups_keep_first_seen_order() -> None:
     rows = [{"a": 2, "v": 1}, {"a": 1, "v": 2}, {"a": 2, "v": 3}]
     assert list(figures.groups(rows, "a")) == [(2,), (1,)]
     assert [r["v"] for r in figures.groups(rows, "a")[(2,)]] == [1, 3]
+
+
+def test_disturbed_flights_keep_the_energy_bound_and_plot_the_table(outputs: dict) -> None:
+    """Mismatched (drag, fuel map), noisy point-mass flights planned with the energy reserve:
+    the plant's true energy never goes below E_low; the figure plots the table."""
+    out = outputs["disturbed-flights"]
+    s = out.summary
+    assert s["flights"] == len(out.rows) == 4 and s["failed"] == 0
+    assert s["violations"] == 0 and s["worst_energy_above_low_mj"] >= 0.0
+    assert all(abs(r["drag_error"]) <= 0.1 and abs(r["fuel_map_error"]) <= 0.1 for r in out.rows)
+    # Different disturbances burn different fuel than the undisturbed flight.
+    assert len({round(r["fuel_penalty_pct"], 6) for r in out.rows}) == 4
+    assert s["fuel_penalty_pct_max"] == pytest.approx(max(r["fuel_penalty_pct"]
+                                                          for r in out.rows))
+    scatter, margins = out.figure.axes[0], out.figure.axes[1]
+    assert np.allclose(scatter.collections[0].get_offsets()[:, 1],
+                       [r["fuel_penalty_pct"] for r in out.rows])
+    assert np.allclose(margins.lines[0].get_ydata(),
+                       [r["min_energy_above_low_mj"] for r in out.rows])

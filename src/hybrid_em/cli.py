@@ -246,7 +246,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
                        f"({', '.join(PARAMETER_SETS)}) nor a YAML file")
     options = StudyOptions(params=args.params, architecture=args.architecture,
                            quick=args.quick, closed_loop=args.closed_loop,
-                           instances=args.instances, seed=args.seed,
+                           instances=args.instances, seed=args.seed, flights=args.flights,
                            windmilling_efficiency=args.windmilling_efficiency)
     try:
         out = run_study(args.name, args.out, options, _campaign_settings(args))
@@ -456,8 +456,10 @@ def build_parser() -> argparse.ArgumentParser:
                             "saturation-windmilling, battery-sizing)")
     study.add_argument("--instances", type=_positive_int, metavar="K",
                        help="monte-carlo instances (default 100, --quick 3)")
+    study.add_argument("--flights", type=_positive_int, metavar="N",
+                       help="disturbed-flights flights (default 1000, --quick 4)")
     study.add_argument("--seed", type=_nonnegative_int, default=0,
-                       help="monte-carlo seed (default 0)")
+                       help="seed of monte-carlo and disturbed-flights (default 0)")
     study.add_argument("--windmilling-efficiency", type=float, default=0.5, metavar="ETA",
                        help="eta_w of saturation-windmilling (default 0.5, the authors' code)")
     study.set_defaults(func=_cmd_study)

@@ -13,6 +13,8 @@ A spec is a plain mapping (so that it hashes, pickles and round-trips through a 
   (one whole-flight solve) or closed_loop (the shrinking-horizon MPC flown on the prediction
   model, :func:`hybrid_em.studies.closed_loop.fly`);
 - ``admm``: AdmmSettings fields; ``oracle``: the backend's options (Clarabel tolerances);
+- ``plant``: PlantSettings fields of the closed loop's plant (physics, model mismatch, sensor
+  noise; default: the prediction model); ``mpc``: MpcSettings fields (e.g. energy_reserve_mj);
 - ``label``: the study's own tags for the case (the swept value), carried into the record.
 
 :func:`run_case` returns a JSON-ready record: the outcome's figures and the time series.
@@ -31,7 +33,7 @@ from ..params import ConfigError, Scenario, from_mapping, load_scenario
 STRATEGIES = ("admm", "oracle", "constant_mass", "cdcs", "conventional", "nlp")
 MODES = ("open_loop", "closed_loop")
 SPEC_KEYS = ("params", "architecture", "delta", "set", "battery_moves_aircraft", "strategy",
-             "mode", "admm", "oracle", "label")
+             "mode", "admm", "oracle", "plant", "mpc", "label")
 DERIVED_KEYS = ("flight_plan.max_altitude_m", "flight_plan.max_airspeed_m_s")
 
 _warm: set[str] = set()
@@ -205,8 +207,14 @@ def run_case(spec: Mapping[str, Any]) -> dict[str, Any]:
         strategy = spec.get("strategy", "admm")
         if strategy in ("admm", "constant_mass"):
             _warm_up("admm")
-        settings = MpcSettings(admm=_admm_settings(spec))
-        flown = fly(scenario, strategy, settings)
+        from ..mission import Mission
+        from ..plant import PlantSettings, make_plant
+        try:
+            settings = MpcSettings(admm=_admm_settings(spec), **dict(spec.get("mpc") or {}))
+            plant_settings = PlantSettings(**dict(spec.get("plant") or {}))
+        except TypeError as exc:
+            raise CaseError(f"mpc/plant: {exc}") from None
+        flown = fly(scenario, strategy, settings, make_plant(Mission(scenario), plant_settings))
         rows = flown.records()
         series = {k: _numbers([r[k] for r in rows]) for k in (
             "time_s", "mass_kg", "energy_mj", "drive_power_mw", "battery_power_mw",
@@ -219,7 +227,10 @@ def run_case(spec: Mapping[str, Any]) -> dict[str, Any]:
                    iterations=int(sum(r["iterations"] for r in rows)),
                    solve_time_s=float(sum(r["solve_time_s"] for r in rows)),
                    backend_time_s=None, duality_gap_kg=None, message="closed loop",
-                   final_energy_mj=final_e, fallbacks=flown.summary()["fallbacks"])
+                   final_energy_mj=final_e, fallbacks=flown.summary()["fallbacks"],
+                   min_energy_margin_mj=flown.min_energy_margin_mj,
+                   min_energy_above_low_mj=flown.lowest_energy_mj
+                   - scenario.battery.energy_bounds_mj[0])
     else:
         res = _solve_open_loop(spec, scenario)
         mission_times = np.arange(res.horizon) * scenario.sample_interval_s

@@ -55,13 +55,19 @@ class ClosedLoopResult:
     strategy: str
     steps: list[StepRecord]
     final_state: PlantState
+    """The plant's true state at the end of the flight."""
     fuel_kg: float
+    """Fuel burnt, from the plant's true state (a noisy plant's measured one is what the
+    controller saw, in the records)."""
     min_energy_margin_mj: float
-    """Smallest distance of the energy to its bounds over the flight (negative: violated)."""
+    """Smallest distance of the true energy to its bounds over the flight (negative:
+    violated)."""
     min_power_margin_mw: float
     """Smallest distance of the applied battery power to its bounds (negative: violated)."""
     max_shortfall_mw: float
     extra: dict[str, Any] = field(default_factory=dict)
+    lowest_energy_mj: float = float("nan")
+    """The lowest true battery energy of the flight (MJ per system)."""
 
     def records(self) -> list[dict[str, Any]]:
         return [asdict(s) for s in self.steps]
@@ -131,7 +137,7 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
     state = plant.reset()
     planner = make_planner(mission, strategy, settings)
     records: list[StepRecord] = []
-    energies = [state.energy_mj]
+    energies = [plant.true_state.energy_mj]
     flown: list[FlownStep] = []
     shortfall = 0.0
     while not state.final:
@@ -149,11 +155,11 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
             iterations=plan.iterations, solve_time_s=plan.solve_time_s,
             predicted_fuel_kg=plan.fuel_kg, fallback=source is not PlanSource.SOLVER,
             fallback_reason=reason))
-        energies.append(nxt.energy_mj)
+        energies.append(plant.true_state.energy_mj)
         shortfall = max(shortfall, nxt.demand_shortfall_mw)
         state = nxt
-    fuel = scenario.aircraft.initial_mass_kg - state.mass_kg
+    fuel = scenario.aircraft.initial_mass_kg - plant.true_state.mass_kg
     margins = flight_margins(mission, energies, flown)
-    return ClosedLoopResult(scenario, strategy, records, state, fuel,
+    return ClosedLoopResult(scenario, strategy, records, plant.true_state, fuel,
                             margins.min_energy_margin_mj, margins.min_power_margin_mw,
-                            float(shortfall))
+                            float(shortfall), lowest_energy_mj=float(min(energies)))
