@@ -20,6 +20,7 @@ from hybrid_em.plant import (
     make_plant,
     step_inputs,
 )
+from hybrid_em.plant.limits import LIMIT_BATTERY_EMPTY, LIMIT_MOTOR_RATING
 from hybrid_em.plant.point_mass import GuidanceReference, PointMassPlant
 from hybrid_em.setpoint import Setpoint
 from hybrid_em.solvers.baselines import cdcs_plan
@@ -133,21 +134,32 @@ def test_noise_free_plants_report_their_true_state(physics: str) -> None:
 
 @pytest.mark.parametrize("architecture", ["parallel", "series"])
 def test_step_inputs_clip_and_idle(architecture: str) -> None:
-    """The held inputs of a step: P_c clipped at U^2/4R, P_b = g(P_c), h^-1(P_c) in parallel."""
-    program = Mission(_scenario(architecture, sample_interval_s=300.0)).program
+    """The held inputs of a step: P_c held within its physical limits (here the motor's rating
+    in parallel; in series the energy held, which over 60 s allows less than U^2/4R),
+    P_b = g(P_c), h^-1(P_c) in parallel."""
+    mission = Mission(_scenario(architecture, sample_interval_s=60.0))
+    program = mission.program
     u, r = program.voltage_v, program.resistance_ohm
     k = 3
+    state = dataclasses.replace(PredictionModelPlant(mission).state, step=k)
     k0, k1, k2 = (float(np.asarray(c)[k]) for c in (program.motor_map.c0, program.motor_map.c1,
                                                      program.motor_map.c2))
     pc_max = battery.max_output_power_mw(u, r)
-    huge = step_inputs(program, k, _asking(k, architecture, 10.0 * pc_max))
-    assert huge.battery_output_power_mw == pc_max
-    assert huge.battery_power_mw == pytest.approx(float(battery.chemical_power_mw(pc_max, u, r)))
-    held = step_inputs(program, k, _asking(k, architecture, 0.8))
+    huge = step_inputs(mission, state, _asking(k, architecture, 10.0 * pc_max))
+    emptied = float(battery.output_power_mw(state.energy_mj / 60.0, u, r))
+    assert emptied < pc_max
+    held_at = k0 + 5.0 * k1 + 25.0 * k2 if architecture == "parallel" else emptied
+    assert huge.battery_output_power_mw == pytest.approx(held_at, rel=1e-12)
+    assert huge.limits == (LIMIT_MOTOR_RATING if architecture == "parallel"
+                           else LIMIT_BATTERY_EMPTY)
+    assert huge.battery_deficit_mw == pytest.approx(10.0 * pc_max - held_at)
+    assert huge.battery_power_mw == pytest.approx(float(battery.chemical_power_mw(held_at, u, r)))
+    held = step_inputs(mission, state, _asking(k, architecture, 0.8))
     assert held.battery_power_mw == pytest.approx(float(battery.chemical_power_mw(0.8, u, r)))
     assert held.motor_coefficients == (k0, k1, k2)
     assert held.fuel_rate_low_kg_s == float(program.bounds.fuel_rate_low_kg_s[k])
-    idle = step_inputs(program, k, None)
+    assert held.limits == 0 and held.battery_deficit_mw == 0.0
+    idle = step_inputs(mission, state, None)
     if architecture == "parallel":
         # h(P_em) = P_c: the motor's shaft power for the battery's output; idle: P_em = 0.
         assert held.motor_map(held.motor_power_mw) == pytest.approx(0.8, rel=1e-12)

@@ -42,7 +42,8 @@ from ..mission import Mission
 from ..powertrain import QuadraticMap
 from ..profile import FlightProfile
 from ..setpoint import Setpoint
-from .inputs import StepInputs, step_inputs
+from .inputs import StepInputs, physical_energy, step_inputs
+from .limits import LIMIT_GAS_TURBINE_MAX, LIMIT_MOTOR_RATING, excursions
 from .settings import PlantSettings
 from .state import PlantState
 
@@ -119,6 +120,9 @@ class PointMassPlant:
         self._gen = _coefficients(prog.generator_map)
         self._gt_bounds = (float(prog.gas_turbine_power_bounds_mw[0]),
                            float(prog.gas_turbine_power_bounds_mw[1]))
+        self._motor_up = float(prog.motor_power_bounds_mw[1])
+        self._motor_saturated = False
+        """Whether the series drive motor was held at its rating during the current step."""
         self.reset()
 
     # ------------------------------------------------------------------ interface
@@ -150,7 +154,8 @@ class PointMassPlant:
         if st.final:
             raise RuntimeError("the mission is over: no step left to fly")
         k = st.step
-        inputs = step_inputs(self.mission.program, k, setpoint)
+        inputs = step_inputs(self.mission, st, setpoint)
+        self._motor_saturated = False
         delta = self.mission.delta
         n_sub = self.n_substeps
         dt = delta / n_sub
@@ -190,16 +195,26 @@ class PointMassPlant:
         burnt = st.mass_kg - m
         nxt = k + 1
         n_sys = self.mission.scenario.aircraft.n_systems
+        energy = physical_energy(self.mission, st.energy_mj - delta * inputs.battery_power_mw)
+        shortfall = acc[4] / delta
+        limits = inputs.limits | (LIMIT_GAS_TURBINE_MAX if shortfall > 0.0 else 0) \
+            | (LIMIT_MOTOR_RATING if self._motor_saturated else 0)
+        motor = inputs.motor_power_mw if self._parallel else acc[2] / delta
+        excursion = excursions(self.mission, st.mass_kg, k, energy, inputs.battery_power_mw,
+                               motor, shortfall)
         self.state = PlantState(
             step=nxt, time_s=nxt * delta, mass_kg=m, fuel_mass_kg=st.fuel_mass_kg - burnt,
-            energy_mj=st.energy_mj - delta * inputs.battery_power_mw, airspeed_m_s=v,
+            energy_mj=energy, airspeed_m_s=v,
             flight_path_angle_rad=gamma, altitude_m=h,
             drive_power_mw=acc[0] / delta, gas_turbine_power_mw=acc[1] / delta,
             motor_power_mw=acc[2] / delta, generator_power_mw=acc[3] / delta,
             battery_power_mw=inputs.battery_power_mw,
             battery_output_power_mw=inputs.battery_output_power_mw,
             fuel_rate_kg_s=burnt / (n_sys * delta), final=nxt >= self.mission.n_steps,
-            demand_shortfall_mw=acc[4] / delta)
+            demand_shortfall_mw=shortfall, battery_deficit_mw=inputs.battery_deficit_mw,
+            limits=limits, excursions=excursion,
+            limited_steps=st.limited_steps + (limits != 0),
+            excursion_steps=st.excursion_steps + (excursion != 0))
         return self.state
 
     # ------------------------------------------------------------------ physics
@@ -226,11 +241,15 @@ class PointMassPlant:
             p_gen = 0.0
         else:
             k0, k1, k2 = inp.motor_coefficients
-            p_gen = k0 + (k1 + k2 * demand) * demand - pc
+            # The drive motor delivers at most its rating; the rest is a deficit.
+            motor = min(demand, self._motor_up)
+            if motor < demand:
+                self._motor_saturated = True
+            p_gen = k0 + (k1 + k2 * motor) * motor - pc
             p_gt = _monotone(self._gen, p_gen)
-            shortfall = max(p_gt - gt_up, 0.0)
-            motor = demand
-            if shortfall > 0.0:
+            shortfall = max(p_gt - gt_up, 0.0) + demand - motor
+            deficit = demand - motor
+            if p_gt > gt_up:
                 # The generator at the gas turbine's maximum, the motor at what that feeds it.
                 p_gen = _inverse(self._gen, gt_up)
                 motor = _inverse(inp.motor_coefficients, p_gen + pc)

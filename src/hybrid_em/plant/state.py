@@ -33,6 +33,17 @@ class PlantState:
     final: bool = False
     demand_shortfall_mw: float = 0.0
     """Drive power the gas turbine could not supply over the previous step (saturation)."""
+    battery_deficit_mw: float = 0.0
+    """Battery output power asked for over the previous step but not delivered, the physical
+    limits holding it back (< 0: a charge not absorbed); see :mod:`.limits`."""
+    limits: int = 0
+    """LIMIT_* bits (:mod:`.limits`): the physical limits that acted over the previous step."""
+    excursions: int = 0
+    """EXCURSION_* bits (:mod:`.limits`): the controller's bounds left over the previous step."""
+    limited_steps: int = 0
+    """Steps flown so far on which a physical limit acted."""
+    excursion_steps: int = 0
+    """Steps flown so far that left a bound of the controller."""
 
     @classmethod
     def at_take_off(cls, mission: "Mission", airspeed_m_s: float, flight_path_angle_rad: float,

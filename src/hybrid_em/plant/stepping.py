@@ -14,14 +14,21 @@ every call takes ``now`` (wall seconds, any origin, non-decreasing) and returns 
   call in between); at the end of each step it is flown with the setpoint received for it, or
   as the timeout policy says. Steps keep to the wall schedule; one more than a step behind (a
   slow machine), the schedule restarts from now.
-- **setpoints**: one for another step is ignored (one for a later step with a warning); the first
-  one for the current step answers it. A rejected one (the decoder's error, or the wrong
-  architecture) holds the last valid setpoint, and with none yet the battery idles (the safe
-  default).
+- **setpoints**: one for another step, or another flight (its ``flight_id``), is ignored (one
+  for a later step with a warning); the first one for the current step answers it. A rejected
+  one (the decoder's error, or the wrong architecture) holds the last valid setpoint, and with
+  none yet the battery idles (the safe default). One planned for another mission (its
+  architecture, sample interval or scenario fingerprint differ: :mod:`.consistency`) is an
+  error, logged and counted (``mismatched``), and the step is flown by the safe default.
+- **safe default**: a held setpoint (after a rejection or a timeout) that would take the battery
+  below E_low (or above E_up) is not flown: the battery idles, the gas turbine alone carries the
+  step (counted as ``safe_default``). The physics itself never lets the energy leave
+  [0, capacity] (:mod:`.inputs`).
 - **end**: the state after the mission's last step, or after ``max_steps``, is final; then the
   stepper does nothing more.
 
-Warnings that could repeat every step are throttled (one per kind per WARN_THROTTLE_S).
+Warnings that could repeat every step are throttled: one per kind per WARN_THROTTLE_S, a
+rejection's kind being the field its reason names (a second kind is logged at once).
 """
 
 from __future__ import annotations
@@ -33,6 +40,9 @@ from typing import Any, Literal
 
 from ..params import ConfigError
 from ..setpoint import Setpoint
+from .consistency import MissionIdentity, Throttle, new_flight_id, reason_key
+from .inputs import step_inputs
+from .limits import TOL_MJ
 from .state import Plant, PlantState
 
 TimeoutPolicy = Literal["hold_last", "battery_idle"]
@@ -108,7 +118,12 @@ class FlightStats:
     idle: int = 0
     """Steps flown with no battery power (no valid setpoint yet, or the battery_idle policy)."""
     ignored: int = 0
-    """Setpoints for another step than the current one, or for a step already answered."""
+    """Setpoints for another step than the current one, for a step already answered, or for
+    another flight."""
+    mismatched: int = 0
+    """Setpoints planned for another mission (architecture, sample interval, fingerprint)."""
+    safe_default: int = 0
+    """Steps whose held setpoint would have crossed E_low (or E_up): flown battery idle."""
 
 
 @dataclass(frozen=True)
@@ -134,6 +149,17 @@ class Log:
     text: str
     warning: bool = True
     """A warning; otherwise information."""
+    error: bool = False
+    """An error (a mismatched mission): logged as such whatever ``warning`` says."""
+
+
+@dataclass(frozen=True)
+class SetpointOrigin:
+    """What a setpoint says about the mission it was planned for (PowerSplitSetpoint's fields)."""
+
+    sample_interval_s: float
+    scenario_fingerprint: int
+    flight_id: int
 
 
 Action = PublishState | PublishClock | Log
@@ -149,8 +175,13 @@ def setpoint_problem(setpoint: Setpoint, architecture: str) -> str | None:
 class PlantStepper:
     """The stepping policy (see the module docstring) around a plant; ``now`` in wall seconds."""
 
-    def __init__(self, plant: Plant, settings: SteppingSettings, now: float) -> None:
+    def __init__(self, plant: Plant, settings: SteppingSettings, now: float,
+                 flight_id: int | None = None) -> None:
         self.plant = plant
+        self.identity = MissionIdentity.of(plant.mission)
+        """What a setpoint must have been planned for."""
+        self.flight_id = new_flight_id() if flight_id is None else flight_id
+        """Marks this flight's states (a restarted plant starts a new flight with a new id)."""
         self.settings = settings
         """May be replaced while flying (the timeout, policy and re-publication period take
         effect at the next call; the other fields are read once, here)."""
@@ -170,7 +201,7 @@ class PlantStepper:
         self._answer: Setpoint | None = None
         self._created_at = self._step_started_at = self._published_at = now
         self._flight_started_at = now
-        self._warned_at: dict[str, float] = {}
+        self._throttle = Throttle(WARN_THROTTLE_S)
 
     # ------------------------------------------------------------------ inputs
 
@@ -197,31 +228,50 @@ class PlantStepper:
         return out
 
     def receive(self, step: int, setpoint: Setpoint | None, now: float,
-                error: str | None = None) -> list[Action]:
+                error: str | None = None, origin: SetpointOrigin | None = None
+                ) -> list[Action]:
         """A setpoint for ``step`` arrived: decoded (``setpoint``), or refused by the decoder
-        (``error`` says why; ``setpoint`` is then None)."""
+        (``error`` says why; ``setpoint`` is then None). ``origin``: the mission it says it was
+        planned for (None: not known, not checked; the plant_sim node always gives it)."""
         out: list[Action] = []
         if self.phase not in (Phase.WAITING, Phase.RUNNING):
             return out
         k = self.state.step
+        if origin is not None and origin.flight_id != self.flight_id:
+            self._count(ignored=1)
+            self._warn("flight", f"setpoint for step {step} ignored: flight_id="
+                       f"{origin.flight_id:#010x} is not this flight's ({self.flight_id:#010x})",
+                       now, out)
+            return out
         if step != k or self._answered:
             self._count(ignored=1)
             if step > k:
                 self._warn("ahead", f"setpoint for step {step} ignored: the plant is at step "
                            f"{k}", now, out)
             return out  # an older step's (already flown), or this step is answered already
-        if error is None and setpoint is not None:
-            error = setpoint_problem(setpoint, self.plant.mission.scenario.architecture)
-        elif error is None:
-            error = "no setpoint decoded"
-        if error is not None:
-            self._count(rejected=1)
-            self._warn("rejected", f"setpoint for step {k} rejected ({error}); holding the "
-                       "last valid setpoint", now, out)
-            setpoint = self._held()
+        mismatch = None
+        if origin is not None and setpoint is not None and error is None:
+            mismatch = self.identity.setpoint_mismatch(
+                setpoint.architecture, origin.sample_interval_s, origin.scenario_fingerprint)
+        if mismatch is not None:
+            self._count(mismatched=1, idle=1)
+            self._warn("mismatch:" + reason_key(mismatch), f"setpoint for step {k} planned for "
+                       f"another mission ({mismatch}); step flown battery idle", now, out,
+                       error=True)
+            setpoint = None
         else:
-            self._last_valid = setpoint
-            self._count(setpoints_applied=1)
+            if error is None and setpoint is not None:
+                error = setpoint_problem(setpoint, self.identity.architecture)
+            elif error is None:
+                error = "no setpoint decoded"
+            if error is not None:
+                self._count(rejected=1)
+                self._warn("rejected:" + reason_key(error), f"setpoint for step {k} rejected "
+                           f"({error}); holding the last valid setpoint", now, out)
+                setpoint = self._held()
+            else:
+                self._last_valid = setpoint
+                self._count(setpoints_applied=1)
         if self.phase is Phase.WAITING:
             self._fly(setpoint, now, out)
         else:
@@ -240,7 +290,9 @@ class PlantStepper:
             "fuel_burnt_kg": initial - true.mass_kg, "final_mass_kg": true.mass_kg,
             "final_energy_mj": true.energy_mj, "setpoints_applied": s.setpoints_applied,
             "timeouts": s.timeouts, "rejected": s.rejected, "held": s.held, "idle": s.idle,
-            "ignored": s.ignored,
+            "ignored": s.ignored, "mismatched": s.mismatched, "safe_default": s.safe_default,
+            "limited_steps": true.limited_steps, "excursion_steps": true.excursion_steps,
+            "flight_id": self.flight_id,
         }
 
     # ------------------------------------------------------------------ policy
@@ -265,12 +317,27 @@ class PlantStepper:
         self._fly(setpoint, start if now - start < per_step else now, out)
 
     def _held(self) -> Setpoint | None:
-        """The last valid setpoint, counted as held (None: the battery idles)."""
-        if self._last_valid is None:
+        """The last valid setpoint, counted as held (None: the battery idles); the safe default
+        instead if it would take the battery energy across E_low (or E_up)."""
+        held = self._last_valid
+        if held is None:
             self._count(idle=1)
-        else:
-            self._count(held=1)
-        return self._last_valid
+            return None
+        if self._crosses_energy_bounds(held):
+            self._count(safe_default=1, idle=1)
+            return None
+        self._count(held=1)
+        return held
+
+    def _crosses_energy_bounds(self, setpoint: Setpoint) -> bool:
+        """Whether flying ``setpoint`` over the current step would take the (true) battery
+        energy below E_low while discharging, or above E_up while charging."""
+        mission = self.plant.mission
+        true = self.plant.true_state
+        pb = step_inputs(mission, true, replace(setpoint, step=true.step)).battery_power_mw
+        after = true.energy_mj - mission.delta * pb
+        lo, up = mission.scenario.battery.energy_bounds_mj
+        return (pb > 0.0 and after < lo - TOL_MJ) or (pb < 0.0 and after > up + TOL_MJ)
 
     def _fallback(self) -> Setpoint | None:
         """What the timeout policy flies a step with."""
@@ -307,13 +374,16 @@ class PlantStepper:
                 f"{s['fuel_burnt_kg']:.3f} kg, final mass {s['final_mass_kg']:.3f} kg, battery "
                 f"{s['final_energy_mj']:.3f} MJ per system; setpoints {s['setpoints_applied']}, "
                 f"timeouts {s['timeouts']}, rejected {s['rejected']}, held {s['held']}, idle "
-                f"{s['idle']}, ignored {s['ignored']}", warning=False))
+                f"{s['idle']}, ignored {s['ignored']}, mismatched {s['mismatched']}, safe default "
+                f"{s['safe_default']}; steps with a physical limit {s['limited_steps']}, beyond "
+                f"the controller's bounds {s['excursion_steps']}", warning=False))
 
     def _count(self, **increments: int) -> None:
         self.stats = replace(self.stats, **{k: getattr(self.stats, k) + v
                                             for k, v in increments.items()})
 
-    def _warn(self, kind: str, text: str, now: float, out: list[Action]) -> None:
-        if now - self._warned_at.get(kind, -math.inf) >= WARN_THROTTLE_S:
-            self._warned_at[kind] = now
-            out.append(Log(text))
+    def _warn(self, kind: str, text: str, now: float, out: list[Action],
+              error: bool = False) -> None:
+        suffix = self._throttle.allow(kind, now)
+        if suffix is not None:
+            out.append(Log(text + suffix, error=error))
