@@ -93,6 +93,12 @@ class FakeManager:
             self.send(reply)
 
     def send(self, msg: PowerSplitSetpoint) -> None:
+        """Publish a setpoint; one that does not say its flight and scenario gets those of the
+        last state received (what the energy manager sends)."""
+        if self.states and msg.flight_id == 0:
+            msg.flight_id = self.states[-1].flight_id
+        if self.states and msg.scenario_fingerprint == 0:
+            msg.scenario_fingerprint = self.states[-1].scenario_fingerprint
         self.sent.append(msg)
         self.pub.publish(msg)
 

@@ -25,3 +25,24 @@ float64 fuel_rate           # fuel mass flow, per system (kg/s)
 uint8 architecture          # ARCH_* constant (1)
 uint8 n_systems             # number of identical propulsion systems (1)
 bool final                  # true on the last state of the mission
+# What the plant could not deliver and where it left the controller's bounds (never hidden;
+# bits as in hybrid_em.plant.limits), and which flight and mission the state belongs to.
+uint16 LIMIT_CIRCUIT_MAX=1         # battery output held at U^2/4R
+uint16 LIMIT_BATTERY_EMPTY=2       # the battery could not deliver more than it held
+uint16 LIMIT_BATTERY_FULL=4        # the battery could not absorb beyond its capacity
+uint16 LIMIT_MOTOR_RATING=8        # the motor held at its rating
+uint16 LIMIT_GAS_TURBINE_MAX=16    # the gas turbine at its maximum (charge held back or drive power missing)
+uint16 LIMIT_REQUEST_NOT_FINITE=32 # a non-finite battery output request: battery idle
+uint16 EXCURSION_ENERGY_LOW=1      # energy below E_low after the step
+uint16 EXCURSION_ENERGY_HIGH=2     # energy above E_up after the step
+uint16 EXCURSION_BATTERY_POWER=4   # battery power outside the controller's bounds
+uint16 EXCURSION_GAS_TURBINE=8     # gas turbine asked beyond its maximum
+uint16 EXCURSION_MOTOR=16          # motor power outside its bounds
+float64 battery_deficit     # battery output power asked for but not delivered over the previous step, per system; < 0: a charge not absorbed (W)
+uint16 limits               # LIMIT_* bits: physical limits that acted over the previous step (1)
+uint16 excursions           # EXCURSION_* bits: controller's bounds left over the previous step (1)
+uint32 limited_steps        # steps flown so far on which a physical limit acted (1)
+uint32 excursion_steps      # steps flown so far that left a bound of the controller (1)
+float64 demand_shortfall    # drive power the powertrain could not deliver over the previous step, per system (W)
+uint32 flight_id            # identifies one flight of the plant: a new value marks a new flight (1)
+uint32 scenario_fingerprint # hash of the plant's scenario (hybrid_em.plant.consistency); 0: not given (1)

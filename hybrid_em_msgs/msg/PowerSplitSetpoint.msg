@@ -18,3 +18,6 @@ float64[] battery_power_plan    # planned battery chemical power over the remain
 float64[] mass_plan             # planned whole aircraft mass over the remaining horizon (kg)
 float64[] battery_energy_plan   # planned battery energy over the remaining horizon, per system (J)
 float64 sample_interval         # time between plan samples (s)
+# What the plant checks this setpoint was planned for: its mission and its flight.
+uint32 scenario_fingerprint     # hash of the planner's scenario (hybrid_em.plant.consistency) (1)
+uint32 flight_id                # flight_id of the AircraftState answered (1)

@@ -14,6 +14,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from hybrid_em.plant import PlantState
+from hybrid_em.plant.stepping import SetpointOrigin
 from hybrid_em.result import PlanSource, SolveResult, SolverStatus
 from hybrid_em.session import Answer
 from hybrid_em.setpoint import Setpoint
@@ -52,8 +53,10 @@ def architecture_name(code: int) -> str:
 # ------------------------------------------------------------------------ aircraft state
 
 
-def state_to_msg(state: PlantState, msg: Any, architecture: str, n_systems: int) -> Any:
-    """Fill an AircraftState message from the plant's state (header left to the caller)."""
+def state_to_msg(state: PlantState, msg: Any, architecture: str, n_systems: int,
+                 flight_id: int = 0, scenario_fingerprint: int = 0) -> Any:
+    """Fill an AircraftState message from the plant's state (header left to the caller); the
+    flight and the scenario's fingerprint as the plant knows them (0: not given)."""
     msg.step = int(state.step)
     msg.time = float(state.time_s)
     msg.mass = float(state.mass_kg)
@@ -71,6 +74,14 @@ def state_to_msg(state: PlantState, msg: Any, architecture: str, n_systems: int)
     msg.architecture = architecture_code(architecture)
     msg.n_systems = int(n_systems)
     msg.final = bool(state.final)
+    msg.battery_deficit = float(state.battery_deficit_mw) * W_PER_MW
+    msg.limits = int(state.limits)
+    msg.excursions = int(state.excursions)
+    msg.limited_steps = int(state.limited_steps)
+    msg.excursion_steps = int(state.excursion_steps)
+    msg.demand_shortfall = float(state.demand_shortfall_mw) * W_PER_MW
+    msg.flight_id = int(flight_id)
+    msg.scenario_fingerprint = int(scenario_fingerprint)
     return msg
 
 
@@ -88,15 +99,21 @@ def state_from_msg(msg: Any) -> PlantState:
         generator_power_mw=f("generator_power") / W_PER_MW,
         battery_power_mw=f("battery_power") / W_PER_MW,
         battery_output_power_mw=0.0,
-        fuel_rate_kg_s=f("fuel_rate"), final=bool(msg.final))
+        fuel_rate_kg_s=f("fuel_rate"), final=bool(msg.final),
+        demand_shortfall_mw=f("demand_shortfall") / W_PER_MW,
+        battery_deficit_mw=f("battery_deficit") / W_PER_MW, limits=int(msg.limits),
+        excursions=int(msg.excursions), limited_steps=int(msg.limited_steps),
+        excursion_steps=int(msg.excursion_steps))
 
 
 # ------------------------------------------------------------------------ setpoint
 
 
 def setpoint_to_msg(setpoint: Setpoint, plan: SolveResult, msg: Any,
-                    sample_interval_s: float) -> Any:
-    """Fill a PowerSplitSetpoint message: the first step and the remaining plan."""
+                    sample_interval_s: float, scenario_fingerprint: int = 0,
+                    flight_id: int = 0) -> Any:
+    """Fill a PowerSplitSetpoint message: the first step and the remaining plan, with what the
+    plant checks it against (the planner's sample interval and scenario, the flight answered)."""
     msg.step = int(setpoint.step)
     msg.architecture = architecture_code(setpoint.architecture)
     msg.battery_power = setpoint.battery_power_mw * W_PER_MW
@@ -110,7 +127,16 @@ def setpoint_to_msg(setpoint: Setpoint, plan: SolveResult, msg: Any,
     msg.mass_plan = _floats(plan.mass_kg)
     msg.battery_energy_plan = _floats(np.asarray(plan.energy_mj) * J_PER_MJ)
     msg.sample_interval = float(sample_interval_s)
+    msg.scenario_fingerprint = int(scenario_fingerprint)
+    msg.flight_id = int(flight_id)
     return msg
+
+
+def setpoint_origin(msg: Any) -> SetpointOrigin:
+    """What a PowerSplitSetpoint says about the mission and flight it was planned for."""
+    return SetpointOrigin(sample_interval_s=float(msg.sample_interval),
+                          scenario_fingerprint=int(msg.scenario_fingerprint),
+                          flight_id=int(msg.flight_id))
 
 
 def setpoint_from_msg(msg: Any) -> Setpoint:

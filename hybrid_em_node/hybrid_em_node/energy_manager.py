@@ -1,8 +1,11 @@
 """Node ``energy_manager``: the shrinking-horizon MPC of the paper as a ROS 2 managed node.
 
 Each AircraftState goes to the core's :class:`hybrid_em.session.MpcSession` (one solve per step,
-a new flight on a lower step, a refused state holding the last valid plan); its answer goes out
-as a PowerSplitSetpoint, a SolverDiagnostics and a DiagnosticArray on /diagnostics.
+a new flight on a lower step or a new flight_id, a state of another mission or an implausible
+one refused, a refused state holding the last valid plan, the output guard); its answer goes
+out as a PowerSplitSetpoint (with the scenario's fingerprint and the flight answered, which the
+plant checks), a SolverDiagnostics and a DiagnosticArray on /diagnostics. Warnings about
+answers are throttled per kind (a refusal's kind is the field it names).
 
 Lifecycle: ``configure`` loads and checks the scenario and settings and compiles the ADMM kernel
 (refused, with the reason logged, on a bad one); ``activate`` starts answering; ``deactivate``
@@ -24,11 +27,19 @@ from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from hybrid_em.mission import Mission
-from hybrid_em.mpc import PLANNERS, MpcSettings, ShrinkingHorizonMPC, load_mpc_settings
-from hybrid_em.params import ConfigError, Scenario, config_dir, load_scenario
+from hybrid_em.mpc import (
+    PLANNERS,
+    MpcSettings,
+    ShrinkingHorizonMPC,
+    check_settings,
+    load_mpc_settings,
+)
+from hybrid_em.params import PARAMETER_SETS, ConfigError, Scenario, config_dir, load_scenario
+from hybrid_em.plant.consistency import Throttle
 from hybrid_em.session import Answer, MpcSession
 from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint, SolverDiagnostics
 
@@ -37,6 +48,8 @@ from .node_main import run_node
 from .parameters import ParamSpec
 
 _UNSET = " Unset: solver_config's value."
+#: One warning per kind of answer per this many wall seconds (the plant's period too).
+WARN_THROTTLE_S = 2.0
 #: Planner parameters: (ROS name, key in solver.yaml, factor from the ROS unit to the YAML's).
 OVERRIDES = (("solver", "solver", 1), ("eps_rel", "admm.eps_rel", 1),
              ("max_iterations", "admm.max_iterations", 1),
@@ -95,6 +108,7 @@ class EnergyManagerConfig:
         return load_mpc_settings(self.solver_config, self.overrides)
 
     def scenario(self) -> Scenario:
+        parameters.check_yaml_file("params_set", self.params_set, allow_names=PARAMETER_SETS)
         try:
             return load_scenario(self.params_set, architecture=self.architecture,
                                  sample_interval_s=self.sample_interval_s)
@@ -109,7 +123,7 @@ class EnergyManagerNode(LifecycleNode):
         super().__init__("energy_manager", **kwargs)
         parameters.declare(self, PARAMETERS)
         self.add_on_set_parameters_callback(lambda params: parameters.on_set_result(
-            self, PARAMETERS, params, True, lambda v: self._config(v).mpc_settings()))
+            self, PARAMETERS, params, True, self._validate))
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self.config = self._config()
         self.session: MpcSession | None = None
@@ -117,6 +131,9 @@ class EnergyManagerNode(LifecycleNode):
         self.configure_error = ""
         """Why the last configure was refused ('' if it was not)."""
         self._entities: list[Any] = []
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._throttle = Throttle(WARN_THROTTLE_S)
+        """One warning per kind of answer (a refusal by the field it names) per period."""
         if self.get_parameter("autostart").value:
             start(self)
 
@@ -127,6 +144,12 @@ class EnergyManagerNode(LifecycleNode):
     @property
     def rejections(self) -> int:
         return self.session.rejections if self.session else 0
+
+    def _validate(self, v: dict[str, Any]) -> None:
+        """Refuse parameter values the core refuses (ConfigError naming the key)."""
+        settings = self._config(v).mpc_settings()
+        if self.session is not None:
+            check_settings(self.session.mpc.mission, settings)
 
     def _config(self, v: dict[str, Any] | None = None) -> EnergyManagerConfig:
         return EnergyManagerConfig.from_values(v or parameters.values(self, PARAMETERS))
@@ -149,12 +172,13 @@ class EnergyManagerNode(LifecycleNode):
             mission = Mission(scenario)
             _ = mission.program  # build the mission's program now: its errors surface here
             settings = config.mpc_settings()
-        except ValueError as exc:  # ConfigError, ProgramError
+            mpc = ShrinkingHorizonMPC(mission, settings)  # checks the settings on the mission
+        except (ValueError, OSError) as exc:  # ConfigError, ProgramError; a directory, say
             self.configure_error = str(exc)
             self.get_logger().error(f"configure refused: {exc}")
             return TransitionCallbackReturn.FAILURE
         self.config, self.scenario, self.configure_error = config, scenario, ""
-        self.session = MpcSession(ShrinkingHorizonMPC(mission, settings))
+        self.session = MpcSession(mpc)
         seconds = compile_kernel()
         stream = interfaces.qos("stream")
         self._entities = [self.create_lifecycle_publisher(cls, topic, stream) for cls, topic in (
@@ -196,21 +220,27 @@ class EnergyManagerNode(LifecycleNode):
         if not self.active or self.session is None or msg.final:  # the final asks for nothing
             return
         step = int(msg.step)
+        flight_id = int(msg.flight_id)
         try:
             state = conversions.state_from_msg(msg)
             architecture = conversions.architecture_name(msg.architecture)
         except conversions.MessageError as exc:
             answer = self.session.refuse(step, f"rejected AircraftState at step {step}: {exc}")
         else:
-            answer = self.session.handle(step, state.mass_kg, state.energy_mj, architecture)
-        self._publish(answer)
+            answer = self.session.handle(
+                step, state.mass_kg, state.energy_mj, architecture,
+                fuel_mass_kg=state.fuel_mass_kg, n_systems=int(msg.n_systems),
+                time_s=state.time_s, fingerprint=int(msg.scenario_fingerprint),
+                flight_id=flight_id or None)
+        self._publish(answer, flight_id)
 
-    def _publish(self, answer: Answer) -> None:
+    def _publish(self, answer: Answer, flight_id: int = 0) -> None:
         setpoint_pub, diagnostics_pub, array_pub = self._entities[:3]
         if answer.setpoint is not None and answer.plan is not None:
             setpoint_pub.publish(self._stamp(conversions.setpoint_to_msg(
                 answer.setpoint, answer.plan, PowerSplitSetpoint(),
-                self.scenario.sample_interval_s)))
+                self.scenario.sample_interval_s, self.session.identity.fingerprint
+                if self.session else 0, flight_id)))
         if answer.repeated:  # a re-sent state: its diagnostics are out already
             return
         diagnostics = self._stamp(conversions.diagnostics_to_msg(answer, SolverDiagnostics()))
@@ -219,7 +249,10 @@ class EnergyManagerNode(LifecycleNode):
                                                self.scenario.battery.energy_bounds_mj)
         array_pub.publish(DiagnosticArray(header=diagnostics.header, status=[status]))
         if answer.reason:
-            self.get_logger().warning(f"step {answer.step}: {answer.message}; {answer.reason}")
+            suffix = self._throttle.allow(answer.kind, self._steady.now().nanoseconds * 1e-9)
+            if suffix is not None:
+                self.get_logger().warning(
+                    f"step {answer.step}: {answer.message}; {answer.reason}{suffix}")
 
     def _stamp(self, msg: Any) -> Any:
         msg.header.stamp = self.get_clock().now().to_msg()

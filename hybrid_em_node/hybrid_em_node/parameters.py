@@ -186,3 +186,28 @@ def scenario_specs(peer: str) -> tuple[ParamSpec, ...]:
                   f"Decision interval delta, the plant's step; must match the {peer}'s (s)",
                   read_only=True, low=0.1, high=3600.0),
     )
+
+
+def check_yaml_file(key: str, value: str, allow_names: Iterable[str] = ()) -> None:
+    """A parameter naming a YAML file (or one of ``allow_names``): ConfigError naming the key
+    unless it is an existing regular file."""
+    from pathlib import Path
+
+    from hybrid_em.params import ConfigError
+
+    if value in set(allow_names):
+        return
+    path = Path(value)
+    if path.is_dir():
+        raise ConfigError(f"{key}={value!r}: a directory, must be a YAML file")
+    if not path.is_file():
+        names = ", ".join(repr(n) for n in allow_names)
+        raise ConfigError(f"{key}={value!r}: no such file" + (f" (nor one of {names})"
+                                                              if names else ""))
+
+
+def unknown_overrides(node: Any) -> list[str]:
+    """The parameter overrides (params file, ``-p``) given to ``node`` that it never declared:
+    rclpy keeps them silently, so a misspelt name would otherwise go unnoticed."""
+    overrides = getattr(node, "_parameter_overrides", {}) or {}
+    return sorted(name for name in overrides if not node.has_parameter(name))

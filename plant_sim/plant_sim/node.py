@@ -24,7 +24,13 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from hybrid_em.mission import Mission
-from hybrid_em.params import Scenario, load_flight_plan, load_scenario
+from hybrid_em.params import (
+    PARAMETER_SETS,
+    ConfigError,
+    Scenario,
+    load_flight_plan,
+    load_scenario,
+)
 from hybrid_em.plant import PHYSICS, PlantSettings, PlantState, make_plant
 from hybrid_em.plant.stepping import (
     TIMEOUT_POLICIES,
@@ -95,6 +101,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("max_steps", 0,
               "Steps to fly: 0 for the whole mission; fewer end the mission early (1)",
               read_only=True, low=0, high=10_000_000),
+    ParamSpec("resume", False,
+              "Resume a flight after a restart (not supported yet: true is refused); false: "
+              "a restarted plant starts a new flight, marked by a new flight_id in its "
+              "states (1)", read_only=True),
 )
 
 
@@ -135,9 +145,11 @@ class PlantSimConfig:
 
     def scenario(self) -> Scenario:
         """The scenario flown (raises ConfigError naming the offending key)."""
+        parameters.check_yaml_file("params_set", self.params_set, allow_names=PARAMETER_SETS)
         scenario = load_scenario(self.params_set, architecture=self.architecture,
                                  sample_interval_s=self.sample_interval_s)
         if self.flight_plan_file:
+            parameters.check_yaml_file("flight_plan_file", self.flight_plan_file)
             scenario = scenario.replace(flight_plan=load_flight_plan(self.flight_plan_file))
         return scenario
 
@@ -152,6 +164,9 @@ class PlantSimNode(Node):
         # descriptors' types, ranges and read-only flags by then).
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
+        if self.get_parameter("resume").value:
+            raise ConfigError("resume=true: resuming a flight is not supported yet; a restarted "
+                              "plant starts a new flight (a new flight_id in its states)")
         self.config = PlantSimConfig.from_values(parameters.values(self, PARAMETERS))
         self.scenario = self.config.scenario()
         self.mission = Mission(self.scenario)
@@ -159,6 +174,8 @@ class PlantSimNode(Node):
         self.stepper = PlantStepper(make_plant(self.mission, self.config.plant),
                                     self.config.stepping, self._wall())
         self.plant = self.stepper.plant
+        self.flight_id = self.stepper.flight_id
+        self.fingerprint = self.stepper.identity.fingerprint
 
         stream = interfaces.qos("stream")
         self._clock_pub = self.create_publisher(ClockMsg, interfaces.CLOCK_TOPIC, CLOCK_QOS)
@@ -171,7 +188,8 @@ class PlantSimNode(Node):
         self.get_logger().info(
             f"{self.scenario.name} {self.scenario.architecture}, delta "
             f"{self.scenario.sample_interval_s:g} s, {self.stepper.n_steps} steps, physics "
-            f"{self.config.plant.physics}, {mode}")
+            f"{self.config.plant.physics}, {mode}; flight_id {self.flight_id:#010x}, scenario "
+            f"fingerprint {self.fingerprint:#010x}")
 
     # The stepper's view, for tests and the in-process flight.
     phase = property(lambda self: self.stepper.phase)
@@ -209,7 +227,8 @@ class PlantSimNode(Node):
             setpoint, error = conversions.setpoint_from_msg(msg), None
         except conversions.MessageError as exc:
             setpoint, error = None, str(exc)
-        self._carry_out(self.stepper.receive(msg.step, setpoint, self._wall(), error))
+        self._carry_out(self.stepper.receive(msg.step, setpoint, self._wall(), error,
+                                             conversions.setpoint_origin(msg)))
 
     def _carry_out(self, actions: list[Action]) -> None:
         for action in actions:
@@ -219,11 +238,13 @@ class PlantSimNode(Node):
                 self._clock_pub.publish(ClockMsg(clock=_stamp(action.time_s)))
             elif isinstance(action, Log):
                 log = self.get_logger()
-                (log.warning if action.warning else log.info)(action.text)
+                emit = log.error if action.error else log.warning if action.warning else log.info
+                emit(action.text)
 
     def _publish(self, state: PlantState) -> None:
         msg = conversions.state_to_msg(state, AircraftState(), self.scenario.architecture,
-                                       self.scenario.aircraft.n_systems)
+                                       self.scenario.aircraft.n_systems, self.flight_id,
+                                       self.fingerprint)
         msg.header.stamp = _stamp(state.time_s)
         self._clock_pub.publish(ClockMsg(clock=_stamp(state.time_s)))
         self._state_pub.publish(msg)

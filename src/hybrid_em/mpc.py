@@ -5,7 +5,13 @@ Defined behaviour when the solve does not give a usable plan: the previous plan,
 step and re-simulated from the measured state, is held (when it is still feasible); otherwise a
 fallback solver (the oracle) is tried; otherwise the battery is left idle and the gas turbine
 carries the demand. Each decision says where its plan came from (:class:`PlanSource`) and why;
-its statuses stay the solvers' own.
+its statuses stay the solvers' own. A plan that hit the iteration limit is used only when its
+repaired plan, re-simulated, keeps every bound.
+
+Output guard (:func:`output_problem`): the plan applied must be finite throughout and its first
+step within the program's bounds (battery power, fuel rate); otherwise the safe default (battery
+idle) replaces it, and should that break them too the decision is ``withheld``: nothing may be
+published for it.
 """
 
 from __future__ import annotations
@@ -26,7 +32,13 @@ from .program import HorizonProgram, ProgramError
 from .result import PlanSource, SolveResult, SolverStatus
 from .setpoint import Setpoint
 from .solvers.admm import AdmmSettings, AdmmState, solve_admm_with_state
-from .solvers.plan import bound_violations, make_result, repair_battery_plan
+from .solvers.plan import (
+    FEASIBILITY_TOL_KG_S,
+    FEASIBILITY_TOL_MW,
+    bound_violations,
+    make_result,
+    repair_battery_plan,
+)
 
 PLANNERS = ("admm", "oracle", "constant_mass")
 
@@ -75,11 +87,45 @@ class MpcDecision:
     fallback_reason: str = ""
     """Why the plan is not the primary solve's ('' when it is)."""
     wall_time_s: float = 0.0
+    guard: str = ""
+    """Why the output guard replaced the chosen plan by the safe default ('' if it did not)."""
+    withheld: bool = False
+    """The safe default breaks the guard too: no setpoint may be published for this step."""
 
     @property
     def fallback(self) -> bool:
         """Whether the applied plan is not this step's primary solve."""
         return self.source is not PlanSource.SOLVER
+
+
+def output_problem(program: HorizonProgram, plan: SolveResult) -> str | None:
+    """Why a plan may not be applied (the field and the rule), or None: every figure of it
+    finite, and its first step's battery power and fuel rate within the program's bounds."""
+    if plan.horizon != program.horizon:
+        return f"horizon={plan.horizon}: must be the program's ({program.horizon})"
+    for f in dataclasses.fields(plan):
+        value = getattr(plan, f.name)
+        if isinstance(value, np.ndarray) and value.size and not np.all(np.isfinite(value)):
+            i = int(np.flatnonzero(~np.isfinite(value))[0])
+            return f"{f.name}[{i}]={float(value[i])!r}: must be finite"
+    b = program.bounds
+    for name, value, lo, up, tol in (
+            ("battery_power_mw", plan.battery_power_mw[0], b.battery_power_low_mw[0],
+             b.battery_power_up_mw[0], FEASIBILITY_TOL_MW),
+            ("fuel_rate_kg_s", plan.fuel_rate_kg_s[0], b.fuel_rate_low_kg_s[0],
+             b.fuel_rate_up_kg_s[0], FEASIBILITY_TOL_KG_S)):
+        if not lo - tol <= value <= up + tol:
+            return (f"{name}={float(value)!r}: must lie within the program's bounds "
+                    f"[{float(lo):.6g}, {float(up):.6g}] at step {program.step_offset}")
+    return None
+
+
+def check_settings(mission: Mission, settings: MpcSettings) -> None:
+    """The rules of settings that depend on the mission (ConfigError naming the key)."""
+    lo, up = mission.scenario.battery.energy_bounds_mj
+    if settings.energy_reserve_mj > up - lo:
+        raise ConfigError(f"mpc.energy_reserve_mj={settings.energy_reserve_mj!r}: must not "
+                          f"exceed the usable energy E_up - E_low ({up - lo:.6g} MJ)")
 
 
 def constant_mass_program(program: HorizonProgram) -> HorizonProgram:
@@ -121,6 +167,7 @@ class ShrinkingHorizonMPC:
     def __init__(self, mission: Mission, settings: MpcSettings | None = None) -> None:
         self.mission = mission
         self.settings = settings or MpcSettings()
+        check_settings(mission, self.settings)
         self.reset()
 
     def reset(self) -> None:
@@ -162,12 +209,26 @@ class ShrinkingHorizonMPC:
                                   dual_residual=primary.dual_residual,
                                   solve_time_s=primary.solve_time_s)
         chosen, source, reason = self._choose(program, primary, k)
-        valid = source is not PlanSource.IDLE and (chosen.success or source is PlanSource.HELD)
+        guard = output_problem(program, chosen)
+        withheld = False
+        if guard is not None:
+            if source is not PlanSource.IDLE:
+                chosen = battery_idle_result(program, f"output guard: {guard}", primary.status)
+                source = PlanSource.IDLE
+                reason = (f"{reason}; " if reason else "") + \
+                    f"output guard: {guard}; battery idle, gas turbine alone"
+            again = output_problem(program, chosen)
+            if again is not None:
+                withheld = True
+                reason += f"; not published: the safe default breaks the guard too ({again})"
+        valid = guard is None and source is not PlanSource.IDLE \
+            and (chosen.success or source is PlanSource.HELD)
         self._last_plan, self._last_plan_step = (chosen, k) if valid else (None, None)
         self._last_step = k
         setpoint = Setpoint.from_result(chosen, k)
         return MpcDecision(k, setpoint, chosen, primary, source=source, fallback_reason=reason,
-                           wall_time_s=time.perf_counter() - t0)
+                           wall_time_s=time.perf_counter() - t0, guard=guard or "",
+                           withheld=withheld)
 
     def plan_for(self, k: int) -> SolveResult | None:
         """The last valid plan as seen from step k (its first ``k - step`` steps dropped), or
@@ -197,10 +258,13 @@ class ShrinkingHorizonMPC:
                 k: int) -> tuple[SolveResult, PlanSource, str]:
         if primary.success:
             return primary, PlanSource.SOLVER, ""
+        why = f"{primary.solver} {primary.status.label}: {primary.message}"
         if (primary.status == SolverStatus.MAX_ITERATIONS and self.settings.accept_max_iterations
                 and primary.horizon == program.horizon):
-            return primary, PlanSource.SOLVER, ""
-        why = f"{primary.solver} {primary.status.label}: {primary.message}"
+            broken = self._iteration_limited_problem(program, primary)
+            if broken is None:
+                return primary, PlanSource.SOLVER, ""
+            why += f"; its repaired plan is not applied ({broken})"
         held = self._held_plan(program, k, primary.status)
         if held is not None:
             return held, PlanSource.HELD, f"{why}; holding the previous plan"
@@ -212,6 +276,20 @@ class ShrinkingHorizonMPC:
                 return alt, PlanSource.FALLBACK, f"{why}; fell back to {alt.solver}"
         idle = battery_idle_result(program, why, primary.status)
         return idle, PlanSource.IDLE, f"{why}; battery idle, gas turbine alone"
+
+    @staticmethod
+    def _iteration_limited_problem(program: HorizonProgram, plan: SolveResult) -> str | None:
+        """Why an iteration-limited plan may not be applied: its repaired plan, re-simulated,
+        breaks a bound or is not finite (None: it may)."""
+        if not np.all(np.isfinite(plan.battery_power_mw)):
+            return "battery_power_mw: not finite"
+        traj = program.simulate(repair_battery_plan(program, plan.battery_power_mw))
+        broken = bound_violations(traj)
+        if broken:
+            return f"breaks a bound after re-simulation: {broken}"
+        if not (np.all(np.isfinite(traj.fuel_rate_kg_s)) and np.all(np.isfinite(traj.mass_kg))):
+            return "fuel_rate_kg_s: not finite after re-simulation"
+        return None
 
     def _held_plan(self, program: HorizonProgram, k: int,
                    status: SolverStatus) -> SolveResult | None:
@@ -247,5 +325,6 @@ def battery_idle_result(program: HorizonProgram, why: str,
     return make_result(program, "battery-idle", status, f"safe default ({why})", pb)
 
 
-__all__ = ["MpcSettings", "MpcDecision", "ShrinkingHorizonMPC", "constant_mass_program",
+__all__ = ["MpcSettings", "MpcDecision", "ShrinkingHorizonMPC", "check_settings",
+           "constant_mass_program", "output_problem",
            "battery_idle_result", "plan_tail", "load_mpc_settings", "PlanSource", "ProgramError"]
