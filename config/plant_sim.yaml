@@ -17,6 +17,8 @@ plant_sim:
     republish_period: 1.0       # lockstep: wall s between re-publications while waiting
     start_delay: 1.0            # wall s before the first state (subscribers can match)
     max_steps: 0                # 0: the whole mission; N > 0 ends it after N steps
+    resume: false               # true (resume a flight after a restart) is not supported yet:
+                                # a restarted plant starts a new flight (a new flight_id)
 
     # physics
     physics: prediction_model   # 'prediction_model' (the MPC's own) or 'point_mass'

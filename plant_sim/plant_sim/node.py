@@ -237,9 +237,14 @@ class PlantSimNode(Node):
             elif isinstance(action, PublishClock):
                 self._clock_pub.publish(ClockMsg(clock=_stamp(action.time_s)))
             elif isinstance(action, Log):
+                # One call site per severity: rclpy ties a call site to its severity.
                 log = self.get_logger()
-                emit = log.error if action.error else log.warning if action.warning else log.info
-                emit(action.text)
+                if action.error:
+                    log.error(action.text)
+                elif action.warning:
+                    log.warning(action.text)
+                else:
+                    log.info(action.text)
 
     def _publish(self, state: PlantState) -> None:
         msg = conversions.state_to_msg(state, AircraftState(), self.scenario.architecture,

@@ -249,29 +249,28 @@ class PlantStepper:
                 self._warn("ahead", f"setpoint for step {step} ignored: the plant is at step "
                            f"{k}", now, out)
             return out  # an older step's (already flown), or this step is answered already
+        if error is None and setpoint is not None:
+            error = setpoint_problem(setpoint, self.identity.architecture)
+        elif error is None:
+            error = "no setpoint decoded"
         mismatch = None
-        if origin is not None and setpoint is not None and error is None:
+        if error is None and origin is not None and setpoint is not None:
             mismatch = self.identity.setpoint_mismatch(
                 setpoint.architecture, origin.sample_interval_s, origin.scenario_fingerprint)
-        if mismatch is not None:
+        if error is not None:
+            self._count(rejected=1)
+            self._warn("rejected:" + reason_key(error), f"setpoint for step {k} rejected "
+                       f"({error}); holding the last valid setpoint", now, out)
+            setpoint = self._held()
+        elif mismatch is not None:
             self._count(mismatched=1, idle=1)
             self._warn("mismatch:" + reason_key(mismatch), f"setpoint for step {k} planned for "
                        f"another mission ({mismatch}); step flown battery idle", now, out,
                        error=True)
             setpoint = None
         else:
-            if error is None and setpoint is not None:
-                error = setpoint_problem(setpoint, self.identity.architecture)
-            elif error is None:
-                error = "no setpoint decoded"
-            if error is not None:
-                self._count(rejected=1)
-                self._warn("rejected:" + reason_key(error), f"setpoint for step {k} rejected "
-                           f"({error}); holding the last valid setpoint", now, out)
-                setpoint = self._held()
-            else:
-                self._last_valid = setpoint
-                self._count(setpoints_applied=1)
+            self._last_valid = setpoint
+            self._count(setpoints_applied=1)
         if self.phase is Phase.WAITING:
             self._fly(setpoint, now, out)
         else:
