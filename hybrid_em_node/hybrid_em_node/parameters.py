@@ -202,7 +202,7 @@ def check_yaml_file(key: str, value: str, allow_names: Iterable[str] = ()) -> No
         raise ConfigError(f"{key}={value!r}: a directory, must be a YAML file")
     if not path.is_file():
         names = ", ".join(repr(n) for n in allow_names)
-        raise ConfigError(f"{key}={value!r}: no such file" + (f" (nor one of {names})"
+        raise ConfigError(f"{key}={value!r}: file not found" + (f" (nor one of {names})"
                                                               if names else ""))
 
 

@@ -100,7 +100,9 @@ class Answer:
             return "refused:" + reason_key(self.message)
         if self.decision is not None and self.decision.guard:
             return "guard:" + reason_key(self.decision.guard)
-        return "" if self.source is PlanSource.SOLVER else f"{self.source.label}:{self.status.label}"
+        if self.source is PlanSource.SOLVER:
+            return ""
+        return f"{self.source.label}:{self.status.label}"
 
 
 class MpcSession:

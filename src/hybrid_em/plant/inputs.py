@@ -17,6 +17,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from .. import battery
 from ..mission import Mission
 from ..powertrain import QuadraticMap
@@ -73,7 +75,7 @@ def step_inputs(mission: Mission, state: PlantState, setpoint: Setpoint | None) 
     program = mission.program
     k = state.step
     motor = program.motor_map
-    k0, k1, k2 = (float(motor.c0[k]), float(motor.c1[k]), float(motor.c2[k]))
+    k0, k1, k2 = (float(np.asarray(c)[k]) for c in (motor.c0, motor.c1, motor.c2))
     h = QuadraticMap(k0, k1, k2)
     u, r = program.voltage_v, program.resistance_ohm
     parallel = program.architecture == "parallel"
@@ -156,6 +158,6 @@ def _output_limits(mission: Mission, state: PlantState, h: QuadraticMap, floored
         # Series: the generator feeds the motor first; only its headroom can charge.
         gen_up = float(program.generator_map.inverse(gt_up))
         d = min(demand, em_up)
-        motor_demand = h.c0 + (h.c1 + h.c2 * d) * d
+        motor_demand = float(h.c0 + (h.c1 + h.c2 * d) * d)
         lower.append((min(motor_demand - gen_up, 0.0), LIMIT_GAS_TURBINE_MAX))
     return lower, upper
