@@ -43,7 +43,7 @@ def _fill(message, seed: int):  # noqa: ANN001, ANN202 (any rosidl message)
             setattr(message, name, [value, -value, value * 1e6])
         elif type_name == "double":
             setattr(message, name, value)
-        elif type_name in ("uint8", "uint32"):
+        elif type_name in ("uint8", "uint16", "uint32"):
             setattr(message, name, (seed + i) % 200)
         elif type_name == "boolean":
             setattr(message, name, True)

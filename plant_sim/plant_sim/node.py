@@ -8,6 +8,11 @@ point-mass dynamics with model mismatch and sensor noise), and when to step and 
 (lockstep or free-running, timeouts, held and rejected setpoints, the final state) is
 :class:`hybrid_em.plant.stepping.PlantStepper`'s, driven by a timer on the steady (wall) clock.
 No callback blocks; the plant integrates with fixed sub-steps, never wall-clock deltas.
+
+Every state carries the flight's ``flight_id`` (new at each start: ``resume`` is not supported
+yet) and the scenario's fingerprint, with the physical limits and excursions of the step; a
+setpoint of another flight is ignored, one planned for another mission (sample interval,
+fingerprint) rejected with an error and the step flown battery idle (the stepper's rules).
 """
 
 from __future__ import annotations

@@ -6,6 +6,11 @@ which a closed loop reproduces the planner's predictions) and the continuous poi
 with an inner flight loop and optional model mismatch (:class:`PointMassPlant`). Sensor noise on
 the measured mass and energy is one wrapper, :class:`MeasuredPlant`, for either. The stepping
 policy of a plant flown against a controller over wall time is :mod:`.stepping`'s.
+
+The physics cannot be broken by a setpoint: what the hardware cannot do is held back and
+reported as the step's deficit, and every excursion beyond the controller's bounds is flagged
+and counted in the state (:mod:`.limits`). :mod:`.consistency` holds what plant and energy
+manager check to fly the same mission (the scenario's fingerprint, the flight's id).
 """
 
 from dataclasses import replace
