@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from ..mission import Mission
 from ..mpc import MpcSettings, ShrinkingHorizonMPC
@@ -28,12 +29,13 @@ class StepRecord:
     time_s: float
     mass_kg: float
     energy_mj: float
+    # The powers applied over the step, per system, in the order the power flows.
     drive_power_mw: float
-    battery_power_mw: float
-    battery_output_power_mw: float
     gas_turbine_power_mw: float
     motor_power_mw: float
     generator_power_mw: float
+    battery_output_power_mw: float
+    battery_power_mw: float
     fuel_rate_kg_s: float
     solver: str
     status: str
