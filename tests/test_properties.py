@@ -171,3 +171,126 @@ def test_scenarios_build_or_are_rejected_by_key(data: Any) -> None:
         return
     assert program.horizon >= 1
     assert math.isfinite(program.initial_mass_kg) and math.isfinite(program.initial_energy_mj)
+
+
+# ------------------------------------------------------------------------- ROS messages
+# The generated message classes and the node's own decoding (conversions), without DDS.
+
+_MSG_FLOATS = ("time", "mass", "fuel_mass", "battery_energy", "airspeed", "flight_path_angle",
+               "altitude", "drive_power", "gas_turbine_power", "motor_power", "generator_power",
+               "battery_power", "fuel_rate")
+_SETPOINT_FLOATS = ("battery_power", "gas_turbine_power", "motor_power", "generator_power",
+                    "battery_output_power", "fuel_rate", "sample_interval")
+MSG_VALUES = st.one_of(ODD_NUMBERS, st.floats(allow_nan=True, allow_infinity=True))
+
+
+def _ros() -> Any:
+    """The node-side modules, or a skip where the ROS workspace is not built."""
+    msgs = pytest.importorskip("hybrid_em_msgs.msg")
+    conversions = pytest.importorskip("hybrid_em_node.conversions")
+    return msgs, conversions
+
+
+@st.composite
+def _field_edits(draw: st.DrawFn, names: tuple[str, ...]) -> dict[str, Any]:
+    keys = draw(st.lists(st.sampled_from(names), min_size=1, max_size=3, unique=True))
+    return {k: draw(MSG_VALUES) for k in keys}
+
+
+def _finite_message(msg: Any, names: tuple[str, ...]) -> bool:
+    return all(math.isfinite(getattr(msg, n)) for n in names) and all(
+        math.isfinite(v) for n in ("fuel_rate_plan", "battery_power_plan", "mass_plan",
+                                   "battery_energy_plan") for v in getattr(msg, n))
+
+
+@pytest.fixture(scope="module")
+def em_session() -> Any:
+    from hybrid_em.mpc import ShrinkingHorizonMPC
+    from hybrid_em.session import MpcSession
+
+    return MpcSession(ShrinkingHorizonMPC(Mission(load_scenario("paper",
+                                                               sample_interval_s=450.0))))
+
+
+@settings(max_examples=CASES, deadline=None, derandomize=not RANDOM, database=None,
+          suppress_health_check=list(HealthCheck))
+@given(step=st.integers(0, 7), edits=_field_edits(_MSG_FLOATS),
+       architecture=st.sampled_from([0, 0, 0, 1, 7]),
+       other_step=st.sampled_from([None, None, None, 8, 1000, 2**32 - 1]))
+def test_aircraft_states_are_answered_finite_or_refused_by_field(
+        em_session: Any, step: int, edits: dict[str, Any], architecture: int,
+        other_step: int | None) -> None:
+    """Any AircraftState gets a finite, in-bounds setpoint, the last valid plan's, or nothing,
+    and a refusal names the field; never an exception."""
+    msgs, conversions = _ros()
+    from hybrid_em.plant import make_plant
+
+    mission = em_session.mpc.mission
+    plant = make_plant(mission)
+    state = plant.state if step == 0 else _state_at(step, mission)
+    msg = conversions.state_to_msg(state, msgs.AircraftState(), "parallel", 4)
+    msg.architecture = architecture
+    if other_step is not None:
+        msg.step = other_step
+    for name, value in edits.items():
+        setattr(msg, name, float(value))
+    answer = conversions.answer_state(em_session, msg)
+    if answer.setpoint is not None:
+        out = conversions.setpoint_to_msg(answer.setpoint, answer.plan, msgs.PowerSplitSetpoint(),
+                                          mission.delta, 1, 1)
+        assert _finite_message(out, _SETPOINT_FLOATS)
+        limit = mission.program.battery_power_limit_mw
+        assert abs(answer.setpoint.battery_power_mw) <= limit  # what a battery can do at all
+    if not answer.solved:
+        text = f"{answer.message}; {answer.reason}"
+        assert "\n" not in text
+        assert re.search(r"AircraftState\.\w+|architecture|step|mass_kg|energy_mj|fuel_mass_kg|"
+                         r"time_s|n_systems|fingerprint", text), text
+
+
+def _state_at(step: int, mission: Mission) -> Any:
+    """A plausible state at ``step``: the prediction model flown that far on battery idle."""
+    from hybrid_em.plant import make_plant
+
+    plant = make_plant(mission)
+    for _ in range(step):
+        plant.advance(None)
+    return plant.state
+
+
+@settings(max_examples=CASES, deadline=None, derandomize=not RANDOM, database=None,
+          suppress_health_check=list(HealthCheck))
+@given(edits=_field_edits(_SETPOINT_FLOATS), architecture=st.sampled_from([0, 0, 1, 9]),
+       step_offset=st.sampled_from([0, 0, 0, 1, -1]))
+def test_setpoints_never_break_the_plant(edits: dict[str, Any], architecture: int,
+                                         step_offset: int) -> None:
+    """Any PowerSplitSetpoint: the plant flies a step it can (finite state, energy within
+    [0, capacity]) or refuses the setpoint naming the field; never an exception."""
+    msgs, conversions = _ros()
+    from hybrid_em.plant import make_plant
+    from hybrid_em.plant.consistency import MissionIdentity
+    from hybrid_em.plant.stepping import PlantStepper, SteppingSettings
+
+    mission = Mission(load_scenario("paper", sample_interval_s=450.0))
+    stepper = PlantStepper(make_plant(mission), SteppingSettings(start_delay_s=0.0), 0.0,
+                           flight_id=7)
+    stepper.tick(0.0)
+    identity = MissionIdentity.of(mission)
+    sp = msgs.PowerSplitSetpoint(step=stepper.state.step + step_offset, architecture=architecture,
+                                 sample_interval=mission.delta,
+                                 scenario_fingerprint=identity.fingerprint, flight_id=7)
+    sp.battery_output_power = sp.battery_power = 1.0e6
+    for name, value in edits.items():
+        setattr(sp, name, float(value))
+    try:
+        setpoint, error = conversions.setpoint_from_msg(sp), None
+    except conversions.MessageError as exc:
+        setpoint, error = None, str(exc)
+        assert re.match(r"^(PowerSplitSetpoint\.\w+|architecture)=", error), error
+    actions = stepper.receive(sp.step, setpoint, 0.1, error, conversions.setpoint_origin(sp))
+    true = stepper.plant.true_state
+    cap = mission.scenario.battery.capacity_mj
+    assert all(math.isfinite(getattr(true, f)) for f in ("mass_kg", "energy_mj", "fuel_mass_kg"))
+    assert 0.0 <= true.energy_mj <= cap
+    for a in actions:
+        assert "\n" not in getattr(a, "text", "")

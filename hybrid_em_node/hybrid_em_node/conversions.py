@@ -9,15 +9,17 @@ infinite field raises :class:`MessageError` naming the field.
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
 from hybrid_em.plant import PlantState
 from hybrid_em.plant.stepping import SetpointOrigin
 from hybrid_em.result import PlanSource, SolveResult, SolverStatus
-from hybrid_em.session import Answer
 from hybrid_em.setpoint import Setpoint
+
+if TYPE_CHECKING:  # the session pulls in the solver (numba): not for the plant's node
+    from hybrid_em.session import Answer
 
 W_PER_MW = 1e6
 J_PER_MJ = 1e6
@@ -83,6 +85,22 @@ def state_to_msg(state: PlantState, msg: Any, architecture: str, n_systems: int,
     msg.flight_id = int(flight_id)
     msg.scenario_fingerprint = int(scenario_fingerprint)
     return msg
+
+
+def answer_state(session: Any, msg: Any) -> Any:
+    """The session's Answer to an AircraftState message (hybrid_em.session.MpcSession): a
+    message whose fields cannot be decoded is refused (the last valid plan held), others are
+    handled with everything the state says about its mission and flight."""
+    step = int(msg.step)
+    try:
+        state = state_from_msg(msg)
+        architecture = architecture_name(msg.architecture)
+    except MessageError as exc:
+        return session.refuse(step, f"rejected AircraftState at step {step}: {exc}")
+    return session.handle(step, state.mass_kg, state.energy_mj, architecture,
+                          fuel_mass_kg=state.fuel_mass_kg, n_systems=int(msg.n_systems),
+                          time_s=state.time_s, fingerprint=int(msg.scenario_fingerprint),
+                          flight_id=int(msg.flight_id) or None)
 
 
 def state_from_msg(msg: Any) -> PlantState:

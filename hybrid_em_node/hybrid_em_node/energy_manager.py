@@ -220,20 +220,7 @@ class EnergyManagerNode(LifecycleNode):
     def _on_state(self, msg: AircraftState) -> None:
         if not self.active or self.session is None or msg.final:  # the final asks for nothing
             return
-        step = int(msg.step)
-        flight_id = int(msg.flight_id)
-        try:
-            state = conversions.state_from_msg(msg)
-            architecture = conversions.architecture_name(msg.architecture)
-        except conversions.MessageError as exc:
-            answer = self.session.refuse(step, f"rejected AircraftState at step {step}: {exc}")
-        else:
-            answer = self.session.handle(
-                step, state.mass_kg, state.energy_mj, architecture,
-                fuel_mass_kg=state.fuel_mass_kg, n_systems=int(msg.n_systems),
-                time_s=state.time_s, fingerprint=int(msg.scenario_fingerprint),
-                flight_id=flight_id or None)
-        self._publish(answer, flight_id)
+        self._publish(conversions.answer_state(self.session, msg), int(msg.flight_id))
 
     def _publish(self, answer: Answer, flight_id: int = 0) -> None:
         setpoint_pub, diagnostics_pub, array_pub = self._entities[:3]
