@@ -279,6 +279,19 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     return EXIT_UNSOLVED if report.failed else EXIT_OK
 
 
+def _cmd_report(args: argparse.Namespace) -> int:
+    """The figures and pages of recorded or offline flights (studies.report)."""
+    from .studies.report import ReportError, format_report, make_report
+
+    try:
+        report = make_report(args.runs, args.out, params=args.params,
+                             architecture=args.architecture)
+    except ReportError as exc:
+        raise CliError(str(exc)) from None
+    print(format_report(report))
+    return EXIT_OK
+
+
 def _write_text(path: str, text: str) -> None:
     try:
         with open(path, "w", encoding="utf-8") as fh:
@@ -423,6 +436,25 @@ def build_parser() -> argparse.ArgumentParser:
                        "ros2 bag reindex); a readable bag is left as it is")
     repair.add_argument("bag", metavar="BAG", help="the bag directory")
     repair.set_defaults(func=_cmd_bag_repair)
+
+    report = sub.add_parser(
+        "report", help="figures (PNG) and a page (report.md, report.html) of flights: power "
+                       "split, battery and fuel, solver per step, margins; several runs: the "
+                       "strategy comparison",
+        description="RUN: a 'make flight' run directory (runs/NAME, runs/latest), a rosbag2 "
+                    "bag of the hybrid-em topics, or the .csv/.json of 'hybrid-em simulate -o'. "
+                    "Nothing is opened: the pages are files (the HTML one with the figures "
+                    "inlined).")
+    report.add_argument("runs", nargs="+", metavar="RUN_OR_BAG")
+    report.add_argument("--out", metavar="DIR",
+                        help="output directory (default: the first run's report/: "
+                             "runs/NAME/report, or beside the bag or the CSV)")
+    report.add_argument("--params",
+                        help="parameter set or YAML of runs without summary.json (bags, CSVs; "
+                             "default paper)")
+    report.add_argument("--architecture", choices=("parallel", "series"),
+                        help="architecture, for data that does not say (default: the data's)")
+    report.set_defaults(func=_cmd_report)
 
     from .studies.sweeps import STUDIES
 

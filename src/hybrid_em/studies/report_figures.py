@@ -1,0 +1,175 @@
+"""The figures of a flight report, drawn from :class:`hybrid_em.studies.report.RunData`.
+
+Each function returns a Figure on matplotlib's Agg canvas (:func:`figures.new_figure`). What a
+step holds (a power applied over it, its bounds) is drawn with ``stairs`` — values and step
+edges exactly as in the run, no resampling —, what a state holds (energy, fuel burnt) as a line
+through the states. Every artist drawn from data carries a ``gid`` naming what it is
+(``applied:P_gt``, ``setpoint:P_gt``, ``energy``, ``iterations``, ``run:<label>:soc``, ...), so
+a test reads the data back from the figure.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from .figures import new_figure
+
+if TYPE_CHECKING:
+    from .report import RunData
+
+#: How each power term is drawn: label (mathtext) and colour.
+TERMS = {
+    "P_drv": (r"$P_\mathrm{drv}$", "tab:blue"), "P_em": (r"$P_\mathrm{em}$", "tab:green"),
+    "P_gt": (r"$P_\mathrm{gt}$", "tab:red"), "P_el": (r"$P_\mathrm{el}$", "tab:blue"),
+    "P_c": (r"$P_\mathrm{c}$", "tab:green"), "P_gen": (r"$P_\mathrm{gen}$", "tab:red"),
+    "P_b": (r"$P_\mathrm{b}$", "tab:purple"),
+}
+
+
+def _title(run: RunData, what: str) -> str:
+    return f"{what}: {run.label} ({run.architecture}, {run.strategy})"
+
+
+def _finish(*axes: Any) -> None:
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, ncol=2)
+
+
+def power_split(run: RunData) -> Figure:
+    """The power terms of eq. (13) (parallel: P_drv, P_em, P_gt) or (14) (series: P_el, P_c,
+    P_gen) per system over time (Fig. 6): applied solid, setpoints dashed."""
+    from .report import POWER_TERMS
+
+    fig, (ax,) = new_figure(height=4.0)
+    a = run.applied
+    for key in POWER_TERMS[run.architecture]:
+        label, colour = TERMS[key]
+        ax.stairs(a.values[key], a.edges_s, color=colour, lw=1.6, baseline=None,
+                  label=f"{label} applied", gid=f"applied:{key}")
+        sp = run.setpoints
+        if sp is not None and key in sp.values and np.isfinite(sp.values[key]).any():
+            ax.stairs(sp.values[key], sp.edges_s, color=colour, lw=1.0, ls="--", baseline=None,
+                      label=f"{label} setpoint", gid=f"setpoint:{key}")
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set(xlabel="time (s)", ylabel="power per system (MW)",
+           title=_title(run, "Power split"))
+    _finish(ax)
+    return fig
+
+
+def energy_fuel(run: RunData) -> Figure:
+    """Battery energy with its bounds and SOC on the right axis (top), fuel burnt (bottom)
+    (Fig. 9)."""
+    fig, (top, bottom) = new_figure(2, 1, height=2.8)
+    cap = run.scenario.battery.capacity_mj
+    lo, up = run.scenario.battery.energy_bounds_mj
+    top.plot(run.time_s, run.energy_mj, color="tab:green", marker=".", ms=3, label="E",
+             gid="energy")
+    top.axhline(lo, color="k", ls=":", lw=0.8, label=r"$\underline{E}$, $\overline{E}$")
+    top.axhline(up, color="k", ls=":", lw=0.8)
+    def to_soc(e: Any) -> Any:
+        return e / cap
+
+    def to_energy(s: Any) -> Any:
+        return s * cap
+
+    top.secondary_yaxis("right", functions=(to_soc, to_energy)).set_ylabel("state of charge")
+    top.set(ylabel="battery energy per system (MJ)", title=_title(run, "Battery and fuel"))
+    bottom.plot(run.time_s, run.fuel_burnt_kg, color="tab:red", marker=".", ms=3,
+                label="fuel burnt", gid="fuel")
+    bottom.set(xlabel="time (s)", ylabel="fuel burnt, aircraft (kg)")
+    _finish(top, bottom)
+    return fig
+
+
+def _categories(ax: Any, steps: np.ndarray, labels: list[str], gid: str,
+                fallback: np.ndarray) -> None:
+    """Per step, one marker at the row of its label (rows: the labels present)."""
+    rows = sorted(set(labels))
+    idx = np.array([rows.index(v) for v in labels], dtype=float)
+    ax.plot(steps, idx, ls="none", marker="o", ms=3, color="tab:blue", gid=gid)
+    if fallback.any():
+        ax.plot(steps[fallback], idx[fallback], ls="none", marker="x", ms=7, color="tab:red",
+                label=f"fallback ({int(fallback.sum())})", gid=f"{gid}:fallback")
+    ax.set_yticks(range(len(rows)), rows)
+    ax.set_ylim(-0.5, len(rows) - 0.5)
+
+
+def solver_steps(run: RunData) -> Figure:
+    """Per step: iterations, solve time, the solve's status and where the applied plan came
+    from (SolverDiagnostics), fallbacks crossed in red."""
+    fig, axes = new_figure(4, 1, height=1.7)
+    s = run.solver
+    iters, stat, src = axes[0], axes[2], axes[3]
+    t_ax = axes[1]
+    iters.plot(s.step, s.iterations, marker=".", ms=3, gid="iterations", label="iterations")
+    iters.set(ylabel="iterations", title=_title(run, "Solver per step"))
+    ms = 1e3 * s.solve_time_s
+    t_ax.plot(s.step, ms, marker=".", ms=3, color="tab:orange", gid="solve_time",
+              label="solve time")
+    if (ms > 0).all() and ms.size:
+        t_ax.set_yscale("log")
+    t_ax.set(ylabel="solve (ms)")
+    _categories(stat, s.step, s.status, "status", s.fallback)
+    stat.set(ylabel="status")
+    _categories(src, s.step, s.source, "source", s.fallback)
+    src.set(ylabel="plan source", xlabel="step")
+    for ax in axes[1:]:
+        ax.sharex(axes[0])
+    _finish(*axes)
+    return fig
+
+
+def margins(run: RunData) -> Figure:
+    """Energy margin to [E_low, E_up] per state (top), P_b with its step's bounds (middle) and
+    the power margin per step (bottom); below zero is a violated bound."""
+    fig, (e_ax, p_ax, m_ax) = new_figure(3, 1, height=2.3)
+    e_margin = run.energy_margin_mj
+    e_ax.plot(run.time_s, e_margin, marker=".", ms=3, color="tab:green",
+              label=f"min {np.nanmin(e_margin):.3g} MJ", gid="energy_margin")
+    e_ax.set(ylabel="E margin (MJ)", title=_title(run, "Margins to the bounds"))
+    edges = run.applied.edges_s
+    lo, up = run.power_bounds_mw
+    p_ax.stairs(run.applied.values["P_b"], edges, color=TERMS["P_b"][1], baseline=None,
+                label=r"$P_\mathrm{b}$ applied", gid="applied:P_b")
+    p_ax.stairs(lo, edges, color="k", ls=":", baseline=None, label="bounds", gid="bound:low")
+    p_ax.stairs(up, edges, color="k", ls=":", baseline=None, gid="bound:up")
+    p_ax.set(ylabel="battery power (MW)")
+    p_margin = run.power_margin_mw
+    finite = p_margin[np.isfinite(p_margin)]
+    m_ax.stairs(p_margin, edges, color=TERMS["P_b"][1], baseline=None,
+                label=f"min {finite.min():.3g} MW" if finite.size else None, gid="power_margin")
+    m_ax.set(ylabel=r"$P_\mathrm{b}$ margin (MW)", xlabel="time (s)")
+    for ax in (e_ax, m_ax):
+        ax.axhline(0.0, color="tab:red", lw=0.8)
+    _finish(e_ax, p_ax, m_ax)
+    return fig
+
+
+def comparison(runs: Sequence[RunData]) -> Figure:
+    """Several runs on shared axes (Fig. 10): battery output power P_c, SOC and fuel burnt,
+    one line per run."""
+    fig, (p_ax, s_ax, f_ax) = new_figure(3, 1, height=2.4)
+    for run in runs:
+        line = p_ax.stairs(run.applied.values["P_c"], run.applied.edges_s, baseline=None,
+                           gid=f"run:{run.label}:P_c")
+        colour = line.get_edgecolor()
+        s_ax.plot(run.time_s, run.soc, color=colour, gid=f"run:{run.label}:soc")
+        f_ax.plot(run.time_s, run.fuel_burnt_kg, color=colour, gid=f"run:{run.label}:fuel",
+                  label=f"{run.label} ({run.architecture}, {run.strategy}): "
+                        f"{run.fuel_burnt_kg[-1]:.1f} kg")
+    p_ax.set(ylabel=r"$P_\mathrm{c}$ per system (MW)", title="Strategy comparison")
+    s_ax.set(ylabel="state of charge")
+    f_ax.set(ylabel="fuel burnt, aircraft (kg)", xlabel="time (s)")
+    _finish(p_ax, s_ax)
+    f_ax.grid(alpha=0.3)
+    # One legend for the three panels, under them: the runs' lines share their colours.
+    fig.legend(*f_ax.get_legend_handles_labels(), loc="outside lower center", ncol=1,
+               fontsize=7)
+    return fig

@@ -1,0 +1,384 @@
+"""``hybrid-em report``: what is plotted is the run's data.
+
+A small flight bag is written without ROS (rosbags' Writer, hybrid_em_msgs registered from the
+source tree's .msg files into rosbags' Jazzy typestore), from the offline closed loop at
+delta = 600 s, with setpoints that differ from the applied powers (so a line drawn from the wrong
+one fails), a re-sent state copy and one fallback step. The tests decode the bag themselves with
+AnyReader and compare with the data of the artists in the Figure objects the report returns.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from hybrid_em import cli
+from hybrid_em.battery import output_power_mw
+from hybrid_em.params import load_scenario
+from hybrid_em.studies.closed_loop import ClosedLoopResult, fly
+from hybrid_em.studies.flight_summary import read_bag, summarise_flight
+from hybrid_em.studies.report import (
+    DEFAULT_TOPICS,
+    DIAGNOSTICS_TYPE,
+    SETPOINT_TYPE,
+    STATE_TYPE,
+    ReportError,
+    load_run,
+    make_report,
+)
+
+MSG_DIR = Path(__file__).resolve().parent.parent / "hybrid_em_msgs" / "msg"
+DELTA = 600.0
+#: Setpoints sent differ from what the plant reports having applied by this much (W).
+SETPOINT_OFFSET_W = 1234.0
+FALLBACK_STEP = 2
+
+
+def _typestore() -> Any:
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types: dict[str, Any] = {}
+    for path in sorted(MSG_DIR.glob("*.msg")):
+        types.update(get_types_from_msg(path.read_text(encoding="utf-8"),
+                                        f"hybrid_em_msgs/msg/{path.stem}"))
+    store.register(types)
+    return store
+
+
+def _write_bag(bag: Path, result: ClosedLoopResult) -> None:
+    """The messages a flight of ``result`` would have recorded (first copies 1 s apart)."""
+    store = _typestore()
+    T = store.types
+    Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    State, Setpoint, Diag = T[STATE_TYPE], T[SETPOINT_TYPE], T[DIAGNOSTICS_TYPE]
+    arch = 0 if result.scenario.architecture == "parallel" else 1
+    n_sys = result.scenario.aircraft.n_systems
+    writer = Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    conns = {t: writer.add_connection(DEFAULT_TOPICS[t], t, typestore=store)
+             for t in (STATE_TYPE, SETPOINT_TYPE, DIAGNOSTICS_TYPE)}
+    steps = result.steps
+
+    def header(t: float) -> Any:
+        return Header(stamp=Time(sec=int(t), nanosec=0), frame_id="")
+
+    def state(k: int) -> Any:
+        start = steps[k] if k < len(steps) else None
+        prev = steps[k - 1] if k > 0 else None
+        fs = result.final_state
+        mass = start.mass_kg if start else fs.mass_kg
+        energy = start.energy_mj if start else fs.energy_mj
+
+        def applied(name: str) -> float:
+            return 0.0 if prev is None else getattr(prev, name) * 1e6
+
+        return State(header=header(k * DELTA), step=k, time=k * DELTA, mass=mass,
+                     fuel_mass=1000.0, battery_energy=energy * 1e6, airspeed=100.0,
+                     flight_path_angle=0.0, altitude=1000.0,
+                     drive_power=applied("drive_power_mw"),
+                     gas_turbine_power=applied("gas_turbine_power_mw"),
+                     motor_power=applied("motor_power_mw"),
+                     generator_power=applied("generator_power_mw"),
+                     battery_power=applied("battery_power_mw"),
+                     fuel_rate=0.0 if prev is None else prev.fuel_rate_kg_s / n_sys,
+                     architecture=arch, n_systems=n_sys, final=k == len(steps))
+
+    def write(t: str, ns: int, msg: Any) -> None:
+        writer.write(conns[t], ns, store.serialize_cdr(msg, t))
+
+    ns = 1_000_000_000
+    for k in range(len(steps) + 1):
+        write(STATE_TYPE, k * ns, state(k))
+        if k == 1:  # a re-sent copy, later: the first one is the one used
+            write(STATE_TYPE, k * ns + 500_000_000, state(k))
+        if k == len(steps):
+            break
+        s = steps[k]
+        off = SETPOINT_OFFSET_W * (k + 1)
+        write(SETPOINT_TYPE, k * ns + 1000, Setpoint(
+            header=header(k * DELTA), step=k, architecture=arch,
+            battery_power=s.battery_power_mw * 1e6 + off,
+            gas_turbine_power=s.gas_turbine_power_mw * 1e6 + off,
+            motor_power=s.motor_power_mw * 1e6 + off,
+            generator_power=s.generator_power_mw * 1e6 + off,
+            battery_output_power=s.battery_output_power_mw * 1e6 + off,
+            fuel_rate=0.0, fuel_rate_plan=np.zeros(1), battery_power_plan=np.zeros(1),
+            mass_plan=np.zeros(1), battery_energy_plan=np.zeros(1), sample_interval=DELTA))
+        fb = k == FALLBACK_STEP
+        write(DIAGNOSTICS_TYPE, k * ns + 2000, Diag(
+            header=header(k * DELTA), step=k, solver="admm", status=2 if fb else 0,
+            source=2 if fb else 0, message="", iterations=10 * (k + 1), primal_residual=0.0,
+            dual_residual=0.0, solve_time=1e-3 * (k + 1), horizon_length=len(steps) - k,
+            predicted_fuel=0.0, lower_bound=0.0, duality_gap=0.0, fallback=fb,
+            fallback_reason="max iterations" if fb else ""))
+    writer.close()
+
+
+def _decoded(bag: Path) -> dict[str, dict[int, Any]]:
+    """The first copy per step of each of our topics, decoded with the bag's own types."""
+    out: dict[str, dict[int, Any]] = {t: {} for t in (STATE_TYPE, SETPOINT_TYPE,
+                                                      DIAGNOSTICS_TYPE)}
+    with AnyReader([bag]) as reader:
+        for conn, _, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            out[conn.msgtype].setdefault(int(msg.step), msg)
+    return out
+
+
+def _make_run(root: Path, architecture: str, summary_json: bool = True) -> tuple[Path, Any]:
+    scenario = load_scenario("paper", architecture=architecture, sample_interval_s=DELTA)
+    result = fly(scenario, "admm")
+    run = root / f"{architecture}-run"
+    run.mkdir()
+    _write_bag(run / "bag", result)
+    if summary_json:
+        (run / "summary.json").write_text(json.dumps({
+            "name": run.name, "architecture": architecture, "params_set": "paper",
+            "sample_interval_s": DELTA, "solver": "admm"}))
+    return run, result
+
+
+@pytest.fixture(scope="module")
+def parallel_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any]:
+    return _make_run(tmp_path_factory.mktemp("report"), "parallel")
+
+
+@pytest.fixture(scope="module")
+def parallel_report(parallel_run: tuple[Path, Any]) -> Any:
+    """The report of the parallel run, made once (drawing and writing is most of the time)."""
+    return make_report([parallel_run[0]])
+
+
+def _artist(fig: Any, gid: str) -> Any:
+    found = [a for ax in fig.axes for a in (*ax.lines, *ax.patches) if a.get_gid() == gid]
+    assert len(found) == 1, f"{gid}: {len(found)} artists"
+    return found[0]
+
+
+def _stairs(fig: Any, gid: str) -> tuple[np.ndarray, np.ndarray]:
+    data = _artist(fig, gid).get_data()
+    return np.asarray(data.values), np.asarray(data.edges)
+
+
+def test_power_axes_are_the_bags_states_and_setpoints(parallel_run: tuple[Path, Any],
+                                                      parallel_report: Any) -> None:
+    run_dir, result = parallel_run
+    report = parallel_report
+    assert report.out_dir == run_dir / "report"
+    msgs = _decoded(run_dir / "bag")
+    states, setpoints = msgs[STATE_TYPE], msgs[SETPOINT_TYPE]
+    n = len(result.steps)
+    fig = report.figures["power_split.png"]
+    times = [states[k].time for k in range(n + 1)]
+    # Over step k: what state k+1 reports as applied; the setpoint k as sent.
+    for key, field in (("P_drv", "drive_power"), ("P_em", "motor_power"),
+                       ("P_gt", "gas_turbine_power")):
+        values, edges = _stairs(fig, f"applied:{key}")
+        assert values == pytest.approx([getattr(states[k + 1], field) / 1e6 for k in range(n)],
+                                       rel=1e-12, abs=1e-15)
+        assert edges == pytest.approx(times)
+    for key, field in (("P_em", "motor_power"), ("P_gt", "gas_turbine_power")):
+        values, _ = _stairs(fig, f"setpoint:{key}")
+        assert values == pytest.approx([getattr(setpoints[k], field) / 1e6 for k in range(n)],
+                                       rel=1e-12, abs=1e-15)
+    applied_gt, _ = _stairs(fig, "applied:P_gt")
+    setpoint_gt, _ = _stairs(fig, "setpoint:P_gt")
+    offsets_mw = SETPOINT_OFFSET_W * 1e-6 * np.arange(1, n + 1)
+    assert setpoint_gt - applied_gt == pytest.approx(offsets_mw)
+    # And the applied ones are the closed loop's (the bag was made from it).
+    assert applied_gt == pytest.approx([s.gas_turbine_power_mw for s in result.steps])
+
+
+def test_energy_fuel_and_margins_are_the_states(parallel_run: tuple[Path, Any],
+                                                parallel_report: Any) -> None:
+    run_dir, result = parallel_run
+    report = parallel_report
+    states = _decoded(run_dir / "bag")[STATE_TYPE]
+    ks = sorted(states)
+    scenario = report.runs[0].scenario
+    fig = report.figures["energy_fuel.png"]
+    energy = _artist(fig, "energy")
+    assert energy.get_xdata() == pytest.approx([states[k].time for k in ks])
+    assert energy.get_ydata() == pytest.approx([states[k].battery_energy / 1e6 for k in ks],
+                                               rel=1e-12)
+    fuel = _artist(fig, "fuel").get_ydata()
+    assert fuel == pytest.approx([scenario.aircraft.initial_mass_kg - states[k].mass for k in ks])
+    assert fuel[-1] == pytest.approx(result.fuel_kg, rel=1e-12)
+    lo, up = scenario.battery.energy_bounds_mj
+    margins = report.figures["margins.png"]
+    e_margin = _artist(margins, "energy_margin").get_ydata()
+    assert e_margin == pytest.approx([min(states[k].battery_energy / 1e6 - lo,
+                                          up - states[k].battery_energy / 1e6) for k in ks])
+    pb, _ = _stairs(margins, "applied:P_b")
+    assert pb == pytest.approx([states[k + 1].battery_power / 1e6 for k in ks[:-1]])
+    low, _ = _stairs(margins, "bound:low")
+    upper, _ = _stairs(margins, "bound:up")
+    p_margin, _ = _stairs(margins, "power_margin")
+    assert p_margin == pytest.approx(np.minimum(pb - low, upper - pb))
+    # The smallest margins drawn are the closed loop's (one definition: studies.margins).
+    assert min(e_margin) == pytest.approx(result.min_energy_margin_mj, abs=1e-9)
+    assert min(p_margin) == pytest.approx(result.min_power_margin_mw, abs=1e-9)
+
+
+def test_fuel_table_is_the_summary(parallel_run: tuple[Path, Any],
+                                   parallel_report: Any) -> None:
+    run_dir, _ = parallel_run
+    report = parallel_report
+    scenario = load_scenario("paper", sample_interval_s=DELTA)
+    summary = summarise_flight(scenario, read_bag(
+        run_dir / "bag", state_topic=DEFAULT_TOPICS[STATE_TYPE],
+        setpoint_topic=DEFAULT_TOPICS[SETPOINT_TYPE],
+        diagnostics_topic=DEFAULT_TOPICS[DIAGNOSTICS_TYPE]))
+    (row,) = report.table
+    assert row["fuel_burnt_kg"] == summary["fuel_burnt_kg"]
+    assert row["final_energy_mj"] == summary["final_battery_energy_mj"]
+    assert row["min_energy_margin_mj"] == summary["min_energy_margin_mj"]
+    assert row["min_power_margin_mw"] == summary["min_battery_power_margin_mw"]
+    assert (row["solves"], row["fallbacks"], row["steps"]) == (
+        summary["solves"], summary["fallbacks"], summary["steps_flown"])
+    assert row["fallbacks"] == 1 and row["run"] == run_dir.name
+    md = report.markdown.read_text()
+    assert f"{summary['fuel_burnt_kg']:.3f}" in md
+    for png in report.figures:
+        assert f"]({png})" in md and (report.out_dir / png).stat().st_size > 0
+    page = report.html.read_text()
+    assert page.count("src='data:image/png;base64,") == len(report.figures)
+    assert ".png'" not in page and f"{summary['fuel_burnt_kg']:.3f}" in page
+
+
+def test_solver_figure_is_the_diagnostics(parallel_run: tuple[Path, Any],
+                                          parallel_report: Any) -> None:
+    run_dir, _ = parallel_run
+    report = parallel_report
+    diags = _decoded(run_dir / "bag")[DIAGNOSTICS_TYPE]
+    fig = report.figures["solver.png"]
+    ks = sorted(diags)
+    assert list(_artist(fig, "iterations").get_xdata()) == ks
+    assert list(_artist(fig, "iterations").get_ydata()) == [diags[k].iterations for k in ks]
+    assert _artist(fig, "solve_time").get_ydata() == pytest.approx(
+        [1e3 * diags[k].solve_time for k in ks])
+    status_ax = _artist(fig, "status").axes
+    rows = [t.get_text() for t in status_ax.get_yticklabels()]
+    assert rows == ["max_iterations", "optimal"]
+    assert [rows[int(y)] for y in _artist(fig, "status").get_ydata()] == [
+        "max_iterations" if k == FALLBACK_STEP else "optimal" for k in ks]
+    assert list(_artist(fig, "source:fallback").get_xdata()) == [FALLBACK_STEP]
+
+
+def test_series_bag_draws_p_el_p_c_p_gen(tmp_path: Path) -> None:
+    # No summary.json: the architecture from the messages, delta from the states' times.
+    run_dir, result = _make_run(tmp_path, "series", summary_json=False)
+    run = load_run(run_dir / "bag")
+    assert (run.architecture, run.scenario.sample_interval_s) == ("series", DELTA)
+    assert run.default_out == run_dir / "report"
+    report = make_report([run_dir / "bag"], tmp_path / "out")
+    msgs = _decoded(run_dir / "bag")
+    states, setpoints = msgs[STATE_TYPE], msgs[SETPOINT_TYPE]
+    n = len(result.steps)
+    bat = run.scenario.battery
+    fig = report.figures["power_split.png"]
+    pb = np.array([states[k + 1].battery_power / 1e6 for k in range(n)])
+    pgen = np.array([states[k + 1].generator_power / 1e6 for k in range(n)])
+    pc = output_power_mw(pb, bat.open_circuit_voltage_v, bat.resistance_ohm)
+    assert _stairs(fig, "applied:P_gen")[0] == pytest.approx(pgen)
+    assert _stairs(fig, "applied:P_c")[0] == pytest.approx(pc)
+    assert _stairs(fig, "applied:P_el")[0] == pytest.approx(pc + pgen)
+    # The battery map's inverse gives back what the plant applied.
+    assert _stairs(fig, "applied:P_c")[0] == pytest.approx(
+        [s.battery_output_power_mw for s in result.steps], abs=1e-9)
+    sp_c = [setpoints[k].battery_output_power / 1e6 for k in range(n)]
+    sp_gen = [setpoints[k].generator_power / 1e6 for k in range(n)]
+    assert _stairs(fig, "setpoint:P_c")[0] == pytest.approx(sp_c)
+    assert _stairs(fig, "setpoint:P_el")[0] == pytest.approx(np.add(sp_c, sp_gen))
+    labels = {a.get_gid() for ax in fig.axes for a in ax.patches}
+    assert not {"applied:P_drv", "applied:P_em", "applied:P_gt"} & labels
+
+
+def test_several_runs_compare_on_shared_axes(tmp_path: Path,
+                                             parallel_run: tuple[Path, Any]) -> None:
+    run_dir, _ = parallel_run
+    scenario = load_scenario("paper", sample_interval_s=DELTA)
+    offline = {s: fly(scenario, s) for s in ("cdcs", "constant_mass")}
+    csvs = []
+    for strategy, result in offline.items():
+        path = tmp_path / f"flight_{strategy}.csv"
+        result.write_csv(path)
+        csvs.append(path)
+    report = make_report([run_dir, *csvs], tmp_path / "cmp")
+    fig = report.figures["comparison.png"]
+    labels = [run_dir.name, "flight_cdcs", "flight_constant_mass"]
+    for what in ("soc", "fuel"):
+        lines = [ln for ln in fig.axes[1 if what == "soc" else 2].lines]
+        assert [ln.get_gid() for ln in lines] == [f"run:{lb}:{what}" for lb in labels]
+    assert len(fig.axes[0].patches) == 3
+    assert [r.strategy for r in report.runs] == ["admm", "cdcs", "constant_mass"]
+    for row, (strategy, result) in zip(report.table[1:], offline.items(), strict=True):
+        # The CSV lacks the final state: rebuilt with the prediction plant's update, exactly.
+        assert row["fuel_burnt_kg"] == pytest.approx(result.fuel_kg, rel=1e-12)
+        assert row["final_energy_mj"] == pytest.approx(result.final_state.energy_mj, rel=1e-12)
+        assert row["min_energy_margin_mj"] == pytest.approx(result.min_energy_margin_mj,
+                                                            abs=1e-9)
+        fuel_line = _artist(fig, f"run:flight_{strategy}:fuel")
+        assert fuel_line.get_ydata()[-1] == pytest.approx(result.fuel_kg, rel=1e-12)
+        p_c, _ = _stairs(fig, f"run:flight_{strategy}:P_c")
+        assert p_c == pytest.approx([s.battery_output_power_mw for s in result.steps])
+    assert report.table[1]["fuel_vs_first_rel"] == pytest.approx(
+        offline["cdcs"].fuel_kg / report.table[0]["fuel_burnt_kg"] - 1.0)
+    assert len(report.figures) == 3 * 4 + 1
+
+
+def test_offline_csv_and_json_through_the_cli(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    csv_path, json_path = tmp_path / "sim.csv", tmp_path / "sim_series.json"
+    assert cli.main(["simulate", "--delta", str(DELTA), "-o", str(csv_path)]) == 0
+    assert cli.main(["simulate", "--delta", str(DELTA), "--architecture", "series",
+                     "-o", str(json_path)]) == 0
+    capsys.readouterr()
+    assert cli.main(["report", str(csv_path)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"report of 1 run -> {tmp_path / 'report'}")
+    assert "sim: csv, parallel, admm, 6 steps; fuel" in out
+    for name in ("power_split.png", "energy_fuel.png", "solver.png", "margins.png",
+                 "report.md", "report.html"):
+        assert (tmp_path / "report" / name).stat().st_size > 0
+    run = load_run(json_path)
+    doc = json.loads(json_path.read_text())
+    assert run.architecture == "series" and run.kind == "json"
+    assert run.summary["fuel_burnt_kg"] == pytest.approx(doc["summary"]["fuel_burnt_kg"])
+    assert run.energy_mj[-1] == doc["summary"]["final_energy_mj"]
+
+
+@pytest.mark.parametrize("kind", ["missing", "empty_dir", "text_file", "not_a_bag"])
+def test_bad_path_is_one_line_exit_2(tmp_path: Path, kind: str,
+                                     capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / kind
+    if kind == "empty_dir":
+        path.mkdir()
+    elif kind == "text_file":
+        path = tmp_path / "notes.txt"
+        path.write_text("hello")
+    elif kind == "not_a_bag":
+        path.mkdir()
+        (path / "metadata.yaml").write_text("nothing: here\n")
+    assert cli.main(["report", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"hybrid-em: {path}")
+    with pytest.raises(ReportError):
+        load_run(path)
+
+
+def test_truncated_csv_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "sim.csv"
+    fly(load_scenario("paper", sample_interval_s=DELTA), "admm").write_csv(path)
+    assert math.isfinite(load_run(path).summary["fuel_burnt_kg"])
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join(lines[:-1]) + "\n")  # one step short of the mission
+    with pytest.raises(ReportError, match="5 steps, but the scenario"):
+        load_run(path)
