@@ -52,8 +52,9 @@ def _typestore() -> Any:
     return store
 
 
-def _write_bag(bag: Path, result: ClosedLoopResult) -> None:
-    """The messages a flight of ``result`` would have recorded (first copies 1 s apart)."""
+def _write_bag(bag: Path, result: ClosedLoopResult, skip_states: tuple[int, ...] = ()) -> None:
+    """The messages a flight of ``result`` would have recorded (first copies 1 s apart), less
+    the states ``skip_states``."""
     store = _typestore()
     T = store.types
     Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
@@ -95,7 +96,8 @@ def _write_bag(bag: Path, result: ClosedLoopResult) -> None:
 
     ns = 1_000_000_000
     for k in range(len(steps) + 1):
-        write(STATE_TYPE, k * ns, state(k))
+        if k not in skip_states:
+            write(STATE_TYPE, k * ns, state(k))
         if k == 1:  # a re-sent copy, later: the first one is the one used
             write(STATE_TYPE, k * ns + 500_000_000, state(k))
         if k == len(steps):
@@ -132,12 +134,13 @@ def _decoded(bag: Path) -> dict[str, dict[int, Any]]:
     return out
 
 
-def _make_run(root: Path, architecture: str, summary_json: bool = True) -> tuple[Path, Any]:
+def _make_run(root: Path, architecture: str, summary_json: bool = True,
+              skip_states: tuple[int, ...] = ()) -> tuple[Path, Any]:
     scenario = load_scenario("paper", architecture=architecture, sample_interval_s=DELTA)
     result = fly(scenario, "admm")
     run = root / f"{architecture}-run"
     run.mkdir()
-    _write_bag(run / "bag", result)
+    _write_bag(run / "bag", result, skip_states)
     if summary_json:
         (run / "summary.json").write_text(json.dumps({
             "name": run.name, "architecture": architecture, "params_set": "paper",
@@ -299,6 +302,20 @@ def test_series_bag_draws_p_el_p_c_p_gen(tmp_path: Path) -> None:
     assert _stairs(fig, "setpoint:P_el")[0] == pytest.approx(np.add(sp_c, sp_gen))
     labels = {a.get_gid() for ax in fig.axes for a in ax.patches}
     assert not {"applied:P_drv", "applied:P_em", "applied:P_gt"} & labels
+
+
+def test_missing_states_leave_their_steps_blank(tmp_path: Path) -> None:
+    run_dir, result = _make_run(tmp_path, "parallel", skip_states=(0, 3))
+    run = load_run(run_dir)
+    p_gt = run.applied.values["P_gt"]
+    # State 3 ends step 2 and starts step 3: both unknown; state 0 only starts step 0.
+    assert np.isnan(p_gt[2]) and not np.isnan(p_gt[3]) and not np.isnan(p_gt[0])
+    assert p_gt[[0, 1, 3, 4, 5]] == pytest.approx(
+        [result.steps[k].gas_turbine_power_mw for k in (0, 1, 3, 4, 5)])
+    low, _ = run.power_bounds_mw
+    assert np.isnan(low[[0, 3]]).all() and np.isfinite(low[[1, 2, 4, 5]]).all()
+    assert list(run.steps) == [1, 2, 4, 5, 6]
+    assert any("2 of 7 states not in the bag (steps 0, 3)" in n for n in run.notes)
 
 
 def test_several_runs_compare_on_shared_axes(tmp_path: Path,

@@ -278,11 +278,15 @@ def _load_bag(bag: Path, *, kind: str, run_dir: Path | None, params: str | None,
     edges = np.array([float(states[k].time) if k in states else k * delta
                       for k in range(k_last + 1)])
     bat = scenario.battery
-    applied = {name: np.full(n_grid, np.nan) for name in ("P_drv", "P_em", "P_gt", "P_gen",
-                                                              "P_b", "P_c", "P_el")}
+    applied = {name: np.full(n_grid, np.nan)
+               for name in ("P_drv", "P_em", "P_gt", "P_gen", "P_b", "P_c", "P_el")}
     low, up = np.full(n_grid, np.nan), np.full(n_grid, np.nan)
     for k in range(k_last):
-        nxt = states.get(k + 1)
+        start, nxt = states.get(k), states.get(k + 1)
+        if start is not None and k < mission.n_steps:  # the bounds the planner saw at step k
+            b = mission.program_at(k, float(start.mass),
+                                   float(start.battery_energy) / J_PER_MJ).bounds
+            low[k], up[k] = float(b.battery_power_low_mw[0]), float(b.battery_power_up_mw[0])
         if nxt is None:
             continue
         pb = float(nxt.battery_power) / W_PER_MW
@@ -293,13 +297,8 @@ def _load_bag(bag: Path, *, kind: str, run_dir: Path | None, params: str | None,
         applied["P_gt"][k] = float(nxt.gas_turbine_power) / W_PER_MW
         applied["P_gen"][k], applied["P_b"][k], applied["P_c"][k] = pgen, pb, pc
         applied["P_el"][k] = pc + pgen
-        start = states.get(k)
-        if start is not None and k < mission.n_steps:
-            b = mission.program_at(k, float(start.mass),
-                                   float(start.battery_energy) / J_PER_MJ).bounds
-            low[k], up[k] = float(b.battery_power_low_mw[0]), float(b.battery_power_up_mw[0])
-    setpoints = {name: np.full(n_grid, np.nan) for name in ("P_em", "P_gt", "P_gen", "P_b",
-                                                                "P_c", "P_el")}
+    setpoints = {name: np.full(n_grid, np.nan)
+                 for name in ("P_em", "P_gt", "P_gen", "P_b", "P_c", "P_el")}
     for k, r in first_by_step(record.setpoints).items():
         if 0 <= k < n_grid:
             sp = r.msg
@@ -328,6 +327,10 @@ def _load_bag(bag: Path, *, kind: str, run_dir: Path | None, params: str | None,
         out = bag.resolve().parent / "report"
     notes = [] if meta else [(f"scenario: {summary['params_set']}, {arch}, delta {delta:g} s "
                               "(no summary.json: from the bag)")]
+    missing = sorted(set(range(k_last + 1)) - set(states))
+    if missing:
+        notes.append(f"{len(missing)} of {k_last + 1} states not in the bag (steps "
+                     f"{_ranges(missing)}): the steps they start or end are left blank")
     return RunData(
         label=label, kind=kind, path=run_dir or bag, scenario=scenario, strategy=strategy,
         steps=steps, time_s=np.array([float(states[k].time) for k in steps]),
@@ -336,6 +339,17 @@ def _load_bag(bag: Path, *, kind: str, run_dir: Path | None, params: str | None,
         applied=StepSeries(edges, applied), setpoints=StepSeries(edges, setpoints),
         solver=solver, power_bounds_mw=(low, up), summary=summary, default_out=out,
         notes=notes)
+
+
+def _ranges(ks: Sequence[int]) -> str:
+    """1, 2, 3, 7 -> '1-3, 7'."""
+    parts: list[list[int]] = []
+    for k in ks:
+        if parts and k == parts[-1][1] + 1:
+            parts[-1][1] = k
+        else:
+            parts.append([k, k])
+    return ", ".join(str(a) if a == b else f"{a}-{b}" for a, b in parts)
 
 
 def _bag_delta(times: np.ndarray, record: Any) -> float:
@@ -660,6 +674,7 @@ def format_report(report: Report) -> str:
             f"{_cell('min_energy_margin_mj', row['min_energy_margin_mj'])} MJ, P_b "
             f"{_cell('min_power_margin_mw', row['min_power_margin_mw'])} MW; {row['solves']} "
             f"solves, {row['fallbacks']} fallbacks")
+        lines += [f"    {note}" for note in run.notes]
     if len(report.runs) == 1:
         lines.append("  figures " + ", ".join(report.figures))
     else:
