@@ -529,7 +529,7 @@ def _cell(key: str, value: Any) -> str:
             return f"{100 * value:+.3f} %"
         if key.startswith("min_") and abs(value) < 1e-9:
             return "0 (active)"
-        return f"{value:.4g}" if key == "final_soc" else f"{value:.3f}"
+        return f"{value:.3f}"
     return str(value)
 
 
@@ -605,19 +605,24 @@ def _sections(runs: Sequence[RunData], names: dict[str, dict[str, str]]
     if len(runs) > 1:
         parts.append(("Comparison", [], [(_COMPARISON, "comparison.png")]))
     for run in runs:
-        notes = [f"{run.kind} {run.path}", *run.notes]
+        notes = [f"source: {run.kind} {run.path}", *run.notes]
         parts.append((run.label, notes,
                       [(_CAPTIONS[k], names[run.label][k]) for k in FIGURE_NAMES]))
     return parts
 
 
+def _columns(table: list[dict[str, Any]]) -> list[tuple[str, str]]:
+    """The table's columns: the difference to the first run only when there are several."""
+    return [c for c in TABLE_COLUMNS if c[0] != "fuel_vs_first_rel" or len(table) > 1]
+
+
 def markdown_page(runs: Sequence[RunData], table: list[dict[str, Any]],
                   names: dict[str, dict[str, str]]) -> str:
+    cols = _columns(table)
     lines = ["# Flight report", "", "## Fuel", "",
-             "| " + " | ".join(h for _, h in TABLE_COLUMNS) + " |",
-             "|" + "|".join("---" for _ in TABLE_COLUMNS) + "|"]
-    lines += ["| " + " | ".join(_cell(k, row[k]) for k, _ in TABLE_COLUMNS) + " |"
-              for row in table]
+             "| " + " | ".join(h for _, h in cols) + " |",
+             "|" + "|".join("---" for _ in cols) + "|"]
+    lines += ["| " + " | ".join(_cell(k, row[k]) for k, _ in cols) + " |" for row in table]
     for heading, notes, figs in _sections(runs, names):
         lines += ["", f"## {heading}", ""]
         lines += [f"- {n}" for n in notes]
@@ -630,8 +635,9 @@ def html_page(runs: Sequence[RunData], table: list[dict[str, Any]],
               names: dict[str, dict[str, str]], out: Path) -> str:
     """One file: the table and the PNGs of ``out`` inlined as base64 data URIs."""
     e = html.escape
-    head = "".join(f"<th>{e(h)}</th>" for _, h in TABLE_COLUMNS)
-    body = "".join("<tr>" + "".join(f"<td>{e(_cell(k, row[k]))}</td>" for k, _ in TABLE_COLUMNS)
+    cols = _columns(table)
+    head = "".join(f"<th>{e(h)}</th>" for _, h in cols)
+    body = "".join("<tr>" + "".join(f"<td>{e(_cell(k, row[k]))}</td>" for k, _ in cols)
                    + "</tr>" for row in table)
     parts = ["<!DOCTYPE html>", "<html><head><meta charset='utf-8'><title>Flight report</title>",
              ("<style>body{font-family:sans-serif;max-width:60em;margin:auto}"
@@ -664,12 +670,12 @@ def format_report(report: Report) -> str:
     """What ``hybrid-em report`` prints: one line per run, the files written."""
     plural = "s" if len(report.runs) > 1 else ""
     lines = [f"report of {len(report.runs)} run{plural} -> {report.out_dir}"]
-    for run, row in zip(report.runs, report.table, strict=True):
+    for i, (run, row) in enumerate(zip(report.runs, report.table, strict=True)):
+        versus = "" if len(report.runs) == 1 else " (reference)" if i == 0 else \
+            f" ({100 * row['fuel_vs_first_rel']:+.3f} % vs first)"
         lines.append(
             f"  {run.label}: {run.kind}, {run.architecture}, {run.strategy}, {row['steps']} "
-            f"steps; fuel {row['fuel_burnt_kg']:.3f} kg"
-            + (f" ({100 * row['fuel_vs_first_rel']:+.3f} % vs first)"
-               if len(report.runs) > 1 else "")
+            f"steps; fuel {row['fuel_burnt_kg']:.3f} kg{versus}"
             + f", final SOC {row['final_soc']:.3f}, min margins E "
             f"{_cell('min_energy_margin_mj', row['min_energy_margin_mj'])} MJ, P_b "
             f"{_cell('min_power_margin_mw', row['min_power_margin_mw'])} MW; {row['solves']} "
