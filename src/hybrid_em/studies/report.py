@@ -47,6 +47,8 @@ from ..battery import output_power_mw
 from ..mission import Mission
 from ..params import PARAMETER_SETS, Scenario, load_scenario
 from ..result import PlanSource, SolverStatus
+from . import figures as fig_io
+from . import report_figures as rf
 from .closed_loop import STRATEGIES
 from .flight_summary import (
     J_PER_MJ,
@@ -57,6 +59,7 @@ from .flight_summary import (
     summarise_flight,
 )
 from .margins import FlownStep, flight_margins
+from .report_figures import POWER_TERMS
 
 #: Message types of the hybrid-em topics; a bag's topics are found by type, so a remapped or
 #: namespaced flight reads too. Default names: hybrid_em_node.interfaces (not imported: no ROS).
@@ -69,8 +72,6 @@ DEFAULT_TOPICS = {STATE_TYPE: "/aircraft/state", SETPOINT_TYPE: "/energy_manager
 #: AircraftState.architecture / PowerSplitSetpoint.architecture values.
 ARCHITECTURES = {0: "parallel", 1: "series"}
 
-#: The power terms of eqs. (13) and (14) drawn per architecture (Fig. 6).
-POWER_TERMS = {"parallel": ("P_drv", "P_em", "P_gt"), "series": ("P_el", "P_c", "P_gen")}
 
 FIGURE_NAMES = ("power_split", "energy_fuel", "solver", "margins")
 
@@ -556,9 +557,6 @@ def figure_names(runs: Sequence[RunData]) -> dict[str, dict[str, str]]:
 
 def build_report(runs: Sequence[RunData], out_dir: str | Path) -> Report:
     """Draw every figure, write the PNGs, report.md and report.html into ``out_dir``."""
-    from . import figures as fig_io
-    from . import report_figures as rf
-
     if not runs:
         raise ReportError("no run to report")
     runs = list(runs)
@@ -606,8 +604,12 @@ def _sections(runs: Sequence[RunData], names: dict[str, dict[str, str]]
         parts.append(("Comparison", [], [(_COMPARISON, "comparison.png")]))
     for run in runs:
         notes = [f"source: {run.kind} {run.path}", *run.notes]
+        captions = dict(_CAPTIONS)
+        if run.setpoints is None:
+            captions["power_split"] = ("Power split per system (Fig. 6): applied (an offline "
+                                       "flight records no setpoints)")
         parts.append((run.label, notes,
-                      [(_CAPTIONS[k], names[run.label][k]) for k in FIGURE_NAMES]))
+                      [(captions[k], names[run.label][k]) for k in FIGURE_NAMES]))
     return parts
 
 

@@ -11,15 +11,18 @@ a test reads the data back from the figure.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
 
 from .figures import new_figure
 
-if TYPE_CHECKING:
-    from .report import RunData
+RunData = Any
+"""A :class:`hybrid_em.studies.report.RunData` (not imported: that module imports this one)."""
+
+#: The power terms of eqs. (13) and (14) drawn per architecture (Fig. 6).
+POWER_TERMS = {"parallel": ("P_drv", "P_em", "P_gt"), "series": ("P_el", "P_c", "P_gen")}
 
 #: How each power term is drawn: label (mathtext) and colour.
 TERMS = {
@@ -44,8 +47,6 @@ def _finish(*axes: Any) -> None:
 def power_split(run: RunData) -> Figure:
     """The power terms of eq. (13) (parallel: P_drv, P_em, P_gt) or (14) (series: P_el, P_c,
     P_gen) per system over time (Fig. 6): applied solid, setpoints dashed."""
-    from .report import POWER_TERMS
-
     fig, (ax,) = new_figure(height=4.0)
     a = run.applied
     for key in POWER_TERMS[run.architecture]:
