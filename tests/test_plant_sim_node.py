@@ -156,6 +156,31 @@ def test_publishes_state_zero_and_clock_then_waits(ros_context, ros_executor) ->
     assert node.phase is Phase.WAITING and node.stats.steps == 0
 
 
+def test_first_state_waits_for_its_subscribers(ros_context, ros_executor) -> None:
+    """wait_for_subscribers: no state before that many readers of the state are matched."""
+    node = PlantSimNode(context=ros_context, parameter_overrides=[
+        Parameter("sample_interval", value=DELTA), Parameter("start_delay", value=0.0),
+        Parameter("wait_for_subscribers", value=2)])
+    heard: list[list[AircraftState]] = [[], []]
+    listeners = [rclpy.create_node(f"listener_{i}", context=ros_context) for i in range(2)]
+    subs = [listeners[0].create_subscription(AircraftState, interfaces.STATE_TOPIC,
+                                             heard[0].append, interfaces.qos("stream"))]
+    ros_executor.add_node(node)
+    ros_executor.add_node(listeners[0])
+    assert spin_until(ros_executor, lambda: subs[0].get_publisher_count() == 1, 10.0)
+    # One reader of two: the plant holds its first state (an observation window).
+    assert not spin_until(ros_executor, lambda: heard[0], 0.3)
+    assert node.phase is Phase.STARTING
+    subs.append(listeners[1].create_subscription(AircraftState, interfaces.STATE_TOPIC,
+                                                 heard[1].append, interfaces.qos("stream")))
+    ros_executor.add_node(listeners[1])
+    assert spin_until(ros_executor, lambda: heard[0] and heard[1], 10.0)
+    assert heard[0][0].step == heard[1][0].step == 0  # both heard the first state
+    for listener in listeners:
+        ros_executor.remove_node(listener)
+        listener.destroy_node()
+
+
 # ---------------------------------------------------------------------------- lockstep
 
 

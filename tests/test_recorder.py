@@ -164,18 +164,16 @@ def test_process_closes_bag_cleanly_on_signal(ros_context, ros_executor, tmp_pat
 
 
 def test_process_crash_keeps_what_was_flushed(ros_context, ros_executor, tmp_path) -> None:
-    """SIGKILL (no chance to close): metadata.yaml is current and the MCAP file, without
-    footer, holds every state (a flush after each); `hybrid-em bag repair` makes the bag
-    readable with all of them."""
+    """SIGKILL (no chance to close): the MCAP file, without footer, holds every state (a flush
+    after each); `hybrid-em bag repair` makes the bag readable with all of them."""
     from hybrid_em import cli
-    from hybrid_em.recording import readable
+    from hybrid_em.recording import on_disk, readable
 
     bag = tmp_path / "bag"
     proc = _recorder_process(bag, flush_interval=60.0)  # only the per-state flushes
     try:
         _publish_states(ros_context, ros_executor, proc, bag, 20)
-        assert spin_until(ros_executor,
-                          lambda: _metadata_counts(bag).get("/aircraft/state") == 20, 10.0)
+        assert spin_until(ros_executor, lambda: on_disk(bag).get("/aircraft/state") == 20, 10.0)
         proc.kill()
         proc.wait(timeout=5.0)
     finally:

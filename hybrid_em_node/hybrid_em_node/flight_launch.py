@@ -114,11 +114,13 @@ class FlightOptions:
     """Budget for the processes to come up (launch to every endpoint in the graph and the
     energy manager active): generous, since its configure compiles the ADMM kernel when numba's
     cache does not hold it yet (a minute or more on two loaded cores)."""
-    start_delay_s: float = 0.6
-    """The plant's start_delay: time for the discovery of its endpoints by the (already
-    running) others before its first state (s). Measured on a loaded 2-core machine: a
-    participant joining three running ones matched them 0-0.4 s after creating its endpoints
-    with the loopback profile's 0.1 s announcements (up to 2.1 s with Fast DDS's 3 s)."""
+    start_delay_s: float = 0.2
+    """The plant's start_delay (s): besides it, the plant waits until its state publisher has
+    matched the energy manager's and the recorder's subscriptions (wait_for_subscribers), so
+    this only covers the reverse direction (the energy manager's setpoint publisher matching
+    the plant's subscription; re-publication of the state covers a miss). Measured on a loaded
+    2-core machine: a participant joining three running ones matched them 0-0.4 s after
+    creating its endpoints with the loopback profile's 0.1 s announcements."""
     setpoint_timeout_s: float = 60.0
     """The plant's setpoint_timeout: generous, so that a slow first solve (JIT compilation,
     a loaded machine) is waited for rather than flown with the timeout policy (s)."""
@@ -213,6 +215,8 @@ def commands(opts: FlightOptions, bag_dir: Path) -> dict[str, list[str]]:
             "-p", f"max_steps:={opts.max_steps}",
             "-p", f"setpoint_timeout:={_float(opts.setpoint_timeout_s)}",
             "-p", f"start_delay:={_float(opts.start_delay_s)}",
+            # The energy manager's and the recorder's subscriptions of the state, matched.
+            "-p", "wait_for_subscribers:=2",
             "-p", f"republish_period:={_float(opts.republish_period_s)}"],
     }
     return {name: [str(executable(package, exe)), "--ros-args", *args[name],

@@ -174,6 +174,8 @@ class RecorderNode(Node):
         self.writer.open()
         write_metadata(self.writer)
         self.counts: dict[str, int] = {}
+        self._metadata_total = 0
+        """Messages counted in metadata.yaml as last written."""
         self.final_recorded_at: float | None = None
         self.closed = False
         self._connections: dict[str, Any] = {}
@@ -212,7 +214,7 @@ class RecorderNode(Node):
         self.writer.write(conn, time.time_ns(), data)
         self.counts[name] = self.counts.get(name, 0) + 1
         if type_name.endswith("/AircraftState"):
-            self._flush()  # a step boundary: what a crash could lose is at most this step
+            self._flush(metadata=False)  # a step: a crash loses at most the current one
             if self.final_recorded_at is None and deserialize_message(data, AircraftState).final:
                 self.final_recorded_at = time.monotonic()
                 self.get_logger().info("final state recorded")
@@ -238,9 +240,16 @@ class RecorderNode(Node):
                 self.matched[sub.topic_name] = n
                 self.get_logger().info(f"matched {sub.topic_name}: {n} publisher(s)")
 
-    def _flush(self) -> None:
-        if not self.closed:
-            flush(self.writer)
+    def _flush(self, metadata: bool = True) -> None:
+        """The bag to disk; metadata.yaml too when something was recorded since it was last
+        written, except on the per-state flushes (the periodic one refreshes it)."""
+        if self.closed:
+            return
+        total = sum(self.counts.values())
+        fresh = metadata and total != self._metadata_total
+        flush(self.writer, fresh)
+        if fresh:
+            self._metadata_total = total
 
     def close(self) -> None:
         """Close the bag (writes metadata.yaml); idempotent."""

@@ -103,6 +103,11 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("start_delay", 1.0,
               "Wall time before the first state is published, so that subscribers can "
               "match (s)", read_only=True, low=0.0, high=3600.0),
+    ParamSpec("wait_for_subscribers", 0,
+              "Before the first state, also wait until this many subscriptions of the state "
+              "topic are matched (a flight with an energy manager and a recorder: 2), so that "
+              "no state goes out before its readers can hear it (1)",
+              read_only=True, low=0, high=100),
     ParamSpec("max_steps", 0,
               "Steps to fly: 0 for the whole mission; fewer end the mission early (1)",
               read_only=True, low=0, high=10_000_000),
@@ -187,6 +192,7 @@ class PlantSimNode(Node):
         self._state_pub = self.create_publisher(AircraftState, interfaces.STATE_TOPIC, stream)
         self._setpoint_sub = self.create_subscription(
             PowerSplitSetpoint, interfaces.SETPOINT_TOPIC, self._on_setpoint, stream)
+        self._wait_for_subscribers = int(self.get_parameter("wait_for_subscribers").value)
         self._timer = self.create_timer(TICK_S, self._on_tick, clock=self._steady)
         cfg = self.config.stepping
         mode = "lockstep" if cfg.lockstep else f"free-running x{cfg.real_time_factor:g}"
@@ -224,8 +230,12 @@ class PlantSimNode(Node):
         return self._steady.now().nanoseconds * 1e-9
 
     def _on_tick(self) -> None:
-        if self.context.ok():
-            self._carry_out(self.stepper.tick(self._wall()))
+        if not self.context.ok():
+            return
+        if self.stepper.phase is Phase.STARTING and \
+                self._state_pub.get_subscription_count() < self._wait_for_subscribers:
+            return  # the readers of the first state are not matched yet
+        self._carry_out(self.stepper.tick(self._wall()))
 
     def _on_setpoint(self, msg: PowerSplitSetpoint) -> None:
         try:

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import shutil
 from dataclasses import dataclass, field
-from io import StringIO
 from pathlib import Path
 from typing import Any
 
@@ -48,20 +47,21 @@ class RepairReport:
                 f"original kept as {self.backup}")
 
 
-def flush(writer: Any) -> None:
-    """Push everything a rosbags ``Writer`` wrote so far to disk and bring ``metadata.yaml`` up
-    to date (rosbags buffers up to 1 MiB per MCAP chunk)."""
+def flush(writer: Any, metadata: bool = True) -> None:
+    """Push everything a rosbags ``Writer`` wrote so far to disk (rosbags buffers up to 1 MiB
+    per MCAP chunk) and, with ``metadata``, bring ``metadata.yaml`` up to date (a few ms: the
+    repair does not need it, so a writer flushing often may refresh it less often)."""
     storage = writer.storage
     if storage is None:
         return
     if hasattr(storage, "close_chunk"):  # MCAP: close the pending chunk if it holds messages
-        if not storage.chunk.msgs:
-            return
-        storage.close_chunk()
-        storage.bio.flush()
+        if storage.chunk.msgs:
+            storage.close_chunk()
+            storage.bio.flush()
     elif hasattr(storage, "conn"):  # sqlite3
         storage.conn.commit()
-    write_metadata(writer)
+    if metadata:
+        write_metadata(writer)
 
 
 def write_metadata(writer: Any) -> None:
@@ -70,8 +70,8 @@ def write_metadata(writer: Any) -> None:
     The same document rosbags writes on close, so a reader sees the topics, types, hashes,
     offered QoS and counts up to the last flush; replaced atomically.
     """
+    import yaml
     from rosbags.rosbag2.metadata import dump_qos_v8, dump_qos_v9
-    from ruamel.yaml import YAML
 
     storage = writer.storage
     if storage is None:
@@ -101,12 +101,11 @@ def write_metadata(writer: Any) -> None:
         "custom_data": writer.custom_data or None,
         "ros_distro": "rosbags",
     }
-    yaml = YAML(typ="safe")
-    yaml.default_flow_style = False
-    text = StringIO()
-    yaml.dump({"rosbag2_bagfile_information": info}, text)
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml's when there
+    text = yaml.dump({"rosbag2_bagfile_information": info}, Dumper=dumper,
+                     default_flow_style=False, sort_keys=False)
     tmp = writer.metapath.with_suffix(".yaml.tmp")
-    tmp.write_text(text.getvalue(), encoding="utf-8")
+    tmp.write_text(text, encoding="utf-8")
     tmp.replace(writer.metapath)
 
 
@@ -154,6 +153,21 @@ def _scan(mcap_file: Path) -> _Recovered:
         except Exception:  # noqa: BLE001 - the file ends inside a record: stop there
             pass
     return out
+
+
+def on_disk(path: str | Path) -> dict[str, int]:
+    """Messages per topic in the complete records of a bag's MCAP file as it is on disk now
+    (what a repair would recover), even while its writer is still open."""
+    files = sorted(Path(path).glob("*.mcap"))
+    if len(files) != 1:
+        return {}
+    found = _scan(files[0])
+    counts: dict[str, int] = {}
+    for m in found.messages:
+        ch = found.channels.get(m.channel_id)
+        if ch is not None:
+            counts[ch.topic] = counts.get(ch.topic, 0) + 1
+    return counts
 
 
 def _chunk_bytes(chunk: Any) -> Any:
