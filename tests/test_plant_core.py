@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import subprocess
 import sys
 
@@ -242,7 +243,7 @@ def test_point_mass_fuel_is_close_to_the_prediction_model(
 def test_point_mass_closed_loop_and_step_averages() -> None:
     scenario = _scenario()
     final, _, states = _fly_cdcs(PointMassPlant(Mission(scenario), POINT_MASS))
-    for prev, nxt in zip(states, states[1:]):
+    for prev, nxt in itertools.pairwise(states):
         delta = nxt.time_s - prev.time_s
         assert delta == pytest.approx(scenario.sample_interval_s)
         # Step averages: fuel rate from the mass burnt, energy from the battery power.
@@ -340,13 +341,14 @@ def test_noise_is_seeded_reproducible_and_leaves_the_truth_alone(physics: str) -
     clean_plant = make_plant(Mission(scenario), PlantSettings(physics=physics))
     clean = _replay(clean_plant, setpoints)
     assert a.true_state == clean[-1]
-    dm = np.array([n.mass_kg - c.mass_kg for n, c in zip(first, clean)])
-    de = np.array([n.energy_mj - c.energy_mj for n, c in zip(first, clean)])
-    np.testing.assert_allclose([n.fuel_mass_kg - c.fuel_mass_kg for n, c in zip(first, clean)],
-                               dm, atol=1e-9)
+    pairs = list(zip(first, clean, strict=True))
+    dm = np.array([n.mass_kg - c.mass_kg for n, c in pairs])
+    de = np.array([n.energy_mj - c.energy_mj for n, c in pairs])
+    np.testing.assert_allclose([n.fuel_mass_kg - c.fuel_mass_kg for n, c in pairs], dm,
+                               atol=1e-9)
     assert 1.0 < np.std(dm) < 15.0 and 0.4 < np.std(de) < 6.0
     assert np.all(dm != 0.0) and np.all(de != 0.0)
-    for n, c in zip(first, clean):                         # only mass and energy are noisy
+    for n, c in pairs:                         # only mass and energy are noisy
         assert dataclasses.replace(n, mass_kg=0.0, fuel_mass_kg=0.0, energy_mj=0.0) == \
             dataclasses.replace(c, mass_kg=0.0, fuel_mass_kg=0.0, energy_mj=0.0)
 

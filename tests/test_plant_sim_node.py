@@ -361,7 +361,7 @@ def test_free_running_follows_sim_time(ros_context, ros_executor) -> None:
     clocks = manager.clocks
     assert spin_until(ros_executor, lambda: clocks[-1] == 4 * DELTA, 2.0)
     assert clocks == sorted(clocks)
-    assert any(0.0 < c % DELTA for c in clocks)            # sim time between the states too
+    assert any(c % DELTA > 0.0 for c in clocks)            # sim time between the states too
     assert node.stats.setpoints_applied + node.stats.timeouts == 4
 
 

@@ -82,7 +82,7 @@ def test_bad_start_up_inputs_are_one_line_and_exit_2(tmp_path: Path) -> None:
     each is one line on stderr naming the input, and exit status 2."""
     cases = _cases(tmp_path)
     procs = []
-    for case, exe, args, _ in cases:   # all at once: each start-up takes a second or two
+    for _case, exe, args, _ in cases:   # all at once: each start-up takes a second or two
         procs.append(subprocess.Popen([str(EXECUTABLES[exe]), "--ros-args", *args],
                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                       stdin=subprocess.DEVNULL, text=True))
@@ -94,7 +94,7 @@ def test_bad_start_up_inputs_are_one_line_and_exit_2(tmp_path: Path) -> None:
                 p.kill()
                 p.wait(timeout=5)
     failures = []
-    for (case, exe, _, says), p, (stdout, stderr) in zip(cases, procs, results):
+    for (case, exe, _, says), p, (_stdout, stderr) in zip(cases, procs, results, strict=True):
         lines = [ln for ln in stderr.splitlines() if ln.strip()]
         last = lines[-1] if lines else ""
         if p.returncode != 2 or "Traceback" in stderr or says not in last \

@@ -61,7 +61,7 @@ def test_profile_figures_plot_the_table(outputs: dict, name: str, key: str) -> N
     values = list(dict.fromkeys(r[key] for r in out.rows))
     lines = _lines(ax)
     assert len(lines) == len(values) >= 2
-    for line, value in zip(lines, values):
+    for line, value in zip(lines, values, strict=True):
         np.testing.assert_array_equal(line.get_xdata(),
                                       _column(out.rows, "time_s", **{key: value}))
         np.testing.assert_array_equal(
@@ -106,7 +106,7 @@ def test_convergence_figures_plot_the_table(outputs: dict, name: str, x: str) ->
     assert solvers == ["admm", "oracle"]
     for ax, key in ((accuracy, "rel_error"), (iterations, "iterations"),
                     (times, "solve_time_s")):
-        for line, solver in zip(_lines(ax), solvers):
+        for line, solver in zip(_lines(ax), solvers, strict=True):
             np.testing.assert_array_equal(line.get_xdata(), _column(out.rows, x, solver=solver))
             np.testing.assert_array_equal(line.get_ydata(), _column(out.rows, key, solver=solver))
     exps = out.summary["exponents_vs_eps_rel" if name == "tolerance" else "exponents_vs_N"]
@@ -133,7 +133,7 @@ def test_admm_matches_the_oracle_and_the_figure_plots_both(outputs: dict, name: 
     (ax,) = out.figure.axes
     pairs = list(dict.fromkeys((r[key], r["solver"]) for r in out.rows))
     assert len(_lines(ax)) == len(pairs) == 4
-    for line, (value, solver) in zip(_lines(ax), pairs):
+    for line, (value, solver) in zip(_lines(ax), pairs, strict=True):
         assert line.get_linestyle() == ("-" if solver == "admm" else "--")
         np.testing.assert_array_equal(
             line.get_ydata(), _column(out.rows, "battery_power_mw", **{key: value,
@@ -174,7 +174,7 @@ def test_battery_sizing_moves_the_aircraft_mass_and_plots_the_table(outputs: dic
     assert _lines(top)[2].get_ydata().tolist() == [conv, conv]
     series = _column(out.rows, "fuel_kg", architecture="series")
     parallel = _column(out.rows, "fuel_kg", architecture="parallel")
-    assert all(s > p for s, p in zip(series, parallel))
+    assert all(s > p for s, p in zip(series, parallel, strict=True))
 
 
 def test_break_even_mass_interpolates_the_last_crossing() -> None:

@@ -97,7 +97,7 @@ class EnergyManagerConfig:
     """Its keys set by ROS parameters (in the YAML's units)."""
 
     @classmethod
-    def from_values(cls, v: dict[str, Any]) -> "EnergyManagerConfig":
+    def from_values(cls, v: dict[str, Any]) -> EnergyManagerConfig:
         path = Path(v["solver_config"]) if v["solver_config"] else config_dir() / "solver.yaml"
         overrides = {key: v[name] if factor == 1 else v[name] * factor
                      for name, key, factor in OVERRIDES if v[name] is not None}

@@ -124,7 +124,7 @@ def _unused_configuration(node: Any, files: list[str], sections: list[list[str]]
 
     node_name = node.get_name()
     full = node.get_fully_qualified_name()
-    for path, keys in zip(files, sections):
+    for path, keys in zip(files, sections, strict=True):
         if not any(k in (node_name, full, full.lstrip("/")) or "*" in k for k in keys):
             return (f"--params-file {path}: no section for node {node_name!r} (sections: "
                     f"{', '.join(keys)})")

@@ -132,7 +132,7 @@ class PlantSimConfig:
     stepping: SteppingSettings
 
     @classmethod
-    def from_values(cls, v: dict[str, Any]) -> "PlantSimConfig":
+    def from_values(cls, v: dict[str, Any]) -> PlantSimConfig:
         """From the parameter values (raises ConfigError on what the core refuses)."""
         atmosphere = str(v["atmosphere"])
         plant = PlantSettings(

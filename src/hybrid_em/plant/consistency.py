@@ -56,7 +56,7 @@ class MissionIdentity:
     fingerprint: int
 
     @classmethod
-    def of(cls, mission: Mission) -> "MissionIdentity":
+    def of(cls, mission: Mission) -> MissionIdentity:
         s = mission.scenario
         return cls(s.architecture, s.aircraft.n_systems, s.sample_interval_s, mission.n_steps,
                    scenario_fingerprint(s))

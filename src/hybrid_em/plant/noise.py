@@ -66,7 +66,7 @@ class MeasuredPlant:
         self.state = self.noise.measure(self.plant.advance(setpoint))
         return self.state
 
-    def with_state(self, state: PlantState) -> "MeasuredPlant":
+    def with_state(self, state: PlantState) -> MeasuredPlant:
         self.plant.with_state(state)
         self.state = self.noise.measure(self.plant.true_state)
         return self

@@ -163,7 +163,7 @@ class PointMassPlant:
         ref = self.guidance.sample(t0 + 0.5 * dt * np.arange(2 * n_sub + 1))
         refs = list(zip(ref.airspeed_m_s.tolist(), ref.airspeed_rate_m_s2.tolist(),
                         ref.flight_path_angle_rad.tolist(),
-                        ref.flight_path_angle_rate_rad_s.tolist()))
+                        ref.flight_path_angle_rate_rad_s.tolist(), strict=True))
         x: tuple[float, ...] = (st.airspeed_m_s, st.flight_path_angle_rad, st.altitude_m,
                                 st.mass_kg)
         # Integrals over the step of: drive, gas turbine, motor, generator power, shortfall.
@@ -174,14 +174,14 @@ class PointMassPlant:
         for j in range(n_sub):
             r0, r1, r2 = refs[2 * j], refs[2 * j + 1], refs[2 * j + 2]
             d1, p1 = rhs(x, r0, inputs)
-            xa = tuple(xi + 0.5 * dt * di for xi, di in zip(x, d1))
+            xa = tuple(xi + 0.5 * dt * di for xi, di in zip(x, d1, strict=True))
             d2, p2 = rhs(xa, r1, inputs)
-            xb = tuple(xi + 0.5 * dt * di for xi, di in zip(x, d2))
+            xb = tuple(xi + 0.5 * dt * di for xi, di in zip(x, d2, strict=True))
             d3, p3 = rhs(xb, r1, inputs)
-            xc = tuple(xi + dt * di for xi, di in zip(x, d3))
+            xc = tuple(xi + dt * di for xi, di in zip(x, d3, strict=True))
             d4, p4 = rhs(xc, r2, inputs)
             x = tuple(xi + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d)
-                      for xi, a, b, c, d in zip(x, d1, d2, d3, d4))
+                      for xi, a, b, c, d in zip(x, d1, d2, d3, d4, strict=True))
             for i in range(5):
                 acc[i] += dt / 6.0 * (p1[i] + 2.0 * p2[i] + 2.0 * p3[i] + p4[i])
             alpha = p4[5]
@@ -303,7 +303,7 @@ class PointMassPlant:
                        v * sin_g, -n_sys * phi)
         return derivatives, (drive_mw, p_gt, motor, p_gen, shortfall, alpha)
 
-    def with_state(self, state: PlantState) -> "PointMassPlant":
+    def with_state(self, state: PlantState) -> PointMassPlant:
         """Continue from a given state, e.g. to fly the second half of a mission."""
         self.state = replace(state)
         return self

@@ -91,6 +91,6 @@ class PredictionModelPlant:
             excursion_steps=st.excursion_steps + (excursion != 0))
         return self.state
 
-    def with_state(self, state: PlantState) -> "PredictionModelPlant":
+    def with_state(self, state: PlantState) -> PredictionModelPlant:
         self.state = replace(state)
         return self

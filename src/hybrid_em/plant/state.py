@@ -46,8 +46,8 @@ class PlantState:
     """Steps flown so far that left a bound of the controller."""
 
     @classmethod
-    def at_take_off(cls, mission: "Mission", airspeed_m_s: float, flight_path_angle_rad: float,
-                    altitude_m: float) -> "PlantState":
+    def at_take_off(cls, mission: Mission, airspeed_m_s: float, flight_path_angle_rad: float,
+                    altitude_m: float) -> PlantState:
         """Step 0 of a mission: take-off mass, full fuel, initial battery energy."""
         s = mission.scenario
         return cls(step=0, time_s=0.0, mass_kg=s.aircraft.initial_mass_kg,
@@ -77,6 +77,6 @@ class Plant(Protocol):
         """Fly one step holding ``setpoint`` (None: no battery power); the measured state."""
         ...
 
-    def with_state(self, state: PlantState) -> "Plant":
+    def with_state(self, state: PlantState) -> Plant:
         """Continue from a given true state (e.g. to fly the second half of a mission)."""
         ...

@@ -354,7 +354,7 @@ def grid_cases(doc: Mapping[str, Any]) -> list[Case]:
     cases = []
     for combo in itertools.product(*(vals for _, vals in axes)):
         spec: dict[str, Any] = {"params": doc.get("params", "paper"), "set": {}, "label": {}}
-        for (name, _), value in zip(axes, combo):
+        for (name, _), value in zip(axes, combo, strict=True):
             if name.startswith("set:"):
                 spec["set"][name[4:]] = value
                 spec["label"][name[4:]] = value

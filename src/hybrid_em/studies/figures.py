@@ -81,7 +81,7 @@ def convergence(rows: Rows, x: str, xlabel: str, title: str, reference: Rows = (
     panels = (("rel_error", "|fuel - optimum| / optimum"), ("iterations", "iterations"),
               ("solve_time_s", "solve time (s)"))
     xs_all = [v for v in _floats(rows, x) if v == v]
-    for ax, (key, label) in zip(axes, panels):
+    for ax, (key, label) in zip(axes, panels, strict=True):
         for (solver,), part in groups(rows, "solver").items():
             ax.plot(_floats(part, x), _floats(part, key), marker="o",
                     ls=SOLVER_STYLE.get(solver, "-"), label=solver)
@@ -166,7 +166,7 @@ def grid_figure(rows: Rows, x: str, title: str) -> Figure:
         "key", "architecture", "strategy", "delta", "mode", x) and k not in _OUTCOME_KEYS]
     by = [*others, *extra]
     for combo, part in groups(rows, *by).items():
-        label = ", ".join(f"{k}={v}" for k, v in zip(by, combo)) or "fuel"
+        label = ", ".join(f"{k}={v}" for k, v in zip(by, combo, strict=True)) or "fuel"
         ax.plot(_floats(part, x), _floats(part, "fuel_kg"), marker="o", label=label)
     ax.set(xlabel=x, ylabel="fuel burnt (kg)", title=title)
     ax.grid(alpha=0.3)

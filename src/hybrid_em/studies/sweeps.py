@@ -137,7 +137,7 @@ def _series_rows(cases: Sequence[Case], report: CampaignReport,
 
 def _fit_slope(x: Sequence[float], y: Sequence[float]) -> float | None:
     """Least-squares slope of log y on log x (None with fewer than two usable points)."""
-    pts = [(math.log(a), math.log(b)) for a, b in zip(x, y)
+    pts = [(math.log(a), math.log(b)) for a, b in zip(x, y, strict=True)
            if a is not None and b is not None and a > 0 and b > 0]
     if len({p[0] for p in pts}) < 2:
         return None
@@ -422,7 +422,7 @@ def _robust_assemble(name: str, legend: str, title: str
 
         rows = _series_rows(cases, report, lambda c: dict(c.spec["label"]))
         per = []
-        for a, o in zip(cases[::2], cases[1::2]):
+        for a, o in zip(cases[::2], cases[1::2], strict=True):
             ra, ro = _result(report, a), _result(report, o)
             if ra is None or ro is None:
                 continue
@@ -467,7 +467,7 @@ def _mc_assemble(cases: list[Case], report: CampaignReport, opts: StudyOptions
 
     rows: Rows = []
     pointwise: list[float] = []
-    for nlp, admm in zip(cases[::2], cases[1::2]):
+    for nlp, admm in zip(cases[::2], cases[1::2], strict=True):
         rn, ra = _result(report, nlp), _result(report, admm)
         if rn is None or ra is None:
             continue
