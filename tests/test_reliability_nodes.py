@@ -159,3 +159,16 @@ def test_states_carry_their_flight_and_scenario(ros_context, ros_executor) -> No
                                        "scenario_fingerprint", "demand_shortfall"])
 def test_aircraft_state_has_the_reliability_fields(attribute: str) -> None:
     assert hasattr(AircraftState(), attribute)
+
+
+def test_a_bag_path_that_cannot_be_made_is_one_line_and_exit_2(tmp_path: Path) -> None:
+    """Finding 8: the recorder's bag_path under a file gave a traceback."""
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    exe = _executable("hybrid_em_node", "recorder")
+    proc = subprocess.run([str(exe), "--ros-args", "-p", f"bag_path:={blocker / 'bag'}"],
+                          capture_output=True, text=True, timeout=60, check=False)
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert proc.returncode == 2, proc.stderr
+    assert len(lines) == 1 and "Traceback" not in proc.stderr
+    assert "bag_path=" in lines[0] and "cannot be created" in lines[0], lines[0]

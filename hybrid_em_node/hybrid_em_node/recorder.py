@@ -169,10 +169,15 @@ class RecorderNode(Node):
         self.typestore = jazzy_typestore()
         if self.config.bag_path.exists():
             raise ValueError(f"bag_path={str(self.config.bag_path)!r}: exists already")
-        self.config.bag_path.parent.mkdir(parents=True, exist_ok=True)
-        self.writer = Writer(self.config.bag_path, version=9, storage_plugin=StoragePlugin.MCAP)
-        self.writer.open()
-        write_metadata(self.writer)
+        try:
+            self.config.bag_path.parent.mkdir(parents=True, exist_ok=True)
+            self.writer = Writer(self.config.bag_path, version=9,
+                                 storage_plugin=StoragePlugin.MCAP)
+            self.writer.open()
+            write_metadata(self.writer)
+        except OSError as exc:
+            raise ValueError(f"bag_path={str(self.config.bag_path)!r}: cannot be created "
+                             f"({exc.strerror or exc})") from None
         self.counts: dict[str, int] = {}
         self._metadata_total = 0
         """Messages counted in metadata.yaml as last written."""
