@@ -37,7 +37,7 @@ def _lines(ax) -> list:  # noqa: ANN001 - a matplotlib Axes
 def test_every_study_writes_its_table_summary_and_figure(outputs: dict) -> None:
     assert set(outputs) == {"beta0", "beta1", "resistance", "saturation-windmilling", "tolerance",
                             "penalty-interval", "horizon", "battery-mass", "altitude",
-                            "airspeed", "monte-carlo", "battery-sizing"}
+                            "airspeed", "monte-carlo", "battery-sizing", "disturbed-flights"}
     for name, out in outputs.items():
         assert out.report.failed == 0, (name, out.summary.get("failures"))
         assert out.rows, name
@@ -61,7 +61,7 @@ def test_profile_figures_plot_the_table(outputs: dict, name: str, key: str) -> N
     values = list(dict.fromkeys(r[key] for r in out.rows))
     lines = _lines(ax)
     assert len(lines) == len(values) >= 2
-    for line, value in zip(lines, values):
+    for line, value in zip(lines, values, strict=True):
         np.testing.assert_array_equal(line.get_xdata(),
                                       _column(out.rows, "time_s", **{key: value}))
         np.testing.assert_array_equal(
@@ -106,7 +106,7 @@ def test_convergence_figures_plot_the_table(outputs: dict, name: str, x: str) ->
     assert solvers == ["admm", "oracle"]
     for ax, key in ((accuracy, "rel_error"), (iterations, "iterations"),
                     (times, "solve_time_s")):
-        for line, solver in zip(_lines(ax), solvers):
+        for line, solver in zip(_lines(ax), solvers, strict=True):
             np.testing.assert_array_equal(line.get_xdata(), _column(out.rows, x, solver=solver))
             np.testing.assert_array_equal(line.get_ydata(), _column(out.rows, key, solver=solver))
     exps = out.summary["exponents_vs_eps_rel" if name == "tolerance" else "exponents_vs_N"]
@@ -133,7 +133,7 @@ def test_admm_matches_the_oracle_and_the_figure_plots_both(outputs: dict, name: 
     (ax,) = out.figure.axes
     pairs = list(dict.fromkeys((r[key], r["solver"]) for r in out.rows))
     assert len(_lines(ax)) == len(pairs) == 4
-    for line, (value, solver) in zip(_lines(ax), pairs):
+    for line, (value, solver) in zip(_lines(ax), pairs, strict=True):
         assert line.get_linestyle() == ("-" if solver == "admm" else "--")
         np.testing.assert_array_equal(
             line.get_ydata(), _column(out.rows, "battery_power_mw", **{key: value,
@@ -174,7 +174,7 @@ def test_battery_sizing_moves_the_aircraft_mass_and_plots_the_table(outputs: dic
     assert _lines(top)[2].get_ydata().tolist() == [conv, conv]
     series = _column(out.rows, "fuel_kg", architecture="series")
     parallel = _column(out.rows, "fuel_kg", architecture="parallel")
-    assert all(s > p for s, p in zip(series, parallel))
+    assert all(s > p for s, p in zip(series, parallel, strict=True))
 
 
 def test_break_even_mass_interpolates_the_last_crossing() -> None:
@@ -219,3 +219,22 @@ def test_groups_keep_first_seen_order() -> None:
     rows = [{"a": 2, "v": 1}, {"a": 1, "v": 2}, {"a": 2, "v": 3}]
     assert list(figures.groups(rows, "a")) == [(2,), (1,)]
     assert [r["v"] for r in figures.groups(rows, "a")[(2,)]] == [1, 3]
+
+
+def test_disturbed_flights_keep_the_energy_bound_and_plot_the_table(outputs: dict) -> None:
+    """Mismatched (drag, fuel map), noisy point-mass flights planned with the energy reserve:
+    the plant's true energy never goes below E_low; the figure plots the table."""
+    out = outputs["disturbed-flights"]
+    s = out.summary
+    assert s["flights"] == len(out.rows) == 4 and s["failed"] == 0
+    assert s["violations"] == 0 and s["worst_energy_above_low_mj"] >= 0.0
+    assert all(abs(r["drag_error"]) <= 0.1 and abs(r["fuel_map_error"]) <= 0.1 for r in out.rows)
+    # Different disturbances burn different fuel than the undisturbed flight.
+    assert len({round(r["fuel_penalty_pct"], 6) for r in out.rows}) == 4
+    assert s["fuel_penalty_pct_max"] == pytest.approx(max(r["fuel_penalty_pct"]
+                                                          for r in out.rows))
+    scatter, margins = out.figure.axes[0], out.figure.axes[1]
+    assert np.allclose(scatter.collections[0].get_offsets()[:, 1],
+                       [r["fuel_penalty_pct"] for r in out.rows])
+    assert np.allclose(margins.lines[0].get_ydata(),
+                       [r["min_energy_above_low_mj"] for r in out.rows])

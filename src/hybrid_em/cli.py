@@ -246,7 +246,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
                        f"({', '.join(PARAMETER_SETS)}) nor a YAML file")
     options = StudyOptions(params=args.params, architecture=args.architecture,
                            quick=args.quick, closed_loop=args.closed_loop,
-                           instances=args.instances, seed=args.seed,
+                           instances=args.instances, seed=args.seed, flights=args.flights,
                            windmilling_efficiency=args.windmilling_efficiency)
     try:
         out = run_study(args.name, args.out, options, _campaign_settings(args))
@@ -277,6 +277,19 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     figures.save(figures.grid_figure(rows, x, f"campaign {name}"), paths["figure"])
     print(_campaign_line(name, report, paths))
     return EXIT_UNSOLVED if report.failed else EXIT_OK
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    """The figures and pages of recorded or offline flights (studies.report)."""
+    from .studies.report import ReportError, format_report, make_report
+
+    try:
+        report = make_report(args.runs, args.out, params=args.params,
+                             architecture=args.architecture)
+    except ReportError as exc:
+        raise CliError(str(exc)) from None
+    print(format_report(report))
+    return EXIT_OK
 
 
 def _write_text(path: str, text: str) -> None:
@@ -424,6 +437,25 @@ def build_parser() -> argparse.ArgumentParser:
     repair.add_argument("bag", metavar="BAG", help="the bag directory")
     repair.set_defaults(func=_cmd_bag_repair)
 
+    report = sub.add_parser(
+        "report", help="figures (PNG) and a page (report.md, report.html) of flights: power "
+                       "split, battery and fuel, solver per step, margins; several runs: the "
+                       "strategy comparison",
+        description="RUN: a 'make flight' run directory (runs/NAME, runs/latest), a rosbag2 "
+                    "bag of the hybrid-em topics, or the .csv/.json of 'hybrid-em simulate -o'. "
+                    "Nothing is opened: the pages are files (the HTML one with the figures "
+                    "inlined).")
+    report.add_argument("runs", nargs="+", metavar="RUN_OR_BAG")
+    report.add_argument("--out", metavar="DIR",
+                        help="output directory (default: the first run's report/: "
+                             "runs/NAME/report, or beside the bag or the CSV)")
+    report.add_argument("--params",
+                        help="parameter set or YAML of runs without summary.json (bags, CSVs; "
+                             "default paper)")
+    report.add_argument("--architecture", choices=("parallel", "series"),
+                        help="architecture, for data that does not say (default: the data's)")
+    report.set_defaults(func=_cmd_report)
+
     from .studies.sweeps import STUDIES
 
     def executor_options(p: argparse.ArgumentParser) -> None:
@@ -456,8 +488,10 @@ def build_parser() -> argparse.ArgumentParser:
                             "saturation-windmilling, battery-sizing)")
     study.add_argument("--instances", type=_positive_int, metavar="K",
                        help="monte-carlo instances (default 100, --quick 3)")
+    study.add_argument("--flights", type=_positive_int, metavar="N",
+                       help="disturbed-flights flights (default 1000, --quick 4)")
     study.add_argument("--seed", type=_nonnegative_int, default=0,
-                       help="monte-carlo seed (default 0)")
+                       help="seed of monte-carlo and disturbed-flights (default 0)")
     study.add_argument("--windmilling-efficiency", type=float, default=0.5, metavar="ETA",
                        help="eta_w of saturation-windmilling (default 0.5, the authors' code)")
     study.set_defaults(func=_cmd_study)

@@ -42,7 +42,8 @@ from ..mission import Mission
 from ..powertrain import QuadraticMap
 from ..profile import FlightProfile
 from ..setpoint import Setpoint
-from .inputs import StepInputs, step_inputs
+from .inputs import StepInputs, physical_energy, step_inputs
+from .limits import LIMIT_GAS_TURBINE_MAX, LIMIT_MOTOR_RATING, excursions
 from .settings import PlantSettings
 from .state import PlantState
 
@@ -119,6 +120,9 @@ class PointMassPlant:
         self._gen = _coefficients(prog.generator_map)
         self._gt_bounds = (float(prog.gas_turbine_power_bounds_mw[0]),
                            float(prog.gas_turbine_power_bounds_mw[1]))
+        self._motor_up = float(prog.motor_power_bounds_mw[1])
+        self._motor_saturated = False
+        """Whether the series drive motor was held at its rating during the current step."""
         self.reset()
 
     # ------------------------------------------------------------------ interface
@@ -150,7 +154,8 @@ class PointMassPlant:
         if st.final:
             raise RuntimeError("the mission is over: no step left to fly")
         k = st.step
-        inputs = step_inputs(self.mission.program, k, setpoint)
+        inputs = step_inputs(self.mission, st, setpoint)
+        self._motor_saturated = False
         delta = self.mission.delta
         n_sub = self.n_substeps
         dt = delta / n_sub
@@ -158,7 +163,7 @@ class PointMassPlant:
         ref = self.guidance.sample(t0 + 0.5 * dt * np.arange(2 * n_sub + 1))
         refs = list(zip(ref.airspeed_m_s.tolist(), ref.airspeed_rate_m_s2.tolist(),
                         ref.flight_path_angle_rad.tolist(),
-                        ref.flight_path_angle_rate_rad_s.tolist()))
+                        ref.flight_path_angle_rate_rad_s.tolist(), strict=True))
         x: tuple[float, ...] = (st.airspeed_m_s, st.flight_path_angle_rad, st.altitude_m,
                                 st.mass_kg)
         # Integrals over the step of: drive, gas turbine, motor, generator power, shortfall.
@@ -169,14 +174,14 @@ class PointMassPlant:
         for j in range(n_sub):
             r0, r1, r2 = refs[2 * j], refs[2 * j + 1], refs[2 * j + 2]
             d1, p1 = rhs(x, r0, inputs)
-            xa = tuple(xi + 0.5 * dt * di for xi, di in zip(x, d1))
+            xa = tuple(xi + 0.5 * dt * di for xi, di in zip(x, d1, strict=True))
             d2, p2 = rhs(xa, r1, inputs)
-            xb = tuple(xi + 0.5 * dt * di for xi, di in zip(x, d2))
+            xb = tuple(xi + 0.5 * dt * di for xi, di in zip(x, d2, strict=True))
             d3, p3 = rhs(xb, r1, inputs)
-            xc = tuple(xi + dt * di for xi, di in zip(x, d3))
+            xc = tuple(xi + dt * di for xi, di in zip(x, d3, strict=True))
             d4, p4 = rhs(xc, r2, inputs)
             x = tuple(xi + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d)
-                      for xi, a, b, c, d in zip(x, d1, d2, d3, d4))
+                      for xi, a, b, c, d in zip(x, d1, d2, d3, d4, strict=True))
             for i in range(5):
                 acc[i] += dt / 6.0 * (p1[i] + 2.0 * p2[i] + 2.0 * p3[i] + p4[i])
             alpha = p4[5]
@@ -190,16 +195,26 @@ class PointMassPlant:
         burnt = st.mass_kg - m
         nxt = k + 1
         n_sys = self.mission.scenario.aircraft.n_systems
+        energy = physical_energy(self.mission, st.energy_mj - delta * inputs.battery_power_mw)
+        shortfall = acc[4] / delta
+        limits = inputs.limits | (LIMIT_GAS_TURBINE_MAX if shortfall > 0.0 else 0) \
+            | (LIMIT_MOTOR_RATING if self._motor_saturated else 0)
+        motor = inputs.motor_power_mw if self._parallel else acc[2] / delta
+        excursion = excursions(self.mission, st.mass_kg, k, energy, inputs.battery_power_mw,
+                               motor, shortfall)
         self.state = PlantState(
             step=nxt, time_s=nxt * delta, mass_kg=m, fuel_mass_kg=st.fuel_mass_kg - burnt,
-            energy_mj=st.energy_mj - delta * inputs.battery_power_mw, airspeed_m_s=v,
+            energy_mj=energy, airspeed_m_s=v,
             flight_path_angle_rad=gamma, altitude_m=h,
             drive_power_mw=acc[0] / delta, gas_turbine_power_mw=acc[1] / delta,
             motor_power_mw=acc[2] / delta, generator_power_mw=acc[3] / delta,
             battery_power_mw=inputs.battery_power_mw,
             battery_output_power_mw=inputs.battery_output_power_mw,
             fuel_rate_kg_s=burnt / (n_sys * delta), final=nxt >= self.mission.n_steps,
-            demand_shortfall_mw=acc[4] / delta)
+            demand_shortfall_mw=shortfall, battery_deficit_mw=inputs.battery_deficit_mw,
+            limits=limits, excursions=excursion,
+            limited_steps=st.limited_steps + (limits != 0),
+            excursion_steps=st.excursion_steps + (excursion != 0))
         return self.state
 
     # ------------------------------------------------------------------ physics
@@ -226,11 +241,15 @@ class PointMassPlant:
             p_gen = 0.0
         else:
             k0, k1, k2 = inp.motor_coefficients
-            p_gen = k0 + (k1 + k2 * demand) * demand - pc
+            # The drive motor delivers at most its rating; the rest is a deficit.
+            motor = min(demand, self._motor_up)
+            if motor < demand:
+                self._motor_saturated = True
+            p_gen = k0 + (k1 + k2 * motor) * motor - pc
             p_gt = _monotone(self._gen, p_gen)
-            shortfall = max(p_gt - gt_up, 0.0)
-            motor = demand
-            if shortfall > 0.0:
+            shortfall = max(p_gt - gt_up, 0.0) + demand - motor
+            deficit = demand - motor
+            if p_gt > gt_up:
                 # The generator at the gas turbine's maximum, the motor at what that feeds it.
                 p_gen = _inverse(self._gen, gt_up)
                 motor = _inverse(inp.motor_coefficients, p_gen + pc)
@@ -284,7 +303,7 @@ class PointMassPlant:
                        v * sin_g, -n_sys * phi)
         return derivatives, (drive_mw, p_gt, motor, p_gen, shortfall, alpha)
 
-    def with_state(self, state: PlantState) -> "PointMassPlant":
+    def with_state(self, state: PlantState) -> PointMassPlant:
         """Continue from a given state, e.g. to fly the second half of a mission."""
         self.state = replace(state)
         return self

@@ -33,10 +33,21 @@ class PlantState:
     final: bool = False
     demand_shortfall_mw: float = 0.0
     """Drive power the gas turbine could not supply over the previous step (saturation)."""
+    battery_deficit_mw: float = 0.0
+    """Battery output power asked for over the previous step but not delivered, the physical
+    limits holding it back (< 0: a charge not absorbed); see :mod:`.limits`."""
+    limits: int = 0
+    """LIMIT_* bits (:mod:`.limits`): the physical limits that acted over the previous step."""
+    excursions: int = 0
+    """EXCURSION_* bits (:mod:`.limits`): the controller's bounds left over the previous step."""
+    limited_steps: int = 0
+    """Steps flown so far on which a physical limit acted."""
+    excursion_steps: int = 0
+    """Steps flown so far that left a bound of the controller."""
 
     @classmethod
-    def at_take_off(cls, mission: "Mission", airspeed_m_s: float, flight_path_angle_rad: float,
-                    altitude_m: float) -> "PlantState":
+    def at_take_off(cls, mission: Mission, airspeed_m_s: float, flight_path_angle_rad: float,
+                    altitude_m: float) -> PlantState:
         """Step 0 of a mission: take-off mass, full fuel, initial battery energy."""
         s = mission.scenario
         return cls(step=0, time_s=0.0, mass_kg=s.aircraft.initial_mass_kg,
@@ -66,6 +77,6 @@ class Plant(Protocol):
         """Fly one step holding ``setpoint`` (None: no battery power); the measured state."""
         ...
 
-    def with_state(self, state: PlantState) -> "Plant":
+    def with_state(self, state: PlantState) -> Plant:
         """Continue from a given true state (e.g. to fly the second half of a mission)."""
         ...
