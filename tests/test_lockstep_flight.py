@@ -7,6 +7,8 @@ state must keep the battery energy within [E_low, E_up] and every applied power 
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 from ros_helpers import import_or_skip, spin_until
 
@@ -68,7 +70,7 @@ def test_lockstep_flight_matches_offline_closed_loop(ros_context, ros_executor,
     pt = scenario.powertrain
     for s in states:
         assert lo - 1e-6 <= s.energy_mj <= up + 1e-6, s
-    for prev, nxt in zip(states, states[1:]):
+    for prev, nxt in itertools.pairwise(states):
         b = mission.program_at(prev.step, prev.mass_kg, prev.energy_mj).bounds
         assert b.battery_power_low_mw[0] - TOL_MW <= nxt.battery_power_mw \
             <= b.battery_power_up_mw[0] + TOL_MW, (prev.step, nxt.battery_power_mw)

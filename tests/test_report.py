@@ -89,7 +89,10 @@ def _write_bag(bag: Path, result: ClosedLoopResult, skip_states: tuple[int, ...]
                      generator_power=applied("generator_power_mw"),
                      battery_power=applied("battery_power_mw"),
                      fuel_rate=0.0 if prev is None else prev.fuel_rate_kg_s / n_sys,
-                     architecture=arch, n_systems=n_sys, final=k == len(steps))
+                     architecture=arch, n_systems=n_sys, final=k == len(steps),
+                     battery_deficit=0.0, limits=0, excursions=0, limited_steps=0,
+                     excursion_steps=0, demand_shortfall=0.0, flight_id=1,
+                     scenario_fingerprint=0)
 
     def write(t: str, ns: int, msg: Any) -> None:
         writer.write(conns[t], ns, store.serialize_cdr(msg, t))
@@ -112,7 +115,8 @@ def _write_bag(bag: Path, result: ClosedLoopResult, skip_states: tuple[int, ...]
             generator_power=s.generator_power_mw * 1e6 + off,
             battery_output_power=s.battery_output_power_mw * 1e6 + off,
             fuel_rate=0.0, fuel_rate_plan=np.zeros(1), battery_power_plan=np.zeros(1),
-            mass_plan=np.zeros(1), battery_energy_plan=np.zeros(1), sample_interval=DELTA))
+            mass_plan=np.zeros(1), battery_energy_plan=np.zeros(1), sample_interval=DELTA,
+            scenario_fingerprint=0, flight_id=1))
         fb = k == FALLBACK_STEP
         write(DIAGNOSTICS_TYPE, k * ns + 2000, Diag(
             header=header(k * DELTA), step=k, solver="admm", status=2 if fb else 0,

@@ -14,8 +14,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PYTHON_TREES = ["src", "tests", "hybrid_em_node", "plant_sim", "studies"]
-RUFF_RULES = ("E", "F", "W", "I")
-"""pycodestyle, pyflakes, import sorting. Next: B, UP, SIM (bugbear, pyupgrade, simplify)."""
+RUFF_RULES = ("E", "F", "W", "I", "B", "UP", "SIM")
+"""pycodestyle, pyflakes, import sorting, bugbear, pyupgrade, simplify."""
 
 
 def _target_version() -> str:
