@@ -45,7 +45,7 @@ from ..setpoint import Setpoint
 from .inputs import StepInputs, physical_energy, step_inputs
 from .limits import LIMIT_GAS_TURBINE_MAX, LIMIT_MOTOR_RATING, excursions
 from .settings import PlantSettings
-from .state import PlantState
+from .state import NoiseFree, PlantState
 
 W_PER_MW = 1e6
 
@@ -91,7 +91,7 @@ class GuidanceReference:
         return GuidanceSample(v, dv, self._h(tc), gamma, gamma_rate)
 
 
-class PointMassPlant:
+class PointMassPlant(NoiseFree):
     """Flies a mission with the continuous point-mass dynamics (see the module docstring).
 
     Same interface as :class:`hybrid_em.plant.PredictionModelPlant` (noise-free: ``true_state``
@@ -126,11 +126,6 @@ class PointMassPlant:
         self.reset()
 
     # ------------------------------------------------------------------ interface
-
-    @property
-    def true_state(self) -> PlantState:
-        """The state itself: this plant has no sensor noise."""
-        return self.state
 
     def reset(self) -> PlantState:
         g0 = self.guidance.sample(np.array([0.0]))

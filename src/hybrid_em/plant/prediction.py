@@ -14,20 +14,15 @@ from ..mission import Mission
 from ..setpoint import Setpoint
 from .inputs import physical_energy, step_inputs
 from .limits import LIMIT_GAS_TURBINE_MAX, LIMIT_MOTOR_RATING, excursions
-from .state import PlantState
+from .state import NoiseFree, PlantState
 
 
-class PredictionModelPlant:
+class PredictionModelPlant(NoiseFree):
     """Steps the mission with the prediction model's physics (see the module docstring)."""
 
     def __init__(self, mission: Mission) -> None:
         self.mission = mission
         self.reset()
-
-    @property
-    def true_state(self) -> PlantState:
-        """The state itself: this plant has no sensor noise."""
-        return self.state
 
     def reset(self) -> PlantState:
         prof = self.mission.profile

@@ -80,3 +80,13 @@ class Plant(Protocol):
     def with_state(self, state: PlantState) -> Plant:
         """Continue from a given true state (e.g. to fly the second half of a mission)."""
         ...
+
+
+class NoiseFree:
+    """For a plant without sensor noise: what it measures is its true state."""
+
+    state: PlantState
+
+    @property
+    def true_state(self) -> PlantState:
+        return self.state
