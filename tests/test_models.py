@@ -160,3 +160,20 @@ def _paper(architecture: str) -> Scenario:
     from hybrid_em.params import load_scenario
 
     return load_scenario("paper", architecture=architecture)
+
+
+def test_a_one_step_window_has_the_steps_own_bounds() -> None:
+    """tail(k, ..., stop=k + 1), what the plant checks its excursions against every step, has
+    the first-step bounds of the whole tail (each step's bounds are its own)."""
+    import dataclasses
+
+    for architecture in ("parallel", "series"):
+        s = _paper(architecture)
+        s = s.replace(options=dataclasses.replace(s.options, windmilling=True))
+        program = Mission(s).program
+        for k in range(program.horizon):
+            whole = program.tail(k, 40_000.0, 400.0).bounds
+            window = program.tail(k, 40_000.0, 400.0, stop=k + 1)
+            assert window.horizon == 1
+            assert window.bounds.battery_power_low_mw[0] == whole.battery_power_low_mw[0]
+            assert window.bounds.battery_power_up_mw[0] == whole.battery_power_up_mw[0]

@@ -443,10 +443,12 @@ class HorizonProgram:
                 "motor_power_mw": drive, "gas_turbine_power_mw": self.generator_map(p_gen),
                 "generator_power_mw": p_gen, "electrical_power_mw": p_el}
 
-    def tail(self, k: int, initial_mass_kg: float, initial_energy_mj: float) -> HorizonProgram:
-        """The program from step k on, with a new initial state (shrinking horizon)."""
+    def tail(self, k: int, initial_mass_kg: float, initial_energy_mj: float,
+             stop: int | None = None) -> HorizonProgram:
+        """The program from step k on (up to ``stop``, exclusive: a window), with a new initial
+        state (shrinking horizon)."""
         def cut(x: np.ndarray | float) -> np.ndarray | float:
-            return np.asarray(x)[k:] if np.ndim(x) else x
+            return np.asarray(x)[k:stop] if np.ndim(x) else x
 
         motor = QuadraticMap(cut(self.motor_map.c0), cut(self.motor_map.c1),
                              cut(self.motor_map.c2))
@@ -455,7 +457,7 @@ class HorizonProgram:
         # The parent passed every rule that does not depend on the state (a slice of valid
         # arrays is valid): only the state's rules are checked again, which makes a
         # shrinking-horizon step several times cheaper than a full validation.
-        changes = {"drive": self.drive[k:], "motor_map": motor,
+        changes = {"drive": self.drive[k:stop], "motor_map": motor,
                    "initial_mass_kg": float(initial_mass_kg),
                    "initial_energy_mj": float(initial_energy_mj),
                    "step_offset": self.step_offset + k}

@@ -9,6 +9,8 @@ the same values as here, and counted per flight in :class:`.state.PlantState`
 
 from __future__ import annotations
 
+from typing import Any
+
 from ..mission import Mission
 from ..program import ProgramError
 
@@ -69,12 +71,21 @@ def excursions(mission: Mission, start_mass_kg: float, step: int, energy_after_m
 
 def battery_power_bounds_mw(mission: Mission, step: int, mass_kg: float) -> tuple[float, float]:
     """The controller's bounds on P_b at ``step`` from ``mass_kg`` (those of the program it
-    solves there); the whole mission's where that program cannot be built (an odd mass)."""
+    solves there: each step's bounds are its own, so a one-step window gives them in O(1) on
+    the plant's every step); the whole mission's where that window cannot be built."""
     program = mission.program
     lo_e = mission.scenario.battery.energy_bounds_mj[0]
     try:
-        b = program.tail(step, mass_kg, lo_e).bounds
+        b = program.tail(step, mass_kg, lo_e, stop=step + 1).bounds
         return float(b.battery_power_low_mw[0]), float(b.battery_power_up_mw[0])
     except (ProgramError, ValueError):
         b = program.bounds
         return float(b.battery_power_low_mw[step]), float(b.battery_power_up_mw[step])
+
+
+def counted(previous: Any, deficit_mw: float, limits: int, excursion: int) -> dict[str, Any]:
+    """The limit and excursion fields of a new PlantState: this step's bits and deficit, the
+    running counts carried on from the ``previous`` state."""
+    return {"battery_deficit_mw": deficit_mw, "limits": limits, "excursions": excursion,
+            "limited_steps": previous.limited_steps + (limits != 0),
+            "excursion_steps": previous.excursion_steps + (excursion != 0)}

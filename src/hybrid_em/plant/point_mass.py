@@ -43,7 +43,7 @@ from ..powertrain import QuadraticMap
 from ..profile import FlightProfile
 from ..setpoint import Setpoint
 from .inputs import StepInputs, physical_energy, step_inputs
-from .limits import LIMIT_GAS_TURBINE_MAX, LIMIT_MOTOR_RATING, excursions
+from .limits import LIMIT_GAS_TURBINE_MAX, LIMIT_MOTOR_RATING, counted, excursions
 from .settings import PlantSettings
 from .state import NoiseFree, PlantState
 
@@ -206,10 +206,8 @@ class PointMassPlant(NoiseFree):
             battery_power_mw=inputs.battery_power_mw,
             battery_output_power_mw=inputs.battery_output_power_mw,
             fuel_rate_kg_s=burnt / (n_sys * delta), final=nxt >= self.mission.n_steps,
-            demand_shortfall_mw=shortfall, battery_deficit_mw=inputs.battery_deficit_mw,
-            limits=limits, excursions=excursion,
-            limited_steps=st.limited_steps + (limits != 0),
-            excursion_steps=st.excursion_steps + (excursion != 0))
+            demand_shortfall_mw=shortfall,
+            **counted(st, inputs.battery_deficit_mw, limits, excursion))
         return self.state
 
     # ------------------------------------------------------------------ physics

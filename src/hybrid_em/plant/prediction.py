@@ -13,7 +13,7 @@ from dataclasses import replace
 from ..mission import Mission
 from ..setpoint import Setpoint
 from .inputs import physical_energy, step_inputs
-from .limits import LIMIT_GAS_TURBINE_MAX, LIMIT_MOTOR_RATING, excursions
+from .limits import LIMIT_GAS_TURBINE_MAX, LIMIT_MOTOR_RATING, counted, excursions
 from .state import NoiseFree, PlantState
 
 
@@ -80,10 +80,8 @@ class PredictionModelPlant(NoiseFree):
             drive_power_mw=drive, gas_turbine_power_mw=p_gt, motor_power_mw=motor_power,
             generator_power_mw=p_gen, battery_power_mw=pb, battery_output_power_mw=pc,
             fuel_rate_kg_s=phi, final=nxt >= self.mission.n_steps,
-            demand_shortfall_mw=shortfall, battery_deficit_mw=inputs.battery_deficit_mw,
-            limits=limits, excursions=excursion,
-            limited_steps=st.limited_steps + (limits != 0),
-            excursion_steps=st.excursion_steps + (excursion != 0))
+            demand_shortfall_mw=shortfall,
+            **counted(st, inputs.battery_deficit_mw, limits, excursion))
         return self.state
 
     def with_state(self, state: PlantState) -> PredictionModelPlant:
