@@ -216,6 +216,32 @@ def test_params_file_applied(ros_context, tmp_path) -> None:
         node.destroy_node()
 
 
+def test_time_budget_too_short_flags_the_plan(ros_context, ros_executor) -> None:
+    """A budget too short to converge: the best feasible plan so far (or the safe default),
+    status TIME_LIMIT on both diagnostics topics, a finite setpoint published; 0: none."""
+    node, plant = _setup(ros_context, ros_executor, time_budget=1e-6, architecture="series")
+    assert node.session.mpc.settings.time_budget_s == 1e-6
+    mission = Mission(load_scenario("paper", architecture="series", sample_interval_s=DELTA))
+    plant.send(PredictionModelPlant(mission).reset(), "series")
+    assert spin_until(ros_executor, lambda: plant.setpoints and plant.arrays, 20.0)
+    sp, diag = plant.setpoints[0], plant.diagnostics[0]
+    assert diag.status == SolverDiagnostics.STATUS_TIME_LIMIT, diag.message
+    assert diag.source in (SolverDiagnostics.SOURCE_SOLVER, SolverDiagnostics.SOURCE_IDLE)
+    if diag.source == SolverDiagnostics.SOURCE_SOLVER:
+        assert 0 < diag.lower_bound < diag.predicted_fuel and diag.duality_gap > 0
+    assert math.isfinite(sp.battery_power) and math.isfinite(sp.fuel_rate)
+    (status,) = plant.arrays[0].status
+    assert status.level == DiagnosticStatus.WARN
+    assert {kv.key: kv.value for kv in status.values}["status"] == "time_limit"
+    off = EnergyManagerNode(context=ros_context, parameter_overrides=[
+        Parameter("sample_interval", value=DELTA), Parameter("autostart", value=True),
+        Parameter("time_budget", value=0.0)])
+    try:
+        assert off.session.mpc.settings.time_budget_s is None
+    finally:
+        off.destroy_node()
+
+
 def test_solver_config_file_is_the_default_and_parameters_override_it(ros_context,
                                                                         tmp_path) -> None:
     own = tmp_path / "solver.yaml"

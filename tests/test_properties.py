@@ -166,8 +166,11 @@ def test_scenarios_build_or_are_rejected_by_key(data: Any) -> None:
         scenario = from_mapping(Scenario, data)
         program = Mission(scenario).program
     except (ConfigError, ProgramError) as exc:
+        # A scenario the models accept can still give an unflyable program (say, more drag than
+        # the powertrain can carry): the program's own check names its field then.
+        keys = SCENARIO_KEYS | PROBLEM_KEYS if isinstance(exc, ProgramError) else SCENARIO_KEYS
         message = str(exc)
-        assert "\n" not in message and _names_a_key(message, SCENARIO_KEYS), message
+        assert "\n" not in message and _names_a_key(message, keys), message
         return
     assert program.horizon >= 1
     assert math.isfinite(program.initial_mass_kg) and math.isfinite(program.initial_energy_mj)

@@ -249,8 +249,8 @@ def test_non_finite_plan_is_never_published(mission: Mission, monkeypatch) -> No
     mpc = ShrinkingHorizonMPC(mission)
     solve = mpc._solve
 
-    def poisoned(program, k):  # noqa: ANN001, ANN202
-        good = solve(program, k)
+    def poisoned(program, k, deadline):  # noqa: ANN001, ANN202
+        good = solve(program, k, deadline)
         return dataclasses.replace(good, fuel_rate_kg_s=np.full(good.horizon, math.nan),
                                    gas_turbine_power_mw=np.full(good.horizon, math.inf))
 

@@ -8,6 +8,7 @@ uint8 STATUS_MAX_ITERATIONS=2   # iteration limit reached before convergence
 uint8 STATUS_INFEASIBLE=3       # no feasible plan, or the plan breaks a bound once re-simulated
 uint8 STATUS_ERROR=4            # the solve failed, or was not made: the measured state was refused
 uint8 STATUS_INACCURATE=5       # the solver's own reduced-accuracy stop (Clarabel inaccurate, ADMM stall)
+uint8 STATUS_TIME_LIMIT=6       # the wall-clock limit (time_budget) came first: best feasible plan by then
 
 uint8 SOURCE_SOLVER=0           # the applied plan is this step's solve
 uint8 SOURCE_HELD=1             # the last valid plan, shifted to this step

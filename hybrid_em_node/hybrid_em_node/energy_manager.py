@@ -55,7 +55,8 @@ OVERRIDES = (("solver", "solver", 1), ("eps_rel", "admm.eps_rel", 1),
              ("max_iterations", "admm.max_iterations", 1),
              ("penalty_update_interval", "admm.penalty_update_interval", 1),
              ("warm_start", "warm_start", 1), ("fallback_solver", "fallback_solver", 1),
-             ("energy_reserve", "energy_reserve_mj", 1 / conversions.J_PER_MJ))
+             ("energy_reserve", "energy_reserve_mj", 1 / conversions.J_PER_MJ),
+             ("time_budget", "time_budget_s", 1))
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     *parameters.scenario_specs("plant"),
@@ -80,6 +81,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("energy_reserve", None, "Battery energy per system kept above E_low when "
               "planning, for noise and model mismatch (J)." + _UNSET, value_type=float,
               low=0.0, high=1e12),
+    ParamSpec("time_budget", None, "Wall time per solve; when it runs out the best feasible "
+              "plan so far is applied (status time_limit), else the held plan or the safe "
+              "default; 0: no deadline (s)." + _UNSET, value_type=float, low=0.0, high=3600.0),
 )
 
 
@@ -101,6 +105,8 @@ class EnergyManagerConfig:
         path = Path(v["solver_config"]) if v["solver_config"] else config_dir() / "solver.yaml"
         overrides = {key: v[name] if factor == 1 else v[name] * factor
                      for name, key, factor in OVERRIDES if v[name] is not None}
+        if overrides.get("time_budget_s") == 0:  # a ROS parameter cannot be null
+            overrides["time_budget_s"] = None
         return cls(str(v["params_set"]), str(v["architecture"]), float(v["sample_interval"]),
                    path, overrides)
 

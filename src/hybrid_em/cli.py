@@ -101,7 +101,15 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     from .result import SolverStatus
 
     program = load_problem(args.problem, max_horizon=args.max_horizon, max_bytes=args.max_bytes)
+    if args.time_limit is not None and args.solver != "admm":
+        raise CliError(f"--time-limit={args.time_limit}: only for --solver admm")
     solve = _load_solver(args.solver)
+    if args.time_limit is not None:
+        import functools
+
+        from .solvers.admm import AdmmSettings
+        solve = functools.partial(solve, settings=AdmmSettings(  # type: ignore[call-arg]
+            time_limit_s=args.time_limit))
     loaded = time.perf_counter()
     result = solve(program)
     doc = result_to_json(result)
@@ -361,6 +369,9 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--max-bytes", type=_positive_int, default=MAX_PROBLEM_BYTES,
                        metavar="B", help=f"refuse problem text over B bytes (default "
                                          f"{MAX_PROBLEM_BYTES})")
+    solve.add_argument("--time-limit", type=_positive_float, metavar="S",
+                       help="admm only: stop after S s of solving with the best feasible plan "
+                            "so far (status time_limit, exit 1, its gap in the JSON)")
     solve.set_defaults(func=_cmd_solve)
 
     prob = sub.add_parser("problem", help="write the problem-v1 JSON of a scenario to stdout")

@@ -5,8 +5,8 @@ Defined behaviour when the solve does not give a usable plan: the previous plan,
 step and re-simulated from the measured state, is held (when it is still feasible); otherwise a
 fallback solver (the oracle) is tried; otherwise the battery is left idle and the gas turbine
 carries the demand. Each decision says where its plan came from (:class:`PlanSource`) and why;
-its statuses stay the solvers' own. A plan that hit the iteration limit is used only when its
-repaired plan, re-simulated, keeps every bound.
+its statuses stay the solvers' own. A plan that hit the iteration limit or the step's time
+budget is used only when its repaired plan, re-simulated, keeps every bound.
 
 Output guard (:func:`output_problem`): the plan applied must be finite throughout and its first
 step within the program's bounds (battery power, fuel rate); otherwise the safe default (battery
@@ -59,8 +59,17 @@ class MpcSettings:
     energy_reserve_mj: float = 0.0
     """Plan against E_low + reserve (per system): a margin for measurement noise and model
     mismatch, so that the true energy stays above E_low when the measured one is off."""
+    time_budget_s: float | None = None
+    """Wall time per step (s, from the measured state to the decision) for the ADMM solve: when
+    it runs out, the best feasible plan so far is applied (status time_limit, its gap
+    reported), else the held plan, else the safe default (the fallback solver is not tried:
+    the time is spent). None: no deadline. The oracle planner is not time-limited."""
 
     def __post_init__(self) -> None:
+        if self.time_budget_s is not None and not (math.isfinite(self.time_budget_s)
+                                                   and self.time_budget_s > 0):
+            raise ValueError(f"mpc.time_budget_s={self.time_budget_s!r}: must be a finite "
+                             "number > 0 (or null: no deadline)")
         if not (math.isfinite(self.energy_reserve_mj) and self.energy_reserve_mj >= 0):
             raise ValueError(f"mpc.energy_reserve_mj={self.energy_reserve_mj!r}: must be a "
                              "finite number >= 0")
@@ -200,7 +209,8 @@ class ShrinkingHorizonMPC:
                 program, energy_bounds_mj=(min(lo + self.settings.energy_reserve_mj, up), up))
         planned = constant_mass_program(program) if self.settings.solver == "constant_mass" \
             else program
-        primary = self._solve(planned, k)
+        budget = self.settings.time_budget_s
+        primary = self._solve(planned, k, None if budget is None else t0 + budget)
         if planned is not program and primary.success:
             # The constant-mass plan's battery powers, flown on the true (variable-mass) model.
             primary = make_result(program, primary.solver, primary.status, primary.message,
@@ -221,8 +231,9 @@ class ShrinkingHorizonMPC:
             if again is not None:
                 withheld = True
                 reason += f"; not published: the safe default breaks the guard too ({again})"
-        valid = guard is None and source is not PlanSource.IDLE \
-            and (chosen.success or source is PlanSource.HELD)
+        # Valid to hold later: anything _choose returned but the safe default (a solver's plan
+        # is usable, or limited and checked feasible; a held one was re-checked).
+        valid = guard is None and source is not PlanSource.IDLE
         self._last_plan, self._last_plan_step = (chosen, k) if valid else (None, None)
         self._last_step = k
         setpoint = Setpoint.from_result(chosen, k)
@@ -240,7 +251,7 @@ class ShrinkingHorizonMPC:
 
     # ------------------------------------------------------------------ internals
 
-    def _solve(self, program: HorizonProgram, k: int) -> SolveResult:
+    def _solve(self, program: HorizonProgram, k: int, deadline: float | None) -> SolveResult:
         if self.settings.solver == "oracle":
             from .solvers.oracle import solve_oracle
 
@@ -250,7 +261,7 @@ class ShrinkingHorizonMPC:
             shift = k - self._last_step
             if shift >= 1 and len(self._state.pb) - shift == program.horizon:
                 warm = self._state.shifted(shift)
-        outcome = solve_admm_with_state(program, self.settings.admm, warm)
+        outcome = solve_admm_with_state(program, self.settings.admm, warm, deadline)
         self._state = outcome.state
         return outcome.result
 
@@ -259,8 +270,9 @@ class ShrinkingHorizonMPC:
         if primary.success:
             return primary, PlanSource.SOLVER, ""
         why = f"{primary.solver} {primary.status.label}: {primary.message}"
-        if (primary.status == SolverStatus.MAX_ITERATIONS and self.settings.accept_max_iterations
-                and primary.horizon == program.horizon):
+        limited = primary.status == SolverStatus.TIME_LIMIT or (
+            primary.status == SolverStatus.MAX_ITERATIONS and self.settings.accept_max_iterations)
+        if limited and primary.horizon == program.horizon:
             broken = self._iteration_limited_problem(program, primary)
             if broken is None:
                 return primary, PlanSource.SOLVER, ""
@@ -268,7 +280,8 @@ class ShrinkingHorizonMPC:
         held = self._held_plan(program, k, primary.status)
         if held is not None:
             return held, PlanSource.HELD, f"{why}; holding the previous plan"
-        if self.settings.fallback_solver == "oracle" and not primary.solver.startswith("oracle"):
+        if (self.settings.fallback_solver == "oracle" and not primary.solver.startswith("oracle")
+                and primary.status != SolverStatus.TIME_LIMIT):
             from .solvers.oracle import solve_oracle
 
             alt = solve_oracle(program)

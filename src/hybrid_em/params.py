@@ -43,6 +43,17 @@ def _positive(key: str, value: float) -> None:
         _fail(key, value, "must be > 0")
 
 
+AERO_COEFFICIENT_LIMIT = 100.0
+"""Lift and drag coefficients (per degree and per degree squared too) are O(0.001-1); beyond
+this magnitude they are no aircraft's, and the drive-power fit's squares would overflow."""
+
+
+def _coefficient(key: str, value: float, positive: bool = False) -> None:
+    (_positive if positive else _finite)(key, value)
+    if abs(value) > AERO_COEFFICIENT_LIMIT:
+        _fail(key, value, f"must be within +-{AERO_COEFFICIENT_LIMIT:g}")
+
+
 def _nonnegative(key: str, value: float) -> None:
     _finite(key, value)
     if value < 0.0:
@@ -81,11 +92,11 @@ class AircraftParams:
         _positive("aircraft.initial_mass_kg", self.initial_mass_kg)
         _positive("aircraft.gravity_m_s2", self.gravity_m_s2)
         _positive("aircraft.wing_area_m2", self.wing_area_m2)
-        _finite("aircraft.lift_b0", self.lift_b0)
-        _positive("aircraft.lift_b1_per_deg", self.lift_b1_per_deg)
-        _finite("aircraft.drag_a0", self.drag_a0)
-        _finite("aircraft.drag_a1_per_deg", self.drag_a1_per_deg)
-        _positive("aircraft.drag_a2_per_deg2", self.drag_a2_per_deg2)
+        _coefficient("aircraft.lift_b0", self.lift_b0)
+        _coefficient("aircraft.lift_b1_per_deg", self.lift_b1_per_deg, positive=True)
+        _coefficient("aircraft.drag_a0", self.drag_a0)
+        _coefficient("aircraft.drag_a1_per_deg", self.drag_a1_per_deg)
+        _coefficient("aircraft.drag_a2_per_deg2", self.drag_a2_per_deg2, positive=True)
         _ordered_pair("aircraft.alpha_range_deg", self.alpha_range_deg)
         if self.n_systems < 1:
             _fail("aircraft.n_systems", self.n_systems, "must be >= 1")

@@ -27,6 +27,9 @@ class SolverStatus(IntEnum):
     INACCURATE = 5
     """The solver's own reduced-accuracy stop with a feasible plan: Clarabel's
     optimal_inaccurate, ADMM's stall rule (best plan unchanged over its window)."""
+    TIME_LIMIT = 6
+    """The wall-clock limit came first (a deadline per MPC step): the plan is the best feasible
+    one found by then, and the duality gap says how far from optimal it may be."""
 
     @property
     def label(self) -> str:

@@ -7,12 +7,14 @@ warm_start: true              # start each step from the previous solution shift
 fallback_solver: oracle       # oracle | none: tried when the primary solve is unusable
 accept_max_iterations: true   # use an iteration-limited plan if its repaired version is feasible
 energy_reserve_mj: 0.0        # plan against E_low + reserve (noise, model mismatch), per system
+time_budget_s: null           # wall time per step's solve (s): then the best feasible plan so far; null: none
 admm:
   eps_abs: 0.0
   eps_gap: 1.0e-5             # certified stop: (fuel - Lagrangian bound) / bound; 0 switches it off
   gap_interval: 40            # iterations between evaluations of the bound (and at every check once the fuel settles)
   eps_rel: 1.0e-6             # residual rule (fall-back); the paper used 5e-6 with its own normalisers
   max_iterations: 20000
+  time_limit_s: .inf           # wall-clock limit per solve (s); the MPC's time_budget_s sets it per step
   check_interval: 10          # residuals every 10 iterations
   penalty_update_interval: 20 # F_sigma; 0 switches the adaptive rule off
   tau_max: 2.0                # as in the authors' code

@@ -87,6 +87,9 @@ class AdmmSettings:
     """Certified stop: the best repaired plan's fuel minus the Lagrangian lower bound, relative
     to the bound (so the plan is within eps_gap of the optimum); 0 switches the certificate off
     (residual rule and limits only)."""
+    time_limit_s: float = math.inf
+    """Wall-clock limit per solve (s, from the problem in memory): when reached, the best
+    feasible plan so far is returned as TIME_LIMIT with its gap; inf: none."""
     gap_interval: int = 40
     """Iterations between evaluations of the lower bound; it is also evaluated at the first
     check and at every check once the plan's fuel has settled."""
@@ -133,6 +136,8 @@ class AdmmSettings:
             bad("penalty_weights", self.penalty_weights, "must be five numbers > 0")
         if not 0 < self.over_relaxation < 2:
             bad("over_relaxation", self.over_relaxation, "must be in (0, 2)")
+        if not self.time_limit_s > 0:
+            bad("time_limit_s", self.time_limit_s, "must be > 0 (inf: no limit)")
         if self.stall_tolerance < 0:
             bad("stall_tolerance", self.stall_tolerance, "must be >= 0")
 
@@ -247,14 +252,20 @@ def solve_admm(program: HorizonProgram, settings: AdmmSettings | None = None,
 
 
 def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None = None,
-                          warm_start: AdmmState | None = None) -> AdmmOutcome:
+                          warm_start: AdmmState | None = None,
+                          deadline: float | None = None) -> AdmmOutcome:
     """Solve (30) by ADMM from the paper's start or a warm start; return the final state too.
 
     Set-up, the iterations with the certificate, and the flown plan's figures are three
-    compiled calls: a warm-started step costs little more than its iterations.
+    compiled calls: a warm-started step costs little more than its iterations. ``deadline``
+    (a ``time.perf_counter()`` value) and ``settings.time_limit_s``, whichever comes first,
+    end the iterations with TIME_LIMIT (see :func:`_iterate_until`).
     """
     t0 = time.perf_counter()
     settings = settings or DEFAULT_SETTINGS
+    if math.isfinite(settings.time_limit_s):
+        own = t0 + settings.time_limit_s
+        deadline = own if deadline is None else min(deadline, own)
     p = program
     n = p.horizon
     b = p.bounds
@@ -296,13 +307,25 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     st = AdmmState(data, warm.sigma.copy() if warm is not None else sigma0.copy())
     sigma = np.array(st.sigma, dtype=float)
     fset, iset = settings.kernel_arrays
-    info = np.empty(8)
+    info = kernel.fresh_info()
     lam = st.lam
-    stop = kernel.run(
-        model, st.chi, st.xi, st.zeta, st.energy, st.phi, st.mass, st.pb,
-        lam[0], lam[1], lam[2], lam[3], lam[4], sigma, sigma0 / settings.sigma_range,
-        sigma0 * settings.sigma_range, m0, e0, e_lo, e_up, pb_lo, pb_up,
-        phi_lo, phi_up, step, p.delta, m_floor, fset, iset, best, info)
+    scratch = np.empty((kernel.SCRATCH_ROWS, n))
+
+    def run(chunk_end: int) -> int:
+        return int(kernel.run(
+            model, st.chi, st.xi, st.zeta, st.energy, st.phi, st.mass, st.pb,
+            lam[0], lam[1], lam[2], lam[3], lam[4], sigma, sigma0 / settings.sigma_range,
+            sigma0 * settings.sigma_range, m0, e0, e_lo, e_up, pb_lo, pb_up,
+            phi_lo, phi_up, step, p.delta, m_floor, fset, iset, best, info, scratch,
+            chunk_end))
+
+    if deadline is None:
+        stop = run(settings.max_iterations)
+    else:
+        stop = _iterate_until(run, info, settings, deadline)
+        if stop == kernel.STOP_PAUSED:
+            kernel.closing_bound(model, sigma, lam[2], best, pb_lo, pb_up, phi_lo, phi_up, m0,
+                                 e0, e_lo, e_up, step, p.delta, settings.eps_gap, info)
     st.sigma = sigma
     iteration = int(info[kernel.O_ITER])
     if stop == kernel.STOP_NON_FINITE:
@@ -314,6 +337,9 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     gap = fuel - bound
     gap_text = f"gap {gap / abs(fuel):.1e}" if math.isfinite(gap) else "no bound"
     status, message = {
+        kernel.STOP_PAUSED: (SolverStatus.TIME_LIMIT,
+                             f"time limit reached after {iteration} iterations "
+                             f"({time.perf_counter() - t0:.2g} s; {gap_text})"),
         kernel.STOP_GAP: (SolverStatus.OPTIMAL,
                           f"certified in {iteration} iterations ({gap_text})"),
         kernel.STOP_RESIDUALS: (SolverStatus.OPTIMAL,
@@ -337,6 +363,30 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     if res.status == SolverStatus.INFEASIBLE:
         res = replace(res, message=res.message + " (ADMM did not reach a feasible plan)")
     return AdmmOutcome(res, st)
+
+
+def _iterate_until(run: Any, info: np.ndarray, settings: AdmmSettings, deadline: float) -> int:
+    """Iterate in chunks, each a whole number of check intervals so that the iterates are those
+    of one uninterrupted call, until the solve stops or ``deadline`` passes (STOP_PAUSED).
+
+    The first chunk is one check interval; later ones a quarter of the time left at the rate
+    measured so far, so a deadline is overrun by about one chunk at most."""
+    check = settings.check_interval
+    start = time.perf_counter()
+    chunk = check
+    while True:
+        stop = run(int(info[kernel.O_ITER]) + chunk)
+        now = time.perf_counter()
+        if stop != kernel.STOP_PAUSED or now >= deadline:
+            return stop
+        chunk = _next_chunk(check, now - start, int(info[kernel.O_ITER]), deadline - now)
+
+
+def _next_chunk(check: int, elapsed_s: float, iterations: int, left_s: float) -> int:
+    """Iterations of the next chunk: a quarter of the time left at the rate so far, in whole
+    check intervals (at least one)."""
+    per_iteration = elapsed_s / max(iterations, 1)
+    return check * max(1, int(0.25 * left_s / max(per_iteration, 1e-12)) // check)
 
 
 def _result(p: HorizonProgram, model: tuple[np.ndarray, np.ndarray], status: SolverStatus,

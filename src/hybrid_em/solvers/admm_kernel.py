@@ -935,12 +935,26 @@ STOP_RESIDUALS = 1
 STOP_MAX_ITERATIONS = 2
 STOP_STALL = 3
 STOP_NON_FINITE = 4
+STOP_PAUSED = 5
+"""Not stopped: the iterations asked for in this call (``chunk_end``) are done; calling
+:func:`run` again with the same arrays resumes the solve exactly where it left off."""
 
 # Layout of the settings arrays of :func:`run` (hybrid_em.solvers.admm fills them).
 F_EPS_ABS, F_EPS_REL, F_EPS_GAP, F_ALPHA, F_TAU_MAX, F_MU, F_STALL_TOL, F_FEAS_TOL = range(8)
 I_MAX_ITER, I_CHECK, I_GAP, I_PENALTY, I_NEWTON, I_STALL, I_USE_GAP = range(7)
-# Layout of its info array.
-O_ITER, O_R, O_S, O_FUEL, O_BOUND, O_CHANGES, O_OBJECTIVE, O_BEST_ITER = range(8)
+# Layout of its info array, which also carries the solve's running figures from one call of
+# :func:`run` to the next (see :func:`fresh_info`).
+(O_ITER, O_R, O_S, O_FUEL, O_BOUND, O_CHANGES, O_OBJECTIVE, O_BEST_ITER, O_STALL_FUEL,
+ O_STALL_ITER, O_LAST_FUEL) = range(11)
+
+
+def fresh_info() -> np.ndarray:
+    """The info array of a solve that has not started: no iteration, no plan, no bound."""
+    info = np.zeros(11)
+    info[[O_R, O_S]] = np.nan
+    info[[O_FUEL, O_STALL_FUEL, O_LAST_FUEL]] = np.inf
+    info[O_BOUND] = -np.inf
+    return info
 
 
 @kernel(inline="always")
@@ -987,13 +1001,17 @@ def _bound_of(model, sigma3, lam3, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, 
 @kernel()
 def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam5, sigma,
         sig_lo, sig_hi, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo, phi_up, step, delta, m_floor,
-        fset, iset, best, info):  # type: ignore[no-untyped-def]
-    """The whole ADMM solve: iterations, residuals, the certified stop, the stall and
-    residual fall-backs and the adaptive penalties; returns a STOP_* code.
+        fset, iset, best, info, scratch, chunk_end):  # type: ignore[no-untyped-def]
+    """The ADMM solve: iterations, residuals, the certified stop, the stall and residual
+    fall-backs and the adaptive penalties; returns a STOP_* code.
 
     The state arrays, ``sigma`` and the multipliers are updated in place (warm starts);
     ``best`` (4 x N) receives the best feasible repaired plan seen (P_b, m, phi, E) and
-    ``info`` the figures named by O_*.
+    ``info`` (from :func:`fresh_info`) the figures named by O_*. The call returns STOP_PAUSED
+    once the solve reaches ``chunk_end`` iterations (before the limit): called again with the
+    same arrays (``scratch``: SCRATCH_ROWS x N) it goes on as if it had not paused, which is
+    how a caller keeps a wall-clock deadline (numba has no clock). Pauses at multiples of the
+    check interval leave the iterates exactly those of one uninterrupted call.
     """
     n = xi.shape[0]
     max_iter = iset[I_MAX_ITER]
@@ -1005,29 +1023,30 @@ def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam
     eps_rel = fset[F_EPS_REL]
     eps_gap = fset[F_EPS_GAP]
     out = np.zeros((12, n))
-    scratch = np.empty((SCRATCH_ROWS, n))
-    fill_terms(model, mass, pb, scratch)
+    iteration = int(info[O_ITER])
+    if iteration == 0:
+        fill_terms(model, mass, pb, scratch)
     trial = np.empty((4, n))
     w = np.empty(n)
     r_blocks = np.empty(5)
     eps_p = np.empty(5)
     root = math.sqrt(n)
-    best_fuel = np.inf
-    best_bound = -np.inf
-    best_iter = 0
-    stall_fuel = np.inf
-    stall_iter = 0
-    last_fuel = np.inf
-    changes = 0
+    best_fuel = info[O_FUEL]
+    best_bound = info[O_BOUND]
+    best_iter = int(info[O_BEST_ITER])
+    stall_fuel = info[O_STALL_FUEL]
+    stall_iter = int(info[O_STALL_ITER])
+    last_fuel = info[O_LAST_FUEL]
+    changes = int(info[O_CHANGES])
     status = STOP_MAX_ITERATIONS
-    r_norm = np.nan
-    s_norm = np.nan
+    r_norm = info[O_R]
+    s_norm = info[O_S]
+    until = min(max_iter, chunk_end)
     s1, s2, s3, s4, s5 = sigma[0], sigma[1], sigma[2], sigma[3], sigma[4]
     fx_d, fx_e = tridiagonal_factor(s1 + s4, s2 * step * step, True, n)
     fz_d, fz_e = tridiagonal_factor(s5, s3 * delta * delta, False, n)
-    iteration = 0
-    while iteration < max_iter:
-        batch = min(check, max_iter - iteration)
+    while iteration < until:
+        batch = min(check, until - iteration)
         iterate(model, batch, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4,
                 lam5, sigma, fx_d, fx_e, fz_d, fz_e, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo,
                 phi_up, step, delta, fset[F_ALPHA], iset[I_NEWTON], m_floor, out, scratch)
@@ -1108,20 +1127,34 @@ def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam
                 s1, s2, s3, s4, s5 = sigma[0], sigma[1], sigma[2], sigma[3], sigma[4]
                 fx_d, fx_e = tridiagonal_factor(s1 + s4, s2 * step * step, True, n)
                 fz_d, fz_e = tridiagonal_factor(s5, s3 * delta * delta, False, n)
-    if status != STOP_NON_FINITE and status != STOP_GAP and math.isfinite(best_fuel):
-        # The bound at the plan returned (certified already when the gap stopped the solve).
-        bound = _bound_of(model, sigma[2], lam3, best[0], best[1], best[2], best[3], pb_lo,
-                          pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta, w,
-                          best_fuel / (1.0 + eps_gap), FINAL_PASSES)
-        if bound > best_bound:
-            best_bound = bound
+    if status == STOP_MAX_ITERATIONS and iteration < max_iter:
+        status = STOP_PAUSED
     obj = 0.0
     for i in range(n):
         obj += step * xi[i]
     (info[O_ITER], info[O_R], info[O_S], info[O_FUEL], info[O_BOUND], info[O_CHANGES],
-     info[O_OBJECTIVE], info[O_BEST_ITER]) = (iteration, r_norm, s_norm, best_fuel, best_bound,
-                                              changes, obj, best_iter)
+     info[O_OBJECTIVE], info[O_BEST_ITER], info[O_STALL_FUEL], info[O_STALL_ITER],
+     info[O_LAST_FUEL]) = (iteration, r_norm, s_norm, best_fuel, best_bound, changes, obj,
+                           best_iter, stall_fuel, stall_iter, last_fuel)
+    if status != STOP_NON_FINITE and status != STOP_GAP and status != STOP_PAUSED:
+        closing_bound(model, sigma, lam3, best, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo,
+                      e_up, step, delta, eps_gap, info)
     return status
+
+
+@kernel()
+def closing_bound(model, sigma, lam3, best, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up,
+                  step, delta, eps_gap, info):  # type: ignore[no-untyped-def]
+    """The bound reported at the plan returned by a solve that ended without a certificate
+    (its limit, a stall, a deadline): raises info[O_BOUND] when it is tighter."""
+    best_fuel = info[O_FUEL]
+    if not math.isfinite(best_fuel):
+        return
+    bound = _bound_of(model, sigma[2], lam3, best[0], best[1], best[2], best[3], pb_lo,
+                      pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta,
+                      np.empty(best.shape[1]), best_fuel / (1.0 + eps_gap), FINAL_PASSES)
+    if bound > info[O_BOUND]:
+        info[O_BOUND] = bound
 
 
 @kernel()
