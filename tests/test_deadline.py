@@ -188,3 +188,14 @@ def test_cli_time_limit(tmp_path: Path) -> None:
     assert proc.returncode == 2 and "--time-limit" in proc.stderr
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
 
+
+
+def test_oracle_planner_under_a_budget_too_short_holds_or_idles() -> None:
+    mission = Mission(load_scenario("paper", sample_interval_s=300.0))
+    mpc = ShrinkingHorizonMPC(mission, MpcSettings(solver="oracle", time_budget_s=1e-6))
+    decision = mpc.step(0, mission.program.initial_mass_kg, mission.program.initial_energy_mj)
+    assert decision.primary.status == SolverStatus.TIME_LIMIT, decision.primary.message
+    assert decision.source is PlanSource.IDLE and not decision.withheld
+    relaxed = ShrinkingHorizonMPC(mission, MpcSettings(solver="oracle", time_budget_s=60.0))
+    assert relaxed.step(0, mission.program.initial_mass_kg,
+                        mission.program.initial_energy_mj).primary.status == SolverStatus.OPTIMAL

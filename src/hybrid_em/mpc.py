@@ -63,7 +63,8 @@ class MpcSettings:
     """Wall time per step (s, from the measured state to the decision) for the ADMM solve: when
     it runs out, the best feasible plan so far is applied (status time_limit, its gap
     reported), else the held plan, else the safe default (the fallback solver is not tried:
-    the time is spent). None: no deadline. The oracle planner is not time-limited."""
+    the time is spent). None: no deadline. The oracle planner gets it as Clarabel's
+    time_limit, which returns no plan: then the held plan or the safe default."""
 
     def __post_init__(self) -> None:
         if self.time_budget_s is not None and not (math.isfinite(self.time_budget_s)
@@ -255,7 +256,11 @@ class ShrinkingHorizonMPC:
         if self.settings.solver == "oracle":
             from .solvers.oracle import solve_oracle
 
-            return solve_oracle(program)
+            if deadline is None:
+                return solve_oracle(program)
+            # Clarabel's own limit (it returns no plan when it hits it).
+            return solve_oracle(program, "CLARABEL",
+                                time_limit=max(deadline - time.perf_counter(), 1e-6))
         warm = None
         if self.settings.warm_start and self._state is not None and self._last_step is not None:
             shift = k - self._last_step

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import warnings
 
 import numpy as np
 
@@ -107,7 +108,9 @@ def solve_oracle(program: HorizonProgram, solver: str = "CLARABEL",
         cons.append(pb[fixed] == b.battery_power_low_mw[fixed])
     problem = cp.Problem(cp.Minimize(step * cp.sum(phi)), cons)
     try:
-        problem.solve(solver=solver, **solver_options)
+        with warnings.catch_warnings():  # the status says it, and the result carries it
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+            problem.solve(solver=solver, **solver_options)
     except cp.error.SolverError as exc:
         return failed_result(p, name, SolverStatus.ERROR, f"solver failed: {exc}",
                              solve_time_s=time.perf_counter() - start)
@@ -120,6 +123,11 @@ def solve_oracle(program: HorizonProgram, solver: str = "CLARABEL",
         return failed_result(p, name, SolverStatus.INFEASIBLE,
                              f"{solver} reports the program infeasible", iterations=iterations,
                              solve_time_s=elapsed, backend_time_s=backend)
+    if problem.status == cp.USER_LIMIT:  # Clarabel's iteration or time limit (no plan)
+        limited = SolverStatus.TIME_LIMIT if "time_limit" in solver_options \
+            else SolverStatus.MAX_ITERATIONS
+        return failed_result(p, name, limited, f"{solver} status {problem.status}",
+                             iterations=iterations, solve_time_s=elapsed, backend_time_s=backend)
     if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or pb.value is None:
         return failed_result(p, name, SolverStatus.ERROR, f"{solver} status {problem.status}",
                              iterations=iterations, solve_time_s=elapsed, backend_time_s=backend)
