@@ -34,6 +34,7 @@ from .setpoint import Setpoint
 from .solvers.admm import AdmmSettings, AdmmState, solve_admm_with_state
 from .solvers.plan import (
     FEASIBILITY_TOL_KG_S,
+    FEASIBILITY_TOL_MJ,
     FEASIBILITY_TOL_MW,
     bound_violations,
     make_result,
@@ -297,16 +298,27 @@ class ShrinkingHorizonMPC:
 
     @staticmethod
     def _iteration_limited_problem(program: HorizonProgram, plan: SolveResult) -> str | None:
-        """Why an iteration-limited plan may not be applied: its repaired plan, re-simulated,
-        breaks a bound or is not finite (None: it may)."""
-        if not np.all(np.isfinite(plan.battery_power_mw)):
-            return "battery_power_mw: not finite"
-        traj = program.simulate(repair_battery_plan(program, plan.battery_power_mw))
-        broken = bound_violations(traj)
-        if broken:
-            return f"breaks a bound after re-simulation: {broken}"
-        if not (np.all(np.isfinite(traj.fuel_rate_kg_s)) and np.all(np.isfinite(traj.mass_kg))):
-            return "fuel_rate_kg_s: not finite after re-simulation"
+        """Why an iteration- or time-limited plan may not be applied (None: it may): its own
+        figures, which every solver's result re-simulates from its battery plan, must be finite
+        and within every bound. O(N) NumPy: re-simulating here again cost ~10 ms a step."""
+        b = program.bounds
+        lo, up = program.energy_bounds_mj
+        for name, what, value, low, high, tol in (
+                ("battery_power_mw", "battery power", plan.battery_power_mw,
+                 b.battery_power_low_mw, b.battery_power_up_mw, FEASIBILITY_TOL_MW),
+                ("fuel_rate_kg_s", "fuel rate", plan.fuel_rate_kg_s, b.fuel_rate_low_kg_s,
+                 b.fuel_rate_up_kg_s, FEASIBILITY_TOL_KG_S),
+                ("energy_mj", "energy", plan.energy_mj, lo, up, FEASIBILITY_TOL_MJ),
+                ("mass_kg", "mass", plan.mass_kg, 0.0, np.inf, 0.0)):
+            if value.shape != (program.horizon,) or not np.all(np.isfinite(value)):
+                return f"{name}: not finite, or not one per step"
+            below, above = low - tol - value, value - high - tol
+            excess = np.maximum(below, above)
+            if np.any(excess > 0):
+                i = int(np.argmax(excess))
+                side = "below" if below[i] > 0 else "above"
+                return (f"breaks a bound after re-simulation: {what} {side} its bound by "
+                        f"{float(excess[i]):.3g} ({name}[{i}]={float(value[i])!r})")
         return None
 
     def _held_plan(self, program: HorizonProgram, k: int,
