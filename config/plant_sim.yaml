@@ -16,6 +16,7 @@ plant_sim:
     real_time_factor: 60.0      # free-running: sim s per wall s
     republish_period: 1.0       # lockstep: wall s between re-publications while waiting
     start_delay: 1.0            # wall s before the first state (subscribers can match)
+    hold_start: false           # publish no state while true (a launcher clears it when ready)
     wait_for_subscribers: 0     # also wait until N readers of the state are matched (flight: 2)
     max_steps: 0                # 0: the whole mission; N > 0 ends it after N steps
     resume: false               # true (resume a flight after a restart) is not supported yet:

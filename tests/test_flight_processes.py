@@ -52,8 +52,19 @@ def test_flight_completes_and_stops_its_processes(flight) -> None:  # noqa: ANN0
     # Every endpoint was in the graph before the first state, which went out once.
     assert summary["ready_before_first_state"]
     tl = summary["timeline_s"]
-    assert 0 < tl["ready_s"] <= tl["plant_started_s"] <= tl["plant_ready_s"]
-    assert tl["plant_ready_s"] <= tl["first_state_s"] <= tl["final_state_s"]
+    # The plant, held from the launch on, is released once everyone is in the graph.
+    assert 0 < tl["ready_s"] <= tl["plant_ready_s"] <= tl["plant_started_s"]
+    assert tl["plant_started_s"] <= tl["first_state_s"] <= tl["first_setpoint_s"] \
+        <= tl["final_state_s"]
+    phases = tl["phases"]
+    for name in ("recorder", "flight_plan", "energy_manager", "plant_sim"):
+        assert 0 <= phases[f"{name}.started"] <= phases[f"{name}.imports"] \
+            <= phases[f"{name}.node_up"] <= tl["first_state_s"], name
+        # In the graph from the node's creation on, which its constructor's end may follow.
+        assert phases[f"{name}.imports"] <= phases[f"{name}.discovered"] <= tl["ready_s"], name
+    assert phases["energy_manager.found"] <= phases["energy_manager.configured"] \
+        <= phases["energy_manager.active"] <= tl["ready_s"]
+    assert phases["plant_sim.released"] == tl["plant_started_s"]
     assert summary["lifecycle"] == "configure, activate"  # through the lifecycle services
     latency = summary["latency_state_to_setpoint"]
     assert latency["count"] == STEPS
@@ -161,36 +172,25 @@ def test_commands_are_what_ros2_run_execs(tmp_path) -> None:
     assert f"bag_path:={tmp_path / 'bag'}" in cmds["recorder"]
 
 
-def test_a_preloaded_plant_runs_its_installed_executable(tmp_path) -> None:
-    from hybrid_em_node.flight_launch import PLANT_MODULE, commands
+def test_the_plant_starts_held_and_a_restart_is_not(tmp_path) -> None:
+    from hybrid_em_node.flight_launch import commands
 
-    from hybrid_em.processes import PRELOAD_STUB, preload_command
-
-    cmd = commands(FlightOptions(max_steps=3), tmp_path / "bag")["plant_sim"]
-    wrapped = preload_command(cmd, PLANT_MODULE)
-    shebang = Path(cmd[0]).read_text().splitlines()[0]
-    n = len(shebang[2:].split())
-    # The executable's own interpreter, the stub, the module it imports ahead of the go, then
-    # the ros2-run command line unchanged (the stub runs that executable as __main__).
-    assert wrapped[:n] == shebang[2:].split()
-    assert wrapped[n:n + 3] == ["-c", PRELOAD_STUB, "plant_sim.node"]
-    assert wrapped[n + 3:] == cmd
+    held = commands(FlightOptions(max_steps=3), tmp_path / "bag")["plant_sim"]
+    assert held[-2:] == ["-p", "hold_start:=true"]
+    plain = commands(FlightOptions(max_steps=3, hold_plant=False), tmp_path / "bag")
+    assert not any("hold_start" in a for a in plain["plant_sim"])
 
 
-def test_the_preload_stub_waits_for_its_go(tmp_path) -> None:
-    import subprocess
-    import sys
+def test_the_core_names_the_topics_of_the_interfaces() -> None:
+    """flight_setup (ROS-free) spells the topics itself: the same as the nodes'."""
+    from hybrid_em_node import interfaces
 
-    from hybrid_em.processes import PRELOAD_STUB
+    from hybrid_em.faults import RELAY_CONSUMERS
+    from hybrid_em.studies import flight_setup
 
-    out = tmp_path / "argv.txt"
-    exe = tmp_path / "exe"
-    exe.write_text("import sys\nif __name__ == '__main__':\n"
-                   f"    open({str(out)!r}, 'w').write(' '.join(sys.argv[1:]))\n")
-    cmd = [sys.executable, "-c", PRELOAD_STUB, "json", str(exe), "--ros-args", "-p", "x:=1"]
-    # No go (stdin at EOF): it gives up without running the executable.
-    gave_up = subprocess.run(cmd, stdin=subprocess.DEVNULL, capture_output=True, timeout=60)
-    assert gave_up.returncode != 0 and b"no go" in gave_up.stderr and not out.exists()
-    ran = subprocess.run(cmd, input=b"go\n", capture_output=True, timeout=60)
-    assert ran.returncode == 0, ran.stderr
-    assert out.read_text() == "--ros-args -p x:=1"
+    assert (flight_setup.STATE, flight_setup.SETPOINT, flight_setup.DIAGNOSTICS,
+            flight_setup.PROFILE, flight_setup.CLOCK) == tuple(
+        t if t.startswith("/") else "/" + t for t in (
+            interfaces.STATE_TOPIC, interfaces.SETPOINT_TOPIC, interfaces.DIAGNOSTICS_TOPIC,
+            interfaces.PROFILE_TOPIC, interfaces.CLOCK_TOPIC))
+    assert set(RELAY_CONSUMERS) == {flight_setup.STATE, flight_setup.SETPOINT}

@@ -181,6 +181,27 @@ def test_first_state_waits_for_its_subscribers(ros_context, ros_executor) -> Non
         listener.destroy_node()
 
 
+def test_a_held_plant_publishes_once_released(ros_context, ros_executor) -> None:
+    """hold_start: the node is up and matched, but no state goes out until it is cleared."""
+    node = PlantSimNode(context=ros_context, parameter_overrides=[
+        Parameter("sample_interval", value=DELTA), Parameter("start_delay", value=0.0),
+        Parameter("hold_start", value=True)])
+    heard: list[AircraftState] = []
+    listener = rclpy.create_node("held_listener", context=ros_context)
+    sub = listener.create_subscription(AircraftState, interfaces.STATE_TOPIC, heard.append,
+                                       interfaces.qos("stream"))
+    ros_executor.add_node(node)
+    ros_executor.add_node(listener)
+    assert spin_until(ros_executor, lambda: sub.get_publisher_count() == 1, 10.0)
+    assert not spin_until(ros_executor, lambda: heard, 0.3)  # an observation window
+    assert node.phase is Phase.STARTING
+    assert node.set_parameters([Parameter("hold_start", value=False)])[0].successful
+    assert spin_until(ros_executor, lambda: heard, 10.0)
+    assert heard[0].step == 0
+    ros_executor.remove_node(listener)
+    listener.destroy_node()
+
+
 # ---------------------------------------------------------------------------- lockstep
 
 

@@ -30,28 +30,20 @@ from typing import Any
 from hybrid_em.faults import FaultPlan, FaultPlanError
 from hybrid_em.mission import Mission
 from hybrid_em.params import Scenario, load_scenario
+from hybrid_em.readiness import ReadinessError
+from hybrid_em.studies.flight_setup import DIAGNOSTICS, SETPOINT, STATE
 from hybrid_em.studies.flight_summary import (
     FlightRecord,
     FlightRecordError,
-    first_by_step,
     format_summary,
     merge_records,
     read_bag,
-    split_flights,
     summarise_flight,
+    timeline,
 )
 
 from .faults import RELAYABLE
-from .flight_launch import (
-    DIAGNOSTICS,
-    SETPOINT,
-    STATE,
-    FlightError,
-    FlightOptions,
-    commands,
-    fly_processes,
-)
-from .graph_readiness import ReadinessError
+from .flight_launch import FlightError, FlightOptions, commands, fly_processes
 
 __all__ = ["FlightError", "FlightOptions", "commands", "format_summary", "main", "read_record",
            "run_flight"]
@@ -63,32 +55,6 @@ def read_record(bag_dir: Path) -> FlightRecord:
 
     return read_bag(bag_dir, state_topic=STATE, setpoint_topic=SETPOINT,
                     diagnostics_topic=DIAGNOSTICS, typestore=jazzy_typestore())
-
-
-def _start_facts(record: FlightRecord, facts: dict[str, Any]) -> dict[str, Any]:
-    """When the flight started and ended, from the bag's receive times (s since launch)."""
-    launch = facts["launch_time_ns"]
-    # The launch's flight: a restarted plant's later one starts again at step 0.
-    flights = split_flights(record.states)
-    launched = flights[0] if flights else []
-    first = first_by_step(launched)
-    out: dict[str, Any] = {"launch_time_ns": launch, "ready_s": facts["ready_s"],
-                           "plant_started_s": facts["plant_started_s"],
-                           "plant_ready_s": facts["plant_ready_s"]}
-    if first:
-        k0 = min(first)
-        ending = first_by_step(flights[-1])  # the flight that ended (the last one)
-        out["first_state_s"] = (first[k0].receive_ns - launch) * 1e-9
-        out["final_state_s"] = (ending[max(ending)].receive_ns - launch) * 1e-9
-        # The first state went out once, to a graph already complete: the energy manager
-        # answered that copy (else the plant re-publishes it) and the probe saw the plant's
-        # endpoints before it arrived.
-        copies = sum(1 for r in launched if int(r.msg.step) == k0)
-        out["ready_before_first_state"] = bool(
-            copies == 1 and facts["plant_ready_s"] <= out["first_state_s"])
-    else:
-        out["ready_before_first_state"] = False
-    return out
 
 
 def run_flight(opts: FlightOptions) -> dict[str, Any]:
@@ -128,7 +94,7 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
         summary["fault_setpoint_timeout_s"] = opts.fault_setpoint_timeout_s
         summary["bags"] = facts["bags"]
         summary["repairs"] = facts["repairs"]
-    summary["timeline_s"] = _start_facts(record, facts)
+    summary["timeline_s"] = timeline(record, facts)
     summary["ready_before_first_state"] = summary["timeline_s"]["ready_before_first_state"]
     summary["flight_wall_time_s"] = facts["flight_wall_time_s"]
     summary["wall_time_s"] = time.monotonic() - t0

@@ -4,17 +4,28 @@ SIGINT and SIGTERM are handled here, not by rclpy: the handler only sets a flag,
 loop (``spin_once`` with a short timeout) ends at the next check. rclpy's own handler shuts the
 context down from inside the signal handler, which now and then left a node hanging in
 ``spin()`` at shutdown (seen as an energy manager that needed SIGKILL after SIGINT and SIGTERM).
+
+With :data:`TIMING_DIR_ENV` set (the flight launcher sets it), the node's start-up times go to
+``<dir>/<node>-<pid>.timing.json``: ``imports`` (its modules imported, ``main`` entered) and
+``node_up`` (the node constructed), wall seconds since the epoch.
 """
 
 from __future__ import annotations
 
+import contextlib
+import json
+import os
 import signal
 import sys
+import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 #: Longest wait of one spin_once (s): how soon a signal is noticed when nothing else happens.
 SPIN_TIMEOUT_S = 0.1
+#: Environment variable naming the directory of the start-up timing files.
+TIMING_DIR_ENV = "HYBRID_EM_TIMING_DIR"
 
 
 def run_node(factory: Callable[..., Any], args: list[str] | None = None,
@@ -29,6 +40,7 @@ def run_node(factory: Callable[..., Any], args: list[str] | None = None,
     ParameterExceptions); a parameter given (``-p`` or a params file) that the node does not
     declare (rclpy would keep it silently).
     """
+    imported = time.time()
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -60,6 +72,7 @@ def run_node(factory: Callable[..., Any], args: list[str] | None = None,
         except (ValueError, OSError, ParameterException) as exc:
             print(f"{name}: {_one_line(exc)}", file=sys.stderr)
             return 2
+        _write_timing(node.get_name(), {"imports": imported, "node_up": time.time()})
         why = _unused_configuration(node, files, sections)
         if why:
             print(f"{name}: {why}", file=sys.stderr)
@@ -85,6 +98,15 @@ def run_node(factory: Callable[..., Any], args: list[str] | None = None,
     return 0
 
 
+def _write_timing(node: str, times: dict[str, float]) -> None:
+    """The start-up times, when the launcher asked for them (never fails the node)."""
+    folder = os.environ.get(TIMING_DIR_ENV)
+    if folder:
+        with contextlib.suppress(OSError):
+            (Path(folder) / f"{node}-{os.getpid()}.timing.json").write_text(
+                json.dumps(times), encoding="utf-8")
+
+
 def params_files(argv: list[str]) -> list[str]:
     """The ``--params-file`` paths among ROS arguments."""
     return [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "--params-file"]
@@ -93,8 +115,6 @@ def params_files(argv: list[str]) -> list[str]:
 def params_file_sections(path: str) -> list[str]:
     """The node sections of a ROS params file; ValueError naming the file and the rule if it is
     missing, a directory, not YAML, empty or not a mapping of sections."""
-    from pathlib import Path
-
     import yaml
 
     p = Path(path)

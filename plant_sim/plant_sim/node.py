@@ -103,6 +103,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("start_delay", 1.0,
               "Wall time before the first state is published, so that subscribers can "
               "match (s)", read_only=True, low=0.0, high=3600.0),
+    ParamSpec("hold_start", False,
+              "Publish no state while true: a launcher starts the plant with the other nodes "
+              "and clears this once they are ready, so that the plant's start-up overlaps "
+              "theirs (1)"),
     ParamSpec("wait_for_subscribers", 0,
               "Before the first state, also wait until this many subscriptions of the state "
               "topic are matched (a flight with an energy manager and a recorder: 2), so that "
@@ -193,6 +197,7 @@ class PlantSimNode(Node):
         self._setpoint_sub = self.create_subscription(
             PowerSplitSetpoint, interfaces.SETPOINT_TOPIC, self._on_setpoint, stream)
         self._wait_for_subscribers = int(self.get_parameter("wait_for_subscribers").value)
+        self.held = bool(self.get_parameter("hold_start").value)
         self._timer = self.create_timer(TICK_S, self._on_tick, clock=self._steady)
         cfg = self.config.stepping
         mode = "lockstep" if cfg.lockstep else f"free-running x{cfg.real_time_factor:g}"
@@ -219,6 +224,7 @@ class PlantSimNode(Node):
                                         PlantSimConfig.from_values)
 
     def _on_parameters_set(self, params: list[Any]) -> None:
+        self.held = bool(self.get_parameter("hold_start").value)
         self.config = PlantSimConfig.from_values(parameters.values(self, PARAMETERS))
         self.stepper.settings = self.config.stepping
         names = ", ".join(f"{p.name}={p.value!r}" for p in params)
@@ -232,9 +238,10 @@ class PlantSimNode(Node):
     def _on_tick(self) -> None:
         if not self.context.ok():
             return
-        if self.stepper.phase is Phase.STARTING and \
-                self._state_pub.get_subscription_count() < self._wait_for_subscribers:
-            return  # the readers of the first state are not matched yet
+        waiting = self.held or \
+            self._state_pub.get_subscription_count() < self._wait_for_subscribers
+        if self.stepper.phase is Phase.STARTING and waiting:
+            return  # held by the launcher, or the readers of the first state are not matched
         self._carry_out(self.stepper.tick(self._wall()))
 
     def _on_setpoint(self, msg: PowerSplitSetpoint) -> None:

@@ -11,22 +11,38 @@ A fault flight (``flight --kill ... --drop ... --delay ...``) injects three kind
 
 Drops and delays act on one link (the topic's publisher to its consumer) through a relay;
 :class:`Link` holds the relay's decision for each message, drawn from a generator seeded by the
-plan's seed and the topic, so a flight's sequence of drops is the same on every run.
+plan's seed and the topic, so a flight's sequence of drops is the same on every run. The
+consumer reads ``/faults<topic>`` instead (:func:`remap_args`), which the relay publishes.
+
+:class:`FaultSupervisor` carries out the kills: it SIGKILLs a node's process by PID when the
+flight reaches the kill's step, restarts it with the same command after the delay (a recorder
+with a new bag directory, ``bag-2``, ``bag-3``...), and keeps the record of what happened. How
+the step is known and how a restarted node is brought up are the caller's (the launcher's ROS
+probe), so the bookkeeping is tested without DDS.
 """
 
 from __future__ import annotations
 
 import math
 import random
-from collections.abc import Iterable, Sequence
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from itertools import pairwise
+from pathlib import Path
 from typing import Any
+
+from .processes import Child, FlightError, kill, restart
+from .readiness import Endpoint
 
 #: Node processes a kill may name.
 NODES = ("energy_manager", "plant_sim", "flight_plan", "recorder")
 #: Largest delay accepted (ms): beyond it a message is as good as dropped.
 MAX_DELAY_MS = 60_000.0
+#: Prefix of the topic a link's consumer is remapped to.
+RELAY_PREFIX = "/faults"
+#: Links a relay can serve: the control loop's two, topic -> the process that consumes it.
+RELAY_CONSUMERS = {"/aircraft/state": "energy_manager", "/energy_manager/setpoint": "plant_sim"}
 
 
 class FaultPlanError(ValueError):
@@ -218,3 +234,182 @@ class Link:
                 "dropped": self.dropped,
                 "delayed": self.forwarded if self.fault.delay_ms > 0 else 0,
                 "forwarded": self.forwarded}
+
+
+# ---------------------------------------------------------------------------- relay topology
+
+
+def relayed(topic: str) -> str:
+    """The topic a link's consumer reads instead of ``topic``."""
+    return RELAY_PREFIX + _topic(topic)
+
+
+def remap_args(plan: FaultPlan) -> dict[str, list[str]]:
+    """``--ros-args`` remappings per process: each link's consumer reads the relay."""
+    out: dict[str, list[str]] = {}
+    for f in plan.links:
+        out.setdefault(RELAY_CONSUMERS[f.topic], []).extend(
+            ["-r", f"{f.topic}:={relayed(f.topic)}"])
+    return out
+
+
+def relay_endpoints(plan: FaultPlan, base: Mapping[str, tuple[Endpoint, ...]], probe: str
+                    ) -> dict[str, tuple[Endpoint, ...]]:
+    """The readiness endpoints with the plan's relays: a consumer's subscription on the relayed
+    topic, and the relay's subscription and publisher (under the ``probe`` node's name)."""
+    out = dict(base)
+    relays: list[Endpoint] = []
+    for f in plan.links:
+        consumer = RELAY_CONSUMERS[f.topic]
+        out[consumer] = tuple(
+            Endpoint(e.node, e.kind, relayed(e.topic))
+            if e.kind == "subscription" and e.topic == f.topic else e
+            for e in out[consumer])
+        relays += [Endpoint(probe, "subscription", f.topic),
+                   Endpoint(probe, "publisher", relayed(f.topic))]
+    out[probe] = tuple(relays)
+    return out
+
+
+# ---------------------------------------------------------------------------- kills
+
+
+@dataclass
+class KillEvent:
+    """A kill of the plan, as it happened (times in s since the launch)."""
+
+    kill: Kill
+    killed_at_s: float | None = None
+    killed_at_step: int | None = None
+    exit_code: int | None = None
+    restart_due: float | None = None
+    """Monotonic time of the restart, while it is pending."""
+    restarted_at_s: float | None = None
+    lifecycle: str = ""
+    """What the restarted node's bring-up did (the energy manager's lifecycle)."""
+    bag: str = ""
+    """A restarted recorder's new bag directory."""
+
+    def report(self) -> dict[str, Any]:
+        k = self.kill
+        return {"kind": "kill", "node": k.node, "step": k.step, "restart_s": k.restart_s,
+                "fired": self.killed_at_s is not None, "killed_at_s": self.killed_at_s,
+                "killed_at_step": self.killed_at_step, "exit_code": self.exit_code,
+                "restarted_at_s": self.restarted_at_s,
+                **({"lifecycle": self.lifecycle} if self.lifecycle else {}),
+                **({"bag": self.bag} if self.bag else {})}
+
+
+@dataclass
+class FaultSupervisor:
+    """Fires the plan's kills and restarts; knows which process of each name is current."""
+
+    plan: FaultPlan
+    current: dict[str, Child]
+    """The running (or last) process of each node."""
+    cmds: dict[str, list[str]]
+    env: dict[str, str]
+    log_dir: Path
+    run_dir: Path
+    t0: float
+    step: Callable[[], int] = lambda: -1
+    """The flight's step as last seen (-1: none yet)."""
+    bring_up: Callable[[str], str] | None = None
+    """Called with a node's name after it was restarted; returns what it did (the energy
+    manager's lifecycle transitions)."""
+    events: list[KillEvent] = field(default_factory=list)
+    children: list[Child] = field(default_factory=list)
+    """Every process started, in order (killed ones included), for the final stop."""
+    bags: list[Path] = field(default_factory=list)
+    """Every bag directory a recorder wrote, in order."""
+    killed_bags: list[Path] = field(default_factory=list)
+    """Bags whose recorder was SIGKILLed (to repair)."""
+
+    def __post_init__(self) -> None:
+        self.events = [KillEvent(k) for k in self.plan.kills]
+        self._generation: dict[str, int] = {}
+        self.busy = False
+        """True while a restarted node is brought up (its callbacks must not poll again)."""
+
+    def down(self) -> set[str]:
+        """Nodes killed and not (yet) restarted."""
+        return {e.kill.node for e in self.events
+                if e.killed_at_s is not None and e.restarted_at_s is None}
+
+    def restart_pending(self, node: str) -> bool:
+        return any(e.kill.node == node and e.restart_due is not None for e in self.events)
+
+    def check(self) -> None:
+        """Raise FlightError when a process that should be running exited with an error."""
+        down = self.down()
+        for name, c in self.current.items():
+            rc = c.popen.poll()
+            if name not in down and rc not in (None, 0):
+                raise FlightError(f"{c.name} exited with {rc}:\n{c.tail()}")
+
+    def poll(self, restarts: bool = True, now: float | None = None) -> None:
+        """Fire the kills whose step is reached and (``restarts``) the restarts that are due;
+        never re-entered while a restarted node is brought up."""
+        if self.busy:
+            return
+        now = time.monotonic() if now is None else now
+        step = self.step()
+        down = self.down()
+        for e in self.events:
+            node = e.kill.node
+            if e.killed_at_s is None and step >= e.kill.step and node not in down \
+                    and self._first_pending(node) is e:
+                self._kill(e, step, now)
+                down.add(node)
+            elif restarts and e.restart_due is not None and now >= e.restart_due:
+                self._restart(e)
+
+    def _first_pending(self, node: str) -> KillEvent | None:
+        return next((e for e in self.events if e.kill.node == node and e.killed_at_s is None),
+                    None)
+
+    def _kill(self, e: KillEvent, step: int, now: float) -> None:
+        e.exit_code = kill(self.current[e.kill.node])
+        e.killed_at_s, e.killed_at_step = time.monotonic() - self.t0, step
+        if e.kill.node == "recorder":
+            self.killed_bags.append(self.bags[-1])
+        if e.kill.restart_s is not None:
+            e.restart_due = now + e.kill.restart_s
+
+    def _restart(self, e: KillEvent) -> None:
+        e.restart_due = None
+        node = e.kill.node
+        gen = self._generation[node] = self._generation.get(node, 1) + 1
+        cmd = list(self.cmds[node])
+        if node == "recorder":
+            bag = self.run_dir / f"bag-{gen}"
+            cmd = [f"bag_path:={bag}" if a.startswith("bag_path:=") else a for a in cmd]
+            self.bags.append(bag)
+            e.bag = str(bag)
+        child = restart(self.current[node], cmd, self.env, self.log_dir, gen)
+        self.current[node] = child
+        self.children.append(child)
+        e.restarted_at_s = time.monotonic() - self.t0
+        if self.bring_up is not None:
+            self.busy = True
+            try:
+                e.lifecycle = self.bring_up(node)
+            finally:
+                self.busy = False
+
+    def finished(self, final_at: float | None, grace_s: float, now: float) -> bool:
+        """Whether the flight is over: the current recorder exited after the final state, or the
+        final state was seen (monotonic ``final_at``) with no recorder left or to come, or
+        ``grace_s`` ago (a recorder restarted too late never sees it)."""
+        if self.current["recorder"].popen.poll() == 0:
+            return True
+        gone = "recorder" in self.down() and not self.restart_pending("recorder")
+        return final_at is not None and (gone or now - final_at >= grace_s)
+
+    def report(self, links: Iterable[Link] = (), flights_seen: int = 0) -> dict[str, Any]:
+        """The summary's ``faults``, as injected (with the relays' ``links`` counts)."""
+        return {"plan": self.plan.describe(), "seed": self.plan.seed,
+                "kills": [e.report() for e in self.events],
+                "links": [link.report() for link in links],
+                "plant_flights_seen": flights_seen,
+                "bags": [str(b) for b in self.bags]}

@@ -1,5 +1,5 @@
-"""Supervising the processes of a flight: start them with their output in log files, hold one
-back until told to go, watch for failures, stop them by PID. ROS-free (they are ROS nodes, but
+"""Supervising the processes of a flight: start them with their output in log files, watch for
+failures, wait for one to finish, stop them by PID. ROS-free (they are ROS nodes, but
 nothing here talks to ROS), so it serves the flight launcher and any other supervisor.
 """
 
@@ -11,6 +11,7 @@ import random
 import signal
 import subprocess
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,17 +19,6 @@ from pathlib import Path
 class FlightError(RuntimeError):
     """The flight could not be completed (a process failed, or the time ran out)."""
 
-
-#: A stub that imports a node's module, waits for a line on stdin (the launcher's go; EOF:
-#: give up), then runs the installed executable as ``__main__`` with the ros2-run argv.
-#: Usage: <python> -c PRELOAD_STUB <module> <executable> [args...]
-PRELOAD_STUB = (
-    "import importlib, runpy, sys\n"
-    "importlib.import_module(sys.argv[1])\n"
-    "if not sys.stdin.readline():\n"
-    "    sys.exit('preload: no go from the launcher')\n"
-    "sys.argv = sys.argv[2:]\n"
-    "runpy.run_path(sys.argv[0], run_name='__main__')\n")
 
 def ros_environment(dds_profile: Path, base: dict[str, str] | None = None
                     ) -> dict[str, str]:
@@ -66,31 +56,11 @@ class Child:
             return ""
         return "\n".join(text.splitlines()[-lines:])
 
-    def go(self) -> None:
-        """Release a preloaded process (see PRELOAD_STUB)."""
-        if self.popen.stdin is None:
-            raise FlightError(f"{self.name}: not a preloaded process")
-        try:
-            self.popen.stdin.write(b"go\n")
-            self.popen.stdin.close()
-        except BrokenPipeError:
-            raise FlightError(f"{self.name} exited before its go:\n{self.tail()}") from None
-
-
-def preload_command(cmd: list[str], module: str) -> list[str]:
-    """``cmd`` (an installed Python executable and its arguments) run by PRELOAD_STUB, with the
-    interpreter of the executable's own shebang line."""
-    with open(cmd[0], "rb") as fh:
-        first = fh.readline().decode(errors="replace").strip()
-    if not first.startswith("#!"):
-        raise FlightError(f"{cmd[0]}: no shebang line, cannot preload it")
-    return [*first[2:].split(), "-c", PRELOAD_STUB, module, *cmd]
-
 
 def start(name: str, cmd: list[str], env: dict[str, str], log_dir: Path,
-          held: bool = False, log_name: str = "") -> Child:
-    """Start ``cmd`` with its output in ``log_dir/<log_name or name>.log``; ``held``: with a
-    stdin pipe, for :meth:`Child.go`."""
+          log_name: str = "", nice: int = 0) -> Child:
+    """Start ``cmd`` with its output in ``log_dir/<log_name or name>.log``, at scheduling
+    priority ``nice`` (higher: yields the CPU to the others; see :func:`renice`)."""
     log_path = log_dir / f"{log_name or name}.log"
     with log_path.open("wb") as log:
         log.write((" ".join(cmd) + "\n").encode())
@@ -98,9 +68,28 @@ def start(name: str, cmd: list[str], env: dict[str, str], log_dir: Path,
         # A session of its own: a Ctrl-C in the terminal reaches this script, which then stops
         # the children in order, rather than every process at once.
         popen = subprocess.Popen(cmd, env=env,
-                                 stdin=subprocess.PIPE if held else subprocess.DEVNULL,
+                                 stdin=subprocess.DEVNULL,
                                  stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-    return Child(name, popen, log_path)
+    child = Child(name, popen, log_path)
+    if nice:
+        renice(child, nice)
+    return child
+
+
+def renice(child: Child, nice: int) -> bool:
+    """Set ``child``'s niceness, and its scheduler autogroup's where Linux has them (a child
+    runs in a session of its own, hence an autogroup of its own, and the CPU is shared between
+    autogroups by their niceness, not by the processes'); False when not allowed (lowering it
+    needs privileges: an unprivileged launcher's children keep the niceness they had) or the
+    child has exited."""
+    pid = child.popen.pid
+    try:
+        os.setpriority(os.PRIO_PROCESS, pid, nice)
+    except (PermissionError, ProcessLookupError):
+        return False
+    with contextlib.suppress(OSError):
+        Path(f"/proc/{pid}/autogroup").write_text(f"{nice}\n", encoding="ascii")
+    return True
 
 
 def kill(child: Child, timeout_s: float = 5.0) -> int | None:
@@ -144,3 +133,26 @@ def check_running(children: list[Child], allowed: tuple[int | None, ...] = (None
         rc = c.popen.poll()
         if rc not in allowed:
             raise FlightError(f"{c.name} exited with {rc}:\n{c.tail()}")
+
+
+#: Slice of :func:`wait_for_exit` (s): how soon another child's failure is seen.
+EXIT_POLL_S = 0.1
+
+
+def wait_for_exit(child: Child, others: list[Child], deadline: float,
+                  timeout_message: Callable[[], str]) -> None:
+    """Block until ``child`` exits with status 0, in slices that notice any of ``others``
+    failing (exit status not 0) meanwhile, without taking CPU from them; FlightError on a
+    failure, or at the (monotonic) deadline with ``timeout_message()``."""
+    while True:
+        check_running(others, allowed=(None, 0))
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise FlightError(timeout_message())
+        try:
+            child.popen.wait(timeout=min(EXIT_POLL_S, left))
+            break
+        except subprocess.TimeoutExpired:
+            pass
+    if child.popen.returncode != 0:
+        raise FlightError(f"{child.name} exited with {child.popen.returncode}:\n{child.tail()}")

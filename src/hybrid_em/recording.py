@@ -249,3 +249,15 @@ def repair_bag(path: str | Path) -> RepairReport:
     (fixed / "metadata.yaml").replace(bag / "metadata.yaml")
     shutil.rmtree(work)
     return RepairReport(bag, True, kept, size - found.good_bytes, backup)
+
+
+def repair_summary(bag: Path) -> dict[str, Any]:
+    """:func:`repair_bag` of a killed recorder's bag, as the flight summary's ``repairs`` entry
+    (an unrepairable bag gives its error instead of raising)."""
+    try:
+        report = repair_bag(bag)
+    except BagError as exc:
+        return {"bag": str(bag), "repaired": False, "error": str(exc)}
+    return {"bag": str(bag), "repaired": report.repaired, "messages": report.messages,
+            "lost_bytes": report.lost_bytes,
+            "backup": None if report.backup is None else str(report.backup)}

@@ -275,6 +275,43 @@ def summarise_flight(scenario: Scenario, record: FlightRecord) -> dict[str, Any]
     }
 
 
+def timeline(record: FlightRecord, facts: dict[str, Any]) -> dict[str, Any]:
+    """The flight's timeline (s since the launch): the launcher's facts (``ready_s``,
+    ``plant_started_s``, ``plant_ready_s``, ``phases_s``) and, from the bag's receive times,
+    the first state, the first setpoint and the recorded final state."""
+    launch = facts["launch_time_ns"]
+    # The launch's flight: a restarted plant's later one starts again at step 0.
+    flights = split_flights(record.states)
+    launched = flights[0] if flights else []
+    first = first_by_step(launched)
+    out: dict[str, Any] = {k: facts[k] for k in ("launch_time_ns", "ready_s", "plant_started_s",
+                                                 "plant_ready_s")}
+    out["phases"] = dict(facts.get("phases_s", {}))
+    if first:
+        k0 = min(first)
+        ending = first_by_step(flights[-1])  # the flight that ended (the last one)
+        out["first_state_s"] = (first[k0].receive_ns - launch) * 1e-9
+        answers = first_by_step(_after(record.setpoints, first[k0].receive_ns))
+        if answers:
+            out["first_setpoint_s"] = (next(iter(answers.values())).receive_ns - launch) * 1e-9
+        out["final_state_s"] = (ending[max(ending)].receive_ns - launch) * 1e-9
+        # The first state went out once, to a graph already complete: the energy manager
+        # answered that copy (else the plant re-publishes it) and the probe saw the plant's
+        # endpoints before it arrived.
+        copies = sum(1 for r in launched if int(r.msg.step) == k0)
+        out["ready_before_first_state"] = bool(
+            copies == 1 and facts["plant_ready_s"] <= out["first_state_s"])
+    else:
+        out["ready_before_first_state"] = False
+    return out
+
+
+def format_phases(phases: dict[str, float]) -> str:
+    """``name +t`` per phase in time order (s since the launch), for one summary line."""
+    return ", ".join(f"{name} {t:.2f}" for name, t in sorted(phases.items(),
+                                                             key=lambda kv: kv[1]))
+
+
 def _margin(value: float | None, unit: str, tol: float) -> str:
     if value is None:
         return "n/a"
@@ -323,9 +360,12 @@ def format_summary(s: dict[str, Any]) -> str:
         lines += format_faults(s["faults"])
     if "final_state_s" in tl:
         lines.append(
-            f"  timeline            up {tl['ready_s']:.2f} s, plant up {tl['plant_ready_s']:.2f} s"
-            f", first state {tl['first_state_s']:.2f} s, final state {tl['final_state_s']:.2f} s"
-            " after launch")
+            f"  launch -> final     {tl['final_state_s']:.2f} s wall (up {tl['ready_s']:.2f} s, "
+            f"plant released {tl['plant_started_s']:.2f} s, first state "
+            f"{tl['first_state_s']:.2f} s, first setpoint "
+            f"{tl.get('first_setpoint_s', math.nan):.2f} s after launch)")
+    if tl.get("phases"):
+        lines.append(f"  phases (s)          {format_phases(tl['phases'])}")
     if not s["ready_before_first_state"]:
         lines.append("  WARNING             the first state went out before the graph was "
                      "complete (re-sent, or before the probe saw the plant): raise start_delay_s")

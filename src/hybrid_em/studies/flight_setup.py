@@ -1,0 +1,191 @@
+"""What a flight of separate node processes runs (``make flight``): its options, the processes
+and their command lines, and the graph endpoints each must show before the flight starts.
+
+ROS-free: the command lines are strings (``<exe> --ros-args ...``, what ``ros2 run`` execs), the
+executables are found by the caller (``executable(package, name)``), and the topic names are the
+hybrid_em_msgs interfaces' (``hybrid_em_node.interfaces``, checked equal by the tests).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+
+from ..faults import RELAY_CONSUMERS, FaultPlan, remap_args
+from ..params import config_dir
+from ..readiness import Endpoint
+
+STATE, SETPOINT, DIAGNOSTICS, PROFILE, CLOCK = (
+    "/aircraft/state", "/energy_manager/setpoint", "/energy_manager/diagnostics",
+    "/flight_plan/profile", "/clock")
+
+#: Node processes: name -> (package, executable), in start order.
+PROCESSES = {
+    "recorder": ("hybrid_em_node", "recorder"),
+    "flight_plan": ("hybrid_em_node", "flight_plan"),
+    "energy_manager": ("hybrid_em_node", "energy_manager"),
+    "plant_sim": ("plant_sim", "plant_sim"),
+}
+#: Name of the launcher's probe node (a fault flight's relays are its endpoints).
+PROBE_NODE = "flight_launcher"
+#: The plant's parameter that holds its first state back until the launcher clears it.
+HOLD_PARAMETER = "hold_start"
+
+#: What each node must have in the graph before the flight may start.
+ENDPOINTS: dict[str, tuple[Endpoint, ...]] = {
+    "recorder": tuple(Endpoint("recorder", "subscription", t)
+                      for t in (STATE, SETPOINT, DIAGNOSTICS, PROFILE, CLOCK)),
+    "flight_plan": (Endpoint("flight_plan", "publisher", PROFILE),),
+    "energy_manager": (Endpoint("energy_manager", "subscription", STATE),
+                       Endpoint("energy_manager", "publisher", SETPOINT),
+                       Endpoint("energy_manager", "publisher", DIAGNOSTICS)),
+    "plant_sim": (Endpoint("plant_sim", "publisher", STATE),
+                  Endpoint("plant_sim", "publisher", CLOCK),
+                  Endpoint("plant_sim", "subscription", SETPOINT)),
+}
+
+
+@dataclass(frozen=True)
+class FlightOptions:
+    """What to fly and where to put it."""
+
+    architecture: str = "parallel"
+    """'parallel' or 'series'."""
+    params_set: str = "paper"
+    """Parameter set name or scenario YAML path."""
+    sample_interval_s: float = 60.0
+    """delta (s)."""
+    max_steps: int = 0
+    """Plant steps to fly; 0 = the whole mission."""
+    name: str = ""
+    """Run name (directory under runs_dir); empty: <arch>-<params>-d<delta>-<date>-<time>."""
+    runs_dir: Path = Path("runs")
+    timeout_s: float = 600.0
+    """Wall-time budget for the flight itself (launch to final state recorded)."""
+    ready_timeout_s: float = 300.0
+    """Budget for the processes to come up (launch to every endpoint in the graph and the
+    energy manager active): generous, since its configure compiles the ADMM kernel when numba's
+    cache does not hold it yet (a minute or more on two loaded cores)."""
+    start_delay_s: float = 0.0
+    """The plant's start_delay (s), after its release: besides it, the plant waits until its
+    state publisher has matched the energy manager's and the recorder's subscriptions
+    (wait_for_subscribers); the energy manager's setpoint publisher matching the plant's
+    subscription is seen by the probe before the release, and re-publication of the state
+    covers a miss."""
+    setpoint_timeout_s: float = 60.0
+    """The plant's setpoint_timeout: generous, so that a slow first solve (JIT compilation,
+    a loaded machine) is waited for rather than flown with the timeout policy (s)."""
+    solver: str = "admm"
+    """energy_manager solver."""
+    compare_offline: bool = True
+    """Also fly the mission offline (hybrid_em.studies.closed_loop.fly); report the difference."""
+    republish_period_s: float = 0.25
+    """The plant's republish_period: how soon a state nobody answered goes out again (s), the
+    cost of a first state that found the energy manager not yet matched."""
+    hold_plant: bool = True
+    """Start the plant's process with the others, its first state held (HOLD_PARAMETER) until
+    the others are ready, so that its start-up and discovery overlap theirs; False: start its
+    executable only then."""
+    start_nice: int = 10
+    """Niceness of the recorder, flight_plan and plant processes until the plant is released:
+    their start-up then leaves the CPU to the energy manager's, the longest one (imports, the
+    solver kernel's load), which the flight waits for. Set back to 0 at the release where the
+    launcher may (lowering a niceness needs privileges). 0: every process alike."""
+    stop_timeout_s: float = 5.0
+    """Per-signal wait when stopping processes (SIGINT, then SIGTERM, then SIGKILL)."""
+    extra_args: dict[str, list[str]] = field(default_factory=dict)
+    """More ``--ros-args`` arguments per process name (e.g. ``{"plant_sim": ["-p", "x:=1"]}``)."""
+    faults: FaultPlan = field(default_factory=FaultPlan)
+    """Kills, drops and delays to inject (hybrid_em.faults); empty: a clean flight."""
+    fault_setpoint_timeout_s: float = 1.0
+    """The plant's setpoint_timeout in a fault flight (s): short, so that steps without an
+    energy manager are flown on the timeout policy within a bounded wall time."""
+    timeout_policy: str = ""
+    """The plant's timeout_policy ('hold_last' or 'battery_idle'); empty: its configured one."""
+
+    def __post_init__(self) -> None:
+        if self.architecture not in ("parallel", "series"):
+            raise ValueError(f"architecture={self.architecture!r}: must be parallel or series")
+        if not (math.isfinite(self.sample_interval_s) and self.sample_interval_s > 0):
+            raise ValueError(f"sample_interval_s={self.sample_interval_s!r}: must be > 0")
+        if self.max_steps < 0:
+            raise ValueError(f"max_steps={self.max_steps}: must be >= 0")
+        for name in ("timeout_s", "ready_timeout_s", "republish_period_s",
+                     "fault_setpoint_timeout_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}={getattr(self, name)}: must be > 0")
+        if not 0 <= self.start_nice <= 19:
+            raise ValueError(f"start_nice={self.start_nice}: must be in [0, 19]")
+        if not self.start_delay_s >= 0:
+            raise ValueError(f"start_delay_s={self.start_delay_s}: must be >= 0")
+        if self.timeout_policy not in ("", "hold_last", "battery_idle"):
+            raise ValueError(f"timeout_policy={self.timeout_policy!r}: must be hold_last or "
+                             "battery_idle (or empty: the plant's own)")
+        unknown = {f.topic for f in self.faults.links} - set(RELAY_CONSUMERS)
+        if unknown:
+            raise ValueError(f"faults: no relay for {sorted(unknown)}; topics with one: "
+                             f"{list(RELAY_CONSUMERS)}")
+        unknown = set(self.extra_args) - set(PROCESSES)
+        if unknown:
+            raise ValueError(f"extra_args: unknown process(es) {sorted(unknown)}; "
+                             f"must be among {list(PROCESSES)}")
+
+    def run_name(self) -> str:
+        if self.name:
+            return self.name
+        params = Path(self.params_set).stem if self.params_set.endswith(".yaml") \
+            else self.params_set
+        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+        return f"{self.architecture}-{params}-d{self.sample_interval_s:g}-{stamp}"
+
+
+def ros_double(x: float) -> str:
+    """A ROS parameter literal that parses as a double (60 -> '60.0')."""
+    s = repr(float(x))
+    return s if any(c in s for c in ".en") else s + ".0"
+
+
+def commands(opts: FlightOptions, bag_dir: Path, executable: Callable[[str, str], Path]
+             ) -> dict[str, list[str]]:
+    """The command line of each process; ``executable(package, name)`` is the installed file
+    that ``ros2 run package name`` execs."""
+    cfg = config_dir()
+    delta = ros_double(opts.sample_interval_s)
+    common_sim = ["-p", "use_sim_time:=true"]
+    timeout = opts.fault_setpoint_timeout_s if opts.faults else opts.setpoint_timeout_s
+    policy = ["-p", f"timeout_policy:={opts.timeout_policy}"] if opts.timeout_policy else []
+    hold = ["-p", f"{HOLD_PARAMETER}:=true"] if opts.hold_plant else []
+    remaps = remap_args(opts.faults)
+
+    def params_file(name: str) -> list[str]:
+        path = cfg / name
+        return ["--params-file", str(path)] if path.is_file() else []
+
+    args = {
+        "recorder": ["-p", f"bag_path:={bag_dir}", "-p", "stop_on_final:=true"],
+        "flight_plan": params_file("flight_plan_node.yaml") + common_sim + [
+            "-p", f"sample_interval:={delta}"],
+        # autostart:=false: the energy manager waits for the launcher's configure and
+        # activate through the lifecycle services.
+        "energy_manager": params_file("energy_manager.yaml") + common_sim + [
+            "-p", f"params_set:={opts.params_set}", "-p", f"architecture:={opts.architecture}",
+            "-p", f"sample_interval:={delta}", "-p", f"solver:={opts.solver}",
+            "-p", "autostart:=false"],
+        "plant_sim": params_file("plant_sim.yaml") + [
+            "-p", f"params_set:={opts.params_set}", "-p", f"architecture:={opts.architecture}",
+            "-p", f"sample_interval:={delta}", "-p", "lockstep:=true",
+            "-p", f"max_steps:={opts.max_steps}",
+            "-p", f"setpoint_timeout:={ros_double(timeout)}",
+            "-p", f"start_delay:={ros_double(opts.start_delay_s)}",
+            # The subscriptions of the state to be matched: the energy manager's and the
+            # recorder's; in a fault flight also the probe's step watch (and the relay's in
+            # place of the energy manager's when the state's link is relayed).
+            "-p", f"wait_for_subscribers:={3 if opts.faults else 2}",
+            "-p", f"republish_period:={ros_double(opts.republish_period_s)}", *policy, *hold],
+    }
+    return {name: [str(executable(package, exe)), "--ros-args", *args[name],
+                   *remaps.get(name, []), *opts.extra_args.get(name, [])]
+            for name, (package, exe) in PROCESSES.items()}
