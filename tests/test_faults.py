@@ -1,13 +1,30 @@
-"""The fault plan of a fault flight (parsing, its rules) and the relay's seeded drop decisions,
-without DDS; and the summary's reading of a record with several flights and bags."""
+"""The fault plan of a fault flight (parsing, its rules), the relay's seeded drop decisions, the
+relay's remappings and the supervisor's kill bookkeeping (with sleeping processes), without DDS;
+and the summary's reading of a record with several flights and bags."""
 
 from __future__ import annotations
 
+import os
+import sys
+import time
+from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
 
-from hybrid_em.faults import FaultPlan, FaultPlanError, Kill, Link, LinkFault
+from hybrid_em.faults import (
+    FaultPlan,
+    FaultPlanError,
+    FaultSupervisor,
+    Kill,
+    Link,
+    LinkFault,
+    relay_endpoints,
+    relayed,
+    remap_args,
+)
+from hybrid_em.processes import FlightError, renice, start, stop, wait_for_exit
+from hybrid_em.readiness import Endpoint
 from hybrid_em.studies.flight_summary import (
     FlightRecord,
     Received,
@@ -144,3 +161,101 @@ def test_merge_records_of_two_bags() -> None:
     m = merge_records([a, b])
     assert [r.receive_ns for r in m.states] == [1, 5]
     assert m.message_counts == {"/a": 4, "/b": 2} and m.size_bytes == 15
+
+
+# ------------------------------------------------------------------ relays and kills, carried out
+
+def test_relay_remaps_only_the_consumer_and_adds_the_relays_endpoints() -> None:
+    plan = FaultPlan.from_options(drops=["/aircraft/state=0.5"], topics=TOPICS)
+    assert relayed("aircraft/state") == "/faults/aircraft/state"
+    assert remap_args(plan) == {"energy_manager": ["-r",
+                                                   "/aircraft/state:=/faults/aircraft/state"]}
+    base = {"energy_manager": (Endpoint("energy_manager", "subscription", "/aircraft/state"),
+                               Endpoint("energy_manager", "publisher", "/x")),
+            "recorder": (Endpoint("recorder", "subscription", "/aircraft/state"),)}
+    out = relay_endpoints(plan, base, "probe")
+    assert out["energy_manager"] == (
+        Endpoint("energy_manager", "subscription", "/faults/aircraft/state"),
+        Endpoint("energy_manager", "publisher", "/x"))
+    assert out["recorder"] == base["recorder"]  # the recorder hears the link as sent
+    assert out["probe"] == (Endpoint("probe", "subscription", "/aircraft/state"),
+                            Endpoint("probe", "publisher", "/faults/aircraft/state"))
+
+
+SLEEPER = [sys.executable, "-c", "import time; time.sleep(120)"]
+
+
+def test_supervisor_kills_at_the_step_and_restarts_after_the_delay(tmp_path: Path) -> None:
+    """The kill bookkeeping with real processes (sleepers), no DDS: the step is a variable."""
+    plan = FaultPlan.from_options(kills=["energy_manager@2+0", "recorder@3+0.5"])
+    cmds = {"energy_manager": SLEEPER, "recorder": [*SLEEPER, "bag_path:=/old"]}
+    step = [-1]
+    brought_up: list[str] = []
+    children = [start(name, cmd, os.environ.copy(), tmp_path) for name, cmd in cmds.items()]
+    sup = FaultSupervisor(plan, {c.name: c for c in children}, cmds, os.environ.copy(),
+                          tmp_path, tmp_path, time.monotonic(), step=lambda: step[0],
+                          bring_up=lambda node: brought_up.append(node) or "configure",
+                          children=list(children), bags=[tmp_path / "bag"])
+    try:
+        sup.poll(now=0.0)
+        assert sup.down() == set() and all(e.killed_at_s is None for e in sup.events)
+        step[0] = 2
+        first_em = sup.current["energy_manager"]
+        sup.poll(restarts=False, now=10.0)  # from a callback: kills only
+        assert sup.down() == {"energy_manager"} and sup.restart_pending("energy_manager")
+        assert sup.events[0].killed_at_step == 2 and sup.events[0].exit_code == -9
+        sup.check()  # a killed node is not a failure
+        sup.poll(now=10.0)
+        assert sup.current["energy_manager"] is not first_em and sup.down() == set()
+        assert brought_up == ["energy_manager"] and sup.events[0].lifecycle == "configure"
+        assert (tmp_path / "energy_manager-2.log").is_file()
+        step[0] = 5
+        sup.poll(now=20.0)
+        assert sup.down() == {"recorder"} and sup.killed_bags == [tmp_path / "bag"]
+        sup.poll(now=20.4)  # the restart is not due yet
+        assert sup.restart_pending("recorder")
+        sup.poll(now=20.6)
+        assert sup.current["recorder"].popen.args[-1] == f"bag_path:={tmp_path / 'bag-2'}"
+        assert sup.bags == [tmp_path / "bag", tmp_path / "bag-2"]
+        assert len(sup.children) == 4
+        assert not sup.finished(None, 5.0, 30.0)  # no final state yet
+        assert not sup.finished(30.0, 5.0, 31.0) and sup.finished(30.0, 5.0, 35.0)
+        report = sup.report(flights_seen=1)
+        assert [k["fired"] for k in report["kills"]] == [True, True]
+        assert report["kills"][1]["bag"] == str(tmp_path / "bag-2")
+        assert report["plan"] == ["--kill energy_manager@2+0", "--kill recorder@3+0.5"]
+    finally:
+        stop(sup.children, 5.0)
+    sup.current["energy_manager"] = start("energy_manager", [sys.executable, "-c",
+                                                             "raise SystemExit(3)"],
+                                          os.environ.copy(), tmp_path, log_name="failing")
+    sup.current["energy_manager"].popen.wait(timeout=60)
+    with pytest.raises(FlightError, match="energy_manager exited with 3"):
+        sup.check()
+
+
+def test_wait_for_exit_notices_a_failing_other_and_the_deadline(tmp_path: Path) -> None:
+    env = os.environ.copy()
+    quick = start("recorder", [sys.executable, "-c", "pass"], env, tmp_path)
+    wait_for_exit(quick, [], time.monotonic() + 60.0, lambda: "timeout")
+    sleeper = start("recorder", SLEEPER, env, tmp_path, log_name="sleeper")
+    failing = start("plant_sim", [sys.executable, "-c", "raise SystemExit(4)"], env, tmp_path)
+    try:
+        with pytest.raises(FlightError, match="plant_sim exited with 4"):
+            wait_for_exit(sleeper, [failing], time.monotonic() + 60.0, lambda: "timeout")
+        with pytest.raises(FlightError, match="^no final state, said lazily$"):
+            wait_for_exit(sleeper, [], time.monotonic() + 0.2,
+                          lambda: "no final state, said lazily")
+    finally:
+        stop([sleeper, failing], 5.0)
+
+
+def test_renice_raises_a_childs_niceness(tmp_path: Path) -> None:
+    if os.getpriority(os.PRIO_PROCESS, 0) > 7:
+        pytest.skip("this process is niced beyond 7 already")
+    child = start("recorder", SLEEPER, os.environ.copy(), tmp_path, nice=7)
+    try:
+        assert os.getpriority(os.PRIO_PROCESS, child.popen.pid) == 7  # absolute, not relative
+    finally:
+        stop([child], 5.0)
+    assert not renice(child, 0)  # exited: nothing to set

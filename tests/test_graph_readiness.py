@@ -1,12 +1,11 @@
-"""Readiness from the ROS graph: the wait's error names what is missing (a fake graph, no
-DDS), and the lifecycle bring-up of activate_managed (in-process nodes on the probe's own
-Context)."""
+"""The launcher's probe over DDS: the lifecycle bring-up of activate_managed, a parameter set
+through a node's service, and the responsiveness round trip (in-process nodes on the probe's own
+Context). The waits' and the lifecycle's policies without DDS: tests/test_readiness.py."""
 
 from __future__ import annotations
 
 import os
 import time
-from types import SimpleNamespace
 
 import pytest
 from ros_helpers import import_or_skip
@@ -14,60 +13,12 @@ from ros_helpers import import_or_skip
 import_or_skip("rclpy")
 
 from hybrid_em_node.graph_readiness import (  # noqa: E402
-    Endpoint,
     GraphProbe,
     ReadinessError,
     activate_managed,
-    missing_endpoints,
-    wait_for_endpoints,
+    set_parameter,
     wait_until_responsive,
 )
-
-
-class FakeGraph:
-    """Endpoints by (kind, topic): the node names that have one."""
-
-    def __init__(self, pubs: dict[str, list[str]], subs: dict[str, list[str]]) -> None:
-        self.pubs, self.subs = pubs, subs
-
-    def get_publishers_info_by_topic(self, topic_name: str) -> list[SimpleNamespace]:
-        return [SimpleNamespace(node_name=n) for n in self.pubs.get(topic_name, [])]
-
-    def get_subscriptions_info_by_topic(self, topic_name: str) -> list[SimpleNamespace]:
-        return [SimpleNamespace(node_name=n) for n in self.subs.get(topic_name, [])]
-
-
-EXPECTED = [Endpoint("plant_sim", "publisher", "/aircraft/state"),
-            Endpoint("energy_manager", "subscription", "/aircraft/state"),
-            Endpoint("recorder", "subscription", "/aircraft/state"),
-            Endpoint("energy_manager", "publisher", "/energy_manager/setpoint")]
-
-
-def test_the_error_names_each_missing_endpoint_and_no_other() -> None:
-    graph = FakeGraph(pubs={"/aircraft/state": ["plant_sim"]},
-                      subs={"/aircraft/state": ["recorder", "someone_else"]})
-    assert missing_endpoints(graph, EXPECTED) == [EXPECTED[1], EXPECTED[3]]
-    with pytest.raises(ReadinessError) as err:
-        wait_for_endpoints(graph, EXPECTED, deadline=time.monotonic(), what="the test nodes")
-    assert str(err.value) == (
-        "the test nodes not ready in time: missing energy_manager's subscription on "
-        "/aircraft/state, energy_manager's publisher on /energy_manager/setpoint")
-
-
-def test_wait_returns_once_everything_is_there_and_runs_the_check() -> None:
-    graph = FakeGraph(pubs={"/aircraft/state": ["plant_sim"],
-                            "/energy_manager/setpoint": ["energy_manager"]},
-                      subs={"/aircraft/state": ["energy_manager", "recorder"]})
-    checks = []
-    t = wait_for_endpoints(graph, EXPECTED, deadline=time.monotonic() + 5.0,
-                           check=lambda: checks.append(1))
-    assert t <= time.monotonic() and checks == [1]
-
-    def died() -> None:
-        raise RuntimeError("recorder exited with 1")
-
-    with pytest.raises(RuntimeError, match="recorder exited"):
-        wait_for_endpoints(graph, EXPECTED, deadline=time.monotonic() + 5.0, check=died)
 
 
 @pytest.fixture
@@ -101,8 +52,10 @@ def _lifecycle_node(probe: GraphProbe, name: str, configure_ok: bool = True):  #
 
 def test_a_managed_node_is_configured_then_activated(probe: GraphProbe) -> None:
     node, calls = _lifecycle_node(probe, "managed_subject")
-    done = activate_managed(probe, "managed_subject", time.monotonic() + 20.0)
+    phases: dict[str, float] = {}
+    done = activate_managed(probe, "managed_subject", time.monotonic() + 20.0, phases=phases)
     assert done == "configure, activate" and calls == ["configure", "activate"]
+    assert phases["found"] <= phases["configured"] <= phases["active"] <= time.monotonic()
     # Already active: nothing more to do.
     assert activate_managed(probe, "managed_subject", time.monotonic() + 20.0) == \
         "already active"
@@ -148,3 +101,22 @@ def test_an_absent_node_is_not_responsive(probe: GraphProbe) -> None:
     with pytest.raises(ReadinessError, match="absent_subject: service "
                                              "/absent_subject/get_parameters not available"):
         wait_until_responsive(probe, "absent_subject", time.monotonic() + 0.2)
+
+
+def test_a_parameter_is_set_through_the_service(probe: GraphProbe) -> None:
+    import rclpy
+    from rcl_interfaces.msg import SetParametersResult
+
+    node = rclpy.create_node("param_subject", context=probe.context)
+    node.declare_parameter("hold", True)
+    node.declare_parameter("fixed", True)
+    node.add_on_set_parameters_callback(lambda params: SetParametersResult(
+        successful=all(p.name != "fixed" for p in params), reason="fixed is fixed"))
+    probe.executor.add_node(node)
+    set_parameter(probe, "param_subject", "hold", False, time.monotonic() + 20.0)
+    assert node.get_parameter("hold").value is False
+    with pytest.raises(ReadinessError, match="param_subject: parameter fixed:=False refused: "
+                                             "fixed is fixed"):
+        set_parameter(probe, "param_subject", "fixed", False, time.monotonic() + 20.0)
+    probe.executor.remove_node(node)
+    node.destroy_node()

@@ -167,3 +167,24 @@ def test_importing_every_core_module_loads_no_ros() -> None:
     assert set(names) <= set(loaded)
     ros = [m for m in loaded if _is_ros(m)]
     assert not ros, f"importing the core loaded ROS modules: {ros}"
+
+
+#: Upper bound of the ROS side's Python lines against the core's (issue 7: the nodes convert
+#: messages; every decision, and its code, is the core's).
+ROS_SHARE_MAX = 0.25
+
+
+def _lines(*trees: str) -> int:
+    """Lines of every .py file under ``trees`` (setup.py included), as ``wc -l`` counts them."""
+    return sum(path.read_bytes().count(b"\n")
+               for tree in trees for path in sorted((ROOT / tree).rglob("*.py")))
+
+
+def test_the_ros_side_is_thin_against_the_core() -> None:
+    ros, core = _lines("hybrid_em_node", "plant_sim"), _lines("src/hybrid_em")
+    assert core > 0 and ros > 0
+    share = ros / core
+    assert share <= ROS_SHARE_MAX, (
+        f"ROS-side Python is {ros} lines, {100 * share:.1f} % of the core's {core} (at most "
+        f"{100 * ROS_SHARE_MAX:.0f} %): move decisions and bookkeeping that need no ROS into "
+        "the core")

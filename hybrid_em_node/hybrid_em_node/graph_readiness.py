@@ -33,8 +33,9 @@ from hybrid_em.readiness import (
 __all__ = ["DDS_ENVIRONMENT", "Endpoint", "GraphProbe", "ReadinessError", "activate_managed",
            "missing_endpoints", "set_parameter", "wait_for_endpoints", "wait_until_responsive"]
 
-#: Slice of the probe's spins (s).
-POLL_S = 0.005
+#: Longest slice of the probe's spins (s): a reply ends a spin at once, so this only sets how
+#: often the caller's check runs (and the launcher's CPU use while the nodes start).
+POLL_S = 0.02
 #: How long a lifecycle transition's request waits for its answer before the node's state is
 #: asked instead (s): the transition runs once, and a lost answer shows in that state.
 TRANSITION_WAIT_S = 2.0

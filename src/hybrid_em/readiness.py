@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any, Literal, Protocol
 
 #: Period of the graph polls (s): short against the DDS discovery round it waits for.
-POLL_S = 0.01
+POLL_S = 0.02
 
 EndpointKind = Literal["publisher", "subscription"]
 

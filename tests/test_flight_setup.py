@@ -1,0 +1,91 @@
+"""What a flight of separate processes runs, without ROS: its options' rules, the command line
+of each process, and the timeline the summary reads from the bag and the launcher's facts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+
+from hybrid_em.faults import FaultPlan
+from hybrid_em.recording import repair_summary
+from hybrid_em.studies.flight_setup import (
+    ENDPOINTS,
+    PROCESSES,
+    FlightOptions,
+    commands,
+    ros_double,
+)
+from hybrid_em.studies.flight_summary import FlightRecord, Received, format_phases, timeline
+
+
+def _exe(package: str, name: str) -> Path:
+    return Path("/prefix") / package / "lib" / package / name
+
+
+@pytest.mark.parametrize(("kwargs", "names"), [
+    ({"architecture": "tandem"}, "architecture='tandem': must be parallel or series"),
+    ({"sample_interval_s": 0.0}, "sample_interval_s=0.0: must be > 0"),
+    ({"max_steps": -1}, "max_steps=-1: must be >= 0"),
+    ({"timeout_s": 0.0}, "timeout_s=0.0: must be > 0"),
+    ({"start_nice": 20}, "start_nice=20: must be in [0, 19]"),
+    ({"timeout_policy": "pray"}, "timeout_policy='pray': must be hold_last or battery_idle"),
+    ({"extra_args": {"planner": []}}, "extra_args: unknown process(es) ['planner']"),
+    ({"faults": FaultPlan.from_options(drops=["/clock=0.5"])}, "faults: no relay for ['/clock']"),
+])
+def test_bad_options_name_the_field_and_rule(kwargs: dict, names: str) -> None:
+    with pytest.raises(ValueError) as exc:
+        FlightOptions(**kwargs)
+    assert names in str(exc.value)
+
+
+def test_commands_of_a_clean_and_a_fault_flight(tmp_path: Path) -> None:
+    cmds = commands(FlightOptions(sample_interval_s=60, max_steps=3,
+                                  extra_args={"recorder": ["-p", "x:=1"]}),
+                    tmp_path / "bag", _exe)
+    assert list(cmds) == list(PROCESSES) == list(ENDPOINTS)
+    for name, (package, exe) in PROCESSES.items():
+        assert cmds[name][:2] == [str(_exe(package, exe)), "--ros-args"]
+    plant = " ".join(cmds["plant_sim"])
+    assert "sample_interval:=60.0" in plant and "max_steps:=3" in plant
+    assert "setpoint_timeout:=60.0" in plant and "wait_for_subscribers:=2" in plant
+    assert cmds["plant_sim"][-2:] == ["-p", "hold_start:=true"]
+    assert "autostart:=false" in cmds["energy_manager"]
+    assert cmds["recorder"][-2:] == ["-p", "x:=1"]
+    faulty = commands(FlightOptions(faults=FaultPlan.from_options(
+        drops=["/energy_manager/setpoint=0.1"]), hold_plant=False), tmp_path / "bag", _exe)
+    plant = " ".join(faulty["plant_sim"])
+    assert "setpoint_timeout:=1.0" in plant and "wait_for_subscribers:=3" in plant
+    assert "hold_start" not in plant
+    assert faulty["plant_sim"][-2:] == ["-r", "/energy_manager/setpoint:="
+                                        "/faults/energy_manager/setpoint"]
+    assert [ros_double(60), ros_double(0.25), ros_double(1e-7)] == ["60.0", "0.25", "1e-07"]
+
+
+def _received(t_s: float, step: int, final: bool = False) -> Received:
+    return Received(int(t_s * 1e9), SimpleNamespace(step=step, final=final))
+
+
+def test_timeline_from_the_bag_and_the_launch() -> None:
+    facts = {"launch_time_ns": 0, "ready_s": 1.0, "plant_started_s": 1.1, "plant_ready_s": 1.05,
+             "phases_s": {"energy_manager.active": 0.9, "recorder.started": 0.0}}
+    record = FlightRecord(
+        states=[_received(1.2, 0), _received(1.3, 1), _received(1.4, 2, final=True)],
+        setpoints=[_received(1.25, 0), _received(1.35, 1)])
+    tl = timeline(record, facts)
+    assert tl["first_state_s"] == pytest.approx(1.2)
+    assert tl["first_setpoint_s"] == pytest.approx(1.25)
+    assert tl["final_state_s"] == pytest.approx(1.4)
+    assert tl["ready_before_first_state"] and tl["phases"] == facts["phases_s"]
+    assert format_phases(tl["phases"]) == "recorder.started 0.00, energy_manager.active 0.90"
+    # The first state re-sent (nobody answered its first copy): not ready before it.
+    record.states.insert(1, _received(1.22, 0))
+    assert not timeline(record, facts)["ready_before_first_state"]
+    assert not timeline(FlightRecord(), facts)["ready_before_first_state"]
+
+
+def test_an_unrepairable_bag_is_reported_not_raised(tmp_path: Path) -> None:
+    out = repair_summary(tmp_path / "nothing-here")
+    assert out["bag"] == str(tmp_path / "nothing-here") and out["repaired"] is False
+    assert out["error"]
