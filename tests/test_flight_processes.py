@@ -60,8 +60,10 @@ def test_flight_completes_and_stops_its_processes(flight) -> None:  # noqa: ANN0
     for name in ("recorder", "flight_plan", "energy_manager", "plant_sim"):
         assert 0 <= phases[f"{name}.started"] <= phases[f"{name}.imports"] \
             <= phases[f"{name}.node_up"] <= tl["first_state_s"], name
-        # In the graph from the node's creation on, which its constructor's end may follow.
-        assert phases[f"{name}.imports"] <= phases[f"{name}.discovered"] <= tl["ready_s"], name
+        # Seen by the probe before the release (its constructor's end may follow; so may a
+        # killed node's ghost of an earlier test in this domain precede it, until its lease
+        # runs out).
+        assert phases[f"{name}.discovered"] <= tl["ready_s"], name
     assert phases["energy_manager.found"] <= phases["energy_manager.configured"] \
         <= phases["energy_manager.active"] <= tl["ready_s"]
     assert phases["plant_sim.released"] == tl["plant_started_s"]
@@ -183,14 +185,13 @@ def test_the_plant_starts_held_and_a_restart_is_not(tmp_path) -> None:
 
 def test_the_core_names_the_topics_of_the_interfaces() -> None:
     """flight_setup (ROS-free) spells the topics itself: the same as the nodes'."""
-    from hybrid_em_node import interfaces
-
     from hybrid_em.faults import RELAY_CONSUMERS
     from hybrid_em.studies import flight_setup
+    from hybrid_em_node import interfaces
 
-    assert (flight_setup.STATE, flight_setup.SETPOINT, flight_setup.DIAGNOSTICS,
-            flight_setup.PROFILE, flight_setup.CLOCK) == tuple(
-        t if t.startswith("/") else "/" + t for t in (
-            interfaces.STATE_TOPIC, interfaces.SETPOINT_TOPIC, interfaces.DIAGNOSTICS_TOPIC,
-            interfaces.PROFILE_TOPIC, interfaces.CLOCK_TOPIC))
+    nodes = [interfaces.STATE_TOPIC, interfaces.SETPOINT_TOPIC, interfaces.DIAGNOSTICS_TOPIC,
+             interfaces.PROFILE_TOPIC, interfaces.CLOCK_TOPIC]
+    core = [flight_setup.STATE, flight_setup.SETPOINT, flight_setup.DIAGNOSTICS,
+            flight_setup.PROFILE, flight_setup.CLOCK]
+    assert core == ["/" + t.lstrip("/") for t in nodes]
     assert set(RELAY_CONSUMERS) == {flight_setup.STATE, flight_setup.SETPOINT}

@@ -78,7 +78,8 @@ def test_timeline_from_the_bag_and_the_launch() -> None:
     assert tl["first_setpoint_s"] == pytest.approx(1.25)
     assert tl["final_state_s"] == pytest.approx(1.4)
     assert tl["ready_before_first_state"] and tl["phases"] == facts["phases_s"]
-    assert format_phases(tl["phases"]) == "recorder.started 0.00, energy_manager.active 0.90"
+    assert format_phases(dict(tl["phases"], **{"recorder.node_up": 1.0})) == [
+        "recorder: started 0.00, node_up 1.00", "energy_manager: active 0.90"]
     # The first state re-sent (nobody answered its first copy): not ready before it.
     record.states.insert(1, _received(1.22, 0))
     assert not timeline(record, facts)["ready_before_first_state"]

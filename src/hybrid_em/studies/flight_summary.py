@@ -306,10 +306,15 @@ def timeline(record: FlightRecord, facts: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def format_phases(phases: dict[str, float]) -> str:
-    """``name +t`` per phase in time order (s since the launch), for one summary line."""
-    return ", ".join(f"{name} {t:.2f}" for name, t in sorted(phases.items(),
-                                                             key=lambda kv: kv[1]))
+def format_phases(phases: dict[str, float]) -> list[str]:
+    """The start-up phases (``<process>.<phase>`` -> s since the launch) as one line per
+    process, its phases in time order: ``process: phase t, phase t, ...``."""
+    by_process: dict[str, list[tuple[float, str]]] = {}
+    for key, t in sorted(phases.items(), key=lambda kv: kv[1]):
+        process, _, phase = key.partition(".")
+        by_process.setdefault(process, []).append((t, phase))
+    return [f"{process}: " + ", ".join(f"{phase} {t:.2f}" for t, phase in items)
+            for process, items in by_process.items()]
 
 
 def _margin(value: float | None, unit: str, tol: float) -> str:
@@ -364,8 +369,8 @@ def format_summary(s: dict[str, Any]) -> str:
             f"plant released {tl['plant_started_s']:.2f} s, first state "
             f"{tl['first_state_s']:.2f} s, first setpoint "
             f"{tl.get('first_setpoint_s', math.nan):.2f} s after launch)")
-    if tl.get("phases"):
-        lines.append(f"  phases (s)          {format_phases(tl['phases'])}")
+    for i, line in enumerate(format_phases(tl.get("phases", {}))):
+        lines.append(f"  {'start-up (s)' if i == 0 else '':20s}{line}")
     if not s["ready_before_first_state"]:
         lines.append("  WARNING             the first state went out before the graph was "
                      "complete (re-sent, or before the probe saw the plant): raise start_delay_s")
