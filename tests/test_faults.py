@@ -23,7 +23,7 @@ from hybrid_em.faults import (
     relayed,
     remap_args,
 )
-from hybrid_em.processes import FlightError, renice, start, stop, wait_for_exit
+from hybrid_em.processes import FlightError, start, stop, wait_for_exit
 from hybrid_em.readiness import Endpoint
 from hybrid_em.studies.flight_summary import (
     FlightRecord,
@@ -248,14 +248,3 @@ def test_wait_for_exit_notices_a_failing_other_and_the_deadline(tmp_path: Path) 
                           lambda: "no final state, said lazily")
     finally:
         stop([sleeper, failing], 5.0)
-
-
-def test_renice_raises_a_childs_niceness(tmp_path: Path) -> None:
-    if os.getpriority(os.PRIO_PROCESS, 0) > 7:
-        pytest.skip("this process is niced beyond 7 already")
-    child = start("recorder", SLEEPER, os.environ.copy(), tmp_path, nice=7)
-    try:
-        assert os.getpriority(os.PRIO_PROCESS, child.popen.pid) == 7  # absolute, not relative
-    finally:
-        stop([child], 5.0)
-    assert not renice(child, 0)  # exited: nothing to set

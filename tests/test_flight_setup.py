@@ -29,7 +29,6 @@ def _exe(package: str, name: str) -> Path:
     ({"sample_interval_s": 0.0}, "sample_interval_s=0.0: must be > 0"),
     ({"max_steps": -1}, "max_steps=-1: must be >= 0"),
     ({"timeout_s": 0.0}, "timeout_s=0.0: must be > 0"),
-    ({"start_nice": 20}, "start_nice=20: must be in [0, 19]"),
     ({"timeout_policy": "pray"}, "timeout_policy='pray': must be hold_last or battery_idle"),
     ({"extra_args": {"planner": []}}, "extra_args: unknown process(es) ['planner']"),
     ({"faults": FaultPlan.from_options(drops=["/clock=0.5"])}, "faults: no relay for ['/clock']"),

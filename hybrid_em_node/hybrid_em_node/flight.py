@@ -9,7 +9,6 @@ to the run; each process's output is in ``runs/<name>/logs/``.
 
 Usage: ``flight [--arch parallel|series] [--params paper|authors-code|FILE] [--delta S]
 [--max-steps N] [--solver NAME] [--name NAME] [--runs-dir DIR] [--timeout S] [--no-offline]
-[--start-nice N]
 [--kill NODE@STEP[+RESTART_S]]... [--drop TOPIC=FRACTION]... [--delay TOPIC=MS]... [--seed N]
 [--fault-setpoint-timeout S] [--timeout-policy hold_last|battery_idle]``.
 
@@ -123,9 +122,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--timeout", type=float, default=600.0, help="flight time budget (s)")
     p.add_argument("--no-offline", action="store_true",
                    help="skip the offline reference flight")
-    p.add_argument("--start-nice", type=int, default=10, metavar="N",
-                   help="niceness of the other processes while the energy manager starts "
-                   "(0..19; 0: all alike)")
     f = p.add_argument_group("faults (each option repeatable)")
     f.add_argument("--kill", action="append", default=[], metavar="NODE@STEP[+RESTART_S]",
                    help="SIGKILL NODE (energy_manager, plant_sim, flight_plan, recorder) when "
@@ -147,7 +143,6 @@ def main(argv: list[str] | None = None) -> int:
                              max_steps=a.max_steps, solver=a.solver, name=a.name,
                              runs_dir=a.runs_dir, timeout_s=a.timeout,
                              compare_offline=not a.no_offline, faults=plan,
-                             start_nice=a.start_nice,
                              fault_setpoint_timeout_s=a.fault_setpoint_timeout,
                              timeout_policy=a.timeout_policy)
     except (FaultPlanError, ValueError) as exc:

@@ -42,7 +42,6 @@ from hybrid_em.processes import (
     Child,
     FlightError,
     check_running,
-    renice,
     ros_environment,
     start,
     stop,
@@ -128,11 +127,10 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
     previous = signal.signal(signal.SIGTERM, _interrupt)  # a SIGTERM stops the children too
     try:
         first = ["recorder", "flight_plan", "energy_manager"]
-        # The energy manager first: the others' start-up waits for the CPU it leaves.
+        # The energy manager first: its start-up (the solver kernel's load) is the longest.
         for name in ["energy_manager", "recorder", "flight_plan"] + (
                 ["plant_sim"] if opts.hold_plant else []):
-            nice = 0 if name == "energy_manager" else opts.start_nice
-            children.append(start(name, cmds[name], env, log_dir, nice=nice))
+            children.append(start(name, cmds[name], env, log_dir))
             phases[f"{name}.started"] = time.monotonic()
 
         def alive() -> None:
@@ -158,8 +156,6 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
 
         plant_ready = wait_for_endpoints(probe.node, expected["plant_sim"], ready_deadline,
                                          check=alive_and_watching, what="plant_sim")
-        for child in children:
-            renice(child, 0)
         if opts.hold_plant:
             phases["plant_sim.released"] = set_parameter(
                 probe, "plant_sim", HOLD_PARAMETER, False, ready_deadline, alive_and_watching)

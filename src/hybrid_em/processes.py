@@ -58,9 +58,8 @@ class Child:
 
 
 def start(name: str, cmd: list[str], env: dict[str, str], log_dir: Path,
-          log_name: str = "", nice: int = 0) -> Child:
-    """Start ``cmd`` with its output in ``log_dir/<log_name or name>.log``, at scheduling
-    priority ``nice`` (higher: yields the CPU to the others; see :func:`renice`)."""
+          log_name: str = "") -> Child:
+    """Start ``cmd`` with its output in ``log_dir/<log_name or name>.log``."""
     log_path = log_dir / f"{log_name or name}.log"
     with log_path.open("wb") as log:
         log.write((" ".join(cmd) + "\n").encode())
@@ -70,26 +69,7 @@ def start(name: str, cmd: list[str], env: dict[str, str], log_dir: Path,
         popen = subprocess.Popen(cmd, env=env,
                                  stdin=subprocess.DEVNULL,
                                  stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-    child = Child(name, popen, log_path)
-    if nice:
-        renice(child, nice)
-    return child
-
-
-def renice(child: Child, nice: int) -> bool:
-    """Set ``child``'s niceness, and its scheduler autogroup's where Linux has them (a child
-    runs in a session of its own, hence an autogroup of its own, and the CPU is shared between
-    autogroups by their niceness, not by the processes'); False when not allowed (lowering it
-    needs privileges: an unprivileged launcher's children keep the niceness they had) or the
-    child has exited."""
-    pid = child.popen.pid
-    try:
-        os.setpriority(os.PRIO_PROCESS, pid, nice)
-    except (PermissionError, ProcessLookupError):
-        return False
-    with contextlib.suppress(OSError):
-        Path(f"/proc/{pid}/autogroup").write_text(f"{nice}\n", encoding="ascii")
-    return True
+    return Child(name, popen, log_path)
 
 
 def kill(child: Child, timeout_s: float = 5.0) -> int | None:

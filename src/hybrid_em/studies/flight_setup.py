@@ -89,11 +89,6 @@ class FlightOptions:
     """Start the plant's process with the others, its first state held (HOLD_PARAMETER) until
     the others are ready, so that its start-up and discovery overlap theirs; False: start its
     executable only then."""
-    start_nice: int = 10
-    """Niceness of the recorder, flight_plan and plant processes until the plant is released:
-    their start-up then leaves the CPU to the energy manager's, the longest one (imports, the
-    solver kernel's load), which the flight waits for. Set back to 0 at the release where the
-    launcher may (lowering a niceness needs privileges). 0: every process alike."""
     stop_timeout_s: float = 5.0
     """Per-signal wait when stopping processes (SIGINT, then SIGTERM, then SIGKILL)."""
     extra_args: dict[str, list[str]] = field(default_factory=dict)
@@ -117,8 +112,6 @@ class FlightOptions:
                      "fault_setpoint_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}={getattr(self, name)}: must be > 0")
-        if not 0 <= self.start_nice <= 19:
-            raise ValueError(f"start_nice={self.start_nice}: must be in [0, 19]")
         if not self.start_delay_s >= 0:
             raise ValueError(f"start_delay_s={self.start_delay_s}: must be >= 0")
         if self.timeout_policy not in ("", "hold_last", "battery_idle"):
