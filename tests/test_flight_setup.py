@@ -29,6 +29,7 @@ def _exe(package: str, name: str) -> Path:
     ({"sample_interval_s": 0.0}, "sample_interval_s=0.0: must be > 0"),
     ({"max_steps": -1}, "max_steps=-1: must be >= 0"),
     ({"timeout_s": 0.0}, "timeout_s=0.0: must be > 0"),
+    ({"time_budget_s": -1.0}, "time_budget_s=-1.0: must be >= 0"),
     ({"timeout_policy": "pray"}, "timeout_policy='pray': must be hold_last or battery_idle"),
     ({"extra_args": {"planner": []}}, "extra_args: unknown process(es) ['planner']"),
     ({"faults": FaultPlan.from_options(drops=["/clock=0.5"])}, "faults: no relay for ['/clock']"),
@@ -51,6 +52,9 @@ def test_commands_of_a_clean_and_a_fault_flight(tmp_path: Path) -> None:
     assert "setpoint_timeout:=60.0" in plant and "wait_for_subscribers:=2" in plant
     assert cmds["plant_sim"][-2:] == ["-p", "hold_start:=true"]
     assert "autostart:=false" in cmds["energy_manager"]
+    assert not any("time_budget" in a for a in cmds["energy_manager"])  # its own: none
+    budget = commands(FlightOptions(time_budget_s=0.002), tmp_path / "bag", _exe)
+    assert "time_budget:=0.002" in budget["energy_manager"]
     assert cmds["recorder"][-2:] == ["-p", "x:=1"]
     faulty = commands(FlightOptions(faults=FaultPlan.from_options(
         drops=["/energy_manager/setpoint=0.1"]), hold_plant=False), tmp_path / "bag", _exe)

@@ -8,9 +8,9 @@ effort, state-to-setpoint latency, message counts, bag size, wall times. ``runs/
 to the run; each process's output is in ``runs/<name>/logs/``.
 
 Usage: ``flight [--arch parallel|series] [--params paper|authors-code|FILE] [--delta S]
-[--max-steps N] [--solver NAME] [--name NAME] [--runs-dir DIR] [--timeout S] [--no-offline]
-[--kill NODE@STEP[+RESTART_S]]... [--drop TOPIC=FRACTION]... [--delay TOPIC=MS]... [--seed N]
-[--fault-setpoint-timeout S] [--timeout-policy hold_last|battery_idle]``.
+[--max-steps N] [--solver NAME] [--time-budget S] [--name NAME] [--runs-dir DIR] [--timeout S]
+[--no-offline] [--kill NODE@STEP[+RESTART_S]]... [--drop TOPIC=FRACTION]... [--delay TOPIC=MS]...
+[--seed N] [--fault-setpoint-timeout S] [--timeout-policy hold_last|battery_idle]``.
 
 With faults (:mod:`hybrid_em.faults`, carried out by :mod:`hybrid_em_node.faults`) the summary
 has a ``faults`` section (each kill as it happened, each link's received/dropped/delayed
@@ -78,7 +78,8 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
     summary: dict[str, Any] = {
         "name": name, "architecture": opts.architecture, "params_set": opts.params_set,
         "sample_interval_s": opts.sample_interval_s, "max_steps": opts.max_steps,
-        "solver": opts.solver, "mission_steps": Mission(scenario).n_steps,
+        "solver": opts.solver, "time_budget_s": opts.time_budget_s,
+        "mission_steps": Mission(scenario).n_steps,
         "ros_domain_id": facts["ros_domain_id"], "lifecycle": facts["lifecycle"],
     }
     summary.update(summarise_flight(scenario, record))
@@ -117,6 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--delta", type=float, default=60.0, help="sample interval (s)")
     p.add_argument("--max-steps", type=int, default=0, help="steps to fly (0: all)")
     p.add_argument("--solver", default="admm", choices=("admm", "oracle", "constant_mass"))
+    p.add_argument("--time-budget", type=float, default=0.0, metavar="S",
+                   help="the energy manager's wall time per solve (s; 0: none)")
     p.add_argument("--name", default="", help="run name (default: from the options and time)")
     p.add_argument("--runs-dir", default="runs", type=Path)
     p.add_argument("--timeout", type=float, default=600.0, help="flight time budget (s)")
@@ -141,6 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         plan = FaultPlan.from_options(a.kill, a.drop, a.delay, a.seed, topics=list(RELAYABLE))
         opts = FlightOptions(architecture=a.arch, params_set=a.params, sample_interval_s=a.delta,
                              max_steps=a.max_steps, solver=a.solver, name=a.name,
+                             time_budget_s=a.time_budget,
                              runs_dir=a.runs_dir, timeout_s=a.timeout,
                              compare_offline=not a.no_offline, faults=plan,
                              fault_setpoint_timeout_s=a.fault_setpoint_timeout,

@@ -80,6 +80,8 @@ class FlightOptions:
     a loaded machine) is waited for rather than flown with the timeout policy (s)."""
     solver: str = "admm"
     """energy_manager solver."""
+    time_budget_s: float = 0.0
+    """energy_manager time_budget: wall time per solve (s); 0: none (its configured one)."""
     compare_offline: bool = True
     """Also fly the mission offline (hybrid_em.studies.closed_loop.fly); report the difference."""
     republish_period_s: float = 0.25
@@ -112,6 +114,8 @@ class FlightOptions:
                      "fault_setpoint_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}={getattr(self, name)}: must be > 0")
+        if not (math.isfinite(self.time_budget_s) and self.time_budget_s >= 0):
+            raise ValueError(f"time_budget_s={self.time_budget_s}: must be >= 0 (0: none)")
         if not self.start_delay_s >= 0:
             raise ValueError(f"start_delay_s={self.start_delay_s}: must be >= 0")
         if self.timeout_policy not in ("", "hold_last", "battery_idle"):
@@ -166,7 +170,8 @@ def commands(opts: FlightOptions, bag_dir: Path, executable: Callable[[str, str]
         "energy_manager": params_file("energy_manager.yaml") + common_sim + [
             "-p", f"params_set:={opts.params_set}", "-p", f"architecture:={opts.architecture}",
             "-p", f"sample_interval:={delta}", "-p", f"solver:={opts.solver}",
-            "-p", "autostart:=false"],
+            "-p", "autostart:=false", *(["-p", f"time_budget:={ros_double(opts.time_budget_s)}"]
+                                        if opts.time_budget_s > 0 else [])],
         "plant_sim": params_file("plant_sim.yaml") + [
             "-p", f"params_set:={opts.params_set}", "-p", f"architecture:={opts.architecture}",
             "-p", f"sample_interval:={delta}", "-p", "lockstep:=true",

@@ -348,7 +348,8 @@ def format_summary(s: dict[str, Any]) -> str:
         "battery power bounds",
         f"  solver              {s['solves']} solves, {s['solver_iterations_total']} iterations "
         f"(max {s['solver_iterations_max']}), {s['solve_time_total_s']:.2f} s "
-        f"(max {s['solve_time_max_s']:.3f} s), {s['fallbacks']} fallbacks",
+        f"(max {s['solve_time_max_s']:.3f} s), {s['fallbacks']} fallbacks; statuses "
+        + ", ".join(f"{k} {n}" for k, n in s["solver_status_counts"].items()),
         f"  state -> setpoint   p50 {_ms(lat['p50_ms'])}, p90 {_ms(lat['p90_ms'])}, "
         f"max {_ms(lat['max_ms'])} over {lat['count']} steps (recorder receive times)",
         f"  bag                 {s['bag']} ({s['bag_size_bytes'] / 1024:.1f} KiB)",
