@@ -233,8 +233,10 @@ class HorizonProgram:
                 "upper bound lies below the gas turbine's effective minimum")
         self._validate_state()
 
-    def _validate_state(self) -> None:
-        """The rules that depend on the initial state (all a shrinking horizon can change)."""
+    def _validate_state(self, demand: tuple[int, float] | None = None) -> None:
+        """The rules that depend on the initial state (all a shrinking horizon can change).
+        ``demand``: the demand check's (worst step, its least fuel rate) when already computed
+        (program_kernel.state_bounds, for a tail)."""
         def bad(key: str, value: object, rule: str) -> None:
             raise ProgramError(f"{key}={value!r}: {rule}")
 
@@ -242,14 +244,19 @@ class HorizonProgram:
             bad("initial_mass_kg", self.initial_mass_kg, "must be a finite number > 0")
         if not math.isfinite(self.initial_energy_mj) or self.initial_energy_mj < 0:
             bad("initial_energy_mj", self.initial_energy_mj, "must be a finite number >= 0")
-        n = self.horizon
         bnd = self.bounds
-        # Demand that cannot be met even with the battery flat out and the turbine at maximum.
-        phi_min = self.fuel_rate(np.full(n, self.initial_mass_kg), bnd.battery_power_up_mw)
-        worst = int(np.argmax(phi_min - bnd.fuel_rate_up_kg_s))
-        if phi_min[worst] > bnd.fuel_rate_up_kg_s[worst] * (1 + 1e-9) + 1e-12:
-            demand = float(self.prior_drive_power_mw[worst])
-            bad(f"drive_power[{worst}]", round(demand, 6),
+        if demand is None:
+            # Demand that cannot be met even with the battery flat out and the turbine at
+            # maximum.
+            n = self.horizon
+            phi_min = self.fuel_rate(np.full(n, self.initial_mass_kg), bnd.battery_power_up_mw)
+            worst = int(np.argmax(phi_min - bnd.fuel_rate_up_kg_s))
+            least = float(phi_min[worst])
+        else:
+            worst, least = demand
+        if least > bnd.fuel_rate_up_kg_s[worst] * (1 + 1e-9) + 1e-12:
+            power = float(self.prior_drive_power_mw[worst])
+            bad(f"drive_power[{worst}]", round(power, 6),
                 "exceeds what the gas turbine and motor can deliver at their upper bounds")
 
     # ------------------------------------------------------------------ derived quantities
@@ -443,26 +450,89 @@ class HorizonProgram:
                 "motor_power_mw": drive, "gas_turbine_power_mw": self.generator_map(p_gen),
                 "generator_power_mw": p_gen, "electrical_power_mw": p_el}
 
+    @property
+    def origin(self) -> tuple[HorizonProgram, int] | None:
+        """The program this one was cut from by :meth:`tail` (the first of a chain of tails)
+        and the step of that program it starts at; None for a program built whole."""
+        return self.__dict__.get("_origin")  # type: ignore[no-any-return]
+
+    @cached_property
+    def _tail_constants(self) -> tuple[np.ndarray, float]:
+        """The state-independent scalars program_kernel.state_bounds takes, and the fuel-rate
+        lower bound; a tail shares its parent's."""
+        from . import program_kernel as pk
+
+        gt_lo = self._gas_turbine_floor_mw()
+        gt_up = self.gas_turbine_power_bounds_mw[1]
+        const = np.empty(pk.N_CONSTANTS)
+        fuel, gen = self.fuel_map, self.generator_map
+        for key, value in (
+                (pk.K_GT_LO, gt_lo), (pk.K_PHI_UP, fuel(gt_up)),
+                (pk.K_EM_LO, self.motor_power_bounds_mw[0]),
+                (pk.K_EM_UP, self.motor_power_bounds_mw[1]),
+                (pk.K_PC_LIMIT, battery.max_output_power_mw(self.voltage_v, self.resistance_ohm)),
+                (pk.K_U2R, self.voltage_v**2 / self.resistance_ohm * 1e-6),
+                (pk.K_GEN_LO, gen.inverse(gt_lo)), (pk.K_GEN_UP, gen.inverse(gt_up)),
+                (pk.K_F0, fuel.c0), (pk.K_F1, fuel.c1), (pk.K_F2, fuel.c2),
+                (pk.K_FV, fuel.vertex()), (pk.K_N0, gen.c0), (pk.K_N1, gen.c1),
+                (pk.K_N2, gen.c2), (pk.K_NV, gen.vertex()),
+                (pk.K_WIND_EFF, self.windmilling_efficiency),
+                (pk.K_SERIES, self.architecture == "series"),
+                (pk.K_PRIOR_CAP, self.battery_upper_bound == "drive_power_prior"),
+                (pk.K_WINDMILLING, self.windmilling)):
+            const[key] = float(np.asarray(value))
+        return const, float(fuel(gt_lo))
+
+    def _cut(self, start: int, end: int) -> tuple[DrivePowerCoefficients, QuadraticMap]:
+        """Steps [start, end) of the drive-power coefficients and the motor map (views),
+        cached: a shrinking horizon asks for the same few cuts at every state."""
+        cuts = self.__dict__.setdefault("_cuts", {})
+        cut = cuts.get((start, end))
+        if cut is None:
+            m = self.motor_map
+            cut = cuts[start, end] = (self.drive[start:end], QuadraticMap(
+                np.asarray(m.c0)[start:end], np.asarray(m.c1)[start:end],
+                np.asarray(m.c2)[start:end]))
+        return cut  # type: ignore[no-any-return]
+
     def tail(self, k: int, initial_mass_kg: float, initial_energy_mj: float,
              stop: int | None = None) -> HorizonProgram:
         """The program from step k on (up to ``stop``, exclusive: a window), with a new initial
         state (shrinking horizon)."""
-        def cut(x: np.ndarray | float) -> np.ndarray | float:
-            return np.asarray(x)[k:stop] if np.ndim(x) else x
+        from .program_kernel import K_PHI_UP, state_bounds
 
-        motor = QuadraticMap(cut(self.motor_map.c0), cut(self.motor_map.c1),
-                             cut(self.motor_map.c2))
         if not 0 <= k < self.horizon:
             raise ProgramError(f"step={k}: must be in [0, {self.horizon - 1}]")
+        start, end, _ = slice(k, stop).indices(self.horizon)
+        if end <= start:
+            raise ProgramError(f"stop={stop}: must be > step={k} (an empty window)")
+        root, offset = self.origin or (self, 0)
+        drive, motor = root._cut(offset + start, offset + end)
         # The parent passed every rule that does not depend on the state (a slice of valid
-        # arrays is valid): only the state's rules are checked again, which makes a
-        # shrinking-horizon step several times cheaper than a full validation.
-        changes = {"drive": self.drive[k:stop], "motor_map": motor,
-                   "initial_mass_kg": float(initial_mass_kg),
-                   "initial_energy_mj": float(initial_energy_mj),
-                   "step_offset": self.step_offset + k}
+        # arrays is valid): only the state's rules are checked again, and what depends on the
+        # state (the prior drive power, the battery-power bounds, the demand check) is one
+        # compiled pass (program_kernel), the same numbers as .bounds and .fuel_rate give.
         child = object.__new__(HorizonProgram)
-        for f in dataclasses.fields(self):
-            object.__setattr__(child, f.name, changes.get(f.name, getattr(self, f.name)))
-        child._validate_state()
+        values = {name: getattr(self, name) for name in _FIELDS}
+        values.update(drive=drive, motor_map=motor, initial_mass_kg=float(initial_mass_kg),
+                      initial_energy_mj=float(initial_energy_mj),
+                      step_offset=self.step_offset + k)
+        child.__dict__.update(values)
+        const, phi_lo = self._tail_constants
+        child.__dict__.update(_origin=(root, offset + start), _tail_constants=(const, phi_lo))
+        m0 = child.initial_mass_kg
+        if not (math.isfinite(m0) and m0 > 0):
+            child._validate_state()  # raises, naming the field
+        n = len(drive.eta0_mw)
+        prior, pb_lo, pb_up = np.empty(n), np.empty(n), np.empty(n)
+        fixed = np.empty(n, dtype=bool)
+        worst, least = state_bounds(drive.eta2_mw_per_kg2, drive.eta1_mw_per_kg, drive.eta0_mw,
+                                    motor.c0, motor.c1, motor.c2, m0, const, prior, pb_lo,
+                                    pb_up, fixed)
+        child.__dict__.update(prior_drive_power_mw=prior, bounds=ProgramBounds(
+            np.full(n, phi_lo), np.full(n, const[K_PHI_UP]), pb_lo, pb_up, fixed, ~fixed))
+        child._validate_state((int(worst), float(least)))
         return child
+
+
+_FIELDS = tuple(f.name for f in dataclasses.fields(HorizonProgram))

@@ -37,13 +37,17 @@ from typing import Any
 import numpy as np
 
 from ..program import HorizonProgram, Trajectory, summarise_violations
-from ..result import SolveResult, SolverStatus
+from ..result import USABLE, SolveResult, SolverStatus
 from . import admm_kernel as kernel
+from .admm_setup import model_of, prepare, respread, warm_certificate
+from .plan import FEASIBILITY_TOL_KG_S as FEASIBILITY_TOL_KG_S_PLAN
 from .plan import (
     FEASIBILITY_TOL_MJ,
+    FEASIBILITY_TOL_MW,
     energy_check_message,
     failed_result,
     make_result,
+    new_result,
     repair_battery_plan,
 )
 
@@ -213,9 +217,9 @@ def _initial_penalties(program: HorizonProgram, settings: AdmmSettings, fuel_rat
     j = step * fuel_rate_kg_s
     s_m = root * step * fuel_rate_kg_s
     s_e = root * program.delta * power_mw
-    base = (j / fuel_rate_kg_s**2, j / s_m**2, j / s_e**2, j / fuel_rate_kg_s**2,
-            j / power_mw**2)
-    return np.array([b * w for b, w in zip(base, weights, strict=True)])
+    w1, w2, w3, w4, w5 = weights
+    return np.array((j / fuel_rate_kg_s**2 * w1, j / s_m**2 * w2, j / s_e**2 * w3,
+                     j / fuel_rate_kg_s**2 * w4, j / power_mw**2 * w5))
 
 
 def compile_kernel() -> float:
@@ -229,9 +233,12 @@ def compile_kernel() -> float:
 
     t0 = time.perf_counter()
     program = Mission(Scenario(sample_interval_s=600.0)).program  # 6 steps, not trivial
-    res = solve_admm(program, AdmmSettings(max_iterations=10, check_interval=10))
-    if res.iterations == 0:  # pragma: no cover - the instance above always iterates
-        raise RuntimeError(f"kernel warm-up did not iterate: {res.message}")
+    out = solve_admm_with_state(program, AdmmSettings(max_iterations=10, check_interval=10))
+    if out.result.iterations == 0 or out.state is None:  # pragma: no cover - it iterates
+        raise RuntimeError(f"kernel warm-up did not iterate: {out.result.message}")
+    # A warm start on a shrinking-horizon tail: the compiled tail and warm-start checks.
+    solve_admm_with_state(program.tail(1, program.initial_mass_kg, program.initial_energy_mj),
+                          warm_start=out.state.shifted(1))
     # The trivial path's compiled calls too (else the first trivial MPC step loads them).
     big = Scenario(sample_interval_s=600.0)
     big = dataclasses.replace(big, battery=dataclasses.replace(big.battery, mass_kg=20000.0))
@@ -263,28 +270,21 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     e_lo, e_up = p.energy_bounds_mj
     pb_lo, pb_up = b.battery_power_low_mw, b.battery_power_up_mw
     phi_lo, phi_up = b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s
-    code, where = kernel.energy_check(pb_lo, pb_up, e0, e_lo, e_up, p.delta, FEASIBILITY_TOL_MJ)
+    model = model_of(p)
+    code, where, phi_s, p_s, m_floor, data, best = prepare(
+        model, _NO_STATE if warm_start is None else warm_start.data, m0, e0, e_lo, e_up, pb_lo,
+        pb_up, phi_lo, phi_up, step, p.delta, FEASIBILITY_TOL_MJ)
     if code in (1, 2):
         return AdmmOutcome(failed_result(p, NAME, SolverStatus.INFEASIBLE,
                                          energy_check_message(p, code, where),
                                          solve_time_s=time.perf_counter() - t0))
-    model = kernel.model_arrays(p)
+    # Section V's shortcut (code 3), optimal by construction (each step's fuel rate is least
+    # at the largest P_b, which also leaves the lightest aircraft): ``prepare`` flew it into
+    # ``best``; the plan is its own certificate, and a state at it (multipliers 0) lets the
+    # next MPC step start warm.
     trivial = code == 3
     warm = warm_start if (warm_start is not None and not trivial
                           and len(warm_start.pb) == n) else None
-    data = warm.data.copy() if warm is not None else np.zeros((12, n))
-    best = np.empty((4, n))
-    if trivial:
-        # Section V's shortcut, optimal by construction (each step's fuel rate is least at the
-        # largest P_b, which also leaves the lightest aircraft); the plan is its own
-        # certificate, and a state at it (multipliers 0) lets the next MPC step start warm.
-        kernel.simulate_plan(model, pb_up, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up,
-                             step, p.delta, best[0], best[1], best[2], best[3])
-        data[1], data[2], data[3], data[4], data[5], data[6] = (best[2], best[0], best[3],
-                                                                best[2], best[1], best[0])
-    phi_s, p_s, m_floor = kernel.start_values(model, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo,
-                                              phi_up, step, p.delta,
-                                              warm is None and not trivial, data)
     sigma0 = _initial_penalties(p, settings, phi_s, p_s)
     if trivial:
         fuel = step * float(best[2].sum())
@@ -293,6 +293,20 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
                       primal_residual=0.0, dual_residual=0.0, lower_bound_kg=fuel,
                       duality_gap_kg=0.0)
         return AdmmOutcome(res, AdmmState(data, sigma0))
+    if warm is not None and settings.eps_gap > 0:
+        # The shifted plan, re-flown from the measured state, may be certified already.
+        plan = np.empty(n)
+        respread(data[6], pb_lo, pb_up, e0, p.delta, data[3, n - 1], plan)
+        done, fuel, bound = warm_certificate(
+            model, plan, warm.sigma[2], data[9], pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo,
+            e_up, step, p.delta, settings.eps_gap, FEASIBILITY_TOL_KG_S, best)
+        if done:
+            gap = fuel - bound
+            res = _result(p, model, SolverStatus.OPTIMAL,
+                          f"certified at the warm start (gap {gap / abs(fuel):.1e})", best, t0,
+                          lower_bound_kg=bound, duality_gap_kg=gap,
+                          objective_iterate_kg=step * float(np.sum(data[1])))
+            return AdmmOutcome(res, AdmmState(data, warm.sigma.copy()))
     st = AdmmState(data, warm.sigma.copy() if warm is not None else sigma0.copy())
     sigma = np.array(st.sigma, dtype=float)
     fset, iset = settings.kernel_arrays
@@ -354,12 +368,28 @@ def _result(p: HorizonProgram, model: tuple[np.ndarray, np.ndarray], status: Sol
                           b.fuel_rate_up_kg_s, mass, p.initial_energy_mj, lo, up, p.delta,
                           energy, split, viol)
     step = p.n_systems * p.delta
-    traj = Trajectory(pb, phi, mass, float(mass[-1] - step * phi[-1]), energy, step * rates,
-                      summarise_violations(viol))
-    return make_result(p, NAME, status, message, pb, trajectory=traj,
-                       split=dict(zip(SPLIT_NAMES, split, strict=True)),
-                       solve_time_s=time.perf_counter() - t0, **extra)  # type: ignore[arg-type]
+    v = viol.tolist()
+    if status in USABLE and not (v[0] <= FEASIBILITY_TOL_MJ and v[1] <= FEASIBILITY_TOL_MJ
+                                 and v[2] <= FEASIBILITY_TOL_MW and v[3] <= FEASIBILITY_TOL_MW
+                                 and v[4] <= FEASIBILITY_TOL_KG_S_PLAN):
+        # A bound broken after all: make_result reports it (INFEASIBLE, what is broken).
+        traj = Trajectory(pb, phi, mass, float(mass[-1] - step * phi[-1]), energy,
+                          step * rates, summarise_violations(v))
+        return make_result(p, NAME, status, message, pb, trajectory=traj,
+                           split=dict(zip(SPLIT_NAMES, split, strict=True)), started=t0,
+                           **extra)  # type: ignore[arg-type]
+    # What make_result builds from this plan, without its intermediate objects.
+    return new_result({
+        "solver": NAME, "status": status, "message": message, "architecture": p.architecture,
+        "fuel_kg": step * rates, "battery_power_mw": pb, "fuel_rate_kg_s": phi,
+        "mass_kg": mass, "energy_mj": energy, "drive_power_mw": split[0],
+        "battery_output_power_mw": split[1], "motor_power_mw": split[2],
+        "gas_turbine_power_mw": split[3], "generator_power_mw": split[4],
+        "electrical_power_mw": split[5], **extra}, t0)
 
+
+_NO_STATE = np.zeros((12, 0))
+"""The warm state ``prepare`` takes when there is none (it fits no horizon)."""
 
 SPLIT_NAMES = ("drive_power_mw", "battery_output_power_mw", "motor_power_mw",
                "gas_turbine_power_mw", "generator_power_mw", "electrical_power_mw")

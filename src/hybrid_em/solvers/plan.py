@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+from dataclasses import MISSING, fields
 from typing import Any
 
 import numpy as np
@@ -19,6 +21,10 @@ FEASIBILITY_TOL_KG_S = 1e-6
 
 def bound_violations(trajectory: Trajectory) -> str:
     """The bounds a flown plan breaks beyond the feasibility tolerances ('' if none)."""
+    v = trajectory.violations.by_bound
+    if (v[0] <= FEASIBILITY_TOL_MJ and v[1] <= FEASIBILITY_TOL_MJ and v[2] <= FEASIBILITY_TOL_MW
+            and v[3] <= FEASIBILITY_TOL_MW and v[4] <= FEASIBILITY_TOL_KG_S):
+        return ""  # the common case, without formatting every row
     return trajectory.violations.beyond(FEASIBILITY_TOL_MJ, FEASIBILITY_TOL_MW,
                                         FEASIBILITY_TOL_KG_S)
 
@@ -42,11 +48,13 @@ def make_result(program: HorizonProgram, solver: str, status: SolverStatus, mess
                 primal_residual: float = float("nan"), dual_residual: float = float("nan"),
                 solve_time_s: float = 0.0, objective_iterate_kg: float = float("nan"),
                 trajectory: Trajectory | None = None,
-                split: dict[str, Any] | None = None, **extra: Any) -> SolveResult:
+                split: dict[str, Any] | None = None, started: float | None = None,
+                **extra: Any) -> SolveResult:
     """A result from a battery plan: re-simulated forward, so E, m, phi and fuel are consistent.
 
     A plan whose re-simulation breaks a bound by more than the tolerance is reported INFEASIBLE
-    (with what it breaks), whatever the solver said.
+    (with what it breaks), whatever the solver said. ``started``: a ``time.perf_counter()``
+    reading; the result's ``solve_time_s`` is then the time since, up to the result built.
     """
     traj = trajectory if trajectory is not None else program.simulate(battery_power_mw)
     broken = bound_violations(traj) if status in USABLE else ""
@@ -55,12 +63,39 @@ def make_result(program: HorizonProgram, solver: str, status: SolverStatus, mess
         message = f"plan breaks a bound after re-simulation: {broken}"
     if split is None:
         split = program.power_split(traj.mass_kg, traj.battery_power_mw)
-    return SolveResult(
+    values = dict(
         solver=solver, status=status, message=message, architecture=program.architecture,
         fuel_kg=traj.fuel_kg, battery_power_mw=traj.battery_power_mw,
         fuel_rate_kg_s=traj.fuel_rate_kg_s, mass_kg=traj.mass_kg, energy_mj=traj.energy_mj,
         iterations=iterations, primal_residual=primal_residual, dual_residual=dual_residual,
         solve_time_s=solve_time_s, objective_iterate_kg=objective_iterate_kg, **split, **extra)
+    return new_result(values, started)
+
+
+_RESULT_FIELDS = tuple(fields(SolveResult))
+_RESULT_DEFAULTS = {f.name: f.default for f in _RESULT_FIELDS if f.default is not MISSING}
+_RESULT_NAMES = frozenset(f.name for f in _RESULT_FIELDS)
+_RESULT_ARRAYS = frozenset(f.name for f in _RESULT_FIELDS if f.default_factory is not MISSING)
+
+
+def new_result(values: dict[str, Any], started: float | None = None) -> SolveResult:
+    """``SolveResult(**values)``, cheaply when every array field is given: its generated
+    ``__init__`` (frozen: one ``object.__setattr__`` per field, a factory per array default)
+    costs ~20 us, a tenth of a warm MPC step; the instance's dict is then filled at once, the
+    same fields and values. ``started``: see :func:`make_result`."""
+    names = values.keys()
+    if not (_RESULT_ARRAYS <= names <= _RESULT_NAMES and "solver" in names
+            and "status" in names and "message" in names):
+        if started is not None:
+            values = {**values, "solve_time_s": time.perf_counter() - started}
+        return SolveResult(**values)
+    result = object.__new__(SolveResult)
+    state = result.__dict__
+    state.update(_RESULT_DEFAULTS)
+    state.update(values)
+    if started is not None:
+        state["solve_time_s"] = time.perf_counter() - started
+    return result
 
 
 def failed_result(program: HorizonProgram, solver: str, status: SolverStatus, message: str,

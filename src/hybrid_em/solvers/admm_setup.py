@@ -1,0 +1,212 @@
+"""What a warm-started ADMM solve needs before (and instead of) iterating, kept cheap.
+
+- :func:`model_of`: the kernel's coefficient tables of a program. A shrinking-horizon program
+  (``HorizonProgram.tail``) remembers the mission program it was cut from; when that one's
+  table is the same at every state (no windmilling: no step's drive-power floor depends on the
+  mass) its table is computed once and each tail takes a contiguous copy of its columns, the
+  very numbers ``admm_kernel.model_arrays`` would compute for the tail.
+- :func:`warm_certificate`: the shifted warm start's plan repaired, flown and bounded before
+  any iteration. Measured noise moves the state a little, so the previous step's plan is often
+  still within eps_gap of the new optimum: the certificate then holds at iteration 0, and the
+  step costs one flight of the plan and one bound instead of a block of iterations.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..program import HorizonProgram
+from . import admm_kernel as kernel
+from .admm_kernel import (
+    _argmin_power,
+    certified,
+    energy_check,
+    fit_weights,
+    lower_bound,
+    row,
+    scalars,
+    simulate_plan,
+    start_values,
+)
+
+MODEL_KEY = "_kernel_model"
+"""Where a program keeps its tables (its instance dict: a frozen dataclass's cache)."""
+
+
+def model_of(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
+    """``admm_kernel.model_arrays(program)``, cached on the program and, for a tail of a
+    mission program, cut from that program's tables."""
+    cached = program.__dict__.get(MODEL_KEY)
+    if cached is not None:
+        return cached  # type: ignore[no-any-return]
+    model = None
+    origin = program.origin
+    if origin is not None and not program.windmilling:
+        root, k = origin
+        coef, scal = model_of(root)
+        # A linear root has every step linear, so has every cut of it; otherwise a cut may
+        # differ in its architecture code: rebuild it.
+        if scal[kernel.S_ARCH] == kernel.LINEAR:
+            model = (np.ascontiguousarray(coef[:, k:k + program.horizon]), scal)
+    if model is None:
+        model = kernel.model_arrays(program)
+    program.__dict__[MODEL_KEY] = model
+    return model
+
+
+@kernel.kernel()
+def prepare(model, warm_data, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo, phi_up, step, delta,
+            tol):  # type: ignore[no-untyped-def]
+    """The set-up of a solve in one call: admm_kernel.energy_check (code, step), then the
+    state (a copy of ``warm_data`` when it fits and the plan is not trivial, else zeros; the
+    trivial plan flown into ``best`` and the state's primal rows), and
+    admm_kernel.start_values; returns (code, step, phi_s, p_s, m_floor, state, best)."""
+    n = pb_lo.shape[0]
+    code, where = energy_check(pb_lo, pb_up, e0, e_lo, e_up, delta, tol)
+    best = np.empty((4, n))
+    if code == 1 or code == 2:
+        return code, where, 0.0, 0.0, 0.0, np.zeros((12, n)), best
+    trivial = code == 3
+    warm = warm_data.shape[1] == n and not trivial
+    data = warm_data.copy() if warm else np.zeros((12, n))
+    if trivial:
+        # Section V's shortcut (see admm.solve_admm_with_state).
+        simulate_plan(model, pb_up, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step,
+                      delta, best[0], best[1], best[2], best[3])
+        data[1, :] = best[2]
+        data[2, :] = best[0]
+        data[3, :] = best[3]
+        data[4, :] = best[2]
+        data[5, :] = best[1]
+        data[6, :] = best[0]
+    phi_s, p_s, m_floor = start_values(model, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo, phi_up,
+                                       step, delta, not warm and not trivial, data)
+    return code, where, phi_s, p_s, m_floor, data, best
+
+
+@kernel.kernel()
+def respread(pb_in, pb_lo, pb_up, e0, delta, final_energy, pb):  # type: ignore[no-untyped-def]
+    """The warm plan with the energy it would leave over (or lack) at the end, against the
+    final energy it was planned to reach, spread evenly over its steps strictly inside their
+    bounds, clipped to them (one pass); into ``pb``. The measured energy differs from the
+    predicted one by the noise: spent evenly, that difference costs second-order fuel, cut
+    from the last steps by the repair, first-order."""
+    n = pb_in.shape[0]
+    used = 0.0
+    free = 0
+    for i in range(n):
+        used += pb_in[i]
+        if pb_lo[i] < pb_in[i] < pb_up[i]:
+            free += 1
+    surplus = e0 - delta * used - final_energy
+    shift = surplus / (delta * free) if free > 0 else 0.0
+    for i in range(n):
+        p = pb_in[i]
+        if pb_lo[i] < p < pb_up[i]:
+            p = min(max(p + shift, pb_lo[i]), pb_up[i])
+        pb[i] = p
+
+
+@kernel.kernel()
+def _minimisers(model, weight, w, shift, pb, mass, pb_lo, pb_up, plan):  # type: ignore[no-untyped-def]
+    """Each step's P_b minimising weight f_phi + (w + shift) P_b at the plan's mass, into
+    ``plan``; returns their sum."""
+    sc = scalars(model)
+    total = 0.0
+    for k in range(pb.shape[0]):
+        plan[k] = _argmin_power(row(model, k), sc, mass[k], weight[k], w[k] + shift, pb[k],
+                                pb_lo[k], pb_up[k])
+        total += plan[k]
+    return total
+
+
+@kernel.kernel()
+def _level_plan(model, weight, w, pb, mass, pb_lo, pb_up, plan):  # type: ignore[no-untyped-def]
+    """The Lagrangian's minimisers at the energy weights w moved by one constant, found by
+    bisection, that spend the plan's energy (sum of P_b): where the plan is at its bounds
+    (a bang-bang segment) the weights say which steps should draw the battery, and the
+    repair after it cuts the one step where the energy runs out."""
+    target = 0.0
+    for k in range(pb.shape[0]):
+        target += pb[k]
+    tol = 1e-9 * (1.0 + abs(target))
+    total = _minimisers(model, weight, w, 0.0, pb, mass, pb_lo, pb_up, plan)
+    if abs(total - target) <= tol:
+        return
+    # The sum falls as the shift grows: bracket the target, then bisect.
+    scale = 1e-3 * (1.0 + np.max(np.abs(w)))
+    lo, hi = 0.0, 0.0
+    if total > target:
+        hi = scale
+        while _minimisers(model, weight, w, hi, pb, mass, pb_lo, pb_up, plan) > target:
+            lo, hi = hi, 2.0 * hi
+            if hi > 1e12 * scale:
+                break
+    else:
+        lo = -scale
+        while _minimisers(model, weight, w, lo, pb, mass, pb_lo, pb_up, plan) < target:
+            hi, lo = lo, 2.0 * lo
+            if lo < -1e12 * scale:
+                break
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        total = _minimisers(model, weight, w, mid, pb, mass, pb_lo, pb_up, plan)
+        if abs(total - target) <= tol:
+            return
+        if total > target:
+            lo = mid
+        else:
+            hi = mid
+    _minimisers(model, weight, w, hi, pb, mass, pb_lo, pb_up, plan)
+
+
+@kernel.kernel()
+def warm_certificate(model, pb_in, sigma3, lam3, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo,
+                     e_up, step, delta, eps_gap, feas_tol, best):  # type: ignore[no-untyped-def]
+    """Try to certify a warm start without iterating; returns (certified, fuel, bound).
+
+    The warm plan is repaired and flown into ``best`` (rows P_b, m, phi, E, as
+    admm_kernel.run keeps its best plan) and bounded as run's checks do: with the ADMM's
+    energy multipliers, then with weights refitted to the plan. If the gap is still open,
+    the plan is polished once: each step's P_b minimising the Lagrangian at those weights
+    (the minimisers spend each segment's energy, so the plan is the dual's primal: optimal
+    up to the mass and segment changes the noise made), flown and bounded again; the better
+    plan stays in ``best``. A plan over its fuel-rate bound is no candidate (fuel inf)."""
+    n = pb_in.shape[0]
+    fuel, _, excess = simulate_plan(model, pb_in, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo,
+                                    e_up, step, delta, best[0], best[1], best[2], best[3])
+    if not excess <= feas_tol:
+        fuel = np.inf
+    w = np.empty(n)
+    acc = 0.0
+    for k in range(n - 1, -1, -1):
+        acc += sigma3 * lam3[k]
+        w[k] = delta * acc
+    omega = np.empty(n)
+    weight = np.empty(n)
+    bound = -np.inf
+    for _ in range(2):
+        bound = max(bound, lower_bound(model, w, best[0], best[1], pb_lo, pb_up, phi_lo,
+                                       phi_up, m0, e0, e_lo, e_up, step, delta, omega, weight))
+        if certified(fuel, bound, eps_gap):
+            return True, fuel, bound
+        fit_weights(model, weight, omega, best[0], best[1], best[2], best[3], pb_lo, pb_up,
+                    phi_lo, phi_up, e0, e_lo, e_up, delta, w)
+    plan = np.empty(n)
+    _level_plan(model, weight, w, best[0], best[1], pb_lo, pb_up, plan)
+    trial = np.empty((4, n))
+    polished, _, excess = simulate_plan(model, plan, pb_lo, pb_up, phi_lo, phi_up, m0, e0,
+                                        e_lo, e_up, step, delta, trial[0], trial[1], trial[2],
+                                        trial[3])
+    if not (excess <= feas_tol and polished < fuel):
+        return False, fuel, bound
+    best[:, :] = trial
+    fuel = polished
+    for _ in range(2):
+        bound = max(bound, lower_bound(model, w, best[0], best[1], pb_lo, pb_up, phi_lo,
+                                       phi_up, m0, e0, e_lo, e_up, step, delta, omega, weight))
+        if certified(fuel, bound, eps_gap):
+            return True, fuel, bound
+        fit_weights(model, weight, omega, best[0], best[1], best[2], best[3], pb_lo, pb_up,
+                    phi_lo, phi_up, e0, e_lo, e_up, delta, w)
+    return False, fuel, bound
