@@ -12,7 +12,7 @@ import pytest
 from hybrid_em.mission import Mission
 from hybrid_em.params import ModelOptions, PowertrainParams, Scenario
 from hybrid_em.program import HorizonProgram
-from hybrid_em.result import SolverStatus
+from hybrid_em.result import SolveResult, SolverStatus
 from hybrid_em.solvers import admm_kernel as kernel
 from hybrid_em.solvers.admm import AdmmSettings, solve_admm, solve_admm_with_state
 from hybrid_em.solvers.oracle import solve_oracle
@@ -331,3 +331,89 @@ def test_compiled_result_figures_match_the_program() -> None:
             np.testing.assert_allclose(
                 res.energy_mj, program.energy_trajectory(res.battery_power_mw), rtol=0,
                 atol=1e-12)
+
+
+def _windmilling(architecture: str) -> Scenario:
+    s = Scenario(architecture=architecture, sample_interval_s=60.0)
+    return dataclasses.replace(s, options=dataclasses.replace(s.options, windmilling=True))
+
+
+def test_tables_cut_from_the_mission_are_the_tails_own() -> None:
+    """admm_setup.model_of: a tail's kernel tables cut from the mission program's equal, bit
+    for bit, those model_arrays builds for the tail (windmilling, whose drive-power floor
+    depends on the state, and quadratic maps take model_arrays itself)."""
+    from hybrid_em.solvers.admm_setup import model_of
+
+    rng = np.random.default_rng(3)
+    pt = PowertrainParams(motor_kappa2_per_mw=0.01)
+    for scenario in (Scenario(architecture="parallel"), Scenario(architecture="series"),
+                     Scenario(sample_interval_s=10.0), _windmilling("parallel"),
+                     Scenario(powertrain=pt)):
+        program = Mission(scenario).program
+        for _ in range(10):
+            k = int(rng.integers(0, program.horizon))
+            tail = program.tail(k, float(rng.uniform(38_000, 42_000)), 900.0)
+            for p in (tail, tail.tail(0, tail.initial_mass_kg - 5.0, 800.0)):
+                coef, scal = model_of(p)
+                want_coef, want_scal = kernel.model_arrays(p)
+                assert coef.flags.c_contiguous
+                assert np.array_equal(coef, want_coef) and np.array_equal(scal, want_scal)
+                assert model_of(p)[0] is coef  # cached on the program
+
+
+def _same(a: object, b: object) -> bool:
+    """Equal values of the same type (floats: NaN equal to NaN, arrays bit for bit)."""
+    x, y = np.asarray(a), np.asarray(b)
+    return (type(a) is type(b) and x.dtype == y.dtype
+            and np.array_equal(x, y, equal_nan=x.dtype.kind == "f"))
+
+
+def test_results_are_built_as_make_result_builds_them() -> None:
+    """admm._result (plan figures compiled, the result's dict filled at once) gives, field
+    for field, what make_result gives for the same flown plan; plan.new_result is
+    SolveResult(**values)."""
+    from hybrid_em.program import Trajectory, summarise_violations
+    from hybrid_em.solvers import admm
+    from hybrid_em.solvers.admm_setup import model_of
+    from hybrid_em.solvers.plan import make_result, new_result
+
+    for arch in ARCHS:
+        mission = Mission(Scenario(architecture=arch))
+        for program in (mission.program, mission.program_at(20, 41_000.0, 900.0)):
+            res = solve_admm(program)
+            assert res.success, res.message
+            flown = np.vstack([res.battery_power_mw, res.mass_kg, res.fuel_rate_kg_s,
+                               res.energy_mj])
+            model = model_of(program)
+            extra = dict(iterations=7, primal_residual=1e-3, dual_residual=2e-3,
+                         lower_bound_kg=1.0, duality_gap_kg=0.5)
+            for status in (SolverStatus.OPTIMAL, SolverStatus.MAX_ITERATIONS):
+                got = admm._result(program, model, status, "m", flown, 0.0, **extra)
+                n = program.horizon
+                b = program.bounds
+                lo, up = program.energy_bounds_mj
+                energy, split, viol = np.empty(n), np.empty((6, n)), np.empty(5)
+                rates = kernel.finish(model, flown[0], flown[2], b.battery_power_low_mw,
+                                      b.battery_power_up_mw, b.fuel_rate_up_kg_s, flown[1],
+                                      program.initial_energy_mj, lo, up, program.delta,
+                                      energy, split, viol)
+                step = program.n_systems * program.delta
+                traj = Trajectory(flown[0], flown[2], flown[1], 0.0, energy, step * rates,
+                                  summarise_violations(tuple(viol)))
+                want = make_result(program, "admm", status, "m", flown[0], trajectory=traj,
+                                   split=dict(zip(admm.SPLIT_NAMES, split, strict=True)),
+                                   solve_time_s=got.solve_time_s, **extra)
+                for f in dataclasses.fields(want):
+                    a, w = getattr(got, f.name), getattr(want, f.name)
+                    assert _same(a, w), f.name
+                assert got.__dict__.keys() == want.__dict__.keys()
+    # new_result: every array given (the dict filled at once) or not (SolveResult's __init__).
+    arrays = {f.name: np.arange(3.0) + i for i, f in enumerate(dataclasses.fields(SolveResult))
+              if f.name.endswith(("_mw", "_kg_s", "_mj")) or f.name == "mass_kg"}
+    for values in ({"solver": "x", "status": SolverStatus.OPTIMAL, "message": "m", **arrays,
+                    "iterations": 3},
+                   {"solver": "x", "status": SolverStatus.ERROR, "message": "m"}):
+        got, want = new_result(dict(values)), SolveResult(**values)  # type: ignore[arg-type]
+        assert got.__dict__.keys() == want.__dict__.keys()
+        for f in dataclasses.fields(SolveResult):
+            assert _same(getattr(got, f.name), getattr(want, f.name)), f.name

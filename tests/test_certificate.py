@@ -329,3 +329,47 @@ def test_held_out_generator_is_outside_the_tuning_set() -> None:
         program.architecture, program.delta, program.initial_mass_kg, program.resistance_ohm)
     with pytest.raises(ProgramError, match="no feasible draw in 3 tries"):
         held_out_program(np.random.default_rng(0), max_tries=3, feasible=lambda p: False)
+
+
+@pytest.mark.parametrize("architecture", ARCHS)
+def test_warm_starts_certified_without_iterating_are_within_the_gap(architecture: str) -> None:
+    """The noisy closed loop of the bench: the steps ADMM certifies at its warm start, before
+    any iteration (admm_setup.warm_certificate), have a bound below the tight optimum and a
+    plan within the gap of it, like every certified solve."""
+    from hybrid_em.mpc import ShrinkingHorizonMPC
+    from hybrid_em.plant import MeasuredPlant, PredictionModelPlant, SensorNoise
+
+    mission = Mission(load_scenario("paper", architecture=architecture,
+                                    sample_interval_s=60.0))
+    plant = MeasuredPlant(PredictionModelPlant(mission), SensorNoise(1.0, 0.5, 0))
+    mpc = ShrinkingHorizonMPC(mission)
+    state = plant.reset()
+    at_start = 0
+    while not state.final and state.step < 40:
+        decision = mpc.step(state.step, state.mass_kg, state.energy_mj)
+        res = decision.primary
+        if res.status == SolverStatus.OPTIMAL and res.iterations == 0:
+            at_start += 1
+            assert "warm start" in res.message
+            ref = solve_oracle(mission.program_at(state.step, state.mass_kg, state.energy_mj),
+                               "CLARABEL", **TIGHT)
+            assert ref.status == SolverStatus.OPTIMAL
+            assert res.lower_bound_kg <= ref.fuel_kg * (1 + VALID_RTOL), state.step
+            assert res.duality_gap_kg == pytest.approx(res.fuel_kg - res.lower_bound_kg)
+            assert res.duality_gap_kg <= 1e-5 * res.lower_bound_kg
+            assert res.fuel_kg == pytest.approx(ref.fuel_kg, rel=FUEL_RTOL), state.step
+        state = plant.advance(decision.setpoint)
+    assert at_start >= 5  # the point of it: many warm starts need no iteration
+
+
+def test_respread_spends_the_surplus_on_free_steps() -> None:
+    from hybrid_em.solvers.admm_setup import respread
+
+    lo, up = np.zeros(4), np.full(4, 2.0)
+    pb = np.array([0.0, 1.0, 1.0, 2.0])  # two free steps
+    out = np.empty(4)
+    # e0 = 10, delta = 1: the plan uses 4 and would end at 6; planned to end at 5.
+    respread(pb, lo, up, 10.0, 1.0, 5.0, out)
+    assert np.array_equal(out, [0.0, 1.5, 1.5, 2.0])
+    respread(pb, lo, up, 10.0, 1.0, 9.0, out)  # a deficit of 3: the free steps hit 0
+    assert np.array_equal(out, [0.0, 0.0, 0.0, 2.0])

@@ -13,6 +13,7 @@ from hybrid_em.atmosphere import isa_density_kg_m3, troposphere_density_kg_m3
 from hybrid_em.mission import Mission
 from hybrid_em.params import Scenario
 from hybrid_em.powertrain import QuadraticMap
+from hybrid_em.program import HorizonProgram
 
 U, R = 1500.0, 0.035
 
@@ -177,3 +178,81 @@ def test_a_one_step_window_has_the_steps_own_bounds() -> None:
             assert window.horizon == 1
             assert window.bounds.battery_power_low_mw[0] == whole.battery_power_low_mw[0]
             assert window.bounds.battery_power_up_mw[0] == whole.battery_power_up_mw[0]
+
+
+def _fields_equal(a: object, b: object) -> bool:
+    """Field for field (nested dataclasses, arrays bit for bit with their dtype)."""
+    import dataclasses
+
+    if dataclasses.is_dataclass(a):
+        return type(a) is type(b) and all(
+            _fields_equal(getattr(a, f.name), getattr(b, f.name))
+            for f in dataclasses.fields(a))  # type: ignore[arg-type]
+    x, y = np.asarray(a), np.asarray(b)
+    return x.dtype == y.dtype and x.shape == y.shape and np.array_equal(x, y)
+
+
+def test_compiled_tail_is_the_numpy_program_on_many_states() -> None:
+    """tail's compiled state-dependent part (program_kernel.state_bounds) gives the very numbers
+    of the NumPy code: for random steps, windows and states, both architectures, windmilling and
+    the motor-rating bound, the prior drive power and every bound equal bit for bit those of a
+    fully validated program (dataclasses.replace runs __init__), and so do tails of tails; a
+    refused state is refused with the same message."""
+    import dataclasses
+
+    from hybrid_em.program import ProgramError
+
+    def numpy_tail(p: HorizonProgram, k: int, mass: float, energy: float,
+                   stop: int | None) -> HorizonProgram:
+        m = p.motor_map
+        motor = QuadraticMap(*(np.asarray(c)[k:stop] for c in (m.c0, m.c1, m.c2)))
+        return dataclasses.replace(p, drive=p.drive[k:stop], motor_map=motor,
+                                   initial_mass_kg=mass, initial_energy_mj=energy,
+                                   step_offset=p.step_offset + k)
+
+    rng = np.random.default_rng(7)
+    checked = refused = 0
+    for architecture in ("parallel", "series"):
+        for options in ({}, {"windmilling": True}, {"battery_upper_bound": "motor_rating"}):
+            for delta in (60.0, 10.0):
+                s = _paper(architecture).replace(sample_interval_s=delta)
+                s = s.replace(options=dataclasses.replace(s.options, **options))
+                program = Mission(s).program
+                for _ in range(25):
+                    k = int(rng.integers(0, program.horizon))
+                    stop = None if rng.random() < 0.7 else int(rng.integers(k + 1,
+                                                                            program.horizon + 1))
+                    mass = float(rng.choice([rng.uniform(30_000, 45_000), 3e6]))
+                    energy = float(rng.uniform(0.0, 2000.0))
+                    try:
+                        fast: HorizonProgram | str = program.tail(k, mass, energy, stop)
+                    except ProgramError as exc:
+                        fast = str(exc)
+                    try:
+                        slow: HorizonProgram | str = numpy_tail(program, k, mass, energy, stop)
+                    except ProgramError as exc:
+                        slow = str(exc)
+                    if isinstance(slow, str):
+                        assert fast == slow
+                        refused += 1
+                        continue
+                    assert isinstance(fast, HorizonProgram), fast
+                    assert _fields_equal(fast, slow) and fast.step_offset == slow.step_offset
+                    assert _fields_equal(fast.bounds, slow.bounds)
+                    assert _fields_equal(fast.prior_drive_power_mw, slow.prior_drive_power_mw)
+                    if fast.horizon > 3:
+                        again = fast.tail(2, mass - 25.0, energy, None)
+                        want = numpy_tail(slow, 2, mass - 25.0, energy, None)
+                        assert _fields_equal(again, want) and _fields_equal(again.bounds,
+                                                                            want.bounds)
+                        assert again.origin is not None and again.origin[0] is program
+                    checked += 1
+    assert checked > 120 and refused > 10
+
+
+def test_an_empty_window_is_refused() -> None:
+    from hybrid_em.program import ProgramError
+
+    program = Mission(_paper("parallel")).program
+    with pytest.raises(ProgramError, match="stop=3"):
+        program.tail(5, 40_000.0, 1000.0, stop=3)

@@ -374,7 +374,7 @@ def _result(p: HorizonProgram, model: tuple[np.ndarray, np.ndarray], status: Sol
                                  and v[4] <= FEASIBILITY_TOL_KG_S_PLAN):
         # A bound broken after all: make_result reports it (INFEASIBLE, what is broken).
         traj = Trajectory(pb, phi, mass, float(mass[-1] - step * phi[-1]), energy,
-                          step * rates, summarise_violations(v))
+                          step * rates, summarise_violations(tuple(v)))
         return make_result(p, NAME, status, message, pb, trajectory=traj,
                            split=dict(zip(SPLIT_NAMES, split, strict=True)), started=t0,
                            **extra)  # type: ignore[arg-type]
