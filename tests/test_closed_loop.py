@@ -87,8 +87,10 @@ def test_mpc_holds_the_previous_plan_when_the_solver_fails() -> None:
     good = ShrinkingHorizonMPC(mission)
     first = good.step(0, 42000.0, 1487.5)
     assert not first.fallback
-    # From now on ADMM may run only 10 iterations and the oracle is not allowed.
-    good.settings = MpcSettings(admm=AdmmSettings(max_iterations=10, check_interval=10),
+    # From now on ADMM may run only 10 iterations, without the certificate (which would
+    # accept this exactly predicted warm start at once), and the oracle is not allowed.
+    good.settings = MpcSettings(admm=AdmmSettings(max_iterations=10, check_interval=10,
+                                                  eps_gap=0.0),
                                 accept_max_iterations=False, fallback_solver="none")
     m1 = float(first.result.mass_kg[1])
     e1 = float(first.result.energy_mj[0])
