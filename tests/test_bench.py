@@ -43,6 +43,10 @@ def test_quick_bench_writes_the_figures(tmp_path: Path,
         assert m["first_step"]["admm_time_s"] is not None
         assert set(m["warm"]) >= {"admm_time_s", "clarabel_time_s", "admm_over_clarabel_mean"}
         assert set(m["warm"]["admm_time_s"]) == {"mean", "median", "max"}
+        assert set(m["warm"]) >= {"certified_at_start", "mpc_step_time_s",
+                                  "skipped_below_floor"}
+        assert m["warm"]["mpc_step_time_s"]["mean"] is not None
+        assert all(isinstance(s["measured_below_floor"], bool) for s in m["steps"])
 
 
 def test_exponent_fit() -> None:

@@ -90,10 +90,7 @@ def state_bounds(eta2, eta1, eta0, k0, k1, k2, m0, const, prior, pb_lo, pb_up,
             up = _chemical(_quad(c0, c1, c2, up_em), pc_limit, u2r)
         else:
             lo = _chemical(_quad(c0, c1, c2, max(em_lo, 0.0)) - const[K_GEN_UP], pc_limit, u2r)
-            if prior_cap:
-                demand = _quad(c0, c1, c2, min(pos, em_up))
-            else:
-                demand = _quad(c0, c1, c2, em_up)
+            demand = _quad(c0, c1, c2, min(pos, em_up) if prior_cap else em_up)
             up = max(_chemical(demand - const[K_GEN_LO], pc_limit, u2r), lo)
         fix = windmilling and d < 0.0
         if fix:

@@ -24,7 +24,11 @@ sensor noise on mass and energy (``plant.MeasuredPlant``), so that the shifted p
 already optimal. Clarabel solves the same step program at every step. The first (cold) step is
 reported apart; the warm statistics use the later steps where both returned a usable plan and
 the controller had a state to start from (a failed ADMM solve leaves none: the step after it
-is a cold restart, reported apart too; a trivial one leaves its plan).
+is a cold restart, reported apart too; a trivial one leaves its plan). Late in a flight that
+ends at E_low the noise puts the measured energy below it now and then: no plan can keep E_1
+above E_low from there, both solvers say so, and the controller idles the battery (counted as
+``skipped_below_floor``). ADMM's time is its ``solve_time_s``, Clarabel's its own; beside them
+the whole MPC step (``MpcDecision.wall_time_s``: program, solve, output guard and setpoint).
 
 Figures to compare, never assertions.
 """
@@ -241,7 +245,10 @@ def _compare(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     ratio = admm["mean"] / clarabel["mean"] if admm["mean"] is not None and clarabel["mean"] \
         else None
     return {"steps": len(rows), "trivial": sum(s["admm_status"] == "trivial" for s in rows),
+            "certified_at_start": sum(s["admm_status"] == "optimal"
+                                      and s["admm_iterations"] == 0 for s in rows),
             "admm_time_s": admm, "admm_iterations": _moments(col("admm_iterations")),
+            "mpc_step_time_s": _moments(col("mpc_step_time_s")),
             "clarabel_time_s": clarabel,
             "cvxpy_clarabel_time_s": _moments(col("cvxpy_clarabel_time_s")),
             "admm_over_clarabel_mean": ratio}
@@ -255,6 +262,7 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
     plant = MeasuredPlant(PredictionModelPlant(mission), noise)
     mpc = ShrinkingHorizonMPC(mission)
     state = plant.reset()
+    e_low = mission.program.energy_bounds_mj[0]
     steps: list[dict[str, Any]] = []
     while not state.final and (config.mpc_steps is None or len(steps) < config.mpc_steps):
         k = state.step
@@ -266,7 +274,9 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
         oracle = solve_oracle(mission.program_at(k, state.mass_kg, state.energy_mj))
         steps.append({"step": k, "horizon": mission.n_steps - k, "warm_started": warm_started,
                       "admm_status": admm.status.label, "admm_time_s": admm.solve_time_s,
+                      "mpc_step_time_s": decision.wall_time_s,
                       "admm_iterations": int(admm.iterations),
+                      "measured_below_floor": bool(state.energy_mj < e_low),
                       "oracle_status": oracle.status.label,
                       "clarabel_time_s": finite_or_none(oracle.backend_time_s),
                       "cvxpy_clarabel_time_s": oracle.solve_time_s,
@@ -288,6 +298,10 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
                                                  "admm_iterations", "clarabel_time_s",
                                                  "cvxpy_clarabel_time_s")},
         "warm": {**_compare(warm), "skipped": max(len(steps) - 1 - len(later), 0),
+                 # A measured energy below E_low (the noise, near the floor) leaves no
+                 # feasible program: both solvers refuse it and the MPC idles the battery.
+                 "skipped_below_floor": sum(not s["compared"] and s["measured_below_floor"]
+                                            for s in steps[1:]),
                  "max_abs_fuel_rel_diff": max(diffs) if diffs else None},
         "warm_nontrivial": _compare(solved),
         "restarts": _compare([s for s in later if not s["warm_started"]]),
@@ -357,6 +371,10 @@ def _trio(t: dict[str, float | None]) -> str:
     return " / ".join(_ms(t[k]) for k in ("mean", "median", "max"))
 
 
+def _speedup(ratio: float | None) -> str:
+    return "-" if not ratio else f"{1.0 / ratio:.0f}x"
+
+
 def _e(x: float | None, fmt: str = ".1e") -> str:
     return "-" if x is None else format(x, fmt)
 
@@ -406,18 +424,24 @@ def format_table(doc: dict[str, Any]) -> str:
                       "mean / median / max over the warm-started steps;",
                   "triv: of them, ADMM's trivial shortcut; cold: later steps without a state "
                   "to start from; ratio: of the means (ADMM / Clarabel), also without triv",
-                  f"{'arch':<9}{'delta':>6}{'warm':>5}{'triv':>5}{'cold':>5}  {'ADMM warm':<20}"
-                  f"{'iters':>6}  {'Clarabel':<20}{'ratio':>6}{'w/o triv':>9}  "
-                  "first step ADMM / Clarabel"]
+                  "at 0: certified at the warm start, before any iteration; speed-up: "
+                  "Clarabel's mean over ADMM's; all-in: the whole MPC step (program, solve, "
+                  "guard, setpoint), mean",
+                  f"{'arch':<9}{'delta':>6}{'warm':>5}{'triv':>5}{'at 0':>5}{'cold':>5}  "
+                  f"{'ADMM warm':<20}{'iters':>6}  {'Clarabel':<20}{'ratio':>6}{'w/o triv':>9}"
+                  f"{'speed-up':>9}{'all-in':>8}  first step ADMM / Clarabel"]
         for m in doc["mpc"]:
             w, f = m["warm"], m["first_step"]
             iters = w["admm_iterations"]["mean"]
-            skipped = f"  ({w['skipped']} steps skipped: no usable plan)" if w["skipped"] else ""
+            skipped = (f"  ({w['skipped']} steps skipped: no usable plan; "
+                       f"{w['skipped_below_floor']} measured below E_low)") if w["skipped"] else ""
             lines.append(
                 f"{m['architecture']:<9}{m['delta_s']:>6g}{w['steps']:>5}{w['trivial']:>5}"
-                f"{m['restarts']['steps']:>5}  "
+                f"{w['certified_at_start']:>5}{m['restarts']['steps']:>5}  "
                 f"{_trio(w['admm_time_s']):<20}{'-' if iters is None else f'{iters:.0f}':>6}  "
                 f"{_trio(w['clarabel_time_s']):<20}{_e(w['admm_over_clarabel_mean'], '.2f'):>6}"
-                f"{_e(m['warm_nontrivial']['admm_over_clarabel_mean'], '.2f'):>9}  "
+                f"{_e(m['warm_nontrivial']['admm_over_clarabel_mean'], '.2f'):>9}"
+                f"{_speedup(w['admm_over_clarabel_mean']):>9}"
+                f"{_ms(w['mpc_step_time_s']['mean']):>8}  "
                 f"{_ms(f.get('admm_time_s'))} / {_ms(f.get('clarabel_time_s'))}{skipped}")
     return "\n".join(lines)
