@@ -524,13 +524,18 @@ class HorizonProgram:
         if not (math.isfinite(m0) and m0 > 0):
             child._validate_state()  # raises, naming the field
         n = len(drive.eta0_mw)
-        prior, pb_lo, pb_up = np.empty(n), np.empty(n), np.empty(n)
+        # The bounds as rows of one array (solvers.admm_setup.bounds_rows, which the ADMM
+        # takes whole): phi_lo, phi_up, P_b lo, P_b up.
+        rows = np.empty((4, n))
+        rows[0] = phi_lo
+        rows[1] = const[K_PHI_UP]
+        prior = np.empty(n)
         fixed = np.empty(n, dtype=bool)
         worst, least = state_bounds(drive.eta2_mw_per_kg2, drive.eta1_mw_per_kg, drive.eta0_mw,
-                                    motor.c0, motor.c1, motor.c2, m0, const, prior, pb_lo,
-                                    pb_up, fixed)
-        child.__dict__.update(prior_drive_power_mw=prior, bounds=ProgramBounds(
-            np.full(n, phi_lo), np.full(n, const[K_PHI_UP]), pb_lo, pb_up, fixed, ~fixed))
+                                    motor.c0, motor.c1, motor.c2, m0, const, prior, rows[2],
+                                    rows[3], fixed)
+        child.__dict__.update(prior_drive_power_mw=prior, _bounds_rows=rows, bounds=ProgramBounds(
+            rows[0], rows[1], rows[2], rows[3], fixed, ~fixed))
         child._validate_state((int(worst), float(least)))
         return child
 

@@ -39,7 +39,7 @@ import numpy as np
 from ..program import HorizonProgram, Trajectory, summarise_violations
 from ..result import USABLE, SolveResult, SolverStatus
 from . import admm_kernel as kernel
-from .admm_setup import model_of, prepare, respread, warm_certificate
+from .admm_setup import begin, bounds_rows, model_of
 from .plan import FEASIBILITY_TOL_KG_S as FEASIBILITY_TOL_KG_S_PLAN
 from .plan import (
     FEASIBILITY_TOL_MJ,
@@ -271,15 +271,20 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     pb_lo, pb_up = b.battery_power_low_mw, b.battery_power_up_mw
     phi_lo, phi_up = b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s
     model = model_of(p)
-    code, where, phi_s, p_s, m_floor, data, best = prepare(
-        model, _NO_STATE if warm_start is None else warm_start.data, m0, e0, e_lo, e_up, pb_lo,
-        pb_up, phi_lo, phi_up, step, p.delta, FEASIBILITY_TOL_MJ)
+    warm_data = _NO_STATE if warm_start is None else warm_start.data
+    energy, split, viol = np.empty(n), np.empty((6, n)), np.empty(5)
+    sigma3 = float(warm_start.sigma[2]) if warm_start is not None else 0.0
+    (code, where, phi_s, p_s, m_floor, data, best, done, fuel, bound, rates,
+     objective) = begin(model[0], model[1], warm_data, bounds_rows(p),
+                        np.array((m0, e0, e_lo, e_up, step, p.delta, FEASIBILITY_TOL_MJ,
+                                  settings.eps_gap, FEASIBILITY_TOL_KG_S, sigma3)),
+                        energy, split, viol)
     if code in (1, 2):
         return AdmmOutcome(failed_result(p, NAME, SolverStatus.INFEASIBLE,
                                          energy_check_message(p, code, where),
                                          solve_time_s=time.perf_counter() - t0))
     # Section V's shortcut (code 3), optimal by construction (each step's fuel rate is least
-    # at the largest P_b, which also leaves the lightest aircraft): ``prepare`` flew it into
+    # at the largest P_b, which also leaves the lightest aircraft): ``begin`` flew it into
     # ``best``; the plan is its own certificate, and a state at it (multipliers 0) lets the
     # next MPC step start warm.
     trivial = code == 3
@@ -288,25 +293,19 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     sigma0 = _initial_penalties(p, settings, phi_s, p_s)
     if trivial:
         fuel = step * float(best[2].sum())
-        res = _result(p, model, SolverStatus.TRIVIAL,
-                      "battery at its upper bound throughout (Section V shortcut)", best, t0,
-                      primal_residual=0.0, dual_residual=0.0, lower_bound_kg=fuel,
-                      duality_gap_kg=0.0)
+        res = _built(p, SolverStatus.TRIVIAL,
+                     "battery at its upper bound throughout (Section V shortcut)", best,
+                     (energy, split, viol, rates), t0, primal_residual=0.0, dual_residual=0.0,
+                     lower_bound_kg=fuel, duality_gap_kg=0.0)
         return AdmmOutcome(res, AdmmState(data, sigma0))
-    if warm is not None and settings.eps_gap > 0:
-        # The shifted plan, re-flown from the measured state, may be certified already.
-        plan = np.empty(n)
-        respread(data[6], pb_lo, pb_up, e0, p.delta, data[3, n - 1], plan)
-        done, fuel, bound = warm_certificate(
-            model, plan, warm.sigma[2], data[9], pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo,
-            e_up, step, p.delta, settings.eps_gap, FEASIBILITY_TOL_KG_S, best)
-        if done:
-            gap = fuel - bound
-            res = _result(p, model, SolverStatus.OPTIMAL,
-                          f"certified at the warm start (gap {gap / abs(fuel):.1e})", best, t0,
-                          lower_bound_kg=bound, duality_gap_kg=gap,
-                          objective_iterate_kg=step * float(np.sum(data[1])))
-            return AdmmOutcome(res, AdmmState(data, warm.sigma.copy()))
+    if warm is not None and done:
+        # The shifted plan, re-flown from the measured state, is certified already.
+        gap = fuel - bound
+        res = _built(p, SolverStatus.OPTIMAL,
+                     f"certified at the warm start (gap {gap / abs(fuel):.1e})", best,
+                     (energy, split, viol, rates), t0, lower_bound_kg=bound,
+                     duality_gap_kg=gap, objective_iterate_kg=objective)
+        return AdmmOutcome(res, AdmmState(data, warm.sigma.copy()))
     st = AdmmState(data, warm.sigma.copy() if warm is not None else sigma0.copy())
     sigma = np.array(st.sigma, dtype=float)
     fset, iset = settings.kernel_arrays
@@ -363,10 +362,19 @@ def _result(p: HorizonProgram, model: tuple[np.ndarray, np.ndarray], status: Sol
     energy = np.empty(n)
     split = np.empty((6, n))
     viol = np.empty(5)
+    rates = kernel.finish(model, flown[0], flown[2], b.battery_power_low_mw,
+                          b.battery_power_up_mw, b.fuel_rate_up_kg_s, flown[1],
+                          p.initial_energy_mj, lo, up, p.delta, energy, split, viol)
+    return _built(p, status, message, flown, (energy, split, viol, rates), t0, **extra)
+
+
+def _built(p: HorizonProgram, status: SolverStatus, message: str, flown: np.ndarray,
+           figures: tuple[np.ndarray, np.ndarray, np.ndarray, float], t0: float,
+           **extra: float) -> SolveResult:
+    """The result of a flown plan from admm_kernel.finish's figures (energy, split,
+    violations, sum of the fuel rates)."""
+    energy, split, viol, rates = figures
     pb, mass, phi = flown[0], flown[1], flown[2]
-    rates = kernel.finish(model, pb, phi, b.battery_power_low_mw, b.battery_power_up_mw,
-                          b.fuel_rate_up_kg_s, mass, p.initial_energy_mj, lo, up, p.delta,
-                          energy, split, viol)
     step = p.n_systems * p.delta
     v = viol.tolist()
     if status in USABLE and not (v[0] <= FEASIBILITY_TOL_MJ and v[1] <= FEASIBILITY_TOL_MJ

@@ -21,6 +21,7 @@ from .admm_kernel import (
     _argmin_power,
     certified,
     energy_check,
+    finish,
     fit_weights,
     lower_bound,
     row,
@@ -31,6 +32,8 @@ from .admm_kernel import (
 
 MODEL_KEY = "_kernel_model"
 """Where a program keeps its tables (its instance dict: a frozen dataclass's cache)."""
+BOUNDS_KEY = "_bounds_rows"
+"""Where a program keeps its bounds stacked (see :func:`bounds_rows`)."""
 
 
 def model_of(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
@@ -210,3 +213,64 @@ def warm_certificate(model, pb_in, sigma3, lam3, pb_lo, pb_up, phi_lo, phi_up, m
         fit_weights(model, weight, omega, best[0], best[1], best[2], best[3], pb_lo, pb_up,
                     phi_lo, phi_up, e0, e_lo, e_up, delta, w)
     return False, fuel, bound
+
+
+# Entries of ``begin``'s scalar argument.
+(A_M0, A_E0, A_E_LO, A_E_UP, A_STEP, A_DELTA, A_TOL_MJ, A_EPS_GAP, A_FEAS_KG_S,
+ A_SIGMA3) = range(10)
+
+
+@kernel.kernel()
+def begin(coef, scal, warm_data, bnd, args, energy, split,
+          violation):  # type: ignore[no-untyped-def]
+    """A solve up to its iterations, in one call (numba checks every argument's type on each
+    call from Python, a few hundred ns per array: few arguments, bounds as one 4 x N array of
+    rows phi_lo, phi_up, P_b lo, P_b up, scalars as one array, A_* layout).
+
+    :func:`prepare`, then the trivial plan or, from a fitting warm state, :func:`respread`
+    and :func:`warm_certificate`; when either is the answer (``done``), the flown plan's
+    figures (admm_kernel.finish into energy, split, violation). Returns (code, step, phi_s,
+    p_s, m_floor, state, best, done, fuel, bound, sum of the fuel rates, iterate objective).
+    """
+    model = (coef, scal)
+    phi_lo, phi_up, pb_lo, pb_up = bnd[0], bnd[1], bnd[2], bnd[3]
+    m0, e0, e_lo, e_up = args[A_M0], args[A_E0], args[A_E_LO], args[A_E_UP]
+    step, delta = args[A_STEP], args[A_DELTA]
+    n = pb_lo.shape[0]
+    code, where, phi_s, p_s, m_floor, data, best = prepare(
+        model, warm_data, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo, phi_up, step, delta,
+        args[A_TOL_MJ])
+    done = False
+    fuel = np.inf
+    bound = -np.inf
+    rates = 0.0
+    objective = 0.0
+    if code == 1 or code == 2:
+        return (code, where, phi_s, p_s, m_floor, data, best, done, fuel, bound, rates,
+                objective)
+    if code == 3:
+        done = True
+    elif warm_data.shape[1] == n and args[A_EPS_GAP] > 0.0:
+        plan = np.empty(n)
+        respread(data[6], pb_lo, pb_up, e0, delta, data[3, n - 1], plan)
+        done, fuel, bound = warm_certificate(model, plan, args[A_SIGMA3], data[9], pb_lo,
+                                             pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step,
+                                             delta, args[A_EPS_GAP], args[A_FEAS_KG_S], best)
+        for i in range(n):
+            objective += step * data[1, i]
+    if done:
+        rates = finish(model, best[0], best[2], pb_lo, pb_up, phi_up, best[1], e0, e_lo, e_up,
+                       delta, energy, split, violation)
+    return code, where, phi_s, p_s, m_floor, data, best, done, fuel, bound, rates, objective
+
+
+def bounds_rows(program: HorizonProgram) -> np.ndarray:
+    """The program's bounds as ``begin`` takes them (rows phi_lo, phi_up, P_b lo, P_b up),
+    cached; a tail's bounds are already views of such an array (``HorizonProgram.tail``)."""
+    rows = program.__dict__.get(BOUNDS_KEY)
+    if rows is None:
+        b = program.bounds
+        rows = program.__dict__[BOUNDS_KEY] = np.vstack(
+            (b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s, b.battery_power_low_mw,
+             b.battery_power_up_mw))
+    return rows  # type: ignore[no-any-return]
