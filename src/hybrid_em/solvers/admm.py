@@ -257,8 +257,9 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
                           warm_start: AdmmState | None = None) -> AdmmOutcome:
     """Solve (30) by ADMM from the paper's start or a warm start; return the final state too.
 
-    Set-up, the iterations with the certificate, and the flown plan's figures are three
-    compiled calls: a warm-started step costs little more than its iterations.
+    Set-up (with, from a warm start, the certificate of the shifted plan before any
+    iteration: admm_setup.begin), the iterations with the certificate, and the flown plan's
+    figures are compiled calls: a warm-started step costs little more than its iterations.
     """
     t0 = time.perf_counter()
     settings = settings or DEFAULT_SETTINGS
