@@ -188,3 +188,28 @@ def test_the_ros_side_is_thin_against_the_core() -> None:
         f"ROS-side Python is {ros} lines, {100 * share:.1f} % of the core's {core} (at most "
         f"{100 * ROS_SHARE_MAX:.0f} %): move decisions and bookkeeping that need no ROS into "
         "the core")
+
+
+def test_the_plant_flies_without_loading_numba() -> None:
+    """The plant's process loads no numba (its import and cache load, ~0.5 s, would sit on
+    make flight's start-up): its steps, with their limits and excursion checks, are NumPy."""
+    code = (
+        "import sys\n"
+        "from hybrid_em.mission import Mission\n"
+        "from hybrid_em.params import load_scenario\n"
+        "from hybrid_em.plant.point_mass import PointMassPlant\n"
+        "from hybrid_em.plant.prediction import PredictionModelPlant\n"
+        "mission = Mission(load_scenario('paper', sample_interval_s=600.0))\n"
+        "for plant in (PredictionModelPlant(mission), PointMassPlant(mission)):\n"
+        "    state = plant.reset()\n"
+        "    for _ in range(3):\n"
+        "        state = plant.advance(None)\n"
+        "    assert state.step == 3, state\n"
+        "print('numba' in sys.modules)\n"
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(SRC), *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))]))
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "False", "the plant loaded numba"

@@ -496,11 +496,11 @@ class HorizonProgram:
         return cut  # type: ignore[no-any-return]
 
     def tail(self, k: int, initial_mass_kg: float, initial_energy_mj: float,
-             stop: int | None = None) -> HorizonProgram:
+             stop: int | None = None, compiled: bool = True) -> HorizonProgram:
         """The program from step k on (up to ``stop``, exclusive: a window), with a new initial
-        state (shrinking horizon)."""
-        from .program_kernel import K_PHI_UP, state_bounds
-
+        state (shrinking horizon). ``compiled=False``: the same program by NumPy alone, every
+        rule checked again (slower; for a process that should not load numba, such as the
+        plant, which needs one step's bounds)."""
         if not 0 <= k < self.horizon:
             raise ProgramError(f"step={k}: must be in [0, {self.horizon - 1}]")
         start, end, _ = slice(k, stop).indices(self.horizon)
@@ -508,6 +508,13 @@ class HorizonProgram:
             raise ProgramError(f"stop={stop}: must be > step={k} (an empty window)")
         root, offset = self.origin or (self, 0)
         drive, motor = root._cut(offset + start, offset + end)
+        if not compiled:
+            return dataclasses.replace(self, drive=drive, motor_map=motor,
+                                       initial_mass_kg=float(initial_mass_kg),
+                                       initial_energy_mj=float(initial_energy_mj),
+                                       step_offset=self.step_offset + k)
+        from .program_kernel import K_PHI_UP, state_bounds
+
         # The parent passed every rule that does not depend on the state (a slice of valid
         # arrays is valid): only the state's rules are checked again, and what depends on the
         # state (the prior drive power, the battery-power bounds, the demand check) is one
