@@ -148,6 +148,16 @@ def test_core_imports_no_ros() -> None:
     assert not found, "the core imports ROS:\n" + "\n".join(found)
 
 
+def _run_fresh(code: str) -> subprocess.CompletedProcess[str]:
+    """``code`` in a fresh interpreter that imports the core from src/; it must succeed."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(SRC), *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))]))
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return proc
+
+
 def test_importing_every_core_module_loads_no_ros() -> None:
     """At run time: in a fresh interpreter that could import rclpy (the ROS environment of
     `make test`), importing every core module leaves no ROS module loaded."""
@@ -158,11 +168,7 @@ def test_importing_every_core_module_loads_no_ros() -> None:
         "    importlib.import_module(name)\n"
         "print(json.dumps(sorted(sys.modules)))\n"
     )
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(SRC), *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))]))
-    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
-                          text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
+    proc = _run_fresh(code)
     loaded = json.loads(proc.stdout.strip().splitlines()[-1])
     assert set(names) <= set(loaded)
     ros = [m for m in loaded if _is_ros(m)]
@@ -207,9 +213,5 @@ def test_the_plant_flies_without_loading_numba() -> None:
         "    assert state.step == 3, state\n"
         "print('numba' in sys.modules)\n"
     )
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(SRC), *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))]))
-    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
-                          text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
+    proc = _run_fresh(code)
     assert proc.stdout.strip().splitlines()[-1] == "False", "the plant loaded numba"

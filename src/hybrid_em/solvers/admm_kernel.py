@@ -973,6 +973,16 @@ def _norm(x):  # type: ignore[no-untyped-def]
     return math.sqrt(acc)
 
 
+@kernel(inline="always")
+def energy_weights(sigma3, lam3, delta, w):  # type: ignore[no-untyped-def]
+    """The bound's energy weights from ADMM's energy multipliers (row 3's, scaled): w_k is
+    delta times the sum of sigma_3 lambda_3 from step k on."""
+    acc = 0.0
+    for k in range(w.shape[0] - 1, -1, -1):
+        acc += sigma3 * lam3[k]
+        w[k] = delta * acc
+
+
 @kernel()
 def _bound_of(model, sigma3, lam3, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, phi_up, m0, e0,
               e_lo, e_up, step, delta, w, enough, passes):  # type: ignore[no-untyped-def]
@@ -980,10 +990,7 @@ def _bound_of(model, sigma3, lam3, pb, mass, phi, energy, pb_lo, pb_up, phi_lo, 
     plan's marginal values, ``passes`` evaluations in all; the refits stop once a bound
     reaches ``enough``."""
     n = pb.shape[0]
-    acc = 0.0
-    for k in range(n - 1, -1, -1):
-        acc += sigma3 * lam3[k]
-        w[k] = delta * acc
+    energy_weights(sigma3, lam3, delta, w)
     omega = np.empty(n)
     weight = np.empty(n)
     best = -np.inf

@@ -21,6 +21,7 @@ from .admm_kernel import (
     _argmin_power,
     certified,
     energy_check,
+    energy_weights,
     finish,
     fit_weights,
     lower_bound,
@@ -181,20 +182,13 @@ def warm_certificate(model, pb_in, sigma3, lam3, pb_lo, pb_up, phi_lo, phi_up, m
     if not excess <= feas_tol:
         fuel = np.inf
     w = np.empty(n)
-    acc = 0.0
-    for k in range(n - 1, -1, -1):
-        acc += sigma3 * lam3[k]
-        w[k] = delta * acc
+    energy_weights(sigma3, lam3, delta, w)
     omega = np.empty(n)
     weight = np.empty(n)
-    bound = -np.inf
-    for _ in range(2):
-        bound = max(bound, lower_bound(model, w, best[0], best[1], pb_lo, pb_up, phi_lo,
-                                       phi_up, m0, e0, e_lo, e_up, step, delta, omega, weight))
-        if certified(fuel, bound, eps_gap):
-            return True, fuel, bound
-        fit_weights(model, weight, omega, best[0], best[1], best[2], best[3], pb_lo, pb_up,
-                    phi_lo, phi_up, e0, e_lo, e_up, delta, w)
+    done, bound = _bound_twice(model, w, omega, weight, best, pb_lo, pb_up, phi_lo, phi_up, m0,
+                               e0, e_lo, e_up, step, delta, fuel, eps_gap, -np.inf)
+    if done:
+        return True, fuel, bound
     plan = np.empty(n)
     _level_plan(model, weight, w, best[0], best[1], pb_lo, pb_up, plan)
     trial = np.empty((4, n))
@@ -205,14 +199,24 @@ def warm_certificate(model, pb_in, sigma3, lam3, pb_lo, pb_up, phi_lo, phi_up, m
         return False, fuel, bound
     best[:, :] = trial
     fuel = polished
+    done, bound = _bound_twice(model, w, omega, weight, best, pb_lo, pb_up, phi_lo, phi_up, m0,
+                               e0, e_lo, e_up, step, delta, fuel, eps_gap, bound)
+    return done, fuel, bound
+
+
+@kernel.kernel(inline="always")
+def _bound_twice(model, w, omega, weight, best, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo,
+                 e_up, step, delta, fuel, eps_gap, bound):  # type: ignore[no-untyped-def]
+    """Bound the plan in ``best`` at the weights ``w``, refit them to the plan and bound it
+    again (``w`` keeps the refit); returns (certified, the best bound, ``bound`` included)."""
     for _ in range(2):
         bound = max(bound, lower_bound(model, w, best[0], best[1], pb_lo, pb_up, phi_lo,
                                        phi_up, m0, e0, e_lo, e_up, step, delta, omega, weight))
         if certified(fuel, bound, eps_gap):
-            return True, fuel, bound
+            return True, bound
         fit_weights(model, weight, omega, best[0], best[1], best[2], best[3], pb_lo, pb_up,
                     phi_lo, phi_up, e0, e_lo, e_up, delta, w)
-    return False, fuel, bound
+    return False, bound
 
 
 # Entries of ``begin``'s scalar argument.
