@@ -450,6 +450,14 @@ class HorizonProgram:
                 "motor_power_mw": drive, "gas_turbine_power_mw": self.generator_map(p_gen),
                 "generator_power_mw": p_gen, "electrical_power_mw": p_el}
 
+    @cached_property
+    def bounds_rows(self) -> np.ndarray:
+        """The bounds stacked as rows phi_lo, phi_up, P_b lo, P_b up (how the compiled ADMM
+        set-up takes them); a tail's ``bounds`` are views of its rows."""
+        b = self.bounds
+        return np.vstack((b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s, b.battery_power_low_mw,
+                          b.battery_power_up_mw))
+
     @property
     def origin(self) -> tuple[HorizonProgram, int] | None:
         """The program this one was cut from by :meth:`tail` (the first of a chain of tails)
@@ -531,8 +539,7 @@ class HorizonProgram:
         if not (math.isfinite(m0) and m0 > 0):
             child._validate_state()  # raises, naming the field
         n = len(drive.eta0_mw)
-        # The bounds as rows of one array (solvers.admm_setup.bounds_rows, which the ADMM
-        # takes whole): phi_lo, phi_up, P_b lo, P_b up.
+        # The bounds as rows of one array (bounds_rows, which the ADMM takes whole).
         rows = np.empty((4, n))
         rows[0] = phi_lo
         rows[1] = const[K_PHI_UP]
@@ -541,7 +548,7 @@ class HorizonProgram:
         worst, least = state_bounds(drive.eta2_mw_per_kg2, drive.eta1_mw_per_kg, drive.eta0_mw,
                                     motor.c0, motor.c1, motor.c2, m0, const, prior, rows[2],
                                     rows[3], fixed)
-        child.__dict__.update(prior_drive_power_mw=prior, _bounds_rows=rows, bounds=ProgramBounds(
+        child.__dict__.update(prior_drive_power_mw=prior, bounds_rows=rows, bounds=ProgramBounds(
             rows[0], rows[1], rows[2], rows[3], fixed, ~fixed))
         child._validate_state((int(worst), float(least)))
         return child

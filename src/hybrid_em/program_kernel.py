@@ -13,18 +13,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from .jit import kernel
 
 # Entries of the constants array (the state-independent scalars of a program).
 (K_GT_LO, K_PHI_UP, K_EM_LO, K_EM_UP, K_PC_LIMIT, K_U2R, K_GEN_LO, K_GEN_UP, K_F0, K_F1,
  K_F2, K_FV, K_N0, K_N1, K_N2, K_NV, K_WIND_EFF, K_SERIES, K_PRIOR_CAP,
  K_WINDMILLING) = range(20)
 N_CONSTANTS = 20
-
-
-def kernel(inline: str = "never"):  # type: ignore[no-untyped-def]
-    """njit as admm_kernel uses it: cached on disk, numpy's error model."""
-    return njit(cache=True, error_model="numpy", inline=inline)  # type: ignore[call-overload]
 
 
 @kernel(inline="always")

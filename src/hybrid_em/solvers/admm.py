@@ -39,7 +39,7 @@ import numpy as np
 from ..program import HorizonProgram, Trajectory, summarise_violations
 from ..result import USABLE, SolveResult, SolverStatus
 from . import admm_kernel as kernel
-from .admm_setup import begin, bounds_rows, model_of
+from .admm_setup import begin, model_of
 from .plan import FEASIBILITY_TOL_KG_S as FEASIBILITY_TOL_KG_S_PLAN
 from .plan import (
     FEASIBILITY_TOL_MJ,
@@ -287,7 +287,7 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     energy, split, viol = np.empty(n), np.empty((6, n)), np.empty(5)
     sigma3 = float(warm_start.sigma[2]) if warm_start is not None else 0.0
     (code, where, phi_s, p_s, m_floor, data, best, done, fuel, bound, rates,
-     objective) = begin(model[0], model[1], warm_data, bounds_rows(p),
+     objective) = begin(model[0], model[1], warm_data, p.bounds_rows,
                         np.array((m0, e0, e_lo, e_up, step, p.delta, FEASIBILITY_TOL_MJ,
                                   settings.eps_gap, FEASIBILITY_TOL_KG_S, sigma3)),
                         energy, split, viol)

@@ -12,17 +12,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from ..jit import kernel
 from ..program import HorizonProgram
-
-
-def kernel(inline: str = "never"):  # type: ignore[no-untyped-def]
-    """numba's njit as every function here uses it: cached on disk, and with numpy's error
-    model (a float division by zero gives inf/nan, which the solver checks for, instead of a
-    branch to raise ZeroDivisionError at every division, which kept the loops from being
-    vectorised)."""
-    return njit(cache=True, error_model="numpy", inline=inline)  # type: ignore[call-overload]
 
 PARALLEL = 0
 SERIES = 1

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..jit import kernel as jit
 from ..program import HorizonProgram
 from . import admm_kernel as kernel
 from .admm_kernel import (
@@ -33,8 +34,6 @@ from .admm_kernel import (
 
 MODEL_KEY = "_kernel_model"
 """Where a program keeps its tables (its instance dict: a frozen dataclass's cache)."""
-BOUNDS_KEY = "_bounds_rows"
-"""Where a program keeps its bounds stacked (see :func:`bounds_rows`)."""
 
 
 def model_of(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
@@ -58,7 +57,7 @@ def model_of(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
     return model
 
 
-@kernel.kernel()
+@jit()
 def prepare(model, warm_data, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo, phi_up, step, delta,
             tol):  # type: ignore[no-untyped-def]
     """The set-up of a solve in one call: admm_kernel.energy_check (code, step), then the
@@ -88,7 +87,7 @@ def prepare(model, warm_data, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo, phi_up, 
     return code, where, phi_s, p_s, m_floor, data, best
 
 
-@kernel.kernel()
+@jit()
 def respread(pb_in, pb_lo, pb_up, e0, delta, final_energy, pb):  # type: ignore[no-untyped-def]
     """The warm plan with the energy it would leave over (or lack) at the end, against the
     final energy it was planned to reach, spread evenly over its steps strictly inside their
@@ -111,7 +110,7 @@ def respread(pb_in, pb_lo, pb_up, e0, delta, final_energy, pb):  # type: ignore[
         pb[i] = p
 
 
-@kernel.kernel()
+@jit()
 def _minimisers(model, weight, w, shift, pb, mass, pb_lo, pb_up, plan):  # type: ignore[no-untyped-def]
     """Each step's P_b minimising weight f_phi + (w + shift) P_b at the plan's mass, into
     ``plan``; returns their sum."""
@@ -124,7 +123,7 @@ def _minimisers(model, weight, w, shift, pb, mass, pb_lo, pb_up, plan):  # type:
     return total
 
 
-@kernel.kernel()
+@jit()
 def _level_plan(model, weight, w, pb, mass, pb_lo, pb_up, plan):  # type: ignore[no-untyped-def]
     """The Lagrangian's minimisers at the energy weights w moved by one constant, found by
     bisection, that spend the plan's energy (sum of P_b): where the plan is at its bounds
@@ -164,7 +163,7 @@ def _level_plan(model, weight, w, pb, mass, pb_lo, pb_up, plan):  # type: ignore
     _minimisers(model, weight, w, hi, pb, mass, pb_lo, pb_up, plan)
 
 
-@kernel.kernel()
+@jit()
 def warm_certificate(model, pb_in, sigma3, lam3, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo,
                      e_up, step, delta, eps_gap, feas_tol, best):  # type: ignore[no-untyped-def]
     """Try to certify a warm start without iterating; returns (certified, fuel, bound).
@@ -204,7 +203,7 @@ def warm_certificate(model, pb_in, sigma3, lam3, pb_lo, pb_up, phi_lo, phi_up, m
     return done, fuel, bound
 
 
-@kernel.kernel(inline="always")
+@jit(inline="always")
 def _bound_twice(model, w, omega, weight, best, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo,
                  e_up, step, delta, fuel, eps_gap, bound):  # type: ignore[no-untyped-def]
     """Bound the plan in ``best`` at the weights ``w``, refit them to the plan and bound it
@@ -224,7 +223,7 @@ def _bound_twice(model, w, omega, weight, best, pb_lo, pb_up, phi_lo, phi_up, m0
  A_SIGMA3) = range(10)
 
 
-@kernel.kernel()
+@jit()
 def begin(coef, scal, warm_data, bnd, args, energy, split,
           violation):  # type: ignore[no-untyped-def]
     """A solve up to its iterations, in one call (numba checks every argument's type on each
@@ -266,15 +265,3 @@ def begin(coef, scal, warm_data, bnd, args, energy, split,
         rates = finish(model, best[0], best[2], pb_lo, pb_up, phi_up, best[1], e0, e_lo, e_up,
                        delta, energy, split, violation)
     return code, where, phi_s, p_s, m_floor, data, best, done, fuel, bound, rates, objective
-
-
-def bounds_rows(program: HorizonProgram) -> np.ndarray:
-    """The program's bounds as ``begin`` takes them (rows phi_lo, phi_up, P_b lo, P_b up),
-    cached; a tail's bounds are already views of such an array (``HorizonProgram.tail``)."""
-    rows = program.__dict__.get(BOUNDS_KEY)
-    if rows is None:
-        b = program.bounds
-        rows = program.__dict__[BOUNDS_KEY] = np.vstack(
-            (b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s, b.battery_power_low_mw,
-             b.battery_power_up_mw))
-    return rows  # type: ignore[no-any-return]

@@ -21,10 +21,6 @@ FEASIBILITY_TOL_KG_S = 1e-6
 
 def bound_violations(trajectory: Trajectory) -> str:
     """The bounds a flown plan breaks beyond the feasibility tolerances ('' if none)."""
-    v = trajectory.violations.by_bound
-    if (v[0] <= FEASIBILITY_TOL_MJ and v[1] <= FEASIBILITY_TOL_MJ and v[2] <= FEASIBILITY_TOL_MW
-            and v[3] <= FEASIBILITY_TOL_MW and v[4] <= FEASIBILITY_TOL_KG_S):
-        return ""  # the common case, without formatting every row
     return trajectory.violations.beyond(FEASIBILITY_TOL_MJ, FEASIBILITY_TOL_MW,
                                         FEASIBILITY_TOL_KG_S)
 
