@@ -731,7 +731,8 @@ def lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, 
     w and any plan (convexity of f_phi), tight at the optimum.
 
     ``omega`` receives c_k (-df/dP_b) at the plan, the battery's marginal value at each step,
-    and ``weight`` the y1_k chosen (what :func:`fit_weights` fits the next w with).
+    and ``weight`` c_k, the weight of the step's fuel rate in the objective (what
+    :func:`fit_weights` fits the next w with, and the warm start's polish plans with).
     """
     n = pb.shape[0]
     sc = scalars(model)
@@ -761,7 +762,7 @@ def lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, 
             t = terms(rk, sc, m, p)
         y2 = -y1 * t[1]
         omega[k] = -c * terms(rk, sc, m, pb[k])[3]
-        weight[k] = y1
+        weight[k] = c
         g = y1 * t[3] + wk
         slack = min(g * (lo - p), g * (hi - p))
         val = y1 * t[0] + y2 * m + wk * p + (slack if slack < 0.0 else 0.0)
@@ -776,23 +777,51 @@ def lower_bound(model, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, 
 
 
 @kernel()
-def _segment_weight(model, weight, pb, mass, pb_lo, pb_up, start, stop, target,
+def rate_ranges(model, pb, mass, pb_lo, pb_up, phi_lo, phi_up, bottom,
+                top):  # type: ignore[no-untyped-def]
+    """Each step's battery powers at the plan's mass that keep its fuel rate within its
+    bounds (f_phi falls as P_b rises), into ``bottom`` and ``top``: beyond the power where the
+    rate meets its floor the battery saves no fuel, so no minimiser goes past it."""
+    sc = scalars(model)
+    for k in range(pb.shape[0]):
+        r = row(model, k)
+        m = mass[k]
+        lo = pb_lo[k]
+        hi = pb_up[k]
+        b = lo
+        t = hi
+        if terms(r, sc, m, hi)[0] < phi_lo[k]:
+            t = _power_at_rate(r, sc, m, phi_lo[k], pb[k], lo, hi)
+        if terms(r, sc, m, lo)[0] > phi_up[k]:
+            b = _power_at_rate(r, sc, m, phi_up[k], pb[k], lo, hi)
+        bottom[k] = b
+        top[k] = t if t > b else b
+
+
+@kernel()
+def _segment_weight(model, weight, pb, mass, bottom, top, start, stop, target,
                     v):  # type: ignore[no-untyped-def]
     """The constant w over steps start..stop-1 at which the per-step minimisers of
-    y1 f_phi + w P_b use exactly ``target`` (sum of P_b): the dual's best value for the
-    segment; safeguarded Newton from v (sum of P_b* decreases in w). Returns the value with
-    the sum and its slope there (for merging segments)."""
+    c_k f_phi + w P_b within [bottom, top] (:func:`rate_ranges`) use exactly ``target`` (sum
+    of P_b): the dual's best value for the segment. Safeguarded Newton from v (the sum falls
+    as w rises); where the minimisers sit at their ranges' ends (a bang-bang segment, the
+    fuel rate at its floor) the sum is flat or jumps: then the value is bracketed and
+    bisected to the jump. Returns the value with the sum and its slope there (for merging
+    segments)."""
     sc = scalars(model)
     lo_v = -np.inf
     hi_v = np.inf
-    for _ in range(10):
+    reach = 1e-3 * (1.0 + abs(v))
+    total = 0.0
+    slope = 0.0
+    for _ in range(60):
         total = 0.0
         slope = 0.0
         for k in range(start, stop):
             rk = row(model, k)
-            p = _argmin_power(rk, sc, mass[k], weight[k], v, pb[k], pb_lo[k], pb_up[k])
+            p = _argmin_power(rk, sc, mass[k], weight[k], v, pb[k], bottom[k], top[k])
             total += p
-            if weight[k] > 0.0 and p > pb_lo[k] and p < pb_up[k]:
+            if weight[k] > 0.0 and p > bottom[k] and p < top[k]:
                 h = weight[k] * terms(rk, sc, mass[k], p)[4]
                 if h > 0.0:
                     slope -= 1.0 / h
@@ -803,12 +832,18 @@ def _segment_weight(model, weight, pb, mass, pb_lo, pb_up, start, stop, target,
             lo_v = max(lo_v, v)
         else:
             hi_v = min(hi_v, v)
+        if hi_v - lo_v <= 1e-13 * (1.0 + abs(v)):
+            return v, total, slope
         nxt = v - g / slope if slope < 0.0 else np.nan
         if not (nxt > lo_v and nxt < hi_v):
             if math.isfinite(lo_v) and math.isfinite(hi_v):
                 nxt = 0.5 * (lo_v + hi_v)
+            elif math.isfinite(lo_v):  # the sum is still too large: a larger w
+                nxt = v + reach
+                reach *= 4.0
             else:
-                return v, total, slope
+                nxt = v - reach
+                reach *= 4.0
         v = nxt
     return v, total, slope
 
@@ -842,14 +877,18 @@ def fit_weights(model, weight, omega, pb, mass, phi, energy, pb_lo, pb_up, phi_l
     """Energy weights w fitted to a plan.
 
     w is constant between the steps where E touches a bound; each segment's value is the one
-    at which the per-step minimisers spend the segment's energy (from the mean marginal
-    value ``omega`` of its free steps). Across a touch of E_low w may only fall, across one of
+    at which the per-step minimisers, within the powers that keep each fuel rate within its
+    bounds, spend the segment's energy (from the mean marginal value ``omega`` of its free
+    steps; ``weight``: lower_bound's fuel weights c_k). Across a touch of E_low w may only fall, across one of
     E_up only rise (the sign of that step's energy multiplier): adjacent segments that break
     this are merged and refitted (pool-adjacent-violators), and after the last touch, when E
     ends inside its bounds, w is 0 (the energy left has no value).
     """
     n = pb.shape[0]
     tol = 1e-6 * (e_up - e_lo) + 1e-9
+    bottom = np.empty(n)
+    top_p = np.empty(n)
+    rate_ranges(model, pb, mass, pb_lo, pb_up, phi_lo, phi_up, bottom, top_p)
     # Stack of segments: start, stop, energy to spend (MJ/delta), value, the sum of P_b* and
     # its slope at that value, end kind, and whether it was merged (then refitted at the end).
     seg_start = np.empty(n, dtype=np.int64)
@@ -877,7 +916,7 @@ def fit_weights(model, weight, omega, pb, mass, phi, energy, pb_lo, pb_up, phi_l
         else:
             v0 = _mean_free(omega, pb, phi, pb_lo, pb_up, phi_lo, phi_up, start, stop,
                             seg_v[top - 1] if top > 0 else omega[k])
-            v, total, slope = _segment_weight(model, weight, pb, mass, pb_lo, pb_up, start,
+            v, total, slope = _segment_weight(model, weight, pb, mass, bottom, top_p, start,
                                               stop, use, v0)
         merged = False
         while top > 0 and ((seg_kind[top - 1] == 1 and seg_v[top - 1] < v)
@@ -907,7 +946,7 @@ def fit_weights(model, weight, omega, pb, mass, phi, energy, pb_lo, pb_up, phi_l
         e_start = energy[k]
     for j in range(top):
         if seg_merged[j] and seg_kind[j] != 0:
-            seg_v[j] = _segment_weight(model, weight, pb, mass, pb_lo, pb_up, seg_start[j],
+            seg_v[j] = _segment_weight(model, weight, pb, mass, bottom, top_p, seg_start[j],
                                        seg_stop[j], seg_use[j], seg_v[j])[0]
     for j in range(top):
         for k in range(seg_start[j], seg_stop[j]):

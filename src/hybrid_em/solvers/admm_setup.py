@@ -26,6 +26,7 @@ from .admm_kernel import (
     finish,
     fit_weights,
     lower_bound,
+    rate_ranges,
     row,
     scalars,
     simulate_plan,
@@ -111,56 +112,63 @@ def respread(pb_in, pb_lo, pb_up, e0, delta, final_energy, pb):  # type: ignore[
 
 
 @jit()
-def _minimisers(model, weight, w, shift, pb, mass, pb_lo, pb_up, plan):  # type: ignore[no-untyped-def]
-    """Each step's P_b minimising weight f_phi + (w + shift) P_b at the plan's mass, into
-    ``plan``; returns their sum."""
+def _minimisers(model, weight, w, shift, pb, mass, bottom, top, plan):  # type: ignore[no-untyped-def]
+    """Each step's P_b in [bottom, top] minimising weight f_phi + (w + shift) P_b at the
+    plan's mass, into ``plan``; returns their sum."""
     sc = scalars(model)
     total = 0.0
     for k in range(pb.shape[0]):
         plan[k] = _argmin_power(row(model, k), sc, mass[k], weight[k], w[k] + shift, pb[k],
-                                pb_lo[k], pb_up[k])
+                                bottom[k], top[k])
         total += plan[k]
     return total
 
 
 @jit()
-def _level_plan(model, weight, w, pb, mass, pb_lo, pb_up, plan):  # type: ignore[no-untyped-def]
-    """The Lagrangian's minimisers at the energy weights w moved by one constant, found by
-    bisection, that spend the plan's energy (sum of P_b): where the plan is at its bounds
-    (a bang-bang segment) the weights say which steps should draw the battery, and the
-    repair after it cuts the one step where the energy runs out."""
+def _level_plan(model, weight, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up,
+                plan):  # type: ignore[no-untyped-def]
+    """The Lagrangian's minimisers at the energy weights w moved by one constant that spend
+    the plan's energy (sum of P_b), into ``plan``: each step's P_b minimises c_k f_phi + w P_b
+    (``weight``: the bound's fuel weights c_k) within the powers that keep its fuel rate in
+    its bounds (admm_kernel.rate_ranges: past its floor the battery saves no fuel). Where the
+    plan is at its bounds (a bang-bang segment) the weights say which steps should draw the
+    battery, and the repair after it cuts the one step where the energy runs out. The
+    constant is found by regula falsi (Illinois) on the bracketed, falling sum."""
+    n = pb.shape[0]
+    bottom = np.empty(n)
+    top = np.empty(n)
+    rate_ranges(model, pb, mass, pb_lo, pb_up, phi_lo, phi_up, bottom, top)
     target = 0.0
-    for k in range(pb.shape[0]):
+    for k in range(n):
         target += pb[k]
-    tol = 1e-9 * (1.0 + abs(target))
-    total = _minimisers(model, weight, w, 0.0, pb, mass, pb_lo, pb_up, plan)
-    if abs(total - target) <= tol:
+    tol = 1e-10 * (1.0 + abs(target))
+    g_a = _minimisers(model, weight, w, 0.0, pb, mass, bottom, top, plan) - target
+    if abs(g_a) <= tol:
         return
-    # The sum falls as the shift grows: bracket the target, then bisect.
-    scale = 1e-3 * (1.0 + np.max(np.abs(w)))
-    lo, hi = 0.0, 0.0
-    if total > target:
-        hi = scale
-        while _minimisers(model, weight, w, hi, pb, mass, pb_lo, pb_up, plan) > target:
-            lo, hi = hi, 2.0 * hi
-            if hi > 1e12 * scale:
-                break
-    else:
-        lo = -scale
-        while _minimisers(model, weight, w, lo, pb, mass, pb_lo, pb_up, plan) < target:
-            hi, lo = lo, 2.0 * lo
-            if lo < -1e12 * scale:
-                break
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        total = _minimisers(model, weight, w, mid, pb, mass, pb_lo, pb_up, plan)
-        if abs(total - target) <= tol:
+    reach = 1e-3 * (1.0 + np.max(np.abs(w)))
+    a = 0.0
+    b = reach if g_a > 0.0 else -reach
+    g_b = _minimisers(model, weight, w, b, pb, mass, bottom, top, plan) - target
+    while g_a * g_b > 0.0:
+        a, g_a = b, g_b
+        b *= 2.0
+        if abs(b) > 1e12 * reach:
             return
-        if total > target:
-            lo = mid
+        g_b = _minimisers(model, weight, w, b, pb, mass, bottom, top, plan) - target
+    kept = 0
+    for _ in range(100):
+        x = (a * g_b - b * g_a) / (g_b - g_a)
+        g_x = _minimisers(model, weight, w, x, pb, mass, bottom, top, plan) - target
+        if abs(g_x) <= tol or abs(b - a) <= 1e-15 * (1.0 + abs(x)):
+            return
+        if g_x * g_b < 0.0:
+            a, g_a = b, g_b
+            kept = 0
         else:
-            hi = mid
-    _minimisers(model, weight, w, hi, pb, mass, pb_lo, pb_up, plan)
+            if kept == 1:  # the same end kept twice: halve its value (Illinois)
+                g_a *= 0.5
+            kept = 1
+        b, g_b = x, g_x
 
 
 @jit()
@@ -189,7 +197,7 @@ def warm_certificate(model, pb_in, sigma3, lam3, pb_lo, pb_up, phi_lo, phi_up, m
     if done:
         return True, fuel, bound
     plan = np.empty(n)
-    _level_plan(model, weight, w, best[0], best[1], pb_lo, pb_up, plan)
+    _level_plan(model, weight, w, best[0], best[1], pb_lo, pb_up, phi_lo, phi_up, plan)
     trial = np.empty((4, n))
     polished, _, excess = simulate_plan(model, plan, pb_lo, pb_up, phi_lo, phi_up, m0, e0,
                                         e_lo, e_up, step, delta, trial[0], trial[1], trial[2],
