@@ -39,7 +39,7 @@ import numpy as np
 from ..program import HorizonProgram, Trajectory, summarise_violations
 from ..result import USABLE, SolveResult, SolverStatus
 from . import admm_kernel as kernel
-from .admm_setup import begin, model_of
+from .admm_setup import STATE_ROWS, begin, model_of
 from .plan import FEASIBILITY_TOL_KG_S as FEASIBILITY_TOL_KG_S_PLAN
 from .plan import (
     FEASIBILITY_TOL_MJ,
@@ -166,8 +166,10 @@ def _row(i: int, doc: str) -> Any:
 class AdmmState:
     """Iterate of the solver: primal blocks, scaled multipliers and penalties (warm starts).
 
-    One 12 x N array holds chi, xi, zeta, E, phi, m, P_b and the five scaled multipliers (the
-    attributes are views of its rows), so a shifted copy for the next MPC step is one copy.
+    One 13 x N array holds chi, xi, zeta, E, phi, m, P_b, the five scaled multipliers and the
+    energy weights of the certificate that ended the solve (admm_setup.W_ROW; NaN after
+    iterations); the attributes are views of its rows, so a shifted copy for the next MPC
+    step is one copy.
     """
 
     data: np.ndarray
@@ -271,53 +273,50 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     """
     t0 = time.perf_counter()
     settings = settings or DEFAULT_SETTINGS
-    if math.isfinite(settings.time_limit_s):
+    if settings.time_limit_s != math.inf:
         own = t0 + settings.time_limit_s
         deadline = own if deadline is None else min(deadline, own)
     p = program
-    n = p.horizon
-    b = p.bounds
-    step = p.n_systems * p.delta
+    model = model_of(p)
+    bnd = p.bounds_rows
+    n = bnd.shape[1]
+    step = p.n_systems * p.sample_interval_s
     m0, e0 = p.initial_mass_kg, p.initial_energy_mj
     e_lo, e_up = p.energy_bounds_mj
-    pb_lo, pb_up = b.battery_power_low_mw, b.battery_power_up_mw
-    phi_lo, phi_up = b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s
-    model = model_of(p)
-    warm_data = _NO_STATE if warm_start is None else warm_start.data
+    warm = warm_start if warm_start is not None and warm_start.data.shape[1] == n else None
     energy, split, viol = np.empty(n), np.empty((6, n)), np.empty(5)
-    sigma3 = float(warm_start.sigma[2]) if warm_start is not None else 0.0
     (code, where, phi_s, p_s, m_floor, data, best, done, fuel, bound, rates,
-     objective) = begin(model[0], model[1], warm_data, p.bounds_rows,
-                        np.array((m0, e0, e_lo, e_up, step, p.delta, FEASIBILITY_TOL_MJ,
-                                  settings.eps_gap, FEASIBILITY_TOL_KG_S, sigma3)),
+     objective) = begin(model[0], model[1], _NO_STATE if warm is None else warm.data, bnd,
+                        np.array((m0, e0, e_lo, e_up, step, p.sample_interval_s,
+                                  FEASIBILITY_TOL_MJ, settings.eps_gap, FEASIBILITY_TOL_KG_S,
+                                  0.0 if warm is None else warm.sigma[2])),
                         energy, split, viol)
+    if code == 0 and done:
+        # The shifted plan, re-flown from the measured state, is certified already.
+        gap = fuel - bound
+        res = _built(p, SolverStatus.OPTIMAL, f"certified at the warm start (gap "
+                     f"{gap / abs(fuel):.1e})", best, (energy, split, viol, rates), t0,
+                     lower_bound_kg=bound, duality_gap_kg=gap, objective_iterate_kg=objective)
+        return AdmmOutcome(res, AdmmState(data, warm.sigma.copy()))  # type: ignore[union-attr]
     if code in (1, 2):
         return AdmmOutcome(failed_result(p, NAME, SolverStatus.INFEASIBLE,
                                          energy_check_message(p, code, where),
                                          solve_time_s=time.perf_counter() - t0))
-    # Section V's shortcut (code 3), optimal by construction (each step's fuel rate is least
-    # at the largest P_b, which also leaves the lightest aircraft): ``begin`` flew it into
-    # ``best``; the plan is its own certificate, and a state at it (multipliers 0) lets the
-    # next MPC step start warm.
-    trivial = code == 3
-    warm = warm_start if (warm_start is not None and not trivial
-                          and len(warm_start.pb) == n) else None
     sigma0 = _initial_penalties(p, settings, phi_s, p_s)
-    if trivial:
+    if code == 3:
+        # Section V's shortcut, optimal by construction (each step's fuel rate is least at
+        # the largest P_b, which also leaves the lightest aircraft): ``begin`` flew it into
+        # ``best``; the plan is its own certificate, and a state at it (multipliers 0) lets
+        # the next MPC step start warm.
         fuel = step * float(best[2].sum())
         res = _built(p, SolverStatus.TRIVIAL,
                      "battery at its upper bound throughout (Section V shortcut)", best,
                      (energy, split, viol, rates), t0, primal_residual=0.0, dual_residual=0.0,
                      lower_bound_kg=fuel, duality_gap_kg=0.0)
         return AdmmOutcome(res, AdmmState(data, sigma0))
-    if warm is not None and done:
-        # The shifted plan, re-flown from the measured state, is certified already.
-        gap = fuel - bound
-        res = _built(p, SolverStatus.OPTIMAL,
-                     f"certified at the warm start (gap {gap / abs(fuel):.1e})", best,
-                     (energy, split, viol, rates), t0, lower_bound_kg=bound,
-                     duality_gap_kg=gap, objective_iterate_kg=objective)
-        return AdmmOutcome(res, AdmmState(data, warm.sigma.copy()))
+    b = p.bounds
+    pb_lo, pb_up = b.battery_power_low_mw, b.battery_power_up_mw
+    phi_lo, phi_up = b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s
     st = AdmmState(data, warm.sigma.copy() if warm is not None else sigma0.copy())
     sigma = np.array(st.sigma, dtype=float)
     fset, iset = settings.kernel_arrays
@@ -447,7 +446,7 @@ def _built(p: HorizonProgram, status: SolverStatus, message: str, flown: np.ndar
         "electrical_power_mw": split[5], **extra}, t0)
 
 
-_NO_STATE = np.zeros((12, 0))
+_NO_STATE = np.zeros((STATE_ROWS, 0))
 """The warm state ``prepare`` takes when there is none (it fits no horizon)."""
 
 SPLIT_NAMES = ("drive_power_mw", "battery_output_power_mw", "motor_power_mw",

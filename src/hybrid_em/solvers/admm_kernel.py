@@ -956,10 +956,12 @@ def fit_weights(model, weight, omega, pb, mass, phi, energy, pb_lo, pb_up, phi_l
 # ------------------------------------------------------------------------ the whole solve
 
 CHECK_PASSES = 2
-"""Bound evaluations per check (ADMM's weights, one refit): a second refit tightens the bound
-a little more but costs about what it saves in iterations."""
+"""Bound evaluations per check (ADMM's weights, one refit) while the plan still moves."""
 FINAL_PASSES = 3
-"""Bound evaluations for the bound reported when the solve ends without a certificate."""
+"""Bound evaluations once the plan has settled (a second refit: where a segment's steps sit
+at their ranges' ends the fit needs it, and without it a settled plan within eps_gap waited
+for the stall rule, 2000 iterations), and for the bound reported when the solve ends without
+a certificate."""
 
 STOP_GAP = 0
 STOP_RESIDUALS = 1
@@ -1116,7 +1118,7 @@ def run(model, chi, xi, zeta, energy, phi, mass, pb, lam1, lam2, lam3, lam4, lam
             bound = _bound_of(model, sigma[2], lam3, trial[0], trial[1], trial[2], trial[3],
                               pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta, w,
                               best_fuel / (1.0 + eps_gap) if math.isfinite(best_fuel) else np.inf,
-                              CHECK_PASSES)
+                              FINAL_PASSES if settled else CHECK_PASSES)
             if bound > best_bound:
                 best_bound = bound
             # Relative to the bound (<= the optimum), so that the error is within eps_gap of

@@ -13,6 +13,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..jit import kernel as jit
@@ -32,6 +34,13 @@ from .admm_kernel import (
     simulate_plan,
     start_values,
 )
+
+STATE_ROWS = 13
+"""Rows of a solver state (admm.AdmmState.data): chi, xi, zeta, E, phi, m, P_b, the five scaled
+multipliers, and W_ROW."""
+W_ROW = 12
+"""The energy weights of the certificate that ended the last solve (NaN when it iterated: the
+ADMM's multipliers are fresher then); the next warm start bounds with them first."""
 
 MODEL_KEY = "_kernel_model"
 """Where a program keeps its tables (its instance dict: a frozen dataclass's cache)."""
@@ -62,17 +71,22 @@ def model_of(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
 def prepare(model, warm_data, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo, phi_up, step, delta,
             tol):  # type: ignore[no-untyped-def]
     """The set-up of a solve in one call: admm_kernel.energy_check (code, step), then the
-    state (a copy of ``warm_data`` when it fits and the plan is not trivial, else zeros; the
-    trivial plan flown into ``best`` and the state's primal rows), and
+    state (a copy of ``warm_data`` when it fits and the plan is not trivial, else zeros with
+    no certificate weights; the trivial plan flown into ``best`` and the state's primal
+    rows), and
     admm_kernel.start_values; returns (code, step, phi_s, p_s, m_floor, state, best)."""
     n = pb_lo.shape[0]
     code, where = energy_check(pb_lo, pb_up, e0, e_lo, e_up, delta, tol)
     best = np.empty((4, n))
     if code == 1 or code == 2:
-        return code, where, 0.0, 0.0, 0.0, np.zeros((12, n)), best
+        return code, where, 0.0, 0.0, 0.0, np.zeros((STATE_ROWS, n)), best
     trivial = code == 3
     warm = warm_data.shape[1] == n and not trivial
-    data = warm_data.copy() if warm else np.zeros((12, n))
+    if warm:
+        data = warm_data.copy()
+    else:
+        data = np.zeros((STATE_ROWS, n))
+        data[W_ROW, :] = np.nan
     if trivial:
         # Section V's shortcut (see admm.solve_admm_with_state).
         simulate_plan(model, pb_up, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step,
@@ -172,24 +186,23 @@ def _level_plan(model, weight, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up,
 
 
 @jit()
-def warm_certificate(model, pb_in, sigma3, lam3, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo,
-                     e_up, step, delta, eps_gap, feas_tol, best):  # type: ignore[no-untyped-def]
+def warm_certificate(model, pb_in, w, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step,
+                     delta, eps_gap, feas_tol, best):  # type: ignore[no-untyped-def]
     """Try to certify a warm start without iterating; returns (certified, fuel, bound).
 
     The warm plan is repaired and flown into ``best`` (rows P_b, m, phi, E, as
-    admm_kernel.run keeps its best plan) and bounded as run's checks do: with the ADMM's
-    energy multipliers, then with weights refitted to the plan. If the gap is still open,
-    the plan is polished once: each step's P_b minimising the Lagrangian at those weights
-    (the minimisers spend each segment's energy, so the plan is the dual's primal: optimal
-    up to the mass and segment changes the noise made), flown and bounded again; the better
-    plan stays in ``best``. A plan over its fuel-rate bound is no candidate (fuel inf)."""
+    admm_kernel.run keeps its best plan) and bounded as run's checks do: with the energy
+    weights ``w`` given (the last certificate's, or the ADMM's multipliers'), then with
+    weights refitted to the plan. If the gap is still open, the plan is polished once
+    (:func:`_level_plan`: the dual's primal at those weights, optimal up to the mass and
+    segment changes the noise made), flown and bounded again; the better plan stays in
+    ``best``. A plan over its fuel-rate bound is no candidate (fuel inf). ``w`` is left
+    holding the weights of the last bound (those of the certificate when it holds)."""
     n = pb_in.shape[0]
     fuel, _, excess = simulate_plan(model, pb_in, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo,
                                     e_up, step, delta, best[0], best[1], best[2], best[3])
     if not excess <= feas_tol:
         fuel = np.inf
-    w = np.empty(n)
-    energy_weights(sigma3, lam3, delta, w)
     omega = np.empty(n)
     weight = np.empty(n)
     done, bound = _bound_twice(model, w, omega, weight, best, pb_lo, pb_up, phi_lo, phi_up, m0,
@@ -264,11 +277,20 @@ def begin(coef, scal, warm_data, bnd, args, energy, split,
     elif warm_data.shape[1] == n and args[A_EPS_GAP] > 0.0:
         plan = np.empty(n)
         respread(data[6], pb_lo, pb_up, e0, delta, data[3, n - 1], plan)
-        done, fuel, bound = warm_certificate(model, plan, args[A_SIGMA3], data[9], pb_lo,
-                                             pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step,
-                                             delta, args[A_EPS_GAP], args[A_FEAS_KG_S], best)
+        w = data[W_ROW].copy()
+        if not math.isfinite(w[0]):
+            energy_weights(args[A_SIGMA3], data[9], delta, w)
+        done, fuel, bound = warm_certificate(model, plan, w, pb_lo, pb_up, phi_lo, phi_up, m0,
+                                             e0, e_lo, e_up, step, delta, args[A_EPS_GAP],
+                                             args[A_FEAS_KG_S], best)
         for i in range(n):
             objective += step * data[1, i]
+        # The next warm start's first bound: this certificate's weights, or (after
+        # iterations, which refresh the multipliers) the ADMM's own.
+        if done:
+            data[W_ROW, :] = w
+        else:
+            data[W_ROW, :] = np.nan
     if done:
         rates = finish(model, best[0], best[2], pb_lo, pb_up, phi_up, best[1], e0, e_lo, e_up,
                        delta, energy, split, violation)
