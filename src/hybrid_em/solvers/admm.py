@@ -425,7 +425,7 @@ def _built(p: HorizonProgram, status: SolverStatus, message: str, flown: np.ndar
     violations, sum of the fuel rates)."""
     energy, split, viol, rates = figures
     pb, mass, phi = flown[0], flown[1], flown[2]
-    step = p.n_systems * p.delta
+    step = p.n_systems * p.sample_interval_s
     v = viol.tolist()
     if status in USABLE and not (v[0] <= FEASIBILITY_TOL_MJ and v[1] <= FEASIBILITY_TOL_MJ
                                  and v[2] <= FEASIBILITY_TOL_MW and v[3] <= FEASIBILITY_TOL_MW
@@ -443,7 +443,7 @@ def _built(p: HorizonProgram, status: SolverStatus, message: str, flown: np.ndar
         "mass_kg": mass, "energy_mj": energy, "drive_power_mw": split[0],
         "battery_output_power_mw": split[1], "motor_power_mw": split[2],
         "gas_turbine_power_mw": split[3], "generator_power_mw": split[4],
-        "electrical_power_mw": split[5], **extra}, t0)
+        "electrical_power_mw": split[5], **extra}, t0, complete=True)
 
 
 _NO_STATE = np.zeros((STATE_ROWS, 0))

@@ -74,14 +74,17 @@ _RESULT_NAMES = frozenset(f.name for f in _RESULT_FIELDS)
 _RESULT_ARRAYS = frozenset(f.name for f in _RESULT_FIELDS if f.default_factory is not MISSING)
 
 
-def new_result(values: dict[str, Any], started: float | None = None) -> SolveResult:
+def new_result(values: dict[str, Any], started: float | None = None,
+               complete: bool = False) -> SolveResult:
     """``SolveResult(**values)``, cheaply when every array field is given: its generated
     ``__init__`` (frozen: one ``object.__setattr__`` per field, a factory per array default)
     costs ~20 us, a tenth of a warm MPC step; the instance's dict is then filled at once, the
-    same fields and values. ``started``: see :func:`make_result`."""
+    same fields and values. ``started``: see :func:`make_result`. ``complete``: the caller
+    gives solver, status, message and every array field, only names of fields (the check of
+    this is skipped: ~2 us of a warm step that costs ~50)."""
     names = values.keys()
-    if not (_RESULT_ARRAYS <= names <= _RESULT_NAMES and "solver" in names
-            and "status" in names and "message" in names):
+    if not complete and not (_RESULT_ARRAYS <= names <= _RESULT_NAMES and "solver" in names
+                             and "status" in names and "message" in names):
         if started is not None:
             values = {**values, "solve_time_s": time.perf_counter() - started}
         return SolveResult(**values)

@@ -21,7 +21,9 @@ slopes of log(median time) on log(N), per architecture.
 Warm MPC: the shrinking-horizon closed loop (``ShrinkingHorizonMPC``: ADMM warm-started from the
 previous step's shifted state) flown on the prediction-model plant seen through seeded Gaussian
 sensor noise on mass and energy (``plant.MeasuredPlant``), so that the shifted plan is not
-already optimal. Clarabel solves the same step program at every step. The first (cold) step is
+already optimal. The controller flies the loop alone, as deployed; Clarabel then solves every
+step's program, the same measured state (interleaved in the loop, CVXPY's model build between
+two MPC steps left the caches cold for ADMM's next solve, ~1.4x its step time). The first (cold) step is
 reported apart; the warm statistics use the later steps where both returned a usable plan and
 the controller had a state to start from (a failed ADMM solve leaves none: the step after it
 is a cold restart, reported apart too; a trivial one leaves its plan). Late in a flight that
@@ -263,26 +265,31 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
     mpc = ShrinkingHorizonMPC(mission)
     state = plant.reset()
     e_low = mission.program.energy_bounds_mj[0]
-    steps: list[dict[str, Any]] = []
-    while not state.final and (config.mpc_steps is None or len(steps) < config.mpc_steps):
-        k = state.step
+    # The controller flies alone, as deployed; Clarabel solves each step's program after the
+    # flight. Inside the loop, CVXPY's model build between two MPC steps had left the caches
+    # cold for the next ADMM solve (its step times ~1.4x their values in a loop without it).
+    flown: list[tuple[int, float, float, bool, Any]] = []
+    while not state.final and (config.mpc_steps is None or len(flown) < config.mpc_steps):
         # The controller warm-starts from its last ADMM state; a failed solve
         # leaves none, so the next step starts cold (a restart).
         warm_started = mpc.has_warm_state
-        decision = mpc.step(k, state.mass_kg, state.energy_mj)
+        decision = mpc.step(state.step, state.mass_kg, state.energy_mj)
+        flown.append((state.step, state.mass_kg, state.energy_mj, warm_started, decision))
+        state = plant.advance(decision.setpoint)
+    steps: list[dict[str, Any]] = []
+    for k, mass_kg, energy_mj, warm_started, decision in flown:
         admm = decision.primary
-        oracle = solve_oracle(mission.program_at(k, state.mass_kg, state.energy_mj))
+        oracle = solve_oracle(mission.program_at(k, mass_kg, energy_mj))
         steps.append({"step": k, "horizon": mission.n_steps - k, "warm_started": warm_started,
                       "admm_status": admm.status.label, "admm_time_s": admm.solve_time_s,
                       "mpc_step_time_s": decision.wall_time_s,
                       "admm_iterations": int(admm.iterations),
-                      "measured_below_floor": bool(state.energy_mj < e_low),
+                      "measured_below_floor": bool(energy_mj < e_low),
                       "oracle_status": oracle.status.label,
                       "clarabel_time_s": finite_or_none(oracle.backend_time_s),
                       "cvxpy_clarabel_time_s": oracle.solve_time_s,
                       "fuel_rel_diff": _rel(admm.fuel_kg, oracle.fuel_kg),
                       "compared": admm.success and oracle.success})
-        state = plant.advance(decision.setpoint)
     later = [s for s in steps[1:] if s["compared"]]
     warm = [s for s in later if s["warm_started"]]
     solved = [s for s in warm if s["admm_status"] != "trivial"]
