@@ -253,6 +253,56 @@ def test_bound_is_tight_at_the_optimum(architecture: str, delta: float) -> None:
     assert rel <= TIGHT_RTOL
 
 
+@pytest.mark.parametrize(("architecture", "delta", "k"),
+                         [("series", 10.0, 300), ("parallel", 60.0, 40)])
+def test_refit_is_tight_where_the_optimum_sits_at_the_rate_floor(architecture: str,
+                                                                 delta: float, k: int) -> None:
+    """Late in the descent the optimal plan holds most fuel rates at their floor, with the
+    battery just at the power that meets it: the sum of the dual's minimisers is flat or jumps
+    there. From energy weights 0 (a warm start after a trivial step has no multipliers) the
+    refits at the oracle's plan must still reach the optimum: the fit brackets and bisects such
+    segments (it used to stay at its starting value, 4e-4 below the optimum here)."""
+    mission = Mission(load_scenario("paper", architecture=architecture,
+                                    sample_interval_s=delta))
+    whole = _tight_oracle(mission.program)
+    program = mission.program_at(k, float(whole.mass_kg[k]), float(whole.energy_mj[k - 1]))
+    case = _case(f"{architecture} {delta:g} s from step {k}", program)
+    plan = case.simulate(case.oracle.battery_power_mw)
+    at_floor = plan[2] <= program.bounds.fuel_rate_low_kg_s * (1 + 1e-7)
+    assert at_floor.sum() >= program.horizon // 2  # the case this is about
+    zeros = np.zeros(program.horizon)
+    rel = (case.opt - case.bound_of(1.0, zeros, plan)) / case.opt
+    print(f"\n{case.label}: {int(at_floor.sum())} of {program.horizon} steps at the rate "
+          f"floor; (optimum - bound)/optimum = {rel:.2e} after {kernel.FINAL_PASSES} passes "
+          f"from w = 0")
+    assert rel >= -VALID_RTOL
+    assert rel <= TIGHT_RTOL
+
+
+def test_a_certified_warm_start_passes_its_weights_on() -> None:
+    """The state after a solve certified at its warm start carries the certificate's energy
+    weights (admm_setup.W_ROW), which bound the plan they certified within the gap; after a
+    solve that iterated the row is NaN (the ADMM's multipliers are the fresher)."""
+    from hybrid_em.solvers.admm_setup import W_ROW
+
+    mission = Mission(load_scenario("paper", sample_interval_s=60.0))
+    first = solve_admm_with_state(mission.program)
+    assert first.state is not None and first.result.iterations > 0
+    assert np.all(np.isnan(first.state.data[W_ROW]))
+    res = first.result
+    program = mission.program_at(1, float(res.mass_kg[1]) + 0.5, float(res.energy_mj[0]) - 0.2)
+    warm = solve_admm_with_state(program, warm_start=first.state.shifted(1))
+    assert warm.result.iterations == 0 and "warm start" in warm.result.message
+    assert warm.state is not None
+    w = warm.state.data[W_ROW]
+    assert np.all(np.isfinite(w))
+    case = _case("paper parallel 60 s, step 1", program)
+    bound = case.lower_bound(w, warm.result.battery_power_mw, warm.result.mass_kg)
+    assert bound == pytest.approx(warm.result.lower_bound_kg, rel=1e-12)
+    assert bound <= case.opt * (1 + VALID_RTOL)
+    assert warm.result.fuel_kg - bound <= 1e-5 * bound
+
+
 def test_admm_certified_on_held_out_instances() -> None:
     failures = []
     rows = []

@@ -879,10 +879,10 @@ def fit_weights(model, weight, omega, pb, mass, phi, energy, pb_lo, pb_up, phi_l
     w is constant between the steps where E touches a bound; each segment's value is the one
     at which the per-step minimisers, within the powers that keep each fuel rate within its
     bounds, spend the segment's energy (from the mean marginal value ``omega`` of its free
-    steps; ``weight``: lower_bound's fuel weights c_k). Across a touch of E_low w may only fall, across one of
-    E_up only rise (the sign of that step's energy multiplier): adjacent segments that break
-    this are merged and refitted (pool-adjacent-violators), and after the last touch, when E
-    ends inside its bounds, w is 0 (the energy left has no value).
+    steps; ``weight``: lower_bound's fuel weights c_k). Across a touch of E_low w may only
+    fall, across one of E_up only rise (the sign of that step's energy multiplier): adjacent
+    segments that break this are merged and refitted (pool-adjacent-violators), and after the
+    last touch, when E ends inside its bounds, w is 0 (the energy left has no value).
     """
     n = pb.shape[0]
     tol = 1e-6 * (e_up - e_lo) + 1e-9

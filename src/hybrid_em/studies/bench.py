@@ -23,14 +23,15 @@ previous step's shifted state) flown on the prediction-model plant seen through 
 sensor noise on mass and energy (``plant.MeasuredPlant``), so that the shifted plan is not
 already optimal. The controller flies the loop alone, as deployed; Clarabel then solves every
 step's program, the same measured state (interleaved in the loop, CVXPY's model build between
-two MPC steps left the caches cold for ADMM's next solve, ~1.4x its step time). The first (cold) step is
-reported apart; the warm statistics use the later steps where both returned a usable plan and
-the controller had a state to start from (a failed ADMM solve leaves none: the step after it
-is a cold restart, reported apart too; a trivial one leaves its plan). Late in a flight that
-ends at E_low the noise puts the measured energy below it now and then: no plan can keep E_1
-above E_low from there, both solvers say so, and the controller idles the battery (counted as
-``skipped_below_floor``). ADMM's time is its ``solve_time_s``, Clarabel's its own; beside them
-the whole MPC step (``MpcDecision.wall_time_s``: program, solve, output guard and setpoint).
+two MPC steps left the caches cold for ADMM's next solve, ~1.4x its step time). The first
+(cold) step is reported apart; the warm statistics use the later steps where both returned a
+usable plan and the controller had a state to start from (a failed ADMM solve leaves none:
+the step after it is a cold restart, reported apart too; a trivial one leaves its plan). Late
+in a flight that ends at E_low the noise puts the measured energy below it now and then: no
+plan can keep E_1 above E_low from there, both solvers say so, and the controller idles the
+battery (counted as ``skipped_below_floor``). ADMM's time is its ``solve_time_s``, Clarabel's
+its own; beside them the whole MPC step (``MpcDecision.wall_time_s``: program, solve, output
+guard and setpoint).
 
 Figures to compare, never assertions.
 """
