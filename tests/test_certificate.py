@@ -417,9 +417,17 @@ def test_respread_spends_the_surplus_on_free_steps() -> None:
 
     lo, up = np.zeros(4), np.full(4, 2.0)
     pb = np.array([0.0, 1.0, 1.0, 2.0])  # two free steps
+    phi, phi_lo = np.full(4, 0.5), np.full(4, 0.1)
     out = np.empty(4)
-    # e0 = 10, delta = 1: the plan uses 4 and would end at 6; planned to end at 5.
-    respread(pb, lo, up, 10.0, 1.0, 5.0, out)
+    for aware in (True, False):
+        # e0 = 10, delta = 1: the plan uses 4 and would end at 6; planned to end at 5.
+        respread(pb, phi, lo, up, phi_lo, 10.0, 1.0, 5.0, aware, out)
+        assert np.array_equal(out, [0.0, 1.5, 1.5, 2.0])
+        respread(pb, phi, lo, up, phi_lo, 10.0, 1.0, 9.0, aware, out)  # a deficit of 3
+        assert np.array_equal(out, [0.0, 0.0, 0.0, 2.0])
+    # Step 2's fuel rate at its floor: more battery power saves no fuel there.
+    phi[2] = phi_lo[2]
+    respread(pb, phi, lo, up, phi_lo, 10.0, 1.0, 5.0, True, out)
+    assert np.array_equal(out, [0.0, 2.0, 1.0, 2.0])
+    respread(pb, phi, lo, up, phi_lo, 10.0, 1.0, 5.0, False, out)
     assert np.array_equal(out, [0.0, 1.5, 1.5, 2.0])
-    respread(pb, lo, up, 10.0, 1.0, 9.0, out)  # a deficit of 3: the free steps hit 0
-    assert np.array_equal(out, [0.0, 0.0, 0.0, 2.0])

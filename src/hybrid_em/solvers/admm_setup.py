@@ -103,24 +103,30 @@ def prepare(model, warm_data, m0, e0, e_lo, e_up, pb_lo, pb_up, phi_lo, phi_up, 
 
 
 @jit()
-def respread(pb_in, pb_lo, pb_up, e0, delta, final_energy, pb):  # type: ignore[no-untyped-def]
+def respread(pb_in, phi_in, pb_lo, pb_up, phi_lo, e0, delta, final_energy, floor_aware,
+             pb):  # type: ignore[no-untyped-def]
     """The warm plan with the energy it would leave over (or lack) at the end, against the
-    final energy it was planned to reach, spread evenly over its steps strictly inside their
-    bounds, clipped to them (one pass); into ``pb``. The measured energy differs from the
-    predicted one by the noise: spent evenly, that difference costs second-order fuel, cut
-    from the last steps by the repair, first-order."""
+    final energy it was planned to reach, spread evenly over its free steps, clipped to the
+    bounds (one pass); into ``pb``. Free: P_b strictly inside its bounds and, when
+    ``floor_aware``, the fuel rate ``phi_in`` above its floor (there more battery power saves
+    no fuel: energy spread onto such steps is wasted, the plan ends above E_low and its
+    weights fit a free end). The measured energy differs from the predicted one by the noise:
+    spent evenly, that difference costs second-order fuel, cut from the last steps by the
+    repair, first-order."""
     n = pb_in.shape[0]
     used = 0.0
     free = 0
     for i in range(n):
         used += pb_in[i]
-        if pb_lo[i] < pb_in[i] < pb_up[i]:
+        if pb_lo[i] < pb_in[i] < pb_up[i] and (not floor_aware
+                                               or phi_in[i] > phi_lo[i] * (1.0 + 1e-7)):
             free += 1
     surplus = e0 - delta * used - final_energy
     shift = surplus / (delta * free) if free > 0 else 0.0
     for i in range(n):
         p = pb_in[i]
-        if pb_lo[i] < p < pb_up[i]:
+        if pb_lo[i] < p < pb_up[i] and (not floor_aware
+                                        or phi_in[i] > phi_lo[i] * (1.0 + 1e-7)):
             p = min(max(p + shift, pb_lo[i]), pb_up[i])
         pb[i] = p
 
@@ -276,13 +282,22 @@ def begin(coef, scal, warm_data, bnd, args, energy, split,
         done = True
     elif warm_data.shape[1] == n and args[A_EPS_GAP] > 0.0:
         plan = np.empty(n)
-        respread(data[6], pb_lo, pb_up, e0, delta, data[3, n - 1], plan)
-        w = data[W_ROW].copy()
-        if not math.isfinite(w[0]):
-            energy_weights(args[A_SIGMA3], data[9], delta, w)
-        done, fuel, bound = warm_certificate(model, plan, w, pb_lo, pb_up, phi_lo, phi_up, m0,
-                                             e0, e_lo, e_up, step, delta, args[A_EPS_GAP],
-                                             args[A_FEAS_KG_S], best)
+        w = np.empty(n)
+        # The surplus spread over the steps above their rate floor, then (when that plan is
+        # not certified) over every step inside its power bounds: of the bench's four noisy
+        # loops' warm steps, 13 iterated with the first rule alone, 8 with the second, 4
+        # with both (none at delta = 60 s).
+        for floor_aware in (True, False):
+            respread(data[6], data[4], pb_lo, pb_up, phi_lo, e0, delta, data[3, n - 1],
+                     floor_aware, plan)
+            w[:] = data[W_ROW]
+            if not math.isfinite(w[0]):
+                energy_weights(args[A_SIGMA3], data[9], delta, w)
+            done, fuel, bound = warm_certificate(model, plan, w, pb_lo, pb_up, phi_lo, phi_up,
+                                                 m0, e0, e_lo, e_up, step, delta,
+                                                 args[A_EPS_GAP], args[A_FEAS_KG_S], best)
+            if done:
+                break
         for i in range(n):
             objective += step * data[1, i]
         # The next warm start's first bound: this certificate's weights, or (after
