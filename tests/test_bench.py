@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -62,3 +63,18 @@ def test_bad_options_are_usage_errors(capsys: pytest.CaptureFixture[str]) -> Non
     assert len(err) == 2 and "--sizes" in err[0] and "--repeat" in err[1]
     with pytest.raises(bench.BenchError, match="architectures"):
         bench.BenchConfig(architectures=("tandem",))
+
+
+def test_clarabel_inside_or_after_the_loop_sees_the_same_steps() -> None:
+    """The closed loop is the controller's alone either way (Clarabel does not feed it), so
+    solving Clarabel after the flight or inside the loop compares the same step programs."""
+    config = bench.BenchConfig(sizes=(60,), architectures=("series",), nlp=False,
+                               mpc_deltas_s=(60.0,), mpc_steps=4)
+    after = bench.bench_mpc(config, "series", 60.0)
+    inside = bench.bench_mpc(replace(config, mpc_interleaved=True), "series", 60.0)
+    assert (after["interleaved"], inside["interleaved"]) == (False, True)
+    keys = ("step", "horizon", "warm_started", "admm_status", "admm_iterations",
+            "oracle_status", "fuel_rel_diff")
+    assert [{k: s[k] for k in keys} for s in after["steps"]] == \
+        [{k: s[k] for k in keys} for s in inside["steps"]]
+    assert after["fuel_kg"] == inside["fuel_kg"]

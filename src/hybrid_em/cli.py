@@ -210,7 +210,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     try:
         config = bench.BenchConfig(params=args.params, architectures=tuple(args.arch),
                                    repeat_large=args.repeat_large, nlp=not args.no_nlp,
-                                   seed=args.seed, **options)
+                                   seed=args.seed, mpc_interleaved=args.mpc_interleaved,
+                                   **options)
         doc = bench.run_bench(config, progress=lambda line: print(
             f"hybrid-em bench: {line}", file=sys.stderr, flush=True))
     except bench.BenchError as exc:
@@ -431,6 +432,10 @@ def build_parser() -> argparse.ArgumentParser:
                             "none: no closed loop)")
     bench.add_argument("--mpc-steps", type=_positive_int, metavar="K",
                        help="fly only the first K steps of each closed loop (default: all)")
+    bench.add_argument("--mpc-interleaved", action="store_true",
+                       help="solve Clarabel inside the closed loop after each MPC step, as "
+                            "the bench did before (default: on the recorded step programs "
+                            "after the flight; the controller flies alone, as deployed)")
     bench.add_argument("--seed", type=_nonnegative_int, default=0,
                        help="seed of the closed loop's sensor noise (default 0)")
     bench.add_argument("--quick", action="store_true",

@@ -92,6 +92,10 @@ class BenchConfig:
     """Sample intervals of the warm-MPC closed loops (empty: none)."""
     mpc_steps: int | None = None
     """Steps flown per closed loop (None: the whole mission)."""
+    mpc_interleaved: bool = False
+    """Solve Clarabel inside the closed loop, right after each MPC step (as the bench did before)
+    rather than on the recorded programs after the flight: CVXPY's work then lies between every
+    two ADMM solves (colder caches), a pessimistic setting for ADMM."""
     mass_noise_kg: float = 1.0
     energy_noise_mj: float = 0.5
     seed: int = 0
@@ -269,18 +273,22 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
     # The controller flies alone, as deployed; Clarabel solves each step's program after the
     # flight. Inside the loop, CVXPY's model build between two MPC steps had left the caches
     # cold for the next ADMM solve (its step times ~1.4x their values in a loop without it).
-    flown: list[tuple[int, float, float, bool, Any]] = []
+    # (``mpc_interleaved``: as the bench did before, Clarabel right after each step.)
+    flown: list[tuple[int, float, float, bool, Any, SolveResult | None]] = []
     while not state.final and (config.mpc_steps is None or len(flown) < config.mpc_steps):
         # The controller warm-starts from its last ADMM state; a failed solve
         # leaves none, so the next step starts cold (a restart).
         warm_started = mpc.has_warm_state
         decision = mpc.step(state.step, state.mass_kg, state.energy_mj)
-        flown.append((state.step, state.mass_kg, state.energy_mj, warm_started, decision))
+        inside = solve_oracle(mission.program_at(state.step, state.mass_kg, state.energy_mj)) \
+            if config.mpc_interleaved else None
+        flown.append((state.step, state.mass_kg, state.energy_mj, warm_started, decision,
+                      inside))
         state = plant.advance(decision.setpoint)
     steps: list[dict[str, Any]] = []
-    for k, mass_kg, energy_mj, warm_started, decision in flown:
+    for k, mass_kg, energy_mj, warm_started, decision, inside in flown:
         admm = decision.primary
-        oracle = solve_oracle(mission.program_at(k, mass_kg, energy_mj))
+        oracle = inside or solve_oracle(mission.program_at(k, mass_kg, energy_mj))
         steps.append({"step": k, "horizon": mission.n_steps - k, "warm_started": warm_started,
                       "admm_status": admm.status.label, "admm_time_s": admm.solve_time_s,
                       "mpc_step_time_s": decision.wall_time_s,
@@ -298,6 +306,7 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
     first = steps[0] if steps else {}
     return {
         "architecture": architecture, "delta_s": delta_s, "n_steps": mission.n_steps,
+        "interleaved": config.mpc_interleaved,
         "steps_flown": len(steps), "fuel_kg": mission.scenario.aircraft.initial_mass_kg
         - plant.true_state.mass_kg,
         "noise": {"mass_std_kg": config.mass_noise_kg, "energy_std_mj": config.energy_noise_mj,
@@ -428,8 +437,10 @@ def format_table(doc: dict[str, Any]) -> str:
     if doc["mpc"]:
         noise = doc["mpc"][0]["noise"]
         lines += ["", f"warm MPC closed loop (sensor noise {noise['mass_std_kg']:g} kg, "
-                      f"{noise['energy_std_mj']:g} MJ, seed {noise['seed']}): ms per step, "
-                      "mean / median / max over the warm-started steps;",
+                      f"{noise['energy_std_mj']:g} MJ, seed {noise['seed']}; Clarabel "
+                      + ("inside the loop" if doc["mpc"][0].get("interleaved") else
+                         "on the recorded programs after the flight")
+                      + "): ms per step, mean / median / max over the warm-started steps;",
                   "triv: of them, ADMM's trivial shortcut; cold: later steps without a state "
                   "to start from; ratio: of the means (ADMM / Clarabel), also without triv",
                   "at 0: certified at the warm start, before any iteration; speed-up: "
