@@ -394,10 +394,11 @@ def test_warm_starts_certified_without_iterating_are_within_the_gap(architecture
     plant = MeasuredPlant(PredictionModelPlant(mission), SensorNoise(1.0, 0.5, 0))
     mpc = ShrinkingHorizonMPC(mission)
     state = plant.reset()
-    at_start = 0
+    at_start = warm = 0
     while not state.final and state.step < 40:
         decision = mpc.step(state.step, state.mass_kg, state.energy_mj)
         res = decision.primary
+        warm += state.step > 0 and res.status == SolverStatus.OPTIMAL
         if res.status == SolverStatus.OPTIMAL and res.iterations == 0:
             at_start += 1
             assert "warm start" in res.message
@@ -409,7 +410,8 @@ def test_warm_starts_certified_without_iterating_are_within_the_gap(architecture
             assert res.duality_gap_kg <= 1e-5 * res.lower_bound_kg
             assert res.fuel_kg == pytest.approx(ref.fuel_kg, rel=FUEL_RTOL), state.step
         state = plant.advance(decision.setpoint)
-    assert at_start >= 5  # the point of it: many warm starts need no iteration
+    # The point of it: warm starts need no iteration (all 39 non-trivial ones when written).
+    assert at_start >= 0.9 * warm, (at_start, warm)
 
 
 def test_respread_spends_the_surplus_on_free_steps() -> None:

@@ -812,6 +812,7 @@ def _segment_weight(model, weight, pb, mass, bottom, top, start, stop, target,
     lo_v = -np.inf
     hi_v = np.inf
     reach = 1e-3 * (1.0 + abs(v))
+    far = 1e3 * (1.0 + abs(v))  # no bracket within this of the start: keep the nearest value
     total = 0.0
     slope = 0.0
     for _ in range(60):
@@ -838,6 +839,8 @@ def _segment_weight(model, weight, pb, mass, bottom, top, start, stop, target,
         if not (nxt > lo_v and nxt < hi_v):
             if math.isfinite(lo_v) and math.isfinite(hi_v):
                 nxt = 0.5 * (lo_v + hi_v)
+            elif reach > far:
+                return v, total, slope
             elif math.isfinite(lo_v):  # the sum is still too large: a larger w
                 nxt = v + reach
                 reach *= 4.0

@@ -145,7 +145,7 @@ def _minimisers(model, weight, w, shift, pb, mass, bottom, top, plan):  # type: 
 
 
 @jit()
-def _level_plan(model, weight, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up,
+def _level_plan(model, weight, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, least,
                 plan):  # type: ignore[no-untyped-def]
     """The Lagrangian's minimisers at the energy weights w moved by one constant that spend
     the plan's energy (sum of P_b), into ``plan``: each step's P_b minimises c_k f_phi + w P_b
@@ -161,6 +161,7 @@ def _level_plan(model, weight, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up,
     target = 0.0
     for k in range(n):
         target += pb[k]
+    target = max(target, least)
     tol = 1e-10 * (1.0 + abs(target))
     g_a = _minimisers(model, weight, w, 0.0, pb, mass, bottom, top, plan) - target
     if abs(g_a) <= tol:
@@ -179,7 +180,7 @@ def _level_plan(model, weight, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up,
     for _ in range(100):
         x = (a * g_b - b * g_a) / (g_b - g_a)
         g_x = _minimisers(model, weight, w, x, pb, mass, bottom, top, plan) - target
-        if abs(g_x) <= tol or abs(b - a) <= 1e-15 * (1.0 + abs(x)):
+        if abs(g_x) <= tol:
             return
         if g_x * g_b < 0.0:
             a, g_a = b, g_b
@@ -189,21 +190,29 @@ def _level_plan(model, weight, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up,
                 g_a *= 0.5
             kept = 1
         b, g_b = x, g_x
+        if abs(b - a) <= 1e-13 * (1.0 + abs(b)):
+            break
+    # At a jump of the sum (steps pinned at their ranges' ends switching together, as when
+    # every step's fuel rate sits at its floor) no constant spends the target: the side that
+    # spends more, which the repair trims where the energy runs out.
+    _minimisers(model, weight, w, a if g_a > 0.0 else b, pb, mass, bottom, top, plan)
 
 
 @jit()
 def warm_certificate(model, pb_in, w, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step,
-                     delta, eps_gap, feas_tol, best):  # type: ignore[no-untyped-def]
+                     delta, eps_gap, feas_tol, final_energy,
+                     best):  # type: ignore[no-untyped-def]
     """Try to certify a warm start without iterating; returns (certified, fuel, bound).
 
     The warm plan is repaired and flown into ``best`` (rows P_b, m, phi, E, as
     admm_kernel.run keeps its best plan) and bounded as run's checks do: with the energy
     weights ``w`` given (the last certificate's, or the ADMM's multipliers'), then with
     weights refitted to the plan. If the gap is still open, the plan is polished once
-    (:func:`_level_plan`: the dual's primal at those weights, optimal up to the mass and
+    (:func:`_level_plan`: the dual's primal at those weights, spending at least the energy
+    down to ``final_energy``, where the previous plan meant to end: optimal up to the mass and
     segment changes the noise made), flown and bounded again; the better plan stays in
     ``best``. A plan over its fuel-rate bound is no candidate (fuel inf). ``w`` is left
-    holding the weights of the last bound (those of the certificate when it holds)."""
+    holding the weights of the best bound (those of the certificate when it holds)."""
     n = pb_in.shape[0]
     fuel, _, excess = simulate_plan(model, pb_in, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo,
                                     e_up, step, delta, best[0], best[1], best[2], best[3])
@@ -211,33 +220,41 @@ def warm_certificate(model, pb_in, w, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo
         fuel = np.inf
     omega = np.empty(n)
     weight = np.empty(n)
-    done, bound = _bound_twice(model, w, omega, weight, best, pb_lo, pb_up, phi_lo, phi_up, m0,
-                               e0, e_lo, e_up, step, delta, fuel, eps_gap, -np.inf)
-    if done:
-        return True, fuel, bound
-    plan = np.empty(n)
-    _level_plan(model, weight, w, best[0], best[1], pb_lo, pb_up, phi_lo, phi_up, plan)
-    trial = np.empty((4, n))
-    polished, _, excess = simulate_plan(model, plan, pb_lo, pb_up, phi_lo, phi_up, m0, e0,
-                                        e_lo, e_up, step, delta, trial[0], trial[1], trial[2],
-                                        trial[3])
-    if not (excess <= feas_tol and polished < fuel):
-        return False, fuel, bound
-    best[:, :] = trial
-    fuel = polished
-    done, bound = _bound_twice(model, w, omega, weight, best, pb_lo, pb_up, phi_lo, phi_up, m0,
-                               e0, e_lo, e_up, step, delta, fuel, eps_gap, bound)
+    kept = w.copy()
+    done, bound = _bound_twice(model, w, kept, omega, weight, best, pb_lo, pb_up, phi_lo,
+                               phi_up, m0, e0, e_lo, e_up, step, delta, fuel, eps_gap, -np.inf)
+    if not done:
+        plan = np.empty(n)
+        aim = (e0 - min(max(final_energy, e_lo), e_up)) / delta
+        _level_plan(model, weight, w, best[0], best[1], pb_lo, pb_up, phi_lo, phi_up, aim,
+                    plan)
+        trial = np.empty((4, n))
+        polished, _, excess = simulate_plan(model, plan, pb_lo, pb_up, phi_lo, phi_up, m0, e0,
+                                            e_lo, e_up, step, delta, trial[0], trial[1],
+                                            trial[2], trial[3])
+        if excess <= feas_tol and polished < fuel:
+            best[:, :] = trial
+            fuel = polished
+            done, bound = _bound_twice(model, w, kept, omega, weight, best, pb_lo, pb_up,
+                                       phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta, fuel,
+                                       eps_gap, bound)
+    w[:] = kept
     return done, fuel, bound
 
 
 @jit(inline="always")
-def _bound_twice(model, w, omega, weight, best, pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo,
-                 e_up, step, delta, fuel, eps_gap, bound):  # type: ignore[no-untyped-def]
+def _bound_twice(model, w, kept, omega, weight, best, pb_lo, pb_up, phi_lo, phi_up, m0, e0,
+                 e_lo, e_up, step, delta, fuel, eps_gap,
+                 bound):  # type: ignore[no-untyped-def]
     """Bound the plan in ``best`` at the weights ``w``, refit them to the plan and bound it
-    again (``w`` keeps the refit); returns (certified, the best bound, ``bound`` included)."""
+    again (``w`` keeps the refit, ``kept`` the weights of the best bound, ``bound``
+    included); returns (certified, the best bound)."""
     for _ in range(2):
-        bound = max(bound, lower_bound(model, w, best[0], best[1], pb_lo, pb_up, phi_lo,
-                                       phi_up, m0, e0, e_lo, e_up, step, delta, omega, weight))
+        value = lower_bound(model, w, best[0], best[1], pb_lo, pb_up, phi_lo, phi_up, m0, e0,
+                            e_lo, e_up, step, delta, omega, weight)
+        if value > bound:
+            bound = value
+            kept[:] = w
         if certified(fuel, bound, eps_gap):
             return True, bound
         fit_weights(model, weight, omega, best[0], best[1], best[2], best[3], pb_lo, pb_up,
@@ -284,9 +301,8 @@ def begin(coef, scal, warm_data, bnd, args, energy, split,
         plan = np.empty(n)
         w = np.empty(n)
         # The surplus spread over the steps above their rate floor, then (when that plan is
-        # not certified) over every step inside its power bounds: of the bench's four noisy
-        # loops' warm steps, 13 iterated with the first rule alone, 8 with the second, 4
-        # with both (none at delta = 60 s).
+        # not certified) over every step inside its power bounds: in the bench's noisy loops
+        # each rule alone left warm steps iterating that the other certifies.
         for floor_aware in (True, False):
             respread(data[6], data[4], pb_lo, pb_up, phi_lo, e0, delta, data[3, n - 1],
                      floor_aware, plan)
@@ -295,7 +311,8 @@ def begin(coef, scal, warm_data, bnd, args, energy, split,
                 energy_weights(args[A_SIGMA3], data[9], delta, w)
             done, fuel, bound = warm_certificate(model, plan, w, pb_lo, pb_up, phi_lo, phi_up,
                                                  m0, e0, e_lo, e_up, step, delta,
-                                                 args[A_EPS_GAP], args[A_FEAS_KG_S], best)
+                                                 args[A_EPS_GAP], args[A_FEAS_KG_S],
+                                                 data[3, n - 1], best)
             if done:
                 break
         for i in range(n):
