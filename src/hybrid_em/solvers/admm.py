@@ -273,7 +273,7 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     """
     t0 = time.perf_counter()
     settings = settings or DEFAULT_SETTINGS
-    if settings.time_limit_s != math.inf:
+    if math.isfinite(settings.time_limit_s):
         own = t0 + settings.time_limit_s
         deadline = own if deadline is None else min(deadline, own)
     p = program

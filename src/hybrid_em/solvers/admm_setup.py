@@ -118,17 +118,22 @@ def respread(pb_in, phi_in, pb_lo, pb_up, phi_lo, e0, delta, final_energy, floor
     free = 0
     for i in range(n):
         used += pb_in[i]
-        if pb_lo[i] < pb_in[i] < pb_up[i] and (not floor_aware
-                                               or phi_in[i] > phi_lo[i] * (1.0 + 1e-7)):
+        if _spreadable(pb_in[i], phi_in[i], pb_lo[i], pb_up[i], phi_lo[i], floor_aware):
             free += 1
     surplus = e0 - delta * used - final_energy
     shift = surplus / (delta * free) if free > 0 else 0.0
     for i in range(n):
         p = pb_in[i]
-        if pb_lo[i] < p < pb_up[i] and (not floor_aware
-                                        or phi_in[i] > phi_lo[i] * (1.0 + 1e-7)):
+        if _spreadable(p, phi_in[i], pb_lo[i], pb_up[i], phi_lo[i], floor_aware):
             p = min(max(p + shift, pb_lo[i]), pb_up[i])
         pb[i] = p
+
+
+@jit(inline="always")
+def _spreadable(p, phi, lo, up, phi_lo, floor_aware):  # type: ignore[no-untyped-def]
+    """A step :func:`respread` may move: P_b strictly inside its bounds and, when
+    ``floor_aware``, the fuel rate above its floor."""
+    return lo < p < up and (not floor_aware or phi > phi_lo * (1.0 + 1e-7))
 
 
 @jit()
@@ -148,7 +153,9 @@ def _minimisers(model, weight, w, shift, pb, mass, bottom, top, plan):  # type: 
 def _level_plan(model, weight, w, pb, mass, pb_lo, pb_up, phi_lo, phi_up, least,
                 plan):  # type: ignore[no-untyped-def]
     """The Lagrangian's minimisers at the energy weights w moved by one constant that spend
-    the plan's energy (sum of P_b), into ``plan``: each step's P_b minimises c_k f_phi + w P_b
+    the plan's energy (sum of P_b) or ``least``, whichever is more (what the previous plan
+    meant to spend: a plan that left energy over is not levelled at its shortfall), into
+    ``plan``: each step's P_b minimises c_k f_phi + w P_b
     (``weight``: the bound's fuel weights c_k) within the powers that keep its fuel rate in
     its bounds (admm_kernel.rate_ranges: past its floor the battery saves no fuel). Where the
     plan is at its bounds (a bang-bang segment) the weights say which steps should draw the
