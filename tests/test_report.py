@@ -9,6 +9,7 @@ AnyReader and compare with the data of the artists in the Figure objects the rep
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 from pathlib import Path
@@ -23,16 +24,17 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from hybrid_em import cli
 from hybrid_em.battery import output_power_mw
 from hybrid_em.params import load_scenario
+from hybrid_em.studies import report as report_module
 from hybrid_em.studies.closed_loop import ClosedLoopResult, fly
 from hybrid_em.studies.flight_summary import read_bag, summarise_flight
-from hybrid_em.studies.report import (
+from hybrid_em.studies.report import make_report
+from hybrid_em.studies.run_data import (
     DEFAULT_TOPICS,
     DIAGNOSTICS_TYPE,
     SETPOINT_TYPE,
     STATE_TYPE,
     ReportError,
     load_run,
-    make_report,
 )
 
 MSG_DIR = Path(__file__).resolve().parent.parent / "hybrid_em_msgs" / "msg"
@@ -356,7 +358,15 @@ def test_several_runs_compare_on_shared_axes(tmp_path: Path,
 
 
 def test_offline_csv_and_json_through_the_cli(tmp_path: Path,
-                                              capsys: pytest.CaptureFixture[str]) -> None:
+                                              capsys: pytest.CaptureFixture[str],
+                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    made: list[Any] = []
+
+    def recorded(*args: Any, **kwargs: Any) -> Any:
+        made.append(make_report(*args, **kwargs))
+        return made[-1]
+
+    monkeypatch.setattr(report_module, "make_report", recorded)
     csv_path, json_path = tmp_path / "sim.csv", tmp_path / "sim_series.json"
     assert cli.main(["simulate", "--delta", str(DELTA), "-o", str(csv_path)]) == 0
     assert cli.main(["simulate", "--delta", str(DELTA), "--architecture", "series",
@@ -369,6 +379,29 @@ def test_offline_csv_and_json_through_the_cli(tmp_path: Path,
     for name in ("power_split.png", "energy_fuel.png", "solver.png", "margins.png",
                  "report.md", "report.html"):
         assert (tmp_path / "report" / name).stat().st_size > 0
+    # What the command drew is the CSV's: its powers per step, its states and solver columns.
+    with csv_path.open(encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    (report,) = made
+    figs = report.figures
+
+    def column(name: str) -> list[float]:
+        return [float(r[name]) for r in rows]
+
+    times = column("time_s")
+    for key, name in (("P_drv", "drive_power_mw"), ("P_em", "motor_power_mw"),
+                      ("P_gt", "gas_turbine_power_mw")):
+        values, edges = _stairs(figs["power_split.png"], f"applied:{key}")
+        assert values.tolist() == column(name)
+        assert edges.tolist() == [*times, times[-1] + DELTA]
+    energy = _artist(figs["energy_fuel.png"], "energy").get_ydata()
+    assert list(energy[:-1]) == column("energy_mj")
+    assert energy[-1] == pytest.approx(
+        column("energy_mj")[-1] - DELTA * column("battery_power_mw")[-1], rel=1e-12)
+    assert list(_artist(figs["solver.png"], "iterations").get_ydata()) == [
+        int(r["iterations"]) for r in rows]
+    pb, _ = _stairs(figs["margins.png"], "applied:P_b")
+    assert pb.tolist() == column("battery_power_mw")
     run = load_run(json_path)
     doc = json.loads(json_path.read_text())
     assert run.architecture == "series" and run.kind == "json"

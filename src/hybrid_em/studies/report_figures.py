@@ -1,4 +1,4 @@
-"""The figures of a flight report, drawn from :class:`hybrid_em.studies.report.RunData`.
+"""The figures of a flight report, drawn from :class:`hybrid_em.studies.run_data.RunData`.
 
 Each function returns a Figure on matplotlib's Agg canvas (:func:`figures.new_figure`). What a
 step holds (a power applied over it, its bounds) is drawn with ``stairs`` — values and step
@@ -17,9 +17,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from .figures import new_figure
-
-RunData = Any
-"""A :class:`hybrid_em.studies.report.RunData` (not imported: that module imports this one)."""
+from .run_data import RunData
 
 #: The power terms of eqs. (13) and (14) drawn per architecture (Fig. 6).
 POWER_TERMS = {"parallel": ("P_drv", "P_em", "P_gt"), "series": ("P_el", "P_c", "P_gen")}
