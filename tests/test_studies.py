@@ -11,9 +11,11 @@ import pytest
 
 from hybrid_em.params import ConfigError
 from hybrid_em.studies import figures
+from hybrid_em.studies.battery_sizing import break_even_mass
 from hybrid_em.studies.campaign import CampaignSettings
 from hybrid_em.studies.cases import run_case, scenario_of
-from hybrid_em.studies.sweeps import STUDIES, StudyOptions, break_even_mass, run_study
+from hybrid_em.studies.registry import STUDIES, run_study
+from hybrid_em.studies.study import StudyOptions
 
 SERIAL = CampaignSettings(scheduler="serial", progress=False)
 QUICK = StudyOptions(quick=True)

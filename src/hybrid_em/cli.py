@@ -248,7 +248,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
     """One study of Section VI: its cases as a campaign, then NAME.csv/.json/.png in --out."""
     from .studies.campaign import CampaignError
     from .studies.cases import CaseError
-    from .studies.sweeps import StudyOptions, run_study
+    from .studies.registry import run_study
+    from .studies.study import StudyOptions
 
     if args.params not in PARAMETER_SETS and not os.path.isfile(args.params):
         raise CliError(f"--params {args.params!r}: neither a parameter set "
@@ -271,7 +272,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
 
     from .studies import figures
     from .studies.campaign import CampaignError, grid_table, load_grid, run_campaign
-    from .studies.sweeps import write_csv
+    from .studies.study import write_csv
 
     try:
         name, cases = load_grid(args.grid)
@@ -472,7 +473,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="architecture, for data that does not say (default: the data's)")
     report.set_defaults(func=_cmd_report)
 
-    from .studies.sweeps import STUDIES
+    from .studies.registry import STUDIES
 
     def executor_options(p: argparse.ArgumentParser) -> None:
         p.add_argument("--out", required=True, metavar="DIR",
