@@ -4,6 +4,7 @@ on a loopback Dask LocalCluster."""
 
 from __future__ import annotations
 
+import csv
 import os
 import signal
 import subprocess
@@ -14,10 +15,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 
 from hybrid_em.cli import main
+from hybrid_em.studies import figures
 from hybrid_em.studies.campaign import (
     LOG_NAME,
     CampaignError,
@@ -218,17 +221,33 @@ def test_dask_local_cluster_is_loopback_and_equals_the_serial_run(tmp_path: Path
 
 
 def test_cli_campaign_writes_its_table_and_reports_failures(tmp_path: Path,
-                                                            capsys: pytest.CaptureFixture
+                                                            capsys: pytest.CaptureFixture,
+                                                            monkeypatch: pytest.MonkeyPatch
                                                             ) -> None:
+    drawn: list[Any] = []
+    grid_figure = figures.grid_figure
+
+    def recorded(*args: Any, **kwargs: Any) -> Any:
+        drawn.append(grid_figure(*args, **kwargs))
+        return drawn[-1]
+
+    monkeypatch.setattr(figures, "grid_figure", recorded)
     grid = tmp_path / "g.yaml"
     grid.write_text(yaml.safe_dump(_grid(architecture="parallel",
                                          grid={"battery.mass_kg": [1000.0, -1.0]})))
     rc = main(["campaign", str(grid), "--out", str(tmp_path / "o"), "--scheduler", "serial",
                "--no-progress"])
     assert rc == 1  # one case failed; the other's row is in the table all the same
-    table = (tmp_path / "o" / "table.csv").read_text().splitlines()
-    assert len(table) == 3 and "battery.mass_kg=-1.0" in table[2]
-    assert (tmp_path / "o" / "small.png").stat().st_size > 5000
+    with (tmp_path / "o" / "table.csv").open(encoding="utf-8") as fh:
+        table = list(csv.DictReader(fh))
+    assert len(table) == 2 and table[1]["error"] and not table[0]["error"]
+    assert "battery.mass_kg=-1.0" in table[1]["error"]
+    # The figure written is the table's: fuel against the grid's key, the failed case a gap.
+    (fig,) = drawn
+    (line,) = fig.axes[0].get_lines()
+    np.testing.assert_array_equal(line.get_xdata(), [float(r["battery.mass_kg"]) for r in table])
+    np.testing.assert_array_equal(line.get_ydata(), [float(table[0]["fuel_kg"]), np.nan])
+    assert (tmp_path / "o" / "small.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "2 cases (2 run now, 0 already done, 1 failed)" in capsys.readouterr().out
 
 

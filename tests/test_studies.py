@@ -120,10 +120,15 @@ def test_penalty_interval_draws_the_oracle_as_a_flat_reference(outputs: dict) ->
     admm = [r for r in out.rows if r["solver"] == "admm"]
     oracle = [r for r in out.rows if r["solver"] == "oracle"]
     assert len(oracle) == 1 and len(admm) == 2
-    iterations = out.figure.axes[1]
-    admm_line, oracle_line = _lines(iterations)
-    np.testing.assert_array_equal(admm_line.get_ydata(), [r["iterations"] for r in admm])
-    np.testing.assert_array_equal(oracle_line.get_ydata(), [oracle[0]["iterations"]] * 2)
+    frequencies = [r["update_frequency"] for r in admm]
+    for ax, key in zip(out.figure.axes, ("rel_error", "iterations", "solve_time_s"),
+                       strict=True):
+        admm_line, oracle_line = _lines(ax)
+        np.testing.assert_array_equal(admm_line.get_xdata(), frequencies)
+        np.testing.assert_array_equal(admm_line.get_ydata(), [r[key] for r in admm])
+        np.testing.assert_array_equal(oracle_line.get_xdata(),
+                                      [min(frequencies), max(frequencies)])
+        np.testing.assert_array_equal(oracle_line.get_ydata(), [oracle[0][key]] * 2)
 
 
 @pytest.mark.parametrize("name,key", [("battery-mass", "battery_mass_kg"),
