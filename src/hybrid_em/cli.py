@@ -434,9 +434,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--mpc-steps", type=_positive_int, metavar="K",
                        help="fly only the first K steps of each closed loop (default: all)")
     bench.add_argument("--mpc-interleaved", action="store_true",
-                       help="solve Clarabel inside the closed loop after each MPC step, as "
-                            "the bench did before (default: on the recorded step programs "
-                            "after the flight; the controller flies alone, as deployed)")
+                       help="solve Clarabel inside the closed loop right after each MPC "
+                            "step (default: on the recorded step programs after the flight; "
+                            "the controller flies alone, as deployed)")
     bench.add_argument("--seed", type=_nonnegative_int, default=0,
                        help="seed of the closed loop's sensor noise (default 0)")
     bench.add_argument("--quick", action="store_true",
