@@ -63,7 +63,7 @@ PYTEST_ARGS ?=
 # pip's local mirror prints one "Location ... is ignored" warning per package: drop that noise.
 PIP_FILTER := sed -e "/^WARNING: Location '.*' is ignored: it is neither a file nor a directory\.$$/d"
 
-# `make flight` options (see hybrid_em_node/hybrid_em_node/flight.py; FLIGHT_ARGS e.g.
+# `make flight` options (see hybrid_em_flight/hybrid_em_flight/flight.py; FLIGHT_ARGS e.g.
 # '--max-steps 5 --name demo --no-offline').
 ARCH ?= parallel
 PARAMS ?= paper
@@ -121,7 +121,7 @@ test: venv build
 flight: venv build
 	$(ROS_ENV) cd $(ROOT) && python -c 'from hybrid_em.solvers.admm import compile_kernel; \
 	  print(f"== ADMM kernel ready in {compile_kernel():.1f} s")'
-	$(ROS_ENV) cd $(ROOT) && install/hybrid_em_node/lib/hybrid_em_node/flight \
+	$(ROS_ENV) cd $(ROOT) && install/hybrid_em_flight/lib/hybrid_em_flight/flight \
 	  --arch $(ARCH) --params $(PARAMS) --delta $(DELTA) --runs-dir $(ROOT)/runs $(FLIGHT_ARGS)
 
 clean:

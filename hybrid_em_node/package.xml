@@ -21,6 +21,8 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>hybrid_em_msgs</exec_depend>
+  <!-- message conversions, QoS, parameter tables, main(), crash-safe bags -->
+  <exec_depend>hybrid_em_ros</exec_depend>
   <!-- Not rosdep keys, installed with pip from the repository root (make venv does it): the core
        library `hybrid_em` (pip install -e .) and `rosbags`, which the recorder writes with. -->
   <exec_depend>python3-numpy</exec_depend>

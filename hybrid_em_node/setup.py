@@ -1,5 +1,7 @@
 """ament_python package hybrid_em_node: flight plan, energy manager and recorder nodes."""
 
+from glob import glob
+
 from setuptools import find_packages, setup
 
 PACKAGE = "hybrid_em_node"
@@ -11,6 +13,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -23,7 +26,6 @@ setup(
             f"flight_plan = {PACKAGE}.flight_plan:main",
             f"energy_manager = {PACKAGE}.energy_manager:main",
             f"recorder = {PACKAGE}.recorder:main",
-            f"flight = {PACKAGE}.flight:main",
         ],
     },
 )

@@ -20,8 +20,8 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>hybrid_em_msgs</exec_depend>
-  <!-- message conversions, topic names and QoS, parameter tables -->
-  <exec_depend>hybrid_em_node</exec_depend>
+  <!-- message conversions, QoS, parameter tables, main() -->
+  <exec_depend>hybrid_em_ros</exec_depend>
   <!-- the hybrid_em core library (pip-installed, see README.md) needs these -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>

@@ -1,5 +1,7 @@
 """ament_python package plant_sim: the aircraft and powertrain simulated as a ROS 2 node."""
 
+from glob import glob
+
 from setuptools import find_packages, setup
 
 PACKAGE = "plant_sim"
@@ -11,6 +13,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import random
+import sys
 from pathlib import Path
 
 _REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -23,6 +24,10 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(LOOPBACK_PROFILE)
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
 os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 100)))
+
+# The ROS packages' ROS-free modules (the launcher's options, readiness, faults; bag repair) are
+# tested without a colcon build too: their sources come after the installed packages, if any.
+sys.path.extend(str(p.parent) for p in sorted(_REPO_ROOT.glob("*/setup.py")))
 
 # Fixtures for node tests; imported here so that every test module can use them by name.
 from ros_helpers import ros_context, ros_executor  # noqa: E402, F401

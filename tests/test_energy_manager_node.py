@@ -36,7 +36,7 @@ from hybrid_em.mpc import MpcSettings, ShrinkingHorizonMPC, load_mpc_settings  #
 from hybrid_em.params import ConfigError, config_dir, load_scenario  # noqa: E402
 from hybrid_em.plant import PredictionModelPlant  # noqa: E402
 from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint, SolverDiagnostics  # noqa: E402
-from hybrid_em_node import conversions, interfaces  # noqa: E402
+from hybrid_em_ros import conversions, interfaces  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent.parent / "config" / "energy_manager.yaml"
 DELTA = 300.0  # a short mission keeps each solve fast

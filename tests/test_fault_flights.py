@@ -14,11 +14,10 @@ from ros_helpers import import_or_skip
 import_or_skip("rclpy")
 import_or_skip("plant_sim.node")
 
-from hybrid_em_node.flight import run_flight  # noqa: E402
-from hybrid_em_node.flight_launch import FlightOptions  # noqa: E402
+from hybrid_em_flight.faults import FaultPlan  # noqa: E402
+from hybrid_em_flight.flight import run_flight  # noqa: E402
+from hybrid_em_flight.launcher import FlightOptions  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
-
-from hybrid_em.faults import FaultPlan  # noqa: E402
 
 DELTA = 300.0
 STEPS = 12

@@ -11,8 +11,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
-
-from hybrid_em.faults import (
+from hybrid_em_flight.faults import (
     FaultPlan,
     FaultPlanError,
     FaultSupervisor,
@@ -23,8 +22,9 @@ from hybrid_em.faults import (
     relayed,
     remap_args,
 )
-from hybrid_em.processes import FlightError, start, stop, wait_for_exit
-from hybrid_em.readiness import Endpoint
+from hybrid_em_flight.processes import FlightError, start, stop, wait_for_exit
+from hybrid_em_flight.readiness import Endpoint
+
 from hybrid_em.studies.flight_summary import (
     FlightRecord,
     Received,

@@ -17,7 +17,7 @@ from hybrid_em.params import config_dir, load_flight_plan  # noqa: E402
 from hybrid_em.profile import FlightProfile  # noqa: E402
 from hybrid_em_msgs.msg import GuidanceProfile  # noqa: E402
 from hybrid_em_msgs.srv import GetGuidance  # noqa: E402
-from hybrid_em_node import interfaces  # noqa: E402
+from hybrid_em_ros import interfaces  # noqa: E402
 
 FIELDS = {  # response field -> SampledProfile attribute
     "time": "time_s", "airspeed": "airspeed_m_s", "flight_path_angle": "flight_path_angle_rad",

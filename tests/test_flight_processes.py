@@ -17,8 +17,8 @@ from ros_helpers import import_or_skip
 import_or_skip("rclpy")
 import_or_skip("plant_sim.node")
 
-from hybrid_em_node.flight import run_flight  # noqa: E402
-from hybrid_em_node.flight_launch import FlightOptions  # noqa: E402
+from hybrid_em_flight.flight import run_flight  # noqa: E402
+from hybrid_em_flight.launcher import FlightOptions  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
@@ -155,7 +155,7 @@ def test_bag_read_back_by_two_readers(flight) -> None:  # noqa: ANN001
 
 
 def test_commands_are_what_ros2_run_execs(tmp_path) -> None:
-    from hybrid_em_node.flight_launch import commands
+    from hybrid_em_flight.launcher import commands
 
     cmds = commands(FlightOptions(architecture="series", params_set="authors-code",
                                   sample_interval_s=60, max_steps=3), tmp_path / "bag")
@@ -172,26 +172,16 @@ def test_commands_are_what_ros2_run_execs(tmp_path) -> None:
     assert "lockstep:=true" in " ".join(cmds["plant_sim"])
     assert "max_steps:=3" in " ".join(cmds["plant_sim"])
     assert f"bag_path:={tmp_path / 'bag'}" in cmds["recorder"]
+    for name in ("flight_plan", "energy_manager", "plant_sim"):  # the installed params files
+        path = Path(cmds[name][cmds[name].index("--params-file") + 1])
+        assert path.is_file() and path.parent.name == "config", path
+        assert path.parent.parent.parent.name == "share", path
 
 
 def test_the_plant_starts_held_and_a_restart_is_not(tmp_path) -> None:
-    from hybrid_em_node.flight_launch import commands
+    from hybrid_em_flight.launcher import commands
 
     held = commands(FlightOptions(max_steps=3), tmp_path / "bag")["plant_sim"]
     assert held[-2:] == ["-p", "hold_start:=true"]
     plain = commands(FlightOptions(max_steps=3, hold_plant=False), tmp_path / "bag")
     assert not any("hold_start" in a for a in plain["plant_sim"])
-
-
-def test_the_core_names_the_topics_of_the_interfaces() -> None:
-    """flight_setup (ROS-free) spells the topics itself: the same as the nodes'."""
-    from hybrid_em.faults import RELAY_CONSUMERS
-    from hybrid_em.studies import flight_setup
-    from hybrid_em_node import interfaces
-
-    nodes = [interfaces.STATE_TOPIC, interfaces.SETPOINT_TOPIC, interfaces.DIAGNOSTICS_TOPIC,
-             interfaces.PROFILE_TOPIC, interfaces.CLOCK_TOPIC]
-    core = [flight_setup.STATE, flight_setup.SETPOINT, flight_setup.DIAGNOSTICS,
-            flight_setup.PROFILE, flight_setup.CLOCK]
-    assert core == ["/" + t.lstrip("/") for t in nodes]
-    assert set(RELAY_CONSUMERS) == {flight_setup.STATE, flight_setup.SETPOINT}

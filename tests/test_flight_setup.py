@@ -7,21 +7,28 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
-
-from hybrid_em.faults import FaultPlan
-from hybrid_em.recording import repair_summary
-from hybrid_em.studies.flight_setup import (
+from hybrid_em_flight.faults import FaultPlan
+from hybrid_em_flight.flight_setup import (
     ENDPOINTS,
+    PARAMS_FILES,
     PROCESSES,
     FlightOptions,
     commands,
     ros_double,
 )
-from hybrid_em.studies.flight_summary import FlightRecord, Received, format_phases, timeline
+from hybrid_em_flight.summary import format_phases, timeline
+from hybrid_em_ros.recording import repair_summary
+
+from hybrid_em.studies.flight_summary import FlightRecord, Received
 
 
 def _exe(package: str, name: str) -> Path:
     return Path("/prefix") / package / "lib" / package / name
+
+
+def _share(package: str) -> Path:
+    """The packages' share directories as the sources hold them (config/ beside setup.py)."""
+    return Path(__file__).resolve().parents[1] / package
 
 
 @pytest.mark.parametrize(("kwargs", "names"), [
@@ -43,7 +50,7 @@ def test_bad_options_name_the_field_and_rule(kwargs: dict, names: str) -> None:
 def test_commands_of_a_clean_and_a_fault_flight(tmp_path: Path) -> None:
     cmds = commands(FlightOptions(sample_interval_s=60, max_steps=3,
                                   extra_args={"recorder": ["-p", "x:=1"]}),
-                    tmp_path / "bag", _exe)
+                    tmp_path / "bag", _exe, _share)
     assert list(cmds) == list(PROCESSES) == list(ENDPOINTS)
     for name, (package, exe) in PROCESSES.items():
         assert cmds[name][:2] == [str(_exe(package, exe)), "--ros-args"]
@@ -53,11 +60,15 @@ def test_commands_of_a_clean_and_a_fault_flight(tmp_path: Path) -> None:
     assert cmds["plant_sim"][-2:] == ["-p", "hold_start:=true"]
     assert "autostart:=false" in cmds["energy_manager"]
     assert not any("time_budget" in a for a in cmds["energy_manager"])  # its own: none
-    budget = commands(FlightOptions(time_budget_s=0.002), tmp_path / "bag", _exe)
+    budget = commands(FlightOptions(time_budget_s=0.002), tmp_path / "bag", _exe, _share)
     assert "time_budget:=0.002" in budget["energy_manager"]
     assert cmds["recorder"][-2:] == ["-p", "x:=1"]
+    for node, (package, name) in PARAMS_FILES.items():  # each node's own params file
+        at = cmds[node].index("--params-file")
+        assert cmds[node][at + 1] == str(_share(package) / name)
+        assert Path(cmds[node][at + 1]).is_file()
     faulty = commands(FlightOptions(faults=FaultPlan.from_options(
-        drops=["/energy_manager/setpoint=0.1"]), hold_plant=False), tmp_path / "bag", _exe)
+        drops=["/energy_manager/setpoint=0.1"]), hold_plant=False), tmp_path / "bag", _exe, _share)
     plant = " ".join(faulty["plant_sim"])
     assert "setpoint_timeout:=1.0" in plant and "wait_for_subscribers:=3" in plant
     assert "hold_start" not in plant

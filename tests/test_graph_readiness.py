@@ -12,7 +12,7 @@ from ros_helpers import import_or_skip
 
 import_or_skip("rclpy")
 
-from hybrid_em_node.graph_readiness import (  # noqa: E402
+from hybrid_em_flight.graph_readiness import (  # noqa: E402
     GraphProbe,
     ReadinessError,
     activate_managed,

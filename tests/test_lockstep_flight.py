@@ -23,7 +23,7 @@ from hybrid_em.mission import Mission  # noqa: E402
 from hybrid_em.params import load_scenario  # noqa: E402
 from hybrid_em.studies.closed_loop import fly  # noqa: E402
 from hybrid_em_msgs.msg import SolverDiagnostics  # noqa: E402
-from hybrid_em_node import interfaces  # noqa: E402
+from hybrid_em_ros import interfaces  # noqa: E402
 
 DELTA = 60.0
 TOL_MW = 1e-6  # power bounds, per system

@@ -1,7 +1,8 @@
 """The core's YAML files as package data, and a non-editable install that runs from anywhere.
 
-The files live in ``src/hybrid_em/config`` (listed in pyproject's package data) and the
-repository's ``config/`` holds relative links to them beside the ROS nodes' parameter files.
+The files live in ``src/hybrid_em/config`` (listed in pyproject's package data), the ROS nodes'
+parameter files in their packages' ``config/`` (installed to ``share/<package>/config``), and
+the repository's ``config/`` holds relative links to both.
 The slow test builds a wheel of a copy of the sources, installs it into a throw-away
 environment that sees neither the checkout's ``src/`` nor its config/, and reproduces Table II
 there with ``python -m hybrid_em.cli table2``: the same figures as the checkout gives.
@@ -27,7 +28,10 @@ from hybrid_em.params import PARAMETER_SETS, config_dir, load_scenario, packaged
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGED = ROOT / "src" / "hybrid_em" / "config"
 CORE_YAMLS = {"params_paper.yaml", "params_authors_code.yaml", "flight_plan.yaml", "solver.yaml"}
-ROS_NODE_YAMLS = {"energy_manager.yaml", "plant_sim.yaml", "flight_plan_node.yaml"}
+#: config/<link> -> the ROS package's own file.
+ROS_NODE_YAMLS = {"energy_manager.yaml": "hybrid_em_node/config/energy_manager.yaml",
+                  "flight_plan_node.yaml": "hybrid_em_node/config/flight_plan.yaml",
+                  "plant_sim.yaml": "plant_sim/config/plant_sim.yaml"}
 TABLE2_KEYS = ("parallel", "series", "parallel_savings_percent", "series_savings_percent")
 
 
@@ -41,9 +45,35 @@ def test_core_yamls_are_package_data_and_config_links_to_them() -> None:
         link = ROOT / "config" / name
         assert link.is_symlink() and not Path(os.readlink(link)).is_absolute(), link
         assert link.resolve() == (PACKAGED / name).resolve(), link
-    for name in ROS_NODE_YAMLS:  # the ROS parameter files stay real files in config/
-        path = ROOT / "config" / name
-        assert path.is_file() and not path.is_symlink(), path
+    for name, target in ROS_NODE_YAMLS.items():  # the ROS parameter files: their packages'
+        link = ROOT / "config" / name
+        assert link.is_symlink() and not Path(os.readlink(link)).is_absolute(), link
+        assert link.resolve() == (ROOT / target).resolve(), link
+
+
+def test_ros_packages_install_their_config_files() -> None:
+    """Each ament_python package with a config/ lists it under share/<package>/config."""
+    for target in ROS_NODE_YAMLS.values():
+        package = target.split("/")[0]
+        setup_py = (ROOT / package / "setup.py").read_text(encoding="utf-8")
+        assert '(f"share/{PACKAGE}/config", glob("config/*' in setup_py, package
+    setup_py = (ROOT / "hybrid_em_flight" / "setup.py").read_text(encoding="utf-8")
+    assert '(f"share/{PACKAGE}/config", glob("config/*"))' in setup_py
+    assert (ROOT / "hybrid_em_flight" / "config" / "fastdds_loopback.xml").is_file()
+    link = ROOT / "tools" / "dds" / "fastdds_loopback.xml"  # what tools/ros_env.sh exports
+    assert link.resolve() == (ROOT / "hybrid_em_flight/config/fastdds_loopback.xml").resolve()
+
+
+def test_installed_packages_find_their_config_through_the_ament_index() -> None:
+    """After `make build`: share/<package>/config holds the files the launcher passes."""
+    ament = pytest.importorskip("ament_index_python.packages")
+    for target in ROS_NODE_YAMLS.values():
+        package, _, rel = target.partition("/")
+        try:
+            share = Path(ament.get_package_share_directory(package))
+        except ament.PackageNotFoundError:
+            pytest.skip(f"{package} is not built")
+        assert (share / rel).is_file(), share / rel
 
 
 def test_package_data_globs_cover_the_config_directory() -> None:

@@ -39,7 +39,7 @@ from hybrid_em.result import SolveResult, SolverStatus  # noqa: E402
 from hybrid_em.setpoint import Setpoint  # noqa: E402
 from hybrid_em.solvers.baselines import cdcs_plan  # noqa: E402
 from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint  # noqa: E402
-from hybrid_em_node import conversions, interfaces  # noqa: E402
+from hybrid_em_ros import conversions, interfaces  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 CONFIG = REPO / "config" / "plant_sim.yaml"

@@ -190,7 +190,7 @@ MSG_VALUES = st.one_of(ODD_NUMBERS, st.floats(allow_nan=True, allow_infinity=Tru
 def _ros() -> Any:
     """The node-side modules, or a skip where the ROS workspace is not built."""
     msgs = pytest.importorskip("hybrid_em_msgs.msg")
-    conversions = pytest.importorskip("hybrid_em_node.conversions")
+    conversions = pytest.importorskip("hybrid_em_ros.conversions")
     return msgs, conversions
 
 

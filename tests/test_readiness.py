@@ -8,8 +8,7 @@ from itertools import islice
 from types import SimpleNamespace
 
 import pytest
-
-from hybrid_em.readiness import (
+from hybrid_em_flight.readiness import (
     Endpoint,
     ReadinessError,
     Retry,

@@ -16,13 +16,13 @@ rclpy = import_or_skip("rclpy")
 import_or_skip("hybrid_em_msgs.msg")
 
 from builtin_interfaces.msg import Time  # noqa: E402
-from hybrid_em_node.recorder import CLOCK_QOS, RecorderNode, jazzy_typestore  # noqa: E402
+from hybrid_em_node.recorder import RecorderNode, jazzy_typestore  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
 from hybrid_em_msgs.msg import AircraftState, GuidanceProfile, PowerSplitSetpoint  # noqa: E402
-from hybrid_em_node import interfaces  # noqa: E402
+from hybrid_em_ros import interfaces  # noqa: E402
 
 
 def test_records_all_topics_and_stops_after_final(ros_context, ros_executor, tmp_path) -> None:
@@ -32,7 +32,7 @@ def test_records_all_topics_and_stops_after_final(ros_context, ros_executor, tmp
     setpoint_pub = talker.create_publisher(PowerSplitSetpoint, interfaces.SETPOINT_TOPIC, stream)
     profile_pub = talker.create_publisher(GuidanceProfile, interfaces.PROFILE_TOPIC,
                                           interfaces.qos("latched"))
-    clock_pub = talker.create_publisher(Clock, interfaces.CLOCK_TOPIC, CLOCK_QOS)
+    clock_pub = talker.create_publisher(Clock, interfaces.CLOCK_TOPIC, interfaces.qos("clock"))
     profile_pub.publish(GuidanceProfile(sample_interval=60.0, time=[0.0, 60.0]))  # before
 
     bag = tmp_path / "bag"
@@ -166,8 +166,9 @@ def test_process_closes_bag_cleanly_on_signal(ros_context, ros_executor, tmp_pat
 def test_process_crash_keeps_what_was_flushed(ros_context, ros_executor, tmp_path) -> None:
     """SIGKILL (no chance to close): the MCAP file, without footer, holds every state (a flush
     after each); `hybrid-em bag repair` makes the bag readable with all of them."""
+    from hybrid_em_ros.recording import on_disk, readable
+
     from hybrid_em import cli
-    from hybrid_em.recording import on_disk, readable
 
     bag = tmp_path / "bag"
     proc = _recorder_process(bag, flush_interval=60.0)  # only the per-state flushes

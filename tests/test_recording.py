@@ -8,12 +8,12 @@ from pathlib import Path
 
 import pytest
 import yaml
+from hybrid_em_ros.recording import BagError, flush, readable, repair_bag
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from hybrid_em import cli
-from hybrid_em.recording import BagError, flush, readable, repair_bag
+from hybrid_em_flight import bag_repair
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 Float64 = STORE.types["std_msgs/msg/Float64"]
@@ -115,9 +115,9 @@ def test_repair_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     writer, _ = _write(tmp_path / "live", steps=4, flush_every=2)
     broken = _crash_copy(tmp_path / "live", tmp_path / "broken")
     writer.close()
-    assert cli.main(["bag", "repair", str(broken)]) == 0
+    assert bag_repair.main([str(broken)]) == 0
     assert "repaired, 8 messages recovered" in capsys.readouterr().out
-    assert cli.main(["bag", "repair", str(tmp_path / "nope")]) == 2
+    assert bag_repair.main([str(tmp_path / "nope")]) == 2
     assert "not a bag directory" in capsys.readouterr().err
     with pytest.raises(BagError, match="not a bag directory"):
         repair_bag(tmp_path / "nope")

@@ -17,7 +17,7 @@ from hybrid_em.mission import Mission
 from hybrid_em.mpc import MpcSettings, ShrinkingHorizonMPC, output_problem
 from hybrid_em.params import BatteryParams, ConfigError, PowertrainParams, Scenario
 from hybrid_em.plant import PlantSettings, PredictionModelPlant, make_plant
-from hybrid_em.plant.consistency import MissionIdentity, Throttle, reason_key, scenario_fingerprint
+from hybrid_em.plant.consistency import MissionIdentity, reason_key, scenario_fingerprint
 from hybrid_em.plant.limits import (
     EXCURSION_BATTERY_POWER,
     EXCURSION_ENERGY_HIGH,
@@ -38,6 +38,7 @@ from hybrid_em.result import PlanSource, SolverStatus
 from hybrid_em.session import MpcSession
 from hybrid_em.setpoint import Setpoint
 from hybrid_em.solvers.admm import AdmmSettings
+from hybrid_em.throttle import Throttle
 
 LOCKSTEP = SteppingSettings(start_delay_s=0.0, setpoint_timeout_s=1.0)
 TOL_MJ = 1e-6

@@ -23,7 +23,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from hybrid_em.params import load_scenario  # noqa: E402
 from hybrid_em.plant.consistency import scenario_fingerprint  # noqa: E402
 from hybrid_em_msgs.msg import AircraftState  # noqa: E402
-from hybrid_em_node import interfaces  # noqa: E402
+from hybrid_em_ros import interfaces  # noqa: E402
 
 
 def _executable(package: str, name: str) -> Path:

@@ -1,6 +1,5 @@
 """hybrid_em_node: ROS 2 adapters over the hybrid_em core (flight plan, energy manager, recorder).
 
-Modules: :mod:`.interfaces` (topic/service names, QoS), :mod:`.conversions` (message <-> core),
-:mod:`.flight_plan`, :mod:`.energy_manager`, :mod:`.recorder` (nodes) and :mod:`.flight`
-(separate-process closed-loop flight and its summary).
+Modules: :mod:`.flight_plan`, :mod:`.energy_manager`, :mod:`.recorder` (one node each). What
+they share with plant_sim (QoS, conversions, parameter tables, main()) is in ``hybrid_em_ros``.
 """

@@ -27,6 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from hybrid_em_ros.node_main import run_node
+from hybrid_em_ros.parameters import ParamSpec
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
@@ -39,13 +41,11 @@ from hybrid_em.mpc import (
     load_mpc_settings,
 )
 from hybrid_em.params import PARAMETER_SETS, ConfigError, Scenario, config_dir, load_scenario
-from hybrid_em.plant.consistency import Throttle
 from hybrid_em.session import Answer, MpcSession
+from hybrid_em.throttle import Throttle
+from hybrid_em.units import J_PER_MJ
 from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint, SolverDiagnostics
-
-from . import conversions, interfaces, parameters
-from .node_main import run_node
-from .parameters import ParamSpec
+from hybrid_em_ros import conversions, interfaces, parameters
 
 _UNSET = " Unset: solver_config's value."
 #: One warning per kind of answer per this many wall seconds (the plant's period too).
@@ -55,7 +55,7 @@ OVERRIDES = (("solver", "solver", 1), ("eps_rel", "admm.eps_rel", 1),
              ("max_iterations", "admm.max_iterations", 1),
              ("penalty_update_interval", "admm.penalty_update_interval", 1),
              ("warm_start", "warm_start", 1), ("fallback_solver", "fallback_solver", 1),
-             ("energy_reserve", "energy_reserve_mj", 1 / conversions.J_PER_MJ),
+             ("energy_reserve", "energy_reserve_mj", 1 / J_PER_MJ),
              ("time_budget", "time_budget_s", 1))
 
 PARAMETERS: tuple[ParamSpec, ...] = (
@@ -249,8 +249,7 @@ class EnergyManagerNode(LifecycleNode):
                     f"step {answer.step}: {answer.message}; {answer.reason}{suffix}")
 
     def _stamp(self, msg: Any) -> Any:
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.header.frame_id = "mission"
+        msg.header.stamp = self.get_clock().now().to_msg()  # frame_id empty: nothing spatial
         return msg
 
 

@@ -13,6 +13,8 @@ import sys
 from dataclasses import dataclass
 from typing import Any
 
+from hybrid_em_ros.node_main import run_node
+from hybrid_em_ros.parameters import ParamSpec
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
@@ -26,10 +28,7 @@ from hybrid_em.params import (
 from hybrid_em.profile import FlightProfile, SampledProfile
 from hybrid_em_msgs.msg import GuidanceProfile
 from hybrid_em_msgs.srv import GetGuidance
-
-from . import conversions, interfaces, parameters
-from .node_main import run_node
-from .parameters import ParamSpec
+from hybrid_em_ros import conversions, interfaces, parameters
 
 #: Most samples one GetGuidance response may hold (a guard against absurd requests).
 MAX_SAMPLES = 100_000
@@ -129,8 +128,7 @@ class FlightPlanNode(Node):
     def publish_profile(self) -> None:
         """Publish the whole sampled profile (kept by the transient-local publisher)."""
         msg = GuidanceProfile()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.header.frame_id = "mission"
+        msg.header.stamp = self.get_clock().now().to_msg()  # frame_id empty: nothing spatial
         msg.sample_interval = float(self.config.sample_interval_s)
         conversions.fill_guidance(msg, conversions.guidance_fields(self.profile))
         self._profile_pub.publish(msg)

@@ -7,7 +7,7 @@ tools read. The custom interfaces are registered from the installed
 ``share/hybrid_em_msgs/msg/*.msg`` into rosbags' Jazzy typestore, so each connection carries the
 message definition, the RIHS01 type hash and the publishers' offered QoS profiles.
 
-Crash-safe (:mod:`hybrid_em.recording`): the bag is flushed (MCAP chunk closed and written,
+Crash-safe (:mod:`hybrid_em_ros.recording`): the bag is flushed (MCAP chunk closed and written,
 ``metadata.yaml`` brought up to date) after every AircraftState — a step of a lockstep flight —
 and every ``flush_interval`` seconds, so a crash loses at most the messages since; ``hybrid-em
 bag repair BAG`` then makes the footer-less bag readable. ``metadata.yaml`` exists from the
@@ -25,23 +25,23 @@ from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
+from hybrid_em_ros.parameters import ParamSpec
+from hybrid_em_ros.recording import flush, write_metadata
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from hybrid_em.recording import flush, write_metadata
+from hybrid_em import names
 from hybrid_em_msgs.msg import (
     AircraftState,
     GuidanceProfile,
     PowerSplitSetpoint,
     SolverDiagnostics,
 )
-
-from . import interfaces, parameters
-from .parameters import ParamSpec
+from hybrid_em_ros import interfaces, parameters
 
 #: Period of the check for matched publishers (wall s).
 MATCH_CHECK_S = 0.05
@@ -49,10 +49,6 @@ MATCH_CHECK_S = 0.05
 #: burst of messages is not overwritten while this (Python) process is slow to take them; depth
 #: does not affect QoS compatibility with the publishers (keep-last 10).
 RECORD_DEPTH = 1000
-#: /clock: best effort is compatible with reliable and best-effort publishers alike.
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
-                       reliability=ReliabilityPolicy.BEST_EFFORT,
-                       durability=DurabilityPolicy.VOLATILE)
 
 
 def recorded_topics() -> list[tuple[str, Any, str, QoSProfile]]:
@@ -60,17 +56,15 @@ def recorded_topics() -> list[tuple[str, Any, str, QoSProfile]]:
     stream = interfaces.qos("stream")
     stream.depth = RECORD_DEPTH
     latched = interfaces.qos("latched")
+    clock = interfaces.qos("clock")
+    clock.depth = RECORD_DEPTH
     return [
-        (interfaces.STATE_TOPIC, AircraftState, "hybrid_em_msgs/msg/AircraftState", stream),
-        (interfaces.SETPOINT_TOPIC, PowerSplitSetpoint, "hybrid_em_msgs/msg/PowerSplitSetpoint",
-         stream),
-        (interfaces.DIAGNOSTICS_TOPIC, SolverDiagnostics,
-         "hybrid_em_msgs/msg/SolverDiagnostics", stream),
-        (interfaces.PROFILE_TOPIC, GuidanceProfile, "hybrid_em_msgs/msg/GuidanceProfile",
-         latched),
-        (interfaces.ROS_DIAGNOSTICS_TOPIC, DiagnosticArray,
-         "diagnostic_msgs/msg/DiagnosticArray", stream),
-        (interfaces.CLOCK_TOPIC, ClockMsg, "rosgraph_msgs/msg/Clock", CLOCK_QOS),
+        (names.STATE_TOPIC, AircraftState, names.STATE_TYPE, stream),
+        (names.SETPOINT_TOPIC, PowerSplitSetpoint, names.SETPOINT_TYPE, stream),
+        (names.DIAGNOSTICS_TOPIC, SolverDiagnostics, names.DIAGNOSTICS_TYPE, stream),
+        (names.PROFILE_TOPIC, GuidanceProfile, names.PROFILE_TYPE, latched),
+        (names.ROS_DIAGNOSTICS_TOPIC, DiagnosticArray, names.ROS_DIAGNOSTICS_TYPE, stream),
+        (names.CLOCK_TOPIC, ClockMsg, names.CLOCK_TYPE, clock),
     ]
 
 
@@ -272,7 +266,7 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point ``recorder``: record until SIGINT/SIGTERM (or the final state), then close."""
-    from .node_main import run_node
+    from hybrid_em_ros.node_main import run_node
 
     return run_node(RecorderNode, args, spin_timeout_s=0.05)
 

@@ -21,10 +21,9 @@ import sys
 from dataclasses import dataclass
 from typing import Any
 
-from hybrid_em_node.parameters import ParamSpec
+from hybrid_em_ros.parameters import ParamSpec
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 
@@ -47,16 +46,15 @@ from hybrid_em.plant.stepping import (
     PublishState,
     SteppingSettings,
 )
+from hybrid_em.units import J_PER_MJ
 from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint
-from hybrid_em_node import conversions, interfaces, parameters
+from hybrid_em_ros import conversions, interfaces, parameters
 
 __all__ = ["PARAMETERS", "Phase", "PlantSimConfig", "PlantSimNode", "main"]
 
 #: Period of the stepper's timer (wall s): the resolution of timeouts and free running.
 TICK_S = 0.005
 #: Reliable, keep-last 1: matches rclpy's best-effort /clock subscription and reliable ones.
-CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-J_PER_MJ = 1e6
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     *parameters.scenario_specs("energy manager"),
@@ -192,7 +190,8 @@ class PlantSimNode(Node):
         self.fingerprint = self.stepper.identity.fingerprint
 
         stream = interfaces.qos("stream")
-        self._clock_pub = self.create_publisher(ClockMsg, interfaces.CLOCK_TOPIC, CLOCK_QOS)
+        self._clock_pub = self.create_publisher(ClockMsg, interfaces.CLOCK_TOPIC,
+                                                 interfaces.qos("clock"))
         self._state_pub = self.create_publisher(AircraftState, interfaces.STATE_TOPIC, stream)
         self._setpoint_sub = self.create_subscription(
             PowerSplitSetpoint, interfaces.SETPOINT_TOPIC, self._on_setpoint, stream)
@@ -283,7 +282,7 @@ def _stamp(sim_time_s: float) -> Any:
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM (ros2/demos style, with our own signal handling)."""
-    from hybrid_em_node.node_main import run_node
+    from hybrid_em_ros.node_main import run_node
 
     return run_node(PlantSimNode, args)
 

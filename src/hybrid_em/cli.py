@@ -309,17 +309,6 @@ def _write_text(path: str, text: str) -> None:
         raise CliError(f"{path}: {exc.strerror}") from None
 
 
-def _cmd_bag_repair(args: argparse.Namespace) -> int:
-    from .recording import BagError, repair_bag
-
-    try:
-        report = repair_bag(args.bag)
-    except BagError as exc:
-        raise CliError(str(exc)) from None
-    print(report.summary())
-    return EXIT_OK
-
-
 # --------------------------------------------------------------------------- parser
 
 
@@ -444,14 +433,6 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", default=os.path.join("runs", "bench.json"), metavar="PATH",
                        help="write the figures to PATH (default runs/bench.json)")
     bench.set_defaults(func=_cmd_bench)
-
-    bag = sub.add_parser("bag", help="rosbag2 bags of hybrid-em flights")
-    bag_sub = bag.add_subparsers(dest="bag_command", required=True, parser_class=_Parser)
-    repair = bag_sub.add_parser(
-        "repair", help="make a bag whose recorder was killed readable again (the analog of "
-                       "ros2 bag reindex); a readable bag is left as it is")
-    repair.add_argument("bag", metavar="BAG", help="the bag directory")
-    repair.set_defaults(func=_cmd_bag_repair)
 
     report = sub.add_parser(
         "report", help="figures (PNG) and a page (report.md, report.html) of flights: power "

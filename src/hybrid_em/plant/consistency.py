@@ -1,5 +1,4 @@
-"""What a plant and an energy manager check to be flying the same mission, and how rejections
-are logged.
+"""What a plant and an energy manager check to be flying the same mission.
 
 - :func:`scenario_fingerprint`: a short hash of every number that defines a mission (the
   scenario without its name); both ends compute it, each setpoint carries the planner's and each
@@ -9,8 +8,8 @@ are logged.
   :meth:`~MissionIdentity.state_mismatch` say what does not match, naming the field.
 - ``flight_id``: a plant marks each flight it starts (:func:`new_flight_id`), so that a bag shows
   where a restarted plant began a new one.
-- :class:`Throttle`: one warning per kind (the field a rejection names) per period, so that a
-  second kind of rejection is logged even while the first repeats.
+- :func:`reason_key`: the kind of a rejection (the field it names), by which the warnings are
+  throttled (:class:`hybrid_em.throttle.Throttle`).
 """
 
 from __future__ import annotations
@@ -107,22 +106,3 @@ def reason_key(text: str) -> str:
     """The kind of a rejection: the field its message names first ('' if none)."""
     match = _KEY.search(text)
     return match.group(0) if match else ""
-
-
-class Throttle:
-    """At most one line per kind per ``period_s`` (wall seconds, any origin); the lines held
-    back are counted and reported with the next one of their kind."""
-
-    def __init__(self, period_s: float) -> None:
-        self.period_s = period_s
-        self._last: dict[str, float] = {}
-        self._held: dict[str, int] = {}
-
-    def allow(self, kind: str, now: float) -> str | None:
-        """None to hold the line back; else the suffix to append ('' or the count held)."""
-        if now - self._last.get(kind, -math.inf) < self.period_s:
-            self._held[kind] = self._held.get(kind, 0) + 1
-            return None
-        self._last[kind] = now
-        held = self._held.pop(kind, 0)
-        return f" ({held} more of this kind held back)" if held else ""

@@ -40,7 +40,8 @@ from typing import Any, Literal
 
 from ..params import ConfigError
 from ..setpoint import Setpoint
-from .consistency import MissionIdentity, Throttle, new_flight_id, reason_key
+from ..throttle import Throttle
+from .consistency import MissionIdentity, new_flight_id, reason_key
 from .inputs import step_inputs
 from .limits import TOL_MJ
 from .state import Plant, PlantState

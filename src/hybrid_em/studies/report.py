@@ -43,8 +43,10 @@ from typing import Any
 
 import numpy as np
 
+from .. import names
 from ..battery import output_power_mw
 from ..mission import Mission
+from ..names import DIAGNOSTICS_TYPE, SETPOINT_TYPE, STATE_TYPE
 from ..params import PARAMETER_SETS, Scenario, load_scenario
 from ..result import PlanSource, SolverStatus
 from . import figures as fig_io
@@ -62,12 +64,10 @@ from .margins import FlownStep, flight_margins
 from .report_figures import POWER_TERMS
 
 #: Message types of the hybrid-em topics; a bag's topics are found by type, so a remapped or
-#: namespaced flight reads too. Default names: hybrid_em_node.interfaces (not imported: no ROS).
-STATE_TYPE = "hybrid_em_msgs/msg/AircraftState"
-SETPOINT_TYPE = "hybrid_em_msgs/msg/PowerSplitSetpoint"
-DIAGNOSTICS_TYPE = "hybrid_em_msgs/msg/SolverDiagnostics"
-DEFAULT_TOPICS = {STATE_TYPE: "/aircraft/state", SETPOINT_TYPE: "/energy_manager/setpoint",
-                  DIAGNOSTICS_TYPE: "/energy_manager/diagnostics"}
+#: namespaced flight reads too. Default names: hybrid_em.names.
+DEFAULT_TOPICS = {STATE_TYPE: names.absolute(names.STATE_TOPIC),
+                  SETPOINT_TYPE: names.absolute(names.SETPOINT_TOPIC),
+                  DIAGNOSTICS_TYPE: names.absolute(names.DIAGNOSTICS_TOPIC)}
 
 #: AircraftState.architecture / PowerSplitSetpoint.architecture values.
 ARCHITECTURES = {0: "parallel", 1: "series"}

@@ -2,15 +2,15 @@
 
 A :class:`GraphProbe` is a small rclpy node, in a Context of its own, that the launcher runs in
 its own process with the children's loopback DDS environment and domain. Its graph view lists
-every endpoint the DDS discovery has announced to it, which :func:`hybrid_em.readiness.
+every endpoint the DDS discovery has announced to it, which :func:`hybrid_em_flight.readiness.
 wait_for_endpoints` polls; once both ends of a topic are in the probe's view, their own match
 follows within one discovery round (tools/dds/fastdds_loopback.xml).
 
 :func:`wait_until_responsive` is one round trip to a node's parameter service (its executor is
 spinning, through its start-up callbacks); :func:`set_parameter` sets one parameter of a node
 (the launcher releases the held plant so); :func:`activate_managed` drives a managed node
-through the standard lifecycle services. Their requests are sent again on the core's
-:class:`~hybrid_em.readiness.Retry` schedule, and the lifecycle steps are the core's.
+through the standard lifecycle services. Their requests are sent again on the
+:class:`~.readiness.Retry` schedule, and the lifecycle steps are :mod:`.readiness`'s.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from hybrid_em.readiness import (
+from .readiness import (
     Endpoint,
     ReadinessError,
     Retry,
@@ -150,7 +150,7 @@ def activate_managed(probe: GraphProbe, node: str, deadline: float,
                      check: Callable[[], None] | None = None,
                      phases: dict[str, float] | None = None) -> str:
     """Bring the managed (lifecycle) ``node`` to ACTIVE through the standard lifecycle_msgs
-    services (get_state, then the core's :func:`~hybrid_em.readiness.lifecycle_step` until
+    services (get_state, then :func:`~.readiness.lifecycle_step` until
     active). Returns what was done, for the summary; ``phases`` gets the (monotonic) times the
     node was found, configured and active. ReadinessError on a refused transition, or when the
     services do not come up by the deadline."""

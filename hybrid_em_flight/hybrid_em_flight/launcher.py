@@ -1,7 +1,7 @@
 """Launching a flight's node processes: start, readiness from the ROS graph, stop.
 
 Each node runs as its own process exactly as ``ros2 run`` would exec it (the command lines are
-the core's :func:`hybrid_em.studies.flight_setup.commands`), all with the same loopback-only DDS
+the ROS-free :func:`.flight_setup.commands`), all with the same loopback-only DDS
 environment and ROS_DOMAIN_ID. :func:`fly_processes`:
 
 1. starts all four at once: ``recorder``, ``flight_plan``, ``energy_manager`` and, with
@@ -21,8 +21,8 @@ environment and ROS_DOMAIN_ID. :func:`fly_processes`:
 The time of each phase is kept (``phases``: per process its start, imports done and node up, as
 the nodes report them, :data:`node_main.TIMING_DIR_ENV`, and when the probe first saw it; the
 energy manager's configure and activate; the release). With a fault plan the probe also relays
-the faulted links and watches the step, and the wait of step 5 spins it while the core's
-:class:`~hybrid_em.faults.FaultSupervisor` kills and restarts nodes (see :mod:`.faults`); the
+the faulted links and watches the step, and the wait of step 5 spins it while the ROS-free
+:class:`~.faults.FaultSupervisor` kills and restarts nodes (see :mod:`.fault_injection`); the
 plant's setpoint timeout is then short, and the bags of killed recorders are repaired at the end.
 """
 
@@ -36,9 +36,21 @@ import time
 from pathlib import Path
 from typing import Any
 
-from hybrid_em.faults import relay_endpoints
-from hybrid_em.params import config_dir
-from hybrid_em.processes import (
+from hybrid_em_ros.node_main import TIMING_DIR_ENV
+from hybrid_em_ros.recording import repair_summary
+
+from . import flight_setup
+from .fault_injection import FaultInjection
+from .faults import relay_endpoints
+from .flight_setup import ENDPOINTS, HOLD_PARAMETER, PROBE_NODE, FlightOptions
+from .graph_readiness import (
+    GraphProbe,
+    activate_managed,
+    set_parameter,
+    wait_for_endpoints,
+    wait_until_responsive,
+)
+from .processes import (
     Child,
     FlightError,
     check_running,
@@ -47,19 +59,6 @@ from hybrid_em.processes import (
     stop,
     wait_for_exit,
 )
-from hybrid_em.recording import repair_summary
-from hybrid_em.studies import flight_setup
-from hybrid_em.studies.flight_setup import ENDPOINTS, HOLD_PARAMETER, PROBE_NODE, FlightOptions
-
-from .faults import FaultInjection
-from .graph_readiness import (
-    GraphProbe,
-    activate_managed,
-    set_parameter,
-    wait_for_endpoints,
-    wait_until_responsive,
-)
-from .node_main import TIMING_DIR_ENV
 
 __all__ = ["FlightError", "FlightOptions", "commands", "executable", "fly_processes"]
 
@@ -85,9 +84,25 @@ def executable(package: str, name: str) -> Path:
     return exe
 
 
+def share(package: str) -> Path:
+    """``<prefix>/share/<package>``, where an installed package's config and launch files are."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+    try:
+        return Path(get_package_share_directory(package))
+    except PackageNotFoundError:
+        raise FlightError(f"package {package!r} is not installed (run `make build` and "
+                          "source tools/ros_env.sh)") from None
+
+
+def dds_profile() -> Path:
+    """The loopback-only Fast DDS profile every process of a flight runs with."""
+    return share("hybrid_em_flight") / "config" / "fastdds_loopback.xml"
+
+
 def commands(opts: FlightOptions, bag_dir: Path) -> dict[str, list[str]]:
-    """The command line of each process, with the installed executables."""
-    return flight_setup.commands(opts, bag_dir, executable)
+    """The command line of each process, with the installed executables and params files."""
+    return flight_setup.commands(opts, bag_dir, executable, share)
 
 
 def _interrupt(signum: int, _frame: Any) -> None:
@@ -105,7 +120,7 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
     bag_dir = run_dir / "bag"
     log_dir = run_dir / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
-    env = ros_environment(config_dir().parent / "tools" / "dds" / "fastdds_loopback.xml")
+    env = ros_environment(dds_profile())
     env[TIMING_DIR_ENV] = str(log_dir)
     cmds = commands(opts, bag_dir)
     # What a restart runs: a restarted plant is never held.

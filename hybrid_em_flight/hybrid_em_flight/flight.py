@@ -1,8 +1,8 @@
 """A closed-loop flight as separate ROS processes, recorded and summarised (``make flight``).
 
 Flies the mission with ``recorder``, ``flight_plan``, ``energy_manager`` and ``plant_sim``
-(lockstep) as separate processes (:mod:`hybrid_em_node.flight_launch`: start, readiness from
-the ROS graph, stop), reads the bag back (:mod:`hybrid_em.studies.flight_summary`) and writes
+(lockstep) as separate processes (:mod:`.launcher`: start, readiness from the ROS graph,
+stop), reads the bag back (:mod:`hybrid_em.studies.flight_summary`, :mod:`.summary`) and writes
 ``runs/<name>/summary.json``: fuel, final battery energy, smallest constraint margins, solver
 effort, state-to-setpoint latency, message counts, bag size, wall times. ``runs/latest`` points
 to the run; each process's output is in ``runs/<name>/logs/``.
@@ -12,9 +12,9 @@ Usage: ``flight [--arch parallel|series] [--params paper|authors-code|FILE] [--d
 [--no-offline] [--kill NODE@STEP[+RESTART_S]]... [--drop TOPIC=FRACTION]... [--delay TOPIC=MS]...
 [--seed N] [--fault-setpoint-timeout S] [--timeout-policy hold_last|battery_idle]``.
 
-With faults (:mod:`hybrid_em.faults`, carried out by :mod:`hybrid_em_node.faults`) the summary
-has a ``faults`` section (each kill as it happened, each link's received/dropped/delayed
-counts), ``bags`` (every bag written; a killed recorder's is repaired, ``repairs``) and how the
+With faults (:mod:`.faults`, carried out by :mod:`.fault_injection`) the summary has a
+``faults`` section (each kill as it happened, each link's received/dropped/delayed counts),
+``bags`` (every bag written; a killed recorder's is repaired, ``repairs``) and how the
 steps were flown (``steps_flown_on``, ``plan_source_counts``).
 """
 
@@ -27,23 +27,22 @@ import time
 from pathlib import Path
 from typing import Any
 
-from hybrid_em.faults import FaultPlan, FaultPlanError
 from hybrid_em.mission import Mission
 from hybrid_em.params import Scenario, load_scenario
-from hybrid_em.readiness import ReadinessError
-from hybrid_em.studies.flight_setup import DIAGNOSTICS, SETPOINT, STATE
 from hybrid_em.studies.flight_summary import (
     FlightRecord,
     FlightRecordError,
-    format_summary,
     merge_records,
     read_bag,
     summarise_flight,
-    timeline,
 )
 
-from .faults import RELAYABLE
-from .flight_launch import FlightError, FlightOptions, commands, fly_processes
+from .fault_injection import RELAYABLE
+from .faults import FaultPlan, FaultPlanError
+from .flight_setup import DIAGNOSTICS, SETPOINT, STATE
+from .launcher import FlightError, FlightOptions, commands, fly_processes
+from .readiness import ReadinessError
+from .summary import format_summary, timeline
 
 __all__ = ["FlightError", "FlightOptions", "commands", "format_summary", "main", "read_record",
            "run_flight"]
@@ -51,7 +50,7 @@ __all__ = ["FlightError", "FlightOptions", "commands", "format_summary", "main",
 
 def read_record(bag_dir: Path) -> FlightRecord:
     """The flight's bag, decoded with the Jazzy typestore plus hybrid_em_msgs."""
-    from .recorder import jazzy_typestore
+    from hybrid_em_node.recorder import jazzy_typestore
 
     return read_bag(bag_dir, state_topic=STATE, setpoint_topic=SETPOINT,
                     diagnostics_topic=DIAGNOSTICS, typestore=jazzy_typestore())

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 #: Values a node's parameter table maps onto (rclpy's Parameter values).
@@ -191,8 +192,6 @@ def scenario_specs(peer: str) -> tuple[ParamSpec, ...]:
 def check_yaml_file(key: str, value: str, allow_names: Iterable[str] = ()) -> None:
     """A parameter naming a YAML file (or one of ``allow_names``): ConfigError naming the key
     unless it is an existing regular file."""
-    from pathlib import Path
-
     from hybrid_em.params import ConfigError
 
     if value in set(allow_names):
@@ -206,8 +205,53 @@ def check_yaml_file(key: str, value: str, allow_names: Iterable[str] = ()) -> No
                                                               if names else ""))
 
 
-def unknown_overrides(node: Any) -> list[str]:
-    """The parameter overrides (params file, ``-p``) given to ``node`` that it never declared:
-    rclpy keeps them silently, so a misspelt name would otherwise go unnoticed."""
-    overrides = getattr(node, "_parameter_overrides", {}) or {}
-    return sorted(name for name in overrides if not node.has_parameter(name))
+def params_files(argv: list[str]) -> list[str]:
+    """The ``--params-file`` paths among ROS arguments."""
+    return [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "--params-file"]
+
+
+def params_file_sections(path: str) -> dict[str, Any]:
+    """The node sections of a ROS params file (node name -> its ``ros__parameters``);
+    ValueError naming the file and the rule if it is missing, a directory, not YAML, empty or
+    not a mapping of sections."""
+    import yaml
+
+    p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"--params-file {path}: a directory, must be a YAML file")
+    try:
+        data = yaml.safe_load(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"--params-file {path}: no such file") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ValueError(f"--params-file {path}: not a readable YAML file "
+                         f"({' '.join(str(exc).split())})") from None
+    if data is None:
+        raise ValueError(f"--params-file {path}: empty, must hold a section per node "
+                         "(node_name: {ros__parameters: ...})")
+    if not isinstance(data, dict) or not all(isinstance(v, dict) and "ros__parameters" in v
+                                             for v in data.values()):
+        raise ValueError(f"--params-file {path}: must map node names to "
+                         "{ros__parameters: ...}")
+    return {str(k): v["ros__parameters"] or {} for k, v in data.items()}
+
+
+def given_parameters(argv: list[str], node_name: str, full_name: str,
+                     sections: dict[str, dict[str, Any]]) -> set[str]:
+    """The parameter names given to a node: its params files' sections for it (a wildcard
+    section counts) and ``-p [node:]name:=value`` among the ROS arguments."""
+    def dotted(values: dict[str, Any], prefix: str = "") -> set[str]:
+        out = set()
+        for key, value in values.items():
+            out |= dotted(value, f"{prefix}{key}.") if isinstance(value, dict) else {prefix + key}
+        return out
+
+    mine = (node_name, full_name, full_name.lstrip("/"))
+    found = {n for file in sections.values() for key, values in file.items()
+             if key in mine or "*" in key for n in dotted(values)}
+    for flag, arg in zip(argv, argv[1:], strict=False):
+        if flag in ("-p", "--param") and ":=" in arg:
+            target, _, param = arg.partition(":=")[0].rpartition(":")
+            if not target or target in mine:
+                found.add(param)
+    return found

@@ -1,8 +1,8 @@
 """Fault injection in a flight of separate processes: the launcher probe's relays and step watch.
 
-The plan (what to kill when, what to drop or delay) and the kill bookkeeping are the core's
-(:mod:`hybrid_em.faults`: :class:`~hybrid_em.faults.FaultPlan`,
-:class:`~hybrid_em.faults.FaultSupervisor`); this module gives them the ROS side, on the
+The plan (what to kill when, what to drop or delay) and the kill bookkeeping are ROS-free
+(:mod:`hybrid_em_flight.faults`: :class:`~hybrid_em_flight.faults.FaultPlan`,
+:class:`~hybrid_em_flight.faults.FaultSupervisor`); this module gives them the ROS side, on the
 launcher's graph probe node (:class:`graph_readiness.GraphProbe`):
 
 - **relay**: a link's consumer subscribes to ``/faults<topic>`` instead of ``<topic>`` (a
@@ -21,13 +21,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from hybrid_em.faults import RELAY_CONSUMERS, FaultPlan, FaultSupervisor, Link, relayed
-from hybrid_em.processes import Child
+from hybrid_em_ros import interfaces
 
-from . import interfaces
+from .faults import RELAY_CONSUMERS, FaultPlan, FaultSupervisor, Link, relayed
+from .flight_setup import SETPOINT, STATE
 from .graph_readiness import GraphProbe, activate_managed
-
-STATE, SETPOINT = (f"/{t}" for t in (interfaces.STATE_TOPIC, interfaces.SETPOINT_TOPIC))
+from .processes import Child
 
 
 def _state_type() -> type[Any]:
@@ -42,9 +41,9 @@ def _setpoint_type() -> type[Any]:
     return PowerSplitSetpoint
 
 
-#: Topics with a relay (the core's RELAY_CONSUMERS): their message classes, imported when used.
+#: Topics with a relay (RELAY_CONSUMERS of .faults): their message classes, imported when used.
 RELAYABLE: dict[str, Callable[[], type[Any]]] = {STATE: _state_type, SETPOINT: _setpoint_type}
-assert set(RELAYABLE) == set(RELAY_CONSUMERS), "the relayed topics are the core's"
+assert set(RELAYABLE) == set(RELAY_CONSUMERS), "the relayed topics are .faults'"
 
 
 class Relay:
@@ -113,7 +112,7 @@ class StepWatch:
 
 
 class FaultInjection:
-    """The core's supervisor with the probe's relays and step watch (started before any state
+    """The ROS-free supervisor with the probe's relays and step watch (started before any state
     is published); a restarted energy manager is configured and activated again."""
 
     def __init__(self, plan: FaultPlan, probe: GraphProbe, cmds: dict[str, list[str]],

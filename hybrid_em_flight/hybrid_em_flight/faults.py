@@ -32,6 +32,8 @@ from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
+from hybrid_em import names
+
 from .processes import Child, FlightError, kill, restart
 from .readiness import Endpoint
 
@@ -42,7 +44,8 @@ MAX_DELAY_MS = 60_000.0
 #: Prefix of the topic a link's consumer is remapped to.
 RELAY_PREFIX = "/faults"
 #: Links a relay can serve: the control loop's two, topic -> the process that consumes it.
-RELAY_CONSUMERS = {"/aircraft/state": "energy_manager", "/energy_manager/setpoint": "plant_sim"}
+RELAY_CONSUMERS = {names.absolute(names.STATE_TOPIC): names.ENERGY_MANAGER_NODE,
+                   names.absolute(names.SETPOINT_TOPIC): names.PLANT_NODE}
 
 
 class FaultPlanError(ValueError):

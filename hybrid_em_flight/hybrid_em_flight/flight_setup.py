@@ -3,7 +3,7 @@ and their command lines, and the graph endpoints each must show before the fligh
 
 ROS-free: the command lines are strings (``<exe> --ros-args ...``, what ``ros2 run`` execs), the
 executables are found by the caller (``executable(package, name)``), and the topic names are the
-hybrid_em_msgs interfaces' (``hybrid_em_node.interfaces``, checked equal by the tests).
+hybrid_em_msgs interfaces' (``hybrid_em_ros.interfaces``, checked equal by the tests).
 """
 
 from __future__ import annotations
@@ -14,20 +14,28 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 
-from ..faults import RELAY_CONSUMERS, FaultPlan, remap_args
-from ..params import config_dir
-from ..readiness import Endpoint
+from hybrid_em import names
 
+from .faults import RELAY_CONSUMERS, FaultPlan, remap_args
+from .readiness import Endpoint
+
+#: The topics as the graph shows them: a flight runs in the root namespace.
 STATE, SETPOINT, DIAGNOSTICS, PROFILE, CLOCK = (
-    "/aircraft/state", "/energy_manager/setpoint", "/energy_manager/diagnostics",
-    "/flight_plan/profile", "/clock")
+    names.absolute(t) for t in (names.STATE_TOPIC, names.SETPOINT_TOPIC,
+                                names.DIAGNOSTICS_TOPIC, names.PROFILE_TOPIC, names.CLOCK_TOPIC))
 
 #: Node processes: name -> (package, executable), in start order.
 PROCESSES = {
-    "recorder": ("hybrid_em_node", "recorder"),
-    "flight_plan": ("hybrid_em_node", "flight_plan"),
-    "energy_manager": ("hybrid_em_node", "energy_manager"),
-    "plant_sim": ("plant_sim", "plant_sim"),
+    names.RECORDER_NODE: ("hybrid_em_node", "recorder"),
+    names.FLIGHT_PLAN_NODE: ("hybrid_em_node", "flight_plan"),
+    names.ENERGY_MANAGER_NODE: ("hybrid_em_node", "energy_manager"),
+    names.PLANT_NODE: ("plant_sim", "plant_sim"),
+}
+#: The ROS params file of each node process: (package, file under its share/<package>/).
+PARAMS_FILES = {
+    names.FLIGHT_PLAN_NODE: ("hybrid_em_node", "config/flight_plan.yaml"),
+    names.ENERGY_MANAGER_NODE: ("hybrid_em_node", "config/energy_manager.yaml"),
+    names.PLANT_NODE: ("plant_sim", "config/plant_sim.yaml"),
 }
 #: Name of the launcher's probe node (a fault flight's relays are its endpoints).
 PROBE_NODE = "flight_launcher"
@@ -96,7 +104,7 @@ class FlightOptions:
     extra_args: dict[str, list[str]] = field(default_factory=dict)
     """More ``--ros-args`` arguments per process name (e.g. ``{"plant_sim": ["-p", "x:=1"]}``)."""
     faults: FaultPlan = field(default_factory=FaultPlan)
-    """Kills, drops and delays to inject (hybrid_em.faults); empty: a clean flight."""
+    """Kills, drops and delays to inject (hybrid_em_flight.faults); empty: a clean flight."""
     fault_setpoint_timeout_s: float = 1.0
     """The plant's setpoint_timeout in a fault flight (s): short, so that steps without an
     energy manager are flown on the timeout policy within a bounded wall time."""
@@ -145,11 +153,11 @@ def ros_double(x: float) -> str:
     return s if any(c in s for c in ".en") else s + ".0"
 
 
-def commands(opts: FlightOptions, bag_dir: Path, executable: Callable[[str, str], Path]
-             ) -> dict[str, list[str]]:
+def commands(opts: FlightOptions, bag_dir: Path, executable: Callable[[str, str], Path],
+             share: Callable[[str], Path]) -> dict[str, list[str]]:
     """The command line of each process; ``executable(package, name)`` is the installed file
-    that ``ros2 run package name`` execs."""
-    cfg = config_dir()
+    that ``ros2 run package name`` execs, ``share(package)`` the package's share directory
+    (where its params file is, :data:`PARAMS_FILES`)."""
     delta = ros_double(opts.sample_interval_s)
     common_sim = ["-p", "use_sim_time:=true"]
     timeout = opts.fault_setpoint_timeout_s if opts.faults else opts.setpoint_timeout_s
@@ -157,22 +165,23 @@ def commands(opts: FlightOptions, bag_dir: Path, executable: Callable[[str, str]
     hold = ["-p", f"{HOLD_PARAMETER}:=true"] if opts.hold_plant else []
     remaps = remap_args(opts.faults)
 
-    def params_file(name: str) -> list[str]:
-        path = cfg / name
+    def params_file(node: str) -> list[str]:
+        package, name = PARAMS_FILES[node]
+        path = share(package) / name
         return ["--params-file", str(path)] if path.is_file() else []
 
     args = {
         "recorder": ["-p", f"bag_path:={bag_dir}", "-p", "stop_on_final:=true"],
-        "flight_plan": params_file("flight_plan_node.yaml") + common_sim + [
+        "flight_plan": params_file(names.FLIGHT_PLAN_NODE) + common_sim + [
             "-p", f"sample_interval:={delta}"],
         # autostart:=false: the energy manager waits for the launcher's configure and
         # activate through the lifecycle services.
-        "energy_manager": params_file("energy_manager.yaml") + common_sim + [
+        "energy_manager": params_file(names.ENERGY_MANAGER_NODE) + common_sim + [
             "-p", f"params_set:={opts.params_set}", "-p", f"architecture:={opts.architecture}",
             "-p", f"sample_interval:={delta}", "-p", f"solver:={opts.solver}",
             "-p", "autostart:=false", *(["-p", f"time_budget:={ros_double(opts.time_budget_s)}"]
                                         if opts.time_budget_s > 0 else [])],
-        "plant_sim": params_file("plant_sim.yaml") + [
+        "plant_sim": params_file(names.PLANT_NODE) + [
             "-p", f"params_set:={opts.params_set}", "-p", f"architecture:={opts.architecture}",
             "-p", f"sample_interval:={delta}", "-p", "lockstep:=true",
             "-p", f"max_steps:={opts.max_steps}",

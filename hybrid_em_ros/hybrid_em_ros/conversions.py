@@ -18,12 +18,11 @@ from hybrid_em.plant import PlantState
 from hybrid_em.plant.stepping import SetpointOrigin
 from hybrid_em.result import PlanSource, SolveResult, SolverStatus
 from hybrid_em.setpoint import Setpoint
+from hybrid_em.units import J_PER_MJ, W_PER_MW
 
 if TYPE_CHECKING:  # the session pulls in the solver (numba): not for the plant's node
     from hybrid_em.session import Answer
 
-W_PER_MW = 1e6
-J_PER_MJ = 1e6
 ARCHITECTURE_CODES = {"parallel": 0, "series": 1}
 ARCHITECTURE_NAMES = {v: k for k, v in ARCHITECTURE_CODES.items()}
 

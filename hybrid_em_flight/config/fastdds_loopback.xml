@@ -1,0 +1,50 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!--
+  Loopback-only Fast DDS profile for hybrid-em (mandatory on shared machines: no multicast, no
+  traffic on any interface but lo). Point FASTRTPS_DEFAULT_PROFILES_FILE at this file (Fast DDS 2.14
+  ignores FASTDDS_DEFAULT_PROFILES_FILE); tools/ros_env.sh and tests/conftest.py do so. It is the
+  second guard next to ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
+-->
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <profiles>
+    <transport_descriptors>
+      <!-- UDPv4 on the loopback interface only. -->
+      <transport_descriptor>
+        <transport_id>hybrid_em_udp_loopback</transport_id>
+        <type>UDPv4</type>
+        <interfaceWhiteList>
+          <address>127.0.0.1</address>
+        </interfaceWhiteList>
+      </transport_descriptor>
+      <!-- Shared memory between processes on this machine. -->
+      <transport_descriptor>
+        <transport_id>hybrid_em_shm</transport_id>
+        <type>SHM</type>
+      </transport_descriptor>
+    </transport_descriptors>
+
+    <participant profile_name="hybrid_em_loopback" is_default_profile="true">
+      <rtps>
+        <userTransports>
+          <transport_id>hybrid_em_udp_loopback</transport_id>
+          <transport_id>hybrid_em_shm</transport_id>
+        </userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>
+        <builtin>
+          <discovery_config>
+            <!-- Participant announcements every 0.1 s instead of 3 s. A participant started
+                 after another is found only when the earlier one next announces itself (the
+                 late joiner's own initial announcements were measured not to make the match:
+                 1.6-2.1 s with 3 s, 0.04-0.13 s with 0.2 s), so this period bounds the
+                 discovery of every node started late, such as the plant of `make flight`.
+                 Cost: about 0.7 % of a core per idle participant (0.15 % with 3 s). -->
+            <leaseAnnouncement>
+              <sec>0</sec>
+              <nanosec>100000000</nanosec>
+            </leaseAnnouncement>
+          </discovery_config>
+        </builtin>
+      </rtps>
+    </participant>
+  </profiles>
+</dds>

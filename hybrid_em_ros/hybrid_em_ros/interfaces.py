@@ -1,0 +1,41 @@
+"""The QoS profiles of the hybrid-em topics (defined once) beside their names.
+
+The names are the core's (:mod:`hybrid_em.names`, node-relative but for ``/clock`` and
+``/diagnostics``), imported here so that a node reads ``interfaces.STATE_TOPIC`` and
+``interfaces.qos("stream")`` from one module. rclpy is imported lazily by :func:`qos`, so that
+the names can be used without ROS.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from hybrid_em.names import (
+    CLOCK_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    GUIDANCE_SERVICE,
+    PROFILE_TOPIC,
+    ROS_DIAGNOSTICS_TOPIC,
+    SETPOINT_TOPIC,
+    STATE_TOPIC,
+)
+
+__all__ = ["CLOCK_TOPIC", "DIAGNOSTICS_TOPIC", "GUIDANCE_SERVICE", "PROFILE_TOPIC",
+           "ROS_DIAGNOSTICS_TOPIC", "SETPOINT_TOPIC", "STATE_DEPTH", "STATE_TOPIC", "qos"]
+
+STATE_DEPTH = 10
+
+
+def qos(kind: str) -> Any:
+    """QoS profile by kind: 'stream' (reliable, keep-last 10) for state, setpoints and
+    diagnostics; 'latched' (reliable, transient-local, depth 1) for the profile; 'clock'
+    (reliable, keep-last 1) for /clock."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    depth, durability = {"stream": (STATE_DEPTH, DurabilityPolicy.VOLATILE),
+                         "latched": (1, DurabilityPolicy.TRANSIENT_LOCAL),
+                         "clock": (1, DurabilityPolicy.VOLATILE)}.get(kind, (0, None))
+    if durability is None:
+        raise ValueError(f"qos kind={kind!r}: must be 'stream', 'latched' or 'clock'")
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)

@@ -1,0 +1,36 @@
+# ROS parameters of the plant_sim node (package plant_sim), with their defaults:
+#   install/plant_sim/lib/plant_sim/plant_sim --ros-args --params-file config/plant_sim.yaml
+# Units and ranges are in each parameter's descriptor (plant_sim/plant_sim/node.py, PARAMETERS).
+plant_sim:
+  ros__parameters:
+    # scenario: keep these equal to the energy manager's (config/energy_manager.yaml)
+    params_set: paper           # 'paper', 'authors-code' or the path of a scenario YAML
+    architecture: parallel      # 'parallel' or 'series'
+    sample_interval: 60.0       # plant step = decision interval delta (s)
+    flight_plan_file: ""        # waypoint YAML; empty: the parameter set's flight plan
+
+    # stepping
+    lockstep: true              # wait for each step's setpoint; false: free-running
+    setpoint_timeout: 10.0      # lockstep: wall s to wait for a setpoint, then timeout_policy
+    timeout_policy: hold_last   # 'hold_last' (last valid setpoint) or 'battery_idle'
+    real_time_factor: 60.0      # free-running: sim s per wall s
+    republish_period: 1.0       # lockstep: wall s between re-publications while waiting
+    start_delay: 1.0            # wall s before the first state (subscribers can match)
+    hold_start: false           # publish no state while true (a launcher clears it when ready)
+    wait_for_subscribers: 0     # also wait until N readers of the state are matched (flight: 2)
+    max_steps: 0                # 0: the whole mission; N > 0 ends it after N steps
+    resume: false               # true (resume a flight after a restart) is not supported yet:
+                                # a restarted plant starts a new flight (a new flight_id)
+
+    # physics
+    physics: prediction_model   # 'prediction_model' (the MPC's own) or 'point_mass'
+    integration_step: 1.0       # point mass: fixed sub-step (s)
+    atmosphere: scenario        # point mass: 'scenario', 'cruise_reference' or 'isa'
+    thrust_term: false          # point mass: T sin(alpha) in the lift balance
+    drag_error: 0.0             # point mass: fractional bias on C_D
+    fuel_map_error: 0.0         # point mass: fractional bias on the fuel flow
+
+    # sensors (the measured state published; the truth is flown)
+    mass_noise_std: 0.0         # kg, on mass and fuel mass
+    energy_noise_std: 0.0       # J per system, on the battery energy
+    seed: 0
