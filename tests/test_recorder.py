@@ -165,10 +165,10 @@ def test_process_closes_bag_cleanly_on_signal(ros_context, ros_executor, tmp_pat
 
 def test_process_crash_keeps_what_was_flushed(ros_context, ros_executor, tmp_path) -> None:
     """SIGKILL (no chance to close): the MCAP file, without footer, holds every state (a flush
-    after each); `hybrid-em bag repair` makes the bag readable with all of them."""
+    after each); `ros2 run hybrid_em_flight bag_repair` makes the bag readable with all of them."""
     from hybrid_em_ros.recording import on_disk, readable
 
-    from hybrid_em import cli
+    from hybrid_em_flight import bag_repair
 
     bag = tmp_path / "bag"
     proc = _recorder_process(bag, flush_interval=60.0)  # only the per-state flushes
@@ -182,7 +182,7 @@ def test_process_crash_keeps_what_was_flushed(ros_context, ros_executor, tmp_pat
             proc.kill()
             proc.wait(timeout=5.0)
     assert readable(bag) is None  # no MCAP footer: not readable as it is
-    assert cli.main(["bag", "repair", str(bag)]) == 0
+    assert bag_repair.main([str(bag)]) == 0
     with AnyReader([bag]) as reader:
         steps = [reader.deserialize(raw, c.msgtype).step for c, _, raw in reader.messages()
                  if c.topic == "/aircraft/state"]

@@ -9,10 +9,11 @@ message definition, the RIHS01 type hash and the publishers' offered QoS profile
 
 Crash-safe (:mod:`hybrid_em_ros.recording`): the bag is flushed (MCAP chunk closed and written,
 ``metadata.yaml`` brought up to date) after every AircraftState — a step of a lockstep flight —
-and every ``flush_interval`` seconds, so a crash loses at most the messages since; ``hybrid-em
-bag repair BAG`` then makes the footer-less bag readable. ``metadata.yaml`` exists from the
-start. SIGINT and SIGTERM close the bag cleanly. With ``stop_on_final`` the node closes the bag
-and exits ``stop_delay`` seconds after it recorded an AircraftState with ``final=True``.
+and every ``flush_interval`` seconds, so a crash loses at most the messages since; ``ros2 run
+hybrid_em_flight bag_repair BAG`` then makes the footer-less bag readable. ``metadata.yaml``
+exists from the start. SIGINT and SIGTERM close the bag cleanly. With ``stop_on_final`` the node
+closes the bag and exits ``stop_delay`` seconds after it recorded an AircraftState with
+``final=True``.
 """
 
 from __future__ import annotations

@@ -42,12 +42,11 @@ from ..mission import Mission
 from ..powertrain import QuadraticMap
 from ..profile import FlightProfile
 from ..setpoint import Setpoint
+from ..units import W_PER_MW
 from .inputs import StepInputs, physical_energy, step_inputs
 from .limits import LIMIT_GAS_TURBINE_MAX, LIMIT_MOTOR_RATING, counted, excursions
 from .settings import PlantSettings
 from .state import NoiseFree, PlantState
-
-W_PER_MW = 1e6
 
 
 @dataclass(frozen=True)

@@ -227,7 +227,7 @@ def _bag_topics(bag: Path) -> dict[str, str]:
     except Exception as exc:  # noqa: BLE001 - rosbags raises several kinds for a bad bag
         raise ReportError(f"{bag}: not a readable rosbag2 bag ({type(exc).__name__}: "
                           f"{' '.join(str(exc).split())}); if its recorder was killed: "
-                          "'hybrid-em bag repair'") from None
+                          "'ros2 run hybrid_em_flight bag_repair'") from None
     topics = {}
     for msgtype, default in DEFAULT_TOPICS.items():
         found = by_type.get(msgtype, [])
