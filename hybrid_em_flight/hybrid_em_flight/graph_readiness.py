@@ -20,6 +20,7 @@ import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from .flight_setup import PROBE_NODE
 from .readiness import (
     Endpoint,
     ReadinessError,
@@ -49,7 +50,7 @@ DDS_ENVIRONMENT = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
 class GraphProbe:
     """An rclpy node of the launcher's, on a private Context, in the children's DDS domain."""
 
-    def __init__(self, env: Mapping[str, str], name: str = "flight_launcher") -> None:
+    def __init__(self, env: Mapping[str, str], name: str = PROBE_NODE) -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
