@@ -38,14 +38,15 @@ from typing import Any
 
 import numpy as np
 
+from .. import names
 from ..battery import output_power_mw
 from ..mission import Mission
+from ..names import DIAGNOSTICS_TYPE, SETPOINT_TYPE, STATE_TYPE
 from ..params import PARAMETER_SETS, Scenario, load_scenario
 from ..result import PlanSource, SolverStatus
+from ..units import J_PER_MJ, W_PER_MW
 from .closed_loop import STRATEGIES
 from .flight_summary import (
-    J_PER_MJ,
-    W_PER_MW,
     FlightRecordError,
     first_by_step,
     read_bag,
@@ -54,12 +55,10 @@ from .flight_summary import (
 from .margins import FlownStep, flight_margins
 
 #: Message types of the hybrid-em topics; a bag's topics are found by type, so a remapped or
-#: namespaced flight reads too. Default names: hybrid_em_node.interfaces (not imported: no ROS).
-STATE_TYPE = "hybrid_em_msgs/msg/AircraftState"
-SETPOINT_TYPE = "hybrid_em_msgs/msg/PowerSplitSetpoint"
-DIAGNOSTICS_TYPE = "hybrid_em_msgs/msg/SolverDiagnostics"
-DEFAULT_TOPICS = {STATE_TYPE: "/aircraft/state", SETPOINT_TYPE: "/energy_manager/setpoint",
-                  DIAGNOSTICS_TYPE: "/energy_manager/diagnostics"}
+#: namespaced flight reads too. Default names: hybrid_em.names.
+DEFAULT_TOPICS = {STATE_TYPE: names.absolute(names.STATE_TOPIC),
+                  SETPOINT_TYPE: names.absolute(names.SETPOINT_TOPIC),
+                  DIAGNOSTICS_TYPE: names.absolute(names.DIAGNOSTICS_TOPIC)}
 
 #: AircraftState.architecture / PowerSplitSetpoint.architecture values.
 ARCHITECTURES = {0: "parallel", 1: "series"}
@@ -201,7 +200,7 @@ def _bag_topics(bag: Path) -> dict[str, str]:
     except Exception as exc:  # noqa: BLE001 - rosbags raises several kinds for a bad bag
         raise ReportError(f"{bag}: not a readable rosbag2 bag ({type(exc).__name__}: "
                           f"{' '.join(str(exc).split())}); if its recorder was killed: "
-                          "'hybrid-em bag repair'") from None
+                          "'ros2 run hybrid_em_flight bag_repair'") from None
     topics = {}
     for msgtype, default in DEFAULT_TOPICS.items():
         found = by_type.get(msgtype, [])
