@@ -38,6 +38,15 @@ class Mission:
         return self.profile.n_steps
 
     @property
+    def plan_id(self) -> str:
+        return self.scenario.flight_plan.plan_id
+
+    @property
+    def plan_revision(self) -> int:
+        """The revision of the flight plan this mission flies."""
+        return self.scenario.flight_plan.revision
+
+    @property
     def delta(self) -> float:
         return self.scenario.sample_interval_s
 

@@ -216,20 +216,75 @@ class ModelOptions:
                   "must be in [0, 1]")
 
 
-@dataclass(frozen=True)
-class FlightPlan:
-    """Guidance waypoints (Fig. 4), interpolated by PCHIP."""
+PlanChangeKind = Literal["hold", "cruise_altitude", "cruise_airspeed", "cut"]
 
-    duration_s: float = 3600.0
-    speed_waypoints: tuple[tuple[float, float], ...] = (
-        (0.0, 131.9263), (500.0, 190.0), (2000.0, 190.0), (3600.0, 131.9263))
-    """(time s, true airspeed m/s)."""
-    altitude_waypoints: tuple[tuple[float, float], ...] = (
-        (0.0, 0.0), (1000.0, 12750.0), (2000.0, 12750.0), (3600.0, 0.0))
-    """(time s, altitude m)."""
+
+@dataclass(frozen=True)
+class PlanChange:
+    """One accepted amendment of a flight plan, as its profile applies it (see
+    hybrid_em.amendments, which checks and makes them, and hybrid_em.profile)."""
+
+    kind: PlanChangeKind
+    start_s: float
+    """The mission time the change starts at (s, on the plan it amends)."""
+    value: float
+    """hold and cut: the duration (s); cruise_altitude: m; cruise_airspeed: m/s."""
+    rate: float = 0.0
+    """A level change's mean vertical rate (m/s) or acceleration (m/s^2); 0 otherwise."""
 
     def __post_init__(self) -> None:
+        _check_choice("flight_plan.changes.kind", self.kind, PlanChangeKind)
+        _finite("flight_plan.changes.start_s", self.start_s)
+        if self.start_s < 0:
+            _fail("flight_plan.changes.start_s", self.start_s, "must be >= 0")
+        _positive("flight_plan.changes.value", self.value)
+        if self.kind in ("cruise_altitude", "cruise_airspeed"):
+            _positive("flight_plan.changes.rate", self.rate)
+        elif self.rate != 0.0:
+            _fail("flight_plan.changes.rate", self.rate, f"must be 0 for a {self.kind}")
+
+    @property
+    def length_change_s(self) -> float:
+        """How much longer the flight is for it (s)."""
+        return {"hold": self.value, "cut": -self.value}.get(self.kind, 0.0)
+
+
+@dataclass(frozen=True)
+class FlightPlan:
+    """Guidance waypoints (Fig. 4), interpolated by PCHIP, and the amendments accepted since
+    the plan was filed (applied to the interpolants in order, hybrid_em.profile)."""
+
+    duration_s: float = 3600.0
+    """The flight time T, the amendments' holds and cuts included."""
+    speed_waypoints: tuple[tuple[float, float], ...] = (
+        (0.0, 131.9263), (500.0, 190.0), (2000.0, 190.0), (3600.0, 131.9263))
+    """(time s, true airspeed m/s) of the plan as filed."""
+    altitude_waypoints: tuple[tuple[float, float], ...] = (
+        (0.0, 0.0), (1000.0, 12750.0), (2000.0, 12750.0), (3600.0, 0.0))
+    """(time s, altitude m) of the plan as filed."""
+    plan_id: str = "reference"
+    """Which flight plan this is (amendments keep it)."""
+    changes: tuple[PlanChange, ...] = ()
+    """The accepted amendments, in the order they were applied."""
+
+    @property
+    def revision(self) -> int:
+        """The plan's revision: 0 as filed, one more for each accepted amendment."""
+        return len(self.changes)
+
+    @property
+    def filed_duration_s(self) -> float:
+        """The flight time of the plan as filed (the waypoints' span)."""
+        return self.duration_s - sum(c.length_change_s for c in self.changes)
+
+    def __post_init__(self) -> None:
+        if not self.plan_id or not self.plan_id.isprintable():
+            _fail("flight_plan.plan_id", self.plan_id, "must be a non-empty printable string")
         _positive("flight_plan.duration_s", self.duration_s)
+        filed = self.filed_duration_s
+        if not filed > 0:
+            _fail("flight_plan.duration_s", self.duration_s,
+                  f"must exceed the cuts less the holds of its changes (filed: {filed:g} s)")
         for key, pts in (("flight_plan.speed_waypoints", self.speed_waypoints),
                          ("flight_plan.altitude_waypoints", self.altitude_waypoints)):
             if len(pts) < 2:
@@ -240,8 +295,8 @@ class FlightPlan:
                 _finite(key, v)
             if any(b <= a for a, b in itertools.pairwise(times)):
                 _fail(key, times, "times must be strictly increasing")
-            if times[0] > 0.0 or times[-1] < self.duration_s:
-                _fail(key, [times[0], times[-1]], "must cover [0, duration_s]")
+            if times[0] > 0.0 or times[-1] < filed:
+                _fail(key, [times[0], times[-1]], "must cover [0, duration_s] as filed")
         if any(v <= 0.0 for _, v in self.speed_waypoints):
             _fail("flight_plan.speed_waypoints", self.speed_waypoints, "airspeeds must be > 0")
 

@@ -36,6 +36,25 @@ class Pchip:
         curve.x, curve._c = x, coefficients
         return curve
 
+    @classmethod
+    def from_pieces(cls, x: np.ndarray, coefficients: np.ndarray) -> Pchip:
+        """A piecewise cubic of breakpoints ``x`` and, per interval k, the power-basis
+        coefficients (rows c0..c3 of ((c0 s + c1) s + c2) s + c3, s = t - x_k), such as an
+        amended flight profile spliced from pieces of others (hybrid_em.profile)."""
+        x = np.asarray(x, dtype=float)
+        c = np.asarray(coefficients, dtype=float)
+        if x.ndim != 1 or len(x) < 2 or c.shape != (4, len(x) - 1):
+            raise ValueError("pchip: x must be 1-D of length >= 2, coefficients 4 x (len(x)-1)")
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(c)) and np.all(np.diff(x) > 0)):
+            raise ValueError("pchip: x must be finite and strictly increasing, "
+                             "coefficients finite")
+        return cls._piecewise(x, c)
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        """Per interval, the power-basis coefficients (see :meth:`from_pieces`)."""
+        return self._c
+
     def derivative(self, nu: int = 1) -> Pchip:
         """The nu-th derivative as a piecewise polynomial of the same breakpoints."""
         if nu < 0:

@@ -3,6 +3,7 @@
 # delta; see hybrid_em.profile. Loaded by params.load_scenario when a parameter set has no
 # flight_plan key of its own.
 flight_plan:
+  plan_id: reference            # which plan; amendments keep it (its revision: their count)
   duration_s: 3600.0            # flight time T (Table I)
   # (time s, true airspeed m/s): 131.9263 m/s at take-off and landing, 190 m/s cruise (Sec. VI-A)
   speed_waypoints:

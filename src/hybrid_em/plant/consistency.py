@@ -2,11 +2,13 @@
 are logged.
 
 - :func:`scenario_fingerprint`: a short hash of every number that defines a mission (the
-  scenario without its name); both ends compute it, each setpoint carries the planner's and each
-  state the plant's.
+  scenario without its name, the flight plan's id and amendments, hence its revision,
+  included); both ends compute it, each setpoint carries the planner's and each state the
+  plant's.
 - :class:`MissionIdentity`: the facts a message is checked against (architecture, n_systems,
-  delta, steps, fingerprint); :meth:`~MissionIdentity.setpoint_mismatch` and
-  :meth:`~MissionIdentity.state_mismatch` say what does not match, naming the field.
+  delta, steps, fingerprint, the flight plan's id and revision);
+  :meth:`~MissionIdentity.setpoint_mismatch` and :meth:`~MissionIdentity.state_mismatch` say
+  what does not match, naming the field.
 - ``flight_id``: a plant marks each flight it starts (:func:`new_flight_id`), so that a bag shows
   where a restarted plant began a new one.
 - :class:`Throttle`: one warning per kind (the field a rejection names) per period, so that a
@@ -31,8 +33,9 @@ TIME_RTOL = 1e-9
 
 
 def scenario_fingerprint(scenario: Scenario) -> int:
-    """A nonzero 32-bit hash of the scenario's defining numbers (all but its name): equal for
-    two scenarios that define the same mission, different (but for a 1 in 4e9 chance) else."""
+    """A nonzero 32-bit hash of the scenario's defining numbers (all but its name, with the
+    flight plan's id and revision): equal for two scenarios that define the same mission on the
+    same revision of its plan, different (but for a 1 in 4e9 chance) else."""
     data = dataclasses.asdict(scenario)
     data.pop("name", None)
     text = json.dumps(data, sort_keys=True, default=repr)
@@ -54,16 +57,36 @@ class MissionIdentity:
     sample_interval_s: float
     n_steps: int
     fingerprint: int
+    plan_id: str = ""
+    """The flight plan's id ('' not known)."""
+    plan_revision: int = 0
+    """The revision of the flight plan (0 as filed)."""
 
     @classmethod
     def of(cls, mission: Mission) -> MissionIdentity:
         s = mission.scenario
         return cls(s.architecture, s.aircraft.n_systems, s.sample_interval_s, mission.n_steps,
-                   scenario_fingerprint(s))
+                   scenario_fingerprint(s), s.flight_plan.plan_id, s.flight_plan.revision)
+
+    def revision_mismatch(self, plan_id: str | None, plan_revision: int | None) -> str | None:
+        """Why a message's flight plan is not this one's (its id, then its revision), or None;
+        a field given as None (an id as '') is not known and not checked."""
+        if plan_id and self.plan_id and plan_id != self.plan_id:
+            return f"plan_id={plan_id!r}: must be {self.plan_id!r}"
+        if plan_revision is not None and plan_revision != self.plan_revision:
+            older = "an older" if plan_revision < self.plan_revision else "a newer"
+            return (f"plan_revision={plan_revision}: must be {self.plan_revision} "
+                    f"(planned on {older} revision of flight plan {self.plan_id!r})")
+        return None
 
     def setpoint_mismatch(self, architecture: str, sample_interval_s: float,
-                          fingerprint: int) -> str | None:
-        """Why a setpoint was not planned for this mission (the field and the rule), or None."""
+                          fingerprint: int, plan_id: str | None = None,
+                          plan_revision: int | None = None) -> str | None:
+        """Why a setpoint was not planned for this mission (the field and the rule), or None;
+        ``plan_id``/``plan_revision`` are checked when given."""
+        why = self.revision_mismatch(plan_id, plan_revision)
+        if why is not None:
+            return why
         if architecture != self.architecture:
             return f"architecture={architecture!r}: must be the plant's ({self.architecture!r})"
         if not _same_time(sample_interval_s, self.sample_interval_s):
@@ -76,9 +99,13 @@ class MissionIdentity:
 
     def state_mismatch(self, step: int, time_s: float | None = None,
                        architecture: str | None = None, n_systems: int | None = None,
-                       fingerprint: int | None = None) -> str | None:
+                       fingerprint: int | None = None, plan_id: str | None = None,
+                       plan_revision: int | None = None) -> str | None:
         """Why a state is not one of this mission (the field and the rule), or None; a field
-        given as None (a fingerprint as 0) is not known and not checked."""
+        given as None (a fingerprint as 0, a plan id as '') is not known and not checked."""
+        why = self.revision_mismatch(plan_id, plan_revision)
+        if why is not None:
+            return why
         if architecture is not None and architecture != self.architecture:
             return (f"architecture={architecture!r}: this energy manager plans for "
                     f"{self.architecture!r}")
