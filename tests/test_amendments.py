@@ -205,3 +205,19 @@ def test_carry_state_shifts_unchanged_columns_and_reinitialises_changed_ones() -
     np.testing.assert_array_equal(new.data[7:W_ROW, 2:12], 0.0)
     assert np.all(np.isnan(new.data[W_ROW]))
     np.testing.assert_array_equal(new.sigma, state.sigma)
+
+
+def test_an_amended_plan_loads_from_yaml(tmp_path: pytest.TempPathFactory) -> None:
+    """A plan file can hold the changes since filing: the same plan (and fingerprint) as the
+    one the amendment made."""
+    from hybrid_em.params import load_flight_plan
+
+    path = tmp_path / "plan.yaml"  # type: ignore[operator]
+    path.write_text("flight_plan:\n  duration_s: 4200.0\n  changes:\n"
+                    "    - {kind: hold, start_s: 1800.0, value: 600.0}\n")
+    loaded = load_flight_plan(path)
+    assert loaded == apply(PLAN, Hold(1800.0, 600.0), 0.0)
+    assert (loaded.plan_id, loaded.revision, loaded.filed_duration_s) == ("reference", 1, 3600.0)
+    path.write_text("flight_plan:\n  changes:\n    - {kind: cut, start_s: 1500.0, value: 0}\n")
+    with pytest.raises(ConfigError, match=r"flight_plan.changes.value=0.0: must be"):
+        load_flight_plan(path)
