@@ -21,7 +21,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from .params import PARAMETER_SETS, ConfigError  # no numpy: see _single_threaded_blas
 
@@ -178,7 +178,18 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.delta is not None:
         overrides["sample_interval_s"] = args.delta
     scenario = load_scenario(args.params, **overrides)
-    result = fly(scenario, args.strategy)
+    amendments: tuple[Any, ...] = ()
+    if args.amend:
+        from .amendments import load_amendments
+
+        amendments = load_amendments(args.amend)
+    result = fly(scenario, args.strategy, amendments=amendments)
+    if amendments:
+        from .studies.regret import clairvoyant, revision_lines
+
+        figures = clairvoyant(result) if result.scenario.flight_plan.revision else None
+        result.extra.update(figures or {})
+        print("\n".join(revision_lines(result, figures)))
     if args.output:
         if args.output.endswith(".json"):
             result.write_json(args.output)
@@ -407,6 +418,11 @@ def build_parser() -> argparse.ArgumentParser:
                           help="sample interval in s (default: the set's)")
     simulate.add_argument("--output", "-o", metavar="FILE",
                           help="time series to FILE (.csv or .json)")
+    simulate.add_argument("--amend", metavar="FILE",
+                          help="YAML list of flight-plan amendments flown in flight, e.g. "
+                               "'- {at_s: 1800, hold_s: 600}' (also cruise_altitude_m, "
+                               "cruise_airspeed_m_s, cut_s); the summary lists each revision "
+                               "and the regret against the clairvoyant flight")
     simulate.set_defaults(func=_cmd_simulate)
 
     bench = sub.add_parser(

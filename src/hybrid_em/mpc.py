@@ -251,6 +251,31 @@ class ShrinkingHorizonMPC:
             return None
         return plan_tail(plan, k - at)
 
+    def replace_mission(self, mission: Mission, old_steps: np.ndarray | None = None) -> None:
+        """Plan the rest of the flight on an amended mission (a new revision of the flight
+        plan, longer or shorter) from the next step on, same sample interval.
+
+        ``old_steps``: for each step of ``mission``, the step of the current one flown the same
+        way, or -1 (:func:`hybrid_em.retiming.step_correspondence`); the warm start is carried
+        over onto the new steps by it (:func:`hybrid_em.retiming.carry_state`), or dropped when
+        None. The held plan is dropped: it was planned on the old revision."""
+        from .retiming import carry_state
+
+        if mission.delta != self.mission.delta:
+            raise ValueError(f"sample_interval_s={mission.delta!r}: must stay "
+                             f"{self.mission.delta!r} through an amendment")
+        check_settings(mission, self.settings)
+        if old_steps is not None and len(old_steps) != mission.n_steps:
+            raise ValueError(f"old_steps: {len(old_steps)} entries, must be one per step of "
+                             f"the new mission ({mission.n_steps})")
+        if (self._state is not None and self._last_step is not None and old_steps is not None
+                and self._last_step < mission.n_steps):
+            self._state = carry_state(self._state, self._last_step, old_steps)
+        else:
+            self._state = None
+        self._last_plan, self._last_plan_step = None, None
+        self.mission = mission
+
     # ------------------------------------------------------------------ internals
 
     def _solve(self, program: HorizonProgram, k: int, deadline: float | None) -> SolveResult:

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import csv
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..amendments import Amendment
 from ..mission import Mission
 from ..mpc import MpcSettings, ShrinkingHorizonMPC
 from ..params import Scenario
@@ -16,6 +17,7 @@ from ..plant import Plant, PlantState, PredictionModelPlant
 from ..result import PlanSource, SolveResult
 from ..setpoint import Setpoint
 from ..solvers.baselines import cdcs_plan, conventional_plan
+from .amended_flight import AmendmentQueue, RevisionRecord, amend_in_flight
 from .margins import FlownStep, flight_margins
 
 STRATEGIES = ("admm", "oracle", "constant_mass", "cdcs", "conventional")
@@ -68,6 +70,8 @@ class ClosedLoopResult:
     extra: dict[str, Any] = field(default_factory=dict)
     lowest_energy_mj: float = float("nan")
     """The lowest true battery energy of the flight (MJ per system)."""
+    revisions: tuple[RevisionRecord, ...] = ()
+    """The amendments of the flight plan in flight, accepted or refused, in order."""
 
     def records(self) -> list[dict[str, Any]]:
         return [asdict(s) for s in self.steps]
@@ -93,6 +97,11 @@ class ClosedLoopResult:
             "solver_iterations_total": int(sum(iters)), "solver_iterations_max": int(max(iters)),
             "solve_time_total_s": float(sum(times)), "solve_time_max_s": float(max(times)),
             "fallbacks": int(sum(s.fallback for s in self.steps)),
+            "plan_id": self.scenario.flight_plan.plan_id,
+            "plan_revision": self.scenario.flight_plan.revision,
+            "mission_length_s": self.scenario.flight_plan.duration_s,
+            **({"revisions": [asdict(r) for r in self.revisions]} if self.revisions else {}),
+            **self.extra,
         }
 
     def write_json(self, path: str | Path) -> None:
@@ -103,44 +112,68 @@ class ClosedLoopResult:
 Planner = Callable[[int, float, float], tuple[Setpoint, SolveResult, PlanSource, str]]
 
 
-def make_planner(mission: Mission, strategy: str, settings: MpcSettings | None = None) -> Planner:
-    """A function (k, mass, energy) -> (setpoint, plan, its source, reason) for a strategy."""
-    if strategy in ("admm", "oracle", "constant_mass"):
-        base = settings or MpcSettings()
-        import dataclasses
+class StepPlanner:
+    """A strategy deciding at every step: called with (k, mass, energy), it returns (setpoint,
+    plan, its source, reason); :meth:`replace_mission` moves it onto an amended mission."""
 
-        mpc = ShrinkingHorizonMPC(mission, dataclasses.replace(base, solver=strategy))
+    def __init__(self, mission: Mission, strategy: str,
+                 settings: MpcSettings | None = None) -> None:
+        self.mission = mission
+        self.mpc: ShrinkingHorizonMPC | None = None
+        if strategy in ("admm", "oracle", "constant_mass"):
+            import dataclasses
 
-        def plan_mpc(k: int, m: float, e: float) -> tuple[Setpoint, SolveResult, PlanSource,
-                                                          str]:
-            d = mpc.step(k, m, e)
+            base = settings or MpcSettings()
+            self.mpc = ShrinkingHorizonMPC(mission, dataclasses.replace(base, solver=strategy))
+        elif strategy not in ("cdcs", "conventional"):
+            raise ValueError(f"strategy={strategy!r}: must be one of {list(STRATEGIES)}")
+        self.policy = cdcs_plan if strategy == "cdcs" else conventional_plan
+
+    def __call__(self, k: int, m: float, e: float) -> tuple[Setpoint, SolveResult, PlanSource,
+                                                            str]:
+        if self.mpc is not None:
+            d = self.mpc.step(k, m, e)
             return d.setpoint, d.result, d.source, d.fallback_reason
+        res = self.policy(self.mission.program_at(k, m, e))
+        return Setpoint.from_result(res, k), res, PlanSource.SOLVER, ""
 
-        return plan_mpc
-    if strategy in ("cdcs", "conventional"):
-        policy = cdcs_plan if strategy == "cdcs" else conventional_plan
+    def replace_mission(self, mission: Mission, old_steps: Any = None) -> None:
+        """Plan on ``mission`` from the next step (ShrinkingHorizonMPC.replace_mission)."""
+        if self.mpc is not None:
+            self.mpc.replace_mission(mission, old_steps)
+        self.mission = mission
 
-        def plan_policy(k: int, m: float, e: float) -> tuple[Setpoint, SolveResult, PlanSource,
-                                                             str]:
-            res = policy(mission.program_at(k, m, e))
-            return Setpoint.from_result(res, k), res, PlanSource.SOLVER, ""
 
-        return plan_policy
-    raise ValueError(f"strategy={strategy!r}: must be one of {list(STRATEGIES)}")
+def make_planner(mission: Mission, strategy: str,
+                 settings: MpcSettings | None = None) -> StepPlanner:
+    """A function (k, mass, energy) -> (setpoint, plan, its source, reason) for a strategy."""
+    return StepPlanner(mission, strategy, settings)
 
 
 def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None = None,
-        plant: Plant | None = None) -> ClosedLoopResult:
-    """Fly the mission in closed loop: measure, plan, apply the first setpoint, repeat."""
+        plant: Plant | None = None,
+        amendments: Sequence[Amendment] = ()) -> ClosedLoopResult:
+    """Fly the mission in closed loop: measure, plan, apply the first setpoint, repeat.
+
+    ``amendments`` change the flight plan in flight, each at the first step boundary at or
+    after its time (studies.amended_flight); the result's scenario is the final revision's."""
     mission = Mission(scenario)
     plant = plant or PredictionModelPlant(mission)
     state = plant.reset()
     planner = make_planner(mission, strategy, settings)
+    queue = AmendmentQueue(amendments)
+    revisions: list[RevisionRecord] = []
     records: list[StepRecord] = []
     energies = [plant.true_state.energy_mj]
     flown: list[FlownStep] = []
     shortfall = 0.0
     while not state.final:
+        for amendment in queue.due(state.time_s):
+            mission, revision = amend_in_flight(mission, amendment, state, plant, planner)
+            revisions.append(revision)
+        state = plant.state
+        if state.final:
+            break
         k = state.step
         setpoint, plan, source, reason = planner(k, state.mass_kg, state.energy_mj)
         nxt = plant.advance(setpoint)
@@ -160,6 +193,7 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
         state = nxt
     fuel = scenario.aircraft.initial_mass_kg - plant.true_state.mass_kg
     margins = flight_margins(mission, energies, flown)
-    return ClosedLoopResult(scenario, strategy, records, plant.true_state, fuel,
+    return ClosedLoopResult(mission.scenario, strategy, records, plant.true_state, fuel,
                             margins.min_energy_margin_mj, margins.min_power_margin_mw,
-                            float(shortfall), lowest_energy_mj=float(min(energies)))
+                            float(shortfall), lowest_energy_mj=float(min(energies)),
+                            revisions=tuple(revisions))
