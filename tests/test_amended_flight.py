@@ -181,3 +181,13 @@ def test_the_point_mass_plant_switches_guidance_at_the_step_boundary(noisy: bool
     assert abs(st.altitude_m) < 50.0
     with pytest.raises(ValueError, match=r"sample_interval_s=60.0: must be the plant's"):
         switch_mission(plant, Mission(Scenario()))
+
+
+def test_a_malformed_amendment_file_is_refused_before_the_flight(
+        capsys: pytest.CaptureFixture[str], tmp_path: pytest.TempPathFactory) -> None:
+    path = tmp_path / "bad.yaml"  # type: ignore[operator]
+    path.write_text("- {at_s: 900, cruise_airspeed_m_s: 170}\n- {at_s: 1200, hold: 600}\n")
+    assert main(["simulate", "--amend", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "bad.yaml[1]: must hold exactly one of ['hold_s', 'cruise_altitude_m', " \
+           "'cruise_airspeed_m_s', 'cut_s'] (has none)" in err, err

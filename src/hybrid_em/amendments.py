@@ -229,9 +229,9 @@ def apply(plan: FlightPlan, amendment: Amendment, now_s: float,
     ``scenario`` (the aircraft, powertrain and battery), the rest of the flight from the first
     step boundary at or after ``now_s`` is checked to be flyable from the measured
     ``mass_kg``/``energy_mj`` (default: the take-off state): drive power within what the gas
-    turbine and motor deliver, the angle of attack within the aircraft's range where the plan
-    changed (at some mass between the measured and the dry one), and the battery's energy
-    bounds reachable.
+    turbine and motor deliver, the angle of attack within the aircraft's range over the flight
+    the amendment sets (a hold; a ramp and its new level) at some mass between the measured
+    and the dry one, and the battery's energy bounds reachable.
     """
     if not math.isfinite(now_s):
         raise AmendmentRefused("malformed", f"now_s={now_s!r}: must be finite")
