@@ -151,7 +151,7 @@ def test_solve_nlp_from_problem_json(problem_file: Path, parallel_doc: dict[str,
                                      capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["solve", "--solver", "nlp", str(problem_file)]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert doc["solver"] == "nlp-slsqp" and doc["status"] == "optimal"
+    assert doc["solver"] == "nlp-ipopt" and doc["status"] == "optimal"
     assert "eq. (26)" in doc["message"]
     oracle = solve_oracle(program_from_json(parallel_doc))
     assert doc["fuel_kg"] == pytest.approx(oracle.fuel_kg, rel=1e-6)

@@ -31,6 +31,7 @@ from hybrid_em.solvers.oracle import solve_oracle
 
 FUEL_RTOL = 1e-6
 PLAN_ATOL_MW = 2e-3
+METHODS = ("ipopt", "slsqp")
 
 
 def _mission(name: str = "paper", architecture: str = "parallel", **options: object) -> Mission:
@@ -48,16 +49,18 @@ def _assert_matches(nlp: SolveResult, oracle: SolveResult) -> None:
                                atol=PLAN_ATOL_MW)
     # The NLP's own objective is the re-simulated plan's fuel: one model, not two.
     assert nlp.objective_iterate_kg == pytest.approx(nlp.fuel_kg, rel=FUEL_RTOL)
-    # KKT: constraints met, stationarity with SLSQP's multipliers.
+    # KKT: constraints met, stationarity with the solver's own multipliers.
     assert nlp.primal_residual < 1e-8
     assert nlp.dual_residual < 1e-4
 
 
+@pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("architecture", ["parallel", "series"])
-def test_nominal_instance_matches_oracle(architecture: str) -> None:
+def test_nominal_instance_matches_oracle(architecture: str, method: str) -> None:
     mission = _mission(architecture=architecture)
-    nlp = solve_nlp(mission)
+    nlp = solve_nlp(mission, settings=NlpSettings(method=method))  # type: ignore[arg-type]
     _assert_matches(nlp, solve_oracle(mission.program))
+    assert nlp.solver == f"nlp-{method}" and nlp.message.startswith(method.upper())
     assert nlp.iterations > 0 and nlp.solve_time_s < 30.0
     assert nlp.architecture == architecture
     # Table I needs alpha above the aircraft's range at take-off: reported, not hidden.
@@ -77,35 +80,45 @@ def test_lift_balance_reproduces_eq_26() -> None:
                                    atol=1e-9)
 
 
-def test_shrinking_horizon_and_windmilling() -> None:
+@pytest.mark.parametrize("method", METHODS)
+def test_shrinking_horizon_and_windmilling(method: str) -> None:
     mission = _mission("authors-code", "series", windmilling=True)
-    nlp = solve_nlp(mission, 41000.0, 900.0, step=20)
+    nlp = solve_nlp(mission, 41000.0, 900.0, step=20,
+                    settings=NlpSettings(method=method))  # type: ignore[arg-type]
     assert nlp.horizon == mission.n_steps - 20
     _assert_matches(nlp, solve_oracle(mission.program_at(20, 41000.0, 900.0)))
 
 
-def test_program_only_form_matches_oracle() -> None:
+@pytest.mark.parametrize("method", METHODS)
+def test_program_only_form_matches_oracle(method: str) -> None:
     """From a bare program (a problem-v1 instance): drive power of eq. (26), no alpha."""
     program = _mission(architecture="series").program
-    nlp = solve_nlp(program)
+    nlp = solve_nlp(program, settings=NlpSettings(method=method))  # type: ignore[arg-type]
     assert "eq. (26)" in nlp.message
     _assert_matches(nlp, solve_oracle(program))
 
 
 def test_thrust_lift_changes_the_model_not_the_plan_much() -> None:
     """Keeping T sin(alpha) relieves the wing a little: less drag, less fuel in the NLP's own
-    model; its plan, flown through (30)'s model, stays close to the optimum of (30)."""
+    model; its plan, flown through (30)'s model, stays close to the optimum of (30). Both
+    methods reach the same optimum of that (other) model."""
     mission = _mission("authors-code")
     oracle = solve_oracle(mission.program)
     nlp = solve_nlp(mission, settings=NlpSettings(thrust_lift=True))
+    slsqp = solve_nlp(mission, settings=NlpSettings(thrust_lift=True, method="slsqp"))
     assert nlp.status == SolverStatus.OPTIMAL, nlp.message
+    assert slsqp.status == SolverStatus.OPTIMAL, slsqp.message
+    assert nlp.objective_iterate_kg == pytest.approx(slsqp.objective_iterate_kg, rel=FUEL_RTOL)
+    assert nlp.primal_residual < 1e-8 and nlp.dual_residual < 1e-4
     assert nlp.objective_iterate_kg < oracle.fuel_kg
     assert nlp.objective_iterate_kg > 0.95 * oracle.fuel_kg
     assert nlp.fuel_kg == pytest.approx(oracle.fuel_kg, rel=1e-4)
 
 
-def test_iteration_limit_is_reported() -> None:
-    result = solve_nlp(_mission(), settings=NlpSettings(max_iterations=2))
+@pytest.mark.parametrize("method", METHODS)
+def test_iteration_limit_is_reported(method: str) -> None:
+    result = solve_nlp(_mission(), settings=NlpSettings(
+        max_iterations=2, method=method))  # type: ignore[arg-type]
     assert result.status == SolverStatus.MAX_ITERATIONS
     assert not result.success
     assert result.iterations == 2
@@ -114,10 +127,18 @@ def test_iteration_limit_is_reported() -> None:
 
 @pytest.mark.parametrize("bad", [{"max_iterations": 0}, {"max_iterations": 2.5},
                                  {"tolerance": 0.0}, {"tolerance": float("nan")},
-                                 {"start": "random"}])
+                                 {"start": "random"}, {"method": "fmincon"}])
 def test_settings_are_validated(bad: dict[str, object]) -> None:
     with pytest.raises(ValueError, match=next(iter(bad))):
         NlpSettings(**bad)  # type: ignore[arg-type]
+
+
+def test_ipopt_prints_nothing(capfd: pytest.CaptureFixture[str]) -> None:
+    """IPOPT writes from C: its banner, iteration log and timings must all be off."""
+    result = solve_nlp(_mission(architecture="series").program)
+    assert result.status == SolverStatus.OPTIMAL
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
 
 
 def test_infeasible_instance_is_reported() -> None:

@@ -362,7 +362,7 @@ def build_parser() -> argparse.ArgumentParser:
     solve = sub.add_parser("solve", help="solve a problem-v1 JSON; result-v1 JSON on stdout",
                            description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     solve.add_argument("--solver", choices=SOLVERS, default="admm",
-                       help="admm (default), oracle (CVXPY + Clarabel) or nlp (SLSQP on the "
+                       help="admm (default), oracle (CVXPY + Clarabel) or nlp (IPOPT on the "
                             "nonconvex (m, P) form)")
     solve.add_argument("problem", metavar="PROBLEM.json", help="problem file, '-' for stdin")
     solve.add_argument("--max-horizon", type=_positive_int, default=MAX_HORIZON, metavar="N",

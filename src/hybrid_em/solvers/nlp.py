@@ -31,6 +31,13 @@ Choices, each documented where it is made:
   battery energy for nothing). With windmilling, the steps whose prior drive power is negative
   have their battery power fixed as in (30).
 
+Solvers: IPOPT (the one CasADi ships, with MUMPS) by default, on CasADi expressions of the
+program (exact first and second derivatives; m and E are variables and each step's dynamics one
+equality, so the Jacobian and the Lagrangian's Hessian are banded); scipy's SLSQP with the
+analytic Jacobians of ``_Nlp`` as ``NlpSettings(method="slsqp")``. Both reach the same optimum
+on every instance of tests/test_nlp.py (fuel within 1e-6 relative); IPOPT in ~15-20 iterations
+and tens of milliseconds at N = 60, SLSQP in ~35 and ~0.6 s.
+
 Without ``thrust_lift`` the lift balance gives alpha(m) exactly, so P_drv(m, alpha(m)) is eq. (26)
 and a plan's fuel re-simulated through the program (``plan.make_result``) is the NLP's own
 objective: the fuel figures are directly comparable with the convex solvers'.
@@ -47,7 +54,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from scipy.optimize import Bounds, minimize
@@ -62,7 +69,11 @@ from .plan import failed_result, infeasibility_reason, make_result, repair_batte
 if TYPE_CHECKING:
     from ..mission import Mission
 
-SOLVER_NAME = "nlp-slsqp"
+SOLVER_NAMES = {"ipopt": "nlp-ipopt", "slsqp": "nlp-slsqp"}
+"""The ``solver`` field of a result, per method."""
+SOLVER_NAME = SOLVER_NAMES["ipopt"]
+"""The default method's."""
+Method = Literal["ipopt", "slsqp"]
 StartPlan = Literal["cdcs", "uniform"]
 _DEG = math.pi / 180.0
 OBJECTIVE_UNIT_FRACTION = 0.01
@@ -75,14 +86,17 @@ closer. Measured at delta = 60 s (paper set, parallel): fraction 1 -> 184 iterat
 
 @dataclass(frozen=True)
 class NlpSettings:
-    """Settings of the direct NLP solve (scipy's SLSQP with analytic Jacobians)."""
+    """Settings of the direct NLP solve: IPOPT through CasADi (exact first and second
+    derivatives, sparse) by default, or scipy's SLSQP with analytic Jacobians."""
 
+    method: Method = "ipopt"
+    """'ipopt' (CasADi's IPOPT with MUMPS) or 'slsqp' (scipy, dense quasi-Newton)."""
     max_iterations: int = 500
-    """SLSQP major iterations before MAX_ITERATIONS is reported."""
+    """Iterations (IPOPT's, or SLSQP's major ones) before MAX_ITERATIONS is reported."""
     tolerance: float = 1e-8
-    """SLSQP's ftol: objective change and summed constraint violation in scaled units
-    (objective in OBJECTIVE_UNIT_FRACTION * n*delta*beta1 kg, about 0.2 kg at delta = 60 s;
-    constraints in MW or degrees)."""
+    """IPOPT's tol (its scaled KKT error) or SLSQP's ftol (objective change and summed
+    constraint violation); both in scaled units: objective in OBJECTIVE_UNIT_FRACTION *
+    n*delta*beta1 kg, about 0.2 kg at delta = 60 s; constraints in MW or degrees."""
     thrust_lift: bool = False
     """Keep T sin(alpha) in the lift balance (11); off by default to share (30)'s model."""
     enforce_alpha_bounds: bool = False
@@ -97,6 +111,8 @@ class NlpSettings:
             raise ValueError(f"max_iterations={self.max_iterations!r}: must be an integer >= 1")
         if not (math.isfinite(self.tolerance) and self.tolerance > 0):
             raise ValueError(f"tolerance={self.tolerance!r}: must be a finite number > 0")
+        if self.method not in SOLVER_NAMES:
+            raise ValueError(f"method={self.method!r}: must be 'ipopt' or 'slsqp'")
         if self.start not in ("cdcs", "uniform"):
             raise ValueError(f"start={self.start!r}: must be 'cdcs' or 'uniform'")
 
@@ -445,11 +461,11 @@ class _Nlp:
             jacs.append(jac)
         return np.concatenate(rows), self._cols(np.vstack(jacs))
 
-    def kkt_residuals(self, res: object) -> tuple[float, float]:
+    def kkt_residuals(self, x: np.ndarray, lam: np.ndarray | None) -> tuple[float, float]:
         """Largest constraint violation (scaled: MW or degrees) and the stationarity residual
         max|grad f - J^T lambda| over the variables off their bounds, relative to max|grad f|
-        (SLSQP's multipliers; NaN if it returned none)."""
-        x = np.asarray(res.x)  # type: ignore[attr-defined]
+        (lambda: the solver's multipliers of the equalities then the inequalities, signed so
+        that grad f = J^T lambda at a KKT point; NaN without them)."""
         eq, j_eq = self.equalities(x)
         viol = float(np.max(np.abs(eq), initial=0.0))
         jacs = [j_eq]
@@ -457,7 +473,6 @@ class _Nlp:
             ineq, j_in = self.inequalities(x)
             viol = max(viol, float(np.max(-ineq, initial=0.0)))
             jacs.append(j_in)
-        lam = getattr(res, "multipliers", None)
         _, grad = self.objective(x)
         jac = np.vstack(jacs)
         if lam is None or len(lam) != jac.shape[0]:
@@ -516,6 +531,159 @@ class _Nlp:
         return Bounds(lo, up)
 
 
+# --------------------------------------------------------------------------- IPOPT (CasADi)
+
+
+def _casadi_problem(nlp: _Nlp) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
+    """The same program as ``_Nlp``'s, as CasADi expressions of the optimiser's x.
+
+    Same variables (m and E as states, each dynamics step one equality row, so the Jacobian and
+    the Lagrangian's Hessian are banded), same scaling, same rows in the same order
+    (equalities, then the descent inequalities), so that IPOPT's multipliers plug into
+    ``_Nlp.kkt_residuals``. Returns the problem dict for ``casadi.nlpsol`` and the bounds of g.
+    """
+    import casadi as ca
+
+    p = nlp.p
+    n = nlp.n
+
+    def dm(values: np.ndarray | float) -> ca.DM:
+        return ca.DM(np.broadcast_to(np.asarray(values, dtype=float), (n,)).copy())
+
+    def quad(c0: Any, c1: Any, c2: Any, x: ca.SX) -> ca.SX:
+        return dm(c0) + (dm(c1) + dm(c2) * x) * x
+
+    x = ca.SX.sym("x", int(nlp.free.size))
+    z = ca.SX(ca.DM(nlp.z_fixed))
+    z[nlp.free.tolist()] = x * ca.DM(nlp.unit[nlp.free])
+    p1, p2, m, e = (z[nlp._s(b)] for b in ("p1", "p2", "m", "e"))
+    alpha = z[nlp._s("a")] if nlp.aero is not None else None
+    series = nlp.series
+
+    # Drive power per system (12), or eq. (26) without aerodynamic data.
+    a = nlp.aero
+    if a is None or alpha is None:
+        drive = quad(p.drive.eta0_mw, p.drive.eta1_mw_per_kg, p.drive.eta2_mw_per_kg2, m)
+    else:
+        scale = 1.0 / (p.n_systems * 1e6)
+        v = a.airspeed_m_s
+        dyn = 0.5 * a.density_kg_m3 * a.wing_area_m2 * v**3 * scale
+        c_m = (a.kinetic_rate_m2_s3 + a.gravity_m_s2 * np.sin(a.flight_path_angle_rad) * v) * scale
+        drive = dm(c_m) * m + dm(dyn) * quad(a.drag_a0, a.drag_a1_per_deg, a.drag_a2_per_deg2,
+                                             alpha)
+
+    def demand(d: ca.SX) -> ca.SX:
+        if not series:
+            return d
+        mm = p.motor_map
+        vertex = np.maximum(np.broadcast_to(mm.vertex(), (n,)), -1e30)
+        return quad(mm.c0, mm.c1, mm.c2, ca.fmax(d, dm(vertex)))
+
+    gen = p.generator_map
+    gt = quad(gen.c0, gen.c1, gen.c2, p1) if series else p1
+    fm = p.fuel_map
+    phi = quad(fm.c0, fm.c1, fm.c2, gt)
+    pc = p2 if series else quad(p.motor_map.c0, p.motor_map.c1, p.motor_map.c2, p2)
+    k = 4.0 * battery.max_output_power_mw(p.voltage_v, p.resistance_ohm)
+    pb = 2.0 * pc / (1.0 + ca.sqrt(ca.fmax(1.0 - 4.0 * pc / k, 1e-12)))
+
+    rows: list[ca.SX] = []
+    ineq: list[ca.SX] = []
+    if a is not None and alpha is not None:
+        q_lift = 0.5 * a.density_kg_m3 * a.wing_area_m2 * a.airspeed_m_s**2 * a.lift_b1_per_deg
+        lift = dm(a.lift_load_m_s2 / q_lift) * m - a.lift_b0 / a.lift_b1_per_deg - alpha
+        if nlp.settings.thrust_lift:
+            kt = p.n_systems * 1e6 / a.airspeed_m_s / q_lift
+            lift = lift - dm(kt) * drive * ca.tan(alpha * _DEG)
+        rows.append(lift)
+    balance = p1 + p2 - demand(drive)
+    idx = nlp.demand_steps
+    if idx.size:
+        rows.append(balance[idx.tolist()])
+    if n > 1:
+        rows.append((m[1:] - m[:-1]) / nlp.mass_unit + phi[:-1] / nlp.beta1)
+    prev = ca.vertcat(ca.SX(p.initial_energy_mj), e[:-1]) if n > 1 else ca.SX(
+        p.initial_energy_mj)
+    rows.append((e - prev) / p.delta + pb)
+    n_eq = sum(r.numel() for r in rows)
+    if nlp.descent_steps.size:
+        ineq.append(balance[nlp.descent_steps.tolist()])
+        fl = nlp.floored_steps
+        if fl.size:
+            zero = demand(ca.SX.zeros(n))
+            ineq.append(p1[fl.tolist()] + p2[fl.tolist()] - zero[fl.tolist()])
+    n_in = sum(r.numel() for r in ineq)
+    g = ca.vertcat(*rows, *ineq)
+    f = p.n_systems * p.delta * ca.sum1(phi) / nlp.obj_scale
+    lbg = np.zeros(n_eq + n_in)
+    ubg = np.concatenate((np.zeros(n_eq), np.full(n_in, np.inf)))
+    return {"x": x, "f": f, "g": g}, lbg, ubg
+
+
+_IPOPT_STATUS = {
+    "Solve_Succeeded": SolverStatus.OPTIMAL,
+    "Solved_To_Acceptable_Level": SolverStatus.OPTIMAL,
+    "Maximum_Iterations_Exceeded": SolverStatus.MAX_ITERATIONS,
+    "Infeasible_Problem_Detected": SolverStatus.INFEASIBLE,
+}
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    """What either method hands back: the final x, SLSQP-signed multipliers (grad f = J^T lam
+    at a KKT point), iterations, status and message."""
+
+    x: np.ndarray
+    multipliers: np.ndarray | None
+    nit: int
+    status: SolverStatus
+    message: str
+
+
+def _run_ipopt(nlp: _Nlp, x0: np.ndarray, settings: NlpSettings) -> _Outcome:
+    import casadi as ca
+
+    problem, lbg, ubg = _casadi_problem(nlp)
+    bounds = nlp.x_bounds()
+    # Constraint violation (MW or degrees) to 1e-2 * tol: IPOPT's default, 1e-4, is far looser
+    # than the plans SLSQP returns (~1e-10).
+    options: dict[str, Any] = {
+        "print_time": False,
+        "ipopt": {"print_level": 0, "sb": "yes", "max_iter": settings.max_iterations,
+                  "tol": settings.tolerance, "constr_viol_tol": 1e-2 * settings.tolerance}}
+    solver = ca.nlpsol("nlp", "ipopt", problem, options)
+    sol = solver(x0=x0, lbx=bounds.lb, ubx=bounds.ub, lbg=lbg, ubg=ubg)
+    stats = solver.stats()
+    text = str(stats.get("return_status", "unknown"))
+    status = _IPOPT_STATUS.get(text, SolverStatus.ERROR)
+    x = np.asarray(sol["x"], dtype=float).ravel()
+    if not np.all(np.isfinite(x)):
+        status = SolverStatus.ERROR
+    return _Outcome(x, -np.asarray(sol["lam_g"], dtype=float).ravel(),
+                    int(stats.get("iter_count", 0)), status, f"IPOPT: {text}")
+
+
+def _run_slsqp(nlp: _Nlp, x0: np.ndarray, settings: NlpSettings) -> _Outcome:
+    constraints = [{"type": "eq", "fun": lambda x: nlp.equalities(x)[0],
+                    "jac": lambda x: nlp.equalities(x)[1]}]
+    if nlp.descent_steps.size:
+        constraints.append({"type": "ineq", "fun": lambda x: nlp.inequalities(x)[0],
+                            "jac": lambda x: nlp.inequalities(x)[1]})
+    with single_threaded():
+        res = minimize(nlp.objective, x0, jac=True, method="SLSQP", bounds=nlp.x_bounds(),
+                       constraints=constraints,
+                       options={"maxiter": settings.max_iterations, "ftol": settings.tolerance})
+    if res.status == 0:
+        status, message = SolverStatus.OPTIMAL, f"SLSQP: {res.message}"
+    elif res.status == 9:
+        status, message = SolverStatus.MAX_ITERATIONS, f"SLSQP: {res.message}"
+    else:
+        status, message = SolverStatus.ERROR, f"SLSQP status {res.status}: {res.message}"
+    lam = getattr(res, "multipliers", None)
+    return _Outcome(np.asarray(res.x), None if lam is None else np.asarray(lam), int(res.nit),
+                    status, message)
+
+
 def _start_plan(program: HorizonProgram, start: StartPlan) -> np.ndarray:
     b = program.bounds
     if start == "cdcs":
@@ -547,7 +715,8 @@ def _as_inputs(mission_or_inputs: Mission | NlpInputs | HorizonProgram, step: in
 def solve_nlp(mission_or_inputs: Mission | NlpInputs | HorizonProgram,
               initial_mass_kg: float | None = None, initial_energy_mj: float | None = None,
               *, step: int = 0, settings: NlpSettings | None = None) -> SolveResult:
-    """Solve the nonconvex problem (15)/(16) over the horizon from step k with SLSQP.
+    """Solve the nonconvex problem (15)/(16) over the horizon from step k (IPOPT by default,
+    ``NlpSettings(method="slsqp")`` for SLSQP).
 
     ``mission_or_inputs`` is a ``Mission`` (alpha as variables, the full NLP), ready
     ``NlpInputs``, or a bare ``HorizonProgram`` (drive power from eq. (26), no alpha). The state
@@ -565,29 +734,18 @@ def solve_nlp(mission_or_inputs: Mission | NlpInputs | HorizonProgram,
                              solve_time_s=time.perf_counter() - start)
     nlp = _Nlp(inputs, settings)
     x0 = nlp.start_point(_start_plan(program, settings.start))
-    constraints = [{"type": "eq", "fun": lambda x: nlp.equalities(x)[0],
-                    "jac": lambda x: nlp.equalities(x)[1]}]
-    if nlp.descent_steps.size:
-        constraints.append({"type": "ineq", "fun": lambda x: nlp.inequalities(x)[0],
-                            "jac": lambda x: nlp.inequalities(x)[1]})
+    name = SOLVER_NAMES[settings.method]
+    run = _run_ipopt if settings.method == "ipopt" else _run_slsqp
     try:
-        with single_threaded():
-            res = minimize(nlp.objective, x0, jac=True, method="SLSQP", bounds=nlp.x_bounds(),
-                           constraints=constraints,
-                           options={"maxiter": settings.max_iterations,
-                                    "ftol": settings.tolerance})
-    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-        return failed_result(program, SOLVER_NAME, SolverStatus.ERROR, f"SLSQP failed: {exc}",
+        out = run(nlp, x0, settings)
+    except (ValueError, ArithmeticError, RuntimeError, np.linalg.LinAlgError) as exc:
+        return failed_result(program, name, SolverStatus.ERROR,
+                             f"{settings.method.upper()} failed: {exc}",
                              solve_time_s=time.perf_counter() - start)
     elapsed = time.perf_counter() - start
-    z = nlp.z_of(res.x)
+    z = nlp.z_of(out.x)
     alpha = nlp.split(z)[4]
-    if res.status == 0:
-        status, message = SolverStatus.OPTIMAL, f"SLSQP: {res.message}"
-    elif res.status == 9:
-        status, message = SolverStatus.MAX_ITERATIONS, f"SLSQP: {res.message}"
-    else:
-        status, message = SolverStatus.ERROR, f"SLSQP status {res.status}: {res.message}"
+    status, message = out.status, out.message
     pb_raw, _ = nlp.battery_chemical(nlp.split(z)[1])
     pb = repair_battery_plan(program, pb_raw)
     notes = ["drive power from (11)-(12) with alpha free" if inputs.aero is not None
@@ -600,9 +758,9 @@ def solve_nlp(mission_or_inputs: Mission | NlpInputs | HorizonProgram,
         if alpha.min() < a_lo - 1e-9 or alpha.max() > a_up + 1e-9:
             notes.append(f"alpha in [{alpha.min():.3g}, {alpha.max():.3g}] deg leaves the "
                          f"range [{a_lo:g}, {a_up:g}]")
-    primal, dual = nlp.kkt_residuals(res)
-    return make_result(program, SOLVER_NAME, status, "; ".join([message, *notes]), pb,
-                       iterations=int(res.nit), primal_residual=primal, dual_residual=dual,
+    primal, dual = nlp.kkt_residuals(out.x, out.multipliers)
+    return make_result(program, name, status, "; ".join([message, *notes]), pb,
+                       iterations=out.nit, primal_residual=primal, dual_residual=dual,
                        solve_time_s=elapsed, objective_iterate_kg=nlp.fuel_kg(z))
 
 
