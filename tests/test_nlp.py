@@ -20,14 +20,9 @@ import pytest
 from hybrid_em.mission import Mission
 from hybrid_em.params import load_scenario
 from hybrid_em.result import SolveResult, SolverStatus
-from hybrid_em.solvers.nlp import (
-    NlpInputs,
-    NlpSettings,
-    _Nlp,
-    monte_carlo_battery_sizes,
-    solve_nlp,
-)
+from hybrid_em.solvers.nlp import NlpInputs, NlpSettings, _Nlp, solve_nlp
 from hybrid_em.solvers.oracle import solve_oracle
+from hybrid_em.studies.nlp_monte_carlo import monte_carlo_battery_sizes
 
 FUEL_RTOL = 1e-6
 PLAN_ATOL_MW = 2e-3
@@ -165,6 +160,7 @@ def test_monte_carlo_three_battery_sizes() -> None:
     assert mc.battery_mass_kg.shape == (3,)
     assert np.all((mc.battery_mass_kg >= 1000.0) & (mc.battery_mass_kg <= 3000.0))
     assert len(set(np.round(mc.battery_mass_kg))) == 3
+    assert mc.nlp_load_time_s > 0.0  # CasADi and IPOPT loaded before the first clock
     assert all(s == SolverStatus.OPTIMAL for s in mc.nlp_status + mc.solver_status)
     assert mc.pointwise_error_mw.shape == (3, 60)
     assert np.all(mc.mean_abs_error_mw < 1e-4)

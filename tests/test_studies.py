@@ -145,7 +145,7 @@ def test_admm_matches_the_oracle_and_the_figure_plots_both(outputs: dict, name: 
 
 def test_monte_carlo_equals_the_serial_library_loop(outputs: dict) -> None:
     from hybrid_em.solvers.admm import solve_admm
-    from hybrid_em.solvers.nlp import monte_carlo_battery_sizes
+    from hybrid_em.studies.nlp_monte_carlo import monte_carlo_battery_sizes
 
     out = outputs["monte-carlo"]
     ref = monte_carlo_battery_sizes(3, 0, solver=solve_admm, sample_interval_s=300.0)

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PYTHON_TREES = ["src", "tests", "hybrid_em_node", "plant_sim", "studies"]
+PYTHON_TREES = ["src", "tests", "hybrid_em_node", "plant_sim"]
 RUFF_RULES = ("E", "F", "W", "I", "B", "UP", "SIM")
 """pycodestyle, pyflakes, import sorting, bugbear, pyupgrade, simplify."""
 

@@ -136,6 +136,9 @@ def _warm_up(solver: str) -> None:
     elif solver == "oracle":
         from ..solvers.oracle import solve_oracle
         solve_oracle(Mission(Scenario(sample_interval_s=600.0)).program)
+    elif solver == "nlp":
+        from ..solvers.nlp import load_nlp
+        load_nlp()
     _warm.add(solver)
 
 
@@ -176,6 +179,7 @@ def _solve_open_loop(spec: Mapping[str, Any], scenario: Scenario) -> Any:
         return solve_oracle(program, **dict(spec.get("oracle") or {}))
     if strategy == "nlp":
         from ..solvers.nlp import solve_nlp
+        _warm_up("nlp")
         return solve_nlp(mission)
     return (cdcs_plan if strategy == "cdcs" else conventional_plan)(program)
 

@@ -445,7 +445,8 @@ def _robust_assemble(name: str, legend: str, title: str
 
 
 def monte_carlo_masses(opts: StudyOptions) -> np.ndarray:
-    """The battery masses of the instances: the draws of nlp.monte_carlo_battery_sizes."""
+    """The battery masses of the instances: the draws of
+    nlp_monte_carlo.monte_carlo_battery_sizes."""
     n = opts.instances or (3 if opts.quick else 100)
     return np.random.default_rng(opts.seed).uniform(1000.0, 3000.0, size=n)
 
@@ -493,7 +494,7 @@ def _mc_assemble(cases: list[Case], report: CampaignReport, opts: StudyOptions
                "admm_mean_time_s": float(np.mean([r["admm_time_s"] for r in rows])) if rows
                else None,
                "failures": _failures(cases, report)}
-    fig = figures.monte_carlo(rows, f"NLP (SLSQP) against ADMM, {len(rows)} battery sizes")
+    fig = figures.monte_carlo(rows, f"NLP (IPOPT) against ADMM, {len(rows)} battery sizes")
     return rows, summary, fig
 
 
