@@ -130,6 +130,8 @@ def test_simulate_writes_the_time_series(tmp_path: Path,
     assert cli.main(["simulate", "--delta", "300", "-o", str(as_json)]) == 0
     doc = json.loads(as_json.read_text(encoding="utf-8"))
     assert doc["summary"]["strategy"] == "admm" and len(doc["steps"]) == 12
+    # The kernel is loaded before the first step, apart from the steps' solve times.
+    assert doc["summary"]["solver_load_s"] > 0.0
     fuel = float(printed.split("fuel burnt:")[1].split("kg")[0])
     assert fuel > 0
     assert cli.main(["simulate", "-o", str(tmp_path / "x.txt"), "--delta", "600"]) == 2

@@ -190,7 +190,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     print(f"fuel burnt: {s['fuel_burnt_kg']:.3f} kg ({scenario.name}, {scenario.architecture}, "
           f"{args.strategy}, delta = {scenario.sample_interval_s:g} s); final energy "
           f"{s['final_energy_mj']:.3f} MJ per system; smallest energy margin "
-          f"{s['min_energy_margin_mj']:.3g} MJ; {s['fallbacks']} fallbacks")
+          f"{s['min_energy_margin_mj']:.3g} MJ; {s['fallbacks']} fallbacks; solver loaded in "
+          f"{s['solver_load_s']:.3f} s before the first step")
     return EXIT_OK
 
 

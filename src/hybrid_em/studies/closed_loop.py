@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -68,6 +69,9 @@ class ClosedLoopResult:
     extra: dict[str, Any] = field(default_factory=dict)
     lowest_energy_mj: float = float("nan")
     """The lowest true battery energy of the flight (MJ per system)."""
+    solver_load_s: float = 0.0
+    """Loading the strategy's solver before the first step (``load_solver``): outside every
+    step's ``solve_time_s``."""
 
     def records(self) -> list[dict[str, Any]]:
         return [asdict(s) for s in self.steps]
@@ -93,6 +97,7 @@ class ClosedLoopResult:
             "solver_iterations_total": int(sum(iters)), "solver_iterations_max": int(max(iters)),
             "solve_time_total_s": float(sum(times)), "solve_time_max_s": float(max(times)),
             "fallbacks": int(sum(s.fallback for s in self.steps)),
+            "solver_load_s": self.solver_load_s,
         }
 
     def write_json(self, path: str | Path) -> None:
@@ -129,6 +134,29 @@ def make_planner(mission: Mission, strategy: str, settings: MpcSettings | None =
     raise ValueError(f"strategy={strategy!r}: must be one of {list(STRATEGIES)}")
 
 
+def load_solver(strategy: str, settings: MpcSettings | None = None) -> float:
+    """Load what the strategy's MPC steps need, before any of them is timed; returns the seconds.
+
+    ADMM (``admm``, ``constant_mass``): the kernel's cached specialisations
+    (``compile_kernel``); then, for the MPC strategies, two steps of the same MPC on a 6-step
+    mission (CVXPY and Clarabel for ``oracle``; the warm start and its certificate for ADMM).
+    Without this the first step's ``solve_time_s`` would include the load (~0.1 s for the
+    kernel, ~1 s for CVXPY).
+    """
+    t0 = time.perf_counter()
+    if strategy in ("admm", "constant_mass"):
+        from ..solvers.admm import compile_kernel
+        compile_kernel()
+    if strategy in ("admm", "oracle", "constant_mass"):
+        small = Mission(Scenario(sample_interval_s=600.0))
+        planner = make_planner(small, strategy, settings)
+        p = small.program
+        _, plan, _, _ = planner(0, p.initial_mass_kg, p.initial_energy_mj)
+        if plan.horizon == p.horizon:
+            planner(1, float(plan.mass_kg[1]), float(plan.energy_mj[0]))
+    return time.perf_counter() - t0
+
+
 def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None = None,
         plant: Plant | None = None) -> ClosedLoopResult:
     """Fly the mission in closed loop: measure, plan, apply the first setpoint, repeat."""
@@ -136,6 +164,7 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
     plant = plant or PredictionModelPlant(mission)
     state = plant.reset()
     planner = make_planner(mission, strategy, settings)
+    load_s = load_solver(strategy, settings)
     records: list[StepRecord] = []
     energies = [plant.true_state.energy_mj]
     flown: list[FlownStep] = []
@@ -162,4 +191,5 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
     margins = flight_margins(mission, energies, flown)
     return ClosedLoopResult(scenario, strategy, records, plant.true_state, fuel,
                             margins.min_energy_margin_mj, margins.min_power_margin_mw,
-                            float(shortfall), lowest_energy_mj=float(min(energies)))
+                            float(shortfall), lowest_energy_mj=float(min(energies)),
+                            solver_load_s=load_s)
