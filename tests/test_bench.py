@@ -20,7 +20,7 @@ def test_quick_bench_writes_the_figures(tmp_path: Path,
     out = tmp_path / "sub" / "bench.json"
     assert cli.main(["bench", "--quick", "--json", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "CVXPY+Clarabel" in printed and "warm MPC" in printed
+    assert "CVXPY+Clarabel" in printed and "ECOS" in printed and "warm MPC" in printed
     doc = json.loads(out.read_text(encoding="utf-8"))
     assert doc["format"] == bench.BENCH_FORMAT
     assert set(doc) == {"format", "config", "platform", "compile_time_s", "instances",
@@ -29,20 +29,32 @@ def test_quick_bench_writes_the_figures(tmp_path: Path,
     assert {(d["architecture"], d["n"]) for d in doc["instances"]} == {("parallel", 60),
                                                                        ("series", 60)}
     for d in doc["instances"]:
-        assert set(d["solvers"]) == {"admm", "oracle", "nlp"}
+        assert set(d["solvers"]) == {"admm", "oracle", "ecos", "nlp"}
         for name, s in d["solvers"].items():
             assert math.isfinite(s["fuel_rel_error"]), (name, s)
             assert s["max_violation"] is not None and s["time_s"]["median"] is not None
         assert set(d["solvers"]["admm"]) >= {"iterations", "time_per_iteration_s",
                                              "duality_gap_rel", "lower_bound_kg"}
-        assert d["solvers"]["oracle"]["backend_time_s"]["median"] is not None
+        own = {key: d["solvers"][key]["backend_time_s"]["median"] for key in ("oracle", "ecos")}
+        assert None not in own.values()
+        # The peer is the faster interior-point solver, by its own time.
+        assert d["peer"]["name"] == ("clarabel" if own["oracle"] <= own["ecos"] else "ecos")
+        assert d["peer"]["time_s"] == min(own.values())
+        assert d["peer"]["admm_speedup"] == pytest.approx(
+            min(own.values()) / d["solvers"]["admm"]["time_s"]["median"])
     assert set(doc["exponents"]) == {"parallel", "series"}  # one size: no slope to fit
     assert {(m["architecture"], m["delta_s"]) for m in doc["mpc"]} == {
         (a, d) for a in ("parallel", "series") for d in (60.0, 10.0)}
     for m in doc["mpc"]:
         assert m["steps_flown"] == 5 and len(m["steps"]) == 5
         assert m["first_step"]["admm_time_s"] is not None
-        assert set(m["warm"]) >= {"admm_time_s", "clarabel_time_s", "admm_over_clarabel_mean"}
+        assert set(m["warm"]) >= {"admm_time_s", "clarabel_time_s", "admm_over_clarabel_mean",
+                                  "ecos_time_s", "admm_over_ecos_mean", "admm_over_peer_mean"}
+        w = m["warm"]
+        if w["steps"]:
+            assert w["admm_over_peer_mean"] == pytest.approx(
+                max(w["admm_over_clarabel_mean"], w["admm_over_ecos_mean"]))
+        assert all(s["ecos_status"] and s["ecos_time_s"] for s in m["steps"])
         assert set(m["warm"]["admm_time_s"]) == {"mean", "median", "max"}
         assert set(m["warm"]) >= {"certified_at_start", "mpc_step_time_s",
                                   "skipped_below_floor"}

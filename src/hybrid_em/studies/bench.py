@@ -1,4 +1,4 @@
-"""``hybrid-em bench``: ADMM and the interior-point oracle timed on the same instances, one run.
+"""``hybrid-em bench``: ADMM and two interior-point solvers timed on the same instances, one run.
 
 Instances: the reference mission on N steps (delta = mission duration / N: N = 60, 360, 3600 is
 delta = 60, 10, 1 s), in each architecture. Per instance, R repeats (at most ``repeat_large`` at
@@ -9,29 +9,34 @@ machine hits all of them alike:
   duality gap ``duality_gap_kg / fuel_kg`` (null while the solver reports no bound);
 - the oracle (``solve_oracle``, CVXPY + Clarabel): Clarabel's own time (``backend_time_s``) and
   the whole call (CVXPY's model build and compilation included, as an MPC step pays them);
-- the NLP (``solve_nlp`` on the program, SLSQP) at N <= NLP_MAX_N only.
+- ECOS through the same CVXPY program (``solve_oracle(program, "ECOS")``), timed alike;
+  ``peer`` names the faster of Clarabel and ECOS (median of their own times) and ADMM's
+  speed-up over it;
+- the NLP (``solve_nlp`` on the program, IPOPT through CasADi, its whole call: building the
+  expressions and IPOPT's set-up included) at N <= NLP_MAX_N only.
 
 Every time is a result's ``solve_time_s`` (from the program in memory to the plan, before the
-common re-simulation) or, for Clarabel's own, ``backend_time_s``; the ADMM kernel is compiled and
-CVXPY warmed up before any of them. Accuracy: each solver's fuel relative to a tight oracle solve
+common re-simulation) or, for Clarabel's and ECOS's own, ``backend_time_s``; the ADMM kernel is
+loaded (``compile_time_s``), CVXPY with both backends and CasADi's IPOPT warmed up before any of
+them. Accuracy: each solver's fuel relative to a tight oracle solve
 (Clarabel tolerances TIGHT; the default solve when the tight one does not end optimal), and the
 worst bound violation of its plan re-simulated through the program. Scaling: least-squares
 slopes of log(median time) on log(N), per architecture.
 
 Warm MPC: the shrinking-horizon closed loop (``ShrinkingHorizonMPC``: ADMM warm-started from the
 previous step's shifted state) flown on the prediction-model plant seen through seeded Gaussian
-sensor noise on mass and energy (``plant.MeasuredPlant``), so that the shifted plan is not
-already optimal. The controller flies the loop alone, as deployed; Clarabel then solves every
-step's program, the same measured state (interleaved in the loop, CVXPY's model build between
-two MPC steps left the caches cold for ADMM's next solve, ~1.4x its step time). The first
-(cold) step is reported apart; the warm statistics use the later steps where both returned a
-usable plan and the controller had a state to start from (a failed ADMM solve leaves none:
-the step after it is a cold restart, reported apart too; a trivial one leaves its plan). Late
-in a flight that ends at E_low the noise puts the measured energy below it now and then: no
-plan can keep E_1 above E_low from there, both solvers say so, and the controller idles the
-battery (counted as ``skipped_below_floor``). ADMM's time is its ``solve_time_s``, Clarabel's
-its own; beside them the whole MPC step (``MpcDecision.wall_time_s``: program, solve, output
-guard and setpoint).
+sensor noise on mass and energy (``plant.MeasuredPlant``), so that the shifted plan is not already
+optimal. The controller flies the loop alone, as deployed; Clarabel then solves every step's
+program, the same measured state, and so does ECOS (interleaved in the loop, CVXPY's model build
+between two MPC steps left the caches cold for ADMM's next solve, ~1.4x its step time). The first
+(cold) step is reported apart; the warm statistics use the later steps where both returned a usable
+plan and the controller had a state to start from (a failed ADMM solve leaves none: the step after
+it is a cold restart, reported apart too; a trivial one leaves its plan). Late in a flight that
+ends at E_low the noise puts the measured energy below it now and then: no plan can keep E_1 above
+E_low from there, both solvers say so, and the controller idles the battery (counted as
+``skipped_below_floor``). ADMM's time is its ``solve_time_s``, Clarabel's and ECOS's their own
+(``admm_over_peer_mean``: ADMM's mean over the smaller of theirs); beside them the whole MPC step
+(``MpcDecision.wall_time_s``: program, solve, output guard and setpoint).
 
 Figures to compare, never assertions.
 """
@@ -55,10 +60,11 @@ from ..plant import MeasuredPlant, PredictionModelPlant, SensorNoise
 from ..problem_format import finite_or_none
 from ..program import HorizonProgram
 from ..result import SolveResult, SolverStatus
-from ..solvers.admm import compile_kernel, solve_admm
+from ..solvers.admm import solve_admm
 from ..solvers.admm_kernel import linear_maps
-from ..solvers.nlp import solve_nlp
+from ..solvers.nlp import load_nlp, solve_nlp
 from ..solvers.oracle import solve_oracle
+from .closed_loop import load_solver
 
 BENCH_FORMAT = "hybrid-em/bench-v1"
 SIZES = (60, 360, 3600)
@@ -72,7 +78,17 @@ QUICK: dict[str, Any] = {"sizes": (60,), "repeat": 1, "mpc_steps": 5}
 """What ``--quick`` sets unless given explicitly: a smoke run of a few seconds."""
 
 Solver = Callable[[HorizonProgram], SolveResult]
-SOLVERS: dict[str, Solver] = {"admm": solve_admm, "oracle": solve_oracle, "nlp": solve_nlp}
+
+
+def solve_ecos(program: HorizonProgram) -> SolveResult:
+    """The oracle's CVXPY program solved by ECOS at its default tolerances."""
+    return solve_oracle(program, "ECOS")
+
+
+SOLVERS: dict[str, Solver] = {"admm": solve_admm, "oracle": solve_oracle, "ecos": solve_ecos,
+                              "nlp": solve_nlp}
+PEERS = {"oracle": "clarabel", "ecos": "ecos"}
+"""The interior-point solvers ADMM is compared with: result key -> name in the tables."""
 
 
 class BenchError(ValueError):
@@ -198,7 +214,7 @@ def _solver_entry(program: HorizonProgram, runs: list[SolveResult],
 def bench_instance(program: HorizonProgram, repeats: int, nlp: bool) -> dict[str, Any]:
     """Every solver on one program, ``repeats`` times, against the tight reference."""
     ref, kind = _reference(program)
-    names = ["admm", "oracle"] + (["nlp"] if nlp else [])
+    names = ["admm", "oracle", "ecos"] + (["nlp"] if nlp else [])
     runs: dict[str, list[SolveResult]] = {name: [] for name in names}
     for _ in range(repeats):
         for name in names:
@@ -215,18 +231,31 @@ def bench_instance(program: HorizonProgram, repeats: int, nlp: bool) -> dict[str
         linear_maps=linear_maps(program),
         lower_bound_kg=finite_or_none(admm[-1].lower_bound_kg),
         duality_gap_rel=_ratio(admm[-1].duality_gap_kg, admm[-1].fuel_kg))
-    solvers["oracle"]["backend_time_s"] = _spread([r.backend_time_s for r in runs["oracle"]])
+    for key in PEERS:
+        solvers[key]["backend_time_s"] = _spread([r.backend_time_s for r in runs[key]])
     return {"architecture": program.architecture, "n": program.horizon,
             "delta_s": program.sample_interval_s, "repeats": repeats,
             "reference": {"kind": kind, "status": ref.status.label,
                           "fuel_kg": finite_or_none(ref.fuel_kg),
                           "settings": TIGHT if kind == "tight" else {}},
-            "solvers": solvers}
+            "solvers": solvers, "peer": _peer(solvers)}
+
+
+def _peer(solvers: dict[str, Any]) -> dict[str, Any]:
+    """The faster interior-point solver (median of its own times) and ADMM's speed-up."""
+    times = {key: solvers[key]["backend_time_s"]["median"] for key in PEERS}
+    known = {k: t for k, t in times.items() if t is not None}
+    if not known:
+        return {"name": None, "time_s": None, "admm_speedup": None}
+    key = min(known, key=known.__getitem__)
+    admm = solvers["admm"]["time_s"]["median"]
+    return {"name": PEERS[key], "time_s": known[key],
+            "admm_speedup": _ratio(known[key], admm) if admm else None}
 
 
 EXPONENTS = {"admm_time_per_iteration": ("admm", "time_per_iteration_s"),
              "admm_time": ("admm", "time_s"), "clarabel_time": ("oracle", "backend_time_s"),
-             "cvxpy_clarabel_time": ("oracle", "time_s")}
+             "cvxpy_clarabel_time": ("oracle", "time_s"), "ecos_time": ("ecos", "backend_time_s")}
 
 
 def exponents(instances: Sequence[dict[str, Any]]) -> dict[str, dict[str, float | None]]:
@@ -249,8 +278,13 @@ def _compare(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         return [math.nan if s[key] is None else float(s[key]) for s in rows]
 
     admm, clarabel = _moments(col("admm_time_s")), _moments(col("clarabel_time_s"))
-    ratio = admm["mean"] / clarabel["mean"] if admm["mean"] is not None and clarabel["mean"] \
-        else None
+    ecos = _moments(col("ecos_time_s"))
+
+    def over(peer: dict[str, float | None]) -> float | None:
+        return admm["mean"] / peer["mean"] if admm["mean"] is not None and peer["mean"] \
+            else None
+
+    peers = [t["mean"] for t in (clarabel, ecos) if t["mean"]]
     return {"steps": len(rows), "trivial": sum(s["admm_status"] == "trivial" for s in rows),
             "certified_at_start": sum(s["admm_status"] == "optimal"
                                       and s["admm_iterations"] == 0 for s in rows),
@@ -258,7 +292,13 @@ def _compare(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "mpc_step_time_s": _moments(col("mpc_step_time_s")),
             "clarabel_time_s": clarabel,
             "cvxpy_clarabel_time_s": _moments(col("cvxpy_clarabel_time_s")),
-            "admm_over_clarabel_mean": ratio}
+            "ecos_time_s": ecos,
+            "admm_over_clarabel_mean": over(clarabel), "admm_over_ecos_mean": over(ecos),
+            "admm_over_peer_mean": over({"mean": min(peers)}) if peers else None}
+
+
+def _peers_on(program: HorizonProgram) -> tuple[SolveResult, SolveResult]:
+    return solve_oracle(program), solve_ecos(program)
 
 
 def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[str, Any]:
@@ -274,13 +314,13 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
     # flight. Inside the loop, CVXPY's model build between two MPC steps had left the caches
     # cold for the next ADMM solve (its step times ~1.4x their values in a loop without it).
     # (``mpc_interleaved``: as the bench did before, Clarabel right after each step.)
-    flown: list[tuple[int, float, float, bool, Any, SolveResult | None]] = []
+    flown: list[tuple[int, float, float, bool, Any, tuple[SolveResult, SolveResult] | None]] = []
     while not state.final and (config.mpc_steps is None or len(flown) < config.mpc_steps):
         # The controller warm-starts from its last ADMM state; a failed solve
         # leaves none, so the next step starts cold (a restart).
         warm_started = mpc.has_warm_state
         decision = mpc.step(state.step, state.mass_kg, state.energy_mj)
-        inside = solve_oracle(mission.program_at(state.step, state.mass_kg, state.energy_mj)) \
+        inside = _peers_on(mission.program_at(state.step, state.mass_kg, state.energy_mj)) \
             if config.mpc_interleaved else None
         flown.append((state.step, state.mass_kg, state.energy_mj, warm_started, decision,
                       inside))
@@ -288,7 +328,7 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
     steps: list[dict[str, Any]] = []
     for k, mass_kg, energy_mj, warm_started, decision, inside in flown:
         admm = decision.primary
-        oracle = inside or solve_oracle(mission.program_at(k, mass_kg, energy_mj))
+        oracle, ecos = inside or _peers_on(mission.program_at(k, mass_kg, energy_mj))
         steps.append({"step": k, "horizon": mission.n_steps - k, "warm_started": warm_started,
                       "admm_status": admm.status.label, "admm_time_s": admm.solve_time_s,
                       "mpc_step_time_s": decision.wall_time_s,
@@ -297,6 +337,8 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
                       "oracle_status": oracle.status.label,
                       "clarabel_time_s": finite_or_none(oracle.backend_time_s),
                       "cvxpy_clarabel_time_s": oracle.solve_time_s,
+                      "ecos_status": ecos.status.label,
+                      "ecos_time_s": finite_or_none(ecos.backend_time_s),
                       "fuel_rel_diff": _rel(admm.fuel_kg, oracle.fuel_kg),
                       "compared": admm.success and oracle.success})
     later = [s for s in steps[1:] if s["compared"]]
@@ -313,7 +355,7 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
                   "seed": config.seed},
         "first_step": {k: first.get(k) for k in ("admm_status", "admm_time_s",
                                                  "admm_iterations", "clarabel_time_s",
-                                                 "cvxpy_clarabel_time_s")},
+                                                 "cvxpy_clarabel_time_s", "ecos_time_s")},
         "warm": {**_compare(warm), "skipped": max(len(steps) - 1 - len(later), 0),
                  # A measured energy below E_low (the noise, near the floor) leaves no
                  # feasible program: both solvers refuse it and the MPC idles the battery.
@@ -330,14 +372,18 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
 
 
 def _platform() -> dict[str, Any]:
+    import casadi
     import clarabel
     import cvxpy
+    import ecos
     import numba
 
     return {"python": platform.python_version(), "system": platform.platform(),
             "cpus": os.cpu_count(), "numpy": np.__version__,
             "cvxpy": getattr(cvxpy, "__version__", None),
             "clarabel": getattr(clarabel, "__version__", None),
+            "ecos": getattr(ecos, "__version__", None),
+            "casadi": getattr(casadi, "__version__", None),
             "numba": getattr(numba, "__version__", None),
             "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS")}
 
@@ -348,8 +394,13 @@ def run_bench(config: BenchConfig,
     duration = _duration_s(config.params)
     programs = [_program(config.params, arch, n, duration)
                 for arch in config.architectures for n in config.sizes]
-    compile_s = compile_kernel()
-    solve_oracle(Mission(load_scenario(config.params, sample_interval_s=600.0)).program)
+    # The kernel and the MPC step's paths (warm start, certificate) loaded before any clock.
+    compile_s = load_solver("admm")
+    small = Mission(load_scenario(config.params, sample_interval_s=600.0)).program
+    solve_oracle(small)
+    solve_ecos(small)
+    if config.nlp:
+        load_nlp()
     instances = []
     for program in programs:
         n = program.horizon
@@ -392,6 +443,12 @@ def _speedup(ratio: float | None) -> str:
     return "-" if not ratio else f"{1.0 / ratio:.0f}x"
 
 
+def _vs_peer(peer: dict[str, Any] | None) -> str:
+    if not peer or peer.get("admm_speedup") is None:
+        return "-"
+    return f"{peer['admm_speedup']:.1f}x {peer['name']}"
+
+
 def _e(x: float | None, fmt: str = ".1e") -> str:
     return "-" if x is None else format(x, fmt)
 
@@ -400,8 +457,11 @@ def format_table(doc: dict[str, Any]) -> str:
     """The benchmark document as text tables."""
     lines = [f"solve times in ms, median (min-max) over the repeats; ADMM kernel compiled in "
              f"{doc['compile_time_s']:.2f} s before any timing",
+             "Clarabel and ECOS: their own solve times; vs peer: the faster one's median over "
+             "ADMM's; NLP: IPOPT through CasADi, the whole call",
              f"{'arch':<9}{'N':>5}  {'ADMM':<20}{'iters':>6}{'us/iter':>9}{'ns/step':>8}  "
-             f"{'Clarabel':<20}{'CVXPY+Clarabel':<20}{'NLP':<18}{'reps':>4}"]
+             f"{'Clarabel':<20}{'ECOS':<20}{'vs peer':<15}{'CVXPY+Clarabel':<20}{'NLP':<18}"
+             f"{'reps':>4}"]
     for d in doc["instances"]:
         s = d["solvers"]
         a, o = s["admm"], s["oracle"]
@@ -411,29 +471,36 @@ def format_table(doc: dict[str, Any]) -> str:
             f"{d['architecture']:<9}{d['n']:>5}  {_ms_spread(a['time_s']):<20}"
             f"{a['iterations']:>6}{'-' if per is None else f'{1e6 * per:.1f}':>9}"
             f"{per_step:>8}  "
-            f"{_ms_spread(o['backend_time_s']):<20}{_ms_spread(o['time_s']):<20}"
+            f"{_ms_spread(o['backend_time_s']):<20}"
+            f"{_ms_spread(s['ecos']['backend_time_s']) if 'ecos' in s else '-':<20}"
+            f"{_vs_peer(d.get('peer')):<15}{_ms_spread(o['time_s']):<20}"
             f"{_ms_spread(s['nlp']['time_s']) if 'nlp' in s else '-':<18}{d['repeats']:>4}")
     lines += ["", "fuel error relative to the reference solve, ADMM's relative duality gap, "
                   "energy-bound violation after re-simulation (MJ)",
               f"{'arch':<9}{'N':>5}  {'ref':<8}{'fuel kg':>10}  {'err ADMM':>9}{'Clarabel':>9}"
-              f"{'NLP':>9}  {'gap ADMM':>9}  {'viol ADMM':>9}{'Clarabel':>9}{'NLP':>9}"]
+              f"{'ECOS':>9}{'NLP':>9}  {'gap ADMM':>9}  {'viol ADMM':>9}{'Clarabel':>9}"
+              f"{'ECOS':>9}{'NLP':>9}"]
     for d in doc["instances"]:
         s = d["solvers"]
-        nlp = s.get("nlp", {})
+        nlp, ecos = s.get("nlp", {}), s.get("ecos", {})
         ref = d["reference"]["fuel_kg"]
         lines.append(
             f"{d['architecture']:<9}{d['n']:>5}  {d['reference']['kind']:<8}"
             f"{_e(ref, '.3f'):>10}  {_e(s['admm']['fuel_rel_error'], '+.1e'):>9}"
             f"{_e(s['oracle']['fuel_rel_error'], '+.1e'):>9}"
+            f"{_e(ecos.get('fuel_rel_error'), '+.1e'):>9}"
             f"{_e(nlp.get('fuel_rel_error'), '+.1e'):>9}  "
             f"{_e(s['admm']['duality_gap_rel']):>9}  {_e(s['admm']['max_violation']):>9}"
-            f"{_e(s['oracle']['max_violation']):>9}{_e(nlp.get('max_violation')):>9}")
+            f"{_e(s['oracle']['max_violation']):>9}{_e(ecos.get('max_violation')):>9}"
+            f"{_e(nlp.get('max_violation')):>9}")
     lines += ["", "fitted exponents: slope of log(median time) on log(N)",
-              f"{'arch':<9}{'ADMM/iter':>10}{'ADMM':>8}{'Clarabel':>10}{'CVXPY+Clarabel':>16}"]
+              f"{'arch':<9}{'ADMM/iter':>10}{'ADMM':>8}{'Clarabel':>10}{'CVXPY+Clarabel':>16}"
+              f"{'ECOS':>8}"]
     for arch, ex in doc["exponents"].items():
         lines.append(f"{arch:<9}{_e(ex['admm_time_per_iteration'], '.2f'):>10}"
                      f"{_e(ex['admm_time'], '.2f'):>8}{_e(ex['clarabel_time'], '.2f'):>10}"
-                     f"{_e(ex['cvxpy_clarabel_time'], '.2f'):>16}")
+                     f"{_e(ex['cvxpy_clarabel_time'], '.2f'):>16}"
+                     f"{_e(ex.get('ecos_time'), '.2f'):>8}")
     if doc["mpc"]:
         noise = doc["mpc"][0]["noise"]
         lines += ["", f"warm MPC closed loop (sensor noise {noise['mass_std_kg']:g} kg, "
@@ -443,12 +510,13 @@ def format_table(doc: dict[str, Any]) -> str:
                       + "): ms per step, mean / median / max over the warm-started steps;",
                   "triv: of them, ADMM's trivial shortcut; cold: later steps without a state "
                   "to start from; ratio: of the means (ADMM / Clarabel), also without triv",
-                  "at 0: certified at the warm start, before any iteration; speed-up: "
-                  "Clarabel's mean over ADMM's; all-in: the whole MPC step (program, solve, "
-                  "guard, setpoint), mean",
+                  "at 0: certified at the warm start, before any iteration; speed-up: the "
+                  "faster peer's mean (Clarabel or ECOS) over ADMM's; all-in: the whole MPC "
+                  "step (program, solve, guard, setpoint), mean",
                   f"{'arch':<9}{'delta':>6}{'warm':>5}{'triv':>5}{'at 0':>5}{'cold':>5}  "
-                  f"{'ADMM warm':<20}{'iters':>6}  {'Clarabel':<20}{'ratio':>6}{'w/o triv':>9}"
-                  f"{'speed-up':>9}{'all-in':>8}  first step ADMM / Clarabel"]
+                  f"{'ADMM warm':<20}{'iters':>6}  {'Clarabel':<20}{'ECOS':<20}{'ratio':>6}"
+                  f"{'w/o triv':>9}{'speed-up':>9}{'all-in':>8}  "
+                  "first step ADMM / Clarabel / ECOS"]
         for m in doc["mpc"]:
             w, f = m["warm"], m["first_step"]
             iters = w["admm_iterations"]["mean"]
@@ -458,9 +526,11 @@ def format_table(doc: dict[str, Any]) -> str:
                 f"{m['architecture']:<9}{m['delta_s']:>6g}{w['steps']:>5}{w['trivial']:>5}"
                 f"{w['certified_at_start']:>5}{m['restarts']['steps']:>5}  "
                 f"{_trio(w['admm_time_s']):<20}{'-' if iters is None else f'{iters:.0f}':>6}  "
-                f"{_trio(w['clarabel_time_s']):<20}{_e(w['admm_over_clarabel_mean'], '.2f'):>6}"
+                f"{_trio(w['clarabel_time_s']):<20}{_trio(w['ecos_time_s']):<20}"
+                f"{_e(w['admm_over_clarabel_mean'], '.2f'):>6}"
                 f"{_e(m['warm_nontrivial']['admm_over_clarabel_mean'], '.2f'):>9}"
-                f"{_speedup(w['admm_over_clarabel_mean']):>9}"
+                f"{_speedup(w['admm_over_peer_mean']):>9}"
                 f"{_ms(w['mpc_step_time_s']['mean']):>8}  "
-                f"{_ms(f.get('admm_time_s'))} / {_ms(f.get('clarabel_time_s'))}{skipped}")
+                f"{_ms(f.get('admm_time_s'))} / {_ms(f.get('clarabel_time_s'))} / "
+                f"{_ms(f.get('ecos_time_s'))}{skipped}")
     return "\n".join(lines)
