@@ -130,6 +130,8 @@ def test_simulate_writes_the_time_series(tmp_path: Path,
     assert cli.main(["simulate", "--delta", "300", "-o", str(as_json)]) == 0
     doc = json.loads(as_json.read_text(encoding="utf-8"))
     assert doc["summary"]["strategy"] == "admm" and len(doc["steps"]) == 12
+    # The kernel is loaded before the first step, apart from the steps' solve times.
+    assert doc["summary"]["solver_load_s"] > 0.0
     fuel = float(printed.split("fuel burnt:")[1].split("kg")[0])
     assert fuel > 0
     assert cli.main(["simulate", "-o", str(tmp_path / "x.txt"), "--delta", "600"]) == 2
@@ -151,7 +153,7 @@ def test_solve_nlp_from_problem_json(problem_file: Path, parallel_doc: dict[str,
                                      capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["solve", "--solver", "nlp", str(problem_file)]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert doc["solver"] == "nlp-slsqp" and doc["status"] == "optimal"
+    assert doc["solver"] == "nlp-ipopt" and doc["status"] == "optimal"
     assert "eq. (26)" in doc["message"]
     oracle = solve_oracle(program_from_json(parallel_doc))
     assert doc["fuel_kg"] == pytest.approx(oracle.fuel_kg, rel=1e-6)

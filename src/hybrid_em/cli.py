@@ -201,7 +201,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     print(f"fuel burnt: {s['fuel_burnt_kg']:.3f} kg ({scenario.name}, {scenario.architecture}, "
           f"{args.strategy}, delta = {scenario.sample_interval_s:g} s); final energy "
           f"{s['final_energy_mj']:.3f} MJ per system; smallest energy margin "
-          f"{s['min_energy_margin_mj']:.3g} MJ; {s['fallbacks']} fallbacks")
+          f"{s['min_energy_margin_mj']:.3g} MJ; {s['fallbacks']} fallbacks; solver loaded in "
+          f"{s['solver_load_s']:.3f} s before the first step")
     return EXIT_OK
 
 
@@ -363,7 +364,7 @@ def build_parser() -> argparse.ArgumentParser:
     solve = sub.add_parser("solve", help="solve a problem-v1 JSON; result-v1 JSON on stdout",
                            description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     solve.add_argument("--solver", choices=SOLVERS, default="admm",
-                       help="admm (default), oracle (CVXPY + Clarabel) or nlp (SLSQP on the "
+                       help="admm (default), oracle (CVXPY + Clarabel) or nlp (IPOPT on the "
                             "nonconvex (m, P) form)")
     solve.add_argument("problem", metavar="PROBLEM.json", help="problem file, '-' for stdin")
     solve.add_argument("--max-horizon", type=_positive_int, default=MAX_HORIZON, metavar="N",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -72,6 +73,9 @@ class ClosedLoopResult:
     """The lowest true battery energy of the flight (MJ per system)."""
     revisions: tuple[RevisionRecord, ...] = ()
     """The amendments of the flight plan in flight, accepted or refused, in order."""
+    solver_load_s: float = 0.0
+    """Loading the strategy's solver before the first step (``load_solver``): outside every
+    step's ``solve_time_s``."""
 
     def records(self) -> list[dict[str, Any]]:
         return [asdict(s) for s in self.steps]
@@ -97,6 +101,7 @@ class ClosedLoopResult:
             "solver_iterations_total": int(sum(iters)), "solver_iterations_max": int(max(iters)),
             "solve_time_total_s": float(sum(times)), "solve_time_max_s": float(max(times)),
             "fallbacks": int(sum(s.fallback for s in self.steps)),
+            "solver_load_s": self.solver_load_s,
             "plan_id": self.scenario.flight_plan.plan_id,
             "plan_revision": self.scenario.flight_plan.revision,
             "mission_length_s": self.scenario.flight_plan.duration_s,
@@ -150,6 +155,29 @@ def make_planner(mission: Mission, strategy: str,
     return StepPlanner(mission, strategy, settings)
 
 
+def load_solver(strategy: str, settings: MpcSettings | None = None) -> float:
+    """Load what the strategy's MPC steps need, before any of them is timed; returns the seconds.
+
+    ADMM (``admm``, ``constant_mass``): the kernel's cached specialisations
+    (``compile_kernel``); then, for the MPC strategies, two steps of the same MPC on a 6-step
+    mission (CVXPY and Clarabel for ``oracle``; the warm start and its certificate for ADMM).
+    Without this the first step's ``solve_time_s`` would include the load (~0.1 s for the
+    kernel, ~1 s for CVXPY).
+    """
+    t0 = time.perf_counter()
+    if strategy in ("admm", "constant_mass"):
+        from ..solvers.admm import compile_kernel
+        compile_kernel()
+    if strategy in ("admm", "oracle", "constant_mass"):
+        small = Mission(Scenario(sample_interval_s=600.0))
+        planner = make_planner(small, strategy, settings)
+        p = small.program
+        _, plan, _, _ = planner(0, p.initial_mass_kg, p.initial_energy_mj)
+        if plan.horizon == p.horizon:
+            planner(1, float(plan.mass_kg[1]), float(plan.energy_mj[0]))
+    return time.perf_counter() - t0
+
+
 def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None = None,
         plant: Plant | None = None,
         amendments: Sequence[Amendment] = ()) -> ClosedLoopResult:
@@ -163,6 +191,7 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
     planner = make_planner(mission, strategy, settings)
     queue = AmendmentQueue(amendments)
     revisions: list[RevisionRecord] = []
+    load_s = load_solver(strategy, settings)
     records: list[StepRecord] = []
     energies = [plant.true_state.energy_mj]
     flown: list[FlownStep] = []
@@ -196,4 +225,4 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
     return ClosedLoopResult(mission.scenario, strategy, records, plant.true_state, fuel,
                             margins.min_energy_margin_mj, margins.min_power_margin_mw,
                             float(shortfall), lowest_energy_mj=float(min(energies)),
-                            revisions=tuple(revisions))
+                            revisions=tuple(revisions), solver_load_s=load_s)

@@ -1,4 +1,4 @@
-"""Section VI-C's Monte Carlo: the nonconvex NLP (SLSQP) against ADMM on instances whose battery
+"""Section VI-C's Monte Carlo: the nonconvex NLP (IPOPT) against ADMM on instances whose battery
 mass per system is uniform in 1000-3000 kg; the variance of the mean |P_b(NLP) - P_b(ADMM)| is
 the figure the paper gives (9.3e-5 MW^2).
 """
@@ -25,7 +25,8 @@ PAPER_MC_VARIANCE_MW2 = 9.3e-5
 
 
 def monte_carlo_masses(opts: StudyOptions) -> np.ndarray:
-    """The battery masses of the instances: the draws of nlp.monte_carlo_battery_sizes."""
+    """The battery masses of the instances: the draws of
+    nlp_monte_carlo.monte_carlo_battery_sizes."""
     n = opts.instances or (3 if opts.quick else 100)
     return np.random.default_rng(opts.seed).uniform(1000.0, 3000.0, size=n)
 
@@ -74,7 +75,7 @@ def _mc_assemble(cases: list[Case], report: CampaignReport, opts: StudyOptions
                "admm_mean_time_s": float(np.mean([r["admm_time_s"] for r in rows])) if rows
                else None,
                "failures": case_failures(cases, report)}
-    fig = figures.monte_carlo(rows, f"NLP (SLSQP) against ADMM, {len(rows)} battery sizes")
+    fig = figures.monte_carlo(rows, f"NLP (IPOPT) against ADMM, {len(rows)} battery sizes")
     return rows, summary, fig
 
 
