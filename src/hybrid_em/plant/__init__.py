@@ -14,13 +14,14 @@ manager check to fly the same mission (the scenario's fingerprint, the flight's 
 """
 
 from dataclasses import replace
+from typing import Any
 
 from ..mission import Mission
 from .inputs import StepInputs, step_inputs
 from .noise import MeasuredPlant, SensorNoise
 from .point_mass import PointMassPlant
 from .prediction import PredictionModelPlant
-from .settings import PHYSICS, Physics, PlantSettings
+from .settings import PHYSICS, SENSOR_NOISE_FIELDS, Physics, PlantSettings
 from .state import Plant, PlantState
 
 
@@ -30,13 +31,15 @@ def make_plant(mission: Mission, settings: PlantSettings | None = None) -> Plant
     settings = settings or PlantSettings()
     plant: Plant
     if settings.physics == "point_mass":
-        plant = PointMassPlant(mission, replace(settings, mass_noise_std_kg=0.0,
-                                                energy_noise_std_mj=0.0))
+        quiet: dict[str, Any] = dict.fromkeys(SENSOR_NOISE_FIELDS, 0.0)
+        plant = PointMassPlant(mission, replace(settings, **quiet))
     else:
         plant = PredictionModelPlant(mission)
     if settings.noisy:
         plant = MeasuredPlant(plant, SensorNoise(
-            settings.mass_noise_std_kg, settings.energy_noise_std_mj, settings.seed))
+            settings.mass_noise_std_kg, settings.energy_noise_std_mj, settings.seed,
+            settings.fuel_rate_noise_std_kg_s, settings.drive_power_noise_std_mw,
+            settings.battery_power_noise_std_mw))
     return plant
 
 

@@ -24,7 +24,10 @@ thrust demand (descent) is met by drag devices, as the prediction model's floor 
 
 Model mismatch (:class:`hybrid_em.plant.PlantSettings`): the atmosphere (the faithful ISA
 instead of the authors' single cruise density), the thrust's normal component T sin(alpha) in the
-lift balance, and fractional biases on C_D and on the fuel flow. The angle of attack is not
+lift balance, and fractional biases on C_D and on the fuel flow. A power-demand disturbance
+(:class:`PowerDisturbance`, a seeded Ornstein-Uhlenbeck process w(t) held over each sub-step)
+makes the aircraft need P_drv (1 + w): extra drag (gusts, trim, bleed) that the thrust balances,
+the flight path unchanged. The angle of attack is not
 clipped to the aerodynamic range (the paper checks it a posteriori); the time spent outside the
 range is counted in :attr:`PointMassPlant.alpha_excursion_s`. The plant is noise-free; sensor
 noise is :class:`hybrid_em.plant.noise.MeasuredPlant`'s.
@@ -91,6 +94,38 @@ class GuidanceReference:
         return GuidanceSample(v, dv, self._h(tc), gamma, gamma_rate)
 
 
+class PowerDisturbance:
+    """A seeded Ornstein-Uhlenbeck process w on the relative drive power: stationary standard
+    deviation ``std``, correlation time ``time_s``; sampled exactly at each sub-step,
+    w_{j+1} = a w_j + std sqrt(1 - a^2) xi_j with a = exp(-dt / time_s), w_0 drawn from the
+    stationary law. reset() restarts the sequence (the same seed, the same w)."""
+
+    def __init__(self, std: float, time_s: float, seed: int) -> None:
+        self.std = float(std)
+        self.time_s = float(time_s)
+        self.seed = int(seed)
+        self.reset()
+
+    def reset(self) -> None:
+        # Its own stream, so that the sensor noise of the same seed is not correlated with it.
+        self._rng = np.random.default_rng([self.seed, 0x0D15])
+        self.value = float(self.std * self._rng.standard_normal()) if self.std > 0.0 else 0.0
+
+    def draw(self, n: int, dt_s: float) -> list[float]:
+        """The values held over the next ``n`` sub-steps of ``dt_s`` each (zeros when off)."""
+        if self.std == 0.0:
+            return [0.0] * n
+        a = math.exp(-dt_s / self.time_s)
+        kick = self.std * math.sqrt(1.0 - a * a)
+        out = []
+        w = self.value
+        for xi in self._rng.standard_normal(n).tolist():
+            out.append(w)
+            w = a * w + kick * xi
+        self.value = w
+        return out
+
+
 class PointMassPlant(NoiseFree):
     """Flies a mission with the continuous point-mass dynamics (see the module docstring).
 
@@ -104,7 +139,7 @@ class PointMassPlant(NoiseFree):
             raise ValueError(f"plant.physics={settings.physics!r}: PointMassPlant needs "
                              "'point_mass' (use make_plant)")
         if settings.noisy:
-            raise ValueError("plant.mass_noise_std_kg/energy_noise_std_mj: PointMassPlant is "
+            raise ValueError("plant.*_noise_std_*: PointMassPlant is "
                              "noise-free; make_plant adds the sensor noise")
         self.mission = mission
         self.settings = settings
@@ -123,6 +158,8 @@ class PointMassPlant(NoiseFree):
         self._motor_up = float(prog.motor_power_bounds_mw[1])
         self._motor_saturated = False
         """Whether the series drive motor was held at its rating during the current step."""
+        self.disturbance = PowerDisturbance(settings.power_disturbance_std,
+                                            settings.power_disturbance_time_s, settings.seed)
         self.reset()
 
     # ------------------------------------------------------------------ interface
@@ -132,6 +169,7 @@ class PointMassPlant(NoiseFree):
         self.state = PlantState.at_take_off(
             self.mission, float(g0.airspeed_m_s[0]), float(g0.flight_path_angle_rad[0]),
             float(g0.altitude_m[0]))
+        self.disturbance.reset()
         self.alpha_deg = float("nan")
         """Angle of attack at the end of the last step (deg)."""
         self.alpha_excursion_s = 0.0
@@ -166,15 +204,17 @@ class PointMassPlant(NoiseFree):
         err_v, err_g = self.max_tracking_error
         alpha_lo, alpha_up = self.mission.scenario.aircraft.alpha_range_deg
         rhs = self._rhs
+        disturbance = self.disturbance.draw(n_sub, dt)
         for j in range(n_sub):
             r0, r1, r2 = refs[2 * j], refs[2 * j + 1], refs[2 * j + 2]
-            d1, p1 = rhs(x, r0, inputs)
+            w = disturbance[j]
+            d1, p1 = rhs(x, r0, inputs, w)
             xa = tuple(xi + 0.5 * dt * di for xi, di in zip(x, d1, strict=True))
-            d2, p2 = rhs(xa, r1, inputs)
+            d2, p2 = rhs(xa, r1, inputs, w)
             xb = tuple(xi + 0.5 * dt * di for xi, di in zip(x, d2, strict=True))
-            d3, p3 = rhs(xb, r1, inputs)
+            d3, p3 = rhs(xb, r1, inputs, w)
             xc = tuple(xi + dt * di for xi, di in zip(x, d3, strict=True))
-            d4, p4 = rhs(xc, r2, inputs)
+            d4, p4 = rhs(xc, r2, inputs, w)
             x = tuple(xi + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d)
                       for xi, a, b, c, d in zip(x, d1, d2, d3, d4, strict=True))
             for i in range(5):
@@ -253,9 +293,11 @@ class PointMassPlant(NoiseFree):
         return p_gt, motor, p_gen, deficit, shortfall, phi
 
     def _rhs(self, x: tuple[float, ...], ref: tuple[float, float, float, float],
-             inp: StepInputs) -> tuple[tuple[float, float, float, float], tuple[float, ...]]:
+             inp: StepInputs, disturbance: float = 0.0
+             ) -> tuple[tuple[float, float, float, float], tuple[float, ...]]:
         """Closed-loop derivatives (v, gamma, h, m) and the step integrands
-        (P_drv, P_gt, motor, P_gen, shortfall; MW per system) plus alpha (deg)."""
+        (P_drv, P_gt, motor, P_gen, shortfall; MW per system) plus alpha (deg); the drive
+        power needed is scaled by 1 + ``disturbance`` (extra drag the thrust balances)."""
         v, gamma, h, m = x
         v_ref, v_rate, g_ref, g_rate = ref
         s = self.mission.scenario
@@ -285,7 +327,7 @@ class PointMassPlant(NoiseFree):
                 alpha = new
         drag = q_s * drag_scale * (a0 + (a1 + a2 * alpha) * alpha)
         force = tangential + drag                # thrust (or drag devices, < 0) along v, N
-        drive_mw = force * v / (n_sys * W_PER_MW)
+        drive_mw = force * v * (1.0 + disturbance) / (n_sys * W_PER_MW)
         p_gt, motor, p_gen, deficit, shortfall, phi = self._powertrain(drive_mw, inp)
         if deficit > 0.0:
             force -= deficit * n_sys * W_PER_MW / v

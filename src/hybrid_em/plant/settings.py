@@ -41,6 +41,19 @@ class PlantSettings:
     """Standard deviation of the Gaussian noise on the measured mass (and fuel mass), kg."""
     energy_noise_std_mj: float = 0.0
     """Standard deviation of the Gaussian noise on the measured battery energy, MJ per system."""
+    fuel_rate_noise_std_kg_s: float = 0.0
+    """Standard deviation of the Gaussian noise on the reported fuel flow (kg/s per system)."""
+    drive_power_noise_std_mw: float = 0.0
+    """Standard deviation of the Gaussian noise on the reported shaft powers (drive and gas
+    turbine, MW per system)."""
+    battery_power_noise_std_mw: float = 0.0
+    """Standard deviation of the Gaussian noise on the reported battery power (MW per system)."""
+    power_disturbance_std: float = 0.0
+    """Stationary standard deviation of the power-demand disturbance (point mass): the drive
+    power the aircraft needs is P_drv (1 + w(t)), w a seeded Ornstein-Uhlenbeck process
+    (0.03 in the disturbed-flights study; 0: none)."""
+    power_disturbance_time_s: float = 120.0
+    """Correlation time of the power-demand disturbance (s)."""
     seed: int = 0
     """Seed of the sensor noise (numpy default_rng); reset() restarts the sequence. The noise,
     of either physics, is :class:`hybrid_em.plant.noise.MeasuredPlant` (make_plant adds it)."""
@@ -70,9 +83,13 @@ class PlantSettings:
         for key in ("drag_error", "fuel_map_error"):
             if not -1.0 < finite(key, getattr(self, key)) < 1.0:
                 bad(key, getattr(self, key), "must lie in (-1, 1) (a fractional bias)")
-        for key in ("mass_noise_std_kg", "energy_noise_std_mj"):
+        for key in ("mass_noise_std_kg", "energy_noise_std_mj", "fuel_rate_noise_std_kg_s",
+                    "drive_power_noise_std_mw", "battery_power_noise_std_mw",
+                    "power_disturbance_std"):
             if finite(key, getattr(self, key)) < 0.0:
                 bad(key, getattr(self, key), "must be >= 0")
+        if finite("power_disturbance_time_s", self.power_disturbance_time_s) <= 0.0:
+            bad("power_disturbance_time_s", self.power_disturbance_time_s, "must be > 0")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             bad("seed", self.seed, "must be an integer >= 0")
         for key in ("speed_gain_per_s", "path_angle_gain_per_s"):
@@ -84,7 +101,7 @@ class PlantSettings:
                     "not exceed 1 (the inner loop would be under-resolved)")
         if self.physics == "prediction_model":
             defaults = {"atmosphere": None, "thrust_term": False, "drag_error": 0.0,
-                        "fuel_map_error": 0.0}
+                        "fuel_map_error": 0.0, "power_disturbance_std": 0.0}
             for key, default in defaults.items():
                 if getattr(self, key) != default:
                     bad(key, getattr(self, key),
@@ -93,4 +110,10 @@ class PlantSettings:
 
     @property
     def noisy(self) -> bool:
-        return self.mass_noise_std_kg > 0.0 or self.energy_noise_std_mj > 0.0
+        """Whether any sensor is noisy (then make_plant wraps the physics in MeasuredPlant)."""
+        return any(getattr(self, key) > 0.0 for key in SENSOR_NOISE_FIELDS)
+
+
+SENSOR_NOISE_FIELDS = ("mass_noise_std_kg", "energy_noise_std_mj", "fuel_rate_noise_std_kg_s",
+                       "drive_power_noise_std_mw", "battery_power_noise_std_mw")
+"""The PlantSettings fields of the sensor noise, in SensorNoise's order."""
