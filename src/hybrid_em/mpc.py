@@ -8,6 +8,14 @@ carries the demand. Each decision says where its plan came from (:class:`PlanSou
 its statuses stay the solvers' own. A plan that hit the iteration limit or the step's time
 budget is used only when its repaired plan, re-simulated, keeps every bound.
 
+State estimation (``estimator.enabled``, :mod:`hybrid_em.estimation`): each step's measured
+mass and energy and what the plant reports of the step just flown go through a Kalman filter,
+the plan starts from its estimate, the energy kept above E_low is k sigma_E of the estimate
+(besides ``energy_reserve_mj``), and with ``estimator.adapt`` the program's drag and fuel-map
+factors are the filter's. A state below the planning floor (E_low + reserve) is planned, not
+refused: the floor is lowered to that state, so the plan spends no battery energy below it
+(the recovery's least-fuel plan), and only a failing solve leaves the battery idle.
+
 Output guard (:func:`output_problem`): the plan applied must be finite throughout and its first
 step within the program's bounds (battery power, fuel rate); otherwise the safe default (battery
 idle) replaces it, and should that break them too the decision is ``withheld``: nothing may be
@@ -26,9 +34,11 @@ from typing import Any
 
 import numpy as np
 
+from . import battery
+from .estimation import Estimate, EstimatorSettings, ModelBasis, Reported, StateEstimator
 from .mission import Mission
 from .params import ConfigError, from_mapping, load_yaml
-from .program import HorizonProgram, ProgramError
+from .program import HorizonProgram, ProgramBounds, ProgramError
 from .result import PlanSource, SolveResult, SolverStatus
 from .setpoint import Setpoint
 from .solvers.admm import AdmmSettings, AdmmState, solve_admm_with_state
@@ -66,12 +76,36 @@ class MpcSettings:
     reported), else the held plan, else the safe default (the fallback solver is not tried:
     the time is spent). None: no deadline. The oracle planner gets it as Clarabel's
     time_limit, which returns no plan: then the held plan or the safe default."""
+    motor_margin_mw: float = 0.0
+    """Parallel: the motor's bound held this far below the predicted drive power less the gas
+    turbine's minimum (MW): the battery power the propulsor could not use within the step
+    (the drive power falls while P_c is held) is not planned. 0: the program's own bound."""
+    motor_bound_within_step: bool = False
+    """Parallel: the motor's bound at the lower of the predicted drive powers at the start and
+    the end of the step (where the drive power falls within the step, P_c held above the end
+    value would be spent for nothing), less the gas turbine's minimum and the margin."""
+    model_factors: tuple[float, float] = (1.0, 1.0)
+    """The drag and fuel-map factors the programs are built with (:class:`ModelBasis`), unless
+    the estimator adapts them: (1, 1) is the nominal model; a plant's true factors
+    (1 + drag_error, 1 + fuel_map_error) plan with the true model."""
+    estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
+    """State estimation and model adaptation (off by default: plan from the measurement)."""
 
     def __post_init__(self) -> None:
         if self.time_budget_s is not None and not (math.isfinite(self.time_budget_s)
                                                    and self.time_budget_s > 0):
             raise ValueError(f"mpc.time_budget_s={self.time_budget_s!r}: must be a finite "
                              "number > 0 (or null: no deadline)")
+        factors = tuple(float(v) for v in self.model_factors)
+        if len(factors) != 2 or not all(math.isfinite(v) and v > 0 for v in factors):
+            raise ValueError(f"mpc.model_factors={self.model_factors!r}: must be two finite "
+                             "numbers > 0 (drag, fuel map)")
+        object.__setattr__(self, "model_factors", factors)
+        if isinstance(self.estimator, Mapping):
+            object.__setattr__(self, "estimator", EstimatorSettings(**self.estimator))
+        if not (math.isfinite(self.motor_margin_mw) and self.motor_margin_mw >= 0):
+            raise ValueError(f"mpc.motor_margin_mw={self.motor_margin_mw!r}: must be a "
+                             "finite number >= 0")
         if not (math.isfinite(self.energy_reserve_mj) and self.energy_reserve_mj >= 0):
             raise ValueError(f"mpc.energy_reserve_mj={self.energy_reserve_mj!r}: must be a "
                              "finite number >= 0")
@@ -102,6 +136,10 @@ class MpcDecision:
     """Why the output guard replaced the chosen plan by the safe default ('' if it did not)."""
     withheld: bool = False
     """The safe default breaks the guard too: no setpoint may be published for this step."""
+    estimate: Estimate | None = None
+    """The state estimate planned from (None: the measurement, no estimator)."""
+    energy_floor_mj: float = float("nan")
+    """The energy the plan kept above (E_low + reserve, or the state when below it)."""
 
     @property
     def fallback(self) -> bool:
@@ -179,10 +217,31 @@ class ShrinkingHorizonMPC:
         self.mission = mission
         self.settings = settings or MpcSettings()
         check_settings(mission, self.settings)
+        self._basis: ModelBasis | None = None
+        self._estimator: StateEstimator | None = None
         self.reset()
+
+    @property
+    def basis(self) -> ModelBasis:
+        """The mission's programs for any model factors (built on first use)."""
+        if self._basis is None:
+            self._basis = ModelBasis(self.mission)
+        return self._basis
+
+    @property
+    def estimator(self) -> StateEstimator | None:
+        """The state estimator the settings ask for (None: plan from the measurement)."""
+        cfg = self.settings.estimator
+        if not cfg.enabled:
+            return None
+        if self._estimator is None or self._estimator.settings != cfg:
+            self._estimator = StateEstimator(self.mission, cfg, self.basis)
+        return self._estimator
 
     def reset(self) -> None:
         """Forget the last solve and plan (a new flight)."""
+        if self._estimator is not None:
+            self._estimator.reset()
         self._state: AdmmState | None = None
         self._last_plan: SolveResult | None = None
         """The last valid plan (None after an idle one): what is held."""
@@ -198,17 +257,42 @@ class ShrinkingHorizonMPC:
     def n_steps(self) -> int:
         return self.mission.n_steps
 
-    def step(self, k: int, mass_kg: float, energy_mj: float) -> MpcDecision:
-        """Plan from the measured state at step k and return the first setpoint."""
+    def step(self, k: int, mass_kg: float, energy_mj: float,
+             reported: Reported | None = None) -> MpcDecision:
+        """Plan from the measured state at step k and return the first setpoint.
+
+        ``reported``: what the plant reports of step k - 1 (the estimator's prediction; None:
+        not known)."""
         t0 = time.perf_counter()
         if not (math.isfinite(mass_kg) and math.isfinite(energy_mj)):
             raise ValueError(f"measured state (mass_kg={mass_kg}, energy_mj={energy_mj}): "
                              "must be finite")
-        program = self.mission.program_at(k, mass_kg, energy_mj)
-        if self.settings.energy_reserve_mj > 0:
-            lo, up = program.energy_bounds_mj
-            program = dataclasses.replace(
-                program, energy_bounds_mj=(min(lo + self.settings.energy_reserve_mj, up), up))
+        reserve = self.settings.energy_reserve_mj
+        drag, fuel = self.settings.model_factors
+        estimate = None
+        estimator = self.estimator
+        if estimator is not None:
+            estimate = estimator.update(k, mass_kg, energy_mj, reported)
+            mass_kg = estimate.mass_kg
+            energy_mj = min(max(estimate.energy_mj, 0.0),
+                            self.mission.scenario.battery.capacity_mj)
+            reserve += estimator.reserve_mj()
+            if estimator.settings.adapt:
+                drag, fuel = round(estimate.drag_factor, 4), round(estimate.fuel_factor, 4)
+        if (drag, fuel) == (1.0, 1.0):
+            program = self.mission.program_at(k, mass_kg, energy_mj)
+        else:
+            program = self.basis.program_at(k, mass_kg, energy_mj, drag, fuel)
+        lo, up = program.energy_bounds_mj
+        floor = min(lo + reserve, up)
+        if energy_mj < floor:
+            floor = energy_mj  # below the floor: recover, spend nothing below the state
+        if floor != lo:
+            program = _sharing(program, energy_bounds_mj=(floor, up))
+        if (self.settings.motor_margin_mw > 0 or self.settings.motor_bound_within_step) \
+                and program.architecture == "parallel":
+            program = with_motor_margin(program, self.settings.motor_margin_mw,
+                                        self.settings.motor_bound_within_step)
         planned = constant_mass_program(program) if self.settings.solver == "constant_mass" \
             else program
         budget = self.settings.time_budget_s
@@ -241,7 +325,7 @@ class ShrinkingHorizonMPC:
         setpoint = Setpoint.from_result(chosen, k)
         return MpcDecision(k, setpoint, chosen, primary, source=source, fallback_reason=reason,
                            wall_time_s=time.perf_counter() - t0, guard=guard or "",
-                           withheld=withheld)
+                           withheld=withheld, estimate=estimate, energy_floor_mj=floor)
 
     def plan_for(self, k: int) -> SolveResult | None:
         """The last valid plan as seen from step k (its first ``k - step`` steps dropped), or
@@ -335,6 +419,39 @@ class ShrinkingHorizonMPC:
                            traj.battery_power_mw, trajectory=traj)
 
 
+def with_motor_margin(program: HorizonProgram, margin_mw: float,
+                      within_step: bool = False) -> HorizonProgram:
+    """A parallel program whose motor bound is at most the prior drive power (``within_step``:
+    the lower of the step's and the next step's) less the gas turbine's minimum less
+    ``margin_mw`` (never below the lower bound; steps with a fixed battery power keep theirs);
+    the same program otherwise, its caches shared."""
+    b = program.bounds
+    u, r = program.voltage_v, program.resistance_ohm
+    motor = program.motor_map
+    up_em = motor.inverse(battery.output_power_mw(b.battery_power_up_mw, u, r))
+    prior = program.prior_drive_power_mw
+    if within_step and prior.size > 1:
+        prior = np.minimum(prior, np.append(prior[1:], prior[-1]))
+    cap = np.maximum(prior, 0.0) - program._gas_turbine_floor_mw() - margin_mw
+    pb_up = np.asarray(battery.chemical_power_mw(motor(np.minimum(up_em, cap)), u, r))
+    pb_up = np.where(b.fixed, b.battery_power_up_mw,
+                     np.minimum(np.maximum(pb_up, b.battery_power_low_mw), b.battery_power_up_mw))
+    rows = np.array(program.bounds_rows)
+    rows[3] = pb_up
+    return _sharing(program, bounds_rows=rows, bounds=ProgramBounds(
+        rows[0], rows[1], rows[2], rows[3], b.fixed, b.floor_drive_power))
+
+
+def _sharing(program: HorizonProgram, **values: Any) -> HorizonProgram:
+    """The program with ``values`` replaced (fields or caches that the rest do not depend
+    on: the energy bounds, the battery-power bounds), every other cache shared (the tail's
+    origin and the ADMM's tables, which a dataclasses.replace would rebuild)."""
+    out = object.__new__(HorizonProgram)
+    out.__dict__.update(program.__dict__)
+    out.__dict__.update(values)
+    return out
+
+
 def plan_tail(plan: SolveResult, shift: int) -> SolveResult:
     """A plan with its first ``shift`` steps dropped (as seen ``shift`` steps later); its fuel
     is then unknown (NaN), the dropped steps' fuel being part of it."""
@@ -356,5 +473,6 @@ def battery_idle_result(program: HorizonProgram, why: str,
 
 
 __all__ = ["MpcSettings", "MpcDecision", "ShrinkingHorizonMPC", "check_settings",
+           "with_motor_margin",
            "constant_mass_program", "output_problem",
            "battery_idle_result", "plan_tail", "load_mpc_settings", "PlanSource", "ProgramError"]

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -215,7 +216,9 @@ def run_case(spec: Mapping[str, Any]) -> dict[str, Any]:
             plant_settings = PlantSettings(**dict(spec.get("plant") or {}))
         except TypeError as exc:
             raise CaseError(f"mpc/plant: {exc}") from None
+        cpu = time.process_time()
         flown = fly(scenario, strategy, settings, make_plant(Mission(scenario), plant_settings))
+        cpu = time.process_time() - cpu
         rows = flown.records()
         series = {k: _numbers([r[k] for r in rows]) for k in (
             "time_s", "mass_kg", "energy_mj", "drive_power_mw", "battery_power_mw",
@@ -231,7 +234,15 @@ def run_case(spec: Mapping[str, Any]) -> dict[str, Any]:
                    final_energy_mj=final_e, fallbacks=flown.summary()["fallbacks"],
                    min_energy_margin_mj=flown.min_energy_margin_mj,
                    min_energy_above_low_mj=flown.lowest_energy_mj
-                   - scenario.battery.energy_bounds_mj[0])
+                   - scenario.battery.energy_bounds_mj[0],
+                   idle_steps=sum(r["source"] == "idle" for r in rows), cpu_time_s=cpu)
+        estimates = flown.extra.get("estimates")
+        if estimates:
+            last = estimates[-1]
+            out["estimate"] = {k: last[k] for k in (
+                "mass_kg", "energy_mj", "mass_std_kg", "energy_std_mj", "drag_factor",
+                "drag_factor_std", "fuel_factor", "fuel_factor_std", "true_mass_kg",
+                "true_energy_mj")}
     else:
         res = _solve_open_loop(spec, scenario)
         mission_times = np.arange(res.horizon) * scenario.sample_interval_s

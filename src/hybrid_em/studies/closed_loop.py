@@ -9,6 +9,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..estimation import Reported
 from ..mission import Mission
 from ..mpc import MpcSettings, ShrinkingHorizonMPC
 from ..params import Scenario
@@ -66,6 +67,8 @@ class ClosedLoopResult:
     """Smallest distance of the applied battery power to its bounds (negative: violated)."""
     max_shortfall_mw: float
     extra: dict[str, Any] = field(default_factory=dict)
+    """``estimates``: with the MPC's estimator on, its estimate at each step (Estimate's
+    fields) beside the plant's true mass and energy."""
     lowest_energy_mj: float = float("nan")
     """The lowest true battery energy of the flight (MJ per system)."""
 
@@ -100,7 +103,8 @@ class ClosedLoopResult:
                                          indent=1), encoding="utf-8")
 
 
-Planner = Callable[[int, float, float], tuple[Setpoint, SolveResult, PlanSource, str]]
+Planner = Callable[..., tuple[Setpoint, SolveResult, PlanSource, str]]
+"""(k, mass, energy, reported=None) -> (setpoint, plan, its source, reason)."""
 
 
 def make_planner(mission: Mission, strategy: str, settings: MpcSettings | None = None) -> Planner:
@@ -111,17 +115,19 @@ def make_planner(mission: Mission, strategy: str, settings: MpcSettings | None =
 
         mpc = ShrinkingHorizonMPC(mission, dataclasses.replace(base, solver=strategy))
 
-        def plan_mpc(k: int, m: float, e: float) -> tuple[Setpoint, SolveResult, PlanSource,
-                                                          str]:
-            d = mpc.step(k, m, e)
+        def plan_mpc(k: int, m: float, e: float, reported: Reported | None = None
+                     ) -> tuple[Setpoint, SolveResult, PlanSource, str]:
+            d = mpc.step(k, m, e, reported)
             return d.setpoint, d.result, d.source, d.fallback_reason
+
+        plan_mpc.mpc = mpc  # type: ignore[attr-defined]
 
         return plan_mpc
     if strategy in ("cdcs", "conventional"):
         policy = cdcs_plan if strategy == "cdcs" else conventional_plan
 
-        def plan_policy(k: int, m: float, e: float) -> tuple[Setpoint, SolveResult, PlanSource,
-                                                             str]:
+        def plan_policy(k: int, m: float, e: float, reported: Reported | None = None
+                        ) -> tuple[Setpoint, SolveResult, PlanSource, str]:
             res = policy(mission.program_at(k, m, e))
             return Setpoint.from_result(res, k), res, PlanSource.SOLVER, ""
 
@@ -140,9 +146,17 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
     energies = [plant.true_state.energy_mj]
     flown: list[FlownStep] = []
     shortfall = 0.0
+    reported = None
+    mpc = getattr(planner, "mpc", None)
+    estimates: list[dict[str, Any]] = []
     while not state.final:
         k = state.step
-        setpoint, plan, source, reason = planner(k, state.mass_kg, state.energy_mj)
+        setpoint, plan, source, reason = planner(k, state.mass_kg, state.energy_mj, reported)
+        estimator = None if mpc is None else mpc.estimator
+        if estimator is not None and estimator.estimate is not None:
+            true = plant.true_state
+            estimates.append({**asdict(estimator.estimate), "true_mass_kg": true.mass_kg,
+                              "true_energy_mj": true.energy_mj})
         nxt = plant.advance(setpoint)
         flown.append(FlownStep(k, state.mass_kg, state.energy_mj, nxt.battery_power_mw))
         records.append(StepRecord(
@@ -157,9 +171,12 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
             fallback_reason=reason))
         energies.append(plant.true_state.energy_mj)
         shortfall = max(shortfall, nxt.demand_shortfall_mw)
+        reported = Reported(nxt.battery_power_mw, nxt.fuel_rate_kg_s, nxt.drive_power_mw,
+                            nxt.gas_turbine_power_mw)
         state = nxt
     fuel = scenario.aircraft.initial_mass_kg - plant.true_state.mass_kg
     margins = flight_margins(mission, energies, flown)
+    extra = {"estimates": estimates} if estimates else {}
     return ClosedLoopResult(scenario, strategy, records, plant.true_state, fuel,
                             margins.min_energy_margin_mj, margins.min_power_margin_mw,
-                            float(shortfall), lowest_energy_mj=float(min(energies)))
+                            float(shortfall), extra=extra, lowest_energy_mj=float(min(energies)))

@@ -1,0 +1,229 @@
+"""A Kalman filter on the battery energy and the aircraft mass, with the model's drag and
+fuel-map factors estimated beside it.
+
+State and prediction (per step of delta seconds, n systems):
+
+    E_{k+1} = E_k - delta P_b,k            (P_b,k the reported battery power, std s_b)
+    m_{k+1} = m_k - n delta phi_k          (phi_k the reported fuel flow, std s_phi)
+
+so the process noise is diag((delta s_b)^2, (n delta s_phi)^2) (plus ``process_*`` floors).
+Measurements: E and m with their sensors' deviations. The two channels are independent, so the
+covariance stays diagonal; it is kept as a 2 x 2 matrix all the same. A measurement with zero
+deviation is taken as exact (the estimate is the measurement, its variance 0), so with every
+deviation 0 the filter passes the measurements through unchanged.
+
+Model factors, each a scalar Kalman filter with a random walk of ``factor_drift_std`` per step:
+
+- drag factor d: the step's reported drive power y against the prediction at the step's
+  start-of-step mass estimate, y = a + d b + v (a the drag-free part, b the drag's share,
+  :class:`ModelBasis`); var(v) = s_drv^2 + (model_error y)^2 + (disturbance y)^2;
+- fuel-map factor f: the reported fuel flow against the nominal map at the reported
+  gas-turbine power, phi = f phi_0(P_gt) + v; var(v) = s_phi^2 + (model_error phi)^2
+  + (phi_0' s_drv f)^2 (the gas-turbine power's own noise through the map's slope).
+
+Steps whose drive power is near zero or floored (descent) carry little drag information and are
+weighted by b^2 accordingly; steps with the gas turbine at its floor carry the fuel map's floor,
+not its slope, and are skipped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..mission import Mission
+from .model import ModelBasis
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """What the filter assumes of the sensors and the model; ``enabled`` turns it on."""
+
+    enabled: bool = False
+    """Plan from the filter's estimate (True) or from the raw measurement (False)."""
+    mass_noise_std_kg: float = 0.0
+    """Measured mass: its sensor's standard deviation (kg)."""
+    energy_noise_std_mj: float = 0.0
+    """Measured battery energy: its sensor's standard deviation (MJ per system)."""
+    fuel_rate_noise_std_kg_s: float = 0.0
+    """Reported fuel flow (kg/s per system)."""
+    drive_power_noise_std_mw: float = 0.0
+    """Reported drive and gas-turbine powers (MW per system)."""
+    battery_power_noise_std_mw: float = 0.0
+    """Reported battery power (MW per system)."""
+    adapt: bool = True
+    """Estimate the drag and fuel-map factors and plan with them."""
+    factor_prior_std: float = 0.1
+    """Standard deviation of each factor before the first observation (about 1)."""
+    factor_drift_std: float = 0.0
+    """Random walk of each factor per step."""
+    model_error: float = 0.01
+    """Relative error of one step's predicted drive power and fuel flow besides the factors
+    (the prediction model's structure: the start-of-step mass held, the sampled profile)."""
+    disturbance: float = 0.0
+    """Relative standard deviation of the power-demand disturbance (adds to the drive power's
+    observation noise)."""
+    reserve_sigmas: float = 3.0
+    """k: the MPC plans against E_low + k sigma_E (a chance constraint on the true energy)."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"estimator.enabled={self.enabled!r}: must be true or false")
+        if not isinstance(self.adapt, bool):
+            raise ValueError(f"estimator.adapt={self.adapt!r}: must be true or false")
+        for key in ("mass_noise_std_kg", "energy_noise_std_mj", "fuel_rate_noise_std_kg_s",
+                    "drive_power_noise_std_mw", "battery_power_noise_std_mw",
+                    "factor_prior_std", "factor_drift_std", "model_error", "disturbance",
+                    "reserve_sigmas"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value) or value < 0:
+                raise ValueError(f"estimator.{key}={value!r}: must be a finite number >= 0")
+
+    @classmethod
+    def matching(cls, plant: object, **kw: object) -> EstimatorSettings:
+        """Enabled settings whose sensor deviations are a plant's (PlantSettings)."""
+        fields = {key: getattr(plant, key) for key in (
+            "mass_noise_std_kg", "energy_noise_std_mj", "fuel_rate_noise_std_kg_s",
+            "drive_power_noise_std_mw", "battery_power_noise_std_mw")}
+        fields["disturbance"] = getattr(plant, "power_disturbance_std", 0.0)
+        fields.update(kw)
+        return cls(enabled=True, **fields)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class Reported:
+    """What the plant reports of the step just flown (per system)."""
+
+    battery_power_mw: float
+    fuel_rate_kg_s: float
+    drive_power_mw: float
+    gas_turbine_power_mw: float
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The filter's estimate at the start of a step."""
+
+    step: int
+    mass_kg: float
+    energy_mj: float
+    mass_std_kg: float
+    energy_std_mj: float
+    drag_factor: float = 1.0
+    drag_factor_std: float = 0.0
+    fuel_factor: float = 1.0
+    fuel_factor_std: float = 0.0
+    covariance: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
+    """Of (E, m): MJ^2, MJ kg, kg^2."""
+
+
+class StateEstimator:
+    """The filter of the module docstring for one mission; reset() starts a new flight."""
+
+    def __init__(self, mission: Mission, settings: EstimatorSettings,
+                 basis: ModelBasis | None = None) -> None:
+        self.mission = mission
+        self.settings = settings
+        self.basis = basis or ModelBasis(mission)
+        p = mission.program
+        self._fuel = tuple(float(np.asarray(c)) for c in (p.fuel_map.c0, p.fuel_map.c1,
+                                                          p.fuel_map.c2))
+        self._gt_floor = float(p.bounds.fuel_rate_low_kg_s[0]) if p.horizon else 0.0
+        self.reset()
+
+    def reset(self) -> None:
+        self.estimate: Estimate | None = None
+        s = self.settings
+        self._d, self._pd = 1.0, s.factor_prior_std ** 2
+        self._f, self._pf = 1.0, s.factor_prior_std ** 2
+
+    def update(self, step: int, mass_kg: float, energy_mj: float,
+               reported: Reported | None = None) -> Estimate:
+        """The estimate at ``step`` from its measured mass and energy and, when the last
+        estimate was for ``step - 1``, what the plant reports of that step (otherwise the
+        filter starts again from the measurement, keeping its factors)."""
+        s = self.settings
+        r = np.diag([s.energy_noise_std_mj ** 2, s.mass_noise_std_kg ** 2])
+        z = np.array([energy_mj, mass_kg], dtype=float)
+        last = self.estimate
+        if last is None or reported is None or step != last.step + 1:
+            x, cov = z.copy(), r.copy()  # no prior: the measurement itself
+        else:
+            delta = self.mission.delta
+            n = self.mission.scenario.aircraft.n_systems
+            if s.adapt:
+                self._adapt(last, reported)
+            x = np.array([last.energy_mj - delta * reported.battery_power_mw,
+                          last.mass_kg - n * delta * reported.fuel_rate_kg_s])
+            q = np.diag([(delta * s.battery_power_noise_std_mw) ** 2,
+                         (n * delta * s.fuel_rate_noise_std_kg_s) ** 2])
+            cov = np.array(last.covariance) + q
+            x, cov = _correct(x, cov, z, r)
+        self.estimate = Estimate(
+            step, float(x[1]), float(x[0]), math.sqrt(max(cov[1, 1], 0.0)),
+            math.sqrt(max(cov[0, 0], 0.0)), self._d, math.sqrt(self._pd), self._f,
+            math.sqrt(self._pf), ((float(cov[0, 0]), float(cov[0, 1])),
+                                  (float(cov[1, 0]), float(cov[1, 1]))))
+        return self.estimate
+
+    def _adapt(self, last: Estimate, rep: Reported) -> None:
+        """One observation of each factor from the step just flown (``last.step``)."""
+        s = self.settings
+        k = last.step
+        drift = s.factor_drift_std ** 2
+        self._pd += drift
+        self._pf += drift
+        b = self.basis.drag_power_mw(k, last.mass_kg)
+        a = self.basis.drive_power_mw(k, last.mass_kg, 0.0)
+        y = rep.drive_power_mw
+        if math.isfinite(y) and b != 0.0:
+            scale = abs(a + self._d * b)
+            var = s.drive_power_noise_std_mw ** 2 + ((s.model_error + s.disturbance) * scale) ** 2
+            self._d, self._pd = _scalar(self._d, self._pd, y - a, b, var)
+        c0, c1, c2 = self._fuel
+        p = rep.gas_turbine_power_mw
+        if c2 > 0.0:
+            p = max(p, -c1 / (2.0 * c2))
+        phi0 = c0 + (c1 + c2 * p) * p
+        slope = c1 + 2.0 * c2 * p
+        phi = rep.fuel_rate_kg_s
+        if math.isfinite(phi) and phi0 > self._gt_floor * (1.0 + 1e-6):
+            var = s.fuel_rate_noise_std_kg_s ** 2 + (s.model_error * phi0 * self._f) ** 2 \
+                + (slope * s.drive_power_noise_std_mw * self._f) ** 2
+            self._f, self._pf = _scalar(self._f, self._pf, phi, phi0, var)
+
+    def reserve_mj(self) -> float:
+        """k sigma_E of the last estimate (0 before the first)."""
+        e = self.estimate
+        return 0.0 if e is None else self.settings.reserve_sigmas * e.energy_std_mj
+
+
+def _scalar(x: float, p: float, y: float, h: float, r: float) -> tuple[float, float]:
+    """One scalar Kalman update of x (variance p) by y = h x + v, var(v) = r."""
+    s = h * h * p + r
+    if s <= 0.0:
+        return x, p
+    gain = p * h / s
+    return x + gain * (y - h * x), (1.0 - gain * h) * p
+
+
+def _correct(x: np.ndarray, cov: np.ndarray, z: np.ndarray, r: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """The Kalman correction of a direct measurement z of x (H = I); an exact channel
+    (variance 0) is taken as measured."""
+    s = cov + r
+    out_x, out_cov = x.copy(), cov.copy()
+    exact = np.diag(r) == 0.0
+    for i in np.flatnonzero(exact):
+        out_x[i] = z[i]
+        out_cov[i, :] = out_cov[:, i] = 0.0
+    free = np.flatnonzero(~exact)
+    if free.size:
+        idx = np.ix_(free, free)
+        gain = cov[idx] @ np.linalg.inv(s[idx])
+        out_x[free] = x[free] + gain @ (z[free] - x[free])
+        out_cov[idx] = (np.eye(free.size) - gain) @ cov[idx]
+    return out_x, out_cov

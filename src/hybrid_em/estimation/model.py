@@ -1,0 +1,86 @@
+"""The MPC's model with a drag factor and a fuel-map factor.
+
+The drive power of eq. (26) is affine in the drag coefficient C_D (a0, a1, a2 scaled together):
+P_drv(m; d) = P_drv(m; 1) + (d - 1) (P_drv(m; 2) - P_drv(m; 1)), coefficient by coefficient,
+exactly. The fuel map scaled by f is f (beta0 + beta1 P + beta2 P^2): the same vertex, every
+fuel rate (and its bounds) times f. A plant with ``drag_error = d - 1`` and
+``fuel_map_error = f - 1`` is the model with factors (d, f).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..aircraft import DrivePowerCoefficients
+from ..mission import Mission
+from ..powertrain import QuadraticMap
+from ..program import HorizonProgram
+
+_CACHE = 8
+"""Root programs kept per basis (the last few factor pairs asked for)."""
+
+
+class ModelBasis:
+    """The whole-mission programs of a mission for any drag and fuel-map factors."""
+
+    def __init__(self, mission: Mission) -> None:
+        self.mission = mission
+        s = mission.scenario
+        ac = s.aircraft
+        doubled = Mission(s.replace(aircraft=dataclasses.replace(
+            ac, drag_a0=2.0 * ac.drag_a0, drag_a1_per_deg=2.0 * ac.drag_a1_per_deg,
+            drag_a2_per_deg2=2.0 * ac.drag_a2_per_deg2)))
+        one, two = mission.drive, doubled.drive
+        self.drive = one
+        """The drive-power coefficients at drag factor 1."""
+        self.drag_part = DrivePowerCoefficients(
+            two.eta2_mw_per_kg2 - one.eta2_mw_per_kg2, two.eta1_mw_per_kg - one.eta1_mw_per_kg,
+            two.eta0_mw - one.eta0_mw)
+        """The drive power's part proportional to the drag factor (at factor 1)."""
+        self._roots: dict[tuple[float, float], HorizonProgram] = {}
+
+    def drive_power_mw(self, step: int, mass_kg: float, drag_factor: float = 1.0) -> float:
+        """Predicted drive power of ``step`` at ``mass_kg`` (MW per system)."""
+        base = float(self.drive[step:step + 1].power_mw(mass_kg)[0])
+        return base + (drag_factor - 1.0) * self.drag_power_mw(step, mass_kg)
+
+    def drag_power_mw(self, step: int, mass_kg: float) -> float:
+        """d P_drv / d(drag factor) at ``step`` and ``mass_kg``: the drag's share at factor 1."""
+        return float(self.drag_part[step:step + 1].power_mw(mass_kg)[0])
+
+    def program(self, drag_factor: float = 1.0, fuel_factor: float = 1.0) -> HorizonProgram:
+        """The mission's program (k = 0) for the factors; the mission's own at (1, 1)."""
+        key = (float(drag_factor), float(fuel_factor))
+        if key == (1.0, 1.0):
+            return self.mission.program
+        root = self._roots.get(key)
+        if root is None:
+            base = self.mission.program
+            d = key[0] - 1.0
+            drive = DrivePowerCoefficients(
+                self.drive.eta2_mw_per_kg2 + d * self.drag_part.eta2_mw_per_kg2,
+                self.drive.eta1_mw_per_kg + d * self.drag_part.eta1_mw_per_kg,
+                self.drive.eta0_mw + d * self.drag_part.eta0_mw)
+            fm = base.fuel_map
+            fuel = QuadraticMap(*(np.asarray(c, dtype=float) * key[1]
+                                  for c in (fm.c0, fm.c1, fm.c2)))
+            # The mission program's fields with the two maps replaced, none of its caches
+            # (they depend on the maps); its rules hold for any factor > 0 but the demand
+            # check, which every tail makes again from its state.
+            root = object.__new__(HorizonProgram)
+            root.__dict__.update({f.name: getattr(base, f.name)
+                                  for f in dataclasses.fields(HorizonProgram)})
+            root.__dict__.update(drive=drive, fuel_map=fuel)
+            if len(self._roots) >= _CACHE:
+                self._roots.pop(next(iter(self._roots)))
+            self._roots[key] = root
+        return root
+
+    def program_at(self, k: int, mass_kg: float, energy_mj: float, drag_factor: float = 1.0,
+                   fuel_factor: float = 1.0) -> HorizonProgram:
+        """The shrinking-horizon program at step k for the factors (N - k steps)."""
+        if not 0 <= k < self.mission.n_steps:
+            raise ValueError(f"step={k}: must be in [0, {self.mission.n_steps - 1}]")
+        return self.program(drag_factor, fuel_factor).tail(k, mass_kg, energy_mj)

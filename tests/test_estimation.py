@@ -1,0 +1,191 @@
+"""State estimation and model adaptation against known truth; the disturbances seeded; the MPC
+planning from the estimate, with a soft energy floor."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from hybrid_em.estimation import EstimatorSettings, ModelBasis, Reported, StateEstimator
+from hybrid_em.mission import Mission
+from hybrid_em.mpc import MpcSettings, ShrinkingHorizonMPC
+from hybrid_em.params import Scenario
+from hybrid_em.plant import PlantSettings, make_plant
+from hybrid_em.result import PlanSource
+from hybrid_em.studies.closed_loop import fly
+
+QUICK = Scenario(sample_interval_s=300.0)
+
+
+def _mission(delta: float = 300.0) -> Mission:
+    return Mission(Scenario(sample_interval_s=delta))
+
+
+def _filter_run(seed: int, n_steps: int = 60) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A synthetic flight with known truth: (errors (E, m), their covariances, the truth)."""
+    mission = _mission(60.0)
+    rng = np.random.default_rng(seed)
+    cfg = EstimatorSettings(enabled=True, mass_noise_std_kg=5.0, energy_noise_std_mj=2.0,
+                            fuel_rate_noise_std_kg_s=0.002, battery_power_noise_std_mw=0.01,
+                            adapt=False)
+    est = StateEstimator(mission, cfg)
+    n = mission.scenario.aircraft.n_systems
+    delta = mission.delta
+    e, m = 400.0, mission.scenario.aircraft.initial_mass_kg
+    errors, covs = [], []
+    reported = None
+    for k in range(n_steps):
+        z_e = e + 2.0 * rng.standard_normal()
+        z_m = m + 5.0 * rng.standard_normal()
+        out = est.update(k, z_m, z_e, reported)
+        errors.append((out.energy_mj - e, out.mass_kg - m))
+        covs.append(np.array(out.covariance))
+        pb, phi = 0.5 + 0.2 * math.sin(k / 7.0), 0.15 + 0.02 * math.cos(k / 5.0)
+        e -= delta * pb
+        m -= n * delta * phi
+        reported = Reported(pb + 0.01 * rng.standard_normal(),
+                            phi + 0.002 * rng.standard_normal(), 2.0, 1.5)
+    return np.array(errors), np.array(covs), np.array([e, m])
+
+
+def test_kalman_filter_is_unbiased_and_consistent_on_known_truth() -> None:
+    """Over seeded runs: the mean error is within its standard error of zero, and the
+    normalised estimation error squared (NEES, 2 dof per step) within its chi^2 bounds."""
+    runs = 40
+    nees, errs = [], []
+    for seed in range(runs):
+        e, c, _ = _filter_run(seed)
+        errs.append(e)
+        nees.append([float(x @ np.linalg.solve(p, x)) for x, p in zip(e, c, strict=True)])
+    errs_a = np.array(errs)           # runs x steps x 2
+    nees_a = np.array(nees)           # runs x steps
+    # Bias: the late-flight mean error is within 4 standard errors of 0 on each channel.
+    late = errs_a[:, 30:, :].reshape(-1, 2)
+    stderr = late.std(axis=0) / math.sqrt(runs)  # steps within a run are correlated: per run
+    assert np.all(np.abs(late.mean(axis=0)) < 4.0 * stderr * math.sqrt(30))
+    # Consistency: the average NEES per step within the 99 % chi^2 interval of 2*runs dof.
+    lo, hi = stats.chi2.ppf([0.005, 0.995], 2 * runs) / runs
+    mean_nees = nees_a.mean(axis=0)
+    assert np.mean((mean_nees >= lo) & (mean_nees <= hi)) >= 0.95
+    # And the filter is better than the raw measurement late in the flight.
+    assert late[:, 0].std() < 0.6 * 2.0 and late[:, 1].std() < 0.6 * 5.0
+
+
+def test_filter_without_noise_passes_the_measurement_through() -> None:
+    mission = _mission(60.0)
+    est = StateEstimator(mission, EstimatorSettings(enabled=True))
+    a = est.update(0, 40000.0, 400.0)
+    b = est.update(1, 39990.0, 380.0, Reported(0.1, 0.05, 2.0, 1.5))
+    assert (a.mass_kg, a.energy_mj, b.mass_kg, b.energy_mj) == (40000.0, 400.0, 39990.0, 380.0)
+    assert b.energy_std_mj == b.mass_std_kg == 0.0
+
+
+def test_model_basis_is_the_scenario_with_scaled_drag_and_fuel_map() -> None:
+    mission = _mission(300.0)
+    basis = ModelBasis(mission)
+    ac = mission.scenario.aircraft
+    pt = mission.scenario.powertrain
+    scaled = Mission(mission.scenario.replace(
+        aircraft=dataclasses.replace(ac, drag_a0=1.07 * ac.drag_a0,
+                                     drag_a1_per_deg=1.07 * ac.drag_a1_per_deg,
+                                     drag_a2_per_deg2=1.07 * ac.drag_a2_per_deg2),
+        powertrain=dataclasses.replace(pt, fuel_beta0_kg_s=0.95 * pt.fuel_beta0_kg_s,
+                                       fuel_beta1_kg_mj=0.95 * pt.fuel_beta1_kg_mj,
+                                       fuel_beta2_kg_s_mw2=0.95 * pt.fuel_beta2_kg_s_mw2)))
+    a, b = basis.program(1.07, 0.95), scaled.program
+    m = np.full(a.horizon, 40000.0)
+    np.testing.assert_allclose(a.drive.power_mw(m), b.drive.power_mw(m), rtol=1e-12, atol=1e-12)
+    pb = 0.5 * (a.bounds.battery_power_low_mw + a.bounds.battery_power_up_mw)
+    np.testing.assert_allclose(a.fuel_rate(m, pb), b.fuel_rate(m, pb), rtol=1e-12)
+
+
+@pytest.mark.parametrize("drag,fuel", [(0.08, -0.06), (-0.09, 0.05)])
+def test_adaptation_converges_to_a_known_factor(drag: float, fuel: float) -> None:
+    """On a point-mass plant with known drag and fuel-map errors, the factor estimates end
+    near 1 + error, within a few of their own standard deviations (and the structural model
+    error's share)."""
+    scenario = Scenario(sample_interval_s=300.0)
+    plant = PlantSettings(physics="point_mass", integration_step_s=5.0, drag_error=drag,
+                          fuel_map_error=fuel, fuel_rate_noise_std_kg_s=0.002,
+                          drive_power_noise_std_mw=0.02, seed=3)
+    mpc = MpcSettings(estimator=EstimatorSettings.matching(plant))
+    res = fly(scenario, "admm", mpc, make_plant(Mission(scenario), plant))
+    last = res.extra["estimates"][-1]
+    assert abs(last["fuel_factor"] - (1 + fuel)) < max(4 * last["fuel_factor_std"], 0.01)
+    assert abs(last["drag_factor"] - (1 + drag)) < max(4 * last["drag_factor_std"], 0.03)
+    assert last["drag_factor_std"] < 0.05 and last["fuel_factor_std"] < 0.01
+    first = res.extra["estimates"][0]
+    assert (first["drag_factor"], first["fuel_factor"]) == (1.0, 1.0)
+
+
+def test_power_disturbance_is_seeded_and_reproducible() -> None:
+    mission = _mission(300.0)
+
+    def drive(seed: int, std: float = 0.03) -> list[float]:
+        plant = make_plant(mission, PlantSettings(physics="point_mass", integration_step_s=5.0,
+                                                  power_disturbance_std=std, seed=seed))
+        out = []
+        for _ in range(4):
+            out.append(plant.advance(None).drive_power_mw)
+        plant.reset()
+        again = [plant.advance(None).drive_power_mw for _ in range(4)]
+        assert again == out
+        return out
+
+    a, b, none = drive(1), drive(2), drive(1, 0.0)
+    assert a == drive(1) and a != b
+    rel = np.array(a) / np.array(none) - 1.0
+    assert 0 < np.max(np.abs(rel)) < 0.2
+
+
+def test_power_disturbance_is_an_ou_process() -> None:
+    from hybrid_em.plant.point_mass import PowerDisturbance
+
+    w = np.array(PowerDisturbance(0.03, 120.0, 5).draw(200_000, 1.0))
+    assert w.std() == pytest.approx(0.03, rel=0.05)
+    lag = 120
+    rho = np.corrcoef(w[:-lag], w[lag:])[0, 1]
+    assert rho == pytest.approx(math.exp(-1.0), abs=0.05)
+
+
+def test_reported_noise_is_seeded_and_separate() -> None:
+    mission = _mission(300.0)
+    cfg = PlantSettings(fuel_rate_noise_std_kg_s=0.01, drive_power_noise_std_mw=0.1,
+                        battery_power_noise_std_mw=0.05, seed=4)
+    plant = make_plant(mission, cfg)
+    a = plant.advance(None)
+    t = plant.true_state
+    assert a.fuel_rate_kg_s != t.fuel_rate_kg_s and a.drive_power_mw != t.drive_power_mw
+    assert a.battery_power_mw != t.battery_power_mw
+    assert (a.mass_kg, a.energy_mj) == (t.mass_kg, t.energy_mj)
+    plant.reset()
+    assert plant.advance(None) == a
+
+
+def test_state_below_the_floor_is_planned_not_idled() -> None:
+    """An energy below E_low + reserve (and below E_low itself) is planned back, not refused:
+    the plan spends no battery energy below the state."""
+    mission = Mission(QUICK)
+    lo, _ = QUICK.battery.energy_bounds_mj
+    mpc = ShrinkingHorizonMPC(mission, MpcSettings(energy_reserve_mj=6.0))
+    m0 = QUICK.aircraft.initial_mass_kg
+    for energy in (lo + 3.0, lo - 1.0):
+        mpc.reset()
+        d = mpc.step(5, m0 - 500.0, energy)
+        assert d.source is PlanSource.SOLVER, d.fallback_reason
+        assert d.energy_floor_mj == energy
+        assert np.min(d.result.energy_mj) >= energy - 1e-6
+
+
+def test_undisturbed_flight_with_the_estimator_on_is_unchanged() -> None:
+    """With no noise and the prediction-model plant, the estimator changes nothing: the same
+    fuel (the filter passes the state through, the factors stay 1)."""
+    base = fly(QUICK, "admm")
+    est = fly(QUICK, "admm", MpcSettings(estimator=EstimatorSettings(enabled=True)))
+    assert est.fuel_kg == pytest.approx(base.fuel_kg, rel=1e-9)
+    assert all(abs(e["drag_factor"] - 1.0) < 1e-9 and abs(e["fuel_factor"] - 1.0) < 1e-9
+               for e in est.extra["estimates"])
