@@ -222,19 +222,27 @@ def test_groups_keep_first_seen_order() -> None:
 
 
 def test_disturbed_flights_keep_the_energy_bound_and_plot_the_table(outputs: dict) -> None:
-    """Mismatched (drag, fuel map), noisy point-mass flights planned with the energy reserve:
-    the plant's true energy never goes below E_low; the figure plots the table."""
+    """Mismatched (drag, fuel map), disturbed, noisy point-mass flights planned from the state
+    estimate: the plant's true energy never goes below E_low, no step idles, no flight beats
+    its clairvoyant reference by more than 0.01 %; the figure plots the table."""
     out = outputs["disturbed-flights"]
     s = out.summary
     assert s["flights"] == len(out.rows) == 4 and s["failed"] == 0
     assert s["violations"] == 0 and s["worst_energy_above_low_mj"] >= 0.0
+    assert s["idle_steps"] == 0
     assert all(abs(r["drag_error"]) <= 0.1 and abs(r["fuel_map_error"]) <= 0.1 for r in out.rows)
+    for r in out.rows:
+        assert r["regret_pct"] == pytest.approx(
+            100.0 * (r["fuel_kg"] / r["clairvoyant_fuel_kg"] - 1.0))
+        assert r["regret_pct"] >= -0.01, r
+        assert r["clairvoyant_margin_mw"] in s["clairvoyant_margins_mw"]
     # Different disturbances burn different fuel than the undisturbed flight.
     assert len({round(r["fuel_penalty_pct"], 6) for r in out.rows}) == 4
-    assert s["fuel_penalty_pct_max"] == pytest.approx(max(r["fuel_penalty_pct"]
-                                                          for r in out.rows))
+    assert s["regret_pct_max"] == pytest.approx(max(r["regret_pct"] for r in out.rows))
+    assert s["unused_energy_mj_mean"] == pytest.approx(
+        np.mean([r["unused_energy_mj"] for r in out.rows]))
     scatter, margins = out.figure.axes[0], out.figure.axes[1]
     assert np.allclose(scatter.collections[0].get_offsets()[:, 1],
-                       [r["fuel_penalty_pct"] for r in out.rows])
+                       [r["regret_pct"] for r in out.rows])
     assert np.allclose(margins.lines[0].get_ydata(),
                        [r["min_energy_above_low_mj"] for r in out.rows])

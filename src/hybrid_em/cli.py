@@ -262,6 +262,9 @@ def _cmd_study(args: argparse.Namespace) -> int:
     except (CampaignError, CaseError) as exc:
         raise CliError(str(exc)) from None
     print(_campaign_line(args.name, out.report, dict(out.paths)))
+    if args.name == "disturbed-flights":
+        from .studies.disturbed_flights import summary_line
+        print(summary_line(out.summary))
     return EXIT_UNSOLVED if out.report.failed else EXIT_OK
 
 

@@ -179,19 +179,18 @@ _OUTCOME_KEYS = ("status", "outcome", "solver_status", "fuel_kg", "final_energy_
                  "battery_mass_kg", "error")
 
 
-def disturbed_flights(rows: Rows, reserve_mj: float, title: str) -> Figure:
-    """Fuel penalty against the drag error (one point per flight, the fuel-map error as
-    colour), and each flight's smallest true energy margin in flight order."""
+def disturbed_flights(rows: Rows, title: str) -> Figure:
+    """Regret against the clairvoyant flight against the drag error (one point per flight, the
+    fuel-map error as colour), and each flight's smallest true energy margin in flight order."""
     fig, (ax1, ax2) = new_figure(1, 2, width=10.0)
-    points = ax1.scatter(_floats(rows, "drag_error"), _floats(rows, "fuel_penalty_pct"),
+    points = ax1.scatter(_floats(rows, "drag_error"), _floats(rows, "regret_pct"),
                          c=_floats(rows, "fuel_map_error"), cmap="coolwarm", s=12)
     fig.colorbar(points, ax=ax1, label="fuel-map error (1)")
     ax1.set_xlabel("drag error (1)")
-    ax1.set_ylabel("fuel vs undisturbed flight (%)")
+    ax1.set_ylabel("fuel vs clairvoyant flight (%)")
     ax2.plot([r["flight"] for r in rows], _floats(rows, "min_energy_above_low_mj"), ".",
              label="lowest true energy above E_low")
     ax2.axhline(0.0, color="k", lw=0.8)
-    ax2.axhline(reserve_mj, color="C1", ls="--", lw=0.8, label="planning reserve")
     ax2.set_xlabel("flight")
     ax2.set_ylabel("MJ per system")
     ax2.legend(fontsize=8)

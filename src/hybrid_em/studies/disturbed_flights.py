@@ -1,0 +1,218 @@
+"""The disturbed-flights study: the closed loop on a point-mass plant that differs from the MPC's
+model, against the best plan for that plant.
+
+Each flight draws a plant: drag and fuel-map errors uniform in +-DISTURBANCE, a power-demand
+disturbance (Ornstein-Uhlenbeck, POWER_DISTURBANCE_STD relative, POWER_DISTURBANCE_TIME_S
+correlation time) and sensor noise on the measured mass and battery energy and on the reported
+fuel flow, shaft powers and battery power. The controller is the shrinking-horizon MPC with the
+state estimator (:mod:`hybrid_em.estimation`: a Kalman filter on E and m, the drag and fuel-map
+factors adapted online, the energy reserve RESERVE_SIGMAS sigma_E of the filter) and the motor
+held MOTOR_MARGIN_MW below the predicted drive power.
+
+The measure of a flight is its **regret**: its fuel against ``clairvoyant_fuel_kg``, the best
+closed-loop flight of the same plant (the same drag and fuel-map errors, the same power-demand
+disturbance, the same seed) by the same MPC given perfect knowledge: the true drag and fuel-map
+factors (``mpc.model_factors``), the exact state (no sensor noise, no estimator), no energy
+reserve, and the best of the motor margins CLAIRVOYANT_MARGINS_MW (the held-drive structure of
+the prediction model makes a small margin pay). It does not know the future disturbance (no
+controller can). ``regret_pct`` = 100 (fuel / clairvoyant - 1); ``fuel_penalty_pct`` is the
+fuel against the undisturbed flight (the plant's own physics, kept as a separate column).
+
+Per flight also: ``idle_steps`` (steps on the safe default), ``unused_energy_mj`` (final true
+E - E_low), ``violated`` (true E below E_low at some step), the final factor estimates and the
+CPU time of the flight. The summary aggregates them and prints the campaign's time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .campaign import CampaignReport, Case, make_case
+
+if TYPE_CHECKING:
+    from .sweeps import StudyOptions
+
+Rows = list[dict[str, Any]]
+
+DISTURBANCE = 0.10
+"""Largest fractional error of the plant's drag and fuel map, drawn uniformly per flight."""
+MASS_NOISE_KG = 5.0
+ENERGY_NOISE_MJ = 2.0
+"""Sensor noise (standard deviations) on the measured mass and battery energy per system."""
+FUEL_RATE_NOISE_KG_S = 0.002
+DRIVE_POWER_NOISE_MW = 0.02
+BATTERY_POWER_NOISE_MW = 0.01
+"""Noise on what the plant reports of each step: fuel flow, shaft powers, battery power."""
+POWER_DISTURBANCE_STD = 0.03
+POWER_DISTURBANCE_TIME_S = 120.0
+"""The power-demand disturbance: relative standard deviation and correlation time."""
+RESERVE_SIGMAS = 3.0
+"""The MPC keeps k sigma_E of the filter above E_low."""
+MOTOR_MARGIN_MW = 0.03
+"""The controller's motor margin below the predicted drive power, at delta = 60 s."""
+CLAIRVOYANT_MARGINS_MW = (0.0, 0.01, 0.02, 0.03, 0.04, 0.05)
+"""The motor margins the clairvoyant reference is the best of, at delta = 60 s. Margins
+scale with delta / 60 s: what they allow for, the drive power's fall over one step while P_c
+is held, grows with the step."""
+MARGIN_DELTA_S = 60.0
+QUICK_DELTA_S = 300.0
+
+
+def _spec(opts: StudyOptions, label: dict[str, Any], **kw: Any) -> dict[str, Any]:
+    spec: dict[str, Any] = {"params": opts.params, "architecture": opts.architecture,
+                            "strategy": "admm", "mode": "closed_loop", "label": label}
+    spec.update({k: v for k, v in kw.items() if v is not None})
+    return spec
+
+
+def plant_of(drag: float, fuel: float, seed: int, base: dict[str, Any],
+             noisy: bool = True) -> dict[str, Any]:
+    """The plant of a flight (PlantSettings fields); ``noisy=False``: the same physics and
+    disturbance seen through exact sensors (the clairvoyant's)."""
+    plant = dict(base, drag_error=float(drag), fuel_map_error=float(fuel),
+                 power_disturbance_std=POWER_DISTURBANCE_STD,
+                 power_disturbance_time_s=POWER_DISTURBANCE_TIME_S, seed=int(seed))
+    if noisy:
+        plant.update(mass_noise_std_kg=MASS_NOISE_KG, energy_noise_std_mj=ENERGY_NOISE_MJ,
+                     fuel_rate_noise_std_kg_s=FUEL_RATE_NOISE_KG_S,
+                     drive_power_noise_std_mw=DRIVE_POWER_NOISE_MW,
+                     battery_power_noise_std_mw=BATTERY_POWER_NOISE_MW)
+    return plant
+
+
+def controller(scale: float = 1.0) -> dict[str, Any]:
+    """The MPC settings of a disturbed flight (MpcSettings fields); ``scale``: of the margin
+    (delta / MARGIN_DELTA_S)."""
+    return {"motor_margin_mw": MOTOR_MARGIN_MW * scale, "estimator": {
+        "enabled": True, "mass_noise_std_kg": MASS_NOISE_KG,
+        "energy_noise_std_mj": ENERGY_NOISE_MJ, "fuel_rate_noise_std_kg_s": FUEL_RATE_NOISE_KG_S,
+        "drive_power_noise_std_mw": DRIVE_POWER_NOISE_MW,
+        "battery_power_noise_std_mw": BATTERY_POWER_NOISE_MW,
+        "disturbance": POWER_DISTURBANCE_STD, "reserve_sigmas": RESERVE_SIGMAS}}
+
+
+def disturbed_cases(opts: StudyOptions) -> list[Case]:
+    """The undisturbed flight, then per flight the disturbed one and its clairvoyant runs."""
+    n = opts.flights or (4 if opts.quick else 1000)
+    rng = np.random.default_rng(opts.seed)
+    base = {"physics": "point_mass"} if not opts.quick else \
+        {"physics": "point_mass", "integration_step_s": 5.0}
+    delta = QUICK_DELTA_S if opts.quick else None
+    scale = (delta or MARGIN_DELTA_S) / MARGIN_DELTA_S
+    out = [make_case(_spec(opts, {"flight": -1}, delta=delta, plant=base), "undisturbed")]
+    for i in range(n):
+        drag, fuel = (float(v) for v in rng.uniform(-DISTURBANCE, DISTURBANCE, 2))
+        seed = int(opts.seed * 1_000_003 + i)
+        label = {"flight": i, "drag_error": drag, "fuel_map_error": fuel}
+        plant = plant_of(drag, fuel, seed, base)
+        out.append(make_case(_spec(opts, label, delta=delta, plant=plant, mpc=controller(scale)),
+                             f"flight-{i}"))
+        for margin in (m * scale for m in CLAIRVOYANT_MARGINS_MW):
+            out.append(make_case(_spec(
+                opts, {**label, "clairvoyant_margin_mw": margin}, delta=delta,
+                plant=plant_of(drag, fuel, seed, base, noisy=False),
+                mpc={"model_factors": [1.0 + drag, 1.0 + fuel], "motor_margin_mw": margin}),
+                f"clairvoyant-{i}-{margin:g}"))
+    return out
+
+
+def _scale(opts: StudyOptions) -> float:
+    return (QUICK_DELTA_S if opts.quick else MARGIN_DELTA_S) / MARGIN_DELTA_S
+
+
+def _mean(values: Sequence[float]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
+def _max(values: Sequence[float]) -> float | None:
+    return float(np.max(values)) if values else None
+
+
+def disturbed_assemble(cases: list[Case], report: CampaignReport, opts: StudyOptions
+                       ) -> tuple[Rows, dict[str, Any], Any]:
+    from . import figures
+
+    ref = report.result(cases[0].key)
+    ref_fuel = ref["fuel_kg"] if ref else None
+    flights: dict[int, dict[str, Any]] = {}
+    clairvoyant: dict[int, list[tuple[float, float]]] = {}
+    cpu: list[float] = []
+    for c in cases[1:]:
+        res = report.result(c.key)
+        if res is None:
+            continue
+        label = c.spec["label"]
+        if "clairvoyant_margin_mw" in label:
+            clairvoyant.setdefault(label["flight"], []).append(
+                (res["fuel_kg"], label["clairvoyant_margin_mw"]))
+        else:
+            flights[label["flight"]] = {"label": label, "res": res}
+            if res.get("cpu_time_s") is not None:
+                cpu.append(res["cpu_time_s"])
+    rows: Rows = []
+    for i, f in sorted(flights.items()):
+        res = f["res"]
+        best = min(clairvoyant.get(i, []), default=None)
+        regret = 100.0 * (res["fuel_kg"] / best[0] - 1.0) if best else None
+        penalty = 100.0 * (res["fuel_kg"] / ref_fuel - 1.0) if ref_fuel else None
+        est = res.get("estimate") or {}
+        rows.append({**f["label"], "fuel_kg": res["fuel_kg"],
+                     "clairvoyant_fuel_kg": best[0] if best else None,
+                     "clairvoyant_margin_mw": best[1] if best else None,
+                     "regret_pct": regret, "fuel_penalty_pct": penalty,
+                     "idle_steps": res["idle_steps"],
+                     "unused_energy_mj": res["final_energy_mj"] - res["energy_bounds_mj"][0],
+                     "min_energy_margin_mj": res["min_energy_margin_mj"],
+                     "min_energy_above_low_mj": res["min_energy_above_low_mj"],
+                     "final_soc": res["final_soc"], "fallbacks": res["fallbacks"],
+                     "violated": res["min_energy_above_low_mj"] < -1e-9,
+                     "drag_factor_estimate": est.get("drag_factor"),
+                     "fuel_factor_estimate": est.get("fuel_factor"),
+                     "cpu_time_s": res.get("cpu_time_s")})
+    regrets = [r["regret_pct"] for r in rows if r["regret_pct"] is not None]
+    penalties = [r["fuel_penalty_pct"] for r in rows if r["fuel_penalty_pct"] is not None]
+    summary = {
+        "flights": len(rows), "violations": sum(r["violated"] for r in rows),
+        "idle_steps": sum(r["idle_steps"] for r in rows),
+        "regret_pct_mean": _mean(regrets), "regret_pct_max": _max(regrets),
+        "regret_pct_min": float(np.min(regrets)) if regrets else None,
+        "unused_energy_mj_mean": _mean([r["unused_energy_mj"] for r in rows]),
+        "worst_energy_margin_mj": min((r["min_energy_margin_mj"] for r in rows), default=None),
+        "worst_energy_above_low_mj": min((r["min_energy_above_low_mj"] for r in rows),
+                                         default=None),
+        "fuel_penalty_pct_mean": _mean(penalties), "fuel_penalty_pct_max": _max(penalties),
+        "undisturbed_fuel_kg": ref_fuel, "cpu_time_per_flight_s_mean": _mean(cpu),
+        "disturbance": DISTURBANCE, "mass_noise_std_kg": MASS_NOISE_KG,
+        "energy_noise_std_mj": ENERGY_NOISE_MJ, "fuel_rate_noise_std_kg_s": FUEL_RATE_NOISE_KG_S,
+        "drive_power_noise_std_mw": DRIVE_POWER_NOISE_MW,
+        "battery_power_noise_std_mw": BATTERY_POWER_NOISE_MW,
+        "power_disturbance_std": POWER_DISTURBANCE_STD,
+        "power_disturbance_time_s": POWER_DISTURBANCE_TIME_S, "reserve_sigmas": RESERVE_SIGMAS,
+        "motor_margin_mw": MOTOR_MARGIN_MW * _scale(opts),
+        "clairvoyant_margins_mw": [m * _scale(opts) for m in CLAIRVOYANT_MARGINS_MW],
+        "failures": [{"key": c.key, "label": c.spec.get("label"),
+                      "error": report.records.get(c.key, {}).get("error", "not run")}
+                     for c in cases if report.records.get(c.key, {}).get("status") != "ok"]}
+    fig = figures.disturbed_flights(
+        rows, f"Disturbed flights: point-mass plant, +-{DISTURBANCE:.0%} drag and fuel map,"
+        f" {POWER_DISTURBANCE_STD:.0%} power disturbance, noisy sensors")
+    return rows, summary, fig
+
+
+def summary_line(summary: dict[str, Any]) -> str:
+    """The study's figures on one line (what ``hybrid-em study disturbed-flights`` prints)."""
+    def num(key: str, fmt: str) -> str:
+        value = summary.get(key)
+        return "n/a" if value is None else format(value, fmt)
+
+    return (f"disturbed-flights: {summary.get('flights')} flights; regret vs clairvoyant mean "
+            f"{num('regret_pct_mean', '+.3f')} %, max {num('regret_pct_max', '+.3f')} %, min "
+            f"{num('regret_pct_min', '+.3f')} %; violations {summary.get('violations')}, idle "
+            f"steps {summary.get('idle_steps')}, unused energy mean "
+            f"{num('unused_energy_mj_mean', '.2f')} MJ; fuel vs undisturbed mean "
+            f"{num('fuel_penalty_pct_mean', '+.2f')} %; CPU per flight "
+            f"{num('cpu_time_per_flight_s_mean', '.3f')} s; campaign "
+            f"{num('wall_time_s', '.1f')} s wall")
