@@ -278,7 +278,9 @@ class ShrinkingHorizonMPC:
                             self.mission.scenario.battery.capacity_mj)
             reserve += estimator.reserve_mj()
             if estimator.settings.adapt:
-                drag, fuel = round(estimate.drag_factor, 4), round(estimate.fuel_factor, 4)
+                drag = round(max(estimate.drag_factor - estimator.settings.drag_factor_offset,
+                                 0.5), 4)
+                fuel = round(estimate.fuel_factor, 4)
         if (drag, fuel) == (1.0, 1.0):
             program = self.mission.program_at(k, mass_kg, energy_mj)
         else:

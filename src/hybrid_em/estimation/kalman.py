@@ -21,8 +21,7 @@ Model factors, each a scalar Kalman filter with a random walk of ``factor_drift_
   gas-turbine power, phi = f phi_0(P_gt) + v; var(v) = s_phi^2 + (model_error phi)^2
   + (phi_0' s_drv f)^2 (the gas-turbine power's own noise through the map's slope).
 
-Steps whose drive power is near zero or floored (descent) carry little drag information and are
-weighted by b^2 accordingly; steps with the gas turbine at its floor carry the fuel map's floor,
+Descending steps (DESCENT_SHARE) are not observed for the drag factor; steps with the gas turbine at its floor carry the fuel map's floor,
 not its slope, and are skipped.
 """
 
@@ -35,6 +34,12 @@ import numpy as np
 
 from ..mission import Mission
 from .model import ModelBasis
+
+
+DESCENT_SHARE = 0.05
+"""A step whose drag-free drive power (kinetic and potential) is below -DESCENT_SHARE times
+its drag power is a descent: its drive power is a small difference of large terms whose
+structural errors the drag factor would absorb at a large gain; it is not observed."""
 
 
 @dataclass(frozen=True)
@@ -65,6 +70,11 @@ class EstimatorSettings:
     disturbance: float = 0.0
     """Relative standard deviation of the power-demand disturbance (adds to the drive power's
     observation noise)."""
+    drag_factor_offset: float = 0.0
+    """The drag factor planned with is the estimate less this: drag over-predicted costs
+    battery energy the propulsor cannot use in the descent (planned there, then left or
+    wasted), drag under-predicted costs little; and a persistent power-demand disturbance
+    biases the estimate by a few per cent over a flight phase."""
     reserve_sigmas: float = 3.0
     """k: the MPC plans against E_low + k sigma_E (a chance constraint on the true energy)."""
 
@@ -76,7 +86,7 @@ class EstimatorSettings:
         for key in ("mass_noise_std_kg", "energy_noise_std_mj", "fuel_rate_noise_std_kg_s",
                     "drive_power_noise_std_mw", "battery_power_noise_std_mw",
                     "factor_prior_std", "factor_drift_std", "model_error", "disturbance",
-                    "reserve_sigmas"):
+                    "drag_factor_offset", "reserve_sigmas"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value) or value < 0:
@@ -179,7 +189,7 @@ class StateEstimator:
         b = self.basis.drag_power_mw(k, last.mass_kg)
         a = self.basis.drive_power_mw(k, last.mass_kg, 0.0)
         y = rep.drive_power_mw
-        if math.isfinite(y) and b != 0.0:
+        if math.isfinite(y) and b > 0.0 and a >= -DESCENT_SHARE * b:
             scale = abs(a + self._d * b)
             var = s.drive_power_noise_std_mw ** 2 + ((s.model_error + s.disturbance) * scale) ** 2
             self._d, self._pd = _scalar(self._d, self._pd, y - a, b, var)
