@@ -21,8 +21,9 @@ Model factors, each a scalar Kalman filter with a random walk of ``factor_drift_
   gas-turbine power, phi = f phi_0(P_gt) + v; var(v) = s_phi^2 + (model_error phi)^2
   + (phi_0' s_drv f)^2 (the gas-turbine power's own noise through the map's slope).
 
-Descending steps (DESCENT_SHARE) are not observed for the drag factor; steps with the gas turbine at its floor carry the fuel map's floor,
-not its slope, and are skipped.
+Descending steps (DESCENT_SHARE) are not observed for the drag factor; steps with the gas
+turbine at its floor carry the fuel map's floor, not its slope, and are skipped for the fuel
+factor.
 """
 
 from __future__ import annotations
@@ -34,7 +35,6 @@ import numpy as np
 
 from ..mission import Mission
 from .model import ModelBasis
-
 
 DESCENT_SHARE = 0.05
 """A step whose drag-free drive power (kinetic and potential) is below -DESCENT_SHARE times
