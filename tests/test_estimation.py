@@ -189,3 +189,17 @@ def test_undisturbed_flight_with_the_estimator_on_is_unchanged() -> None:
     assert est.fuel_kg == pytest.approx(base.fuel_kg, rel=1e-9)
     assert all(abs(e["drag_factor"] - 1.0) < 1e-9 and abs(e["fuel_factor"] - 1.0) < 1e-9
                for e in est.extra["estimates"])
+
+
+def test_compiled_point_mass_step_gives_the_same_numbers() -> None:
+    """The compiled integration (PlantSettings.compiled) flies the Python loop's states,
+    disturbance and mismatch included, to the last bit."""
+    mission = _mission(300.0)
+    flights = []
+    for compiled in (False, True):
+        plant = make_plant(mission, PlantSettings(
+            physics="point_mass", integration_step_s=5.0, drag_error=0.05,
+            fuel_map_error=-0.03, power_disturbance_std=0.03, seed=2, compiled=compiled))
+        flights.append([plant.advance(None) for _ in range(mission.n_steps)])
+        flights[-1].append((plant.alpha_excursion_s, plant.max_tracking_error))
+    assert flights[0] == flights[1]

@@ -46,9 +46,11 @@ TOL_MW = 1e-6
 
 
 def excursions(mission: Mission, start_mass_kg: float, step: int, energy_after_mj: float,
-               battery_power_mw: float, motor_power_mw: float, shortfall_mw: float) -> int:
+               battery_power_mw: float, motor_power_mw: float, shortfall_mw: float,
+               compiled: bool = False) -> int:
     """EXCURSION_* bits of a flown step: its energy after, its powers against the controller's
-    bounds of that step (at the true start-of-step mass)."""
+    bounds of that step (at the true start-of-step mass; ``compiled``: by the program's
+    compiled bounds, the same numbers)."""
     s = mission.scenario
     lo, up = s.battery.energy_bounds_mj
     bits = 0
@@ -56,7 +58,7 @@ def excursions(mission: Mission, start_mass_kg: float, step: int, energy_after_m
         bits |= EXCURSION_ENERGY_LOW
     if energy_after_mj > up + TOL_MJ:
         bits |= EXCURSION_ENERGY_HIGH
-    pb_lo, pb_up = battery_power_bounds_mw(mission, step, start_mass_kg)
+    pb_lo, pb_up = battery_power_bounds_mw(mission, step, start_mass_kg, compiled)
     if not pb_lo - TOL_MW <= battery_power_mw <= pb_up + TOL_MW:
         bits |= EXCURSION_BATTERY_POWER
     if shortfall_mw > TOL_MW:
@@ -69,7 +71,8 @@ def excursions(mission: Mission, start_mass_kg: float, step: int, energy_after_m
     return bits
 
 
-def battery_power_bounds_mw(mission: Mission, step: int, mass_kg: float) -> tuple[float, float]:
+def battery_power_bounds_mw(mission: Mission, step: int, mass_kg: float,
+                            compiled: bool = False) -> tuple[float, float]:
     """The controller's bounds on P_b at ``step`` from ``mass_kg`` (those of the program it
     solves there: each step's bounds are its own, so a one-step window gives them in O(1) on
     the plant's every step); the whole mission's where that window cannot be built."""
@@ -78,7 +81,7 @@ def battery_power_bounds_mw(mission: Mission, step: int, mass_kg: float) -> tupl
     try:
         # NumPy: the plant's process does not load numba (its start-up is on make flight's
         # critical path).
-        b = program.tail(step, mass_kg, lo_e, stop=step + 1, compiled=False).bounds
+        b = program.tail(step, mass_kg, lo_e, stop=step + 1, compiled=compiled).bounds
         return float(b.battery_power_low_mw[0]), float(b.battery_power_up_mw[0])
     except (ProgramError, ValueError):
         b = program.bounds

@@ -160,6 +160,11 @@ class PointMassPlant(NoiseFree):
         """Whether the series drive motor was held at its rating during the current step."""
         self.disturbance = PowerDisturbance(settings.power_disturbance_std,
                                             settings.power_disturbance_time_s, settings.seed)
+        self._kernel = None
+        if settings.compiled and self._parallel and not self._isa and not settings.thrust_term:
+            from . import point_mass_kernel
+
+            self._kernel = point_mass_kernel
         self.reset()
 
     # ------------------------------------------------------------------ interface
@@ -194,6 +199,8 @@ class PointMassPlant(NoiseFree):
         dt = delta / n_sub
         t0 = k * delta
         ref = self.guidance.sample(t0 + 0.5 * dt * np.arange(2 * n_sub + 1))
+        if self._kernel is not None:
+            return self._advance_compiled(st, inputs, ref, dt)
         refs = list(zip(ref.airspeed_m_s.tolist(), ref.airspeed_rate_m_s2.tolist(),
                         ref.flight_path_angle_rad.tolist(),
                         ref.flight_path_angle_rate_rad_s.tolist(), strict=True))
@@ -226,6 +233,13 @@ class PointMassPlant(NoiseFree):
             err_g = max(err_g, abs(x[1] - r2[2]))
         self.alpha_deg = alpha
         self.max_tracking_error = (err_v, err_g)
+        return self._finish(st, inputs, x, acc)
+
+    def _finish(self, st: PlantState, inputs: StepInputs, x: tuple[float, ...],
+                acc: list[float]) -> PlantState:
+        """The state after a step from its integrated (v, gamma, h, m) and integrals."""
+        k = st.step
+        delta = self.mission.delta
         v, gamma, h, m = x
         burnt = st.mass_kg - m
         nxt = k + 1
@@ -236,7 +250,7 @@ class PointMassPlant(NoiseFree):
             | (LIMIT_MOTOR_RATING if self._motor_saturated else 0)
         motor = inputs.motor_power_mw if self._parallel else acc[2] / delta
         excursion = excursions(self.mission, st.mass_kg, k, energy, inputs.battery_power_mw,
-                               motor, shortfall)
+                               motor, shortfall, compiled=self._kernel is not None)
         self.state = PlantState(
             step=nxt, time_s=nxt * delta, mass_kg=m, fuel_mass_kg=st.fuel_mass_kg - burnt,
             energy_mj=energy, airspeed_m_s=v,
@@ -249,6 +263,36 @@ class PointMassPlant(NoiseFree):
             demand_shortfall_mw=shortfall,
             **counted(st, inputs.battery_deficit_mw, limits, excursion))
         return self.state
+
+    def _advance_compiled(self, st: PlantState, inputs: StepInputs, ref: GuidanceSample,
+                          dt: float) -> PlantState:
+        """advance() by the compiled kernel (the same operations, see point_mass_kernel)."""
+        pk = self._kernel
+        assert pk is not None
+        ac = self.mission.scenario.aircraft
+        p = np.empty(pk.N_PARAMS)
+        p[[pk.P_G, pk.P_NSYS, pk.P_DRAG, pk.P_KV, pk.P_KG, pk.P_RHO, pk.P_S, pk.P_B0, pk.P_B1,
+           pk.P_A0, pk.P_A1, pk.P_A2]] = (
+            ac.gravity_m_s2, ac.n_systems, 1.0 + self.settings.drag_error,
+            self.settings.speed_gain_per_s, self.settings.path_angle_gain_per_s,
+            self._rho_const, ac.wing_area_m2, ac.lift_b0, ac.lift_b1_per_deg, ac.drag_a0,
+            ac.drag_a1_per_deg, ac.drag_a2_per_deg2)
+        p[[pk.P_MOTOR, pk.P_FLOORED, pk.P_GT_LO, pk.P_GT_UP, pk.P_F0, pk.P_F1, pk.P_F2,
+           pk.P_PHI_LO, pk.P_FUEL_ERR, pk.P_ALPHA_LO, pk.P_ALPHA_UP]] = (
+            inputs.motor_power_mw, float(inputs.floored), self._gt_bounds[0],
+            self._gt_bounds[1], *self._fuel, inputs.fuel_rate_low_kg_s,
+            self.settings.fuel_map_error, *ac.alpha_range_deg)
+        refs = np.column_stack((ref.airspeed_m_s, ref.airspeed_rate_m_s2,
+                                ref.flight_path_angle_rad, ref.flight_path_angle_rate_rad_s))
+        w = np.asarray(self.disturbance.draw(self.n_substeps, dt), dtype=float)
+        err = np.array([*self.max_tracking_error, 0.0])
+        x0 = np.array([st.airspeed_m_s, st.flight_path_angle_rad, st.altitude_m, st.mass_kg])
+        x, acc, alpha = pk.integrate(x0, refs, w, dt, p, err)
+        self.alpha_deg = float(alpha)
+        self.alpha_excursion_s += float(err[2])
+        self.max_tracking_error = (float(err[0]), float(err[1]))
+        return self._finish(st, inputs, tuple(float(v) for v in x),
+                            [float(v) for v in acc])
 
     # ------------------------------------------------------------------ physics
 

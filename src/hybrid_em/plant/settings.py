@@ -57,6 +57,10 @@ class PlantSettings:
     seed: int = 0
     """Seed of the sensor noise (numpy default_rng); reset() restarts the sequence. The noise,
     of either physics, is :class:`hybrid_em.plant.noise.MeasuredPlant` (make_plant adds it)."""
+    compiled: bool = False
+    """Point mass: integrate each step with the compiled kernel
+    (:mod:`hybrid_em.plant.point_mass_kernel`; parallel, one air density, no normal thrust
+    term: elsewhere the NumPy-free Python loop); the same numbers, several times faster."""
     speed_gain_per_s: float = 0.1
     """Inner loop: proportional correction of the airspeed error (1/s)."""
     path_angle_gain_per_s: float = 0.2
@@ -80,6 +84,8 @@ class PlantSettings:
             bad("atmosphere", self.atmosphere, f"must be None or one of {list(ATMOSPHERES)}")
         if not isinstance(self.thrust_term, bool):
             bad("thrust_term", self.thrust_term, "must be true or false")
+        if not isinstance(self.compiled, bool):
+            bad("compiled", self.compiled, "must be true or false")
         for key in ("drag_error", "fuel_map_error"):
             if not -1.0 < finite(key, getattr(self, key)) < 1.0:
                 bad(key, getattr(self, key), "must lie in (-1, 1) (a fractional bias)")

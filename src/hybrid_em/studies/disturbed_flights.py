@@ -72,7 +72,7 @@ def plant_of(drag: float, fuel: float, seed: int, base: dict[str, Any],
              noisy: bool = True) -> dict[str, Any]:
     """The plant of a flight (PlantSettings fields); ``noisy=False``: the same physics and
     disturbance seen through exact sensors (the clairvoyant's)."""
-    plant = dict(base, drag_error=float(drag), fuel_map_error=float(fuel),
+    plant = dict(base, drag_error=float(drag), fuel_map_error=float(fuel), compiled=True,
                  power_disturbance_std=POWER_DISTURBANCE_STD,
                  power_disturbance_time_s=POWER_DISTURBANCE_TIME_S, seed=int(seed))
     if noisy:
