@@ -25,7 +25,8 @@ def _mission(delta: float = 300.0) -> Mission:
     return Mission(Scenario(sample_interval_s=delta))
 
 
-def _filter_run(seed: int, n_steps: int = 60) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _filter_run(seed: int, n_steps: int = 60, commanded: bool = False
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A synthetic flight with known truth: (errors (E, m), their covariances, the truth)."""
     mission = _mission(60.0)
     rng = np.random.default_rng(seed)
@@ -38,13 +39,16 @@ def _filter_run(seed: int, n_steps: int = 60) -> tuple[np.ndarray, np.ndarray, n
     e, m = 400.0, mission.scenario.aircraft.initial_mass_kg
     errors, covs = [], []
     reported = None
+    command = None
     for k in range(n_steps):
         z_e = e + 2.0 * rng.standard_normal()
         z_m = m + 5.0 * rng.standard_normal()
-        out = est.update(k, z_m, z_e, reported)
+        out = est.update(k, z_m, z_e, reported, command if commanded else None)
         errors.append((out.energy_mj - e, out.mass_kg - m))
         covs.append(np.array(out.covariance))
         pb, phi = 0.5 + 0.2 * math.sin(k / 7.0), 0.15 + 0.02 * math.cos(k / 5.0)
+        command = pb
+        pb += cfg.command_error_std_mw * rng.standard_normal()  # the inverter's tracking
         e -= delta * pb
         m -= n * delta * phi
         reported = Reported(pb + 0.01 * rng.standard_normal(),
@@ -73,6 +77,20 @@ def test_kalman_filter_is_unbiased_and_consistent_on_known_truth() -> None:
     assert np.mean((mean_nees >= lo) & (mean_nees <= hi)) >= 0.95
     # And the filter is better than the raw measurement late in the flight.
     assert late[:, 0].std() < 0.6 * 2.0 and late[:, 1].std() < 0.6 * 5.0
+
+
+def test_commanded_battery_power_sharpens_the_energy_estimate() -> None:
+    """With the commanded battery power as the prediction (applied within
+    command_error_std_mw), the energy estimate's error shrinks well below the reported power's,
+    and stays consistent with its sigma."""
+    errs, nees = [], []
+    for seed in range(30):
+        e, c, _ = _filter_run(seed, commanded=True)
+        errs.append(e[40:, 0])
+        nees.extend(float(x[0] ** 2 / p[0, 0]) for x, p in zip(e[40:], c[40:], strict=True))
+    late = np.concatenate(errs)
+    assert late.std() < 0.2 * 2.0
+    assert 0.5 < np.mean(nees) < 1.5
 
 
 def test_filter_without_noise_passes_the_measurement_through() -> None:

@@ -247,6 +247,8 @@ class ShrinkingHorizonMPC:
         """The last valid plan (None after an idle one): what is held."""
         self._last_plan_step: int | None = None
         self._last_step: int | None = None
+        self._commanded: tuple[int, float] | None = None
+        """The step and battery power of the last setpoint (the estimator's prediction)."""
 
     @property
     def has_warm_state(self) -> bool:
@@ -272,7 +274,9 @@ class ShrinkingHorizonMPC:
         estimate = None
         estimator = self.estimator
         if estimator is not None:
-            estimate = estimator.update(k, mass_kg, energy_mj, reported)
+            commanded = self._commanded[1] if self._commanded is not None \
+                and self._commanded[0] == k - 1 else None
+            estimate = estimator.update(k, mass_kg, energy_mj, reported, commanded)
             mass_kg = estimate.mass_kg
             energy_mj = min(max(estimate.energy_mj, 0.0),
                             self.mission.scenario.battery.capacity_mj)
@@ -325,6 +329,7 @@ class ShrinkingHorizonMPC:
         self._last_plan, self._last_plan_step = (chosen, k) if valid else (None, None)
         self._last_step = k
         setpoint = Setpoint.from_result(chosen, k)
+        self._commanded = None if withheld else (k, float(setpoint.battery_power_mw))
         return MpcDecision(k, setpoint, chosen, primary, source=source, fallback_reason=reason,
                            wall_time_s=time.perf_counter() - t0, guard=guard or "",
                            withheld=withheld, estimate=estimate, energy_floor_mj=floor)

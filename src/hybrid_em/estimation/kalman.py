@@ -3,10 +3,12 @@ fuel-map factors estimated beside it.
 
 State and prediction (per step of delta seconds, n systems):
 
-    E_{k+1} = E_k - delta P_b,k            (P_b,k the reported battery power, std s_b)
+    E_{k+1} = E_k - delta P_b,k            (P_b,k the commanded battery power, applied to
+                                            within s_cmd; without a command the reported one,
+                                            std s_b)
     m_{k+1} = m_k - n delta phi_k          (phi_k the reported fuel flow, std s_phi)
 
-so the process noise is diag((delta s_b)^2, (n delta s_phi)^2) (plus ``process_*`` floors).
+so the process noise is diag((delta s_cmd)^2 or (delta s_b)^2, (n delta s_phi)^2).
 Measurements: E and m with their sensors' deviations. The two channels are independent, so the
 covariance stays diagonal; it is kept as a 2 x 2 matrix all the same. A measurement with zero
 deviation is taken as exact (the estimate is the measurement, its variance 0), so with every
@@ -58,6 +60,10 @@ class EstimatorSettings:
     """Reported drive and gas-turbine powers (MW per system)."""
     battery_power_noise_std_mw: float = 0.0
     """Reported battery power (MW per system)."""
+    command_error_std_mw: float = 0.001
+    """How closely the battery's chemical power follows the commanded one (MW per system):
+    the inverter's tracking; a physical limit holding the command back shows in the energy
+    measurements."""
     adapt: bool = True
     """Estimate the drag and fuel-map factors and plan with them."""
     factor_prior_std: float = 0.1
@@ -85,7 +91,7 @@ class EstimatorSettings:
             raise ValueError(f"estimator.adapt={self.adapt!r}: must be true or false")
         for key in ("mass_noise_std_kg", "energy_noise_std_mj", "fuel_rate_noise_std_kg_s",
                     "drive_power_noise_std_mw", "battery_power_noise_std_mw",
-                    "factor_prior_std", "factor_drift_std", "model_error", "disturbance",
+                    "command_error_std_mw", "factor_prior_std", "factor_drift_std", "model_error", "disturbance",
                     "drag_factor_offset", "reserve_sigmas"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
@@ -151,10 +157,12 @@ class StateEstimator:
         self._f, self._pf = 1.0, s.factor_prior_std ** 2
 
     def update(self, step: int, mass_kg: float, energy_mj: float,
-               reported: Reported | None = None) -> Estimate:
+               reported: Reported | None = None,
+               commanded_power_mw: float | None = None) -> Estimate:
         """The estimate at ``step`` from its measured mass and energy and, when the last
-        estimate was for ``step - 1``, what the plant reports of that step (otherwise the
-        filter starts again from the measurement, keeping its factors)."""
+        estimate was for ``step - 1``, what the plant reports of that step and the battery
+        power commanded for it (None: the reported one); otherwise the filter starts again
+        from the measurement, keeping its factors."""
         s = self.settings
         r = np.diag([s.energy_noise_std_mj ** 2, s.mass_noise_std_kg ** 2])
         z = np.array([energy_mj, mass_kg], dtype=float)
@@ -166,10 +174,13 @@ class StateEstimator:
             n = self.mission.scenario.aircraft.n_systems
             if s.adapt:
                 self._adapt(last, reported)
-            x = np.array([last.energy_mj - delta * reported.battery_power_mw,
+            if commanded_power_mw is not None and math.isfinite(commanded_power_mw):
+                pb, pb_std = commanded_power_mw, s.command_error_std_mw
+            else:
+                pb, pb_std = reported.battery_power_mw, s.battery_power_noise_std_mw
+            x = np.array([last.energy_mj - delta * pb,
                           last.mass_kg - n * delta * reported.fuel_rate_kg_s])
-            q = np.diag([(delta * s.battery_power_noise_std_mw) ** 2,
-                         (n * delta * s.fuel_rate_noise_std_kg_s) ** 2])
+            q = np.diag([(delta * pb_std) ** 2, (n * delta * s.fuel_rate_noise_std_kg_s) ** 2])
             cov = np.array(last.covariance) + q
             x, cov = _correct(x, cov, z, r)
         self.estimate = Estimate(
