@@ -91,8 +91,8 @@ class EstimatorSettings:
             raise ValueError(f"estimator.adapt={self.adapt!r}: must be true or false")
         for key in ("mass_noise_std_kg", "energy_noise_std_mj", "fuel_rate_noise_std_kg_s",
                     "drive_power_noise_std_mw", "battery_power_noise_std_mw",
-                    "command_error_std_mw", "factor_prior_std", "factor_drift_std", "model_error", "disturbance",
-                    "drag_factor_offset", "reserve_sigmas"):
+                    "command_error_std_mw", "factor_prior_std", "factor_drift_std",
+                    "model_error", "disturbance", "drag_factor_offset", "reserve_sigmas"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value) or value < 0:
