@@ -221,3 +221,26 @@ def test_compiled_point_mass_step_gives_the_same_numbers() -> None:
         flights.append([plant.advance(None) for _ in range(mission.n_steps)])
         flights[-1].append((plant.alpha_excursion_s, plant.max_tracking_error))
     assert flights[0] == flights[1]
+
+
+def test_session_passes_what_the_plant_reports_to_the_estimator() -> None:
+    """MpcSession.handle with the plant's reports: the estimator predicts from them (its
+    estimate differs from the noisy measurement) and the answer's decision carries it."""
+    from hybrid_em.session import MpcSession
+
+    mission = Mission(QUICK)
+    plant = make_plant(mission, PlantSettings(mass_noise_std_kg=5.0, energy_noise_std_mj=2.0,
+                                              seed=1))
+    cfg = MpcSettings(estimator=EstimatorSettings(enabled=True, mass_noise_std_kg=5.0,
+                                                  energy_noise_std_mj=2.0))
+    session = MpcSession(ShrinkingHorizonMPC(mission, cfg))
+    state, reported = plant.state, None
+    for _ in range(3):
+        answer = session.handle(state.step, state.mass_kg, state.energy_mj, reported=reported)
+        est = answer.decision.estimate
+        assert est is not None and est.step == state.step
+        nxt = plant.advance(answer.setpoint)
+        reported = Reported(nxt.battery_power_mw, nxt.fuel_rate_kg_s, nxt.drive_power_mw,
+                            nxt.gas_turbine_power_mw)
+        state = nxt
+    assert est.energy_std_mj < 2.0 and est.mass_std_kg < 5.0

@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from .estimation import Reported
 from .mission import Mission
 from .mpc import MpcDecision, MpcSettings, ShrinkingHorizonMPC, check_settings
 from .plant.consistency import MissionIdentity, reason_key
@@ -145,10 +146,12 @@ class MpcSession:
     def handle(self, step: int, mass_kg: float, energy_mj: float,
                architecture: str | None = None, *, fuel_mass_kg: float | None = None,
                n_systems: int | None = None, time_s: float | None = None,
-               fingerprint: int | None = None, flight_id: int | None = None) -> Answer:
+               fingerprint: int | None = None, flight_id: int | None = None,
+               reported: Reported | None = None) -> Answer:
         """Answer the measured state at ``step`` (mass in kg, battery energy per system in MJ;
         what else the state says, when known: the plant's architecture, n_systems, its time,
-        scenario fingerprint and flight)."""
+        scenario fingerprint and flight, and what it reports of the step just flown, which
+        the MPC's estimator fuses when it is on)."""
         if flight_id is not None:
             if self._flight_id is not None and flight_id != self._flight_id:
                 self.reset()  # a restarted plant: a new flight, whatever its step
@@ -163,7 +166,8 @@ class MpcSession:
         if self._pending is not None:
             self.mpc.settings, self._pending = self._pending, None
         try:
-            decision = self.mpc.step(step, mass_kg, energy_mj)
+            decision = self.mpc.step(step, mass_kg, energy_mj) if reported is None \
+                else self.mpc.step(step, mass_kg, energy_mj, reported)
         except ValueError as exc:  # ProgramError and ConfigError are ValueErrors
             return self.refuse(step, str(exc))
         except Exception as exc:  # noqa: BLE001 - a failing solve must not stop the answers
