@@ -6,15 +6,17 @@ disturbance (Ornstein-Uhlenbeck, POWER_DISTURBANCE_STD relative, POWER_DISTURBAN
 correlation time) and sensor noise on the measured mass and battery energy and on the reported
 fuel flow, shaft powers and battery power. The controller is the shrinking-horizon MPC with the
 state estimator (:mod:`hybrid_em.estimation`: a Kalman filter on E and m, the drag and fuel-map
-factors adapted online, the energy reserve RESERVE_SIGMAS sigma_E of the filter) and the motor
-held MOTOR_MARGIN_MW below the predicted drive power.
+factors adapted online, the drag factor planned with DRAG_FACTOR_OFFSET below its estimate,
+the energy reserve RESERVE_SIGMAS sigma_E of the filter) and the motor held MOTOR_MARGIN_MW
+below the predicted drive power.
 
 The measure of a flight is its **regret**: its fuel against ``clairvoyant_fuel_kg``, the best
 closed-loop flight of the same plant (the same drag and fuel-map errors, the same power-demand
 disturbance, the same seed) by the same MPC given perfect knowledge: the true drag and fuel-map
 factors (``mpc.model_factors``), the exact state (no sensor noise, no estimator), no energy
 reserve, and the best of the motor margins CLAIRVOYANT_MARGINS_MW (the held-drive structure of
-the prediction model makes a small margin pay). It does not know the future disturbance (no
+the prediction model makes a small margin pay) and of CLAIRVOYANT_LOWERED (the true drag
+factor lowered as the controller lowers its estimate). It does not know the future disturbance (no
 controller can). ``regret_pct`` = 100 (fuel / clairvoyant - 1); ``fuel_penalty_pct`` is the
 fuel against the undisturbed flight (the plant's own physics, kept as a separate column).
 
@@ -51,12 +53,20 @@ POWER_DISTURBANCE_TIME_S = 120.0
 """The power-demand disturbance: relative standard deviation and correlation time."""
 RESERVE_SIGMAS = 3.0
 """The MPC keeps k sigma_E of the filter above E_low."""
+DRAG_FACTOR_OFFSET = 0.02
+"""The MPC plans with the drag factor estimate less this: drag over-predicted plans battery
+energy into the descent that the propulsor cannot use (left at landing or spent for nothing),
+under-predicted costs little, and the power-demand disturbance biases the estimate over a
+flight phase by about its own size (a few per cent over a cruise)."""
 MOTOR_MARGIN_MW = 0.03
 """The controller's motor margin below the predicted drive power, at delta = 60 s."""
-CLAIRVOYANT_MARGINS_MW = (0.0, 0.01, 0.02, 0.03, 0.04, 0.05)
+CLAIRVOYANT_MARGINS_MW = (0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07, 0.08)
 """The motor margins the clairvoyant reference is the best of, at delta = 60 s. Margins
 scale with delta / 60 s: what they allow for, the drive power's fall over one step while P_c
 is held, grows with the step."""
+CLAIRVOYANT_LOWERED = ((0.03, DRAG_FACTOR_OFFSET), (0.05, DRAG_FACTOR_OFFSET))
+"""Further clairvoyant candidates (margin, drag factor lowered by): the true model with the
+structural allowance the controller makes (its drag factor below the truth)."""
 MARGIN_DELTA_S = 60.0
 QUICK_DELTA_S = 300.0
 
@@ -91,7 +101,8 @@ def controller(scale: float = 1.0) -> dict[str, Any]:
         "energy_noise_std_mj": ENERGY_NOISE_MJ, "fuel_rate_noise_std_kg_s": FUEL_RATE_NOISE_KG_S,
         "drive_power_noise_std_mw": DRIVE_POWER_NOISE_MW,
         "battery_power_noise_std_mw": BATTERY_POWER_NOISE_MW,
-        "disturbance": POWER_DISTURBANCE_STD, "reserve_sigmas": RESERVE_SIGMAS}}
+        "disturbance": POWER_DISTURBANCE_STD, "reserve_sigmas": RESERVE_SIGMAS,
+        "drag_factor_offset": DRAG_FACTOR_OFFSET}}
 
 
 def disturbed_cases(opts: StudyOptions) -> list[Case]:
@@ -110,12 +121,15 @@ def disturbed_cases(opts: StudyOptions) -> list[Case]:
         plant = plant_of(drag, fuel, seed, base)
         out.append(make_case(_spec(opts, label, delta=delta, plant=plant, mpc=controller(scale)),
                              f"flight-{i}"))
-        for margin in (m * scale for m in CLAIRVOYANT_MARGINS_MW):
+        candidates = [(m, 0.0) for m in CLAIRVOYANT_MARGINS_MW] + list(CLAIRVOYANT_LOWERED)
+        for margin, lowered in ((m * scale, low) for m, low in candidates):
             out.append(make_case(_spec(
-                opts, {**label, "clairvoyant_margin_mw": margin}, delta=delta,
+                opts, {**label, "clairvoyant_margin_mw": margin,
+                       "clairvoyant_drag_lowered": lowered}, delta=delta,
                 plant=plant_of(drag, fuel, seed, base, noisy=False),
-                mpc={"model_factors": [1.0 + drag, 1.0 + fuel], "motor_margin_mw": margin}),
-                f"clairvoyant-{i}-{margin:g}"))
+                mpc={"model_factors": [1.0 + drag - lowered, 1.0 + fuel],
+                     "motor_margin_mw": margin}),
+                f"clairvoyant-{i}-{margin:g}-{lowered:g}"))
     return out
 
 
@@ -138,7 +152,7 @@ def disturbed_assemble(cases: list[Case], report: CampaignReport, opts: StudyOpt
     ref = report.result(cases[0].key)
     ref_fuel = ref["fuel_kg"] if ref else None
     flights: dict[int, dict[str, Any]] = {}
-    clairvoyant: dict[int, list[tuple[float, float]]] = {}
+    clairvoyant: dict[int, list[tuple[float, float, float]]] = {}
     cpu: list[float] = []
     for c in cases[1:]:
         res = report.result(c.key)
@@ -147,7 +161,8 @@ def disturbed_assemble(cases: list[Case], report: CampaignReport, opts: StudyOpt
         label = c.spec["label"]
         if "clairvoyant_margin_mw" in label:
             clairvoyant.setdefault(label["flight"], []).append(
-                (res["fuel_kg"], label["clairvoyant_margin_mw"]))
+                (res["fuel_kg"], label["clairvoyant_margin_mw"],
+                 label.get("clairvoyant_drag_lowered", 0.0)))
         else:
             flights[label["flight"]] = {"label": label, "res": res}
             if res.get("cpu_time_s") is not None:
@@ -162,6 +177,7 @@ def disturbed_assemble(cases: list[Case], report: CampaignReport, opts: StudyOpt
         rows.append({**f["label"], "fuel_kg": res["fuel_kg"],
                      "clairvoyant_fuel_kg": best[0] if best else None,
                      "clairvoyant_margin_mw": best[1] if best else None,
+                     "clairvoyant_drag_lowered": best[2] if best else None,
                      "regret_pct": regret, "fuel_penalty_pct": penalty,
                      "idle_steps": res["idle_steps"],
                      "unused_energy_mj": res["final_energy_mj"] - res["energy_bounds_mj"][0],
@@ -191,6 +207,7 @@ def disturbed_assemble(cases: list[Case], report: CampaignReport, opts: StudyOpt
         "battery_power_noise_std_mw": BATTERY_POWER_NOISE_MW,
         "power_disturbance_std": POWER_DISTURBANCE_STD,
         "power_disturbance_time_s": POWER_DISTURBANCE_TIME_S, "reserve_sigmas": RESERVE_SIGMAS,
+        "drag_factor_offset": DRAG_FACTOR_OFFSET,
         "motor_margin_mw": MOTOR_MARGIN_MW * _scale(opts),
         "clairvoyant_margins_mw": [m * _scale(opts) for m in CLAIRVOYANT_MARGINS_MW],
         "failures": [{"key": c.key, "label": c.spec.get("label"),
