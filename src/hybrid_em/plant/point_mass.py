@@ -24,7 +24,10 @@ thrust demand (descent) is met by drag devices, as the prediction model's floor 
 
 Model mismatch (:class:`hybrid_em.plant.PlantSettings`): the atmosphere (the faithful ISA
 instead of the authors' single cruise density), the thrust's normal component T sin(alpha) in the
-lift balance, and fractional biases on C_D and on the fuel flow. The angle of attack is not
+lift balance, and fractional biases on C_D and on the fuel flow. A power-demand disturbance
+(:class:`PowerDisturbance`, a seeded Ornstein-Uhlenbeck process w(t) held over each sub-step)
+makes the aircraft need P_drv (1 + w): extra drag (gusts, trim, bleed) that the thrust balances,
+the flight path unchanged. The angle of attack is not
 clipped to the aerodynamic range (the paper checks it a posteriori); the time spent outside the
 range is counted in :attr:`PointMassPlant.alpha_excursion_s`. The plant is noise-free; sensor
 noise is :class:`hybrid_em.plant.noise.MeasuredPlant`'s.
@@ -90,6 +93,38 @@ class GuidanceReference:
         return GuidanceSample(v, dv, self._h(tc), gamma, gamma_rate)
 
 
+class PowerDisturbance:
+    """A seeded Ornstein-Uhlenbeck process w on the relative drive power: stationary standard
+    deviation ``std``, correlation time ``time_s``; sampled exactly at each sub-step,
+    w_{j+1} = a w_j + std sqrt(1 - a^2) xi_j with a = exp(-dt / time_s), w_0 drawn from the
+    stationary law. reset() restarts the sequence (the same seed, the same w)."""
+
+    def __init__(self, std: float, time_s: float, seed: int) -> None:
+        self.std = float(std)
+        self.time_s = float(time_s)
+        self.seed = int(seed)
+        self.reset()
+
+    def reset(self) -> None:
+        # Its own stream, so that the sensor noise of the same seed is not correlated with it.
+        self._rng = np.random.default_rng([self.seed, 0x0D15])
+        self.value = float(self.std * self._rng.standard_normal()) if self.std > 0.0 else 0.0
+
+    def draw(self, n: int, dt_s: float) -> list[float]:
+        """The values held over the next ``n`` sub-steps of ``dt_s`` each (zeros when off)."""
+        if self.std == 0.0:
+            return [0.0] * n
+        a = math.exp(-dt_s / self.time_s)
+        kick = self.std * math.sqrt(1.0 - a * a)
+        out = []
+        w = self.value
+        for xi in self._rng.standard_normal(n).tolist():
+            out.append(w)
+            w = a * w + kick * xi
+        self.value = w
+        return out
+
+
 class PointMassPlant(NoiseFree):
     """Flies a mission with the continuous point-mass dynamics (see the module docstring).
 
@@ -103,7 +138,7 @@ class PointMassPlant(NoiseFree):
             raise ValueError(f"plant.physics={settings.physics!r}: PointMassPlant needs "
                              "'point_mass' (use make_plant)")
         if settings.noisy:
-            raise ValueError("plant.mass_noise_std_kg/energy_noise_std_mj: PointMassPlant is "
+            raise ValueError("plant.*_noise_std_*: PointMassPlant is "
                              "noise-free; make_plant adds the sensor noise")
         self.mission = mission
         self.settings = settings
@@ -122,6 +157,14 @@ class PointMassPlant(NoiseFree):
         self._motor_up = float(prog.motor_power_bounds_mw[1])
         self._motor_saturated = False
         """Whether the series drive motor was held at its rating during the current step."""
+        self.disturbance = PowerDisturbance(settings.power_disturbance_std,
+                                            settings.power_disturbance_time_s, settings.seed)
+        self._kernel = None
+        if settings.compiled and self._parallel and not self._isa and not settings.thrust_term:
+            # Imported here: only a compiled plant loads numba (plant_sim never does).
+            import hybrid_em.plant.point_mass_kernel as point_mass_kernel
+
+            self._kernel = point_mass_kernel
         self.reset()
 
     # ------------------------------------------------------------------ interface
@@ -131,6 +174,7 @@ class PointMassPlant(NoiseFree):
         self.state = PlantState.at_take_off(
             self.mission, float(g0.airspeed_m_s[0]), float(g0.flight_path_angle_rad[0]),
             float(g0.altitude_m[0]))
+        self.disturbance.reset()
         self.alpha_deg = float("nan")
         """Angle of attack at the end of the last step (deg)."""
         self.alpha_excursion_s = 0.0
@@ -155,6 +199,8 @@ class PointMassPlant(NoiseFree):
         dt = delta / n_sub
         t0 = k * delta
         ref = self.guidance.sample(t0 + 0.5 * dt * np.arange(2 * n_sub + 1))
+        if self._kernel is not None:
+            return self._advance_compiled(st, inputs, ref, dt)
         refs = list(zip(ref.airspeed_m_s.tolist(), ref.airspeed_rate_m_s2.tolist(),
                         ref.flight_path_angle_rad.tolist(),
                         ref.flight_path_angle_rate_rad_s.tolist(), strict=True))
@@ -165,15 +211,17 @@ class PointMassPlant(NoiseFree):
         err_v, err_g = self.max_tracking_error
         alpha_lo, alpha_up = self.mission.scenario.aircraft.alpha_range_deg
         rhs = self._rhs
+        disturbance = self.disturbance.draw(n_sub, dt)
         for j in range(n_sub):
             r0, r1, r2 = refs[2 * j], refs[2 * j + 1], refs[2 * j + 2]
-            d1, p1 = rhs(x, r0, inputs)
+            w = disturbance[j]
+            d1, p1 = rhs(x, r0, inputs, w)
             xa = tuple(xi + 0.5 * dt * di for xi, di in zip(x, d1, strict=True))
-            d2, p2 = rhs(xa, r1, inputs)
+            d2, p2 = rhs(xa, r1, inputs, w)
             xb = tuple(xi + 0.5 * dt * di for xi, di in zip(x, d2, strict=True))
-            d3, p3 = rhs(xb, r1, inputs)
+            d3, p3 = rhs(xb, r1, inputs, w)
             xc = tuple(xi + dt * di for xi, di in zip(x, d3, strict=True))
-            d4, p4 = rhs(xc, r2, inputs)
+            d4, p4 = rhs(xc, r2, inputs, w)
             x = tuple(xi + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d)
                       for xi, a, b, c, d in zip(x, d1, d2, d3, d4, strict=True))
             for i in range(5):
@@ -185,6 +233,13 @@ class PointMassPlant(NoiseFree):
             err_g = max(err_g, abs(x[1] - r2[2]))
         self.alpha_deg = alpha
         self.max_tracking_error = (err_v, err_g)
+        return self._finish(st, inputs, x, acc)
+
+    def _finish(self, st: PlantState, inputs: StepInputs, x: tuple[float, ...],
+                acc: list[float]) -> PlantState:
+        """The state after a step from its integrated (v, gamma, h, m) and integrals."""
+        k = st.step
+        delta = self.mission.delta
         v, gamma, h, m = x
         burnt = st.mass_kg - m
         nxt = k + 1
@@ -195,7 +250,7 @@ class PointMassPlant(NoiseFree):
             | (LIMIT_MOTOR_RATING if self._motor_saturated else 0)
         motor = inputs.motor_power_mw if self._parallel else acc[2] / delta
         excursion = excursions(self.mission, st.mass_kg, k, energy, inputs.battery_power_mw,
-                               motor, shortfall)
+                               motor, shortfall, compiled=self._kernel is not None)
         self.state = PlantState(
             step=nxt, time_s=nxt * delta, mass_kg=m, fuel_mass_kg=st.fuel_mass_kg - burnt,
             energy_mj=energy, airspeed_m_s=v,
@@ -208,6 +263,36 @@ class PointMassPlant(NoiseFree):
             demand_shortfall_mw=shortfall,
             **counted(st, inputs.battery_deficit_mw, limits, excursion))
         return self.state
+
+    def _advance_compiled(self, st: PlantState, inputs: StepInputs, ref: GuidanceSample,
+                          dt: float) -> PlantState:
+        """advance() by the compiled kernel (the same operations, see point_mass_kernel)."""
+        pk = self._kernel
+        assert pk is not None
+        ac = self.mission.scenario.aircraft
+        p = np.empty(pk.N_PARAMS)
+        p[[pk.P_G, pk.P_NSYS, pk.P_DRAG, pk.P_KV, pk.P_KG, pk.P_RHO, pk.P_S, pk.P_B0, pk.P_B1,
+           pk.P_A0, pk.P_A1, pk.P_A2]] = (
+            ac.gravity_m_s2, ac.n_systems, 1.0 + self.settings.drag_error,
+            self.settings.speed_gain_per_s, self.settings.path_angle_gain_per_s,
+            self._rho_const, ac.wing_area_m2, ac.lift_b0, ac.lift_b1_per_deg, ac.drag_a0,
+            ac.drag_a1_per_deg, ac.drag_a2_per_deg2)
+        p[[pk.P_MOTOR, pk.P_FLOORED, pk.P_GT_LO, pk.P_GT_UP, pk.P_F0, pk.P_F1, pk.P_F2,
+           pk.P_PHI_LO, pk.P_FUEL_ERR, pk.P_ALPHA_LO, pk.P_ALPHA_UP]] = (
+            inputs.motor_power_mw, float(inputs.floored), self._gt_bounds[0],
+            self._gt_bounds[1], *self._fuel, inputs.fuel_rate_low_kg_s,
+            self.settings.fuel_map_error, *ac.alpha_range_deg)
+        refs = np.column_stack((ref.airspeed_m_s, ref.airspeed_rate_m_s2,
+                                ref.flight_path_angle_rad, ref.flight_path_angle_rate_rad_s))
+        w = np.asarray(self.disturbance.draw(self.n_substeps, dt), dtype=float)
+        err = np.array([*self.max_tracking_error, 0.0])
+        x0 = np.array([st.airspeed_m_s, st.flight_path_angle_rad, st.altitude_m, st.mass_kg])
+        x, acc, alpha = pk.integrate(x0, refs, w, dt, p, err)
+        self.alpha_deg = float(alpha)
+        self.alpha_excursion_s += float(err[2])
+        self.max_tracking_error = (float(err[0]), float(err[1]))
+        return self._finish(st, inputs, tuple(float(v) for v in x),
+                            [float(v) for v in acc])
 
     # ------------------------------------------------------------------ physics
 
@@ -252,9 +337,11 @@ class PointMassPlant(NoiseFree):
         return p_gt, motor, p_gen, deficit, shortfall, phi
 
     def _rhs(self, x: tuple[float, ...], ref: tuple[float, float, float, float],
-             inp: StepInputs) -> tuple[tuple[float, float, float, float], tuple[float, ...]]:
+             inp: StepInputs, disturbance: float = 0.0
+             ) -> tuple[tuple[float, float, float, float], tuple[float, ...]]:
         """Closed-loop derivatives (v, gamma, h, m) and the step integrands
-        (P_drv, P_gt, motor, P_gen, shortfall; MW per system) plus alpha (deg)."""
+        (P_drv, P_gt, motor, P_gen, shortfall; MW per system) plus alpha (deg); the drive
+        power needed is scaled by 1 + ``disturbance`` (extra drag the thrust balances)."""
         v, gamma, h, m = x
         v_ref, v_rate, g_ref, g_rate = ref
         s = self.mission.scenario
@@ -284,7 +371,7 @@ class PointMassPlant(NoiseFree):
                 alpha = new
         drag = q_s * drag_scale * (a0 + (a1 + a2 * alpha) * alpha)
         force = tangential + drag                # thrust (or drag devices, < 0) along v, N
-        drive_mw = force * v / (n_sys * W_PER_MW)
+        drive_mw = force * v * (1.0 + disturbance) / (n_sys * W_PER_MW)
         p_gt, motor, p_gen, deficit, shortfall, phi = self._powertrain(drive_mw, inp)
         if deficit > 0.0:
             force -= deficit * n_sys * W_PER_MW / v

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from ..amendments import Amendment
+from ..estimation import Reported
 from ..mission import Mission
 from ..mpc import MpcSettings, ShrinkingHorizonMPC
 from ..params import Scenario
@@ -69,6 +70,7 @@ class ClosedLoopResult:
     """Smallest distance of the applied battery power to its bounds (negative: violated)."""
     max_shortfall_mw: float
     extra: dict[str, Any] = field(default_factory=dict)
+    """Figures added to the summary (e.g. the clairvoyant flight's fuel and the regret)."""
     lowest_energy_mj: float = float("nan")
     """The lowest true battery energy of the flight (MJ per system)."""
     revisions: tuple[RevisionRecord, ...] = ()
@@ -76,6 +78,9 @@ class ClosedLoopResult:
     solver_load_s: float = 0.0
     """Loading the strategy's solver before the first step (``load_solver``): outside every
     step's ``solve_time_s``."""
+    estimates: list[dict[str, Any]] = field(default_factory=list)
+    """With the MPC's estimator on, its estimate at each step (Estimate's fields) beside the
+    plant's true mass and energy."""
 
     def records(self) -> list[dict[str, Any]]:
         return [asdict(s) for s in self.steps]
@@ -114,12 +119,14 @@ class ClosedLoopResult:
                                          indent=1), encoding="utf-8")
 
 
-Planner = Callable[[int, float, float], tuple[Setpoint, SolveResult, PlanSource, str]]
+Planner = Callable[..., tuple[Setpoint, SolveResult, PlanSource, str]]
+"""(k, mass, energy, reported=None) -> (setpoint, plan, its source, reason)."""
 
 
 class StepPlanner:
-    """A strategy deciding at every step: called with (k, mass, energy), it returns (setpoint,
-    plan, its source, reason); :meth:`replace_mission` moves it onto an amended mission."""
+    """A strategy deciding at every step: called with (k, mass, energy, reported=None), it
+    returns (setpoint, plan, its source, reason); :meth:`replace_mission` moves it onto an
+    amended mission."""
 
     def __init__(self, mission: Mission, strategy: str,
                  settings: MpcSettings | None = None) -> None:
@@ -134,10 +141,10 @@ class StepPlanner:
             raise ValueError(f"strategy={strategy!r}: must be one of {list(STRATEGIES)}")
         self.policy = cdcs_plan if strategy == "cdcs" else conventional_plan
 
-    def __call__(self, k: int, m: float, e: float) -> tuple[Setpoint, SolveResult, PlanSource,
-                                                            str]:
+    def __call__(self, k: int, m: float, e: float, reported: Reported | None = None
+                 ) -> tuple[Setpoint, SolveResult, PlanSource, str]:
         if self.mpc is not None:
-            d = self.mpc.step(k, m, e)
+            d = self.mpc.step(k, m, e, reported)
             return d.setpoint, d.result, d.source, d.fallback_reason
         res = self.policy(self.mission.program_at(k, m, e))
         return Setpoint.from_result(res, k), res, PlanSource.SOLVER, ""
@@ -196,6 +203,9 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
     energies = [plant.true_state.energy_mj]
     flown: list[FlownStep] = []
     shortfall = 0.0
+    reported = None
+    mpc = getattr(planner, "mpc", None)
+    estimates: list[dict[str, Any]] = []
     while not state.final:
         for amendment in queue.due(state.time_s):
             mission, revision = amend_in_flight(mission, amendment, state, plant, planner)
@@ -204,7 +214,12 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
         if state.final:
             break
         k = state.step
-        setpoint, plan, source, reason = planner(k, state.mass_kg, state.energy_mj)
+        setpoint, plan, source, reason = planner(k, state.mass_kg, state.energy_mj, reported)
+        estimator = None if mpc is None else mpc.estimator
+        if estimator is not None and estimator.estimate is not None:
+            true = plant.true_state
+            estimates.append({**asdict(estimator.estimate), "true_mass_kg": true.mass_kg,
+                              "true_energy_mj": true.energy_mj})
         nxt = plant.advance(setpoint)
         flown.append(FlownStep(k, state.mass_kg, state.energy_mj, nxt.battery_power_mw))
         records.append(StepRecord(
@@ -219,10 +234,13 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
             fallback_reason=reason))
         energies.append(plant.true_state.energy_mj)
         shortfall = max(shortfall, nxt.demand_shortfall_mw)
+        reported = Reported(nxt.battery_power_mw, nxt.fuel_rate_kg_s, nxt.drive_power_mw,
+                            nxt.gas_turbine_power_mw)
         state = nxt
     fuel = scenario.aircraft.initial_mass_kg - plant.true_state.mass_kg
     margins = flight_margins(mission, energies, flown)
     return ClosedLoopResult(mission.scenario, strategy, records, plant.true_state, fuel,
                             margins.min_energy_margin_mj, margins.min_power_margin_mw,
                             float(shortfall), lowest_energy_mj=float(min(energies)),
-                            revisions=tuple(revisions), solver_load_s=load_s)
+                            revisions=tuple(revisions), solver_load_s=load_s,
+                            estimates=estimates)

@@ -2,7 +2,7 @@
 battery sizes, one instance after the other in this process.
 
 ``hybrid-em study monte-carlo`` runs the same instances (the same draws of the battery mass) as a
-parallel, resumable campaign (``hybrid_em.studies.sweeps``); this loop is its serial reference
+parallel, resumable campaign (``hybrid_em.studies.nlp_vs_admm``); this loop is its serial reference
 and what a script calls directly.
 """
 

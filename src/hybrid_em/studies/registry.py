@@ -8,7 +8,7 @@ The studies of Section VI and beyond it, one module per family:
 - :mod:`~hybrid_em.studies.robustness`: battery-mass, altitude, airspeed (Figs. 15-17);
 - :mod:`~hybrid_em.studies.nlp_vs_admm`: monte-carlo (Section VI-C);
 - :mod:`~hybrid_em.studies.battery_sizing`: battery-sizing;
-- :mod:`~hybrid_em.studies.sweeps`: disturbed-flights.
+- :mod:`~hybrid_em.studies.disturbed_flights`: disturbed-flights.
 
 What a study is made of (options, cases, assembly) is :mod:`hybrid_em.studies.study`.
 """
@@ -17,12 +17,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import battery_sizing, convergence, nlp_vs_admm, power_profiles, robustness, sweeps
+from . import (
+    battery_sizing,
+    convergence,
+    disturbed_flights,
+    nlp_vs_admm,
+    power_profiles,
+    robustness,
+)
 from .campaign import CampaignSettings, run_campaign, write_json
 from .study import Study, StudyOptions, StudyOutput, write_csv
 
 STUDIES: dict[str, Study] = {s.name: s for family in (
-    power_profiles, convergence, robustness, nlp_vs_admm, battery_sizing, sweeps)
+    power_profiles, convergence, robustness, nlp_vs_admm, battery_sizing, disturbed_flights)
     for s in family.STUDIES}
 
 
