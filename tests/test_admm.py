@@ -13,8 +13,16 @@ from hybrid_em.mission import Mission
 from hybrid_em.params import ModelOptions, PowertrainParams, Scenario
 from hybrid_em.program import HorizonProgram
 from hybrid_em.result import SolveResult, SolverStatus
-from hybrid_em.solvers import admm_kernel as kernel
-from hybrid_em.solvers.admm import AdmmSettings, solve_admm, solve_admm_with_state
+from hybrid_em.solvers.admm import (
+    AdmmSettings,
+    driver,
+    iteration,
+    layout,
+    repair,
+    solve_admm,
+    solve_admm_with_state,
+)
+from hybrid_em.solvers.admm import model as tables_of
 from hybrid_em.solvers.oracle import solve_oracle
 from hybrid_em.studies.instances import (
     SAMPLE_INTERVALS_S,
@@ -159,11 +167,11 @@ def test_kernel_fuel_rate_matches_program() -> None:
                                   motor_kappa2_per_mw=kappa2, generator_nu2_per_mw=nu2,
                                   fuel_beta2_kg_s_mw2=beta2)
             program = Mission(Scenario(architecture=arch, powertrain=pt)).program
-            model = kernel.model_arrays(program)
+            model = tables_of.model_arrays(program)
             m = rng.uniform(38000, 42000, program.horizon)
             pb = rng.uniform(-1.0, 3.0, program.horizon)
             want = program.fuel_rate_terms(m, pb)
-            got = np.array([kernel.fphi_terms(model, i, m[i], pb[i])
+            got = np.array([tables_of.fphi_terms(model, i, m[i], pb[i])
                             for i in range(program.horizon)]).T
             for w, g in zip(want, got, strict=True):
                 np.testing.assert_allclose(g, w, rtol=1e-10, atol=1e-14)
@@ -177,9 +185,9 @@ def test_structured_solve_matches_dense() -> None:
     for a, b, mat in ((2.5, 0.7, strict), (0.3, 11.0, lower)):
         dense = a * np.eye(n) + b * mat.T @ mat
         c = rng.normal(size=n)
-        inv_d, le = kernel.tridiagonal_factor(a, b, mat is strict, n)
+        inv_d, le = iteration.tridiagonal_factor(a, b, mat is strict, n)
         out = np.empty(n)
-        kernel.structured_solve(inv_d, le, c, out, np.empty(n))
+        iteration.structured_solve(inv_d, le, c, out, np.empty(n))
         np.testing.assert_allclose(out, np.linalg.solve(dense, c), rtol=1e-9, atol=1e-12)
 
 
@@ -284,8 +292,8 @@ def test_warm_start_converges_faster() -> None:
 def test_settings_validation_names_the_field() -> None:
     with pytest.raises(ValueError, match="admm.max_iterations"):
         AdmmSettings(max_iterations=0)
-    with pytest.raises(ValueError, match="admm.penalty_scaling"):
-        AdmmSettings(penalty_scaling="magic")
+    with pytest.raises(ValueError, match="admm.newton_steps"):
+        AdmmSettings(newton_steps=0)
     with pytest.raises(ValueError, match="admm.eps_rel"):
         AdmmSettings(eps_abs=0.0, eps_rel=0.0)
 
@@ -315,7 +323,7 @@ def test_compile_kernel_runs_the_kernel() -> None:
 
 
 def test_compiled_result_figures_match_the_program() -> None:
-    """The power split and energies ADMM reports (admm_kernel.finish) are the program's own
+    """The power split and energies ADMM reports (repair.finish) are the program's own
     (HorizonProgram.power_split and energy_trajectory), for every architecture and map kind."""
     for arch in ("parallel", "series"):
         for kappa2, nu2, beta2 in ((0.0, 0.0, 0.0), (0.01, 0.02, 0.003)):
@@ -339,10 +347,10 @@ def _windmilling(architecture: str) -> Scenario:
 
 
 def test_tables_cut_from_the_mission_are_the_tails_own() -> None:
-    """admm_setup.model_of: a tail's kernel tables cut from the mission program's equal, bit
+    """tables_of.model_of: a tail's kernel tables cut from the mission program's equal, bit
     for bit, those model_arrays builds for the tail (windmilling, whose drive-power floor
     depends on the state, and quadratic maps take model_arrays itself)."""
-    from hybrid_em.solvers.admm_setup import model_of
+    model_of = tables_of.model_of
 
     rng = np.random.default_rng(3)
     pt = PowertrainParams(motor_kappa2_per_mw=0.01)
@@ -355,10 +363,12 @@ def test_tables_cut_from_the_mission_are_the_tails_own() -> None:
             tail = program.tail(k, float(rng.uniform(38_000, 42_000)), 900.0)
             for p in (tail, tail.tail(0, tail.initial_mass_kg - 5.0, 800.0)):
                 coef, scal = model_of(p)
-                want_coef, want_scal = kernel.model_arrays(p)
+                want_coef, want_scal = tables_of.model_arrays(p)
                 assert coef.flags.c_contiguous
                 assert np.array_equal(coef, want_coef) and np.array_equal(scal, want_scal)
-                assert model_of(p)[0] is coef  # cached on the program
+                # Kept in the mission's tables, by cut; a windmilling tail's depends on its
+                # state, so it is built for each solve.
+                assert (model_of(p)[0] is coef) != p.windmilling
 
 
 def _same(a: object, b: object) -> bool:
@@ -373,8 +383,8 @@ def test_results_are_built_as_make_result_builds_them() -> None:
     for field, what make_result gives for the same flown plan; plan.new_result is
     SolveResult(**values)."""
     from hybrid_em.program import Trajectory, summarise_violations
-    from hybrid_em.solvers import admm
-    from hybrid_em.solvers.admm_setup import model_of
+    admm = driver
+    model_of = tables_of.model_of
     from hybrid_em.solvers.plan import make_result, new_result
 
     for arch in ARCHS:
@@ -384,19 +394,19 @@ def test_results_are_built_as_make_result_builds_them() -> None:
             assert res.success, res.message
             flown = np.vstack([res.battery_power_mw, res.mass_kg, res.fuel_rate_kg_s,
                                res.energy_mj])
-            model = model_of(program)
+            tables = model_of(program)
             extra = dict(iterations=7, primal_residual=1e-3, dual_residual=2e-3,
                          lower_bound_kg=1.0, duality_gap_kg=0.5)
             for status in (SolverStatus.OPTIMAL, SolverStatus.MAX_ITERATIONS):
-                got = admm._result(program, model, status, "m", flown, 0.0, **extra)
+                got = admm._result(program, tables, status, "m", flown, 0.0, **extra)
                 n = program.horizon
-                b = program.bounds
                 lo, up = program.energy_bounds_mj
+                prob = np.zeros(layout.PROBLEM_SCALARS)
+                prob[[layout.P_E0, layout.P_E_LO, layout.P_E_UP, layout.P_DELTA]] = (
+                    program.initial_energy_mj, lo, up, program.delta)
                 energy, split, viol = np.empty(n), np.empty((6, n)), np.empty(5)
-                rates = kernel.finish(model, flown[0], flown[2], b.battery_power_low_mw,
-                                      b.battery_power_up_mw, b.fuel_rate_up_kg_s, flown[1],
-                                      program.initial_energy_mj, lo, up, program.delta,
-                                      energy, split, viol)
+                rates = repair.finish(tables, flown, program.bounds_rows, prob, energy, split,
+                                      viol)
                 step = program.n_systems * program.delta
                 traj = Trajectory(flown[0], flown[2], flown[1], 0.0, energy, step * rates,
                                   summarise_violations(tuple(viol)))

@@ -1,9 +1,9 @@
 """ADMM's optimality certificate against the tight interior-point oracle.
 
-- Validity: the Lagrangian bound (``admm_kernel.lower_bound``, and ``_bound_of``, the best of it
-  with ADMM's energy multipliers and with weights refitted to a plan) never exceeds the optimum,
-  whatever plan and multipliers it is given. The multipliers include near-optimal ones, so the
-  bounds come close to the optimum and a wrong sign or term would show.
+- Validity: the Lagrangian bound (``admm.certificate.lower_bound``, and ``_bound_of``, the best
+  of it with ADMM's energy multipliers and with weights refitted to a plan) never exceeds the
+  optimum, whatever plan and multipliers it is given. The multipliers include near-optimal ones,
+  so the bounds come close to the optimum and a wrong sign or term would show.
 - Tightness: at the oracle's plan with ADMM's final energy multipliers the bound meets the
   optimum (reference missions).
 - End to end on held-out instances (``instances.held_out_program``, outside the tuning set):
@@ -24,8 +24,14 @@ from hybrid_em.mission import Mission
 from hybrid_em.params import ModelOptions, PowertrainParams, Scenario, load_scenario
 from hybrid_em.program import HorizonProgram, ProgramError
 from hybrid_em.result import SolveResult, SolverStatus
-from hybrid_em.solvers import admm_kernel as kernel
-from hybrid_em.solvers.admm import solve_admm, solve_admm_with_state
+from hybrid_em.solvers.admm import (
+    certificate,
+    layout,
+    model,
+    repair,
+    solve_admm,
+    solve_admm_with_state,
+)
 from hybrid_em.solvers.oracle import solve_oracle
 from hybrid_em.studies.bench import TIGHT
 from hybrid_em.studies.instances import held_out_program, random_program
@@ -67,35 +73,40 @@ class _Case:
 
     @cached_property
     def model(self) -> tuple[np.ndarray, np.ndarray]:
-        return kernel.model_arrays(self.program)
+        return model.model_arrays(self.program)
 
     @cached_property
-    def data(self) -> tuple:  # type: ignore[type-arg]
-        """pb_lo, pb_up, phi_lo, phi_up, m0, e0, e_lo, e_up, step, delta."""
+    def data(self) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds (layout.B_* rows) and the problem's scalars (layout.P_*)."""
         p = self.program
-        b = p.bounds
         lo, up = p.energy_bounds_mj
-        return (b.battery_power_low_mw, b.battery_power_up_mw, b.fuel_rate_low_kg_s,
-                b.fuel_rate_up_kg_s, p.initial_mass_kg, p.initial_energy_mj, lo, up,
-                p.n_systems * p.delta, p.delta)
+        prob = np.zeros(layout.PROBLEM_SCALARS)
+        prob[[layout.P_M0, layout.P_E0, layout.P_E_LO, layout.P_E_UP, layout.P_STEP,
+              layout.P_DELTA]] = (p.initial_mass_kg, p.initial_energy_mj, lo, up,
+                                  p.n_systems * p.delta, p.delta)
+        return p.bounds_rows, prob
 
-    def simulate(self, pb: np.ndarray) -> tuple[np.ndarray, ...]:
+    def simulate(self, pb: np.ndarray) -> np.ndarray:
         """(P_b, m, phi, E) of a plan repaired and flown by the kernel."""
-        out = tuple(np.empty(self.program.horizon) for _ in range(4))
-        kernel.simulate_plan(self.model, np.ascontiguousarray(pb, dtype=float), *self.data, *out)
+        out = np.empty((layout.PLAN_ROWS, self.program.horizon))
+        repair.simulate_plan(self.model, np.ascontiguousarray(pb, dtype=float), *self.data, out)
         return out
 
     def lower_bound(self, w: np.ndarray, pb: np.ndarray, mass: np.ndarray) -> float:
         n = self.program.horizon
-        return float(kernel.lower_bound(self.model, np.ascontiguousarray(w), pb, mass,
-                                        *self.data, np.empty(n), np.empty(n)))
+        plan = np.zeros((layout.PLAN_ROWS, n))
+        plan[layout.PLAN_PB], plan[layout.PLAN_MASS] = pb, mass
+        return float(certificate.lower_bound(self.model, np.ascontiguousarray(w), plan,
+                                             *self.data, np.empty(n), np.empty(n)))
 
-    def bound_of(self, sigma3: float, lam3: np.ndarray, plan: tuple[np.ndarray, ...],
+    def bound_of(self, sigma3: float, lam3: np.ndarray, plan: np.ndarray,
                  w: np.ndarray | None = None) -> float:
         """``_bound_of`` with every refit (no early exit); the last weights go into w."""
         w = np.empty(self.program.horizon) if w is None else w
-        return float(kernel._bound_of(self.model, float(sigma3), np.ascontiguousarray(lam3),
-                                      *plan, *self.data, w, np.inf, kernel.FINAL_PASSES))
+        return float(certificate._bound_of(self.model, float(sigma3),
+                                           np.ascontiguousarray(lam3),
+                                           np.ascontiguousarray(plan, dtype=float),
+                                           *self.data, w, np.inf, certificate.FINAL_PASSES))
 
     @property
     def saturates(self) -> bool:
@@ -159,7 +170,7 @@ def test_bound_is_valid_for_any_plan_and_multipliers() -> None:
     assert {c.program.architecture for c in cases} == set(ARCHS)
     assert any(c.program.bounds.fixed.any() for c in cases), "no windmilling case"
     assert any(c.saturates for c in cases), "no saturated case"
-    assert any(c.model[1][kernel.S_ARCH] != kernel.LINEAR for c in cases), "no non-linear map"
+    assert any(c.model[1][model.S_ARCH] != model.LINEAR for c in cases), "no non-linear map"
     failures = []
     worst = -np.inf
     worst_label = ""
@@ -273,7 +284,7 @@ def test_refit_is_tight_where_the_optimum_sits_at_the_rate_floor(architecture: s
     zeros = np.zeros(program.horizon)
     rel = (case.opt - case.bound_of(1.0, zeros, plan)) / case.opt
     print(f"\n{case.label}: {int(at_floor.sum())} of {program.horizon} steps at the rate "
-          f"floor; (optimum - bound)/optimum = {rel:.2e} after {kernel.FINAL_PASSES} passes "
+          f"floor; (optimum - bound)/optimum = {rel:.2e} after {certificate.FINAL_PASSES} passes "
           f"from w = 0")
     assert rel >= -VALID_RTOL
     assert rel <= TIGHT_RTOL
@@ -281,20 +292,18 @@ def test_refit_is_tight_where_the_optimum_sits_at_the_rate_floor(architecture: s
 
 def test_a_certified_warm_start_passes_its_weights_on() -> None:
     """The state after a solve certified at its warm start carries the certificate's energy
-    weights (admm_setup.W_ROW), which bound the plan they certified within the gap; after a
-    solve that iterated the row is NaN (the ADMM's multipliers are the fresher)."""
-    from hybrid_em.solvers.admm_setup import W_ROW
-
+    weights (``AdmmState.cert_weights``), which bound the plan they certified within the gap;
+    after a solve that iterated the row is NaN (the ADMM's multipliers are the fresher)."""
     mission = Mission(load_scenario("paper", sample_interval_s=60.0))
     first = solve_admm_with_state(mission.program)
     assert first.state is not None and first.result.iterations > 0
-    assert np.all(np.isnan(first.state.data[W_ROW]))
+    assert np.all(np.isnan(first.state.cert_weights))
     res = first.result
     program = mission.program_at(1, float(res.mass_kg[1]) + 0.5, float(res.energy_mj[0]) - 0.2)
     warm = solve_admm_with_state(program, warm_start=first.state.shifted(1))
     assert warm.result.iterations == 0 and "warm start" in warm.result.message
     assert warm.state is not None
-    w = warm.state.data[W_ROW]
+    w = warm.state.cert_weights
     assert np.all(np.isfinite(w))
     case = _case("paper parallel 60 s, step 1", program)
     bound = case.lower_bound(w, warm.result.battery_power_mw, warm.result.mass_kg)
@@ -384,7 +393,7 @@ def test_held_out_generator_is_outside_the_tuning_set() -> None:
 @pytest.mark.parametrize("architecture", ARCHS)
 def test_warm_starts_certified_without_iterating_are_within_the_gap(architecture: str) -> None:
     """The noisy closed loop of the bench: the steps ADMM certifies at its warm start, before
-    any iteration (admm_setup.warm_certificate), have a bound below the tight optimum and a
+    any iteration (admm.warm.warm_certificate), have a bound below the tight optimum and a
     plan within the gap of it, like every certified solve."""
     from hybrid_em.mpc import ShrinkingHorizonMPC
     from hybrid_em.plant import MeasuredPlant, PredictionModelPlant, SensorNoise
@@ -415,7 +424,7 @@ def test_warm_starts_certified_without_iterating_are_within_the_gap(architecture
 
 
 def test_respread_spends_the_surplus_on_free_steps() -> None:
-    from hybrid_em.solvers.admm_setup import respread
+    from hybrid_em.solvers.admm.warm import respread
 
     lo, up = np.zeros(4), np.full(4, 2.0)
     pb = np.array([0.0, 1.0, 1.0, 2.0])  # two free steps

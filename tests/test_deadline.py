@@ -31,7 +31,7 @@ N_RESUMED = 12
 @pytest.fixture
 def small_chunks(monkeypatch: pytest.MonkeyPatch) -> None:
     """Every chunk one check interval: a solve with a deadline pauses at every check."""
-    monkeypatch.setattr(admm, "_next_chunk", lambda check, *_: check)
+    monkeypatch.setattr(admm.driver, "_next_chunk", lambda check, *_: check)
 
 
 @pytest.mark.usefixtures("small_chunks")

@@ -117,7 +117,7 @@ def test_the_graph_sees_every_module_and_its_imports() -> None:
     assert {"hybrid_em", "hybrid_em.params", "hybrid_em.solvers.admm", "hybrid_em.plant",
             "hybrid_em.studies.table2", "hybrid_em.cli"} <= set(graph)
     assert "hybrid_em.params" in graph["hybrid_em.mission"]  # from .params import ...
-    assert "hybrid_em.solvers.admm_kernel" in graph["hybrid_em.solvers.admm"]
+    assert "hybrid_em.solvers.admm.driver" in graph["hybrid_em.solvers.admm"]
     # instances.oracle_feasible imports the oracle inside the function.
     assert "hybrid_em.solvers.oracle" in graph["hybrid_em.studies.instances"]
     assert "hybrid_em.solvers" in graph["hybrid_em.studies.instances"]  # the package's __init__

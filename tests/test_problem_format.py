@@ -32,9 +32,11 @@ from hybrid_em.solvers.plan import failed_result
 RESULT_KEYS = {"format", "solver", "status", "message", "fuel_kg", "battery_power_mw",
                "fuel_rate_kg_s", "mass_kg", "energy_mj", "gas_turbine_power_mw",
                "motor_power_mw", "iterations", "primal_residual", "dual_residual",
-               "solve_time_s", "backend_time_s", "lower_bound_kg", "duality_gap_kg"}
+               "solve_time_s", "backend_time_s", "lower_bound_kg", "duality_gap_kg",
+               "setup_time_s", "penalty_updates", "best_iteration"}
 SCALARS = {"format", "solver", "status", "message", "fuel_kg", "iterations", "primal_residual",
-           "dual_residual", "solve_time_s", "backend_time_s", "lower_bound_kg", "duality_gap_kg"}
+           "dual_residual", "solve_time_s", "backend_time_s", "lower_bound_kg", "duality_gap_kg",
+           "setup_time_s", "penalty_updates", "best_iteration"}
 SERIES_EXTRA = {"generator_power_mw", "electrical_power_mw"}
 
 

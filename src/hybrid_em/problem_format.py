@@ -431,5 +431,8 @@ def result_to_json(result: SolveResult) -> dict[str, Any]:
         "backend_time_s": finite_or_none(r.backend_time_s),
         "lower_bound_kg": finite_or_none(r.lower_bound_kg),
         "duality_gap_kg": finite_or_none(r.duality_gap_kg),
+        "setup_time_s": finite_or_none(r.setup_time_s),
+        "penalty_updates": int(r.penalty_updates),
+        "best_iteration": int(r.best_iteration),
     })
     return doc

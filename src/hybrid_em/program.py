@@ -31,6 +31,7 @@ import numpy as np
 
 from . import battery
 from .aircraft import DrivePowerCoefficients
+from .fuel_rate import drive_power_array, fuel_rate_terms_array
 from .powertrain import QuadraticMap
 
 Architecture = Literal["parallel", "series"]
@@ -332,41 +333,20 @@ class HorizonProgram:
     # ------------------------------------------------------------------ f_phi
 
     def _drive(self, mass_kg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        d = self.drive.power_mw(mass_kg)
-        d1 = self.drive.derivative_mw_per_kg(mass_kg)
-        d2 = 2.0 * self.drive.eta2_mw_per_kg2 * np.ones_like(d)
-        off = self.bounds.floor_drive_power & (d < 0.0)
-        if np.any(off):
-            d = np.where(off, 0.0, d)
-            d1 = np.where(off, 0.0, d1)
-            d2 = np.where(off, 0.0, d2)
-        return d, d1, d2
+        d = self.drive
+        return drive_power_array(d.eta2_mw_per_kg2, d.eta1_mw_per_kg, d.eta0_mw,
+                                 self.bounds.floor_drive_power, mass_kg)
 
     def fuel_rate_terms(self, mass_kg: np.ndarray, battery_power_mw: np.ndarray
                         ) -> tuple[np.ndarray, ...]:
-        """f_phi(m, P_b) and its partial derivatives (f, f_m, f_mm, f_p, f_pp), per step.
-
-        f_phi is the fuel rate that balances the drive power at mass m with battery power P_b
-        (parallel: f(P_drv(m) - h^-1(g^-1(P_b))); series: f(h_gen(h(P_drv(m)) - g^-1(P_b))));
-        it is convex, increasing in m and decreasing in P_b.
-        """
-        m = np.asarray(mass_kg, dtype=float)
-        pb = np.asarray(battery_power_mw, dtype=float)
-        d, d1, d2 = self._drive(m)
-        c, c1, c2 = battery.output_power_derivatives(pb, self.voltage_v, self.resistance_ohm)
-        if self.architecture == "parallel":
-            u, u1, u2 = self.motor_map.inverse_derivatives(c)
-            y, y_m, y_mm = d - u, d1, d2
-            y_p, y_pp = -u1 * c1, -(u2 * c1 * c1 + u1 * c2)
-            g0, g1, g2 = self.fuel_map.monotone(y)
-        else:
-            e, e1, e2 = self.motor_map.monotone(d)
-            y, y_m, y_mm = e - c, e1 * d1, e2 * d1 * d1 + e1 * d2
-            y_p, y_pp = -c1, -c2
-            h0, h1, h2 = self.generator_map.monotone(y)
-            f0, f1, f2 = self.fuel_map.monotone(h0)
-            g0, g1, g2 = f0, f1 * h1, f2 * h1 * h1 + f1 * h2
-        return (g0, g1 * y_m, g2 * y_m * y_m + g1 * y_mm, g1 * y_p, g2 * y_p * y_p + g1 * y_pp)
+        """f_phi(m, P_b) and its partial derivatives (f, f_m, f_mm, f_p, f_pp), per step
+        (:func:`hybrid_em.fuel_rate.fuel_rate_terms_array`); convex, increasing in m and
+        decreasing in P_b."""
+        d, d1, d2 = self._drive(np.asarray(mass_kg, dtype=float))
+        return fuel_rate_terms_array(
+            self.architecture == "series", d, d1, d2, np.asarray(battery_power_mw, dtype=float),
+            self.voltage_v, self.resistance_ohm, self.motor_map, self.generator_map,
+            self.fuel_map)
 
     def fuel_rate(self, mass_kg: np.ndarray, battery_power_mw: np.ndarray) -> np.ndarray:
         return self.fuel_rate_terms(mass_kg, battery_power_mw)[0]
@@ -435,8 +415,7 @@ class HorizonProgram:
         """Derived powers of a plan (MW): drive, battery output, and per architecture the rest."""
         m = np.asarray(mass_kg, dtype=float)
         pb = np.asarray(battery_power_mw, dtype=float)
-        drive_raw = self.drive.power_mw(m)
-        drive = np.where(self.bounds.floor_drive_power, np.maximum(drive_raw, 0.0), drive_raw)
+        drive = self._drive(m)[0]
         pc = battery.output_power_mw(pb, self.voltage_v, self.resistance_ohm)
         zeros = np.zeros_like(pb)
         if self.architecture == "parallel":
@@ -458,50 +437,19 @@ class HorizonProgram:
         return np.vstack((b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s, b.battery_power_low_mw,
                           b.battery_power_up_mw))
 
-    @property
+    @cached_property
     def origin(self) -> tuple[HorizonProgram, int] | None:
         """The program this one was cut from by :meth:`tail` (the first of a chain of tails)
-        and the step of that program it starts at; None for a program built whole."""
-        return self.__dict__.get("_origin")  # type: ignore[no-any-return]
+        and the step of that program it starts at; None for a program built whole (a tail's
+        is set by :meth:`tail`)."""
+        return None
 
     @cached_property
-    def _tail_constants(self) -> tuple[np.ndarray, float]:
-        """The state-independent scalars program_kernel.state_bounds takes, and the fuel-rate
-        lower bound; a tail shares its parent's."""
-        from . import program_kernel as pk
-
-        gt_lo = self._gas_turbine_floor_mw()
-        gt_up = self.gas_turbine_power_bounds_mw[1]
-        const = np.empty(pk.N_CONSTANTS)
-        fuel, gen = self.fuel_map, self.generator_map
-        for key, value in (
-                (pk.K_GT_LO, gt_lo), (pk.K_PHI_UP, fuel(gt_up)),
-                (pk.K_EM_LO, self.motor_power_bounds_mw[0]),
-                (pk.K_EM_UP, self.motor_power_bounds_mw[1]),
-                (pk.K_PC_LIMIT, battery.max_output_power_mw(self.voltage_v, self.resistance_ohm)),
-                (pk.K_U2R, self.voltage_v**2 / self.resistance_ohm * 1e-6),
-                (pk.K_GEN_LO, gen.inverse(gt_lo)), (pk.K_GEN_UP, gen.inverse(gt_up)),
-                (pk.K_F0, fuel.c0), (pk.K_F1, fuel.c1), (pk.K_F2, fuel.c2),
-                (pk.K_FV, fuel.vertex()), (pk.K_N0, gen.c0), (pk.K_N1, gen.c1),
-                (pk.K_N2, gen.c2), (pk.K_NV, gen.vertex()),
-                (pk.K_WIND_EFF, self.windmilling_efficiency),
-                (pk.K_SERIES, self.architecture == "series"),
-                (pk.K_PRIOR_CAP, self.battery_upper_bound == "drive_power_prior"),
-                (pk.K_WINDMILLING, self.windmilling)):
-            const[key] = float(np.asarray(value))
-        return const, float(fuel(gt_lo))
-
-    def _cut(self, start: int, end: int) -> tuple[DrivePowerCoefficients, QuadraticMap]:
-        """Steps [start, end) of the drive-power coefficients and the motor map (views),
-        cached: a shrinking horizon asks for the same few cuts at every state."""
-        cuts = self.__dict__.setdefault("_cuts", {})
-        cut = cuts.get((start, end))
-        if cut is None:
-            m = self.motor_map
-            cut = cuts[start, end] = (self.drive[start:end], QuadraticMap(
-                np.asarray(m.c0)[start:end], np.asarray(m.c1)[start:end],
-                np.asarray(m.c2)[start:end]))
-        return cut  # type: ignore[no-any-return]
+    def tables(self) -> MissionTables:
+        """What this program shares with every shrinking-horizon program cut from it: a
+        tail's are its origin's."""
+        origin = self.origin
+        return MissionTables(self) if origin is None else origin[0].tables
 
     def tail(self, k: int, initial_mass_kg: float, initial_energy_mj: float,
              stop: int | None = None, compiled: bool = True) -> HorizonProgram:
@@ -515,7 +463,8 @@ class HorizonProgram:
         if end <= start:
             raise ProgramError(f"stop={stop}: must be > step={k} (an empty window)")
         root, offset = self.origin or (self, 0)
-        drive, motor = root._cut(offset + start, offset + end)
+        tables = root.tables
+        drive, motor = tables.cut(offset + start, offset + end)
         if not compiled:
             return dataclasses.replace(self, drive=drive, motor_map=motor,
                                        initial_mass_kg=float(initial_mass_kg),
@@ -533,8 +482,8 @@ class HorizonProgram:
                       initial_energy_mj=float(initial_energy_mj),
                       step_offset=self.step_offset + k)
         child.__dict__.update(values)
-        const, phi_lo = self._tail_constants
-        child.__dict__.update(_origin=(root, offset + start), _tail_constants=(const, phi_lo))
+        const, phi_lo = tables.constants
+        child.__dict__.update(origin=(root, offset + start))
         m0 = child.initial_mass_kg
         if not (math.isfinite(m0) and m0 > 0):
             child._validate_state()  # raises, naming the field
@@ -555,3 +504,56 @@ class HorizonProgram:
 
 
 _FIELDS = tuple(f.name for f in dataclasses.fields(HorizonProgram))
+
+
+class MissionTables:
+    """The state-independent tables of a mission program, shared by every shrinking-horizon
+    program cut from it (:meth:`HorizonProgram.tail`, which asks for the same few cuts at
+    every state): the cuts of the drive-power coefficients and the motor map, the scalars
+    program_kernel.state_bounds takes, and the ADMM kernel's coefficient tables per cut
+    (filled by hybrid_em.solvers.admm.model.model_of)."""
+
+    def __init__(self, program: HorizonProgram) -> None:
+        self.program = program
+        self._cuts: dict[tuple[int, int], tuple[DrivePowerCoefficients, QuadraticMap]] = {}
+        self.kernel_models: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        """The ADMM kernel's (coefficients, scalars) of steps [start, end), by (start, end)."""
+
+    def cut(self, start: int, end: int) -> tuple[DrivePowerCoefficients, QuadraticMap]:
+        """Steps [start, end) of the drive-power coefficients and the motor map (views)."""
+        cut = self._cuts.get((start, end))
+        if cut is None:
+            p = self.program
+            m = p.motor_map
+            cut = self._cuts[start, end] = (p.drive[start:end], QuadraticMap(
+                np.asarray(m.c0)[start:end], np.asarray(m.c1)[start:end],
+                np.asarray(m.c2)[start:end]))
+        return cut
+
+    @cached_property
+    def constants(self) -> tuple[np.ndarray, float]:
+        """The state-independent scalars program_kernel.state_bounds takes, and the fuel-rate
+        lower bound."""
+        from . import program_kernel as pk
+
+        p = self.program
+        gt_lo = p._gas_turbine_floor_mw()
+        gt_up = p.gas_turbine_power_bounds_mw[1]
+        const = np.empty(pk.N_CONSTANTS)
+        fuel, gen = p.fuel_map, p.generator_map
+        for key, value in (
+                (pk.K_GT_LO, gt_lo), (pk.K_PHI_UP, fuel(gt_up)),
+                (pk.K_EM_LO, p.motor_power_bounds_mw[0]),
+                (pk.K_EM_UP, p.motor_power_bounds_mw[1]),
+                (pk.K_PC_LIMIT, battery.max_output_power_mw(p.voltage_v, p.resistance_ohm)),
+                (pk.K_U2R, p.voltage_v**2 / p.resistance_ohm * 1e-6),
+                (pk.K_GEN_LO, gen.inverse(gt_lo)), (pk.K_GEN_UP, gen.inverse(gt_up)),
+                (pk.K_F0, fuel.c0), (pk.K_F1, fuel.c1), (pk.K_F2, fuel.c2),
+                (pk.K_FV, fuel.vertex()), (pk.K_N0, gen.c0), (pk.K_N1, gen.c1),
+                (pk.K_N2, gen.c2), (pk.K_NV, gen.vertex()),
+                (pk.K_WIND_EFF, p.windmilling_efficiency),
+                (pk.K_SERIES, p.architecture == "series"),
+                (pk.K_PRIOR_CAP, p.battery_upper_bound == "drive_power_prior"),
+                (pk.K_WINDMILLING, p.windmilling)):
+            const[key] = float(np.asarray(value))
+        return const, float(fuel(gt_lo))

@@ -14,7 +14,13 @@ import math
 
 import numpy as np
 
+from . import fuel_rate as _fuel_rate
 from .jit import kernel
+
+drive_power = kernel(inline="always")(_fuel_rate.drive_power)
+"""fuel_rate.drive_power compiled (every compiled loop of the core calls this one)."""
+fuel_rate_terms = kernel(inline="always")(_fuel_rate.fuel_rate_terms)
+"""fuel_rate.fuel_rate_terms compiled (every compiled loop of the core calls this one)."""
 
 # Entries of the constants array (the state-independent scalars of a program).
 (K_GT_LO, K_PHI_UP, K_EM_LO, K_EM_UP, K_PC_LIMIT, K_U2R, K_GEN_LO, K_GEN_UP, K_F0, K_F1,
@@ -62,8 +68,8 @@ def state_bounds(eta2, eta1, eta0, k0, k1, k2, m0, const, prior, pb_lo, pb_up,
     em_lo, em_up = const[K_EM_LO], const[K_EM_UP]
     pc_limit, u2r = const[K_PC_LIMIT], const[K_U2R]
     a_bat = 1.0 / u2r
-    f0, f1, f2, fv = const[K_F0], const[K_F1], const[K_F2], const[K_FV]
-    n0, n1, n2, nv = const[K_N0], const[K_N1], const[K_N2], const[K_NV]
+    f0, f1, f2 = const[K_F0], const[K_F1], const[K_F2]
+    n0, n1, n2 = const[K_N0], const[K_N1], const[K_N2]
     series = const[K_SERIES] != 0.0
     prior_cap = const[K_PRIOR_CAP] != 0.0
     windmilling = const[K_WINDMILLING] != 0.0
@@ -73,7 +79,7 @@ def state_bounds(eta2, eta1, eta0, k0, k1, k2, m0, const, prior, pb_lo, pb_up,
     worst_phi = 0.0
     for i in range(n):
         c0, c1, c2 = k0[i], k1[i], k2[i]
-        d = (eta2[i] * m0 + eta1[i]) * m0 + eta0[i]
+        d = drive_power(eta2[i], eta1[i], eta0[i], False, m0)[0]
         prior[i] = d
         pos = max(d, 0.0)
         if not series:
@@ -97,15 +103,9 @@ def state_bounds(eta2, eta1, eta0, k0, k1, k2, m0, const, prior, pb_lo, pb_up,
         pb_up[i] = up
         # f_phi(m0, P_b up) as HorizonProgram.fuel_rate: the drive power floored at zero on
         # the steps that are not windmilling.
-        if not fix and d < 0.0:
-            d = 0.0
-        pc = up - a_bat * up * up
-        if not series:
-            y = d - _inverse(c0, c1, c2, pc)
-        else:
-            y = _quad(c0, c1, c2, max(d, _vertex(c1, c2))) - pc
-            y = _quad(n0, n1, n2, max(y, nv))
-        rate = _quad(f0, f1, f2, max(y, fv))
+        d, d1, d2 = drive_power(eta2[i], eta1[i], eta0[i], not fix, m0)
+        rate = fuel_rate_terms(series, d, d1, d2, up, a_bat, c0, c1, c2, n0, n1, n2, f0, f1,
+                               f2)[0]
         excess = rate - phi_up
         if excess > worst_excess or (math.isnan(excess) and not math.isnan(worst_excess)):
             worst, worst_excess, worst_phi = i, excess, rate

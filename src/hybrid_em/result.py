@@ -103,6 +103,21 @@ class SolveResult:
     """fuel_kg - lower_bound_kg: the plan is within this of the optimum."""
     backend_time_s: float = float("nan")
     """The backend's own solve time where it reports one (Clarabel's, without CVXPY's build)."""
+    setup_time_s: float = float("nan")
+    """The part of ``solve_time_s`` before the first iteration where the solver reports it
+    (ADMM: tables, checks, penalties and a warm start's certificate)."""
+    penalty_updates: int = 0
+    """Adaptive penalty changes (ADMM)."""
+    best_iteration: int = 0
+    """The iteration whose plan is returned (ADMM's best feasible repaired plan; 0: before
+    any iteration, as a certified warm start or a trivial plan)."""
+
+    @property
+    def info(self) -> SolveInfo:
+        """The solver's figures of this solve in one record (as OSQP's ``info``)."""
+        return SolveInfo(self.status, self.iterations, self.primal_residual, self.dual_residual,
+                         self.penalty_updates, self.setup_time_s, self.solve_time_s,
+                         self.lower_bound_kg, self.duality_gap_kg, self.best_iteration)
 
     @property
     def success(self) -> bool:
@@ -111,3 +126,19 @@ class SolveResult:
     @property
     def horizon(self) -> int:
         return len(self.battery_power_mw)
+
+
+@dataclass(frozen=True)
+class SolveInfo:
+    """What a solve reports of itself besides its plan (``SolveResult.info``)."""
+
+    status: SolverStatus
+    iterations: int
+    primal_residual: float
+    dual_residual: float
+    penalty_updates: int
+    setup_time_s: float
+    solve_time_s: float
+    lower_bound_kg: float
+    duality_gap_kg: float
+    best_iteration: int

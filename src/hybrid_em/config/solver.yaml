@@ -20,10 +20,8 @@ admm:
   tau_max: 2.0                # as in the authors' code
   mu: 5.0                     # as in the authors' code
   sigma_range: 1000.0         # adapted penalties stay within [1/1000, 1000] x their start
-  penalty_scaling: scaled     # scaled | paper | authors-code
   penalty_weights: null       # per architecture (hybrid_em.solvers.admm.DEFAULT_WEIGHTS); or five numbers
-  newton_steps: 2             # one step stalls near 1e-4 (errata)
+  newton_steps: 2             # per z sub-problem and iteration; one stalls near 1e-4 (errata)
   over_relaxation: 1.6
-  repair: true
   stall_window: 2000
   stall_tolerance: 1.0e-9

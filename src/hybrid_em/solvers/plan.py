@@ -28,8 +28,8 @@ def bound_violations(trajectory: Trajectory) -> str:
 def repair_battery_plan(program: HorizonProgram, battery_power_mw: np.ndarray) -> np.ndarray:
     """O(N) repair: clip P_b to its bounds, then lower (raise) it wherever the energy would cross
     E_low (E_up), walking forward so every later state sees the corrected energy (compiled:
-    admm_kernel.repair_plan, which the ADMM's checks use too)."""
-    from .admm_kernel import repair_plan
+    plan_kernel.repair_plan, which the ADMM's checks use too)."""
+    from .plan_kernel import repair_plan
 
     b = program.bounds
     lo, up = program.energy_bounds_mj
@@ -104,12 +104,6 @@ def failed_result(program: HorizonProgram, solver: str, status: SolverStatus, me
                        architecture=program.architecture, **extra)  # type: ignore[arg-type]
 
 
-def trivial_plan(program: HorizonProgram) -> np.ndarray | None:
-    """Section V's shortcut: P_b at its upper bound throughout if the energy stays in bounds."""
-    code, _ = _energy_check(program)
-    return program.bounds.battery_power_up_mw.copy() if code == 3 else None
-
-
 def infeasibility_reason(program: HorizonProgram) -> str | None:
     """Necessary conditions for feasibility of (30); a message if one fails, else None.
 
@@ -117,13 +111,19 @@ def infeasibility_reason(program: HorizonProgram) -> str | None:
       must keep E <= E_up).
     """
     code, i = _energy_check(program)
-    return energy_check_message(program, code, i) if code in (1, 2) else None
+    from .plan_kernel import EnergyCheck
+
+    failed = code in (EnergyCheck.BELOW_LOW, EnergyCheck.ABOVE_UP)
+    return energy_check_message(program, code, i) if failed else None
 
 
 def energy_check_message(program: HorizonProgram, code: int, step: int) -> str:
-    """The message of a failed admm_kernel.energy_check (code 1: E_low, 2: E_up)."""
+    """The message of a failed plan_kernel.energy_check (an EnergyCheck:
+    BELOW_LOW or ABOVE_UP)."""
+    from .plan_kernel import EnergyCheck
+
     lo, up = program.energy_bounds_mj
-    if code == 1:
+    if code == EnergyCheck.BELOW_LOW:
         return (f"energy_bounds_mj: E would fall below E_low={lo:.6g} MJ at step {step} even "
                 f"with the battery at its lower power bound")
     return (f"energy_bounds_mj: E would rise above E_up={up:.6g} MJ at step {step} even with "
@@ -131,7 +131,7 @@ def energy_check_message(program: HorizonProgram, code: int, step: int) -> str:
 
 
 def _energy_check(program: HorizonProgram) -> tuple[int, int]:
-    from .admm_kernel import energy_check
+    from .plan_kernel import energy_check
 
     b = program.bounds
     lo, up = program.energy_bounds_mj

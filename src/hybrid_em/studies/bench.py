@@ -56,7 +56,7 @@ from ..problem_format import finite_or_none
 from ..program import HorizonProgram
 from ..result import SolveResult, SolverStatus
 from ..solvers.admm import compile_kernel, solve_admm
-from ..solvers.admm_kernel import linear_maps
+from ..solvers.admm.model import linear_maps
 from ..solvers.nlp import solve_nlp
 from ..solvers.oracle import solve_oracle
 

@@ -698,12 +698,6 @@ def write_csv(path: Path, rows: Rows) -> None:
         writer.writerows(rows)
 
 
-def study_cases(name: str, options: StudyOptions | None = None) -> list[Case]:
-    if name not in STUDIES:
-        raise KeyError(f"study={name!r}: must be one of {list(STUDIES)}")
-    return STUDIES[name].cases(options or StudyOptions())
-
-
 def run_study(name: str, out_dir: str | Path, options: StudyOptions | None = None,
               settings: CampaignSettings | None = None) -> StudyOutput:
     """Run a study's campaign under ``out_dir`` and write NAME.csv, NAME.json and NAME.png."""

@@ -21,8 +21,9 @@ step's); the adaptive rule (F_sigma, tau_max, mu) is bounded and rescales the sc
 by sigma_old/sigma_new. The solve stops on a certificate: the best feasible repaired plan's fuel
 minus a Lagrangian lower bound within eps_gap of the bound (the residual rule, a stall and the
 iteration cap are fall-backs). The plan returned is that best plan, re-simulated forward; the
-reported fuel is that plan's, never the iterate's own objective. The whole solve is one call
-into :mod:`hybrid_em.solvers.admm_kernel`.
+reported fuel is that plan's, never the iterate's own objective. The whole solve is two
+calls into the compiled kernels (:mod:`.warm` for the set-up, :mod:`.iteration` for the
+iterations).
 """
 
 from __future__ import annotations
@@ -36,12 +37,10 @@ from typing import Any
 
 import numpy as np
 
-from ..program import HorizonProgram, Trajectory, summarise_violations
-from ..result import USABLE, SolveResult, SolverStatus
-from . import admm_kernel as kernel
-from .admm_setup import STATE_ROWS, begin, model_of
-from .plan import FEASIBILITY_TOL_KG_S as FEASIBILITY_TOL_KG_S_PLAN
-from .plan import (
+from ...program import HorizonProgram, Trajectory, summarise_violations
+from ...result import USABLE, SolveResult, SolverStatus
+from ..plan import FEASIBILITY_TOL_KG_S as FEASIBILITY_TOL_KG_S_PLAN
+from ..plan import (
     FEASIBILITY_TOL_MJ,
     FEASIBILITY_TOL_MW,
     energy_check_message,
@@ -50,6 +49,76 @@ from .plan import (
     new_result,
     repair_battery_plan,
 )
+from .certificate import closing_bound
+from .iteration import run as run_kernel
+from .layout import (
+    CERT_WEIGHTS,
+    CHECK_ABOVE_UP,
+    CHECK_BELOW_LOW,
+    CHECK_OPEN,
+    CHECK_TRIVIAL,
+    CHI,
+    ENERGY,
+    F_ALPHA,
+    F_EPS_ABS,
+    F_EPS_GAP,
+    F_EPS_REL,
+    F_FEAS_TOL,
+    F_MU,
+    F_STALL_TOL,
+    F_TAU_MAX,
+    I_CHECK,
+    I_GAP,
+    I_MAX_ITER,
+    I_NEWTON,
+    I_PENALTY,
+    I_STALL,
+    I_USE_GAP,
+    LAM1,
+    LAM3,
+    MASS,
+    O_BEST_ITER,
+    O_BOUND,
+    O_CHANGES,
+    O_FUEL,
+    O_ITER,
+    O_OBJECTIVE,
+    O_R,
+    O_S,
+    P_DELTA,
+    P_E0,
+    P_E_LO,
+    P_E_UP,
+    P_EPS_GAP,
+    P_FEAS_KG_S,
+    P_M0,
+    P_M_FLOOR,
+    P_SIGMA3,
+    P_STEP,
+    P_TOL_MJ,
+    PB,
+    PHI,
+    PLAN_MASS,
+    PLAN_PB,
+    PLAN_PHI,
+    PROBLEM_SCALARS,
+    SCRATCH_ROWS,
+    SIG_HI,
+    SIG_LO,
+    SIG_NOW,
+    STATE_ROWS,
+    STOP_GAP,
+    STOP_NON_FINITE,
+    STOP_PAUSED,
+    STOP_RESIDUALS,
+    STOP_STALL,
+    XI,
+    ZETA,
+    fresh_info,
+)
+from .model import model_of
+from .repair import finish
+from .warm import begin
 
 NAME = "admm"
 FEASIBILITY_TOL_KG_S = 1e-12
@@ -73,16 +142,13 @@ class AdmmSettings:
     mu: float = 5.0
     sigma_range: float = 1e3
     """Adapted penalties stay within [1/range, range] times their initial values."""
-    penalty_scaling: str = "scaled"
-    """'scaled': penalties from delta and the problem's magnitudes (times penalty_weights);
-    'paper': R^0 of Section V; 'authors-code': the sigma values of the authors' code."""
     penalty_weights: tuple[float, float, float, float, float] | None = None
     """Multipliers of the scaled penalties; None: DEFAULT_WEIGHTS of the architecture."""
     newton_steps: int = 2
+    """Newton (Gauss-Newton) steps per z sub-problem and iteration; one stalls near 1e-4
+    relative error (errata)."""
     over_relaxation: float = 1.6
     """alpha of over-relaxation (1 = none); 1.6 cut iterations 10-40 % (tuned as above)."""
-    repair: bool = True
-    """Repair the final iterate to feasibility before re-simulating it."""
     stall_window: int = 2000
     """Stop as stalled when the repaired fuel has not improved by stall_tolerance over this
     many iterations (0 disables)."""
@@ -100,12 +166,22 @@ class AdmmSettings:
 
     @cached_property
     def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        """The settings as admm_kernel.run takes them (F_* and I_* layouts); built once."""
-        fset = np.array([self.eps_abs, self.eps_rel, self.eps_gap, self.over_relaxation,
-                         self.tau_max, self.mu, self.stall_tolerance, FEASIBILITY_TOL_KG_S])
-        iset = np.array([self.max_iterations, self.check_interval, self.gap_interval,
-                         self.penalty_update_interval, self.newton_steps, self.stall_window,
-                         int(self.eps_gap > 0)], dtype=np.int64)
+        """The settings as iteration.run takes them (layout's F_* and I_* entries); built
+        once."""
+        fset = np.empty(8)
+        for key, value in ((F_EPS_ABS, self.eps_abs), (F_EPS_REL, self.eps_rel),
+                           (F_EPS_GAP, self.eps_gap), (F_ALPHA, self.over_relaxation),
+                           (F_TAU_MAX, self.tau_max), (F_MU, self.mu),
+                           (F_STALL_TOL, self.stall_tolerance),
+                           (F_FEAS_TOL, FEASIBILITY_TOL_KG_S)):
+            fset[key] = value
+        iset = np.empty(7, dtype=np.int64)
+        for key, count in ((I_MAX_ITER, self.max_iterations), (I_CHECK, self.check_interval),
+                           (I_GAP, self.gap_interval),
+                           (I_PENALTY, self.penalty_update_interval),
+                           (I_NEWTON, self.newton_steps), (I_STALL, self.stall_window),
+                           (I_USE_GAP, int(self.eps_gap > 0))):
+            iset[key] = count
         return fset, iset
 
     def __post_init__(self) -> None:
@@ -132,9 +208,6 @@ class AdmmSettings:
             bad("mu", self.mu, "must be > 1")
         if self.sigma_range < 1:
             bad("sigma_range", self.sigma_range, "must be >= 1")
-        if self.penalty_scaling not in ("scaled", "paper", "authors-code"):
-            bad("penalty_scaling", self.penalty_scaling,
-                "must be 'scaled', 'paper' or 'authors-code'")
         if self.penalty_weights is not None and (len(self.penalty_weights) != 5 or not all(
                 math.isfinite(w) and w > 0 for w in self.penalty_weights)):
             bad("penalty_weights", self.penalty_weights, "must be five numbers > 0")
@@ -150,8 +223,6 @@ DEFAULT_WEIGHTS = {"parallel": (10.0, 0.1, 0.03, 10.0, 0.1),
                    "series": (10.0, 0.3, 1.0, 10.0, 0.3)}
 """Penalty weights (rows 1-5) tuned on the reference missions at N = 60, 360 and 3600; the
 series missions want heavier energy and battery-power rows (E_up binds at take-off there)."""
-PAPER_PENALTIES = (50.0, 3.69e-7, 6.96e-7, 20.29, 0.83)
-AUTHORS_CODE_PENALTIES = (50.0, 0.36905, 6.9621e-5, 0.202857, 0.829)
 
 
 DEFAULT_SETTINGS = AdmmSettings()
@@ -166,26 +237,29 @@ def _row(i: int, doc: str) -> Any:
 class AdmmState:
     """Iterate of the solver: primal blocks, scaled multipliers and penalties (warm starts).
 
-    One 13 x N array holds chi, xi, zeta, E, phi, m, P_b, the five scaled multipliers and the
-    energy weights of the certificate that ended the solve (admm_setup.W_ROW; NaN after
-    iterations); the attributes are views of its rows, so a shifted copy for the next MPC
-    step is one copy.
+    One STATE_ROWS x N array (layout's rows) holds chi, xi, zeta, E, phi, m, P_b, the five
+    scaled multipliers and the energy weights of the certificate that ended the solve
+    (CERT_WEIGHTS; NaN after iterations); the attributes are views of its rows, so a shifted
+    copy for the next MPC step is one copy.
     """
 
     data: np.ndarray
     sigma: np.ndarray
 
-    chi = _row(0, "chi, the epigraph slack of constraint 1")
-    xi = _row(1, "xi, the fuel rates of the objective and the mass recursion")
-    zeta = _row(2, "zeta, the battery powers of the energy recursion")
-    energy = _row(3, "E_1 ... E_N (MJ)")
-    phi = _row(4, "phi, the fuel rates within their bounds (kg/s)")
-    mass = _row(5, "m, the masses at the start of each step (kg)")
-    pb = _row(6, "P_b, the battery powers within their bounds (MW)")
+    chi = _row(CHI, "chi, the epigraph slack of constraint 1")
+    xi = _row(XI, "xi, the fuel rates of the objective and the mass recursion")
+    zeta = _row(ZETA, "zeta, the battery powers of the energy recursion")
+    energy = _row(ENERGY, "E_1 ... E_N (MJ)")
+    phi = _row(PHI, "phi, the fuel rates within their bounds (kg/s)")
+    mass = _row(MASS, "m, the masses at the start of each step (kg)")
+    pb = _row(PB, "P_b, the battery powers within their bounds (MW)")
+    cert_weights = _row(CERT_WEIGHTS, "the energy weights of the certificate that ended "
+                                         "the last solve (NaN when it iterated)")
 
     @property
     def lam(self) -> list[np.ndarray]:
-        return [self.data[7 + k] for k in range(5)]
+        """The scaled multipliers lambda_1 ... lambda_5."""
+        return [self.data[LAM1 + k] for k in range(5)]
 
     def shifted(self, k: int = 1) -> AdmmState:
         """A copy with its first k steps dropped (the next shrinking-horizon problem)."""
@@ -208,16 +282,12 @@ def _initial_penalties(program: HorizonProgram, settings: AdmmSettings, fuel_rat
     """Each term of the augmented Lagrangian of the order of one step's fuel at the start.
 
     Residual scales: the fuel rate phi_s (rows 1 and 4) and battery power P_s (row 5) of the
-    problem (admm_kernel.start_values); the mass and energy rows are running sums over the
+    problem (repair.start_values); the mass and energy rows are running sums over the
     horizon, whose errors add up like a random walk, so their scales are sqrt(N) times one
     step's mass burnt n*delta*phi_s (row 2) and energy used delta*P_s (row 3). Each penalty is
     (step fuel)/(scale)^2 times its weight. Scaled by the step alone, sigma_2 and sigma_3 grew
     as 1/delta and iterations grew with N.
     """
-    if settings.penalty_scaling == "paper":
-        return np.array(PAPER_PENALTIES)
-    if settings.penalty_scaling == "authors-code":
-        return np.array(AUTHORS_CODE_PENALTIES)
     weights = settings.penalty_weights or DEFAULT_WEIGHTS[program.architecture]
     step = program.n_systems * program.delta
     root = math.sqrt(program.horizon)
@@ -235,8 +305,8 @@ def compile_kernel() -> float:
     The first solve in a process otherwise pays it (several seconds on a fresh machine, then
     cached on disk): a node calls this at start-up, before the first state arrives.
     """
-    from ..mission import Mission
-    from ..params import Scenario
+    from ...mission import Mission
+    from ...params import Scenario
 
     t0 = time.perf_counter()
     program = Mission(Scenario(sample_interval_s=600.0)).program  # 6 steps, not trivial
@@ -266,7 +336,7 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     """Solve (30) by ADMM from the paper's start or a warm start; return the final state too.
 
     Set-up (with, from a warm start, the certificate of the shifted plan before any
-    iteration: admm_setup.begin), the iterations with the certificate, and the flown plan's
+    iteration: warm.begin), the iterations with the certificate, and the flown plan's
     figures are compiled calls: a warm-started step costs little more than its iterations.
     ``deadline`` (a ``time.perf_counter()`` value) and ``settings.time_limit_s``, whichever
     comes first, end the iterations with TIME_LIMIT (see :func:`_iterate_until`).
@@ -280,99 +350,102 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     model = model_of(p)
     bnd = p.bounds_rows
     n = bnd.shape[1]
-    step = p.n_systems * p.sample_interval_s
-    m0, e0 = p.initial_mass_kg, p.initial_energy_mj
     e_lo, e_up = p.energy_bounds_mj
     warm = warm_start if warm_start is not None and warm_start.data.shape[1] == n else None
+    prob = np.empty(PROBLEM_SCALARS)
+    for key, value in ((P_M0, p.initial_mass_kg), (P_E0, p.initial_energy_mj),
+                       (P_E_LO, e_lo), (P_E_UP, e_up),
+                       (P_STEP, p.n_systems * p.sample_interval_s),
+                       (P_DELTA, p.sample_interval_s), (P_M_FLOOR, 0.0),
+                       (P_TOL_MJ, FEASIBILITY_TOL_MJ), (P_EPS_GAP, settings.eps_gap),
+                       (P_FEAS_KG_S, FEASIBILITY_TOL_KG_S),
+                       (P_SIGMA3, 0.0 if warm is None else warm.sigma[2])):
+        prob[key] = value
     energy, split, viol = np.empty(n), np.empty((6, n)), np.empty(5)
-    (code, where, phi_s, p_s, m_floor, data, best, done, fuel, bound, rates,
-     objective) = begin(model[0], model[1], _NO_STATE if warm is None else warm.data, bnd,
-                        np.array((m0, e0, e_lo, e_up, step, p.sample_interval_s,
-                                  FEASIBILITY_TOL_MJ, settings.eps_gap, FEASIBILITY_TOL_KG_S,
-                                  0.0 if warm is None else warm.sigma[2])),
+    (code, where, phi_s, p_s, data, best, done, fuel, bound, rates,
+     objective) = begin(model[0], model[1], _NO_STATE if warm is None else warm.data, bnd, prob,
                         energy, split, viol)
-    if code == 0 and done:
+    if code == CHECK_OPEN and done:
         # The shifted plan, re-flown from the measured state, is certified already.
         gap = fuel - bound
+        setup = time.perf_counter() - t0
         res = _built(p, SolverStatus.OPTIMAL, f"certified at the warm start (gap "
                      f"{gap / abs(fuel):.1e})", best, (energy, split, viol, rates), t0,
-                     lower_bound_kg=bound, duality_gap_kg=gap, objective_iterate_kg=objective)
+                     lower_bound_kg=bound, duality_gap_kg=gap, objective_iterate_kg=objective,
+                     setup_time_s=setup)
         return AdmmOutcome(res, AdmmState(data, warm.sigma.copy()))  # type: ignore[union-attr]
-    if code in (1, 2):
+    if code in (CHECK_BELOW_LOW, CHECK_ABOVE_UP):
         return AdmmOutcome(failed_result(p, NAME, SolverStatus.INFEASIBLE,
                                          energy_check_message(p, code, where),
                                          solve_time_s=time.perf_counter() - t0))
     sigma0 = _initial_penalties(p, settings, phi_s, p_s)
-    if code == 3:
+    if code == CHECK_TRIVIAL:
         # Section V's shortcut, optimal by construction (each step's fuel rate is least at
         # the largest P_b, which also leaves the lightest aircraft): ``begin`` flew it into
         # ``best``; the plan is its own certificate, and a state at it (multipliers 0) lets
         # the next MPC step start warm.
-        fuel = step * float(best[2].sum())
+        fuel = prob[P_STEP] * float(best[PLAN_PHI].sum())
         res = _built(p, SolverStatus.TRIVIAL,
                      "battery at its upper bound throughout (Section V shortcut)", best,
                      (energy, split, viol, rates), t0, primal_residual=0.0, dual_residual=0.0,
-                     lower_bound_kg=fuel, duality_gap_kg=0.0)
+                     lower_bound_kg=fuel, duality_gap_kg=0.0,
+                     setup_time_s=time.perf_counter() - t0)
         return AdmmOutcome(res, AdmmState(data, sigma0))
-    b = p.bounds
-    pb_lo, pb_up = b.battery_power_low_mw, b.battery_power_up_mw
-    phi_lo, phi_up = b.fuel_rate_low_kg_s, b.fuel_rate_up_kg_s
     st = AdmmState(data, warm.sigma.copy() if warm is not None else sigma0.copy())
-    sigma = np.array(st.sigma, dtype=float)
+    penalties = np.empty((3, 5))
+    penalties[SIG_NOW] = st.sigma
+    penalties[SIG_LO] = sigma0 / settings.sigma_range
+    penalties[SIG_HI] = sigma0 * settings.sigma_range
     fset, iset = settings.kernel_arrays
-    info = kernel.fresh_info()
-    lam = st.lam
-    scratch = np.empty((kernel.SCRATCH_ROWS, n))
+    info = fresh_info()
+    scratch = np.empty((SCRATCH_ROWS, n))
+    setup = time.perf_counter() - t0
 
     def run(chunk_end: int) -> int:
-        return int(kernel.run(
-            model, st.chi, st.xi, st.zeta, st.energy, st.phi, st.mass, st.pb,
-            lam[0], lam[1], lam[2], lam[3], lam[4], sigma, sigma0 / settings.sigma_range,
-            sigma0 * settings.sigma_range, m0, e0, e_lo, e_up, pb_lo, pb_up,
-            phi_lo, phi_up, step, p.delta, m_floor, fset, iset, best, info, scratch,
-            chunk_end))
+        return int(run_kernel(model, data, penalties, bnd, prob, fset, iset, best, info, scratch,
+                              chunk_end))
 
     if deadline is None:
         stop = run(settings.max_iterations)
     else:
         stop = _iterate_until(run, info, settings, deadline)
-        if stop == kernel.STOP_PAUSED:
-            kernel.closing_bound(model, sigma, lam[2], best, pb_lo, pb_up, phi_lo, phi_up, m0,
-                                 e0, e_lo, e_up, step, p.delta, settings.eps_gap, info)
-    st.sigma = sigma
-    iteration = int(info[kernel.O_ITER])
-    if stop == kernel.STOP_NON_FINITE:
+        if stop == STOP_PAUSED:
+            closing_bound(model, penalties[SIG_NOW], data[LAM3], best, bnd, prob,
+                          settings.eps_gap, info)
+    st.sigma = penalties[SIG_NOW].copy()
+    iteration = int(info[O_ITER])
+    if stop == STOP_NON_FINITE:
         res = failed_result(p, NAME, SolverStatus.ERROR,
                             f"iterate became non-finite by iteration {iteration}",
-                            iterations=iteration, solve_time_s=time.perf_counter() - t0)
+                            iterations=iteration, solve_time_s=time.perf_counter() - t0,
+                            setup_time_s=setup, penalty_updates=int(info[O_CHANGES]))
         return AdmmOutcome(res, None)
-    fuel, bound = float(info[kernel.O_FUEL]), float(info[kernel.O_BOUND])
+    fuel, bound = float(info[O_FUEL]), float(info[O_BOUND])
     gap = fuel - bound
     gap_text = f"gap {gap / abs(fuel):.1e}" if math.isfinite(gap) else "no bound"
     status, message = {
-        kernel.STOP_PAUSED: (SolverStatus.TIME_LIMIT,
-                             f"time limit reached after {iteration} iterations "
-                             f"({time.perf_counter() - t0:.2g} s; {gap_text})"),
-        kernel.STOP_GAP: (SolverStatus.OPTIMAL,
-                          f"certified in {iteration} iterations ({gap_text})"),
-        kernel.STOP_RESIDUALS: (SolverStatus.OPTIMAL,
-                                f"residuals converged in {iteration} iterations ({gap_text})"),
-        kernel.STOP_STALL: (SolverStatus.INACCURATE,
-                            f"stalled: best plan unchanged for {settings.stall_window} "
-                            f"iterations ({gap_text})"),
+        STOP_PAUSED: (SolverStatus.TIME_LIMIT,
+                        f"time limit reached after {iteration} iterations "
+                        f"({time.perf_counter() - t0:.2g} s; {gap_text})"),
+        STOP_GAP: (SolverStatus.OPTIMAL, f"certified in {iteration} iterations ({gap_text})"),
+        STOP_RESIDUALS: (SolverStatus.OPTIMAL,
+                           f"residuals converged in {iteration} iterations ({gap_text})"),
+        STOP_STALL: (SolverStatus.INACCURATE,
+                       f"stalled: best plan unchanged for {settings.stall_window} "
+                       f"iterations ({gap_text})"),
     }.get(stop, (SolverStatus.MAX_ITERATIONS,
                  f"reached the iteration limit ({settings.max_iterations}; {gap_text})"))
-    extra = dict(iterations=iteration, primal_residual=float(info[kernel.O_R]),
-                 dual_residual=float(info[kernel.O_S]),
-                 objective_iterate_kg=float(info[kernel.O_OBJECTIVE]))
+    extra = dict(iterations=iteration, primal_residual=float(info[O_R]),
+                 dual_residual=float(info[O_S]),
+                 objective_iterate_kg=float(info[O_OBJECTIVE]), setup_time_s=setup,
+                 penalty_updates=int(info[O_CHANGES]),
+                 best_iteration=int(info[O_BEST_ITER]))
     if math.isfinite(fuel):  # the best feasible repaired plan seen
         res = _result(p, model, status, message, best, t0, lower_bound_kg=bound,
                       duality_gap_kg=gap, **extra)
     else:  # no feasible plan: report what the last iterate breaks
-        plan = repair_battery_plan(p, st.pb) if settings.repair else np.clip(st.pb, pb_lo,
-                                                                              pb_up)
-        res = make_result(p, NAME, status, message, plan, **extra,  # type: ignore[arg-type]
-                          solve_time_s=time.perf_counter() - t0)
+        res = make_result(p, NAME, status, message, repair_battery_plan(p, st.pb),
+                          **extra, solve_time_s=time.perf_counter() - t0)  # type: ignore[arg-type]
     if res.status == SolverStatus.INFEASIBLE:
         res = replace(res, message=res.message + " (ADMM did not reach a feasible plan)")
     return AdmmOutcome(res, st)
@@ -388,11 +461,11 @@ def _iterate_until(run: Any, info: np.ndarray, settings: AdmmSettings, deadline:
     start = time.perf_counter()
     chunk = check
     while True:
-        stop = run(int(info[kernel.O_ITER]) + chunk)
+        stop = run(int(info[O_ITER]) + chunk)
         now = time.perf_counter()
-        if stop != kernel.STOP_PAUSED or now >= deadline:
+        if stop != STOP_PAUSED or now >= deadline:
             return stop
-        chunk = _next_chunk(check, now - start, int(info[kernel.O_ITER]), deadline - now)
+        chunk = _next_chunk(check, now - start, int(info[O_ITER]), deadline - now)
 
 
 def _next_chunk(check: int, elapsed_s: float, iterations: int, left_s: float) -> int:
@@ -404,27 +477,26 @@ def _next_chunk(check: int, elapsed_s: float, iterations: int, left_s: float) ->
 
 def _result(p: HorizonProgram, model: tuple[np.ndarray, np.ndarray], status: SolverStatus,
             message: str, flown: np.ndarray, t0: float, **extra: float) -> SolveResult:
-    """The result of a plan flown by the kernel (rows P_b, m, phi, E, which it keeps), its
-    figures compiled."""
+    """The result of a plan flown by the kernel (PLAN_* rows), its figures compiled."""
     n = p.horizon
-    b = p.bounds
     lo, up = p.energy_bounds_mj
     energy = np.empty(n)
     split = np.empty((6, n))
     viol = np.empty(5)
-    rates = kernel.finish(model, flown[0], flown[2], b.battery_power_low_mw,
-                          b.battery_power_up_mw, b.fuel_rate_up_kg_s, flown[1],
-                          p.initial_energy_mj, lo, up, p.delta, energy, split, viol)
+    prob = np.empty(PROBLEM_SCALARS)
+    prob[P_E0], prob[P_E_LO], prob[P_E_UP] = p.initial_energy_mj, lo, up
+    prob[P_DELTA] = p.delta
+    rates = finish(model, flown, p.bounds_rows, prob, energy, split, viol)
     return _built(p, status, message, flown, (energy, split, viol, rates), t0, **extra)
 
 
 def _built(p: HorizonProgram, status: SolverStatus, message: str, flown: np.ndarray,
            figures: tuple[np.ndarray, np.ndarray, np.ndarray, float], t0: float,
            **extra: float) -> SolveResult:
-    """The result of a flown plan from admm_kernel.finish's figures (energy, split,
-    violations, sum of the fuel rates)."""
+    """The result of a flown plan from repair.finish's figures (energy, split, violations,
+    sum of the fuel rates)."""
     energy, split, viol, rates = figures
-    pb, mass, phi = flown[0], flown[1], flown[2]
+    pb, mass, phi = flown[PLAN_PB], flown[PLAN_MASS], flown[PLAN_PHI]
     step = p.n_systems * p.sample_interval_s
     v = viol.tolist()
     if status in USABLE and not (v[0] <= FEASIBILITY_TOL_MJ and v[1] <= FEASIBILITY_TOL_MJ
@@ -451,4 +523,4 @@ _NO_STATE = np.zeros((STATE_ROWS, 0))
 
 SPLIT_NAMES = ("drive_power_mw", "battery_output_power_mw", "motor_power_mw",
                "gas_turbine_power_mw", "generator_power_mw", "electrical_power_mw")
-"""The rows of admm_kernel.finish's power split, as SolveResult names them."""
+"""The rows of repair.finish's power split (SPLIT_*), as SolveResult names them."""

@@ -1,0 +1,234 @@
+"""The warm start of the compiled ADMM: what a warm-started solve needs before (and instead
+of) iterating, in one call (:func:`begin`).
+
+Measured noise moves the state a little, so the previous step's plan is often still within
+eps_gap of the new optimum: :func:`warm_certificate` repairs, flies and bounds the shifted
+plan before any iteration; the certificate then holds at iteration 0, and the step costs one
+flight of the plan and one bound instead of a block of iterations.
+
+Arrays by their layout names (:mod:`.layout`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ...jit import kernel
+from .certificate import certified, energy_weights, fit_weights, level_plan, lower_bound
+from .layout import (
+    B_PB_LO,
+    B_PB_UP,
+    B_PHI_LO,
+    CERT_WEIGHTS,
+    CHECK_ABOVE_UP,
+    CHECK_BELOW_LOW,
+    CHECK_TRIVIAL,
+    ENERGY,
+    LAM3,
+    MASS,
+    P_DELTA,
+    P_E0,
+    P_E_LO,
+    P_E_UP,
+    P_EPS_GAP,
+    P_FEAS_KG_S,
+    P_M_FLOOR,
+    P_SIGMA3,
+    P_STEP,
+    P_TOL_MJ,
+    PB,
+    PHI,
+    PLAN_ENERGY,
+    PLAN_MASS,
+    PLAN_PB,
+    PLAN_PHI,
+    PLAN_ROWS,
+    STATE_ROWS,
+    XI,
+    ZETA,
+)
+from .repair import energy_check, finish, simulate_plan, start_values
+
+
+@kernel()
+def prepare(model, warm_state, bnd, prob):  # type: ignore[no-untyped-def]
+    """The set-up of a solve in one call: repair.energy_check (code, step), then the state
+    (a copy of ``warm_state`` when it fits and the plan is not trivial, else zeros with no
+    certificate weights; the trivial plan flown into ``best`` and the state's primal rows),
+    and repair.start_values, whose mass floor goes into prob[P_M_FLOOR]; returns (code,
+    step, phi_s, p_s, state, best)."""
+    pb_lo, pb_up = bnd[B_PB_LO], bnd[B_PB_UP]
+    n = pb_lo.shape[0]
+    code, where = energy_check(pb_lo, pb_up, prob[P_E0], prob[P_E_LO], prob[P_E_UP],
+                               prob[P_DELTA], prob[P_TOL_MJ])
+    best = np.empty((PLAN_ROWS, n))
+    if code == CHECK_BELOW_LOW or code == CHECK_ABOVE_UP:  # noqa: SIM109 - numba
+        return code, where, 0.0, 0.0, np.zeros((STATE_ROWS, n)), best
+    trivial = code == CHECK_TRIVIAL
+    warm = warm_state.shape[1] == n and not trivial
+    if warm:
+        state = warm_state.copy()
+    else:
+        state = np.zeros((STATE_ROWS, n))
+        state[CERT_WEIGHTS, :] = np.nan
+    if trivial:
+        # Section V's shortcut (see driver.solve_admm_with_state).
+        simulate_plan(model, pb_up, bnd, prob, best)
+        state[XI, :] = best[PLAN_PHI]
+        state[ZETA, :] = best[PLAN_PB]
+        state[ENERGY, :] = best[PLAN_ENERGY]
+        state[PHI, :] = best[PLAN_PHI]
+        state[MASS, :] = best[PLAN_MASS]
+        state[PB, :] = best[PLAN_PB]
+    phi_s, p_s, m_floor = start_values(model, bnd, prob, not warm and not trivial, state)
+    prob[P_M_FLOOR] = m_floor
+    return code, where, phi_s, p_s, state, best
+
+
+@kernel()
+def respread(pb_in, phi_in, pb_lo, pb_up, phi_lo, e0, delta, final_energy, floor_aware,
+             pb):  # type: ignore[no-untyped-def]
+    """The warm plan with the energy it would leave over (or lack) at the end, against the
+    final energy it was planned to reach, spread evenly over its free steps, clipped to the
+    bounds (one pass); into ``pb``. Free: P_b strictly inside its bounds and, when
+    ``floor_aware``, the fuel rate ``phi_in`` above its floor (there more battery power saves
+    no fuel: energy spread onto such steps is wasted, the plan ends above E_low and its
+    weights fit a free end). The measured energy differs from the predicted one by the noise:
+    spent evenly, that difference costs second-order fuel, cut from the last steps by the
+    repair, first-order."""
+    n = pb_in.shape[0]
+    used = 0.0
+    free = 0
+    for i in range(n):
+        used += pb_in[i]
+        if _spreadable(pb_in[i], phi_in[i], pb_lo[i], pb_up[i], phi_lo[i], floor_aware):
+            free += 1
+    surplus = e0 - delta * used - final_energy
+    shift = surplus / (delta * free) if free > 0 else 0.0
+    for i in range(n):
+        p = pb_in[i]
+        if _spreadable(p, phi_in[i], pb_lo[i], pb_up[i], phi_lo[i], floor_aware):
+            p = min(max(p + shift, pb_lo[i]), pb_up[i])
+        pb[i] = p
+
+
+@kernel(inline="always")
+def _spreadable(p, phi, lo, up, phi_lo, floor_aware):  # type: ignore[no-untyped-def]
+    """A step :func:`respread` may move: P_b strictly inside its bounds and, when
+    ``floor_aware``, the fuel rate above its floor."""
+    return lo < p < up and (not floor_aware or phi > phi_lo * (1.0 + 1e-7))
+
+
+@kernel()
+def warm_certificate(model, pb_in, w, bnd, prob, final_energy,
+                     best):  # type: ignore[no-untyped-def]
+    """Try to certify a warm start without iterating; returns (certified, fuel, bound).
+
+    The warm plan is repaired and flown into ``best`` (PLAN_* rows, as iteration.run keeps
+    its best plan) and bounded as run's checks do: with the energy weights ``w`` given (the
+    last certificate's, or the ADMM's multipliers'), then with weights refitted to the plan.
+    If the gap is still open, the plan is polished once (certificate.level_plan: the dual's
+    primal at those weights, spending at least the energy down to ``final_energy``, where
+    the previous plan meant to end: optimal up to the mass and segment changes the noise
+    made), flown and bounded again; the better plan stays in ``best``. A plan over its
+    fuel-rate bound is no candidate (fuel inf). ``w`` is left holding the weights of the
+    best bound (those of the certificate when it holds)."""
+    n = pb_in.shape[0]
+    feas_tol = prob[P_FEAS_KG_S]
+    e0, e_lo, e_up, delta = prob[P_E0], prob[P_E_LO], prob[P_E_UP], prob[P_DELTA]
+    fuel, _, excess = simulate_plan(model, pb_in, bnd, prob, best)
+    if not excess <= feas_tol:
+        fuel = np.inf
+    omega = np.empty(n)
+    weight = np.empty(n)
+    kept = w.copy()
+    done, bound = _bound_twice(model, w, kept, omega, weight, best, bnd, prob, fuel, -np.inf)
+    if not done:
+        plan = np.empty(n)
+        aim = (e0 - min(max(final_energy, e_lo), e_up)) / delta
+        level_plan(model, weight, w, best, bnd, aim, plan)
+        trial = np.empty((PLAN_ROWS, n))
+        polished, _, excess = simulate_plan(model, plan, bnd, prob, trial)
+        if excess <= feas_tol and polished < fuel:
+            best[:, :] = trial
+            fuel = polished
+            done, bound = _bound_twice(model, w, kept, omega, weight, best, bnd, prob, fuel,
+                                       bound)
+    w[:] = kept
+    return done, fuel, bound
+
+
+@kernel(inline="always")
+def _bound_twice(model, w, kept, omega, weight, best, bnd, prob, fuel,
+                 bound):  # type: ignore[no-untyped-def]
+    """Bound the plan in ``best`` at the weights ``w``, refit them to the plan and bound it
+    again (``w`` keeps the refit, ``kept`` the weights of the best bound, ``bound``
+    included); returns (certified, the best bound)."""
+    eps_gap = prob[P_EPS_GAP]
+    for _ in range(2):
+        value = lower_bound(model, w, best, bnd, prob, omega, weight)
+        if value > bound:
+            bound = value
+            kept[:] = w
+        if certified(fuel, bound, eps_gap):
+            return True, bound
+        fit_weights(model, weight, omega, best, bnd, prob, w)
+    return False, bound
+
+
+@kernel()
+def begin(coef, scal, warm_state, bnd, prob, energy, split,
+          violation):  # type: ignore[no-untyped-def]
+    """A solve up to its iterations, in one call (numba checks every argument's type on each
+    call from Python, a few hundred ns per array: few arguments).
+
+    :func:`prepare`, then the trivial plan or, from a fitting warm state, :func:`respread`
+    and :func:`warm_certificate`; when either is the answer (``done``), the flown plan's
+    figures (repair.finish into energy, split, violation). Returns (code, step, phi_s, p_s,
+    state, best, done, fuel, bound, sum of the fuel rates, iterate objective); the mass
+    floor is left in prob[P_M_FLOOR].
+    """
+    model = (coef, scal)
+    pb_lo, pb_up, phi_lo = bnd[B_PB_LO], bnd[B_PB_UP], bnd[B_PHI_LO]
+    e0, step, delta = prob[P_E0], prob[P_STEP], prob[P_DELTA]
+    n = pb_lo.shape[0]
+    code, where, phi_s, p_s, state, best = prepare(model, warm_state, bnd, prob)
+    done = False
+    fuel = np.inf
+    bound = -np.inf
+    rates = 0.0
+    objective = 0.0
+    if code == CHECK_BELOW_LOW or code == CHECK_ABOVE_UP:  # noqa: SIM109 - numba
+        return code, where, phi_s, p_s, state, best, done, fuel, bound, rates, objective
+    if code == CHECK_TRIVIAL:
+        done = True
+    elif warm_state.shape[1] == n and prob[P_EPS_GAP] > 0.0:
+        plan = np.empty(n)
+        w = np.empty(n)
+        final_energy = state[ENERGY, n - 1]
+        # The surplus spread over the steps above their rate floor, then (when that plan is
+        # not certified) over every step inside its power bounds: in the bench's noisy loops
+        # each rule alone left warm steps iterating that the other certifies.
+        for floor_aware in (True, False):
+            respread(state[PB], state[PHI], pb_lo, pb_up, phi_lo, e0, delta, final_energy,
+                     floor_aware, plan)
+            w[:] = state[CERT_WEIGHTS]
+            if not math.isfinite(w[0]):
+                energy_weights(prob[P_SIGMA3], state[LAM3], delta, w)
+            done, fuel, bound = warm_certificate(model, plan, w, bnd, prob, final_energy,
+                                                 best)
+            if done:
+                break
+        for i in range(n):
+            objective += step * state[XI, i]
+        # The next warm start's first bound: this certificate's weights, or (after
+        # iterations, which refresh the multipliers) the ADMM's own.
+        if done:
+            state[CERT_WEIGHTS, :] = w
+        else:
+            state[CERT_WEIGHTS, :] = np.nan
+    if done:
+        rates = finish(model, best, bnd, prob, energy, split, violation)
+    return code, where, phi_s, p_s, state, best, done, fuel, bound, rates, objective
