@@ -260,6 +260,18 @@ def _relax_stage(state, burnt, used, bnd, prob, alpha, work):  # type: ignore[no
 @kernel()
 def _linear_z_stage(coef, ab, state, scratch, sigma, bnd, m_floor, steps,
                     work):  # type: ignore[no-untyped-def]
+    """The P_b and m sub-problems for linear maps and f_phi's terms at the result
+    (:func:`_linear_z`). The default two Newton steps are passed as a constant: LLVM then
+    unrolls them, the loops over the horizon become innermost and vectorise."""
+    if steps == 2:
+        _linear_z(coef, ab, state, scratch, sigma, bnd, m_floor, 2, work)
+    else:
+        _linear_z(coef, ab, state, scratch, sigma, bnd, m_floor, steps, work)
+
+
+@kernel(inline="always")
+def _linear_z(coef, ab, state, scratch, sigma, bnd, m_floor, steps,
+              work):  # type: ignore[no-untyped-def]
     """The P_b and m sub-problems for linear maps and f_phi's terms at the result: ``steps``
     projected Gauss-Newton steps each (curvature kept positive), each result kept only if it
     lowers its sub-problem's objective."""
