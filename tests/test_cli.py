@@ -22,7 +22,7 @@ RESULT_KEYS = {"format", "solver", "status", "message", "fuel_kg", "battery_powe
                "fuel_rate_kg_s", "mass_kg", "energy_mj", "gas_turbine_power_mw",
                "motor_power_mw", "iterations", "primal_residual", "dual_residual",
                "solve_time_s", "backend_time_s", "lower_bound_kg", "duality_gap_kg",
-               "load_time_s"}
+               "setup_time_s", "penalty_updates", "best_iteration", "load_time_s"}
 
 
 def run_cli(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess[str]:
@@ -191,6 +191,10 @@ def test_solve_reports_load_and_solve_times(problem_file: Path, solver: str,
     if solver == "oracle":
         assert isinstance(doc["backend_time_s"], float) and doc["backend_time_s"] >= 0
         assert doc["lower_bound_kg"] is None and doc["duality_gap_kg"] is None
+        assert doc["setup_time_s"] is None and doc["penalty_updates"] == 0
+    else:  # ADMM's set-up is part of its solve time, its best plan from an iteration it ran
+        assert 0 <= doc["setup_time_s"] <= doc["solve_time_s"]
+        assert 0 <= doc["best_iteration"] <= doc["iterations"]
 
 
 def test_problem_options(capsys: pytest.CaptureFixture[str]) -> None:
