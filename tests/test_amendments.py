@@ -22,7 +22,7 @@ from hybrid_em.params import ConfigError, FlightPlan, PlanChange, Scenario
 from hybrid_em.plant.consistency import MissionIdentity, scenario_fingerprint
 from hybrid_em.retiming import carry_state, step_correspondence
 from hybrid_em.solvers.admm import AdmmState
-from hybrid_em.solvers.admm_setup import STATE_ROWS, W_ROW
+from hybrid_em.solvers.admm.layout import CERT_WEIGHTS, STATE_ROWS
 
 PLAN = FlightPlan()
 SCENARIO = Scenario()
@@ -199,11 +199,11 @@ def test_carry_state_shifts_unchanged_columns_and_reinitialises_changed_ones() -
     old_steps = np.r_[np.arange(30), np.full(10, -1), np.arange(30, 60)]  # a hold at step 30
     new = carry_state(state, at, old_steps)
     assert new.data.shape == (STATE_ROWS, 70 - at)
-    np.testing.assert_array_equal(new.data[:W_ROW, :2], data[:W_ROW, :2])
-    np.testing.assert_array_equal(new.data[:W_ROW, 12:], data[:W_ROW, 2:])
+    np.testing.assert_array_equal(new.data[:CERT_WEIGHTS, :2], data[:CERT_WEIGHTS, :2])
+    np.testing.assert_array_equal(new.data[:CERT_WEIGHTS, 12:], data[:CERT_WEIGHTS, 2:])
     np.testing.assert_array_equal(new.data[:7, 2:12], data[:7, 2:12])
-    np.testing.assert_array_equal(new.data[7:W_ROW, 2:12], 0.0)
-    assert np.all(np.isnan(new.data[W_ROW]))
+    np.testing.assert_array_equal(new.data[7:CERT_WEIGHTS, 2:12], 0.0)
+    assert np.all(np.isnan(new.data[CERT_WEIGHTS]))
     np.testing.assert_array_equal(new.sigma, state.sigma)
 
 

@@ -17,13 +17,13 @@ import numpy as np
 
 from .mission import Mission
 from .solvers.admm import AdmmState
-from .solvers.admm_setup import STATE_ROWS, W_ROW
+from .solvers.admm.layout import CERT_WEIGHTS, LAM1, STATE_ROWS
 
 #: Relative tolerance for two guidance samples to be the same.
 SAMPLE_RTOL = 1e-9
 _SAMPLE_FIELDS = ("airspeed_m_s", "altitude_m", "climb_rate_m_s", "flight_path_angle_rad",
                   "airspeed_rate_m_s2", "flight_path_angle_rate_rad_s", "airspeed_sq_rate_m2_s3")
-_PRIMAL_ROWS = 7
+_PRIMAL_ROWS = LAM1
 """Rows chi, xi, zeta, E, phi, m, P_b of an AdmmState; the multipliers follow."""
 
 
@@ -81,7 +81,7 @@ def carry_state(state: AdmmState, at_step: int, old_steps: np.ndarray) -> AdmmSt
             data[:_PRIMAL_ROWS, c] = state.data[:_PRIMAL_ROWS, min(c, old_n - 1)]
             changed = True
     if changed or new_n != old_n:
-        data[W_ROW, :] = np.nan
+        data[CERT_WEIGHTS, :] = np.nan
     return AdmmState(data, state.sigma.copy())
 
 
