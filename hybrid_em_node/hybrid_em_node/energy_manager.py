@@ -11,7 +11,9 @@ Lifecycle: ``configure`` loads and checks the scenario and settings and compiles
 (refused, with the reason logged, on a bad one); ``activate`` starts answering; ``deactivate``
 stops (the plant's timeout policy flies the steps); ``cleanup``/``shutdown`` release everything.
 ``autostart`` (read-only) configures and activates at start-up; otherwise ``ros2 lifecycle set``
-or the services ``/energy_manager/change_state`` and ``/energy_manager/get_state``.
+or the services ``/energy_manager/change_state`` and ``/energy_manager/get_state``. A transition
+the current state does not offer (``activate`` twice, an unknown id) is answered
+``success=false`` and logged; the node stays in its state (:mod:`.lifecycle_guard`).
 
 Planner settings: the ``solver_config`` YAML is the one default; a planner parameter that is set
 overrides its key, one left unset does not. Changes apply from the next solve on. The solve runs
@@ -44,6 +46,7 @@ from hybrid_em.session import Answer, MpcSession
 from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint, SolverDiagnostics
 
 from . import conversions, interfaces, parameters
+from .lifecycle_guard import guard_change_state
 from .node_main import run_node
 from .parameters import ParamSpec
 
@@ -128,6 +131,7 @@ class EnergyManagerNode(LifecycleNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("energy_manager", **kwargs)
+        guard_change_state(self)  # an invalid transition is refused, never fatal
         parameters.declare(self, PARAMETERS)
         self.add_on_set_parameters_callback(lambda params: parameters.on_set_result(
             self, PARAMETERS, params, True, self._validate))
