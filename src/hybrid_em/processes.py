@@ -15,6 +15,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from hybrid_em.parent_death import with_parent_death_signal
+
 
 class FlightError(RuntimeError):
     """The flight could not be completed (a process failed, or the time ran out)."""
@@ -59,14 +61,16 @@ class Child:
 
 def start(name: str, cmd: list[str], env: dict[str, str], log_dir: Path,
           log_name: str = "") -> Child:
-    """Start ``cmd`` with its output in ``log_dir/<log_name or name>.log``."""
+    """Start ``cmd`` with its output in ``log_dir/<log_name or name>.log``; it gets SIGTERM
+    when this process dies (:mod:`hybrid_em.parent_death`), so no child outlives a killed
+    supervisor."""
     log_path = log_dir / f"{log_name or name}.log"
     with log_path.open("wb") as log:
         log.write((" ".join(cmd) + "\n").encode())
         log.flush()
         # A session of its own: a Ctrl-C in the terminal reaches this script, which then stops
         # the children in order, rather than every process at once.
-        popen = subprocess.Popen(cmd, env=env,
+        popen = subprocess.Popen(with_parent_death_signal(cmd), env=env,
                                  stdin=subprocess.DEVNULL,
                                  stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     return Child(name, popen, log_path)
