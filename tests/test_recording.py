@@ -121,3 +121,55 @@ def test_repair_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert "not a bag directory" in capsys.readouterr().err
     with pytest.raises(BagError, match="not a bag directory"):
         repair_bag(tmp_path / "nope")
+
+
+def _chunks(data: bytes) -> list[int]:
+    """Offsets of the MCAP chunk records (opcode 0x06) of a rosbags-written file."""
+    import struct
+
+    out, at = [], 8  # past the magic
+    while at + 9 <= len(data):
+        op, length = data[at], struct.unpack_from("<Q", data, at + 1)[0]
+        if op == 0x06:
+            out.append(at)
+        at += 9 + length
+    return out
+
+
+def test_repair_drops_and_reports_a_chunk_whose_crc_does_not_check(tmp_path: Path) -> None:
+    """A flipped byte in a chunk with a CRC: the chunk is dropped and named, not kept quietly;
+    chunks without a CRC (what rosbags writes) are reported as unchecked."""
+    import struct
+    import zlib
+
+    writer, flushed = _write(tmp_path / "live", steps=12, flush_every=4)
+    broken = _crash_copy(tmp_path / "live", tmp_path / "broken")
+    writer.close()
+    mcap = broken / "live.mcap"
+    data = bytearray(mcap.read_bytes())
+    offsets = _chunks(bytes(data))
+    assert len(offsets) == 3
+    # Give every chunk its CRC (start, end, size: 3 x 8 bytes after the record header), then
+    # flip one byte of the second chunk's payload.
+    for at in offsets:
+        size = struct.unpack_from("<Q", data, at + 9 + 16)[0]
+        crc_at = at + 9 + 24
+        # records: uncompressed_crc (4), compression string (4 + n), records length (8), data
+        n = struct.unpack_from("<I", data, crc_at + 4)[0]
+        start = crc_at + 4 + 4 + n + 8
+        struct.pack_into("<I", data, crc_at, zlib.crc32(bytes(data[start:start + size])))
+    i = data.find(b"step5", offsets[1])
+    data[i + 4] ^= 0x01  # step5 -> step4
+    mcap.write_bytes(bytes(data))
+
+    report = repair_bag(broken)
+    assert report.repaired and len(report.bad_records) == 1
+    assert "CRC" in report.bad_records[0] and "corrupt record(s) dropped" in report.summary()
+    assert _values(broken) == [0.5 * k for k in (0, 1, 2, 3, 8, 9, 10, 11)]  # chunk 2 gone
+
+    plain = tmp_path / "plain"
+    writer, _ = _write(tmp_path / "live2", steps=4, flush_every=2)
+    _crash_copy(tmp_path / "live2", plain)
+    writer.close()
+    unchecked = repair_bag(plain)
+    assert unchecked.unchecked_chunks == 2 and "carry no CRC" in unchecked.summary()

@@ -37,14 +37,22 @@ class RepairReport:
     """Bytes of the broken file after the last complete record (the unflushed tail)."""
     backup: Path | None = None
     """Where the original, footer-less MCAP file was kept."""
+    bad_records: tuple[str, ...] = ()
+    """The records dropped because their CRC or size does not check (one line each)."""
+    unchecked_chunks: int = 0
+    """Chunks kept without a CRC to check them by (rosbags' writer records none)."""
 
     def summary(self) -> str:
         counts = ", ".join(f"{t} {n}" for t, n in sorted(self.messages.items()))
         if not self.repaired:
             return f"{self.path}: readable, nothing to repair ({counts})"
+        bad = (f"; {len(self.bad_records)} corrupt record(s) dropped: "
+               + "; ".join(self.bad_records)) if self.bad_records else ""
+        unchecked = (f"; {self.unchecked_chunks} chunk(s) carry no CRC, their bytes are not "
+                     "checked") if self.unchecked_chunks else ""
         return (f"{self.path}: repaired, {sum(self.messages.values())} messages recovered "
-                f"({counts}); {self.lost_bytes} bytes of an incomplete record dropped; "
-                f"original kept as {self.backup}")
+                f"({counts}); {self.lost_bytes} bytes of an incomplete record dropped{bad}"
+                f"{unchecked}; original kept as {self.backup}")
 
 
 def flush(writer: Any, metadata: bool = True) -> None:
@@ -126,6 +134,22 @@ class _Recovered:
     channels: dict[int, Any] = field(default_factory=dict)
     messages: list[Any] = field(default_factory=list)
     good_bytes: int = 0
+    bad: list[str] = field(default_factory=list)
+    """Chunks whose CRC or size does not check, dropped (one line each)."""
+    unchecked: int = 0
+    """Chunks without a CRC (0: the writer recorded none), whose bytes cannot be checked."""
+
+
+def _chunk_problem(chunk: Any) -> str:
+    """Why a chunk's data cannot be trusted ('' if its size and CRC check)."""
+    import zlib
+
+    if len(chunk.data) != chunk.uncompressed_size:
+        return f"size {len(chunk.data)} bytes, its header says {chunk.uncompressed_size}"
+    if chunk.uncompressed_crc and zlib.crc32(chunk.data) != chunk.uncompressed_crc:
+        return (f"CRC {zlib.crc32(chunk.data):#010x}, its header says "
+                f"{chunk.uncompressed_crc:#010x}")
+    return ""
 
 
 def _scan(mcap_file: Path) -> _Recovered:
@@ -140,7 +164,13 @@ def _scan(mcap_file: Path) -> _Recovered:
         reader = StreamReader(fh, emit_chunks=True)
         try:
             for record in reader.records:
-                if isinstance(record, Chunk):
+                problem = _chunk_problem(record) if isinstance(record, Chunk) else ""
+                if problem and isinstance(record, Chunk):
+                    out.bad.append(f"chunk at byte {out.good_bytes} (messages "
+                                   f"{record.message_start_time}-{record.message_end_time} ns):"
+                                   f" {problem}")
+                elif isinstance(record, Chunk):
+                    out.unchecked += not record.uncompressed_crc
                     inner = StreamReader(_chunk_bytes(record), skip_magic=True)
                     try:  # a chunk's records end with its data, not with a footer
                         for r in inner.records:
@@ -198,9 +228,9 @@ def repair_bag(path: str | Path) -> RepairReport:
     if not bag.is_dir():
         raise BagError(f"{bag}: not a bag directory")
     counts = readable(bag)
-    if counts is not None:
-        return RepairReport(bag, False, counts)
     files = sorted(bag.glob("*.mcap"))
+    if counts is not None and (len(files) != 1 or not _scan(files[0]).bad):
+        return RepairReport(bag, False, counts)
     if len(files) != 1:
         raise BagError(f"{bag}: expected one .mcap file, found {len(files)}")
     found = _scan(files[0])
@@ -248,7 +278,8 @@ def repair_bag(path: str | Path) -> RepairReport:
     new_file.replace(bag / new_file.name)
     (fixed / "metadata.yaml").replace(bag / "metadata.yaml")
     shutil.rmtree(work)
-    return RepairReport(bag, True, kept, size - found.good_bytes, backup)
+    return RepairReport(bag, True, kept, size - found.good_bytes, backup, tuple(found.bad),
+                        found.unchecked)
 
 
 def repair_summary(bag: Path) -> dict[str, Any]:
@@ -259,5 +290,6 @@ def repair_summary(bag: Path) -> dict[str, Any]:
     except BagError as exc:
         return {"bag": str(bag), "repaired": False, "error": str(exc)}
     return {"bag": str(bag), "repaired": report.repaired, "messages": report.messages,
-            "lost_bytes": report.lost_bytes,
+            "lost_bytes": report.lost_bytes, "corrupt_records": list(report.bad_records),
+            "chunks_without_crc": report.unchecked_chunks,
             "backup": None if report.backup is None else str(report.backup)}
