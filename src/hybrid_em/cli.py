@@ -238,6 +238,11 @@ def _campaign_settings(args: argparse.Namespace) -> CampaignSettings:
         raise CliError(f"--scheduler/--workers: {exc}") from None
 
 
+def _unwritable(option: str, path: object, exc: OSError) -> str:
+    where = f" ({exc.filename})" if exc.filename and str(exc.filename) != str(path) else ""
+    return f"{option} {path}: cannot be written{where}: {exc.strerror or exc}"
+
+
 def _campaign_line(name: str, r: CampaignReport, paths: dict[str, Path]) -> str:
     return (f"{name}: {len(r.records)} cases ({r.ran} run now, {r.skipped} already done, "
             f"{r.failed} failed) in {r.wall_time_s:.1f} s; written "
@@ -261,6 +266,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
         out = run_study(args.name, args.out, options, _campaign_settings(args))
     except (CampaignError, CaseError) as exc:
         raise CliError(str(exc)) from None
+    except OSError as exc:
+        raise CliError(_unwritable("--out", args.out, exc)) from None
     print(_campaign_line(args.name, out.report, dict(out.paths)))
     return EXIT_UNSOLVED if out.report.failed else EXIT_OK
 
@@ -270,20 +277,28 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     from pathlib import Path  # noqa: F811 - the TYPE_CHECKING import is not there at run time
 
     from .studies import figures
-    from .studies.campaign import CampaignError, grid_table, load_grid, run_campaign
+    from .studies.campaign import WARN_CASES, CampaignError, grid_table, load_grid, run_campaign
     from .studies.sweeps import write_csv
 
     try:
-        name, cases = load_grid(args.grid)
+        name, cases = load_grid(args.grid, args.max_cases)
+        if len(cases) > WARN_CASES:
+            print(f"hybrid-em: warning: {len(cases)} cases (one JSON record each in "
+                  f"{args.out}/cases); --max-cases {args.max_cases}", file=sys.stderr)
         report = run_campaign(cases, args.out, _campaign_settings(args), desc=name)
     except CampaignError as exc:
         raise CliError(f"{args.grid}: {exc}") from None
+    except OSError as exc:
+        raise CliError(_unwritable("--out", args.out, exc)) from None
     rows = grid_table(cases, report)
     out = Path(args.out)
     paths = {"table": out / "table.csv", "figure": out / f"{name}.png"}
-    write_csv(paths["table"], rows)
-    x = next(iter(cases[0].spec.get("label") or {}), "delta") if cases else "delta"
-    figures.save(figures.grid_figure(rows, x, f"campaign {name}"), paths["figure"])
+    try:
+        write_csv(paths["table"], rows)
+        x = next(iter(cases[0].spec.get("label") or {}), "delta") if cases else "delta"
+        figures.save(figures.grid_figure(rows, x, f"campaign {name}"), paths["figure"])
+    except OSError as exc:
+        raise CliError(_unwritable("--out", args.out, exc)) from None
     print(_campaign_line(name, report, paths))
     return EXIT_UNSOLVED if report.failed else EXIT_OK
 
@@ -520,6 +535,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "mapped to lists of values. architecture, strategy, delta and mode may be "
                     "lists too; the cases are the product of all lists.")
     campaign.add_argument("grid", metavar="GRID.yaml")
+    campaign.add_argument("--max-cases", type=_positive_int, default=10_000, metavar="N",
+                          help="refuse a grid of more than N cases (default 10000)")
     executor_options(campaign)
     campaign.set_defaults(func=_cmd_campaign)
     return parser

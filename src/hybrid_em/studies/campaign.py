@@ -33,6 +33,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..names import check_folder_name
+
 CASE_FORMAT = "hybrid-em/case-v1"
 LOG_NAME = "executions.log"
 SCHEDULERS = ("process", "serial", "local")
@@ -313,6 +315,12 @@ GRID_KEYS = ("name", "params", "architecture", "strategy", "delta", "mode", "gri
              "battery_moves_aircraft", "admm", "oracle")
 
 
+#: Default cap on a grid's cases (``hybrid-em campaign --max-cases``).
+MAX_CASES = 10_000
+#: Above this many cases, the campaign warns of its size before it starts.
+WARN_CASES = 1_000
+
+
 def _as_list(key: str, value: Any) -> list[Any]:
     values = value if isinstance(value, list) else [value]
     if not values:
@@ -320,7 +328,54 @@ def _as_list(key: str, value: Any) -> list[Any]:
     return values
 
 
-def grid_cases(doc: Mapping[str, Any]) -> list[Case]:
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _check_value(key: str, value: Any, base: Any) -> None:
+    """A grid value of the type of the scenario's value at ``key`` (``base``; None: any
+    scalar), numbers finite; CampaignError naming the key otherwise."""
+    if isinstance(value, (list, dict)) or value is None:
+        raise CampaignError(f"{key}: {value!r} must be a single value (a number, a string or "
+                            "true/false)")
+    if _is_number(value) and not math.isfinite(value):
+        raise CampaignError(f"{key}: {value!r} must be a finite number")
+    if base is None:
+        return
+    if _is_number(base) and not _is_number(value):
+        raise CampaignError(f"{key}: {value!r} must be a number (the scenario's value is "
+                            f"{base!r})")
+    if isinstance(base, bool) and not isinstance(value, bool):
+        raise CampaignError(f"{key}: {value!r} must be true or false")
+    if isinstance(base, str) and not isinstance(value, str):
+        raise CampaignError(f"{key}: {value!r} must be a string (the scenario's value is "
+                            f"{base!r})")
+
+
+def _base_value(base: Mapping[str, Any] | None, key: str) -> Any:
+    """The scenario's value at a dotted key (None where it has none, or is not known)."""
+    node: Any = base
+    for part in key.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+def _scenario_values(params: Any) -> Mapping[str, Any] | None:
+    """The grid's base scenario as a mapping (None when it cannot be loaded: the cases then
+    fail with the loader's own error)."""
+    import dataclasses
+
+    from ..params import load_scenario
+
+    try:
+        return dataclasses.asdict(load_scenario(str(params)))
+    except (ValueError, OSError):
+        return None
+
+
+def grid_cases(doc: Mapping[str, Any], max_cases: int = MAX_CASES) -> list[Case]:
     """The cases of a user grid: the product of ``grid`` (dotted key -> values) with the
     listed ``architecture``, ``strategy``, ``delta`` and ``mode`` values.
 
@@ -334,6 +389,10 @@ def grid_cases(doc: Mapping[str, Any]) -> list[Case]:
         grid:
           battery.mass_kg: [1000, 2000, 3000]
           battery.resistance_ohm: [0.02, 0.035]
+
+    Every value is checked before a case is made: of the scenario's type at its key, numbers
+    finite, ``delta`` a number > 0; a grid of more than ``max_cases`` cases is refused
+    (CampaignError naming the key, or the count).
     """
     from .cases import CaseError, check_spec
 
@@ -351,6 +410,18 @@ def grid_cases(doc: Mapping[str, Any]) -> list[Case]:
         ("delta", _as_list("delta", doc.get("delta", 60.0))),
         ("mode", _as_list("mode", doc.get("mode", "open_loop")))]
     axes += [(f"set:{k}", _as_list(f"grid.{k}", v)) for k, v in grid.items()]
+    base = _scenario_values(doc.get("params", "paper")) if grid else None
+    for name, values in axes:
+        key = f"grid.{name[4:]}" if name.startswith("set:") else name
+        for value in values:
+            _check_value(key, value, _base_value(base, name[4:]) if name.startswith("set:")
+                         else None)
+            if name == "delta" and not (_is_number(value) and value > 0):
+                raise CampaignError(f"delta: {value!r} must be a number of seconds > 0")
+    n_cases = math.prod(len(values) for _, values in axes)
+    if n_cases > max_cases:
+        raise CampaignError(f"grid: {n_cases} cases, more than the cap of {max_cases} "
+                            "(--max-cases)")
     cases = []
     for combo in itertools.product(*(vals for _, vals in axes)):
         spec: dict[str, Any] = {"params": doc.get("params", "paper"), "set": {}, "label": {}}
@@ -372,13 +443,17 @@ def grid_cases(doc: Mapping[str, Any]) -> list[Case]:
     return cases
 
 
-def load_grid(path: str | Path) -> tuple[str, list[Case]]:
-    """A grid file's name (default: the file's stem) and cases."""
+def load_grid(path: str | Path, max_cases: int = MAX_CASES) -> tuple[str, list[Case]]:
+    """A grid file's name (default: the file's stem; a single folder name) and cases."""
     from ..params import load_yaml
 
     doc = load_yaml(path)
     name = str(doc.get("name", Path(path).stem)) if isinstance(doc, Mapping) else "grid"
-    return name, grid_cases(doc)
+    try:
+        check_folder_name("name", name)
+    except ValueError as exc:
+        raise CampaignError(str(exc)) from None
+    return name, grid_cases(doc, max_cases)
 
 
 TABLE_FIELDS = ("status", "outcome", "solver_status", "fuel_kg", "final_energy_mj", "final_soc",
