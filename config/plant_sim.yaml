@@ -18,6 +18,7 @@ plant_sim:
     start_delay: 1.0            # wall s before the first state (subscribers can match)
     hold_start: false           # publish no state while true (a launcher clears it when ready)
     wait_for_subscribers: 0     # also wait until N readers of the state are matched (flight: 2)
+    recorder_lead: 0            # lockstep: steps ahead of the recorder's progress (flight: 1); 0: none
     max_steps: 0                # 0: the whole mission; N > 0 ends it after N steps
     resume: false               # true (resume a flight after a restart) is not supported yet:
                                 # a restarted plant starts a new flight (a new flight_id)

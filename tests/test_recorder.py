@@ -27,7 +27,7 @@ from hybrid_em_node import interfaces  # noqa: E402
 
 def test_records_all_topics_and_stops_after_final(ros_context, ros_executor, tmp_path) -> None:
     talker = rclpy.create_node("talker", context=ros_context)
-    stream = interfaces.qos("stream")
+    stream = interfaces.qos("history")
     state_pub = talker.create_publisher(AircraftState, interfaces.STATE_TOPIC, stream)
     setpoint_pub = talker.create_publisher(PowerSplitSetpoint, interfaces.SETPOINT_TOPIC, stream)
     profile_pub = talker.create_publisher(GuidanceProfile, interfaces.PROFILE_TOPIC,
@@ -125,7 +125,7 @@ def _publish_states(ros_context, ros_executor, proc, bag, n: int):  # noqa: ANN0
     """Publish n states once the recorder process is subscribed, both ways: the publisher sees
     the subscription and the recorder logs that it matched the publisher."""
     node = rclpy.create_node("state_source", context=ros_context)
-    pub = node.create_publisher(AircraftState, interfaces.STATE_TOPIC, interfaces.qos("stream"))
+    pub = node.create_publisher(AircraftState, interfaces.STATE_TOPIC, interfaces.qos("history"))
     ros_executor.add_node(node)
     log = Path(f"{bag}.log")
 

@@ -143,6 +143,10 @@ class EnergyManagerNode(LifecycleNode):
         """Why the last configure was refused ('' if it was not)."""
         self._entities: list[Any] = []
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._answered_state: tuple[tuple[int, int], tuple[float, float, float]] | None = None
+        """(flight_id, step) and (mass, energy, fuel) of the last state answered."""
+        self.differing_states = 0
+        """States for an answered step that differed from the one answered."""
         self._throttle = Throttle(WARN_THROTTLE_S)
         """One warning per kind of answer (a refusal by the field it names) per period."""
         if self.get_parameter("autostart").value:
@@ -191,8 +195,8 @@ class EnergyManagerNode(LifecycleNode):
         self.config, self.scenario, self.configure_error = config, scenario, ""
         self.session = MpcSession(mpc)
         seconds = compile_kernel()
-        stream = interfaces.qos("stream")
-        self._entities = [self.create_lifecycle_publisher(cls, topic, stream) for cls, topic in (
+        stream, history = interfaces.qos("stream"), interfaces.qos("history")
+        self._entities = [self.create_lifecycle_publisher(cls, topic, history) for cls, topic in (
             (PowerSplitSetpoint, interfaces.SETPOINT_TOPIC),
             (SolverDiagnostics, interfaces.DIAGNOSTICS_TOPIC),
             (DiagnosticArray, interfaces.ROS_DIAGNOSTICS_TOPIC))]
@@ -230,7 +234,29 @@ class EnergyManagerNode(LifecycleNode):
     def _on_state(self, msg: AircraftState) -> None:
         if not self.active or self.session is None or msg.final:  # the final asks for nothing
             return
-        self._publish(conversions.answer_state(self.session, msg), int(msg.flight_id))
+        answer = conversions.answer_state(self.session, msg)
+        self._note_differing(answer, msg)
+        self._publish(answer, int(msg.flight_id))
+
+    def _note_differing(self, answer: Answer, msg: AircraftState) -> None:
+        """A state for a step already answered that differs from the one answered gets the
+        answer given (the step is not solved twice), with a throttled warning."""
+        seen = (int(msg.flight_id), int(msg.step))
+        values = (float(msg.mass), float(msg.battery_energy), float(msg.fuel_mass))
+        if not answer.repeated:
+            self._answered_state = (seen, values)
+            return
+        if self._answered_state is None or self._answered_state[0] != seen \
+                or self._answered_state[1] == values:
+            return  # a re-sent copy of the state answered
+        self.differing_states += 1
+        suffix = self._throttle.allow("differing", self._steady.now().nanoseconds * 1e-9)
+        if suffix is not None:
+            (mass, energy, fuel), (m0, e0, f0) = values, self._answered_state[1]
+            self.get_logger().warning(
+                f"step {msg.step}: a different state for a step already answered (mass "
+                f"{mass:.3f} kg, energy {energy:.6g} J, fuel {fuel:.3f} kg; answered: "
+                f"{m0:.3f} kg, {e0:.6g} J, {f0:.3f} kg): the answer given stands{suffix}")
 
     def _publish(self, answer: Answer, flight_id: int = 0) -> None:
         setpoint_pub, diagnostics_pub, array_pub = self._entities[:3]

@@ -22,7 +22,9 @@ from pathlib import Path
 from typing import Any
 
 from hybrid_em.faults import RELAY_CONSUMERS, FaultPlan, FaultSupervisor, Link, relayed
+from hybrid_em.flight_identity import FlightFollower, state_identity
 from hybrid_em.processes import Child
+from hybrid_em.studies.flight_setup import LEAD_PARAMETER
 
 from . import interfaces
 from .graph_readiness import GraphProbe, activate_managed
@@ -97,10 +99,16 @@ class StepWatch:
         self.final_at: float | None = None
         """Monotonic time the final state was first seen."""
         self.flights = 0
+        self.follower = FlightFollower()
+        """The flight watched: a foreign state (flight_id, fingerprint, NaN) is not counted."""
+        self.foreign = 0
         self._sub = probe.node.create_subscription(_state_type(), STATE, self._on_state,
                                                    interfaces.qos("stream"))
 
     def _on_state(self, msg: Any) -> None:
+        if not self.follower.follows(state_identity(msg)):
+            self.foreign += 1
+            return
         step = int(msg.step)
         if self.flights == 0 or step < self.step:
             self.flights += 1
@@ -128,6 +136,14 @@ class FaultInjection:
                 return ""
             return activate_managed(probe, node, deadline, self.supervisor.check)
 
+        from rcl_interfaces.srv import SetParameters
+
+        self._released = False
+        # Made now, so that the plant's service is discovered long before a kill needs it.
+        self._set_parameters = probe.node.create_client(SetParameters,
+                                                        "/plant_sim/set_parameters")
+        self._pending: list[Any] = []
+        """The plant's answers to the release (kept so that they are not collected)."""
         self.supervisor = FaultSupervisor(plan, {}, cmds, env, log_dir, run_dir, t0,
                                           step=lambda: self.watch.step, bring_up=bring_up,
                                           children=children, bags=bags)
@@ -136,6 +152,26 @@ class FaultInjection:
         # Kills only: a restart may bring up an energy manager, which spins the probe, and a
         # spin inside the probe's own callback would never see the replies.
         self.supervisor.poll(restarts=False)
+        self._release_plant_if_recorder_gone()
+
+    def _release_plant_if_recorder_gone(self) -> None:
+        """A recorder killed for good: the plant stops waiting for it (recorder_lead 0, sent
+        without waiting for the answer, from inside a callback), and a restarted plant starts
+        without the wait."""
+        gone = any(e.kill.node == "recorder" and e.killed_at_s is not None
+                   and e.kill.restart_s is None for e in self.supervisor.events)
+        if not gone or self._released:
+            return
+        self._released = True
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import SetParameters
+
+        lead = f"{LEAD_PARAMETER}:="
+        cmds = self.supervisor.cmds
+        cmds["plant_sim"] = [f"{lead}0" if a.startswith(lead) else a for a in cmds["plant_sim"]]
+        value = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=0)
+        self._pending.append(self._set_parameters.call_async(SetParameters.Request(
+            parameters=[Parameter(name=LEAD_PARAMETER, value=value)])))
 
     def report(self) -> dict[str, Any]:
         return self.supervisor.report([r.link for r in self.relays], self.watch.flights)

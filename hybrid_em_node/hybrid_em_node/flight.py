@@ -12,6 +12,11 @@ Usage: ``flight [--arch parallel|series] [--params paper|authors-code|FILE] [--d
 [--no-offline] [--kill NODE@STEP[+RESTART_S]]... [--drop TOPIC=FRACTION]... [--delay TOPIC=MS]...
 [--seed N] [--fault-setpoint-timeout S] [--timeout-policy hold_last|battery_idle]``.
 
+Exit status: 0; 2 for an option it cannot start with (one line naming it: a kill beyond the
+mission, a ``--name`` that is not a single folder name, a ``--runs-dir`` that cannot be made);
+1 when the flight fails; 4 when it flew but the record is incomplete (the summary's
+``missing_steps`` names the states the bag lacks; its outcome is then the plant's account).
+
 With faults (:mod:`hybrid_em.faults`, carried out by :mod:`hybrid_em_node.faults`) the summary
 has a ``faults`` section (each kill as it happened, each link's received/dropped/delayed
 counts), ``bags`` (every bag written; a killed recorder's is repaired, ``repairs``) and how the
@@ -29,14 +34,17 @@ from typing import Any
 
 from hybrid_em.faults import FaultPlan, FaultPlanError
 from hybrid_em.mission import Mission
+from hybrid_em.names import check_folder_name
 from hybrid_em.params import Scenario, load_scenario
 from hybrid_em.readiness import ReadinessError
 from hybrid_em.studies.flight_setup import DIAGNOSTICS, SETPOINT, STATE
 from hybrid_em.studies.flight_summary import (
     FlightRecord,
     FlightRecordError,
+    apply_plant_account,
     format_summary,
     merge_records,
+    read_account,
     read_bag,
     summarise_flight,
     timeline,
@@ -45,8 +53,20 @@ from hybrid_em.studies.flight_summary import (
 from .faults import RELAYABLE
 from .flight_launch import FlightError, FlightOptions, commands, fly_processes
 
-__all__ = ["FlightError", "FlightOptions", "commands", "format_summary", "main", "read_record",
-           "run_flight"]
+__all__ = ["FlightError", "FlightInputError", "FlightOptions", "check_name", "commands",
+           "format_summary", "main", "read_record", "run_flight"]
+
+
+class FlightInputError(FlightError):
+    """An option the flight cannot start with (a name, a folder, a kill step): exit 2."""
+
+
+def check_name(option: str, name: str) -> None:
+    """FlightInputError unless ``name`` is a single folder name."""
+    try:
+        check_folder_name(option, name)
+    except ValueError as exc:
+        raise FlightInputError(str(exc)) from None
 
 
 def read_record(bag_dir: Path) -> FlightRecord:
@@ -61,13 +81,24 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
     """Fly, record, summarise: writes runs/<name>/summary.json and runs/latest; returns it."""
     t0 = time.monotonic()
     name = opts.run_name()
+    check_name("--name", name)
     runs_dir = Path(opts.runs_dir)
     run_dir = runs_dir / name
     if run_dir.exists():
-        raise FlightError(f"{run_dir}: exists already")
+        raise FlightInputError(f"{run_dir}: exists already")
     scenario: Scenario = load_scenario(opts.params_set, architecture=opts.architecture,
                                        sample_interval_s=opts.sample_interval_s)
-    run_dir.mkdir(parents=True)
+    mission_steps = Mission(scenario).n_steps
+    flown = min(opts.max_steps, mission_steps) if opts.max_steps else mission_steps
+    try:
+        opts.faults.check_steps(flown)
+    except FaultPlanError as exc:
+        raise FlightInputError(str(exc)) from None
+    try:
+        run_dir.mkdir(parents=True)
+    except OSError as exc:
+        raise FlightInputError(f"--runs-dir {runs_dir}: cannot make {run_dir} "
+                               f"({exc.strerror or exc})") from None
     facts = fly_processes(opts, run_dir)
     # A recorder killed before it wrote a complete record leaves no bag to read (its repair
     # says so in the summary's repairs).
@@ -75,14 +106,17 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
     bags = [Path(b) for b in facts.get("bags", [run_dir / "bag"])]
     record = merge_records([read_record(b) for b in bags
                             if b.is_dir() and str(b) not in unreadable])
+    account = read_account(Path(facts["plant_log"])) if facts.get("plant_log") else None
     summary: dict[str, Any] = {
         "name": name, "architecture": opts.architecture, "params_set": opts.params_set,
         "sample_interval_s": opts.sample_interval_s, "max_steps": opts.max_steps,
         "solver": opts.solver, "time_budget_s": opts.time_budget_s,
-        "mission_steps": Mission(scenario).n_steps,
+        "mission_steps": mission_steps,
         "ros_domain_id": facts["ros_domain_id"], "lifecycle": facts["lifecycle"],
     }
-    summary.update(summarise_flight(scenario, record))
+    summary.update(apply_plant_account(
+        summarise_flight(scenario, record, allow_empty=account is not None), account,
+        scenario.aircraft.initial_mass_kg))
     if opts.compare_offline and opts.max_steps == 0:
         from hybrid_em.studies.closed_loop import fly
 
@@ -154,6 +188,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         summary = run_flight(opts)
+    except FlightInputError as exc:
+        print(f"flight: {exc}", file=sys.stderr)
+        return 2
     except (FlightError, ReadinessError, FlightRecordError, ValueError) as exc:
         print(f"flight: {exc}", file=sys.stderr)
         return 1
@@ -162,6 +199,12 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     print(format_summary(summary))
     print(f"  summary             {Path(opts.runs_dir) / summary['name'] / 'summary.json'}")
+    if not summary["record_complete"]:
+        missing = summary["missing_steps"]
+        print(f"flight: the record is incomplete: the bag lacks "
+              f"{len(missing) if missing else 'the final'} state(s) of the "
+              f"{summary['steps_flown'] + 1} the plant flew", file=sys.stderr)
+        return 4
     return 0
 
 

@@ -132,6 +132,8 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
                 ["plant_sim"] if opts.hold_plant else []):
             children.append(start(name, cmds[name], env, log_dir))
             phases[f"{name}.started"] = time.monotonic()
+        if injection is not None:  # a kill may fire from the first state on
+            injection.supervisor.current.update({c.name: c for c in children})
 
         def alive() -> None:
             check_running(children)
@@ -147,6 +149,8 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
         if not opts.hold_plant:
             children.append(start("plant_sim", cmds["plant_sim"], env, log_dir))
             phases["plant_sim.started"] = time.monotonic()
+            if injection is not None:
+                injection.supervisor.current["plant_sim"] = children[-1]
 
         def alive_and_watching() -> None:
             alive()
@@ -177,7 +181,9 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
         probe.close()
         signal.signal(signal.SIGTERM, previous)
     phases.update(_reported(log_dir, children))
+    plants = [c for c in children if c.name == "plant_sim"]
     facts: dict[str, Any] = {
+        "plant_log": str(plants[-1].log_path) if plants else "",
         "launch_time_ns": launch_ns, "flight_wall_time_s": flight_s,
         "ready_s": ready - t0, "plant_started_s": plant_started - t0,
         "plant_ready_s": plant_ready - t0,

@@ -12,7 +12,13 @@ Crash-safe (:mod:`hybrid_em.recording`): the bag is flushed (MCAP chunk closed a
 and every ``flush_interval`` seconds, so a crash loses at most the messages since; ``hybrid-em
 bag repair BAG`` then makes the footer-less bag readable. ``metadata.yaml`` exists from the
 start. SIGINT and SIGTERM close the bag cleanly. With ``stop_on_final`` the node closes the bag
-and exits ``stop_delay`` seconds after it recorded an AircraftState with ``final=True``.
+and exits ``stop_delay`` seconds after it recorded an AircraftState with ``final=True`` of the
+flight it follows (:class:`hybrid_em.flight_identity.FlightFollower`: its flight_id and
+fingerprint, finite values); a foreign final state is recorded and logged, never acted on.
+After each state of that flight it publishes its progress (flight_id and step, std_msgs/UInt64
+on :data:`interfaces.RECORDER_PROGRESS_TOPIC`), which a lockstep plant with ``recorder_lead``
+waits for. The flight's topics are subscribed transient-local: a restarted recorder receives
+the flight so far from the publishers' history.
 """
 
 from __future__ import annotations
@@ -31,7 +37,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import UInt64
 
+from hybrid_em.flight_identity import FlightFollower, progress_value, state_identity
+from hybrid_em.plant.consistency import Throttle
 from hybrid_em.recording import flush, write_metadata
 from hybrid_em_msgs.msg import (
     AircraftState,
@@ -43,6 +52,8 @@ from hybrid_em_msgs.msg import (
 from . import interfaces, parameters
 from .parameters import ParamSpec
 
+#: One warning about foreign states per this many wall seconds.
+WARN_THROTTLE_S = 2.0
 #: Period of the check for matched publishers (wall s).
 MATCH_CHECK_S = 0.05
 #: History depth of the recorder's reliable subscriptions: a deep reader history, so that a
@@ -57,8 +68,8 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
 
 def recorded_topics() -> list[tuple[str, Any, str, QoSProfile]]:
     """What is recorded: (topic, message class, ROS type name, subscription QoS)."""
-    stream = interfaces.qos("stream")
-    stream.depth = RECORD_DEPTH
+    # The flight's own topics with their history: a restarted recorder gets the flight so far.
+    stream = interfaces.qos("history")
     latched = interfaces.qos("latched")
     return [
         (interfaces.STATE_TOPIC, AircraftState, "hybrid_em_msgs/msg/AircraftState", stream),
@@ -167,6 +178,11 @@ class RecorderNode(Node):
         parameters.declare(self, PARAMETERS)
         self.config = RecorderConfig.from_values(parameters.values(self, PARAMETERS))
         self.typestore = jazzy_typestore()
+        unknown = parameters.unknown_overrides(self)
+        if unknown:  # refused before the bag exists: the corrected rerun finds no folder
+            raise ValueError(f"unknown parameter {unknown[0]!r}: recorder declares no such "
+                             "parameter" + (f" (also unknown: {', '.join(unknown[1:])})"
+                                            if unknown[1:] else ""))
         if self.config.bag_path.exists():
             raise ValueError(f"bag_path={str(self.config.bag_path)!r}: exists already")
         try:
@@ -182,6 +198,9 @@ class RecorderNode(Node):
         self._metadata_total = 0
         """Messages counted in metadata.yaml as last written."""
         self.final_recorded_at: float | None = None
+        self.follower = FlightFollower()
+        """The flight whose final state stops the recording (a foreign one does not)."""
+        self._throttle = Throttle(WARN_THROTTLE_S)
         self.closed = False
         self._connections: dict[str, Any] = {}
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
@@ -193,6 +212,10 @@ class RecorderNode(Node):
             self.counts[sub.topic_name] = 0
             self._recorded_subs.append(sub)
         self.matched: dict[str, int] = {sub.topic_name: 0 for sub in self._recorded_subs}
+        # How far this flight is recorded: a lockstep plant that requires the recorder waits
+        # for it (recorder_lead); latched, so that the plant gets the latest when it matches.
+        self._progress_pub = self.create_publisher(UInt64, interfaces.RECORDER_PROGRESS_TOPIC,
+                                                   interfaces.qos("latched"))
         self._flush_timer = self.create_timer(self.config.flush_interval_s, self._flush,
                                               clock=self._wall)
         self._match_timer = self.create_timer(MATCH_CHECK_S, self._check_matches,
@@ -220,9 +243,23 @@ class RecorderNode(Node):
         self.counts[name] = self.counts.get(name, 0) + 1
         if type_name.endswith("/AircraftState"):
             self._flush(metadata=False)  # a step: a crash loses at most the current one
-            if self.final_recorded_at is None and deserialize_message(data, AircraftState).final:
+            msg = deserialize_message(data, AircraftState)
+            if not self.follower.follows(state_identity(msg)):
+                self._warn_foreign(msg)
+                return
+            self._progress_pub.publish(UInt64(data=progress_value(int(msg.flight_id),
+                                                                  int(msg.step))))
+            if self.final_recorded_at is None and msg.final:
                 self.final_recorded_at = time.monotonic()
-                self.get_logger().info("final state recorded")
+                self.get_logger().info(f"final state recorded (flight_id {msg.flight_id})")
+
+    def _warn_foreign(self, msg: AircraftState) -> None:
+        """A foreign state is recorded (the bag keeps what was sent) but never acted on."""
+        suffix = self._throttle.allow("foreign", time.monotonic())
+        if suffix is not None:
+            self.get_logger().warning(
+                f"state for step {msg.step}{' (final)' if msg.final else ''} not this "
+                f"flight's: {self.follower.last_refusal}; recorded, not acted on{suffix}")
 
     def _add_connection(self, name: str, type_name: str, qos: QoSProfile) -> Any:
         """The bag connection of a topic, made on its first message with the offered QoS."""

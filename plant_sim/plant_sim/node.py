@@ -17,6 +17,7 @@ fingerprint) rejected with an error and the step flown battery idle (the stepper
 
 from __future__ import annotations
 
+import json
 import sys
 from dataclasses import dataclass
 from typing import Any
@@ -27,7 +28,9 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import UInt64
 
+from hybrid_em.flight_identity import RecorderGate
 from hybrid_em.mission import Mission
 from hybrid_em.params import (
     PARAMETER_SETS,
@@ -57,6 +60,12 @@ TICK_S = 0.005
 #: Reliable, keep-last 1: matches rclpy's best-effort /clock subscription and reliable ones.
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 J_PER_MJ = 1e6
+#: A wait for the recorder is logged once it has lasted this long (wall s): a normal step
+#: waits a few milliseconds for the recorder's progress.
+RECORDER_WAIT_LOG_S = 1.0
+#: Start of the log line with the plant's account of the flight (its summary as JSON), logged
+#: once with the final state.
+ACCOUNT_PREFIX = "flight account: "
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     *parameters.scenario_specs("energy manager"),
@@ -112,6 +121,11 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "topic are matched (a flight with an energy manager and a recorder: 2), so that "
               "no state goes out before its readers can hear it (1)",
               read_only=True, low=0, high=100),
+    ParamSpec("recorder_lead", 0,
+              "Lockstep: steps the plant may run ahead of the recorder's progress (the last "
+              "state of this flight it recorded); 0: no recorder required. A killed "
+              "recorder's restart then finds the flight waiting for it; a launcher sets 0 "
+              "when the recorder is gone for good (1)", low=0, high=1_000_000),
     ParamSpec("max_steps", 0,
               "Steps to fly: 0 for the whole mission; fewer end the mission early (1)",
               read_only=True, low=0, high=10_000_000),
@@ -193,9 +207,23 @@ class PlantSimNode(Node):
 
         stream = interfaces.qos("stream")
         self._clock_pub = self.create_publisher(ClockMsg, interfaces.CLOCK_TOPIC, CLOCK_QOS)
-        self._state_pub = self.create_publisher(AircraftState, interfaces.STATE_TOPIC, stream)
+        self._state_pub = self.create_publisher(AircraftState, interfaces.STATE_TOPIC,
+                                                interfaces.qos("history"))
         self._setpoint_sub = self.create_subscription(
             PowerSplitSetpoint, interfaces.SETPOINT_TOPIC, self._on_setpoint, stream)
+        lead = int(self.get_parameter("recorder_lead").value)
+        self.gate = RecorderGate(self.flight_id, lead if self.config.stepping.lockstep else 0)
+        """The bound on running ahead of the recorder (lockstep only)."""
+        self._behind_since: float | None = None
+        """Wall time the recorder's progress started holding the flight back (None: it is
+        not)."""
+        self._wait_logged = False
+        self._accounted = False
+        self._stashed: list[PowerSplitSetpoint] = []
+        """Setpoints held back while the gate is closed, handed to the stepper once it opens."""
+        self._progress_sub = self.create_subscription(
+            UInt64, interfaces.RECORDER_PROGRESS_TOPIC,
+            lambda m: self.gate.acknowledge(int(m.data)), interfaces.qos("latched"))
         self._wait_for_subscribers = int(self.get_parameter("wait_for_subscribers").value)
         self.held = bool(self.get_parameter("hold_start").value)
         self._timer = self.create_timer(TICK_S, self._on_tick, clock=self._steady)
@@ -225,6 +253,8 @@ class PlantSimNode(Node):
 
     def _on_parameters_set(self, params: list[Any]) -> None:
         self.held = bool(self.get_parameter("hold_start").value)
+        if self.config.stepping.lockstep:
+            self.gate.lead = int(self.get_parameter("recorder_lead").value)
         self.config = PlantSimConfig.from_values(parameters.values(self, PARAMETERS))
         self.stepper.settings = self.config.stepping
         names = ", ".join(f"{p.name}={p.value!r}" for p in params)
@@ -242,9 +272,38 @@ class PlantSimNode(Node):
             self._state_pub.get_subscription_count() < self._wait_for_subscribers
         if self.stepper.phase is Phase.STARTING and waiting:
             return  # held by the launcher, or the readers of the first state are not matched
+        if self._recorder_behind():
+            return  # no timeout, no next state: the flight waits for its recorder
+        stashed, self._stashed = self._stashed, []
+        for msg in stashed:
+            self._on_setpoint(msg)
         self._carry_out(self.stepper.tick(self._wall()))
 
+    def _recorder_behind(self) -> bool:
+        """Lockstep with a required recorder: whether the next state would run more than
+        recorder_lead steps ahead of its progress (logged once per wait)."""
+        behind = self.stepper.phase is Phase.WAITING and \
+            not self.gate.allows(self.stepper.state.step + 1)
+        now = self._wall()
+        if not behind:
+            if self._behind_since is not None and now - self._behind_since >= RECORDER_WAIT_LOG_S:
+                self.get_logger().info(f"the recorder is at step {self.gate.recorded} again: "
+                                       "flying on")
+            self._behind_since, self._wait_logged = None, False
+            return False
+        if self._behind_since is None:
+            self._behind_since = now
+        elif not self._wait_logged and now - self._behind_since >= RECORDER_WAIT_LOG_S:
+            self._wait_logged = True
+            self.get_logger().warning(
+                f"step {self.stepper.state.step}: waiting for the recorder (it has recorded "
+                f"up to step {self.gate.recorded}; recorder_lead {self.gate.lead})")
+        return True
+
     def _on_setpoint(self, msg: PowerSplitSetpoint) -> None:
+        if self._recorder_behind():
+            self._stashed.append(msg)
+            return
         try:
             setpoint, error = conversions.setpoint_from_msg(msg), None
         except conversions.MessageError as exc:
@@ -275,6 +334,10 @@ class PlantSimNode(Node):
         msg.header.stamp = _stamp(state.time_s)
         self._clock_pub.publish(ClockMsg(clock=_stamp(state.time_s)))
         self._state_pub.publish(msg)
+        if state.final and not self._accounted:
+            # The plant's own account of the flight, one JSON line that a launcher reads back.
+            self._accounted = True
+            self.get_logger().info(ACCOUNT_PREFIX + json.dumps(self.summary(), sort_keys=True))
 
 
 def _stamp(sim_time_s: float) -> Any:

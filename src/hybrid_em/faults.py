@@ -186,6 +186,14 @@ class FaultPlan:
     def __bool__(self) -> bool:
         return bool(self.kills or self.links)
 
+    def check_steps(self, n_steps: int) -> None:
+        """FaultPlanError for a kill at a step the flight never reaches (steps 0 to
+        ``n_steps``, the final state's)."""
+        for k in self.kills:
+            if k.step > n_steps:
+                raise FaultPlanError(f"--kill {k}: STEP {k.step} is beyond the mission "
+                                     f"(steps 0-{n_steps}; the final state is step {n_steps})")
+
     def link(self, topic: str) -> LinkFault | None:
         """The fault of ``topic``'s link, or None."""
         return next((f for f in self.links if f.topic == _topic(topic)), None)

@@ -33,6 +33,10 @@ PROCESSES = {
 PROBE_NODE = "flight_launcher"
 #: The plant's parameter that holds its first state back until the launcher clears it.
 HOLD_PARAMETER = "hold_start"
+#: The plant's parameter bounding how many steps it runs ahead of the recorder, and its value in
+#: a flight: one step, so that a killed recorder has every state up to its kill on disk and its
+#: restart finds the flight waiting (it gets the steps so far from the publishers' history).
+LEAD_PARAMETER, RECORDER_LEAD = "recorder_lead", 1
 
 #: What each node must have in the graph before the flight may start.
 ENDPOINTS: dict[str, tuple[Endpoint, ...]] = {
@@ -182,6 +186,9 @@ def commands(opts: FlightOptions, bag_dir: Path, executable: Callable[[str, str]
             # recorder's; in a fault flight also the probe's step watch (and the relay's in
             # place of the energy manager's when the state's link is relayed).
             "-p", f"wait_for_subscribers:={3 if opts.faults else 2}",
+            # Never more than a step ahead of the recorder (a fault flight's launcher sets 0
+            # once it has killed the recorder for good).
+            "-p", f"recorder_lead:={RECORDER_LEAD}",
             "-p", f"republish_period:={ros_double(opts.republish_period_s)}", *policy, *hold],
     }
     return {name: [str(executable(package, exe)), "--ros-args", *args[name],

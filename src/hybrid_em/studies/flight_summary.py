@@ -135,14 +135,23 @@ def merge_records(records: Sequence[FlightRecord]) -> FlightRecord:
 
 
 def split_flights(states: Iterable[Received]) -> list[list[Received]]:
-    """The states of each flight in a record, in receive order: within one flight the step
-    never decreases (re-sent copies repeat it), so a lower step starts a new flight (a
-    restarted plant)."""
+    """The states of each flight in a record, in receive order. A state marked with its
+    flight (``flight_id`` not 0) belongs to that flight, wherever it is in the record (a
+    restarted recorder's bag holds the flight so far again, from the publishers' history);
+    among unmarked states the step never decreases within one flight (re-sent copies repeat
+    it), so a lower step starts a new flight (a restarted plant)."""
     flights: list[list[Received]] = []
+    by_id: dict[int, list[Received]] = {}
     last = -1
     for r in sorted(states, key=lambda r: r.receive_ns):
-        step = int(r.msg.step)
-        if not flights or step < last:
+        step, flight_id = int(r.msg.step), int(getattr(r.msg, "flight_id", 0))
+        if flight_id:
+            if flight_id not in by_id:
+                by_id[flight_id] = []
+                flights.append(by_id[flight_id])
+            by_id[flight_id].append(r)
+            continue
+        if not flights or step < last or flights[-1] in by_id.values():
             flights.append([])
         flights[-1].append(r)
         last = step
@@ -217,10 +226,15 @@ def flown_steps(states: dict[int, Any]) -> list[FlownStep]:
     return steps
 
 
-def summarise_flight(scenario: Scenario, record: FlightRecord) -> dict[str, Any]:
+def summarise_flight(scenario: Scenario, record: FlightRecord, allow_empty: bool = False
+                     ) -> dict[str, Any]:
     """The summary figures of a recorded flight (JSON-ready); of its last flight, when the
-    record holds several (a restarted plant)."""
+    record holds several (a restarted plant). A record without any state is a
+    FlightRecordError, unless ``allow_empty`` (the outcome then comes from elsewhere:
+    :func:`apply_plant_account`)."""
     flights = split_flights(record.states)
+    if not flights and allow_empty:
+        return _nothing_recorded(scenario, record)
     if not flights:
         raise FlightRecordError("no AircraftState recorded: nothing to summarise")
     start_ns = flights[-1][0].receive_ns
@@ -246,7 +260,8 @@ def summarise_flight(scenario: Scenario, record: FlightRecord) -> dict[str, Any]
     return {
         "steps_flown": int(last.step),
         "final_state_recorded": bool(last.final),
-        "states_complete": list(states) == list(range(int(last.step) + 1)),
+        "states_complete": bool(last.final) and list(states) == list(range(int(last.step) + 1)),
+        "missing_steps": [k for k in range(int(last.step) + 1) if k not in states],
         "final_time_s": float(last.time),
         "initial_mass_kg": initial_mass,
         "final_mass_kg": float(last.mass),
@@ -275,6 +290,82 @@ def summarise_flight(scenario: Scenario, record: FlightRecord) -> dict[str, Any]
     }
 
 
+#: Start of the plant_sim log line with its account of the flight (plant_sim.node's).
+ACCOUNT_PREFIX = "flight account: "
+
+
+def read_account(log_path: Path) -> dict[str, Any] | None:
+    """The plant's own account of its flight (its stepper's summary, logged as one JSON line
+    with the final state) from its log; None if it logged none (it did not finish)."""
+    import json
+
+    try:
+        text = Path(log_path).read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return None
+    found = None
+    for line in text.splitlines():
+        at = line.find(ACCOUNT_PREFIX)
+        if at >= 0:
+            try:
+                found = json.loads(line[at + len(ACCOUNT_PREFIX):])
+            except ValueError:
+                continue
+    return found if isinstance(found, dict) else None
+
+
+def apply_plant_account(summary: dict[str, Any], account: dict[str, Any] | None,
+                        initial_mass_kg: float) -> dict[str, Any]:
+    """The flight's outcome from what the plant flew: ``summary`` (of the bag) with the
+    plant's ``account`` (:func:`read_account`) as ``plant``, the steps flown on setpoints,
+    held plans and the safe default from the plant's counters, and, when the bag lacks the
+    final state, the outcome (steps, fuel, final mass and energy) from the plant, with
+    ``outcome_from`` saying which. ``record_complete``: the bag holds every state of the flight
+    the plant flew (``missing_steps`` names the others)."""
+    out = dict(summary)
+    out["outcome_from"] = "bag"
+    if account is None:
+        out["record_complete"] = bool(summary["states_complete"])
+        return out
+    out["plant"] = account
+    steps = int(account["steps"])
+    out["steps_flown_on"] = {"setpoint": int(account["setpoints_applied"]),
+                             "held": int(account["held"]), "idle": int(account["idle"])}
+    recorded = set(range(int(summary["steps_flown"]) + 1)) - set(summary["missing_steps"])
+    out["missing_steps"] = [k for k in range(steps + 1) if k not in recorded]
+    out["record_complete"] = bool(account["final"]) and not out["missing_steps"]
+    if not (summary["final_state_recorded"] and int(summary["steps_flown"]) == steps):
+        out["outcome_from"] = "plant"
+        out.update({"steps_flown": steps, "final_time_s": float(account["time_s"]),
+                    "initial_mass_kg": float(initial_mass_kg),
+                    "final_mass_kg": float(account["final_mass_kg"]),
+                    "fuel_burnt_kg": float(account["fuel_burnt_kg"]),
+                    "final_battery_energy_mj": float(account["final_energy_mj"]),
+                    "final_battery_energy_j": float(account["final_energy_mj"]) * J_PER_MJ})
+    return out
+
+
+def _nothing_recorded(scenario: Scenario, record: FlightRecord) -> dict[str, Any]:
+    """The summary's keys for a record without a state: nothing flown as far as the bag
+    tells (``steps_flown`` -1, no margins, no solves)."""
+    e_lo, e_up = (x * J_PER_MJ for x in scenario.battery.energy_bounds_mj)
+    mass = scenario.aircraft.initial_mass_kg
+    return {
+        "steps_flown": -1, "final_state_recorded": False, "states_complete": False,
+        "missing_steps": [], "final_time_s": math.nan, "initial_mass_kg": mass,
+        "final_mass_kg": math.nan, "fuel_burnt_kg": math.nan,
+        "final_battery_energy_j": math.nan, "final_battery_energy_mj": math.nan,
+        "min_energy_margin_j": None, "min_energy_margin_mj": None,
+        "energy_bounds_j": [e_lo, e_up], "min_battery_power_margin_w": None,
+        "min_battery_power_margin_mw": None, "solves": len(record.diagnostics),
+        "solver_iterations_total": 0, "solver_iterations_max": 0, "solve_time_total_s": 0.0,
+        "solve_time_max_s": 0.0, "fallbacks": 0, "solver_status_counts": {},
+        "plan_source_counts": {}, "steps_flown_on": {"setpoint": 0, "held": 0, "idle": 0},
+        "flights_recorded": 0, "latency_state_to_setpoint": Percentiles.of([]).as_ms(),
+        "message_counts": dict(record.message_counts), "bag_size_bytes": int(record.size_bytes),
+    }
+
+
 def timeline(record: FlightRecord, facts: dict[str, Any]) -> dict[str, Any]:
     """The flight's timeline (s since the launch): the launcher's facts (``ready_s``,
     ``plant_started_s``, ``plant_ready_s``, ``phases_s``) and, from the bag's receive times,
@@ -298,7 +389,11 @@ def timeline(record: FlightRecord, facts: dict[str, Any]) -> dict[str, Any]:
         # The first state went out once, to a graph already complete: the energy manager
         # answered that copy (else the plant re-publishes it) and the probe saw the plant's
         # endpoints before it arrived.
-        copies = sum(1 for r in launched if int(r.msg.step) == k0)
+        # Copies re-sent before the next step (a restarted recorder's bag holds the flight
+        # again from the publishers' history, later: not re-sent copies).
+        later = [r.receive_ns for r in launched if int(r.msg.step) > k0]
+        copies = sum(1 for r in launched if int(r.msg.step) == k0
+                     and r.receive_ns < min(later, default=r.receive_ns + 1))
         out["ready_before_first_state"] = bool(
             copies == 1 and facts["plant_ready_s"] <= out["first_state_s"])
     else:
@@ -337,7 +432,8 @@ def format_summary(s: dict[str, Any]) -> str:
     lines = [
         f"flight {s['name']}: {s['architecture']}, {s['params_set']}, "
         f"delta {s['sample_interval_s']:g} s, {s['steps_flown']} steps "
-        f"(final state {'recorded' if s['final_state_recorded'] else 'MISSING'})",
+        f"(final state {'recorded' if s['final_state_recorded'] else 'MISSING'})"
+        + ("; outcome from the plant's account" if s.get("outcome_from") == "plant" else ""),
         f"  fuel burnt          {s['fuel_burnt_kg']:.3f} kg"
         + (f"  (offline {s['offline_fuel_burnt_kg']:.3f} kg, "
            f"{100 * s['fuel_vs_offline_rel']:+.4f} %)" if "offline_fuel_burnt_kg" in s else ""),
@@ -359,6 +455,11 @@ def format_summary(s: dict[str, Any]) -> str:
     if on is not None and (on["held"] or on["idle"]):
         lines.append(f"  steps flown on      setpoint {on['setpoint']}, held plan {on['held']}, "
                      f"safe default (idle) {on['idle']}; plan sources {s['plan_source_counts']}")
+    if s.get("missing_steps"):
+        lines.append(f"  RECORD INCOMPLETE   the bag lacks the states of steps "
+                     f"{_ranges(s['missing_steps'])}")
+    elif s.get("record_complete") is False:
+        lines.append("  RECORD INCOMPLETE   the bag lacks the final state")
     if s.get("flights_recorded", 1) > 1:
         lines.append(f"  plant restarted     {s['flights_recorded']} flights recorded; the last "
                      "one (from step 0) is summarised")
@@ -379,6 +480,17 @@ def format_summary(s: dict[str, Any]) -> str:
                  f"(flight {s['flight_wall_time_s']:.1f} s), ROS_DOMAIN_ID {s['ros_domain_id']}"
                  f", energy manager {s['lifecycle']}")
     return "\n".join(lines)
+
+
+def _ranges(steps: Sequence[int]) -> str:
+    """[0, 1, 2, 5, 7, 8] -> '0-2, 5, 7-8'."""
+    parts: list[tuple[int, int]] = []
+    for k in sorted(steps):
+        if parts and parts[-1][1] == k - 1:
+            parts[-1] = (parts[-1][0], k)
+        else:
+            parts.append((k, k))
+    return ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in parts)
 
 
 def format_faults(f: dict[str, Any]) -> list[str]:

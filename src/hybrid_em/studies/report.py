@@ -510,10 +510,12 @@ def fuel_table(runs: Sequence[RunData]) -> list[dict[str, Any]]:
             "run": run.label, "source": run.kind, "architecture": run.architecture,
             "strategy": run.strategy, "steps": int(s["steps_flown"]),
             "fuel_burnt_kg": float(s["fuel_burnt_kg"]),
-            "fuel_vs_first_rel": float(s["fuel_burnt_kg"]) / first - 1.0,
+            # An incomplete run's first row may have burnt nothing (no state recorded).
+            "fuel_vs_first_rel": float(s["fuel_burnt_kg"]) / first - 1.0 if first else math.nan,
             "final_energy_mj": float(s["final_battery_energy_mj"]),
             "final_soc": float(s["final_battery_energy_mj"]) / run.scenario.battery.capacity_mj,
-            "min_energy_margin_mj": float(s["min_energy_margin_mj"]),
+            "min_energy_margin_mj": (math.nan if s["min_energy_margin_mj"] is None
+                                     else float(s["min_energy_margin_mj"])),
             "min_power_margin_mw": (math.nan if s["min_battery_power_margin_mw"] is None
                                     else float(s["min_battery_power_margin_mw"])),
             "solves": int(s["solves"]), "iterations": int(s["solver_iterations_total"]),

@@ -1,0 +1,125 @@
+"""A state of another flight never acts on a consumer: the recorder's stop-on-final and the
+launcher's step watch follow one flight (flight_id and fingerprint, finite values). A single
+foreign ``final=True`` state (another flight_id, NaN mass) used to close a ``stop_on_final``
+recorder's bag mid-flight."""
+
+from __future__ import annotations
+
+import math
+
+from ros_helpers import import_or_skip, spin_until
+
+from hybrid_em.flight_identity import FlightFollower, StateIdentity
+
+FP = 0xC0FFEE
+
+
+def _s(flight_id: int, step: int, final: bool = False, fingerprint: int = FP,
+       mass: float = 42000.0) -> StateIdentity:
+    return StateIdentity(flight_id, fingerprint, step, final, (60.0 * step, mass, 5000.0, 1e9))
+
+
+def test_follower_adopts_the_first_flight_and_refuses_foreign_states() -> None:
+    f = FlightFollower()
+    assert f.follows(_s(7, 0)) and f.flight_id == 7 and f.fingerprint == FP
+    assert f.follows(_s(7, 1))
+    assert not f.follows(_s(8, 2, final=True))  # another flight mid-mission
+    assert "flight_id=8 at step 2" in f.last_refusal
+    assert not f.follows(_s(7, 2, final=True, mass=math.nan))
+    assert f.last_refusal == "a non-finite value"
+    assert not f.follows(_s(9, 0, fingerprint=FP + 1))  # another scenario, even at step 0
+    assert "scenario_fingerprint" in f.last_refusal
+    assert f.foreign == 3 and f.flight_id == 7
+    # A restarted plant: a new flight of the same scenario at step 0 is followed from then on.
+    assert f.follows(_s(11, 0)) and f.flight_id == 11
+    assert not f.follows(_s(7, 3)) and f.follows(_s(11, 1, final=True))
+
+
+def test_follower_with_a_given_fingerprint_refuses_a_first_foreign_state() -> None:
+    f = FlightFollower(FP)
+    assert not f.follows(_s(3, 0, fingerprint=FP + 1)) and f.flight_id is None
+    assert f.follows(_s(4, 5)) and f.flight_id == 4  # a late joiner adopts the flight mid-way
+
+
+def test_recorder_ignores_a_foreign_final_state(ros_context, ros_executor, tmp_path) -> None:
+    rclpy = import_or_skip("rclpy")
+    import_or_skip("hybrid_em_msgs.msg")
+    from hybrid_em_node.recorder import RecorderNode
+    from rclpy.parameter import Parameter
+
+    from hybrid_em_msgs.msg import AircraftState
+    from hybrid_em_node import interfaces
+
+    talker = rclpy.create_node("talker", context=ros_context)
+    pub = talker.create_publisher(AircraftState, interfaces.STATE_TOPIC,
+                                  interfaces.qos("history"))
+    recorder = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter("bag_path", value=str(tmp_path / "bag")), Parameter("stop_on_final", value=True),
+        Parameter("stop_delay", value=0.0)])
+    for node in (talker, recorder):
+        ros_executor.add_node(node)
+    assert spin_until(ros_executor, lambda: pub.get_subscription_count() > 0, 10.0)
+
+    def state(flight_id: int, step: int, final: bool = False, mass: float = 42000.0,
+              fingerprint: int = FP) -> AircraftState:
+        return AircraftState(step=step, time=60.0 * step, mass=mass, fuel_mass=5000.0,
+                             battery_energy=1e9, final=final, flight_id=flight_id,
+                             scenario_fingerprint=fingerprint)
+
+    pub.publish(state(5, 0))
+    pub.publish(state(5, 1))
+    pub.publish(state(6, 2, final=True, mass=math.nan))  # foreign flight, NaN mass
+    pub.publish(state(5, 2, final=True, mass=math.nan))  # this flight's id, NaN mass
+    pub.publish(state(5, 0, final=True, fingerprint=FP + 1))  # another scenario
+    assert spin_until(ros_executor, lambda: recorder.counts["/aircraft/state"] == 5, 10.0)
+    # Recorded (the bag keeps what was sent), not acted on: still recording.
+    assert recorder.follower.foreign == 3 and recorder.final_recorded_at is None
+    assert not recorder.done and not recorder.closed
+    pub.publish(state(5, 2, final=True))
+    assert spin_until(ros_executor, lambda: recorder.done, 10.0)
+    assert recorder.counts["/aircraft/state"] == 6
+
+
+def test_a_differing_state_for_an_answered_step_is_noted(ros_context, ros_executor) -> None:
+    """A second, different state for a step already answered gets the answer given (the step
+    is not solved twice) and is now counted and logged; a re-sent copy is not."""
+    import dataclasses
+
+    import_or_skip("rclpy")
+    import_or_skip("hybrid_em_msgs.msg")
+    from hybrid_em_node.energy_manager import EnergyManagerNode
+    from rclpy.parameter import Parameter
+
+    from hybrid_em.mission import Mission
+    from hybrid_em.params import load_scenario
+    from hybrid_em.plant import PredictionModelPlant
+    from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint
+    from hybrid_em_node import conversions, interfaces
+
+    rclpy = import_or_skip("rclpy")
+    node = EnergyManagerNode(context=ros_context, parameter_overrides=[
+        Parameter("sample_interval", value=300.0), Parameter("autostart", value=True)])
+    plant = rclpy.create_node("fake_plant", context=ros_context)
+    pub = plant.create_publisher(AircraftState, interfaces.STATE_TOPIC, interfaces.qos("history"))
+    setpoints: list[PowerSplitSetpoint] = []
+    sub = plant.create_subscription(PowerSplitSetpoint, interfaces.SETPOINT_TOPIC,
+                                    setpoints.append, interfaces.qos("stream"))
+    for n in (node, plant):
+        ros_executor.add_node(n)
+    assert spin_until(ros_executor, lambda: pub.get_subscription_count() > 0
+                      and sub.get_publisher_count() > 0, 10.0)
+    state0 = PredictionModelPlant(Mission(load_scenario("paper", sample_interval_s=300.0))
+                                  ).reset()
+
+    def send(state) -> None:  # noqa: ANN001
+        pub.publish(conversions.state_to_msg(state, AircraftState(), "parallel", 4))
+
+    send(state0)
+    assert spin_until(ros_executor, lambda: len(setpoints) == 1, 20.0)
+    send(state0)  # a re-sent copy
+    assert spin_until(ros_executor, lambda: len(setpoints) == 2, 5.0)
+    assert node.differing_states == 0
+    send(dataclasses.replace(state0, mass_kg=state0.mass_kg - 100.0))
+    assert spin_until(ros_executor, lambda: len(setpoints) == 3, 5.0)
+    assert node.differing_states == 1 and node.solves == 1
+    assert setpoints[2].battery_power == setpoints[0].battery_power  # the answer given stands
