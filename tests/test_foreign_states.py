@@ -123,3 +123,26 @@ def test_a_differing_state_for_an_answered_step_is_noted(ros_context, ros_execut
     assert spin_until(ros_executor, lambda: len(setpoints) == 3, 5.0)
     assert node.differing_states == 1 and node.solves == 1
     assert setpoints[2].battery_power == setpoints[0].battery_power  # the answer given stands
+
+
+def test_the_fallbacks_solver_is_loaded_at_configure(tmp_path) -> None:  # noqa: ANN001
+    """The first infeasible state falls back to the CVXPY reference; importing CVXPY then took
+    seconds, beyond a fault flight's 1 s setpoint timeout. It is imported at configure now."""
+    import subprocess
+    import sys
+
+    import_or_skip("rclpy")
+    code = (
+        "import sys, rclpy\n"
+        "from rclpy.parameter import Parameter\n"
+        "from hybrid_em_node.energy_manager import EnergyManagerNode\n"
+        "rclpy.init()\n"
+        "assert 'cvxpy' not in sys.modules\n"
+        "node = EnergyManagerNode(parameter_overrides=[Parameter('sample_interval', "
+        "value=300.0), Parameter('autostart', value=True)])\n"
+        "print('cvxpy' in sys.modules)\n"
+        "node.destroy_node(); rclpy.try_shutdown()\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "True"

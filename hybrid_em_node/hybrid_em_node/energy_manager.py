@@ -195,6 +195,7 @@ class EnergyManagerNode(LifecycleNode):
         self.config, self.scenario, self.configure_error = config, scenario, ""
         self.session = MpcSession(mpc)
         seconds = compile_kernel()
+        preload_fallback(settings)
         stream, history = interfaces.qos("stream"), interfaces.qos("history")
         self._entities = [self.create_lifecycle_publisher(cls, topic, history) for cls, topic in (
             (PowerSplitSetpoint, interfaces.SETPOINT_TOPIC),
@@ -282,6 +283,14 @@ class EnergyManagerNode(LifecycleNode):
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = "mission"
         return msg
+
+
+def preload_fallback(settings: MpcSettings) -> None:
+    """Import the CVXPY reference now when it may be needed (the fallback, or the planner):
+    imported on the first infeasible state instead, it took seconds (more than a fault
+    flight's setpoint timeout) to answer that state."""
+    if settings.fallback_solver == "oracle" or settings.solver == "oracle":
+        import cvxpy  # noqa: F401
 
 
 def start(node: EnergyManagerNode) -> None:
