@@ -136,7 +136,10 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
             injection.supervisor.current.update({c.name: c for c in children})
 
         def alive() -> None:
-            check_running(children)
+            if injection is not None:  # a node killed by the plan (from state 0 on) is no error
+                injection.supervisor.check()
+            else:
+                check_running(children)
             _discovered(probe, children, phases)
 
         em: dict[str, float] = {}
