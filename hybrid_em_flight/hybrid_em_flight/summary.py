@@ -8,9 +8,13 @@ which ``hybrid-em report`` reads bags with too).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
+from hybrid_em.flight_identity import ACCOUNT_PREFIX
 from hybrid_em.studies.flight_summary import FlightRecord, first_by_step, split_flights
+from hybrid_em.units import J_PER_MJ
 
 
 def timeline(record: FlightRecord, facts: dict[str, Any]) -> dict[str, Any]:
@@ -37,7 +41,11 @@ def timeline(record: FlightRecord, facts: dict[str, Any]) -> dict[str, Any]:
         # The first state went out once, to a graph already complete: the energy manager
         # answered that copy (else the plant re-publishes it) and the probe saw the plant's
         # endpoints before it arrived.
-        copies = sum(1 for r in launched if int(r.msg.step) == k0)
+        # Copies re-sent before the next step (a restarted recorder's bag holds the flight
+        # again from the publishers' history, later: not re-sent copies).
+        later = [r.receive_ns for r in launched if int(r.msg.step) > k0]
+        copies = sum(1 for r in launched if int(r.msg.step) == k0
+                     and r.receive_ns < min(later, default=r.receive_ns + 1))
         out["ready_before_first_state"] = bool(
             copies == 1 and facts["plant_ready_s"] <= out["first_state_s"])
     else:
@@ -76,7 +84,8 @@ def format_summary(s: dict[str, Any]) -> str:
     lines = [
         f"flight {s['name']}: {s['architecture']}, {s['params_set']}, "
         f"delta {s['sample_interval_s']:g} s, {s['steps_flown']} steps "
-        f"(final state {'recorded' if s['final_state_recorded'] else 'MISSING'})",
+        f"(final state {'recorded' if s['final_state_recorded'] else 'MISSING'})"
+        + ("; outcome from the plant's account" if s.get("outcome_from") == "plant" else ""),
         f"  fuel burnt          {s['fuel_burnt_kg']:.3f} kg"
         + (f"  (offline {s['offline_fuel_burnt_kg']:.3f} kg, "
            f"{100 * s['fuel_vs_offline_rel']:+.4f} %)" if "offline_fuel_burnt_kg" in s else ""),
@@ -98,6 +107,11 @@ def format_summary(s: dict[str, Any]) -> str:
     if on is not None and (on["held"] or on["idle"]):
         lines.append(f"  steps flown on      setpoint {on['setpoint']}, held plan {on['held']}, "
                      f"safe default (idle) {on['idle']}; plan sources {s['plan_source_counts']}")
+    if s.get("missing_steps"):
+        lines.append(f"  RECORD INCOMPLETE   the bag lacks the states of steps "
+                     f"{_ranges(s['missing_steps'])}")
+    elif s.get("record_complete") is False:
+        lines.append("  RECORD INCOMPLETE   the bag lacks the final state")
     if s.get("flights_recorded", 1) > 1:
         lines.append(f"  plant restarted     {s['flights_recorded']} flights recorded; the last "
                      "one (from step 0) is summarised")
@@ -120,6 +134,17 @@ def format_summary(s: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _ranges(steps: Sequence[int]) -> str:
+    """[0, 1, 2, 5, 7, 8] -> '0-2, 5, 7-8'."""
+    parts: list[tuple[int, int]] = []
+    for k in sorted(steps):
+        if parts and parts[-1][1] == k - 1:
+            parts[-1] = (parts[-1][0], k)
+        else:
+            parts.append((k, k))
+    return ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in parts)
+
+
 def format_faults(f: dict[str, Any]) -> list[str]:
     """The summary's ``faults`` as lines: each kill as it happened, each link's counts."""
     lines = [f"  faults              {' '.join(f['plan'])} (seed {f['seed']})"]
@@ -135,3 +160,53 @@ def format_faults(f: dict[str, Any]) -> list[str]:
         lines.append(f"    {link['topic']}: {link['received']} received, {link['dropped']} "
                      f"dropped, {link['delayed']} delayed {link['delay_ms']:g} ms")
     return lines
+
+def read_account(log_path: Path) -> dict[str, Any] | None:
+    """The plant's own account of its flight (its stepper's summary, logged as one JSON line
+    with the final state) from its log; None if it logged none (it did not finish)."""
+    import json
+
+    try:
+        text = Path(log_path).read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return None
+    found = None
+    for line in text.splitlines():
+        at = line.find(ACCOUNT_PREFIX)
+        if at >= 0:
+            try:
+                found = json.loads(line[at + len(ACCOUNT_PREFIX):])
+            except ValueError:
+                continue
+    return found if isinstance(found, dict) else None
+
+
+def apply_plant_account(summary: dict[str, Any], account: dict[str, Any] | None,
+                        initial_mass_kg: float) -> dict[str, Any]:
+    """The flight's outcome from what the plant flew: ``summary`` (of the bag) with the
+    plant's ``account`` (:func:`read_account`) as ``plant``, the steps flown on setpoints,
+    held plans and the safe default from the plant's counters, and, when the bag lacks the
+    final state, the outcome (steps, fuel, final mass and energy) from the plant, with
+    ``outcome_from`` saying which. ``record_complete``: the bag holds every state of the flight
+    the plant flew (``missing_steps`` names the others)."""
+    out = dict(summary)
+    out["outcome_from"] = "bag"
+    if account is None:
+        out["record_complete"] = bool(summary["states_complete"])
+        return out
+    out["plant"] = account
+    steps = int(account["steps"])
+    out["steps_flown_on"] = {"setpoint": int(account["setpoints_applied"]),
+                             "held": int(account["held"]), "idle": int(account["idle"])}
+    recorded = set(range(int(summary["steps_flown"]) + 1)) - set(summary["missing_steps"])
+    out["missing_steps"] = [k for k in range(steps + 1) if k not in recorded]
+    out["record_complete"] = bool(account["final"]) and not out["missing_steps"]
+    if not (summary["final_state_recorded"] and int(summary["steps_flown"]) == steps):
+        out["outcome_from"] = "plant"
+        out.update({"steps_flown": steps, "final_time_s": float(account["time_s"]),
+                    "initial_mass_kg": float(initial_mass_kg),
+                    "final_mass_kg": float(account["final_mass_kg"]),
+                    "fuel_burnt_kg": float(account["fuel_burnt_kg"]),
+                    "final_battery_energy_mj": float(account["final_energy_mj"]),
+                    "final_battery_energy_j": float(account["final_energy_mj"]) * J_PER_MJ})
+    return out

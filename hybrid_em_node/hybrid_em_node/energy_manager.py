@@ -11,7 +11,9 @@ Lifecycle: ``configure`` loads and checks the scenario and settings and compiles
 (refused, with the reason logged, on a bad one); ``activate`` starts answering; ``deactivate``
 stops (the plant's timeout policy flies the steps); ``cleanup``/``shutdown`` release everything.
 ``autostart`` (read-only) configures and activates at start-up; otherwise ``ros2 lifecycle set``
-or the services ``/energy_manager/change_state`` and ``/energy_manager/get_state``.
+or the services ``/energy_manager/change_state`` and ``/energy_manager/get_state``. A transition
+the current state does not offer (``activate`` twice, an unknown id) is answered
+``success=false`` and logged; the node stays in its state (:mod:`.lifecycle_guard`).
 
 Planner settings: the ``solver_config`` YAML is the one default; a planner parameter that is set
 overrides its key, one left unset does not. Changes apply from the next solve on. The solve runs
@@ -46,6 +48,8 @@ from hybrid_em.throttle import Throttle
 from hybrid_em.units import J_PER_MJ
 from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint, SolverDiagnostics
 from hybrid_em_ros import conversions, interfaces, parameters
+
+from .lifecycle_guard import guard_change_state
 
 _UNSET = " Unset: solver_config's value."
 #: One warning per kind of answer per this many wall seconds (the plant's period too).
@@ -128,6 +132,7 @@ class EnergyManagerNode(LifecycleNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("energy_manager", **kwargs)
+        guard_change_state(self)  # an invalid transition is refused, never fatal
         parameters.declare(self, PARAMETERS)
         self.add_on_set_parameters_callback(lambda params: parameters.on_set_result(
             self, PARAMETERS, params, True, self._validate))
@@ -139,6 +144,10 @@ class EnergyManagerNode(LifecycleNode):
         """Why the last configure was refused ('' if it was not)."""
         self._entities: list[Any] = []
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._answered_state: tuple[tuple[int, int], tuple[float, float, float]] | None = None
+        """(flight_id, step) and (mass, energy, fuel) of the last state answered."""
+        self.differing_states = 0
+        """States for an answered step that differed from the one answered."""
         self._throttle = Throttle(WARN_THROTTLE_S)
         """One warning per kind of answer (a refusal by the field it names) per period."""
         if self.get_parameter("autostart").value:
@@ -187,8 +196,9 @@ class EnergyManagerNode(LifecycleNode):
         self.config, self.scenario, self.configure_error = config, scenario, ""
         self.session = MpcSession(mpc)
         seconds = compile_kernel()
-        stream = interfaces.qos("stream")
-        self._entities = [self.create_lifecycle_publisher(cls, topic, stream) for cls, topic in (
+        preload_fallback(settings)
+        stream, history = interfaces.qos("stream"), interfaces.qos("history")
+        self._entities = [self.create_lifecycle_publisher(cls, topic, history) for cls, topic in (
             (PowerSplitSetpoint, interfaces.SETPOINT_TOPIC),
             (SolverDiagnostics, interfaces.DIAGNOSTICS_TOPIC),
             (DiagnosticArray, interfaces.ROS_DIAGNOSTICS_TOPIC))]
@@ -226,7 +236,29 @@ class EnergyManagerNode(LifecycleNode):
     def _on_state(self, msg: AircraftState) -> None:
         if not self.active or self.session is None or msg.final:  # the final asks for nothing
             return
-        self._publish(conversions.answer_state(self.session, msg), int(msg.flight_id))
+        answer = conversions.answer_state(self.session, msg)
+        self._note_differing(answer, msg)
+        self._publish(answer, int(msg.flight_id))
+
+    def _note_differing(self, answer: Answer, msg: AircraftState) -> None:
+        """A state for a step already answered that differs from the one answered gets the
+        answer given (the step is not solved twice), with a throttled warning."""
+        seen = (int(msg.flight_id), int(msg.step))
+        values = (float(msg.mass), float(msg.battery_energy), float(msg.fuel_mass))
+        if not answer.repeated:
+            self._answered_state = (seen, values)
+            return
+        if self._answered_state is None or self._answered_state[0] != seen \
+                or self._answered_state[1] == values:
+            return  # a re-sent copy of the state answered
+        self.differing_states += 1
+        suffix = self._throttle.allow("differing", self._steady.now().nanoseconds * 1e-9)
+        if suffix is not None:
+            (mass, energy, fuel), (m0, e0, f0) = values, self._answered_state[1]
+            self.get_logger().warning(
+                f"step {msg.step}: a different state for a step already answered (mass "
+                f"{mass:.3f} kg, energy {energy:.6g} J, fuel {fuel:.3f} kg; answered: "
+                f"{m0:.3f} kg, {e0:.6g} J, {f0:.3f} kg): the answer given stands{suffix}")
 
     def _publish(self, answer: Answer, flight_id: int = 0) -> None:
         setpoint_pub, diagnostics_pub, array_pub = self._entities[:3]
@@ -251,6 +283,14 @@ class EnergyManagerNode(LifecycleNode):
     def _stamp(self, msg: Any) -> Any:
         msg.header.stamp = self.get_clock().now().to_msg()  # frame_id empty: nothing spatial
         return msg
+
+
+def preload_fallback(settings: MpcSettings) -> None:
+    """Import the CVXPY reference now when it may be needed (the fallback, or the planner):
+    imported on the first infeasible state instead, it took seconds (more than a fault
+    flight's setpoint timeout) to answer that state."""
+    if settings.fallback_solver == "oracle" or settings.solver == "oracle":
+        import cvxpy  # noqa: F401
 
 
 def start(node: EnergyManagerNode) -> None:

@@ -15,27 +15,38 @@ from hybrid_em.names import (
     DIAGNOSTICS_TOPIC,
     GUIDANCE_SERVICE,
     PROFILE_TOPIC,
+    RECORDER_PROGRESS_TOPIC,
     ROS_DIAGNOSTICS_TOPIC,
     SETPOINT_TOPIC,
     STATE_TOPIC,
 )
 
-__all__ = ["CLOCK_TOPIC", "DIAGNOSTICS_TOPIC", "GUIDANCE_SERVICE", "PROFILE_TOPIC",
-           "ROS_DIAGNOSTICS_TOPIC", "SETPOINT_TOPIC", "STATE_DEPTH", "STATE_TOPIC", "qos"]
+__all__ = ["CLOCK_TOPIC", "DIAGNOSTICS_TOPIC", "GUIDANCE_SERVICE", "HISTORY_DEPTH",
+           "PROFILE_TOPIC", "RECORDER_PROGRESS_TOPIC", "ROS_DIAGNOSTICS_TOPIC", "SETPOINT_TOPIC",
+           "STATE_DEPTH", "STATE_TOPIC", "qos"]
 
 STATE_DEPTH = 10
+#: Depth of the history the flight's publishers keep for late joiners ('history'): every
+#: message of a mission (a state, its re-sent copies, a setpoint and two diagnostics per step)
+#: at the smallest sample interval flown, so that a restarted recorder receives the flight so far.
+HISTORY_DEPTH = 5000
 
 
 def qos(kind: str) -> Any:
-    """QoS profile by kind: 'stream' (reliable, keep-last 10) for state, setpoints and
-    diagnostics; 'latched' (reliable, transient-local, depth 1) for the profile; 'clock'
-    (reliable, keep-last 1) for /clock."""
+    """QoS profile by kind: 'stream' (reliable, volatile, keep-last 10) for the subscriptions
+    of state, setpoints and diagnostics that act on them (a restarted consumer must not act on
+    old messages); 'history' (reliable, transient-local, keep-last HISTORY_DEPTH) for their
+    publishers and the recorder, which gets the flight so far when it joins late; 'latched'
+    (reliable, transient-local, depth 1) for the profile; 'clock' (reliable, keep-last 1) for
+    /clock."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     depth, durability = {"stream": (STATE_DEPTH, DurabilityPolicy.VOLATILE),
+                         "history": (HISTORY_DEPTH, DurabilityPolicy.TRANSIENT_LOCAL),
                          "latched": (1, DurabilityPolicy.TRANSIENT_LOCAL),
                          "clock": (1, DurabilityPolicy.VOLATILE)}.get(kind, (0, None))
     if durability is None:
-        raise ValueError(f"qos kind={kind!r}: must be 'stream', 'latched' or 'clock'")
+        raise ValueError(f"qos kind={kind!r}: must be 'stream', 'history', 'latched' or "
+                         "'clock'")
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE, durability=durability)

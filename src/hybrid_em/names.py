@@ -23,6 +23,8 @@ PROFILE_TOPIC = "flight_plan/profile"
 """hybrid_em_msgs/GuidanceProfile, the whole sampled profile, transient-local."""
 GUIDANCE_SERVICE = "flight_plan/get_guidance"
 """hybrid_em_msgs/srv/GetGuidance."""
+RECORDER_PROGRESS_TOPIC = "recorder/progress"
+"""std_msgs/UInt64, the recorder's progress (hybrid_em.flight_identity.progress_value), latched."""
 ROS_DIAGNOSTICS_TOPIC = "/diagnostics"
 """diagnostic_msgs/DiagnosticArray, one per SolverDiagnostics: absolute, the standard topic of
 ROS diagnostics (what diagnostic_aggregator and rqt read)."""

@@ -133,14 +133,23 @@ def merge_records(records: Sequence[FlightRecord]) -> FlightRecord:
 
 
 def split_flights(states: Iterable[Received]) -> list[list[Received]]:
-    """The states of each flight in a record, in receive order: within one flight the step
-    never decreases (re-sent copies repeat it), so a lower step starts a new flight (a
-    restarted plant)."""
+    """The states of each flight in a record, in receive order. A state marked with its
+    flight (``flight_id`` not 0) belongs to that flight, wherever it is in the record (a
+    restarted recorder's bag holds the flight so far again, from the publishers' history);
+    among unmarked states the step never decreases within one flight (re-sent copies repeat
+    it), so a lower step starts a new flight (a restarted plant)."""
     flights: list[list[Received]] = []
+    by_id: dict[int, list[Received]] = {}
     last = -1
     for r in sorted(states, key=lambda r: r.receive_ns):
-        step = int(r.msg.step)
-        if not flights or step < last:
+        step, flight_id = int(r.msg.step), int(getattr(r.msg, "flight_id", 0))
+        if flight_id:
+            if flight_id not in by_id:
+                by_id[flight_id] = []
+                flights.append(by_id[flight_id])
+            by_id[flight_id].append(r)
+            continue
+        if not flights or step < last or flights[-1] in by_id.values():
             flights.append([])
         flights[-1].append(r)
         last = step
@@ -215,10 +224,15 @@ def flown_steps(states: dict[int, Any]) -> list[FlownStep]:
     return steps
 
 
-def summarise_flight(scenario: Scenario, record: FlightRecord) -> dict[str, Any]:
+def summarise_flight(scenario: Scenario, record: FlightRecord, allow_empty: bool = False
+                     ) -> dict[str, Any]:
     """The summary figures of a recorded flight (JSON-ready); of its last flight, when the
-    record holds several (a restarted plant)."""
+    record holds several (a restarted plant). A record without any state is a
+    FlightRecordError, unless ``allow_empty`` (the outcome then comes from elsewhere:
+    the plant's own account of the flight, which the launcher reads)."""
     flights = split_flights(record.states)
+    if not flights and allow_empty:
+        return _nothing_recorded(scenario, record)
     if not flights:
         raise FlightRecordError("no AircraftState recorded: nothing to summarise")
     start_ns = flights[-1][0].receive_ns
@@ -244,7 +258,8 @@ def summarise_flight(scenario: Scenario, record: FlightRecord) -> dict[str, Any]
     return {
         "steps_flown": int(last.step),
         "final_state_recorded": bool(last.final),
-        "states_complete": list(states) == list(range(int(last.step) + 1)),
+        "states_complete": bool(last.final) and list(states) == list(range(int(last.step) + 1)),
+        "missing_steps": [k for k in range(int(last.step) + 1) if k not in states],
         "final_time_s": float(last.time),
         "initial_mass_kg": initial_mass,
         "final_mass_kg": float(last.mass),
@@ -270,4 +285,25 @@ def summarise_flight(scenario: Scenario, record: FlightRecord) -> dict[str, Any]
         "latency_state_to_setpoint": latency.as_ms(),
         "message_counts": dict(record.message_counts),
         "bag_size_bytes": int(record.size_bytes),
+    }
+
+
+def _nothing_recorded(scenario: Scenario, record: FlightRecord) -> dict[str, Any]:
+    """The summary's keys for a record without a state: nothing flown as far as the bag
+    tells (``steps_flown`` -1, no margins, no solves)."""
+    e_lo, e_up = (x * J_PER_MJ for x in scenario.battery.energy_bounds_mj)
+    mass = scenario.aircraft.initial_mass_kg
+    return {
+        "steps_flown": -1, "final_state_recorded": False, "states_complete": False,
+        "missing_steps": [], "final_time_s": math.nan, "initial_mass_kg": mass,
+        "final_mass_kg": math.nan, "fuel_burnt_kg": math.nan,
+        "final_battery_energy_j": math.nan, "final_battery_energy_mj": math.nan,
+        "min_energy_margin_j": None, "min_energy_margin_mj": None,
+        "energy_bounds_j": [e_lo, e_up], "min_battery_power_margin_w": None,
+        "min_battery_power_margin_mw": None, "solves": len(record.diagnostics),
+        "solver_iterations_total": 0, "solver_iterations_max": 0, "solve_time_total_s": 0.0,
+        "solve_time_max_s": 0.0, "fallbacks": 0, "solver_status_counts": {},
+        "plan_source_counts": {}, "steps_flown_on": {"setpoint": 0, "held": 0, "idle": 0},
+        "flights_recorded": 0, "latency_state_to_setpoint": Percentiles.of([]).as_ms(),
+        "message_counts": dict(record.message_counts), "bag_size_bytes": int(record.size_bytes),
     }
