@@ -272,7 +272,7 @@ def test_refit_is_tight_where_the_optimum_sits_at_the_rate_floor(architecture: s
     battery just at the power that meets it: the sum of the dual's minimisers is flat or jumps
     there. From energy weights 0 (a warm start after a trivial step has no multipliers) the
     refits at the oracle's plan must still reach the optimum: the fit brackets and bisects such
-    segments (it used to stay at its starting value, 4e-4 below the optimum here)."""
+    segments rather than stay at its starting value (4e-4 below the optimum here)."""
     mission = Mission(load_scenario("paper", architecture=architecture,
                                     sample_interval_s=delta))
     whole = _tight_oracle(mission.program)

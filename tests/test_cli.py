@@ -117,8 +117,12 @@ def test_usage_errors_exit_2() -> None:
 # ------------------------------------------------------------------------- in process
 
 
-def test_simulate_writes_the_time_series(tmp_path: Path,
-                                         capsys: pytest.CaptureFixture[str]) -> None:
+def test_simulate_writes_the_time_series(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    from hybrid_em.studies import closed_loop
+
+    # As in a fresh process: nothing loaded yet.
+    monkeypatch.setattr(closed_loop, "_LOADED", set())
     out = tmp_path / "flight.csv"
     assert cli.main(["simulate", "--strategy", "cdcs", "--delta", "300", "-o", str(out)]) == 0
     printed = capsys.readouterr().out

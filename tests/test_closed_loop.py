@@ -154,3 +154,14 @@ def test_bound_violations_are_per_unit() -> None:
     program = Mission(Scenario()).program
     traj = program.simulate(program.bounds.battery_power_up_mw)
     assert traj.violations.battery_power_mw == 0.0 and traj.violations.fuel_rate_kg_s == 0.0
+
+
+def test_the_solver_is_loaded_once_per_process(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The first flight of a strategy loads its solver before any clock; later ones load none
+    (a campaign's flights in one worker pay the load once)."""
+    from hybrid_em.studies import closed_loop
+
+    monkeypatch.setattr(closed_loop, "_LOADED", set())
+    assert closed_loop.load_solver("admm") > 0.0
+    assert closed_loop.load_solver("admm") == 0.0
+    assert "admm" in closed_loop._LOADED

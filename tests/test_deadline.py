@@ -1,4 +1,4 @@
-"""A wall-clock deadline for ADMM (issue 8): a paused and resumed solve is the uninterrupted one,
+"""A wall-clock deadline for ADMM: a paused and resumed solve is the uninterrupted one,
 a limit too short to converge returns the best feasible plan so far flagged TIME_LIMIT with a
 true bound, and the MPC's per-step time budget applies such a plan, or holds the last one, or
 falls to the safe default, never spending more time on the oracle."""

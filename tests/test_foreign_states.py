@@ -1,7 +1,7 @@
 """A state of another flight never acts on a consumer: the recorder's stop-on-final and the
 launcher's step watch follow one flight (flight_id and fingerprint, finite values). A single
-foreign ``final=True`` state (another flight_id, NaN mass) used to close a ``stop_on_final``
-recorder's bag mid-flight."""
+foreign ``final=True`` state (another flight_id, NaN mass) leaves a ``stop_on_final`` recorder's
+bag open mid-flight."""
 
 from __future__ import annotations
 
@@ -82,7 +82,7 @@ def test_recorder_ignores_a_foreign_final_state(ros_context, ros_executor, tmp_p
 
 def test_a_differing_state_for_an_answered_step_is_noted(ros_context, ros_executor) -> None:
     """A second, different state for a step already answered gets the answer given (the step
-    is not solved twice) and is now counted and logged; a re-sent copy is not."""
+    is not solved twice) and is counted and logged; a re-sent copy is not."""
     import dataclasses
 
     import_or_skip("rclpy")
@@ -126,8 +126,8 @@ def test_a_differing_state_for_an_answered_step_is_noted(ros_context, ros_execut
 
 
 def test_the_fallbacks_solver_is_loaded_at_configure(tmp_path) -> None:  # noqa: ANN001
-    """The first infeasible state falls back to the CVXPY reference; importing CVXPY then took
-    seconds, beyond a fault flight's 1 s setpoint timeout. It is imported at configure now."""
+    """The first infeasible state falls back to the CVXPY reference; importing CVXPY takes
+    seconds, beyond a fault flight's 1 s setpoint timeout, so it is imported at configure."""
     import subprocess
     import sys
 

@@ -1,7 +1,6 @@
 """No orphans: the children a supervisor starts (hybrid_em_flight.processes.start, what the flight
-launcher uses) die with it when it is SIGKILLed. Started in sessions of their own, they used to
-be re-parented to PID 1 and keep running (energy_manager, flight_plan and plant_sim were still
-alive 66 s after the launcher's SIGKILL)."""
+launcher uses) die with it when it is SIGKILLed: none is re-parented to PID 1 and left running,
+so no energy_manager, flight_plan or plant_sim outlives the launcher's SIGKILL."""
 
 from __future__ import annotations
 

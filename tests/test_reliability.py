@@ -1,8 +1,8 @@
-"""Reliability of the core (issue 8, ROS-free): physics the plant cannot break, the energy
+"""Reliability of the core (ROS-free): physics the plant cannot break, the energy
 manager's plausibility checks and output guard, only feasible iteration-limited plans, mission
 consistency between plant and energy manager, and rejection warnings throttled per kind.
 
-Each test reproduces one of the issue's findings; its docstring says how the code before failed.
+Each test flies one failure scenario; its docstring says what the code does in it.
 """
 
 from __future__ import annotations
@@ -63,9 +63,10 @@ def _origin(mission: Mission, flight_id: int) -> SetpointOrigin:
 @pytest.mark.parametrize("request_w", [1e12, -1e9])
 def test_impossible_battery_requests_keep_the_energy_physical(
         physics: str, architecture: str, request_w: float) -> None:
-    """Finding 1: 1e12 W was clipped only at U^2/4R (1487.5 -> -441 MJ in one step) and -1e9 W
-    charged the battery to 7.4 times its capacity. Now the energy stays within [0, capacity],
-    what was not delivered is the deficit, and the limits and excursions are counted."""
+    """A 1e12 W request (clipped at U^2/4R alone: 1487.5 -> -441 MJ in one step) and a -1e9 W
+    one (7.4 times the battery's capacity if charged in full): the energy stays within
+    [0, capacity], what is not delivered is the deficit, and the limits and excursions are
+    counted."""
     scenario = Scenario(architecture=architecture, sample_interval_s=300.0)
     plant = make_plant(Mission(scenario), PlantSettings(physics=physics))
     capacity = scenario.battery.capacity_mj
@@ -93,9 +94,9 @@ def test_impossible_battery_requests_keep_the_energy_physical(
 
 
 def test_dead_energy_manager_with_hold_last_stops_at_e_low() -> None:
-    """Finding 1: with the energy manager dead and hold_last, the held setpoint drained the
-    battery to -426 MJ (E_low 350 MJ). Now the held setpoint is flown only while it keeps the
-    energy above E_low; then the battery idles and the gas turbine flies alone (counted)."""
+    """With the energy manager dead and hold_last, the held setpoint flown throughout would
+    drain the battery to -426 MJ (E_low 350 MJ): it is flown only while it keeps the energy
+    above E_low; then the battery idles and the gas turbine flies alone (counted)."""
     mission = Mission(Scenario(sample_interval_s=60.0))
     stepper = PlantStepper(PredictionModelPlant(mission), LOCKSTEP, 0.0, flight_id=7)
     stepper.tick(0.0)
@@ -128,8 +129,8 @@ def test_fingerprint_names_the_mission() -> None:
 
 
 def test_plant_at_300_s_and_energy_manager_at_60_s_are_detected() -> None:
-    """Finding 6: a plant at delta = 300 s flown by an energy manager at 60 s flew to the end
-    (1919 kg) without a warning. Now the energy manager refuses the plant's states (their
+    """A plant at delta = 300 s flown by an energy manager at 60 s (unchecked, it flies to the
+    end, 1919 kg, without a warning): the energy manager refuses the plant's states (their
     fingerprint, or their time without one) and the plant rejects the manager's setpoints
     loudly (an error, counted), flying the step by its safe default."""
     plant_mission = Mission(Scenario(sample_interval_s=300.0))
@@ -167,9 +168,8 @@ def test_states_of_another_mission_are_refused_naming_the_field() -> None:
 
 
 def test_a_new_flight_id_starts_a_new_flight() -> None:
-    """Finding 6: a restarted plant started a new flight with nothing to tell it apart. Its
-    flight_id now does: the energy manager resets on a new one (even at the same step), and the
-    plant ignores setpoints of another flight."""
+    """A restarted plant's new flight is told apart by its flight_id: the energy manager resets
+    on a new one (even at the same step), and the plant ignores setpoints of another flight."""
     mission = Mission(Scenario(sample_interval_s=300.0))
     s0 = PredictionModelPlant(mission).state
     session = MpcSession(ShrinkingHorizonMPC(mission))
@@ -205,10 +205,10 @@ def mission() -> Mission:
 ])
 def test_implausible_states_are_refused_before_any_solve(mission: Mission, changes: dict,
                                                          field: str) -> None:
-    """Findings 2 and 3: a mass of 1e157 kg overflowed the program's checks into an INACCURATE
-    plan with inf and NaN in it; 1 kg or a mass below the empty mass was planned, a negative
-    fuel mass never checked, an energy above the capacity INFEASIBLE instead of refused. Now
-    each is refused, naming the field, and no solve is made."""
+    """A mass of 1e157 kg (it would overflow the program's checks into an INACCURATE plan with
+    inf and NaN in it), 1 kg or a mass below the empty mass, a negative fuel mass and an energy
+    above the capacity (INFEASIBLE if solved): each is refused, naming the field, and no solve
+    is made."""
     s0 = PredictionModelPlant(mission).state
     state = {"mass_kg": s0.mass_kg, "energy_mj": s0.energy_mj, "fuel_mass_kg": s0.fuel_mass_kg,
              **changes}
@@ -228,8 +228,8 @@ def test_take_off_with_sensor_noise_is_plausible(mission: Mission) -> None:
 
 
 def test_an_implausible_state_holds_a_finite_plan(mission: Mission) -> None:
-    """Finding 2: the non-finite plan of the 1e157 kg state was then held for later rejected
-    states. Now the state is refused and the last valid (finite) plan is held."""
+    """A 1e157 kg state is refused, and later rejected states hold the last valid (finite)
+    plan, never a non-finite plan of that state."""
     plant = PredictionModelPlant(mission)
     session = MpcSession(ShrinkingHorizonMPC(mission))
     s0 = plant.state
@@ -244,7 +244,7 @@ def test_an_implausible_state_holds_a_finite_plan(mission: Mission) -> None:
 
 
 def test_non_finite_plan_is_never_published(mission: Mission, monkeypatch) -> None:  # noqa: ANN001
-    """Finding 2: a plan with gas_turbine_power=inf and fuel_rate=nan was published. Now the
+    """A plan with gas_turbine_power=inf and fuel_rate=nan is never published: the
     output guard replaces it by the safe default (battery idle, status ERROR, source IDLE, the
     guard's reason), and it is not held later."""
     mpc = ShrinkingHorizonMPC(mission)
@@ -269,16 +269,16 @@ def test_non_finite_plan_is_never_published(mission: Mission, monkeypatch) -> No
 
 
 def _weak_scenario() -> Scenario:
-    """The issue's case: a 2 MW gas turbine and an 800 kg battery."""
+    """A weak powertrain: a 2 MW gas turbine and an 800 kg battery."""
     return Scenario(battery=BatteryParams(mass_kg=800.0),
                     powertrain=PowertrainParams(gas_turbine_power_bounds_mw=(0.0, 2.0)))
 
 
 def test_iteration_limited_plan_breaking_a_bound_is_not_applied() -> None:
-    """Finding 4: with max_iterations=50 and no fallback, an iteration-limited plan that broke
-    the fuel-rate bound (by 0.070 kg/s in the issue) was applied as the solver's. Now it is not:
-    the safe default is tried, and since the gas turbine alone cannot fly that climb either,
-    nothing is published (the plant's own safe default flies the step)."""
+    """With max_iterations=50 and no fallback, an iteration-limited plan that breaks the
+    fuel-rate bound (by 0.070 kg/s) is not applied as the solver's: the safe default is tried,
+    and since the gas turbine alone cannot fly that climb either, nothing is published (the
+    plant's own safe default flies the step)."""
     mission = Mission(_weak_scenario())
     settings = MpcSettings(admm=AdmmSettings(max_iterations=50), fallback_solver="none")
     mpc = ShrinkingHorizonMPC(mission, settings)
@@ -306,7 +306,7 @@ def test_feasible_iteration_limited_plan_is_still_used() -> None:
 
 
 def test_energy_reserve_above_the_usable_energy_is_refused(mission: Mission) -> None:
-    """Finding 8: energy_reserve above E_up - E_low was accepted silently."""
+    """An energy_reserve above E_up - E_low is refused, not accepted silently."""
     usable = np.diff(mission.scenario.battery.energy_bounds_mj)[0]
     with pytest.raises(ConfigError, match=r"mpc\.energy_reserve_mj=.*usable energy"):
         ShrinkingHorizonMPC(mission, MpcSettings(energy_reserve_mj=usable + 1.0))
@@ -320,8 +320,8 @@ def test_energy_reserve_above_the_usable_energy_is_refused(mission: Mission) -> 
 
 
 def test_a_second_kind_of_rejection_is_logged_at_once() -> None:
-    """Finding 9: rejection warnings were throttled per call site, so a second kind within 2 s
-    was never logged. Now the kind is the field the reason names."""
+    """Rejection warnings are throttled per kind (the field the reason names), not per call
+    site: a second kind within 2 s is logged at once."""
     mission = Mission(Scenario(sample_interval_s=300.0))
     stepper = PlantStepper(PredictionModelPlant(mission), LOCKSTEP, 0.0, flight_id=3)
     stepper.tick(0.0)

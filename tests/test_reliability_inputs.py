@@ -1,5 +1,5 @@
-"""Inputs that used to reach an internal error, escape their folder or be accepted silently, and
-summaries that contradicted the plant (no ROS here): campaign values type-checked and finite,
+"""Inputs that must not reach an internal error, escape their folder or be accepted silently,
+and summaries that agree with the plant (no ROS here): campaign values type-checked and finite,
 a case cap, names as single folder names, unwritable outputs one line and exit 2, kill steps
 beyond the mission refused, the flight's outcome and steps flown from the plant's account, the
 steps the bag lacks named, and ``report`` on a run whose first row burnt nothing."""
@@ -138,13 +138,13 @@ def _state(step: int, flight_id: int = 7, final: bool = False, mass: float = 420
 
 def test_a_restarted_recorders_history_is_not_a_new_flight() -> None:
     """Bag 1 holds steps 0-5, a restarted recorder's bag 2 the flight again from step 0 (the
-    publishers' history): one flight, not two (a lower step alone used to split them)."""
+    publishers' history): one flight, not two (a lower step alone does not split them)."""
     first = [Received(k, _state(k)) for k in range(6)]
     second = [Received(100 + k, _state(k)) for k in range(13)]
     assert len(split_flights(first + second)) == 1
     restarted = [Received(200 + k, _state(k, flight_id=8)) for k in range(3)]
     assert [len(f) for f in split_flights(first + restarted)] == [6, 3]
-    # Unmarked states (flight_id 0): a lower step starts a new flight, as before.
+    # Unmarked states (flight_id 0): a lower step starts a new flight.
     plain = [Received(k, _state(k % 3, flight_id=0)) for k in range(6)]
     assert len(split_flights(plain)) == 2
 
@@ -167,8 +167,8 @@ def _summary(record: FlightRecord, account: dict | None) -> dict:
 
 
 def test_outcome_from_the_plant_when_the_bag_lacks_the_final_state() -> None:
-    """A killed recorder kept states 0-5 of 13: the summary used to print 5 steps, the bag's
-    fuel and ``states_complete: true``; the outcome is the plant's and steps 6-12 are named."""
+    """A killed recorder's bag holds states 0-5 of 13: the summary's outcome, steps flown and
+    fuel are the plant's, not the bag's, the record is incomplete and steps 6-12 are named."""
     record = FlightRecord(states=[Received(k, _state(k)) for k in range(6)])
     s = _summary(record, ACCOUNT)
     assert s["outcome_from"] == "plant" and s["steps_flown"] == 12
@@ -192,7 +192,7 @@ def test_a_gap_in_the_middle_is_named_and_a_full_record_is_complete() -> None:
 
 
 def test_nothing_recorded_still_summarised_from_the_plant() -> None:
-    """`--kill recorder@0+0`: no state in any bag used to leave no summary.json at all."""
+    """`--kill recorder@0+0`: with no state in any bag, the summary comes from the plant."""
     s = _summary(FlightRecord(), ACCOUNT)
     assert s["outcome_from"] == "plant" and s["missing_steps"] == list(range(13))
     assert math.isclose(s["fuel_burnt_kg"], 1564.57) and not s["record_complete"]
@@ -227,6 +227,6 @@ def test_report_fuel_table_with_a_first_run_that_burnt_nothing() -> None:
     summary["fuel_burnt_kg"] = 0.0
     run = SimpleNamespace(summary=summary, label="r", kind="run", architecture="parallel",
                           strategy="admm", scenario=scenario)
-    rows = fuel_table([run, run])  # used to raise ZeroDivisionError
+    rows = fuel_table([run, run])  # a first row burning 0 kg: no ZeroDivisionError
     assert math.isnan(rows[0]["fuel_vs_first_rel"]) and math.isnan(rows[0]
                                                                    ["min_energy_margin_mj"])

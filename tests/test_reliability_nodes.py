@@ -1,8 +1,8 @@
-"""Reliability of the nodes (issue 8): one line and exit status 2 for every bad start-up input
+"""Reliability of the nodes: one line and exit status 2 for every bad start-up input
 of the installed executables, a plant at delta = 300 s and an energy manager at 60 s detected
 in-process, and the states marked with their flight and scenario.
 
-Each test reproduces one of the issue's findings; its docstring says how the code before failed.
+Each test flies one failure scenario; its docstring says what the code does in it.
 """
 
 from __future__ import annotations
@@ -76,10 +76,10 @@ def _cases(tmp: Path) -> list[tuple[str, str, list[str], str]]:
 
 
 def test_bad_start_up_inputs_are_one_line_and_exit_2(tmp_path: Path) -> None:
-    """Finding 8: a missing or corrupt --params-file gave a traceback (rclpy.init outside the
-    try), params_set / flight_plan_file naming a directory too; an unknown -p parameter, an
-    empty params file and energy_reserve above the usable energy were accepted silently. Now
-    each is one line on stderr naming the input, and exit status 2."""
+    """A missing or corrupt --params-file, params_set / flight_plan_file naming a directory, an
+    unknown -p parameter, an empty params file and energy_reserve above the usable energy: none
+    gives a traceback (rclpy.init is inside the try) or is accepted silently; each is one line
+    on stderr naming the input, and exit status 2."""
     cases = _cases(tmp_path)
     procs = []
     for _case, exe, args, _ in cases:   # all at once: each start-up takes a second or two
@@ -104,8 +104,8 @@ def test_bad_start_up_inputs_are_one_line_and_exit_2(tmp_path: Path) -> None:
 
 
 def test_plant_at_300_s_with_an_energy_manager_at_60_s(ros_context, ros_executor) -> None:
-    """Finding 6: the energy manager at delta = 60 s planned for a plant at 300 s to the end
-    (1919 kg) without a warning. Now it refuses every state (the fingerprint differs), no
+    """The energy manager at delta = 60 s with a plant at 300 s (unchecked, it plans to the end,
+    1919 kg, without a warning): it refuses every state (the fingerprint differs), no
     setpoint is applied, and the plant flies its safe default on the timeouts."""
     manager = EnergyManagerNode(context=ros_context, parameter_overrides=[
         Parameter("sample_interval", value=60.0), Parameter("autostart", value=True)])
@@ -126,9 +126,9 @@ def test_plant_at_300_s_with_an_energy_manager_at_60_s(ros_context, ros_executor
 
 
 def test_states_carry_their_flight_and_scenario(ros_context, ros_executor) -> None:
-    """Finding 6: a restarted plant started a new flight in the same bag with nothing marking
-    it. Each state now carries the plant's flight_id (new at every start) and the scenario's
-    fingerprint; the physical limits and excursions are published with it."""
+    """Each state carries the plant's flight_id (new at every start, so a restarted plant's new
+    flight in the same bag is marked) and the scenario's fingerprint; the physical limits and
+    excursions are published with it."""
     states: list[AircraftState] = []
     listener = rclpy.create_node("state_listener", context=ros_context)
     listener.create_subscription(AircraftState, interfaces.STATE_TOPIC, states.append,
@@ -162,7 +162,7 @@ def test_aircraft_state_has_the_reliability_fields(attribute: str) -> None:
 
 
 def test_a_bag_path_that_cannot_be_made_is_one_line_and_exit_2(tmp_path: Path) -> None:
-    """Finding 8: the recorder's bag_path under a file gave a traceback."""
+    """The recorder's bag_path under a file: one line and exit status 2, no traceback."""
     blocker = tmp_path / "a_file"
     blocker.write_text("")
     exe = _executable("hybrid_em_node", "recorder")

@@ -172,11 +172,6 @@ class RecorderNode(Node):
         parameters.declare(self, PARAMETERS)
         self.config = RecorderConfig.from_values(parameters.values(self, PARAMETERS))
         self.typestore = jazzy_typestore()
-        unknown = parameters.unknown_overrides(self)
-        if unknown:  # refused before the bag exists: the corrected rerun finds no folder
-            raise ValueError(f"unknown parameter {unknown[0]!r}: recorder declares no such "
-                             "parameter" + (f" (also unknown: {', '.join(unknown[1:])})"
-                                            if unknown[1:] else ""))
         if self.config.bag_path.exists():
             raise ValueError(f"bag_path={str(self.config.bag_path)!r}: exists already")
         try:
@@ -295,6 +290,15 @@ class RecorderNode(Node):
         self.writer.close()
         counts = ", ".join(f"{k} {v}" for k, v in self.counts.items())
         self.get_logger().info(f"bag {self.config.bag_path} closed: {counts}")
+
+    def abandon(self) -> None:
+        """Close and remove the bag this node made, nothing recorded in it: the start-up was
+        refused (hybrid_em_ros.node_main), and the corrected rerun must not find its folder."""
+        import shutil
+
+        self.closed = True
+        self.writer.close()
+        shutil.rmtree(self.config.bag_path, ignore_errors=True)
 
     def destroy_node(self) -> None:
         self.close()

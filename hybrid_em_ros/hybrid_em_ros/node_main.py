@@ -74,6 +74,8 @@ def run_node(factory: Callable[..., Any], args: list[str] | None = None,
         _write_timing(node.get_name(), {"imports": imported, "node_up": time.time()})
         why = _unused_configuration(node, argv, sections)
         if why:
+            # A node that made something at start-up (the recorder's bag) takes it back.
+            getattr(node, "abandon", lambda: None)()
             return _refuse(name, why)
         executor = SingleThreadedExecutor()
         executor.add_node(node)

@@ -109,9 +109,9 @@ class BenchConfig:
     mpc_steps: int | None = None
     """Steps flown per closed loop (None: the whole mission)."""
     mpc_interleaved: bool = False
-    """Solve Clarabel inside the closed loop, right after each MPC step (as the bench did before)
-    rather than on the recorded programs after the flight: CVXPY's work then lies between every
-    two ADMM solves (colder caches), a pessimistic setting for ADMM."""
+    """Solve Clarabel inside the closed loop, right after each MPC step, rather than on the
+    recorded programs after the flight: CVXPY's work then lies between every two ADMM solves
+    (colder caches), a pessimistic setting for ADMM."""
     mass_noise_kg: float = 1.0
     energy_noise_mj: float = 0.5
     seed: int = 0
@@ -311,9 +311,9 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
     state = plant.reset()
     e_low = mission.program.energy_bounds_mj[0]
     # The controller flies alone, as deployed; Clarabel solves each step's program after the
-    # flight. Inside the loop, CVXPY's model build between two MPC steps had left the caches
+    # flight. Inside the loop, CVXPY's model build between two MPC steps leaves the caches
     # cold for the next ADMM solve (its step times ~1.4x their values in a loop without it).
-    # (``mpc_interleaved``: as the bench did before, Clarabel right after each step.)
+    # (``mpc_interleaved``: Clarabel inside the loop, right after each step.)
     flown: list[tuple[int, float, float, bool, Any, tuple[SolveResult, SolveResult] | None]] = []
     while not state.final and (config.mpc_steps is None or len(flown) < config.mpc_steps):
         # The controller warm-starts from its last ADMM state; a failed solve

@@ -162,6 +162,10 @@ def make_planner(mission: Mission, strategy: str,
     return StepPlanner(mission, strategy, settings)
 
 
+_LOADED: set[str] = set()
+"""The strategies whose solvers this process has loaded (a later flight loads nothing)."""
+
+
 def load_solver(strategy: str, settings: MpcSettings | None = None) -> float:
     """Load what the strategy's MPC steps need, before any of them is timed; returns the seconds.
 
@@ -169,8 +173,10 @@ def load_solver(strategy: str, settings: MpcSettings | None = None) -> float:
     (``compile_kernel``); then, for the MPC strategies, two steps of the same MPC on a 6-step
     mission (CVXPY and Clarabel for ``oracle``; the warm start and its certificate for ADMM).
     Without this the first step's ``solve_time_s`` would include the load (~0.1 s for the
-    kernel, ~1 s for CVXPY).
+    kernel, ~1 s for CVXPY). Once per process and strategy: later calls return 0.
     """
+    if strategy in _LOADED:
+        return 0.0
     t0 = time.perf_counter()
     if strategy in ("admm", "constant_mass"):
         from ..solvers.admm import compile_kernel
@@ -182,6 +188,7 @@ def load_solver(strategy: str, settings: MpcSettings | None = None) -> float:
         _, plan, _, _ = planner(0, p.initial_mass_kg, p.initial_energy_mj)
         if plan.horizon == p.horizon:
             planner(1, float(plan.mass_kg[1]), float(plan.energy_mj[0]))
+    _LOADED.add(strategy)
     return time.perf_counter() - t0
 
 
