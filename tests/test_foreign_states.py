@@ -48,7 +48,7 @@ def test_recorder_ignores_a_foreign_final_state(ros_context, ros_executor, tmp_p
     from rclpy.parameter import Parameter
 
     from hybrid_em_msgs.msg import AircraftState
-    from hybrid_em_node import interfaces
+    from hybrid_em_ros import interfaces
 
     talker = rclpy.create_node("talker", context=ros_context)
     pub = talker.create_publisher(AircraftState, interfaces.STATE_TOPIC,
@@ -94,7 +94,7 @@ def test_a_differing_state_for_an_answered_step_is_noted(ros_context, ros_execut
     from hybrid_em.params import load_scenario
     from hybrid_em.plant import PredictionModelPlant
     from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint
-    from hybrid_em_node import conversions, interfaces
+    from hybrid_em_ros import conversions, interfaces
 
     rclpy = import_or_skip("rclpy")
     node = EnergyManagerNode(context=ros_context, parameter_overrides=[

@@ -209,7 +209,9 @@ class RecorderNode(Node):
                                               clock=self._wall)
         self._match_timer = self.create_timer(MATCH_CHECK_S, self._check_matches,
                                               clock=self._wall)
-        self.get_logger().info(f"recording {len(self.counts)} topics to {self.config.bag_path}")
+        self._announced = False
+        """Whether the start of the recording was logged (at the first spin: a start-up that
+        node_main refuses logs one line, its refusal)."""
 
     @property
     def done(self) -> bool:
@@ -265,6 +267,10 @@ class RecorderNode(Node):
     def _check_matches(self) -> None:
         """Log each change in the number of publishers matched per topic ("matched <topic>: N
         publisher(s)"): a starter can wait for these lines before letting the plant fly."""
+        if not self._announced:
+            self._announced = True
+            self.get_logger().info(f"recording {len(self.counts)} topics to "
+                                   f"{self.config.bag_path}")
         for sub in self._recorded_subs:
             n = sub.get_publisher_count()
             if n != self.matched[sub.topic_name]:
