@@ -188,3 +188,71 @@ def test_aircraft_state_between_two_nodes(ros_context, ros_executor) -> None:  #
     assert spin_until(ros_executor, lambda: len(received) > 0, 10.0)
 
     assert received[0] == sent
+
+
+def test_diagnostics_carry_the_estimate_in_si_units() -> None:
+    """SolverDiagnostics and /diagnostics carry the session's state estimate (J, kg, factors);
+    NaN and no key-values without an estimator, and for a refused state."""
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+    from hybrid_em.estimation import EstimatorSettings, Reported
+    from hybrid_em.mission import Mission
+    from hybrid_em.mpc import MpcSettings, ShrinkingHorizonMPC
+    from hybrid_em.params import load_scenario
+    from hybrid_em.session import MpcSession
+    from hybrid_em_ros import conversions
+
+    mission = Mission(load_scenario("paper", sample_interval_s=600.0))
+    p = mission.program
+    bounds = mission.scenario.battery.energy_bounds_mj
+    settings = MpcSettings(estimator=EstimatorSettings(enabled=True, mass_noise_std_kg=5.0,
+                                                       energy_noise_std_mj=2.0))
+    session = MpcSession(ShrinkingHorizonMPC(mission, settings))
+    first = session.handle(0, p.initial_mass_kg, p.initial_energy_mj)
+    pb = first.setpoint.battery_power_mw
+    answer = session.handle(1, p.initial_mass_kg - 300.0, p.initial_energy_mj - 600.0 * pb,
+                            reported=Reported(pb, 0.1, 1.0, 0.8))
+    est = answer.decision.estimate
+    d = conversions.diagnostics_to_msg(answer, msg.SolverDiagnostics())
+    assert d.estimated_battery_energy == pytest.approx(est.energy_mj * 1e6)
+    assert d.estimated_battery_energy_std == pytest.approx(est.energy_std_mj * 1e6)
+    assert 0 < d.estimated_battery_energy_std < 2e6  # fused: below the sensor's 2 MJ
+    assert d.estimated_mass == pytest.approx(est.mass_kg)
+    assert 0 < d.estimated_mass_std < 5.0
+    assert (d.drag_factor, d.drag_factor_std) == (est.drag_factor, est.drag_factor_std)
+    assert (d.fuel_map_factor, d.fuel_map_factor_std) == (est.fuel_factor, est.fuel_factor_std)
+    status = conversions.diagnostic_status(answer, d, DiagnosticStatus(), KeyValue, bounds)
+    values = {kv.key: kv.value for kv in status.values}
+    assert float(values["estimated_battery_energy_j"]) == pytest.approx(
+        d.estimated_battery_energy, rel=1e-5)
+    assert float(values["estimated_mass_std_kg"]) == pytest.approx(d.estimated_mass_std,
+                                                                   rel=1e-5)
+    assert float(values["fuel_map_factor"]) == pytest.approx(d.fuel_map_factor, rel=1e-5)
+
+    refused = session.refuse(2, "AircraftState.fuel_rate=nan: must be finite")
+    plain = MpcSession(ShrinkingHorizonMPC(mission)).handle(0, p.initial_mass_kg,
+                                                           p.initial_energy_mj)
+    for none in (refused, plain):
+        d = conversions.diagnostics_to_msg(none, msg.SolverDiagnostics())
+        assert all(math.isnan(getattr(d, f)) for f, _, _ in conversions.ESTIMATE_FIELDS)
+        status = conversions.diagnostic_status(none, d, DiagnosticStatus(), KeyValue, bounds)
+        assert not any(kv.key.startswith(("estimated", "drag", "fuel_map"))
+                       for kv in status.values)
+
+
+def test_reported_is_what_a_state_says_of_the_step_before() -> None:
+    from hybrid_em.plant import PlantState
+    from hybrid_em_ros import conversions
+
+    def state(step: int) -> PlantState:
+        return PlantState(step=step, time_s=60.0 * step, mass_kg=1e4, fuel_mass_kg=1e3,
+                          energy_mj=100.0, airspeed_m_s=100.0, flight_path_angle_rad=0.0,
+                          altitude_m=1e3, drive_power_mw=1.5, gas_turbine_power_mw=1.2,
+                          motor_power_mw=0.3, generator_power_mw=0.0, battery_power_mw=0.35,
+                          battery_output_power_mw=0.0, fuel_rate_kg_s=0.08, final=False)
+
+    assert conversions.reported_from_state(state(0)) is None  # no step before it
+    r = conversions.reported_from_state(conversions.state_from_msg(conversions.state_to_msg(
+        state(3), msg.AircraftState(), "parallel", 4)))
+    assert (r.battery_power_mw, r.fuel_rate_kg_s, r.drive_power_mw,
+            r.gas_turbine_power_mw) == pytest.approx((0.35, 0.08, 1.5, 1.2))

@@ -32,3 +32,14 @@ float64 lower_bound         # certified lower bound on the horizon's optimal fue
 float64 duality_gap         # plan's distance to optimal at most, predicted_fuel - lower_bound (kg)
 bool fallback               # true if source is not SOURCE_SOLVER
 string fallback_reason      # why the plan is not this step's solve; empty when fallback is false
+# The state estimate the plan started from (hybrid_em.estimation: Kalman filter on energy and
+# mass, drag and fuel-map factors adapted online); NaN when the energy manager runs no estimator
+# or made no solve.
+float64 estimated_battery_energy      # estimated battery energy, per system (J)
+float64 estimated_battery_energy_std  # standard deviation of estimated_battery_energy (J)
+float64 estimated_mass                # estimated whole aircraft mass (kg)
+float64 estimated_mass_std            # standard deviation of estimated_mass (kg)
+float64 drag_factor                   # estimated drag factor: real drag / the model's (1)
+float64 drag_factor_std               # standard deviation of drag_factor (1)
+float64 fuel_map_factor               # estimated fuel-map factor: real fuel flow / the map's (1)
+float64 fuel_map_factor_std           # standard deviation of fuel_map_factor (1)

@@ -21,6 +21,7 @@ from hybrid_em.setpoint import Setpoint
 from hybrid_em.units import J_PER_MJ, W_PER_MW
 
 if TYPE_CHECKING:  # the session pulls in the solver (numba): not for the plant's node
+    from hybrid_em.estimation import Reported
     from hybrid_em.session import Answer
 
 ARCHITECTURE_CODES = {"parallel": 0, "series": 1}
@@ -90,7 +91,8 @@ def state_to_msg(state: PlantState, msg: Any, architecture: str, n_systems: int,
 def answer_state(session: Any, msg: Any) -> Any:
     """The session's Answer to an AircraftState message (hybrid_em.session.MpcSession): a
     message whose fields cannot be decoded is refused (the last valid plan held), others are
-    handled with everything the state says about its mission and flight."""
+    handled with everything the state says about its mission and flight, and what it reports
+    of the step just flown (:func:`reported_from_state`) for the MPC's estimator."""
     step = int(msg.step)
     try:
         state = state_from_msg(msg)
@@ -100,7 +102,20 @@ def answer_state(session: Any, msg: Any) -> Any:
     return session.handle(step, state.mass_kg, state.energy_mj, architecture,
                           fuel_mass_kg=state.fuel_mass_kg, n_systems=int(msg.n_systems),
                           time_s=state.time_s, fingerprint=int(msg.scenario_fingerprint),
-                          flight_id=int(msg.flight_id) or None)
+                          flight_id=int(msg.flight_id) or None,
+                          reported=reported_from_state(state))
+
+
+def reported_from_state(state: PlantState) -> Reported | None:
+    """What a state reports of the step before it (battery power, fuel flow, drive and
+    gas-turbine power, per system, in the core's units); None for step 0, which follows no
+    step (as the offline loop passes it)."""
+    from hybrid_em.estimation import Reported
+
+    if state.step == 0:
+        return None
+    return Reported(state.battery_power_mw, state.fuel_rate_kg_s, state.drive_power_mw,
+                    state.gas_turbine_power_mw)
 
 
 def state_from_msg(msg: Any) -> PlantState:
@@ -197,7 +212,28 @@ def diagnostics_to_msg(answer: Answer, msg: Any) -> Any:
     msg.lower_bound = _nan_to_zero(solve.lower_bound_kg) if own else 0.0
     msg.duality_gap = msg.predicted_fuel - msg.lower_bound
     msg.fallback, msg.fallback_reason = not own, answer.reason
+    for field, value in estimate_fields(answer).items():
+        setattr(msg, field, value)
     return msg
+
+
+#: SolverDiagnostics estimate fields: (field, Estimate attribute, factor to the message's unit).
+ESTIMATE_FIELDS = (("estimated_battery_energy", "energy_mj", J_PER_MJ),
+                   ("estimated_battery_energy_std", "energy_std_mj", J_PER_MJ),
+                   ("estimated_mass", "mass_kg", 1.0),
+                   ("estimated_mass_std", "mass_std_kg", 1.0),
+                   ("drag_factor", "drag_factor", 1.0),
+                   ("drag_factor_std", "drag_factor_std", 1.0),
+                   ("fuel_map_factor", "fuel_factor", 1.0),
+                   ("fuel_map_factor_std", "fuel_factor_std", 1.0))
+
+
+def estimate_fields(answer: Answer) -> dict[str, float]:
+    """The SolverDiagnostics estimate fields of an answer (SI units): its decision's state
+    estimate, NaN throughout when there is none (no estimator, a refused state)."""
+    estimate = None if answer.decision is None else answer.decision.estimate
+    return {field: math.nan if estimate is None else float(getattr(estimate, attr)) * factor
+            for field, attr, factor in ESTIMATE_FIELDS}
 
 
 def diagnostic_level(status: SolverStatus, source: PlanSource) -> int:
@@ -218,6 +254,13 @@ def diagnostic_status(answer: Answer, diagnostics: Any, msg: Any, key_value: Any
               "source": answer.source.label, "solver": d.solver, "iterations": d.iterations,
               "solve_time_s": d.solve_time, "duality_gap_kg": d.duality_gap,
               "predicted_fuel_kg": d.predicted_fuel, "fallback_reason": answer.reason}
+    if answer.decision is not None and answer.decision.estimate is not None:
+        for field, unit in (("estimated_battery_energy", "_j"),
+                            ("estimated_battery_energy_std", "_j"), ("estimated_mass", "_kg"),
+                            ("estimated_mass_std", "_kg"), ("drag_factor", ""),
+                            ("drag_factor_std", ""), ("fuel_map_factor", ""),
+                            ("fuel_map_factor_std", "")):
+            values[field + unit] = float(getattr(d, field))
     if answer.plan is not None and answer.plan.horizon:
         e = np.asarray(answer.plan.energy_mj, dtype=float)
         values["min_margin_to_energy_low_j"] = float(np.min(e - energy_bounds_mj[0])) * J_PER_MJ
