@@ -71,6 +71,7 @@ def recorded_topics() -> list[tuple[str, Any, str, QoSProfile]]:
     clock.depth = RECORD_DEPTH
     return [
         (names.STATE_TOPIC, AircraftState, names.STATE_TYPE, stream),
+        (names.TRUE_STATE_TOPIC, AircraftState, names.STATE_TYPE, stream),
         (names.SETPOINT_TOPIC, PowerSplitSetpoint, names.SETPOINT_TYPE, stream),
         (names.DIAGNOSTICS_TOPIC, SolverDiagnostics, names.DIAGNOSTICS_TYPE, stream),
         (names.PROFILE_TOPIC, GuidanceProfile, names.PROFILE_TYPE, latched),
@@ -235,7 +236,7 @@ class RecorderNode(Node):
             conn = self._add_connection(name, type_name, qos)
         self.writer.write(conn, time.time_ns(), data)
         self.counts[name] = self.counts.get(name, 0) + 1
-        if type_name.endswith("/AircraftState"):
+        if topic == names.STATE_TOPIC:  # a step (the true state is only recorded)
             self._flush(metadata=False)  # a step: a crash loses at most the current one
             msg = deserialize_message(data, AircraftState)
             if not self.follower.follows(state_identity(msg)):

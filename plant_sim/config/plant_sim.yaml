@@ -30,8 +30,14 @@ plant_sim:
     thrust_term: false          # point mass: T sin(alpha) in the lift balance
     drag_error: 0.0             # point mass: fractional bias on C_D
     fuel_map_error: 0.0         # point mass: fractional bias on the fuel flow
+    power_disturbance_std: 0.0  # point mass: relative std of the power-demand disturbance; 0: none
+    power_disturbance_time: 120.0 # point mass: its correlation time (s)
 
     # sensors (the measured state published; the truth is flown)
     mass_noise_std: 0.0         # kg, on mass and fuel mass
     energy_noise_std: 0.0       # J per system, on the battery energy
-    seed: 0
+    # what the plant reports of each step (for the energy manager's estimator)
+    fuel_rate_noise_std: 0.0    # kg/s per system, on the reported fuel flow
+    drive_power_noise_std: 0.0  # W per system, on the reported drive and gas-turbine powers
+    battery_power_noise_std: 0.0 # W per system, on the reported battery power
+    seed: 0                     # of the sensor noise and the power-demand disturbance

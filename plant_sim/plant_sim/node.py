@@ -9,6 +9,9 @@ point-mass dynamics with model mismatch and sensor noise), and when to step and 
 :class:`hybrid_em.plant.stepping.PlantStepper`'s, driven by a timer on the steady (wall) clock.
 No callback blocks; the plant integrates with fixed sub-steps, never wall-clock deltas.
 
+With noisy sensors the true state goes out beside each measured one on
+:data:`hybrid_em.names.TRUE_STATE_TOPIC` (for the record; the energy manager never reads it).
+
 Every state carries the flight's ``flight_id`` (new at each start: ``resume`` is not supported
 yet) and the scenario's fingerprint, with the physical limits and excursions of the step; a
 setpoint of another flight is ignored, one planned for another mission (sample interval,
@@ -29,6 +32,7 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import UInt64
 
+from hybrid_em import names
 from hybrid_em.flight_identity import ACCOUNT_PREFIX, RecorderGate
 from hybrid_em.mission import Mission
 from hybrid_em.params import (
@@ -49,7 +53,7 @@ from hybrid_em.plant.stepping import (
     PublishState,
     SteppingSettings,
 )
-from hybrid_em.units import J_PER_MJ
+from hybrid_em.units import J_PER_MJ, W_PER_MW
 from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint
 from hybrid_em_ros import conversions, interfaces, parameters
 
@@ -103,7 +107,24 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("energy_noise_std", 0.0,
               "Standard deviation of the noise on the measured battery energy, per system (J)",
               read_only=True, low=0.0, high=1e9),
-    ParamSpec("seed", 0, "Seed of the sensor noise (1)", read_only=True, low=0, high=2**31 - 1),
+    ParamSpec("fuel_rate_noise_std", 0.0,
+              "Standard deviation of the noise on the reported fuel flow, per system (kg/s)",
+              read_only=True, low=0.0, high=100.0),
+    ParamSpec("drive_power_noise_std", 0.0,
+              "Standard deviation of the noise on the reported shaft powers (drive and gas "
+              "turbine), per system (W)", read_only=True, low=0.0, high=1e9),
+    ParamSpec("battery_power_noise_std", 0.0,
+              "Standard deviation of the noise on the reported battery power, per system (W)",
+              read_only=True, low=0.0, high=1e9),
+    ParamSpec("power_disturbance_std", 0.0,
+              "Point mass: relative standard deviation of the power-demand disturbance, a "
+              "seeded Ornstein-Uhlenbeck process on the drive power; 0: none (1)",
+              read_only=True, low=0.0, high=0.5),
+    ParamSpec("power_disturbance_time", 120.0,
+              "Point mass: correlation time of the power-demand disturbance (s)",
+              read_only=True, low=0.001, high=1e6),
+    ParamSpec("seed", 0, "Seed of the sensor noise and the power-demand disturbance (1)",
+              read_only=True, low=0, high=2**62),
     ParamSpec("start_delay", 1.0,
               "Wall time before the first state is published, so that subscribers can "
               "match (s)", read_only=True, low=0.0, high=3600.0),
@@ -155,7 +176,12 @@ class PlantSimConfig:
             thrust_term=bool(v["thrust_term"]), drag_error=float(v["drag_error"]),
             fuel_map_error=float(v["fuel_map_error"]),
             mass_noise_std_kg=float(v["mass_noise_std"]),
-            energy_noise_std_mj=float(v["energy_noise_std"]) / J_PER_MJ, seed=int(v["seed"]))
+            energy_noise_std_mj=float(v["energy_noise_std"]) / J_PER_MJ,
+            fuel_rate_noise_std_kg_s=float(v["fuel_rate_noise_std"]),
+            drive_power_noise_std_mw=float(v["drive_power_noise_std"]) / W_PER_MW,
+            battery_power_noise_std_mw=float(v["battery_power_noise_std"]) / W_PER_MW,
+            power_disturbance_std=float(v["power_disturbance_std"]),
+            power_disturbance_time_s=float(v["power_disturbance_time"]), seed=int(v["seed"]))
         stepping = SteppingSettings(
             lockstep=bool(v["lockstep"]), setpoint_timeout_s=float(v["setpoint_timeout"]),
             timeout_policy=str(v["timeout_policy"]),  # type: ignore[arg-type]
@@ -205,6 +231,11 @@ class PlantSimNode(Node):
                                                  interfaces.qos("clock"))
         self._state_pub = self.create_publisher(AircraftState, interfaces.STATE_TOPIC,
                                                 interfaces.qos("history"))
+        self._true_pub = self.create_publisher(
+            AircraftState, names.TRUE_STATE_TOPIC, interfaces.qos("history")) \
+            if self.config.plant.noisy else None
+        """The true state beside the measured one, when the sensors are noisy (the record's
+        ground truth)."""
         self._setpoint_sub = self.create_subscription(
             PowerSplitSetpoint, interfaces.SETPOINT_TOPIC, self._on_setpoint, stream)
         lead = int(self.get_parameter("recorder_lead").value)
@@ -330,6 +361,13 @@ class PlantSimNode(Node):
         msg.header.stamp = _stamp(state.time_s)
         self._clock_pub.publish(ClockMsg(clock=_stamp(state.time_s)))
         self._state_pub.publish(msg)
+        if self._true_pub is not None:
+            true = conversions.state_to_msg(self.plant.true_state, AircraftState(),
+                                            self.scenario.architecture,
+                                            self.scenario.aircraft.n_systems, self.flight_id,
+                                            self.fingerprint)
+            true.header.stamp = msg.header.stamp
+            self._true_pub.publish(true)
         if state.final and not self._accounted:
             # The plant's own account of the flight, one JSON line that a launcher reads back.
             self._accounted = True

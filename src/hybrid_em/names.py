@@ -15,6 +15,10 @@ RECORDER_NODE = "recorder"
 
 STATE_TOPIC = "aircraft/state"
 """hybrid_em_msgs/AircraftState, published by plant_sim at the start of every step."""
+TRUE_STATE_TOPIC = "plant_sim/true_state"
+"""hybrid_em_msgs/AircraftState, the simulated aircraft's true state (no sensor noise), published
+by plant_sim beside each measured state when its sensors are noisy: ground truth for the record,
+never for the controller."""
 SETPOINT_TOPIC = "energy_manager/setpoint"
 """hybrid_em_msgs/PowerSplitSetpoint, one per state, answering its step."""
 DIAGNOSTICS_TOPIC = "energy_manager/diagnostics"
@@ -38,8 +42,8 @@ PROFILE_TYPE = "hybrid_em_msgs/msg/GuidanceProfile"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 ROS_DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 
-TOPIC_TYPES = {STATE_TOPIC: STATE_TYPE, SETPOINT_TOPIC: SETPOINT_TYPE,
-               DIAGNOSTICS_TOPIC: DIAGNOSTICS_TYPE, PROFILE_TOPIC: PROFILE_TYPE,
+TOPIC_TYPES = {STATE_TOPIC: STATE_TYPE, TRUE_STATE_TOPIC: STATE_TYPE,
+               SETPOINT_TOPIC: SETPOINT_TYPE, DIAGNOSTICS_TOPIC: DIAGNOSTICS_TYPE, PROFILE_TOPIC: PROFILE_TYPE,
                CLOCK_TOPIC: CLOCK_TYPE, ROS_DIAGNOSTICS_TOPIC: ROS_DIAGNOSTICS_TYPE}
 """Message type of each hybrid-em topic."""
 
