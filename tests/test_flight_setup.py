@@ -104,3 +104,41 @@ def test_an_unrepairable_bag_is_reported_not_raised(tmp_path: Path) -> None:
     out = repair_summary(tmp_path / "nothing-here")
     assert out["bag"] == str(tmp_path / "nothing-here") and out["repaired"] is False
     assert out["error"]
+
+
+def test_a_disturbed_flight_is_the_studys_first_flight(tmp_path: Path) -> None:
+    """--disturbed SEED flies the plant the disturbed-flights study draws for its first flight
+    with that seed (integrated in Python), with the noise and disturbance as plant parameters
+    in SI units, and the study's controller as the energy manager's solver_config."""
+    from hybrid_em_flight.flight import write_solver_config
+    from hybrid_em_flight.flight_setup import disturbed_controller, disturbed_plant
+
+    from hybrid_em.mpc import MpcSettings, load_mpc_settings
+    from hybrid_em.studies.disturbed_flights import disturbed_cases
+    from hybrid_em.studies.study import StudyOptions
+
+    cases = disturbed_cases(StudyOptions(seed=3, flights=1))
+    study = cases[1].spec
+    assert study["label"]["flight"] == 0
+    plant = disturbed_plant(3)
+    assert {**plant, "compiled": True} == study["plant"]
+    assert plant["drag_error"] == study["label"]["drag_error"] != 0.0
+    cmds = commands(FlightOptions(disturbed=3, solver_config="/runs/x/solver.yaml"),
+                    tmp_path / "bag", _exe, _share)
+    args = " ".join(cmds["plant_sim"])
+    for literal in ("physics:=point_mass", f"drag_error:={ros_double(plant['drag_error'])}",
+                    f"fuel_map_error:={ros_double(plant['fuel_map_error'])}",
+                    "energy_noise_std:=2000000.0", "mass_noise_std:=5.0",
+                    "fuel_rate_noise_std:=0.002", "drive_power_noise_std:=20000.0",
+                    "battery_power_noise_std:=10000.0", "power_disturbance_std:=0.03",
+                    "power_disturbance_time:=120.0", f"seed:={plant['seed']}"):
+        assert f" {literal}" in args, literal
+    assert "solver_config:=/runs/x/solver.yaml" in cmds["energy_manager"]
+    clean = commands(FlightOptions(), tmp_path / "bag", _exe, _share)
+    assert not any("noise" in a or "solver_config" in a for c in clean.values() for a in c)
+    path = write_solver_config(tmp_path / "solver.yaml", disturbed_controller(60.0))
+    settings = load_mpc_settings(path)
+    assert settings == MpcSettings(**study["mpc"])  # the study's controller, on the defaults
+    assert settings.estimator.enabled and settings.estimator.reserve_sigmas == 3.0
+    with pytest.raises(ValueError, match="disturbed=-1"):
+        FlightOptions(disturbed=-1)

@@ -21,7 +21,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from hybrid_em import cli
+from hybrid_em import cli, names
 from hybrid_em.battery import output_power_mw
 from hybrid_em.params import load_scenario
 from hybrid_em.studies import report as report_module
@@ -54,9 +54,27 @@ def _typestore() -> Any:
     return store
 
 
-def _write_bag(bag: Path, result: ClosedLoopResult, skip_states: tuple[int, ...] = ()) -> None:
+#: A run with estimates: per step k the estimated energy is the state's plus this times k (MJ),
+#: the true energy the state's less TRUE_OFFSET_MJ, so that a line drawn from the wrong one fails.
+ESTIMATE_SLOPE_MJ, TRUE_OFFSET_MJ = 0.1, 0.7
+
+
+def _estimate(k: int, energy_mj: float, mass_kg: float) -> dict[str, float]:
+    return {"estimated_battery_energy": (energy_mj + ESTIMATE_SLOPE_MJ * k) * 1e6,
+            "estimated_battery_energy_std": (2.0 - 0.1 * k) * 1e6,
+            "estimated_mass": mass_kg + 1.0, "estimated_mass_std": 5.0 - 0.2 * k,
+            "drag_factor": 1.0 + 0.01 * k, "drag_factor_std": 0.1 / (k + 1),
+            "fuel_map_factor": 1.0 - 0.005 * k, "fuel_map_factor_std": 0.05 / (k + 1)}
+
+
+NO_ESTIMATE = {f: math.nan for f in _estimate(0, 0.0, 0.0)}
+
+
+def _write_bag(bag: Path, result: ClosedLoopResult, skip_states: tuple[int, ...] = (),
+               estimates: bool = False) -> None:
     """The messages a flight of ``result`` would have recorded (first copies 1 s apart), less
-    the states ``skip_states``."""
+    the states ``skip_states``; ``estimates``: diagnostics with state estimates, and the true
+    states on the plant's true-state topic."""
     store = _typestore()
     T = store.types
     Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
@@ -67,6 +85,9 @@ def _write_bag(bag: Path, result: ClosedLoopResult, skip_states: tuple[int, ...]
     writer.open()
     conns = {t: writer.add_connection(DEFAULT_TOPICS[t], t, typestore=store)
              for t in (STATE_TYPE, SETPOINT_TYPE, DIAGNOSTICS_TYPE)}
+    if estimates:
+        conns["true"] = writer.add_connection(names.absolute(names.TRUE_STATE_TOPIC),
+                                              STATE_TYPE, typestore=store)
     steps = result.steps
 
     def header(t: float) -> Any:
@@ -97,12 +118,16 @@ def _write_bag(bag: Path, result: ClosedLoopResult, skip_states: tuple[int, ...]
                      scenario_fingerprint=0)
 
     def write(t: str, ns: int, msg: Any) -> None:
-        writer.write(conns[t], ns, store.serialize_cdr(msg, t))
+        writer.write(conns[t], ns, store.serialize_cdr(msg, STATE_TYPE if t == "true" else t))
 
     ns = 1_000_000_000
     for k in range(len(steps) + 1):
         if k not in skip_states:
             write(STATE_TYPE, k * ns, state(k))
+        if estimates:
+            true = state(k)
+            true.battery_energy -= TRUE_OFFSET_MJ * 1e6
+            write("true", k * ns + 100, true)
         if k == 1:  # a re-sent copy, later: the first one is the one used
             write(STATE_TYPE, k * ns + 500_000_000, state(k))
         if k == len(steps):
@@ -125,7 +150,8 @@ def _write_bag(bag: Path, result: ClosedLoopResult, skip_states: tuple[int, ...]
             source=2 if fb else 0, message="", iterations=10 * (k + 1), primal_residual=0.0,
             dual_residual=0.0, solve_time=1e-3 * (k + 1), horizon_length=len(steps) - k,
             predicted_fuel=0.0, lower_bound=0.0, duality_gap=0.0, fallback=fb,
-            fallback_reason="max iterations" if fb else ""))
+            fallback_reason="max iterations" if fb else "",
+            **(_estimate(k, s.energy_mj, s.mass_kg) if estimates else NO_ESTIMATE)))
     writer.close()
 
 
@@ -141,12 +167,12 @@ def _decoded(bag: Path) -> dict[str, dict[int, Any]]:
 
 
 def _make_run(root: Path, architecture: str, summary_json: bool = True,
-              skip_states: tuple[int, ...] = ()) -> tuple[Path, Any]:
+              skip_states: tuple[int, ...] = (), estimates: bool = False) -> tuple[Path, Any]:
     scenario = load_scenario("paper", architecture=architecture, sample_interval_s=DELTA)
     result = fly(scenario, "admm")
     run = root / f"{architecture}-run"
     run.mkdir()
-    _write_bag(run / "bag", result, skip_states)
+    _write_bag(run / "bag", result, skip_states, estimates)
     if summary_json:
         (run / "summary.json").write_text(json.dumps({
             "name": run.name, "architecture": architecture, "params_set": "paper",
@@ -166,7 +192,8 @@ def parallel_report(parallel_run: tuple[Path, Any]) -> Any:
 
 
 def _artist(fig: Any, gid: str) -> Any:
-    found = [a for ax in fig.axes for a in (*ax.lines, *ax.patches) if a.get_gid() == gid]
+    found = [a for ax in fig.axes for a in (*ax.lines, *ax.patches, *ax.collections)
+             if a.get_gid() == gid]
     assert len(found) == 1, f"{gid}: {len(found)} artists"
     return found[0]
 
@@ -279,6 +306,50 @@ def test_solver_figure_is_the_diagnostics(parallel_run: tuple[Path, Any],
     assert [rows[int(y)] for y in _artist(fig, "status").get_ydata()] == [
         "max_iterations" if k == FALLBACK_STEP else "optimal" for k in ks]
     assert list(_artist(fig, "source:fallback").get_xdata()) == [FALLBACK_STEP]
+
+
+def test_estimation_figure_is_the_diagnostics_and_true_states(tmp_path: Path) -> None:
+    """A bag whose diagnostics carry estimates gets the estimation figure: the estimated
+    energy and its band, the true energy (the true-state topic), the measured energy and the
+    factors, each the bag's numbers at its states' times."""
+    run, _ = _make_run(tmp_path, "parallel", estimates=True)
+    report = make_report([run], tmp_path / "out")
+    fig = report.figures["estimation.png"]
+    assert (tmp_path / "out" / "estimation.png").is_file()
+    dec = _decoded(run / "bag")
+    states, diags = dec[STATE_TYPE], dec[DIAGNOSTICS_TYPE]
+    steps = sorted(diags)
+    t = np.array([states[k].time for k in steps])
+    measured = np.array([states[k].battery_energy for k in sorted(states)]) / 1e6
+    est = np.array([diags[k].estimated_battery_energy for k in steps]) / 1e6
+    x, y = _artist(fig, "energy:estimated").get_data()
+    np.testing.assert_allclose(x, t)
+    np.testing.assert_allclose(y, est)
+    x, y = _artist(fig, "energy:true").get_data()
+    np.testing.assert_allclose(x, t)
+    # The true states are the measured ones less the offset (the bag's true-state topic).
+    np.testing.assert_allclose(y, np.array([states[k].battery_energy for k in steps]) / 1e6
+                               - TRUE_OFFSET_MJ)
+    np.testing.assert_allclose(_artist(fig, "energy:measured").get_data()[1], measured)
+    for gid, field in (("factor:drag", "drag_factor"), ("factor:fuel_map", "fuel_map_factor")):
+        x, y = _artist(fig, gid).get_data()
+        np.testing.assert_allclose(x, t)
+        np.testing.assert_allclose(y, [getattr(diags[k], field) for k in steps])
+    x, y = _artist(fig, "energy_error:estimated").get_data()
+    np.testing.assert_allclose(x, t)
+    np.testing.assert_allclose(y, ESTIMATE_SLOPE_MJ * np.array(steps) + TRUE_OFFSET_MJ)
+    _, y = _artist(fig, "energy_error:measured").get_data()
+    np.testing.assert_allclose(y, TRUE_OFFSET_MJ)
+    band = _artist(fig, "energy:estimated:band").get_paths()[0].vertices
+    std = np.array([diags[k].estimated_battery_energy_std for k in steps]) / 1e6
+    assert band[:, 1].min() == pytest.approx(float(np.min(est - std)))
+    assert band[:, 1].max() == pytest.approx(float(np.max(est + std)))
+    assert "estimation.png" in report.markdown.read_text(encoding="utf-8")
+
+
+def test_no_estimation_figure_without_estimates(parallel_report: Any) -> None:
+    assert "estimation.png" not in parallel_report.figures
+    assert all(r.estimates is None for r in parallel_report.runs)
 
 
 def test_series_bag_draws_p_el_p_c_p_gen(tmp_path: Path) -> None:

@@ -10,7 +10,17 @@ to the run; each process's output is in ``runs/<name>/logs/``.
 Usage: ``flight [--arch parallel|series] [--params paper|authors-code|FILE] [--delta S]
 [--max-steps N] [--solver NAME] [--time-budget S] [--name NAME] [--runs-dir DIR] [--timeout S]
 [--no-offline] [--kill NODE@STEP[+RESTART_S]]... [--drop TOPIC=FRACTION]... [--delay TOPIC=MS]...
-[--seed N] [--fault-setpoint-timeout S] [--timeout-policy hold_last|battery_idle]``.
+[--seed N] [--fault-setpoint-timeout S] [--timeout-policy hold_last|battery_idle]
+[--disturbed SEED]``.
+
+``--disturbed SEED`` flies the first flight of ``hybrid-em study disturbed-flights --seed SEED``:
+the point-mass plant with its drawn drag and fuel-map errors, sensor and report noise and
+power-demand disturbance (:func:`.flight_setup.disturbed_plant`), and the energy manager with
+the study's estimator settings, written to ``runs/<name>/solver.yaml`` (its solver_config). The
+summary's outcome (fuel, final energy, margins) is then the plant's true states'
+(``plant_sim/true_state``; the measured ones under ``measured``), its ``disturbed`` section has
+the drawn plant and the final true energy against the estimate; the offline reference flies
+the same plant and settings.
 
 Exit status: 0; 2 for an option it cannot start with (one line naming it: a kill beyond the
 mission, a ``--name`` that is not a single folder name, a ``--runs-dir`` that cannot be made);
@@ -26,15 +36,18 @@ steps were flown (``steps_flown_on``, ``plan_source_counts``).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+from hybrid_em import names
 from hybrid_em.folders import check_folder_name
 from hybrid_em.mission import Mission
 from hybrid_em.params import Scenario, load_scenario
+from hybrid_em.units import J_PER_MJ
 from hybrid_em.studies.flight_summary import (
     FlightRecord,
     FlightRecordError,
@@ -45,7 +58,14 @@ from hybrid_em.studies.flight_summary import (
 
 from .fault_injection import RELAYABLE
 from .faults import FaultPlan, FaultPlanError
-from .flight_setup import DIAGNOSTICS, SETPOINT, STATE
+from .flight_setup import (
+    DIAGNOSTICS,
+    SETPOINT,
+    STATE,
+    TRUE_STATE,
+    disturbed_controller,
+    disturbed_plant,
+)
 from .launcher import FlightError, FlightOptions, commands, fly_processes
 from .readiness import ReadinessError
 from .summary import apply_plant_account, format_summary, read_account, timeline
@@ -66,11 +86,19 @@ def check_name(option: str, name: str) -> None:
         raise FlightInputError(str(exc)) from None
 
 
-def read_record(bag_dir: Path) -> FlightRecord:
-    """The flight's bag, decoded with the Jazzy typestore plus hybrid_em_msgs."""
+#: The outcome figures of a summary that a noisy plant's true states give (its measured ones
+#: are kept under ``measured``).
+OUTCOME_KEYS = ("final_mass_kg", "fuel_burnt_kg", "final_battery_energy_j",
+                "final_battery_energy_mj", "min_energy_margin_j", "min_energy_margin_mj",
+                "min_battery_power_margin_w", "min_battery_power_margin_mw")
+
+
+def read_record(bag_dir: Path, state_topic: str = STATE) -> FlightRecord:
+    """The flight's bag, decoded with the Jazzy typestore plus hybrid_em_msgs (``state_topic``:
+    which states are the record's, the measured ones by default)."""
     from hybrid_em_node.recorder import jazzy_typestore
 
-    return read_bag(bag_dir, state_topic=STATE, setpoint_topic=SETPOINT,
+    return read_bag(bag_dir, state_topic=state_topic, setpoint_topic=SETPOINT,
                     diagnostics_topic=DIAGNOSTICS, typestore=jazzy_typestore())
 
 
@@ -96,6 +124,9 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
     except OSError as exc:
         raise FlightInputError(f"--runs-dir {runs_dir}: cannot make {run_dir} "
                                f"({exc.strerror or exc})") from None
+    if opts.disturbed is not None:
+        opts = dataclasses.replace(opts, solver_config=str(write_solver_config(
+            run_dir / "solver.yaml", disturbed_controller(opts.sample_interval_s))))
     facts = fly_processes(opts, run_dir)
     # A recorder killed before it wrote a complete record leaves no bag to read (its repair
     # says so in the summary's repairs).
@@ -114,10 +145,29 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
     summary.update(apply_plant_account(
         summarise_flight(scenario, record, allow_empty=account is not None), account,
         scenario.aircraft.initial_mass_kg))
+    if opts.disturbed is not None:
+        # The outcome is what the aircraft flew: its true states (the measured ones are what
+        # the energy manager saw, kept under "measured").
+        truth = merge_records([read_record(b, TRUE_STATE) for b in bags
+                               if b.is_dir() and str(b) not in unreadable])
+        if truth.states:
+            true = summarise_flight(scenario, truth)
+            summary["measured"] = {k: summary[k] for k in OUTCOME_KEYS}
+            summary.update({k: true[k] for k in OUTCOME_KEYS})
+            summary["outcome_states"] = names.absolute(names.TRUE_STATE_TOPIC)
+        summary["disturbed"] = disturbed_summary(opts.disturbed, record, summary)
     if opts.compare_offline and opts.max_steps == 0:
+        from hybrid_em.mpc import load_mpc_settings
+        from hybrid_em.plant import PlantSettings, make_plant
         from hybrid_em.studies.closed_loop import fly
 
-        offline = fly(scenario, opts.solver)
+        if opts.disturbed is None:
+            offline = fly(scenario, opts.solver)
+        else:
+            offline = fly(scenario, opts.solver,
+                          load_mpc_settings(opts.solver_config, {"solver": opts.solver}),
+                          make_plant(Mission(scenario),
+                                     PlantSettings(**disturbed_plant(opts.disturbed))))
         summary["offline_fuel_burnt_kg"] = float(offline.fuel_kg)
         summary["fuel_vs_offline_rel"] = float(summary["fuel_burnt_kg"] / offline.fuel_kg - 1.0)
     summary["bag"] = str(run_dir / "bag")
@@ -139,6 +189,58 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
         latest.unlink()
     latest.symlink_to(name)
     return summary
+
+
+def write_solver_config(path: Path, overrides: dict[str, Any]) -> Path:
+    """The package's solver.yaml with ``overrides`` (MpcSettings keys; a mapping merged into
+    its section) on top, written to ``path``; checked by the core's loader."""
+    import yaml
+
+    from hybrid_em.mpc import load_mpc_settings
+    from hybrid_em.params import config_dir
+
+    data = yaml.safe_load((config_dir() / "solver.yaml").read_text(encoding="utf-8")) or {}
+    for key, value in overrides.items():
+        data[key] = {**data.get(key, {}), **value} if isinstance(value, dict) else value
+    path.write_text("# The energy manager's MPC settings of this flight (hybrid_em.mpc)\n"
+                    + yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    load_mpc_settings(path)
+    return path
+
+
+def disturbed_summary(seed: int, record: FlightRecord, summary: dict[str, Any]
+                      ) -> dict[str, Any]:
+    """A disturbed flight's plant as drawn, and the energy manager's last estimate (the last
+    solve's SolverDiagnostics) against the plant's true final energy (its account)."""
+    import math
+
+    plant = disturbed_plant(seed)
+    out: dict[str, Any] = {"seed": seed, "plant": plant}
+    estimated = [r.msg for r in record.diagnostics
+                 if math.isfinite(float(r.msg.estimated_battery_energy))]
+    if estimated:
+        last = estimated[-1]
+        out["last_estimate"] = {
+            "step": int(last.step), "battery_energy_j": float(last.estimated_battery_energy),
+            "battery_energy_std_j": float(last.estimated_battery_energy_std),
+            "mass_kg": float(last.estimated_mass), "mass_std_kg": float(last.estimated_mass_std),
+            "drag_factor": float(last.drag_factor), "drag_factor_std": float(last.drag_factor_std),
+            "fuel_map_factor": float(last.fuel_map_factor),
+            "fuel_map_factor_std": float(last.fuel_map_factor_std)}
+        # The final state is not solved: the estimate carried over the last step flown with
+        # the battery power commanded for it.
+        commanded = [r.msg for r in record.setpoints if int(r.msg.step) == int(last.step)]
+        if commanded:
+            out["estimated_final_battery_energy_j"] = float(
+                last.estimated_battery_energy) - float(commanded[-1].battery_power) * float(
+                commanded[-1].sample_interval)
+    account = summary.get("plant")
+    if account is not None:
+        out["true_final_battery_energy_j"] = float(account["final_energy_mj"]) * J_PER_MJ
+        out["true_fuel_burnt_kg"] = float(account["fuel_burnt_kg"])
+    out["measured_final_battery_energy_j"] = float(
+        summary.get("measured", summary)["final_battery_energy_j"])
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -170,6 +272,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="the plant's setpoint timeout in a fault flight (s)")
     f.add_argument("--timeout-policy", default="", choices=("", "hold_last", "battery_idle"),
                    help="the plant's timeout policy (default: its configured one)")
+    p.add_argument("--disturbed", type=int, default=None, metavar="SEED",
+                   help="fly the point-mass plant with the drag and fuel-map errors, noise and "
+                   "power disturbance of the disturbed-flights study's first flight of SEED, "
+                   "and the energy manager with its estimator")
     a = p.parse_args(argv)
     try:
         plan = FaultPlan.from_options(a.kill, a.drop, a.delay, a.seed, topics=list(RELAYABLE))
@@ -179,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
                              runs_dir=a.runs_dir, timeout_s=a.timeout,
                              compare_offline=not a.no_offline, faults=plan,
                              fault_setpoint_timeout_s=a.fault_setpoint_timeout,
-                             timeout_policy=a.timeout_policy)
+                             timeout_policy=a.timeout_policy, disturbed=a.disturbed)
     except (FaultPlanError, ValueError) as exc:
         print(f"flight: {exc}", file=sys.stderr)
         return 2

@@ -13,8 +13,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
+from typing import Any
 
 from hybrid_em import names
+from hybrid_em.units import J_PER_MJ, W_PER_MW
 
 from .faults import RELAY_CONSUMERS, FaultPlan, remap_args
 from .readiness import Endpoint
@@ -23,6 +25,9 @@ from .readiness import Endpoint
 STATE, SETPOINT, DIAGNOSTICS, PROFILE, CLOCK = (
     names.absolute(t) for t in (names.STATE_TOPIC, names.SETPOINT_TOPIC,
                                 names.DIAGNOSTICS_TOPIC, names.PROFILE_TOPIC, names.CLOCK_TOPIC))
+
+#: The noisy plant's true states (ground truth for the record).
+TRUE_STATE = names.absolute(names.TRUE_STATE_TOPIC)
 
 #: Node processes: name -> (package, executable), in start order.
 PROCESSES = {
@@ -114,8 +119,18 @@ class FlightOptions:
     energy manager are flown on the timeout policy within a bounded wall time."""
     timeout_policy: str = ""
     """The plant's timeout_policy ('hold_last' or 'battery_idle'); empty: its configured one."""
+    disturbed: int | None = None
+    """A disturbed flight (:func:`disturbed_plant`) of this seed: the point-mass plant with the
+    drag and fuel-map errors, sensor and report noise and power disturbance the
+    disturbed-flights study draws for its first flight with this seed, and the energy manager
+    with that study's estimator settings; None: the configured plant."""
+    solver_config: str = ""
+    """The energy manager's solver_config (a YAML path); empty: its configured one."""
 
     def __post_init__(self) -> None:
+        if self.disturbed is not None and not 0 <= self.disturbed <= MAX_DISTURBED_SEED:
+            raise ValueError(f"disturbed={self.disturbed!r}: must be a seed within 0 and "
+                             f"{MAX_DISTURBED_SEED}")
         if self.architecture not in ("parallel", "series"):
             raise ValueError(f"architecture={self.architecture!r}: must be parallel or series")
         if not (math.isfinite(self.sample_interval_s) and self.sample_interval_s > 0):
@@ -151,6 +166,58 @@ class FlightOptions:
         return f"{self.architecture}-{params}-d{self.sample_interval_s:g}-{stamp}"
 
 
+#: The largest --disturbed seed: its plant seed (seed * 1_000_003) stays within the plant's range.
+MAX_DISTURBED_SEED = 2**40
+
+#: The plant's noise and disturbance parameters: (ROS name, PlantSettings field, factor from the
+#: core's unit to the parameter's).
+PLANT_DISTURBANCE_PARAMETERS = (
+    ("physics", "physics", None), ("drag_error", "drag_error", 1.0),
+    ("fuel_map_error", "fuel_map_error", 1.0), ("mass_noise_std", "mass_noise_std_kg", 1.0),
+    ("energy_noise_std", "energy_noise_std_mj", J_PER_MJ),
+    ("fuel_rate_noise_std", "fuel_rate_noise_std_kg_s", 1.0),
+    ("drive_power_noise_std", "drive_power_noise_std_mw", W_PER_MW),
+    ("battery_power_noise_std", "battery_power_noise_std_mw", W_PER_MW),
+    ("power_disturbance_std", "power_disturbance_std", 1.0),
+    ("power_disturbance_time", "power_disturbance_time_s", 1.0), ("seed", "seed", 0))
+
+
+def disturbed_plant(seed: int) -> dict[str, Any]:
+    """The PlantSettings fields of a disturbed flight: the first flight of
+    ``hybrid-em study disturbed-flights --seed SEED`` (its drag and fuel-map errors, its plant
+    seed, sensor and report noise, power disturbance), integrated in Python as the plant node
+    does."""
+    from hybrid_em.studies.disturbed_flights import first_flight, plant_of
+
+    drag, fuel, plant_seed = first_flight(seed)
+    plant = plant_of(drag, fuel, plant_seed, {"physics": "point_mass"})
+    plant["compiled"] = False
+    return plant
+
+
+def disturbed_controller(sample_interval_s: float) -> dict[str, Any]:
+    """The MpcSettings keys of a disturbed flight's energy manager: the disturbed-flights
+    study's controller (estimator on, its sensor model, reserve and drag offset; the motor
+    margin scaled with delta)."""
+    from hybrid_em.studies.disturbed_flights import MARGIN_DELTA_S, controller
+
+    return controller(sample_interval_s / MARGIN_DELTA_S)
+
+
+def plant_args(plant: dict[str, Any]) -> list[str]:
+    """``-p`` arguments setting the plant node's noise and disturbance parameters from
+    PlantSettings fields (SI units)."""
+    out = []
+    for name, key, factor in PLANT_DISTURBANCE_PARAMETERS:
+        if key not in plant:
+            continue
+        value = plant[key]
+        literal = str(value) if factor is None else str(int(value)) if factor == 0 \
+            else ros_double(float(value) * factor)
+        out += ["-p", f"{name}:={literal}"]
+    return out
+
+
 def ros_double(x: float) -> str:
     """A ROS parameter literal that parses as a double (60 -> '60.0')."""
     s = repr(float(x))
@@ -184,7 +251,8 @@ def commands(opts: FlightOptions, bag_dir: Path, executable: Callable[[str, str]
             "-p", f"params_set:={opts.params_set}", "-p", f"architecture:={opts.architecture}",
             "-p", f"sample_interval:={delta}", "-p", f"solver:={opts.solver}",
             "-p", "autostart:=false", *(["-p", f"time_budget:={ros_double(opts.time_budget_s)}"]
-                                        if opts.time_budget_s > 0 else [])],
+                                        if opts.time_budget_s > 0 else []),
+            *(["-p", f"solver_config:={opts.solver_config}"] if opts.solver_config else [])],
         "plant_sim": params_file(names.PLANT_NODE) + [
             "-p", f"params_set:={opts.params_set}", "-p", f"architecture:={opts.architecture}",
             "-p", f"sample_interval:={delta}", "-p", "lockstep:=true",
@@ -198,7 +266,9 @@ def commands(opts: FlightOptions, bag_dir: Path, executable: Callable[[str, str]
             # Never more than a step ahead of the recorder (a fault flight's launcher sets 0
             # once it has killed the recorder for good).
             "-p", f"recorder_lead:={RECORDER_LEAD}",
-            "-p", f"republish_period:={ros_double(opts.republish_period_s)}", *policy, *hold],
+            "-p", f"republish_period:={ros_double(opts.republish_period_s)}", *policy, *hold,
+            *(plant_args(disturbed_plant(opts.disturbed)) if opts.disturbed is not None
+              else [])],
     }
     return {name: [str(executable(package, exe)), "--ros-args", *args[name],
                    *remaps.get(name, []), *opts.extra_args.get(name, [])]

@@ -89,7 +89,10 @@ def format_summary(s: dict[str, Any]) -> str:
         f"  fuel burnt          {s['fuel_burnt_kg']:.3f} kg"
         + (f"  (offline {s['offline_fuel_burnt_kg']:.3f} kg, "
            f"{100 * s['fuel_vs_offline_rel']:+.4f} %)" if "offline_fuel_burnt_kg" in s else ""),
-        f"  final battery       {s['final_battery_energy_mj']:.3f} MJ per system",
+        f"  final battery       {s['final_battery_energy_mj']:.3f} MJ per system"
+        + (" (true states; measured: fuel "
+           f"{s['measured']['fuel_burnt_kg']:.3f} kg, battery "
+           f"{s['measured']['final_battery_energy_mj']:.3f} MJ)" if "measured" in s else ""),
         f"  min energy margin   {_margin(s['min_energy_margin_mj'], 'MJ', 1e-9)}, "
         f"E in [{s['energy_bounds_j'][0] / 1e6:g}, {s['energy_bounds_j'][1] / 1e6:g}] MJ",
         f"  min power margin    {_margin(s['min_battery_power_margin_mw'], 'MW', 1e-9)}, "
@@ -117,6 +120,8 @@ def format_summary(s: dict[str, Any]) -> str:
                      "one (from step 0) is summarised")
     if "faults" in s:
         lines += format_faults(s["faults"])
+    if "disturbed" in s:
+        lines += format_disturbed(s["disturbed"])
     if "final_state_s" in tl:
         lines.append(
             f"  launch -> final     {tl['final_state_s']:.2f} s wall (up {tl['ready_s']:.2f} s, "
@@ -160,6 +165,32 @@ def format_faults(f: dict[str, Any]) -> list[str]:
         lines.append(f"    {link['topic']}: {link['received']} received, {link['dropped']} "
                      f"dropped, {link['delayed']} delayed {link['delay_ms']:g} ms")
     return lines
+
+def format_disturbed(d: dict[str, Any]) -> list[str]:
+    """The summary's ``disturbed`` section as lines: the plant drawn, the final true energy
+    against the estimate."""
+    p = d["plant"]
+    lines = [f"  disturbed (seed {d['seed']}) drag {p['drag_error']:+.4f}, fuel map "
+             f"{p['fuel_map_error']:+.4f}, power disturbance {p['power_disturbance_std']:g} "
+             f"({p['power_disturbance_time_s']:g} s); noise mass {p['mass_noise_std_kg']:g} kg, "
+             f"energy {p['energy_noise_std_mj']:g} MJ, fuel flow "
+             f"{p['fuel_rate_noise_std_kg_s']:g} kg/s, drive {p['drive_power_noise_std_mw']:g} "
+             f"MW, battery {p['battery_power_noise_std_mw']:g} MW; plant seed {p['seed']}"]
+    est = d.get("last_estimate")
+    true = d.get("true_final_battery_energy_j")
+    if est is not None:
+        lines.append(f"  estimator           step {est['step']}: E {est['battery_energy_j'] / J_PER_MJ:.3f}"
+                     f" +- {est['battery_energy_std_j'] / J_PER_MJ:.3f} MJ, m {est['mass_kg']:.1f} "
+                     f"+- {est['mass_std_kg']:.1f} kg, drag factor {est['drag_factor']:.4f} +- "
+                     f"{est['drag_factor_std']:.4f}, fuel-map factor {est['fuel_map_factor']:.4f}"
+                     f" +- {est['fuel_map_factor_std']:.4f}")
+    final = d.get("estimated_final_battery_energy_j")
+    if final is not None and true is not None:
+        lines.append(f"  final energy        true {true / J_PER_MJ:.3f} MJ, estimated "
+                     f"{final / J_PER_MJ:.3f} MJ ({(final - true) / J_PER_MJ:+.3f} MJ), measured "
+                     f"{d['measured_final_battery_energy_j'] / J_PER_MJ:.3f} MJ per system")
+    return lines
+
 
 def read_account(log_path: Path) -> dict[str, Any] | None:
     """The plant's own account of its flight (its stepper's summary, logged as one JSON line

@@ -73,6 +73,18 @@ def _spec(opts: StudyOptions, label: dict[str, Any], **kw: Any) -> dict[str, Any
     return spec
 
 
+def draw(rng: np.random.Generator, study_seed: int, index: int) -> tuple[float, float, int]:
+    """Flight ``index``'s drag error, fuel-map error and plant seed (of the sensor noise and
+    the power disturbance), the next draws of the study's ``rng`` (default_rng(study_seed))."""
+    drag, fuel = (float(v) for v in rng.uniform(-DISTURBANCE, DISTURBANCE, 2))
+    return drag, fuel, int(study_seed * 1_000_003 + index)
+
+
+def first_flight(study_seed: int) -> tuple[float, float, int]:
+    """What :func:`draw` gives the first flight of a study seeded ``study_seed``."""
+    return draw(np.random.default_rng(study_seed), study_seed, 0)
+
+
 def plant_of(drag: float, fuel: float, seed: int, base: dict[str, Any],
              noisy: bool = True) -> dict[str, Any]:
     """The plant of a flight (PlantSettings fields); ``noisy=False``: the same physics and
@@ -110,8 +122,7 @@ def disturbed_cases(opts: StudyOptions) -> list[Case]:
     scale = (delta or MARGIN_DELTA_S) / MARGIN_DELTA_S
     out = [make_case(_spec(opts, {"flight": -1}, delta=delta, plant=base), "undisturbed")]
     for i in range(n):
-        drag, fuel = (float(v) for v in rng.uniform(-DISTURBANCE, DISTURBANCE, 2))
-        seed = int(opts.seed * 1_000_003 + i)
+        drag, fuel, seed = draw(rng, opts.seed, i)
         label = {"flight": i, "drag_error": drag, "fuel_map_error": fuel}
         plant = plant_of(drag, fuel, seed, base)
         out.append(make_case(_spec(opts, label, delta=delta, plant=plant, mpc=controller(scale)),

@@ -99,11 +99,16 @@ def _unique_labels(runs: Sequence[RunData]) -> None:
             run.label = f"{run.label}-{n + 1}"
 
 
+def figure_kinds(run: RunData) -> tuple[str, ...]:
+    """The figures of a run: FIGURE_NAMES, and ``estimation`` when it recorded estimates."""
+    return FIGURE_NAMES + (("estimation",) if run.estimates is not None else ())
+
+
 def figure_names(runs: Sequence[RunData]) -> dict[str, dict[str, str]]:
     """Per run label, figure kind -> PNG file name (prefixed by the run when several)."""
     if len(runs) == 1:
-        return {runs[0].label: {kind: f"{kind}.png" for kind in FIGURE_NAMES}}
-    return {r.label: {kind: f"{_slug(r.label)}_{kind}.png" for kind in FIGURE_NAMES}
+        return {runs[0].label: {kind: f"{kind}.png" for kind in figure_kinds(runs[0])}}
+    return {r.label: {kind: f"{_slug(r.label)}_{kind}.png" for kind in figure_kinds(r)}
             for r in runs}
 
 
@@ -126,6 +131,8 @@ def build_report(runs: Sequence[RunData], out_dir: str | Path) -> Report:
         figs[n["energy_fuel"]] = rf.energy_fuel(run)
         figs[n["solver"]] = rf.solver_steps(run)
         figs[n["margins"]] = rf.margins(run)
+        if "estimation" in n:
+            figs[n["estimation"]] = rf.estimation(run)
     if len(runs) > 1:
         figs["comparison.png"] = rf.comparison(runs)
     for name, fig in figs.items():
@@ -144,6 +151,8 @@ _CAPTIONS = {
     "solver": "Solver per step: iterations, solve time, status and plan source",
     "margins": "Margins to the bounds: energy to [E_low, E_up], battery power to its step's "
                "bounds",
+    "estimation": "State estimate: battery energy estimated (band: one sigma) against the "
+                  "true and the measured energy; the drag and fuel-map factors estimated",
 }
 _COMPARISON = "Strategy comparison (Fig. 10): battery output power, SOC and fuel burnt per run"
 
@@ -161,7 +170,7 @@ def _sections(runs: Sequence[RunData], names: dict[str, dict[str, str]]
             captions["power_split"] = ("Power split per system (Fig. 6): applied (an offline "
                                        "flight records no setpoints)")
         parts.append((run.label, notes,
-                      [(captions[k], names[run.label][k]) for k in FIGURE_NAMES]))
+                      [(captions[k], names[run.label][k]) for k in figure_kinds(run)]))
     return parts
 
 

@@ -87,6 +87,54 @@ def energy_fuel(run: RunData) -> Figure:
     return fig
 
 
+def estimation(run: RunData) -> Figure:
+    """The energy manager's state estimate (a run with the estimator): the battery energy
+    estimated, with its k = 1 band, against the true (where the bag has the plant's true
+    state) and the measured energy (top); with the truth, the estimate's and the
+    measurement's errors against it (middle); the drag and fuel-map factors estimated, with
+    their bands (bottom)."""
+    e = run.estimates
+    if e is None:
+        raise ValueError(f"run {run.label!r}: no state estimates recorded")
+    has_truth = bool(np.isfinite(e.true_energy_mj).any())
+    fig, axes = new_figure(3 if has_truth else 2, 1, height=2.6)
+    top, bottom = axes[0], axes[-1]
+    t = e.time_s
+    top.plot(run.time_s, run.energy_mj, ls="none", marker=".", ms=3, color="tab:gray",
+             label="measured", gid="energy:measured")
+    top.fill_between(t, e.energy_mj - e.energy_std_mj, e.energy_mj + e.energy_std_mj,
+                     color="tab:blue", alpha=0.2, lw=0, gid="energy:estimated:band")
+    top.plot(t, e.energy_mj, color="tab:blue", lw=1.2, label=r"estimated ($\pm\sigma$)",
+             gid="energy:estimated")
+    if np.isfinite(e.true_energy_mj).any():
+        top.plot(t, e.true_energy_mj, color="k", lw=1.0, ls="--", label="true",
+                 gid="energy:true")
+    top.set(ylabel="battery energy per system (MJ)", title=_title(run, "State estimate"))
+    if has_truth:  # the errors against the truth, at the estimated steps
+        err = axes[1]
+        by_step = dict(zip(run.steps.tolist(), run.energy_mj.tolist(), strict=True))
+        measured = np.array([by_step.get(int(k), np.nan) for k in e.step])
+        err.fill_between(t, e.energy_mj - e.true_energy_mj - e.energy_std_mj,
+                         e.energy_mj - e.true_energy_mj + e.energy_std_mj, color="tab:blue",
+                         alpha=0.2, lw=0, gid="energy_error:estimated:band")
+        err.plot(t, e.energy_mj - e.true_energy_mj, color="tab:blue", lw=1.2, marker=".",
+                 ms=3, label=r"estimated $-$ true ($\pm\sigma$)", gid="energy_error:estimated")
+        err.plot(t, measured - e.true_energy_mj, ls="none", marker=".", ms=3,
+                 color="tab:gray", label=r"measured $-$ true", gid="energy_error:measured")
+        err.axhline(0.0, color="k", lw=0.6)
+        err.set(ylabel="energy error (MJ)")
+    for values, std, colour, name, label in (
+            (e.drag_factor, e.drag_factor_std, "tab:red", "drag", "drag factor"),
+            (e.fuel_factor, e.fuel_factor_std, "tab:green", "fuel_map", "fuel-map factor")):
+        bottom.fill_between(t, values - std, values + std, color=colour, alpha=0.2, lw=0,
+                            gid=f"factor:{name}:band")
+        bottom.plot(t, values, color=colour, lw=1.2, label=label, gid=f"factor:{name}")
+    bottom.axhline(1.0, color="k", lw=0.6, ls=":")
+    bottom.set(xlabel="time (s)", ylabel="estimated factor (1)")
+    _finish(*axes)
+    return fig
+
+
 def _categories(ax: Any, steps: np.ndarray, labels: list[str], gid: str,
                 fallback: np.ndarray) -> None:
     """Per step, one marker at the row of its label (rows: the labels present)."""

@@ -89,6 +89,26 @@ class SolverSteps:
     fallback: np.ndarray
 
 
+@dataclass(frozen=True)
+class EstimateSeries:
+    """The energy manager's state estimate per solved step (SolverDiagnostics; MJ per system,
+    kg), beside the plant's true state at that step where the bag has it (its
+    :data:`hybrid_em.names.TRUE_STATE_TOPIC`; NaN: not recorded)."""
+
+    step: np.ndarray
+    time_s: np.ndarray
+    energy_mj: np.ndarray
+    energy_std_mj: np.ndarray
+    mass_kg: np.ndarray
+    mass_std_kg: np.ndarray
+    drag_factor: np.ndarray
+    drag_factor_std: np.ndarray
+    fuel_factor: np.ndarray
+    fuel_factor_std: np.ndarray
+    true_energy_mj: np.ndarray
+    true_mass_kg: np.ndarray
+
+
 @dataclass
 class RunData:
     """One run, as the report draws it."""
@@ -118,6 +138,9 @@ class RunData:
     """The fuel-table figures (for a bag: summarise_flight's, plus summary.json's extras)."""
     default_out: Path
     notes: list[str] = field(default_factory=list)
+    estimates: EstimateSeries | None = None
+    """The state estimates the plans started from (a bag whose energy manager ran the
+    estimator); None: none recorded."""
 
     @property
     def architecture(self) -> str:
@@ -305,7 +328,9 @@ def _load_bag(bag: Path, *, kind: str, run_dir: Path | None, params: str | None,
     if missing:
         notes.append(f"{len(missing)} of {k_last + 1} states not in the bag (steps "
                      f"{_ranges(missing)}): the steps they start or end are left blank")
+    estimates = _estimates(diags, states, _true_states(bag))
     return RunData(
+        estimates=estimates,
         label=label, kind=kind, path=run_dir or bag, scenario=scenario, strategy=strategy,
         steps=steps, time_s=np.array([float(states[k].time) for k in steps]),
         mass_kg=np.array([float(states[k].mass) for k in steps]),
@@ -313,6 +338,51 @@ def _load_bag(bag: Path, *, kind: str, run_dir: Path | None, params: str | None,
         applied=StepSeries(edges, applied), setpoints=StepSeries(edges, setpoints),
         solver=solver, power_bounds_mw=(low, up), summary=summary, default_out=out,
         notes=notes)
+
+
+def _true_states(bag: Path) -> dict[int, Any]:
+    """The plant's true states by step (the first of each) from the bag's true-state topic
+    (any namespace); empty when it has none."""
+    from rosbags.highlevel import AnyReader
+
+    suffix = "/" + names.TRUE_STATE_TOPIC
+    out: dict[int, Any] = {}
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections
+                 if c.topic.endswith(suffix) and c.msgtype == STATE_TYPE]
+        if not conns:
+            return out
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            out.setdefault(int(msg.step), msg)
+    return out
+
+
+def _estimates(diags: dict[int, Any], states: dict[int, Any],
+               truth: dict[int, Any]) -> EstimateSeries | None:
+    """The estimates of the diagnostics that carry one (finite estimated energy), with the
+    true state of each step where recorded; None when none does."""
+    nan = math.nan
+    rows = [(k, r.msg) for k, r in sorted(diags.items())
+            if math.isfinite(float(getattr(r.msg, "estimated_battery_energy", nan)))]
+    if not rows:
+        return None
+
+    def col(field: str, scale: float = 1.0) -> np.ndarray:
+        return np.array([float(getattr(m, field)) / scale for _, m in rows])
+
+    steps = np.array([k for k, _ in rows], dtype=int)
+    return EstimateSeries(
+        step=steps,
+        time_s=np.array([float(states[k].time) if k in states else nan for k in steps]),
+        energy_mj=col("estimated_battery_energy", J_PER_MJ),
+        energy_std_mj=col("estimated_battery_energy_std", J_PER_MJ),
+        mass_kg=col("estimated_mass"), mass_std_kg=col("estimated_mass_std"),
+        drag_factor=col("drag_factor"), drag_factor_std=col("drag_factor_std"),
+        fuel_factor=col("fuel_map_factor"), fuel_factor_std=col("fuel_map_factor_std"),
+        true_energy_mj=np.array([float(truth[k].battery_energy) / J_PER_MJ if k in truth
+                                 else nan for k in steps]),
+        true_mass_kg=np.array([float(truth[k].mass) if k in truth else nan for k in steps]))
 
 
 def _ranges(ks: Sequence[int]) -> str:
