@@ -47,7 +47,6 @@ from hybrid_em import names
 from hybrid_em.folders import check_folder_name
 from hybrid_em.mission import Mission
 from hybrid_em.params import Scenario, load_scenario
-from hybrid_em.units import J_PER_MJ
 from hybrid_em.studies.flight_summary import (
     FlightRecord,
     FlightRecordError,
@@ -55,6 +54,7 @@ from hybrid_em.studies.flight_summary import (
     read_bag,
     summarise_flight,
 )
+from hybrid_em.units import J_PER_MJ
 
 from .fault_injection import RELAYABLE
 from .faults import FaultPlan, FaultPlanError

@@ -179,8 +179,9 @@ def format_disturbed(d: dict[str, Any]) -> list[str]:
     est = d.get("last_estimate")
     true = d.get("true_final_battery_energy_j")
     if est is not None:
-        lines.append(f"  estimator           step {est['step']}: E {est['battery_energy_j'] / J_PER_MJ:.3f}"
-                     f" +- {est['battery_energy_std_j'] / J_PER_MJ:.3f} MJ, m {est['mass_kg']:.1f} "
+        lines.append(f"  estimator           step {est['step']}: E "
+                     f"{est['battery_energy_j'] / J_PER_MJ:.3f} +- "
+                     f"{est['battery_energy_std_j'] / J_PER_MJ:.3f} MJ, m {est['mass_kg']:.1f} "
                      f"+- {est['mass_std_kg']:.1f} kg, drag factor {est['drag_factor']:.4f} +- "
                      f"{est['drag_factor_std']:.4f}, fuel-map factor {est['fuel_map_factor']:.4f}"
                      f" +- {est['fuel_map_factor_std']:.4f}")

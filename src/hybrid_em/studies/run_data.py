@@ -353,7 +353,7 @@ def _true_states(bag: Path) -> dict[int, Any]:
         if not conns:
             return out
         for conn, _, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
+            msg: Any = reader.deserialize(raw, conn.msgtype)
             out.setdefault(int(msg.step), msg)
     return out
 
