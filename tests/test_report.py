@@ -313,6 +313,9 @@ def test_estimation_figure_is_the_diagnostics_and_true_states(tmp_path: Path) ->
     energy and its band, the true energy (the true-state topic), the measured energy and the
     factors, each the bag's numbers at its states' times."""
     run, _ = _make_run(tmp_path, "parallel", estimates=True)
+    meta = json.loads((run / "summary.json").read_text())
+    meta["disturbed"] = {"plant": {"drag_error": -0.08, "fuel_map_error": 0.05}}
+    (run / "summary.json").write_text(json.dumps(meta))
     report = make_report([run], tmp_path / "out")
     fig = report.figures["estimation.png"]
     assert (tmp_path / "out" / "estimation.png").is_file()
@@ -340,6 +343,17 @@ def test_estimation_figure_is_the_diagnostics_and_true_states(tmp_path: Path) ->
     np.testing.assert_allclose(y, ESTIMATE_SLOPE_MJ * np.array(steps) + TRUE_OFFSET_MJ)
     _, y = _artist(fig, "energy_error:measured").get_data()
     np.testing.assert_allclose(y, TRUE_OFFSET_MJ)
+    assert _artist(fig, "factor:drag:true").get_ydata()[0] == pytest.approx(0.92)
+    assert _artist(fig, "factor:fuel_map:true").get_ydata()[0] == pytest.approx(1.05)
+    # The fuel table is the true states' (their energy TRUE_OFFSET_MJ below the measured).
+    truth = read_bag(run / "bag", state_topic=names.absolute(names.TRUE_STATE_TOPIC),
+                     setpoint_topic=DEFAULT_TOPICS[SETPOINT_TYPE],
+                     diagnostics_topic=DEFAULT_TOPICS[DIAGNOSTICS_TYPE])
+    scenario = load_scenario("paper", sample_interval_s=DELTA)
+    expected = summarise_flight(scenario, truth)
+    (row,) = report.table
+    assert row["final_soc"] == pytest.approx(
+        expected["final_battery_energy_mj"] / scenario.battery.capacity_mj)
     band = _artist(fig, "energy:estimated:band").get_paths()[0].vertices
     std = np.array([diags[k].estimated_battery_energy_std for k in steps]) / 1e6
     assert band[:, 1].min() == pytest.approx(float(np.min(est - std)))

@@ -123,12 +123,17 @@ def estimation(run: RunData) -> Figure:
                  color="tab:gray", label=r"measured $-$ true", gid="energy_error:measured")
         err.axhline(0.0, color="k", lw=0.6)
         err.set(ylabel="energy error (MJ)")
-    for values, std, colour, name, label in (
-            (e.drag_factor, e.drag_factor_std, "tab:red", "drag", "drag factor"),
-            (e.fuel_factor, e.fuel_factor_std, "tab:green", "fuel_map", "fuel-map factor")):
+    for values, std, true, colour, name, label in (
+            (e.drag_factor, e.drag_factor_std, e.true_drag_factor, "tab:red", "drag",
+             "drag factor"),
+            (e.fuel_factor, e.fuel_factor_std, e.true_fuel_factor, "tab:green", "fuel_map",
+             "fuel-map factor")):
         bottom.fill_between(t, values - std, values + std, color=colour, alpha=0.2, lw=0,
                             gid=f"factor:{name}:band")
         bottom.plot(t, values, color=colour, lw=1.2, label=label, gid=f"factor:{name}")
+        if true is not None:
+            bottom.axhline(true, color=colour, lw=0.9, ls="--", label=f"{label}, true",
+                           gid=f"factor:{name}:true")
     bottom.axhline(1.0, color="k", lw=0.6, ls=":")
     bottom.set(xlabel="time (s)", ylabel="estimated factor (1)")
     _finish(*axes)

@@ -107,6 +107,9 @@ class EstimateSeries:
     fuel_factor_std: np.ndarray
     true_energy_mj: np.ndarray
     true_mass_kg: np.ndarray
+    true_drag_factor: float | None = None
+    """The plant's true factors, where the run's summary gives them (a disturbed flight)."""
+    true_fuel_factor: float | None = None
 
 
 @dataclass
@@ -259,8 +262,12 @@ def _load_bag(bag: Path, *, kind: str, run_dir: Path | None, params: str | None,
     delta = float(meta.get("sample_interval_s") or _bag_delta(times, record))
     scenario = _scenario(params or meta.get("params_set") or "paper", arch, delta, bag)
     _check_delta(scenario, times, np.array(list(states)), bag)
+    truth_topic = _true_state_topic(bag)
     try:
-        summary = summarise_flight(scenario, record)
+        # A noisy plant's outcome is what it flew: its true states, where the bag has them.
+        summary = summarise_flight(scenario, record if truth_topic is None else read_bag(
+            bag, state_topic=truth_topic, setpoint_topic=topics[SETPOINT_TYPE],
+            diagnostics_topic=topics[DIAGNOSTICS_TYPE]))
     except FlightRecordError as exc:
         raise ReportError(f"{bag}: {exc}") from None
     for key in ("offline_fuel_burnt_kg", "fuel_vs_offline_rel", "solver", "params_set"):
@@ -324,11 +331,15 @@ def _load_bag(bag: Path, *, kind: str, run_dir: Path | None, params: str | None,
         out = bag.resolve().parent / "report"
     notes = [] if meta else [(f"scenario: {summary['params_set']}, {arch}, delta {delta:g} s "
                               "(no summary.json: from the bag)")]
+    if truth_topic is not None:
+        notes.append(f"fuel table from the plant's true states ({truth_topic}); the figures "
+                     "draw the measured states")
+    disturbed = (meta.get("disturbed") or {}).get("plant") or {}
     missing = sorted(set(range(k_last + 1)) - set(states))
     if missing:
         notes.append(f"{len(missing)} of {k_last + 1} states not in the bag (steps "
                      f"{_ranges(missing)}): the steps they start or end are left blank")
-    estimates = _estimates(diags, states, _true_states(bag))
+    estimates = _estimates(diags, states, _true_states(bag, truth_topic), disturbed)
     return RunData(
         estimates=estimates,
         label=label, kind=kind, path=run_dir or bag, scenario=scenario, strategy=strategy,
@@ -340,28 +351,39 @@ def _load_bag(bag: Path, *, kind: str, run_dir: Path | None, params: str | None,
         notes=notes)
 
 
-def _true_states(bag: Path) -> dict[int, Any]:
-    """The plant's true states by step (the first of each) from the bag's true-state topic
-    (any namespace); empty when it has none."""
+def _true_state_topic(bag: Path) -> str | None:
+    """The bag's true-state topic (:data:`hybrid_em.names.TRUE_STATE_TOPIC` in any namespace),
+    or None."""
     from rosbags.highlevel import AnyReader
 
     suffix = "/" + names.TRUE_STATE_TOPIC
-    out: dict[int, Any] = {}
     with AnyReader([bag]) as reader:
-        conns = [c for c in reader.connections
-                 if c.topic.endswith(suffix) and c.msgtype == STATE_TYPE]
-        if not conns:
-            return out
+        found = sorted({c.topic for c in reader.connections
+                        if c.topic.endswith(suffix) and c.msgtype == STATE_TYPE})
+    return found[0] if found else None
+
+
+def _true_states(bag: Path, topic: str | None) -> dict[int, Any]:
+    """The plant's true states by step (the first of each) from the true-state ``topic``;
+    empty without one."""
+    from rosbags.highlevel import AnyReader
+
+    out: dict[int, Any] = {}
+    if topic is None:
+        return out
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
         for conn, _, raw in reader.messages(connections=conns):
             msg: Any = reader.deserialize(raw, conn.msgtype)
             out.setdefault(int(msg.step), msg)
     return out
 
 
-def _estimates(diags: dict[int, Any], states: dict[int, Any],
-               truth: dict[int, Any]) -> EstimateSeries | None:
+def _estimates(diags: dict[int, Any], states: dict[int, Any], truth: dict[int, Any],
+               plant: dict[str, Any]) -> EstimateSeries | None:
     """The estimates of the diagnostics that carry one (finite estimated energy), with the
-    true state of each step where recorded; None when none does."""
+    true state of each step where recorded and the plant's true factors where its summary
+    gives them (``plant``: a disturbed flight's PlantSettings fields); None when none does."""
     nan = math.nan
     rows = [(k, r.msg) for k, r in sorted(diags.items())
             if math.isfinite(float(getattr(r.msg, "estimated_battery_energy", nan)))]
@@ -382,7 +404,10 @@ def _estimates(diags: dict[int, Any], states: dict[int, Any],
         fuel_factor=col("fuel_map_factor"), fuel_factor_std=col("fuel_map_factor_std"),
         true_energy_mj=np.array([float(truth[k].battery_energy) / J_PER_MJ if k in truth
                                  else nan for k in steps]),
-        true_mass_kg=np.array([float(truth[k].mass) if k in truth else nan for k in steps]))
+        true_mass_kg=np.array([float(truth[k].mass) if k in truth else nan for k in steps]),
+        true_drag_factor=1.0 + float(plant["drag_error"]) if "drag_error" in plant else None,
+        true_fuel_factor=(1.0 + float(plant["fuel_map_error"]) if "fuel_map_error" in plant
+                          else None))
 
 
 def _ranges(ks: Sequence[int]) -> str:
