@@ -11,7 +11,9 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PowerSplitSetpoint.msg"
   "msg/SolverDiagnostics.msg"
   "msg/GuidanceProfile.msg"
+  "msg/PlanChange.msg"
   "srv/GetGuidance.srv"
+  "srv/AmendFlightPlan.srv"
   DEPENDENCIES std_msgs
 )
 

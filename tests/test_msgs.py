@@ -49,6 +49,11 @@ def _fill(message, seed: int):  # noqa: ANN001, ANN202 (any rosidl message)
             setattr(message, name, True)
         elif type_name == "string":
             setattr(message, name, f"{name}-{seed}")
+        elif type_name.startswith("sequence<hybrid_em_msgs/"):
+            import hybrid_em_msgs.msg
+
+            nested = getattr(hybrid_em_msgs.msg, type_name[len("sequence<hybrid_em_msgs/"):-1])
+            setattr(message, name, [_fill(nested(), seed + i)])
         else:
             raise AssertionError(f"{type(message).__name__}.{name}: unhandled type {type_name}")
     return message

@@ -164,6 +164,8 @@ def commands(opts: FlightOptions, bag_dir: Path, executable: Callable[[str, str]
     (where its params file is, :data:`PARAMS_FILES`)."""
     delta = ros_double(opts.sample_interval_s)
     common_sim = ["-p", "use_sim_time:=true"]
+    # The flight plan node is the one source of the mission: both fly and plan by its profile.
+    served = ["-p", "mission_source:=profile"]
     timeout = opts.fault_setpoint_timeout_s if opts.faults else opts.setpoint_timeout_s
     policy = ["-p", f"timeout_policy:={opts.timeout_policy}"] if opts.timeout_policy else []
     hold = ["-p", f"{HOLD_PARAMETER}:=true"] if opts.hold_plant else []
@@ -177,17 +179,19 @@ def commands(opts: FlightOptions, bag_dir: Path, executable: Callable[[str, str]
     args = {
         "recorder": ["-p", f"bag_path:={bag_dir}", "-p", "stop_on_final:=true"],
         "flight_plan": params_file(names.FLIGHT_PLAN_NODE) + common_sim + [
-            "-p", f"sample_interval:={delta}"],
+            "-p", f"sample_interval:={delta}", "-p", f"params_set:={opts.params_set}",
+            "-p", f"architecture:={opts.architecture}"],
         # autostart:=false: the energy manager waits for the launcher's configure and
         # activate through the lifecycle services.
         "energy_manager": params_file(names.ENERGY_MANAGER_NODE) + common_sim + [
             "-p", f"params_set:={opts.params_set}", "-p", f"architecture:={opts.architecture}",
             "-p", f"sample_interval:={delta}", "-p", f"solver:={opts.solver}",
-            "-p", "autostart:=false", *(["-p", f"time_budget:={ros_double(opts.time_budget_s)}"]
-                                        if opts.time_budget_s > 0 else [])],
+            "-p", "autostart:=false", *served,
+            *(["-p", f"time_budget:={ros_double(opts.time_budget_s)}"]
+              if opts.time_budget_s > 0 else [])],
         "plant_sim": params_file(names.PLANT_NODE) + [
             "-p", f"params_set:={opts.params_set}", "-p", f"architecture:={opts.architecture}",
-            "-p", f"sample_interval:={delta}", "-p", "lockstep:=true",
+            "-p", f"sample_interval:={delta}", "-p", "lockstep:=true", *served,
             "-p", f"max_steps:={opts.max_steps}",
             "-p", f"setpoint_timeout:={ros_double(timeout)}",
             "-p", f"start_delay:={ros_double(opts.start_delay_s)}",

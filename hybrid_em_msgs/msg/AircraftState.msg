@@ -46,3 +46,5 @@ uint32 excursion_steps      # steps flown so far that left a bound of the contro
 float64 demand_shortfall    # drive power the powertrain could not deliver over the previous step, per system (W)
 uint32 flight_id            # identifies one flight of the plant: a new value marks a new flight (1)
 uint32 scenario_fingerprint # hash of the plant's scenario (hybrid_em.plant.consistency); 0: not given (1)
+string plan_id              # flight plan the plant flies ('' not given)
+uint32 plan_revision        # revision of that flight plan the plant flies (1)

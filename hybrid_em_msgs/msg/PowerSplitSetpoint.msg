@@ -21,3 +21,5 @@ float64 sample_interval         # time between plan samples (s)
 # What the plant checks this setpoint was planned for: its mission and its flight.
 uint32 scenario_fingerprint     # hash of the planner's scenario (hybrid_em.plant.consistency) (1)
 uint32 flight_id                # flight_id of the AircraftState answered (1)
+string plan_id                  # flight plan it was planned on ('' not given)
+uint32 plan_revision            # revision of that flight plan it was planned on (1)

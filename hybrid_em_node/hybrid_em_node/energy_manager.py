@@ -7,6 +7,11 @@ out as a PowerSplitSetpoint (with the scenario's fingerprint and the flight answ
 plant checks), a SolverDiagnostics and a DiagnosticArray on /diagnostics. Warnings about
 answers are throttled per kind (a refusal's kind is the field it names).
 
+The flight plan (``mission_source``): 'profile' takes the flight_plan node's served profile
+(configure waits for it up to ``profile_timeout`` and fails naming the topic when none comes);
+'file' (standalone) reads ``flight_plan_file``, or the parameter set's plan when that is empty.
+Only one is read: with 'profile', ``flight_plan_file`` is ignored.
+
 Lifecycle: ``configure`` loads and checks the scenario and settings and compiles the ADMM kernel
 (refused, with the reason logged, on a bad one); ``activate`` starts answering; ``deactivate``
 stops (the plant's timeout policy flies the steps); ``cleanup``/``shutdown`` release everything.
@@ -34,6 +39,7 @@ from hybrid_em_ros.parameters import ParamSpec
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
+from hybrid_em.amendments import amendment_of
 from hybrid_em.mission import Mission
 from hybrid_em.mpc import (
     PLANNERS,
@@ -42,11 +48,25 @@ from hybrid_em.mpc import (
     check_settings,
     load_mpc_settings,
 )
-from hybrid_em.params import PARAMETER_SETS, ConfigError, Scenario, config_dir, load_scenario
+from hybrid_em.params import (
+    PARAMETER_SETS,
+    ConfigError,
+    FlightPlan,
+    Scenario,
+    config_dir,
+    load_flight_plan,
+    load_scenario,
+)
+from hybrid_em.retiming import step_correspondence
 from hybrid_em.session import Answer, MpcSession
 from hybrid_em.throttle import Throttle
 from hybrid_em.units import J_PER_MJ
-from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint, SolverDiagnostics
+from hybrid_em_msgs.msg import (
+    AircraftState,
+    GuidanceProfile,
+    PowerSplitSetpoint,
+    SolverDiagnostics,
+)
 from hybrid_em_ros import conversions, interfaces, parameters
 
 from .lifecycle_guard import guard_change_state
@@ -64,6 +84,11 @@ OVERRIDES = (("solver", "solver", 1), ("eps_rel", "admm.eps_rel", 1),
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     *parameters.scenario_specs("plant"),
+    *parameters.mission_source_specs(),
+    ParamSpec("flight_plan_file", "",
+              "mission_source 'file': YAML file with the guidance waypoints (hybrid_em "
+              "flight_plan format); empty: the parameter set's flight plan (path)",
+              read_only=True),
     ParamSpec("solver_config", "", "MPC and ADMM settings (hybrid_em.mpc.load_mpc_settings); "
               "empty: the package's solver.yaml (path)", read_only=True),
     ParamSpec("autostart", False, "Configure and activate at start-up, without lifecycle "
@@ -103,6 +128,12 @@ class EnergyManagerConfig:
     """The MPC settings file."""
     overrides: dict[str, Any]
     """Its keys set by ROS parameters (in the YAML's units)."""
+    mission_source: str = "file"
+    """'profile': the served profile's flight plan; 'file': flight_plan_file's."""
+    flight_plan_file: str = ""
+    """Waypoint YAML for mission_source 'file'; empty for the parameter set's."""
+    profile_timeout_s: float = 10.0
+    """Wall time configure waits for the served profile (s)."""
 
     @classmethod
     def from_values(cls, v: dict[str, Any]) -> EnergyManagerConfig:
@@ -112,19 +143,30 @@ class EnergyManagerConfig:
         if overrides.get("time_budget_s") == 0:  # a ROS parameter cannot be null
             overrides["time_budget_s"] = None
         return cls(str(v["params_set"]), str(v["architecture"]), float(v["sample_interval"]),
-                   path, overrides)
+                   path, overrides, str(v["mission_source"]), str(v["flight_plan_file"]),
+                   float(v["profile_timeout"]))
 
     def mpc_settings(self) -> MpcSettings:
         """The core's MPC settings (ConfigError naming the key on a value the core refuses)."""
         return load_mpc_settings(self.solver_config, self.overrides)
 
     def scenario(self) -> Scenario:
+        """The scenario with the parameter set's flight plan, or flight_plan_file's when
+        mission_source is 'file' and it is given (ConfigError naming the key)."""
         parameters.check_yaml_file("params_set", self.params_set, allow_names=PARAMETER_SETS)
         try:
-            return load_scenario(self.params_set, architecture=self.architecture,
-                                 sample_interval_s=self.sample_interval_s)
+            scenario = load_scenario(self.params_set, architecture=self.architecture,
+                                     sample_interval_s=self.sample_interval_s)
         except ConfigError as exc:
             raise ConfigError(f"params_set={self.params_set!r}: {exc}") from None
+        if self.mission_source == "file" and self.flight_plan_file:
+            parameters.check_yaml_file("flight_plan_file", self.flight_plan_file)
+            try:
+                plan = load_flight_plan(self.flight_plan_file)
+            except ConfigError as exc:
+                raise ConfigError(f"flight_plan_file: {exc}") from None
+            scenario = scenario.replace(flight_plan=plan)
+        return scenario
 
 
 class EnergyManagerNode(LifecycleNode):
@@ -185,6 +227,8 @@ class EnergyManagerNode(LifecycleNode):
         config = self._config()
         try:
             scenario = config.scenario()
+            if config.mission_source == "profile":
+                scenario = scenario.replace(flight_plan=self._served_plan(config))
             mission = Mission(scenario)
             _ = mission.program  # build the mission's program now: its errors surface here
             settings = config.mpc_settings()
@@ -204,11 +248,86 @@ class EnergyManagerNode(LifecycleNode):
             (DiagnosticArray, interfaces.ROS_DIAGNOSTICS_TOPIC))]
         self._entities.append(self.create_subscription(AircraftState, interfaces.STATE_TOPIC,
                                                        self._on_state, stream))
+        if config.mission_source == "profile":
+            self._entities.append(self.create_subscription(
+                GuidanceProfile, interfaces.PROFILE_TOPIC, self._on_profile,
+                interfaces.qos("latched")))
         self.get_logger().info(
             f"configured: {scenario.name} {scenario.architecture}, delta "
             f"{scenario.sample_interval_s:g} s, {mission.n_steps} steps, solver "
             f"{settings.solver} ({config.solver_config}); ADMM kernel ready in {seconds:.2f} s")
         return super().on_configure(state)
+
+    def _served_plan(self, config: EnergyManagerConfig) -> FlightPlan:
+        """The flight plan of the served profile: the latest heard, or the transient-local one
+        waited for up to profile_timeout (ConfigError naming what is missing)."""
+        from rclpy.wait_for_message import wait_for_message
+
+        ok, msg = wait_for_message(GuidanceProfile, self, interfaces.PROFILE_TOPIC,
+                                   qos_profile=interfaces.qos("latched"),
+                                   time_to_wait=config.profile_timeout_s)
+        if not ok or msg is None:
+            raise ConfigError(
+                f"profile_timeout={config.profile_timeout_s:g} s: no GuidanceProfile on "
+                f"{self.resolve_topic_name(interfaces.PROFILE_TOPIC)} (mission_source "
+                "'profile' needs the flight_plan node's profile; is it running?)")
+        try:
+            return conversions.plan_from_msg(msg)
+        except conversions.MessageError as exc:
+            raise ConfigError(f"mission_source='profile': {exc}") from None
+
+    def _on_profile(self, msg: GuidanceProfile) -> None:
+        """A served profile: a newer revision of the plan is planned on from the next state."""
+        try:
+            plan = conversions.plan_from_msg(msg)
+        except conversions.MessageError as exc:
+            self.get_logger().error(f"flight plan refused: {exc}")
+            return
+        self._follow(plan)
+
+    def _follow(self, plan: FlightPlan) -> None:
+        """Rebuild the rest of the mission on ``plan`` when it is a newer revision of the plan
+        planned on (its first changes the current ones): the MPC replans the shrinking horizon
+        from the next state, its warm start carried over where the flight is unchanged."""
+        if self.session is None:
+            return
+        old = self.session.mpc.mission
+        current = old.scenario.flight_plan
+        if plan.plan_id != current.plan_id or plan.revision <= current.revision:
+            return
+        if plan.changes[:current.revision] != current.changes:
+            self.get_logger().error(
+                f"flight plan {plan.plan_id!r} revision {plan.revision}: its changes do not "
+                f"extend revision {current.revision}'s; kept revision {current.revision}")
+            return
+        try:
+            new = Mission(old.scenario.replace(flight_plan=plan))
+            old_steps = step_correspondence(old, new, _ChangesMap(
+                [amendment_of(c) for c in plan.changes[current.revision:]]))
+            self.session.replace_mission(new, old_steps)
+        except ValueError as exc:
+            self.get_logger().error(f"flight plan {plan.plan_id!r} revision {plan.revision} "
+                                    f"refused: {exc}; kept revision {current.revision}")
+            return
+        self.scenario = new.scenario
+        self.get_logger().info(
+            f"flight plan {plan.plan_id!r} revision {plan.revision}: {new.n_steps} steps "
+            f"({plan.duration_s:g} s), {int((old_steps >= 0).sum())} carried over")
+
+    def _catch_up(self, msg: AircraftState) -> None:
+        """A state on a newer revision of the plan than the one planned on (its profile not
+        heard yet): wait for the served profile (bounded) and follow it."""
+        from rclpy.wait_for_message import wait_for_message
+
+        identity = self.session.identity if self.session else None
+        if identity is None or self.config.mission_source != "profile" \
+                or msg.plan_id != identity.plan_id or msg.plan_revision <= identity.plan_revision:
+            return
+        ok, profile = wait_for_message(GuidanceProfile, self, interfaces.PROFILE_TOPIC,
+                                       qos_profile=interfaces.qos("latched"),
+                                       time_to_wait=self.config.profile_timeout_s)
+        if ok and profile is not None:
+            self._on_profile(profile)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.active = True
@@ -236,6 +355,7 @@ class EnergyManagerNode(LifecycleNode):
     def _on_state(self, msg: AircraftState) -> None:
         if not self.active or self.session is None or msg.final:  # the final asks for nothing
             return
+        self._catch_up(msg)
         answer = conversions.answer_state(self.session, msg)
         self._note_differing(answer, msg)
         self._publish(answer, int(msg.flight_id))
@@ -266,7 +386,7 @@ class EnergyManagerNode(LifecycleNode):
             setpoint_pub.publish(self._stamp(conversions.setpoint_to_msg(
                 answer.setpoint, answer.plan, PowerSplitSetpoint(),
                 self.scenario.sample_interval_s, self.session.identity.fingerprint
-                if self.session else 0, flight_id)))
+                if self.session else 0, flight_id, *self._plan_identity())))
         if answer.repeated:  # a re-sent state: its diagnostics are out already
             return
         diagnostics = self._stamp(conversions.diagnostics_to_msg(answer, SolverDiagnostics()))
@@ -280,9 +400,31 @@ class EnergyManagerNode(LifecycleNode):
                 self.get_logger().warning(
                     f"step {answer.step}: {answer.message}; {answer.reason}{suffix}")
 
+    def _plan_identity(self) -> tuple[str, int]:
+        """The flight plan (id, revision) the session plans on."""
+        if self.session is None:
+            return "", 0
+        return self.session.identity.plan_id, self.session.identity.plan_revision
+
     def _stamp(self, msg: Any) -> Any:
         msg.header.stamp = self.get_clock().now().to_msg()  # frame_id empty: nothing spatial
         return msg
+
+
+class _ChangesMap:
+    """The time map of several amendments applied in order: a time of the last revision onto
+    the first (None where any of them has no counterpart)."""
+
+    def __init__(self, amendments: list[Any]) -> None:
+        self.amendments = amendments
+
+    def old_time_s(self, t_s: float) -> float | None:
+        t: float | None = t_s
+        for amendment in reversed(self.amendments):
+            if t is None:
+                return None
+            t = amendment.old_time_s(t)
+        return t
 
 
 def preload_fallback(settings: MpcSettings) -> None:

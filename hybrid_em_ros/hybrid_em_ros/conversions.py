@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from hybrid_em.params import FlightPlan, PlanChange
 from hybrid_em.plant import PlantState
 from hybrid_em.plant.stepping import SetpointOrigin
 from hybrid_em.result import PlanSource, SolveResult, SolverStatus
@@ -56,9 +57,13 @@ def architecture_name(code: int) -> str:
 
 
 def state_to_msg(state: PlantState, msg: Any, architecture: str, n_systems: int,
-                 flight_id: int = 0, scenario_fingerprint: int = 0) -> Any:
+                 flight_id: int = 0, scenario_fingerprint: int = 0, plan_id: str = "",
+                 plan_revision: int = 0) -> Any:
     """Fill an AircraftState message from the plant's state (header left to the caller); the
-    flight and the scenario's fingerprint as the plant knows them (0: not given)."""
+    flight, the scenario's fingerprint and the flight plan's id and revision as the plant
+    knows them (0, '': not given)."""
+    msg.plan_id = str(plan_id)
+    msg.plan_revision = int(plan_revision)
     msg.step = int(state.step)
     msg.time = float(state.time_s)
     msg.mass = float(state.mass_kg)
@@ -100,7 +105,17 @@ def answer_state(session: Any, msg: Any) -> Any:
     return session.handle(step, state.mass_kg, state.energy_mj, architecture,
                           fuel_mass_kg=state.fuel_mass_kg, n_systems=int(msg.n_systems),
                           time_s=state.time_s, fingerprint=int(msg.scenario_fingerprint),
-                          flight_id=int(msg.flight_id) or None)
+                          flight_id=int(msg.flight_id) or None,
+                          **plan_identity(msg))
+
+
+def plan_identity(msg: Any) -> dict[str, Any]:
+    """The flight plan a state or setpoint says it belongs to, as the core's MissionIdentity
+    checks it: an empty plan_id means the sender gave none (neither field checked)."""
+    plan_id = str(msg.plan_id)
+    if not plan_id:
+        return {"plan_id": None, "plan_revision": None}
+    return {"plan_id": plan_id, "plan_revision": int(msg.plan_revision)}
 
 
 def state_from_msg(msg: Any) -> PlantState:
@@ -129,7 +144,7 @@ def state_from_msg(msg: Any) -> PlantState:
 
 def setpoint_to_msg(setpoint: Setpoint, plan: SolveResult, msg: Any,
                     sample_interval_s: float, scenario_fingerprint: int = 0,
-                    flight_id: int = 0) -> Any:
+                    flight_id: int = 0, plan_id: str = "", plan_revision: int = 0) -> Any:
     """Fill a PowerSplitSetpoint message: the first step and the remaining plan, with what the
     plant checks it against (the planner's sample interval and scenario, the flight answered)."""
     msg.step = int(setpoint.step)
@@ -147,6 +162,8 @@ def setpoint_to_msg(setpoint: Setpoint, plan: SolveResult, msg: Any,
     msg.sample_interval = float(sample_interval_s)
     msg.scenario_fingerprint = int(scenario_fingerprint)
     msg.flight_id = int(flight_id)
+    msg.plan_id = str(plan_id)
+    msg.plan_revision = int(plan_revision)
     return msg
 
 
@@ -154,7 +171,7 @@ def setpoint_origin(msg: Any) -> SetpointOrigin:
     """What a PowerSplitSetpoint says about the mission and flight it was planned for."""
     return SetpointOrigin(sample_interval_s=float(msg.sample_interval),
                           scenario_fingerprint=int(msg.scenario_fingerprint),
-                          flight_id=int(msg.flight_id))
+                          flight_id=int(msg.flight_id), **plan_identity(msg))
 
 
 def setpoint_from_msg(msg: Any) -> Setpoint:
@@ -270,3 +287,59 @@ def fill_guidance(msg: Any, fields: dict[str, list[float]]) -> Any:
     for key, values in fields.items():
         setattr(msg, key, values)
     return msg
+
+
+# ------------------------------------------------------------------------ flight plan
+
+#: PlanChange.kind codes (hybrid_em_msgs/PlanChange constants) of the core's change kinds.
+CHANGE_CODES = {"hold": 0, "cruise_altitude": 1, "cruise_airspeed": 2, "cut": 3}
+CHANGE_KINDS = {v: k for k, v in CHANGE_CODES.items()}
+
+
+def fill_plan(msg: Any, plan: FlightPlan, change_cls: Any) -> Any:
+    """Fill a GuidanceProfile's definition of ``plan`` (its id, revision, duration, the filed
+    waypoints and the accepted changes as ``change_cls`` messages, PlanChange)."""
+    msg.plan_id = plan.plan_id
+    msg.revision = int(plan.revision)
+    msg.duration = float(plan.duration_s)
+    msg.speed_waypoint_time = [float(t) for t, _ in plan.speed_waypoints]
+    msg.speed_waypoint_value = [float(v) for _, v in plan.speed_waypoints]
+    msg.altitude_waypoint_time = [float(t) for t, _ in plan.altitude_waypoints]
+    msg.altitude_waypoint_value = [float(v) for _, v in plan.altitude_waypoints]
+    msg.changes = [change_cls(kind=CHANGE_CODES[c.kind], start_time=float(c.start_s),
+                              value=float(c.value), rate=float(c.rate)) for c in plan.changes]
+    return msg
+
+
+def plan_from_msg(msg: Any) -> FlightPlan:
+    """The FlightPlan a GuidanceProfile defines, identical (to the bit) to the one it was
+    filled from; MessageError naming the field when it defines none."""
+    name = "GuidanceProfile"
+    if not msg.plan_id:
+        raise MessageError(f"{name}.plan_id='': no flight plan defined (a profile without its "
+                           "plan's definition)")
+    pairs = {}
+    for key in ("speed", "altitude"):
+        times = [float(t) for t in getattr(msg, f"{key}_waypoint_time")]
+        values = [float(v) for v in getattr(msg, f"{key}_waypoint_value")]
+        if len(times) != len(values):
+            raise MessageError(f"{name}.{key}_waypoint_value: {len(values)} values for "
+                               f"{len(times)} times (must be as many)")
+        pairs[key] = tuple((t, v) for t, v in zip(times, values, strict=True))
+    changes = []
+    for i, c in enumerate(msg.changes):
+        kind = CHANGE_KINDS.get(int(c.kind))
+        if kind is None:
+            raise MessageError(f"{name}.changes[{i}].kind={int(c.kind)}: must be one of "
+                               f"{sorted(CHANGE_KINDS)}")
+        changes.append((kind, float(c.start_time), float(c.value), float(c.rate)))
+    try:
+        plan = FlightPlan(duration_s=float(msg.duration), speed_waypoints=pairs["speed"],
+                          altitude_waypoints=pairs["altitude"], plan_id=str(msg.plan_id),
+                          changes=tuple(PlanChange(*c) for c in changes))
+    except ValueError as exc:
+        raise MessageError(f"{name}: {exc}") from None
+    if plan.revision != int(msg.revision):
+        raise MessageError(f"{name}.revision={int(msg.revision)}: must be the number of its "
+                           f"changes ({plan.revision})")
+    return plan

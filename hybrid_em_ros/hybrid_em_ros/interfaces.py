@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 from hybrid_em.names import (
+    AMEND_SERVICE,
     CLOCK_TOPIC,
     DIAGNOSTICS_TOPIC,
     GUIDANCE_SERVICE,
@@ -21,9 +22,9 @@ from hybrid_em.names import (
     STATE_TOPIC,
 )
 
-__all__ = ["CLOCK_TOPIC", "DIAGNOSTICS_TOPIC", "GUIDANCE_SERVICE", "HISTORY_DEPTH",
-           "PROFILE_TOPIC", "RECORDER_PROGRESS_TOPIC", "ROS_DIAGNOSTICS_TOPIC", "SETPOINT_TOPIC",
-           "STATE_DEPTH", "STATE_TOPIC", "qos"]
+__all__ = ["AMEND_SERVICE", "CLOCK_TOPIC", "DIAGNOSTICS_TOPIC", "GUIDANCE_SERVICE",
+           "HISTORY_DEPTH", "PROFILE_TOPIC", "RECORDER_PROGRESS_TOPIC", "ROS_DIAGNOSTICS_TOPIC",
+           "SETPOINT_TOPIC", "STATE_DEPTH", "STATE_TOPIC", "qos"]
 
 STATE_DEPTH = 10
 #: Depth of the history the flight's publishers keep for late joiners ('history'): every

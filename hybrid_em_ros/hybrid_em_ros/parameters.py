@@ -189,6 +189,25 @@ def scenario_specs(peer: str) -> tuple[ParamSpec, ...]:
     )
 
 
+#: Where a node's flight plan comes from (the ``mission_source`` parameter).
+MISSION_SOURCES = ("file", "profile")
+
+
+def mission_source_specs() -> tuple[ParamSpec, ...]:
+    """The parameters choosing a node's flight plan (read-only): the flight_plan node's served
+    profile, or a file for standalone use; with 'profile' the file is not read."""
+    return (
+        ParamSpec("mission_source", "file",
+                  "Where the flight plan comes from: 'profile' the flight_plan node's served "
+                  "profile (its waypoints and revisions; flight_plan_file is then not read), "
+                  "'file' flight_plan_file, or the parameter set's plan when that is empty (1)",
+                  read_only=True, choices=MISSION_SOURCES),
+        ParamSpec("profile_timeout", 10.0,
+                  "mission_source 'profile': wall time to wait for the served profile (s)",
+                  read_only=True, low=0.001, high=3600.0),
+    )
+
+
 def check_yaml_file(key: str, value: str, allow_names: Iterable[str] = ()) -> None:
     """A parameter naming a YAML file (or one of ``allow_names``): ConfigError naming the key
     unless it is an existing regular file."""

@@ -9,6 +9,12 @@ point-mass dynamics with model mismatch and sensor noise), and when to step and 
 :class:`hybrid_em.plant.stepping.PlantStepper`'s, driven by a timer on the steady (wall) clock.
 No callback blocks; the plant integrates with fixed sub-steps, never wall-clock deltas.
 
+The flight plan (``mission_source``): 'profile' flies the flight_plan node's served profile (no
+state goes out before it is heard; an error is logged after ``profile_timeout``); 'file'
+(standalone) reads ``flight_plan_file``, or the parameter set's plan when that is empty. Only one
+is read: with 'profile', ``flight_plan_file`` is ignored. States carry the plan's id and
+revision; a setpoint planned on another revision is refused like any other mismatch.
+
 Every state carries the flight's ``flight_id`` (new at each start: ``resume`` is not supported
 yet) and the scenario's fingerprint, with the physical limits and excursions of the step; a
 setpoint of another flight is ignored, one planned for another mission (sample interval,
@@ -39,6 +45,7 @@ from hybrid_em.params import (
     load_scenario,
 )
 from hybrid_em.plant import PHYSICS, PlantSettings, PlantState, make_plant
+from hybrid_em.plant.consistency import new_flight_id
 from hybrid_em.plant.stepping import (
     TIMEOUT_POLICIES,
     Action,
@@ -50,7 +57,7 @@ from hybrid_em.plant.stepping import (
     SteppingSettings,
 )
 from hybrid_em.units import J_PER_MJ
-from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint
+from hybrid_em_msgs.msg import AircraftState, GuidanceProfile, PowerSplitSetpoint
 from hybrid_em_ros import conversions, interfaces, parameters
 
 __all__ = ["PARAMETERS", "Phase", "PlantSimConfig", "PlantSimNode", "main"]
@@ -64,9 +71,11 @@ RECORDER_WAIT_LOG_S = 1.0
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     *parameters.scenario_specs("energy manager"),
+    *parameters.mission_source_specs(),
     ParamSpec("flight_plan_file", "",
-              "YAML file with the guidance waypoints (hybrid_em flight_plan format); empty: "
-              "the parameter set's flight plan (path)", read_only=True),
+              "mission_source 'file': YAML file with the guidance waypoints (hybrid_em "
+              "flight_plan format); empty: the parameter set's flight plan (path)",
+              read_only=True),
     ParamSpec("lockstep", True,
               "Wait for the setpoint of each step before flying it (true), or run sim time "
               "at real_time_factor (false) (1)", read_only=True),
@@ -143,6 +152,10 @@ class PlantSimConfig:
     """Waypoint YAML; empty for the parameter set's."""
     plant: PlantSettings
     stepping: SteppingSettings
+    mission_source: str = "file"
+    """'profile': the served profile's flight plan; 'file': flight_plan_file's."""
+    profile_timeout_s: float = 10.0
+    """Wall time after which a plant still without the served profile logs an error (s)."""
 
     @classmethod
     def from_values(cls, v: dict[str, Any]) -> PlantSimConfig:
@@ -164,14 +177,17 @@ class PlantSimConfig:
             start_delay_s=float(v["start_delay"]), max_steps=int(v["max_steps"]))
         return cls(params_set=str(v["params_set"]), architecture=str(v["architecture"]),
                    sample_interval_s=float(v["sample_interval"]),
-                   flight_plan_file=str(v["flight_plan_file"]), plant=plant, stepping=stepping)
+                   flight_plan_file=str(v["flight_plan_file"]), plant=plant, stepping=stepping,
+                   mission_source=str(v["mission_source"]),
+                   profile_timeout_s=float(v["profile_timeout"]))
 
     def scenario(self) -> Scenario:
-        """The scenario flown (raises ConfigError naming the offending key)."""
+        """The scenario flown (raises ConfigError naming the offending key); with
+        mission_source 'profile' its flight plan is replaced by the served one."""
         parameters.check_yaml_file("params_set", self.params_set, allow_names=PARAMETER_SETS)
         scenario = load_scenario(self.params_set, architecture=self.architecture,
                                  sample_interval_s=self.sample_interval_s)
-        if self.flight_plan_file:
+        if self.mission_source == "file" and self.flight_plan_file:
             parameters.check_yaml_file("flight_plan_file", self.flight_plan_file)
             scenario = scenario.replace(flight_plan=load_flight_plan(self.flight_plan_file))
         return scenario
@@ -192,14 +208,23 @@ class PlantSimNode(Node):
                               "plant starts a new flight (a new flight_id in its states)")
         self.config = PlantSimConfig.from_values(parameters.values(self, PARAMETERS))
         self.scenario = self.config.scenario()
-        self.mission = Mission(self.scenario)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.stepper = PlantStepper(make_plant(self.mission, self.config.plant),
-                                    self.config.stepping, self._wall())
-        self.plant = self.stepper.plant
-        self.flight_id = self.stepper.flight_id
-        self.fingerprint = self.stepper.identity.fingerprint
-
+        self.flight_id = new_flight_id()
+        self.mission: Mission | None = None
+        """The mission flown (None until the served profile is heard, mission_source
+        'profile')."""
+        self.stepper: PlantStepper | None = None
+        self.plant: Any = None
+        self.fingerprint = 0
+        self._created_at = self._wall()
+        self._profile_missing_logged = False
+        self._profile_sub = None
+        if self.config.mission_source == "profile":
+            self._profile_sub = self.create_subscription(
+                GuidanceProfile, interfaces.PROFILE_TOPIC, self._on_profile,
+                interfaces.qos("latched"))
+        else:
+            self._start_mission(self.scenario)
         stream = interfaces.qos("stream")
         self._clock_pub = self.create_publisher(ClockMsg, interfaces.CLOCK_TOPIC,
                                                  interfaces.qos("clock"))
@@ -223,16 +248,60 @@ class PlantSimNode(Node):
         self._wait_for_subscribers = int(self.get_parameter("wait_for_subscribers").value)
         self.held = bool(self.get_parameter("hold_start").value)
         self._timer = self.create_timer(TICK_S, self._on_tick, clock=self._steady)
+        if self.stepper is None:
+            self.get_logger().info(
+                f"waiting for the flight plan on "
+                f"{self.resolve_topic_name(interfaces.PROFILE_TOPIC)} (mission_source "
+                f"'profile'); flight_id {self.flight_id:#010x}")
+
+    def _start_mission(self, scenario: Scenario) -> None:
+        """Build the mission, the plant and its stepper on ``scenario`` (logged)."""
+        self.scenario = scenario
+        self.mission = Mission(scenario)
+        self.stepper = PlantStepper(make_plant(self.mission, self.config.plant),
+                                    self.config.stepping, self._wall(), self.flight_id)
+        self.plant = self.stepper.plant
+        self.fingerprint = self.stepper.identity.fingerprint
         cfg = self.config.stepping
         mode = "lockstep" if cfg.lockstep else f"free-running x{cfg.real_time_factor:g}"
+        plan = scenario.flight_plan
         self.get_logger().info(
-            f"{self.scenario.name} {self.scenario.architecture}, delta "
-            f"{self.scenario.sample_interval_s:g} s, {self.stepper.n_steps} steps, physics "
-            f"{self.config.plant.physics}, {mode}; flight_id {self.flight_id:#010x}, scenario "
+            f"{scenario.name} {scenario.architecture}, delta "
+            f"{scenario.sample_interval_s:g} s, {self.stepper.n_steps} steps, physics "
+            f"{self.config.plant.physics}, {mode}; flight plan {plan.plan_id!r} revision "
+            f"{plan.revision}; flight_id {self.flight_id:#010x}, scenario "
             f"fingerprint {self.fingerprint:#010x}")
 
+    def _on_profile(self, msg: GuidanceProfile) -> None:
+        """The served profile: the first one starts the mission on its flight plan; a newer
+        revision of that plan is flown from the next step boundary on."""
+        try:
+            plan = conversions.plan_from_msg(msg)
+            scenario = self.config.scenario().replace(flight_plan=plan)
+        except ValueError as exc:  # MessageError, ConfigError
+            self.get_logger().error(f"flight plan refused: {exc}")
+            return
+        if self.stepper is None:
+            self._start_mission(scenario)
+            return
+        current = self.stepper.pending_plan()
+        if plan.plan_id != current.plan_id or plan.revision <= current.revision:
+            return
+        mission = Mission(scenario)
+        try:
+            self.stepper.switch_mission(mission)
+        except ValueError as exc:
+            self.get_logger().error(f"flight plan {plan.plan_id!r} revision {plan.revision} "
+                                    f"refused: {exc}")
+            return
+        self.scenario, self.mission = scenario, mission
+        self.get_logger().info(
+            f"flight plan {plan.plan_id!r} revision {plan.revision}: flown from the step after "
+            f"{self.stepper.state.step} ({plan.duration_s:g} s)")
+
     # The stepper's view, for tests and the in-process flight.
-    phase = property(lambda self: self.stepper.phase)
+    phase = property(lambda self: Phase.STARTING if self.stepper is None else
+                     self.stepper.phase)
     stats = property(lambda self: self.stepper.stats)
     state = property(lambda self: self.stepper.state)
     states = property(lambda self: self.stepper.states)
@@ -252,7 +321,8 @@ class PlantSimNode(Node):
         if self.config.stepping.lockstep:
             self.gate.lead = int(self.get_parameter("recorder_lead").value)
         self.config = PlantSimConfig.from_values(parameters.values(self, PARAMETERS))
-        self.stepper.settings = self.config.stepping
+        if self.stepper is not None:
+            self.stepper.settings = self.config.stepping
         names = ", ".join(f"{p.name}={p.value!r}" for p in params)
         self.get_logger().info(f"parameters set: {names}")
 
@@ -263,6 +333,15 @@ class PlantSimNode(Node):
 
     def _on_tick(self) -> None:
         if not self.context.ok():
+            return
+        if self.stepper is None:
+            if not self._profile_missing_logged and \
+                    self._wall() - self._created_at >= self.config.profile_timeout_s:
+                self._profile_missing_logged = True
+                self.get_logger().error(
+                    f"profile_timeout={self.config.profile_timeout_s:g} s: no GuidanceProfile "
+                    f"on {self.resolve_topic_name(interfaces.PROFILE_TOPIC)} yet (mission_source "
+                    "'profile' needs the flight_plan node's profile); still waiting")
             return
         waiting = self.held or \
             self._state_pub.get_subscription_count() < self._wait_for_subscribers
@@ -297,6 +376,8 @@ class PlantSimNode(Node):
         return True
 
     def _on_setpoint(self, msg: PowerSplitSetpoint) -> None:
+        if self.stepper is None:
+            return  # no mission yet: no state was published, no setpoint answers one
         if self._recorder_behind():
             self._stashed.append(msg)
             return
@@ -324,9 +405,11 @@ class PlantSimNode(Node):
                     log.info(action.text)
 
     def _publish(self, state: PlantState) -> None:
+        identity = self.stepper.identity  # the revision the state's step is flown on
         msg = conversions.state_to_msg(state, AircraftState(), self.scenario.architecture,
                                        self.scenario.aircraft.n_systems, self.flight_id,
-                                       self.fingerprint)
+                                       identity.fingerprint, identity.plan_id,
+                                       identity.plan_revision)
         msg.header.stamp = _stamp(state.time_s)
         self._clock_pub.publish(ClockMsg(clock=_stamp(state.time_s)))
         self._state_pub.publish(msg)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 from .estimation import Reported
 from .mission import Mission
@@ -31,6 +32,9 @@ from .mpc import MpcDecision, MpcSettings, ShrinkingHorizonMPC, check_settings
 from .plant.consistency import MissionIdentity, reason_key
 from .result import PlanSource, SolveResult, SolverStatus
 from .setpoint import Setpoint
+
+if TYPE_CHECKING:
+    import numpy as np
 
 MASS_SENSOR_MARGIN = 0.005
 """Fraction of the maximum take-off mass a measured mass (and fuel mass) may lie above its
@@ -138,6 +142,15 @@ class MpcSession:
         check_settings(self.mpc.mission, settings)
         self._pending = settings
 
+    def replace_mission(self, mission: Mission, old_steps: np.ndarray | None = None) -> None:
+        """Plan on an amended mission (a new revision of the flight plan) from the next state
+        on (ShrinkingHorizonMPC.replace_mission, ``old_steps`` from
+        hybrid_em.retiming.step_correspondence); states of the old revision are refused from
+        then on."""
+        self.mpc.replace_mission(mission, old_steps)
+        self.identity = MissionIdentity.of(mission)
+        self._refused = None
+
     def reset(self) -> None:
         """A new flight: forget every answer and the controller's warm state."""
         self.mpc.reset()
@@ -147,7 +160,8 @@ class MpcSession:
                architecture: str | None = None, *, fuel_mass_kg: float | None = None,
                n_systems: int | None = None, time_s: float | None = None,
                fingerprint: int | None = None, flight_id: int | None = None,
-               reported: Reported | None = None) -> Answer:
+               reported: Reported | None = None, plan_id: str | None = None,
+               plan_revision: int | None = None) -> Answer:
         """Answer the measured state at ``step`` (mass in kg, battery energy per system in MJ;
         what else the state says, when known: the plant's architecture, n_systems, its time,
         scenario fingerprint and flight, and what it reports of the step just flown, which
@@ -159,7 +173,8 @@ class MpcSession:
         answered = self._answered(step)
         if answered is not None:
             return answered
-        why = self.identity.state_mismatch(step, time_s, architecture, n_systems, fingerprint) \
+        why = self.identity.state_mismatch(step, time_s, architecture, n_systems, fingerprint,
+                                           plan_id, plan_revision) \
             or implausible_state(self.mpc.mission, mass_kg, energy_mj, fuel_mass_kg)
         if why is not None:
             return self.refuse(step, why)

@@ -36,7 +36,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, replace
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from ..params import ConfigError
 from ..setpoint import Setpoint
@@ -45,6 +45,9 @@ from .consistency import MissionIdentity, new_flight_id, reason_key
 from .inputs import step_inputs
 from .limits import TOL_MJ
 from .state import Plant, PlantState
+
+if TYPE_CHECKING:
+    from ..mission import Mission
 
 TimeoutPolicy = Literal["hold_last", "battery_idle"]
 TIMEOUT_POLICIES = ("hold_last", "battery_idle")
@@ -161,6 +164,10 @@ class SetpointOrigin:
     sample_interval_s: float
     scenario_fingerprint: int
     flight_id: int
+    plan_id: str | None = None
+    """The flight plan it was planned on (None or '': not given, not checked)."""
+    plan_revision: int | None = None
+    """The revision of that plan (None: not given, not checked)."""
 
 
 Action = PublishState | PublishClock | Log
@@ -196,6 +203,8 @@ class PlantStepper:
         self.states: list[PlantState] = []
         """Every state published once (not the re-publications), in order."""
         self._wall_per_step = plant.mission.delta / settings.real_time_factor
+        self._pending_mission: Mission | None = None
+        """An amended mission to fly from the next step boundary on."""
         self._last_valid: Setpoint | None = None
         self._answered = False
         """Free-running: the current step has its answer (``_answer``, None: idle)."""
@@ -257,7 +266,8 @@ class PlantStepper:
         mismatch = None
         if error is None and origin is not None and setpoint is not None:
             mismatch = self.identity.setpoint_mismatch(
-                setpoint.architecture, origin.sample_interval_s, origin.scenario_fingerprint)
+                setpoint.architecture, origin.sample_interval_s, origin.scenario_fingerprint,
+                origin.plan_id, origin.plan_revision)
         if error is not None:
             self._count(rejected=1)
             self._warn("rejected:" + reason_key(error), f"setpoint for step {k} rejected "
@@ -346,12 +356,41 @@ class PlantStepper:
         self._count(idle=1)
         return None
 
+    def switch_mission(self, mission: Mission) -> None:
+        """Fly ``mission`` (an amended revision of the plan, same sample interval) from the
+        next step boundary on: the current step, whose state went out on the old revision, is
+        flown and answered on it; before the first state, at once (ValueError when the sample
+        interval differs)."""
+        if mission.delta != self.plant.mission.delta:
+            raise ValueError(f"sample_interval_s={mission.delta!r}: must be the plant's "
+                             f"({self.plant.mission.delta!r})")
+        if self.phase is Phase.STARTING:
+            self._switch(mission)
+        else:
+            self._pending_mission = mission
+
+    def pending_plan(self) -> Any:
+        """The flight plan flown from the next step boundary on (FlightPlan)."""
+        mission = self._pending_mission or self.plant.mission
+        return mission.scenario.flight_plan
+
+    def _switch(self, mission: Mission) -> None:
+        from .switching import switch_mission
+
+        switch_mission(self.plant, mission)
+        self.identity = MissionIdentity.of(mission)
+        n, limit = mission.n_steps, self.settings.max_steps
+        self.n_steps = limit if 0 < limit < n else n
+        self._pending_mission = None
+
     def _fly(self, setpoint: Setpoint | None, now: float, out: list[Action]) -> None:
         """Fly the current step with ``setpoint`` and publish the next state."""
         if setpoint is not None:
             # The step flown is the plant's; a held setpoint keeps its powers only.
             setpoint = replace(setpoint, step=self.state.step)
         self.plant.advance(setpoint)
+        if self._pending_mission is not None:
+            self._switch(self._pending_mission)
         self._count(steps=1)
         self._begin_step(now, out)
 

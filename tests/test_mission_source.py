@@ -1,0 +1,142 @@
+"""The flight plan node as the one source of the mission.
+
+The plant and the energy manager (``mission_source: profile``) rebuild their mission from the
+served GuidanceProfile: the plan's definition travels in the message and comes back identical
+(same fingerprint); a flight follows the flight-plan node's waypoints file alone; a setpoint
+planned on another revision of the plan is refused by the plant; configure without a served
+profile fails, bounded, naming what is missing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import yaml
+from ros_helpers import import_or_skip, spin_until
+
+from hybrid_em.amendments import Hold, apply
+from hybrid_em.mission import Mission
+from hybrid_em.params import FlightPlan, load_scenario
+from hybrid_em.plant import PredictionModelPlant
+from hybrid_em.plant.consistency import scenario_fingerprint
+from hybrid_em.plant.stepping import PlantStepper, SetpointOrigin, SteppingSettings
+from hybrid_em.setpoint import Setpoint
+
+DELTA = 300.0  # 12 steps: a short flight
+
+
+def _plan_file(tmp_path, plan: FlightPlan) -> str:  # noqa: ANN001
+    path = tmp_path / "waypoints.yaml"
+    path.write_text(yaml.safe_dump({"flight_plan": {
+        "plan_id": plan.plan_id, "duration_s": plan.duration_s,
+        "speed_waypoints": [list(p) for p in plan.speed_waypoints],
+        "altitude_waypoints": [list(p) for p in plan.altitude_waypoints]}}))
+    return str(path)
+
+
+def _lower_cruise() -> FlightPlan:
+    """The reference plan at 11 km instead of 12.75 km, under its own id."""
+    ref = FlightPlan()
+    return dataclasses.replace(ref, plan_id="lower-cruise", altitude_waypoints=tuple(
+        (t, 11000.0 if h > 0 else h) for t, h in ref.altitude_waypoints))
+
+
+def test_older_revision_setpoint_is_refused_by_the_stepper() -> None:
+    scenario = load_scenario("paper", sample_interval_s=DELTA)
+    amended = scenario.replace(flight_plan=apply(scenario.flight_plan, Hold(1200.0, 600.0), 0.0))
+    mission = Mission(amended)
+    stepper = PlantStepper(PredictionModelPlant(mission), SteppingSettings(start_delay_s=0.0),
+                           0.0, flight_id=7)
+    stepper.tick(0.0)
+    setpoint = Setpoint(step=0, architecture="parallel", battery_power_mw=0.0,
+                        battery_output_power_mw=0.0, gas_turbine_power_mw=0.0,
+                        motor_power_mw=0.0, generator_power_mw=0.0, fuel_rate_kg_s=0.0,
+                        drive_power_mw=0.0)
+    origin = SetpointOrigin(DELTA, scenario_fingerprint(amended), 7, amended.flight_plan.plan_id,
+                            0)
+    stepper.receive(0, setpoint, 0.0, None, origin)
+    assert stepper.stats.mismatched == 1 and stepper.stats.setpoints_applied == 0
+
+
+
+
+def test_profile_message_rebuilds_the_identical_plan() -> None:
+    import_or_skip("hybrid_em_msgs.msg")
+    from hybrid_em_msgs.msg import GuidanceProfile, PlanChange
+    from hybrid_em_ros import conversions
+
+    scenario = load_scenario("paper", sample_interval_s=60.0)
+    plan = apply(scenario.flight_plan, Hold(1800.0, 600.0), 0.0)
+    msg = conversions.fill_plan(GuidanceProfile(), plan, PlanChange)
+    back = conversions.plan_from_msg(msg)
+    assert back == plan and back.revision == 1
+    assert scenario_fingerprint(scenario.replace(flight_plan=back)) == \
+        scenario_fingerprint(scenario.replace(flight_plan=plan)) != scenario_fingerprint(scenario)
+    msg.revision = 2
+    with pytest.raises(conversions.MessageError, match="revision=2"):
+        conversions.plan_from_msg(msg)
+    with pytest.raises(conversions.MessageError, match="plan_id"):
+        conversions.plan_from_msg(GuidanceProfile())
+
+
+def test_configure_without_a_served_profile_fails_naming_it(ros_context) -> None:  # noqa: ANN001
+    import_or_skip("rclpy")
+    from hybrid_em_node.energy_manager import EnergyManagerNode
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.parameter import Parameter
+
+    node = EnergyManagerNode(context=ros_context, parameter_overrides=[
+        Parameter("mission_source", value="profile"), Parameter("profile_timeout", value=0.3)])
+    try:
+        assert node.trigger_configure() != TransitionCallbackReturn.SUCCESS
+        assert "profile_timeout=0.3" in node.configure_error
+        assert "/flight_plan/profile" in node.configure_error
+        assert node.session is None
+    finally:
+        node.destroy_node()
+
+
+def test_plant_and_energy_manager_follow_the_flight_plan_nodes_file(
+        ros_context, ros_executor, tmp_path) -> None:  # noqa: ANN001
+    import_or_skip("rclpy")
+    plant_node = import_or_skip("plant_sim.node")
+    from hybrid_em_node.energy_manager import EnergyManagerNode
+    from hybrid_em_node.flight_plan import FlightPlanNode
+    from rclpy.parameter import Parameter
+
+    from hybrid_em.studies.closed_loop import fly
+
+    plan = _lower_cruise()
+    served = [Parameter("mission_source", value="profile"),
+              Parameter("sample_interval", value=DELTA)]
+    flight_plan = FlightPlanNode(context=ros_context, parameter_overrides=[
+        Parameter("flight_plan_file", value=_plan_file(tmp_path, plan)),
+        Parameter("sample_interval", value=DELTA)])
+    plant = plant_node.PlantSimNode(context=ros_context, parameter_overrides=served + [
+        Parameter("start_delay", value=0.2), Parameter("republish_period", value=0.2),
+        Parameter("setpoint_timeout", value=30.0)])
+    manager = EnergyManagerNode(context=ros_context, parameter_overrides=served + [
+        Parameter("autostart", value=True)])
+    for node in (flight_plan, plant, manager):
+        ros_executor.add_node(node)
+    try:
+        assert spin_until(ros_executor, lambda: plant.phase is plant_node.Phase.DONE, 120.0), \
+            f"flight stuck ({plant.phase})"
+        assert plant.mission.scenario.flight_plan == plan
+        assert manager.session is not None
+        assert manager.session.mpc.mission.scenario.flight_plan == plan
+        assert manager.session.identity.fingerprint == plant.fingerprint
+        states = plant.states
+        assert max(s.altitude_m for s in states) == pytest.approx(11000.0, abs=1.0)
+        summary = plant.summary()
+        assert summary["rejected"] == summary["mismatched"] == summary["timeouts"] == 0
+        assert manager.rejections == 0
+        scenario = load_scenario("paper", sample_interval_s=DELTA)
+        offline = fly(scenario.replace(flight_plan=plan), "admm")
+        reference = fly(scenario, "admm")
+        assert summary["fuel_burnt_kg"] == pytest.approx(offline.fuel_kg, rel=1e-3)
+        assert abs(offline.fuel_kg - reference.fuel_kg) > 1.0  # kg: another flight
+    finally:
+        for node in (flight_plan, plant, manager):
+            node.destroy_node()
