@@ -140,3 +140,96 @@ def test_plant_and_energy_manager_follow_the_flight_plan_nodes_file(
     finally:
         for node in (flight_plan, plant, manager):
             node.destroy_node()
+
+
+def _amend(executor, node, client, **fields):  # noqa: ANN001, ANN003, ANN202
+    from hybrid_em_msgs.srv import AmendFlightPlan
+
+    assert client.wait_for_service(timeout_sec=5.0)
+    future = client.call_async(AmendFlightPlan.Request(**fields))
+    assert spin_until(executor, future.done, 30.0), "no answer from the amend service"
+    return future.result()
+
+
+def test_an_amendment_in_flight_is_flown_and_a_refused_one_changes_nothing(
+        ros_context, ros_executor) -> None:  # noqa: ANN001
+    """The plant is held at step 3 (its recorder gate, the test acting as the recorder) while
+    the amendments go in: a refused one (in the past; unflyable) changes nothing, an accepted
+    hold is flown from step 4 by the plant and planned on by the energy manager, and the
+    flight equals the offline closed loop with the same amendment."""
+    rclpy = import_or_skip("rclpy")
+    plant_node = import_or_skip("plant_sim.node")
+    from hybrid_em_node.energy_manager import EnergyManagerNode
+    from hybrid_em_node.flight_plan import FlightPlanNode
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import UInt64
+
+    from hybrid_em.flight_identity import progress_value
+    from hybrid_em.studies.closed_loop import fly
+    from hybrid_em_msgs.msg import GuidanceProfile
+    from hybrid_em_msgs.srv import AmendFlightPlan
+    from hybrid_em_ros import interfaces
+
+    served = [Parameter("mission_source", value="profile"),
+              Parameter("sample_interval", value=DELTA)]
+    flight_plan = FlightPlanNode(context=ros_context, parameter_overrides=[
+        Parameter("sample_interval", value=DELTA)])
+    plant = plant_node.PlantSimNode(context=ros_context, parameter_overrides=served + [
+        Parameter("start_delay", value=0.2), Parameter("republish_period", value=0.2),
+        Parameter("setpoint_timeout", value=60.0), Parameter("recorder_lead", value=1)])
+    manager = EnergyManagerNode(context=ros_context, parameter_overrides=served + [
+        Parameter("autostart", value=True)])
+    tester = rclpy.create_node("amend_tester", context=ros_context)
+    progress = tester.create_publisher(UInt64, interfaces.RECORDER_PROGRESS_TOPIC,
+                                       interfaces.qos("latched"))
+    profiles: list[GuidanceProfile] = []
+    tester.create_subscription(GuidanceProfile, interfaces.PROFILE_TOPIC, profiles.append,
+                               interfaces.qos("latched"))
+    client = tester.create_client(AmendFlightPlan, interfaces.AMEND_SERVICE)
+    nodes = (flight_plan, plant, manager, tester)
+    for node in nodes:
+        ros_executor.add_node(node)
+    try:
+        progress.publish(UInt64(data=progress_value(plant.flight_id, 2)))
+        assert spin_until(ros_executor, lambda: flight_plan._state is not None
+                          and flight_plan._state.step == 3 and len(profiles) == 1, 60.0)
+        plan0 = flight_plan.plan
+
+        past = _amend(ros_executor, tester, client, kind=AmendFlightPlan.Request.HOLD,
+                      at_time=600.0, value=600.0)
+        assert not past.accepted and past.refusal == AmendFlightPlan.Response.REFUSAL_PAST
+        assert "at_s=600" in past.reason and past.revision == 0
+        long_cut = _amend(ros_executor, tester, client, kind=AmendFlightPlan.Request.CUT,
+                          at_time=1500.0, value=3000.0)
+        assert not long_cut.accepted and long_cut.reason and long_cut.revision == 0
+        bad_kind = _amend(ros_executor, tester, client, kind=9, at_time=1500.0, value=10.0)
+        assert not bad_kind.accepted and "kind=9" in bad_kind.reason
+        assert bad_kind.refusal == AmendFlightPlan.Response.REFUSAL_MALFORMED
+        assert flight_plan.plan is plan0 and len(profiles) == 1
+
+        hold = _amend(ros_executor, tester, client, kind=AmendFlightPlan.Request.HOLD,
+                      at_time=1200.0, value=600.0)
+        assert hold.accepted, hold.reason
+        assert (hold.revision, hold.duration, hold.effective_step) == (1, 4200.0, 4)
+        assert spin_until(ros_executor, lambda: len(profiles) == 2
+                          and plant.stepper.pending_plan().revision == 1
+                          and manager.session.identity.plan_revision == 1, 30.0)
+        assert manager.session.mpc.mission.n_steps == 14
+
+        progress.publish(UInt64(data=progress_value(plant.flight_id, 1000)))
+        assert spin_until(ros_executor, lambda: plant.phase is plant_node.Phase.DONE, 120.0), \
+            f"flight stuck at step {plant.state.step} ({plant.phase})"
+        summary = plant.summary()
+        assert summary["steps"] == 14 and plant.states[-1].time_s == 4200.0
+        assert summary["rejected"] == summary["mismatched"] == summary["timeouts"] == 0
+        assert manager.rejections == 0
+        scenario = load_scenario("paper", sample_interval_s=DELTA)
+        offline = fly(scenario, "admm", amendments=[Hold(1200.0, 600.0)])
+        assert [r.accepted for r in offline.revisions] == [True]
+        assert offline.revisions[0].step == 4
+        assert summary["fuel_burnt_kg"] == pytest.approx(offline.fuel_kg, rel=1e-4)
+        lo, _ = scenario.battery.energy_bounds_mj
+        assert plant.states[-1].energy_mj == pytest.approx(lo, abs=1.0)
+    finally:
+        for node in nodes:
+            node.destroy_node()
