@@ -224,6 +224,13 @@ def check_yaml_file(key: str, value: str, allow_names: Iterable[str] = ()) -> No
                                                               if names else ""))
 
 
+def unknown_overrides(node: Any) -> list[str]:
+    """The parameter overrides (params file, ``-p``) given to ``node`` that it never declared:
+    rclpy keeps them silently, so a misspelt name would otherwise go unnoticed."""
+    overrides = getattr(node, "_parameter_overrides", {}) or {}
+    return sorted(name for name in overrides if not node.has_parameter(name))
+
+
 def params_files(argv: list[str]) -> list[str]:
     """The ``--params-file`` paths among ROS arguments."""
     return [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "--params-file"]
