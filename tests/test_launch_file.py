@@ -64,18 +64,19 @@ def _entry_points(package: str) -> dict[str, str]:
 
 def _declared(package: str, module: str) -> set[str]:
     """The parameters a node declares: its module's ParamSpec names, and the shared scenario
-    parameters when it uses parameters.scenario_specs."""
+    parameters when it uses parameters.scenario_specs or mission_source_specs."""
     def specs(tree: ast.AST) -> set[str]:
         return {ast.literal_eval(c.args[0]) for c in ast.walk(tree)
                 if isinstance(c, ast.Call) and _name(c) == "ParamSpec"}
 
     tree = _tree(ROOT / package / module)
     found = specs(tree)
-    if any(isinstance(c, ast.Call) and _name(c) == "scenario_specs" for c in ast.walk(tree)):
-        shared = _tree(ROOT / "hybrid_em_ros" / "hybrid_em_ros" / "parameters.py")
-        (fn,) = [f for f in shared.body
-                 if isinstance(f, ast.FunctionDef) and f.name == "scenario_specs"]
-        found |= specs(fn)
+    shared = _tree(ROOT / "hybrid_em_ros" / "hybrid_em_ros" / "parameters.py")
+    for helper in ("scenario_specs", "mission_source_specs"):
+        if any(isinstance(c, ast.Call) and _name(c) == helper for c in ast.walk(tree)):
+            (fn,) = [f for f in shared.body
+                     if isinstance(f, ast.FunctionDef) and f.name == helper]
+            found |= specs(fn)
     return found | RCLPY_PARAMETERS
 
 

@@ -47,17 +47,18 @@ def generate_launch_description() -> LaunchDescription:
         parameters=[_config("plant_sim", "plant_sim.yaml"), scenario,
                     # Lockstep: the first state waits for the energy manager's and the
                     # recorder's subscriptions; a first solve may compile the ADMM kernel.
-                    {"lockstep": True, "wait_for_subscribers": 2, "setpoint_timeout": 60.0}])
+                    {"lockstep": True, "wait_for_subscribers": 2, "setpoint_timeout": 60.0,
+                     "mission_source": "profile"}])
     flight_plan = Node(
         package="hybrid_em_node", executable="flight_plan", name="flight_plan",
         namespace=namespace, output="screen",
-        parameters=[_config("hybrid_em_node", "flight_plan.yaml"),
-                    {"sample_interval": arg["sample_interval"], "use_sim_time": True}])
+        parameters=[_config("hybrid_em_node", "flight_plan.yaml"), scenario,
+                    {"use_sim_time": True}])
     energy_manager = LifecycleNode(
         package="hybrid_em_node", executable="energy_manager", name="energy_manager",
         namespace=namespace, output="screen",
         parameters=[_config("hybrid_em_node", "energy_manager.yaml"), scenario,
-                    {"autostart": False, "use_sim_time": True}])
+                    {"autostart": False, "use_sim_time": True, "mission_source": "profile"}])
     recorder = Node(
         package="hybrid_em_node", executable="recorder", name="recorder", namespace=namespace,
         output="screen", parameters=[{"bag_path": ParameterValue(arg["bag_path"], value_type=str),
