@@ -233,3 +233,36 @@ def test_an_amendment_in_flight_is_flown_and_a_refused_one_changes_nothing(
     finally:
         for node in nodes:
             node.destroy_node()
+
+
+def test_the_stepper_switches_at_the_next_step_boundary() -> None:
+    """An amended mission given while a step waits for its setpoint is flown from the next
+    step: the waiting step keeps the old revision (its setpoint is accepted), the next state
+    and the flight's length are the new revision's."""
+    scenario = load_scenario("paper", sample_interval_s=DELTA)
+    old = Mission(scenario)
+    new = Mission(scenario.replace(flight_plan=apply(scenario.flight_plan,
+                                                     Hold(1200.0, 600.0), 900.0)))
+    stepper = PlantStepper(PredictionModelPlant(old), SteppingSettings(start_delay_s=0.0),
+                           0.0, flight_id=5)
+    stepper.tick(0.0)
+    setpoint = Setpoint(step=0, architecture="parallel", battery_power_mw=0.0,
+                        battery_output_power_mw=0.0, gas_turbine_power_mw=0.0,
+                        motor_power_mw=0.0, generator_power_mw=0.0, fuel_rate_kg_s=0.0,
+                        drive_power_mw=0.0)
+
+    def answer(step: int, mission: Mission) -> None:
+        plan = mission.scenario.flight_plan
+        stepper.receive(step, dataclasses.replace(setpoint, step=step), 0.0, None,
+                        SetpointOrigin(DELTA, scenario_fingerprint(mission.scenario), 5,
+                                       plan.plan_id, plan.revision))
+
+    for k in range(3):
+        answer(k, old)
+    stepper.switch_mission(new)
+    assert stepper.identity.plan_revision == 0 and stepper.pending_plan().revision == 1
+    answer(3, old)
+    assert stepper.state.step == 4 and stepper.identity.plan_revision == 1
+    assert stepper.n_steps == new.n_steps == 14
+    answer(4, old)  # planned on the old revision: refused
+    assert stepper.stats.mismatched == 1 and stepper.stats.setpoints_applied == 4
