@@ -94,7 +94,7 @@ def _write_bag(bag: Path, result: ClosedLoopResult, skip_states: tuple[int, ...]
                      architecture=arch, n_systems=n_sys, final=k == len(steps),
                      battery_deficit=0.0, limits=0, excursions=0, limited_steps=0,
                      excursion_steps=0, demand_shortfall=0.0, flight_id=1,
-                     scenario_fingerprint=0)
+                     scenario_fingerprint=0, plan_id="reference", plan_revision=0)
 
     def write(t: str, ns: int, msg: Any) -> None:
         writer.write(conns[t], ns, store.serialize_cdr(msg, t))
@@ -118,7 +118,7 @@ def _write_bag(bag: Path, result: ClosedLoopResult, skip_states: tuple[int, ...]
             battery_output_power=s.battery_output_power_mw * 1e6 + off,
             fuel_rate=0.0, fuel_rate_plan=np.zeros(1), battery_power_plan=np.zeros(1),
             mass_plan=np.zeros(1), battery_energy_plan=np.zeros(1), sample_interval=DELTA,
-            scenario_fingerprint=0, flight_id=1))
+            scenario_fingerprint=0, flight_id=1, plan_id="reference", plan_revision=0))
         fb = k == FALLBACK_STEP
         write(DIAGNOSTICS_TYPE, k * ns + 2000, Diag(
             header=header(k * DELTA), step=k, solver="admm", status=2 if fb else 0,
