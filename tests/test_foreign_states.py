@@ -127,8 +127,7 @@ def test_a_differing_state_for_an_answered_step_is_noted(ros_context, ros_execut
 
 def test_the_fallbacks_solver_is_loaded_at_configure(tmp_path) -> None:  # noqa: ANN001
     """The first infeasible state falls back to the CVXPY reference; importing CVXPY takes
-    seconds, beyond a fault flight's 1 s setpoint timeout, so configure starts importing it (in
-    a thread, so that the start-up does not wait for it)."""
+    seconds, beyond a fault flight's 1 s setpoint timeout, so it is imported at configure."""
     import subprocess
     import sys
 
@@ -141,7 +140,6 @@ def test_the_fallbacks_solver_is_loaded_at_configure(tmp_path) -> None:  # noqa:
         "assert 'cvxpy' not in sys.modules\n"
         "node = EnergyManagerNode(parameter_overrides=[Parameter('sample_interval', "
         "value=300.0), Parameter('autostart', value=True)])\n"
-        "node.preload.join(timeout=120.0)\n"
         "print('cvxpy' in sys.modules)\n"
         "node.destroy_node(); rclpy.try_shutdown()\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

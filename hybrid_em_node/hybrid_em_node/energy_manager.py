@@ -29,7 +29,6 @@ measured to add 0.1-2 s of latency to single messages).
 from __future__ import annotations
 
 import sys
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -191,8 +190,6 @@ class EnergyManagerNode(LifecycleNode):
         """(flight_id, step) and (mass, energy, fuel) of the last state answered."""
         self.differing_states = 0
         """States for an answered step that differed from the one answered."""
-        self.preload: threading.Thread | None = None
-        """The thread importing the fallback's CVXPY, started by configure (None: not needed)."""
         self._throttle = Throttle(WARN_THROTTLE_S)
         """One warning per kind of answer (a refusal by the field it names) per period."""
         if self.get_parameter("autostart").value:
@@ -243,7 +240,7 @@ class EnergyManagerNode(LifecycleNode):
         self.config, self.scenario, self.configure_error = config, scenario, ""
         self.session = MpcSession(mpc)
         seconds = compile_kernel()
-        self.preload = preload_fallback(settings)
+        preload_fallback(settings)
         stream, history = interfaces.qos("stream"), interfaces.qos("history")
         self._entities = [self.create_lifecycle_publisher(cls, topic, history) for cls, topic in (
             (PowerSplitSetpoint, interfaces.SETPOINT_TOPIC),
@@ -430,21 +427,13 @@ class _ChangesMap:
         return t
 
 
-def preload_fallback(settings: MpcSettings) -> threading.Thread | None:
-    """Import the CVXPY reference when it may be needed (the fallback, or the planner), in a
-    thread started now: imported on the first infeasible state, it takes seconds (more than a
-    fault flight's setpoint timeout) to answer that state; imported inside configure, it would
-    add those seconds to every start-up. A state that needs it before the import is done waits
-    for Python's import lock."""
-    if settings.fallback_solver != "oracle" and settings.solver != "oracle":
-        return None
-
-    def load() -> None:
+def preload_fallback(settings: MpcSettings) -> None:
+    """Import the CVXPY reference at configure when it may be needed (the fallback, or the
+    planner): imported on the first infeasible state instead, it takes seconds (more than a
+    fault flight's setpoint timeout) to answer that state; imported in a thread, it competes
+    with the first steps for the interpreter (a step's latency up to 0.1 s)."""
+    if settings.fallback_solver == "oracle" or settings.solver == "oracle":
         import cvxpy  # noqa: F401
-
-    thread = threading.Thread(target=load, name="preload-cvxpy", daemon=True)
-    thread.start()
-    return thread
 
 
 def start(node: EnergyManagerNode) -> None:
