@@ -207,7 +207,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    """ADMM against CVXPY + Clarabel (and the NLP) on the same instances (studies.bench)."""
+    """ADMM against Clarabel and ECOS (and the NLP) on the same instances (studies.bench)."""
     import json
     from pathlib import Path
 
@@ -435,11 +435,12 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.set_defaults(func=_cmd_simulate)
 
     bench = sub.add_parser(
-        "bench", help="ADMM vs CVXPY + Clarabel (and the NLP): times, accuracy, scaling and "
-                      "the warm MPC, on the same instances",
-        description="Times (median, min, max over repeats), iterations, fuel error against a "
+        "bench", help="ADMM vs Clarabel and ECOS (and the NLP on IPOPT): times, accuracy, "
+                      "scaling and the warm MPC, on the same instances",
+        description="Times (median, min, max over repeats; each interior-point solver by its "
+                    "own solve time, ADMM against the faster), iterations, fuel error against a "
                     "tight Clarabel solve, duality gap, bound violations, fitted exponents, and "
-                    "a noisy closed loop with warm-started ADMM against Clarabel step by step. "
+                    "a noisy closed loop with warm-started ADMM against both step by step. "
                     "A table on stdout, the figures as JSON; no assertion on any timing.")
     bench.add_argument("--params", default="paper",
                        help="parameter set: paper, authors-code, or a YAML path")
