@@ -125,3 +125,37 @@ def test_recorder_refused_for_a_misspelt_parameter_leaves_no_bag(tmp_path: Path)
     assert "unknown parameter 'stop_on_finale'" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
     assert not bag.exists()  # the corrected rerun is not refused with "exists already"
+
+
+#: A free-running plant's pace: one 300 s step per wall second, so that a restarted recorder
+#: comes up while the flight is still going (it does not wait for the recorder).
+FREE_RTF = 300.0
+
+
+def test_free_running_recorder_killed_and_restarted_gets_the_flight_so_far(runs: Path) -> None:
+    """Free running, the plant keeps to its wall schedule while the recorder is down; the
+    restarted recorder receives the states it missed from the publishers' history."""
+    s = fly(runs, "free-k5r1", ["recorder@5+1"], real_time_factor=FREE_RTF)
+    (kill,) = s["faults"]["kills"]
+    assert kill["fired"] and kill["restarted_at_s"] is not None
+    assert s["plant"]["final"] and s["plant"]["steps"] == STEPS
+    assert s["record_complete"] and s["missing_steps"] == [] and s["states_complete"]
+    assert s["flights_recorded"] == 1 and s["outcome_from"] == "bag"
+    assert s["fuel_burnt_kg"] == pytest.approx(s["plant"]["fuel_burnt_kg"], rel=1e-9)
+
+
+def test_free_running_recorder_killed_for_good_names_the_missing_steps(runs: Path) -> None:
+    s = fly(runs, "free-k5", ["recorder@5"], real_time_factor=FREE_RTF)
+    (kill,) = s["faults"]["kills"]
+    assert kill["fired"] and kill["restarted_at_s"] is None
+    assert s["plant"]["final"] and s["plant"]["steps"] == STEPS
+    assert not s["record_complete"]
+    missing = s["missing_steps"]
+    assert missing and missing[-1] == STEPS and missing == list(range(missing[0], STEPS + 1))
+    assert missing[0] >= kill["killed_at_step"] - 1
+    assert s["outcome_from"] == "plant" and s["fuel_burnt_kg"] == s["plant"]["fuel_burnt_kg"]
+
+
+def test_free_running_is_refused_below_zero() -> None:
+    with pytest.raises(ValueError, match="real_time_factor"):
+        FlightOptions(real_time_factor=-1.0)

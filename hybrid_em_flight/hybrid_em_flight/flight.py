@@ -276,6 +276,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="fly the point-mass plant with the drag and fuel-map errors, noise and "
                    "power disturbance of the disturbed-flights study's first flight of SEED, "
                    "and the energy manager with its estimator")
+    p.add_argument("--free-running", type=float, default=0.0, metavar="RTF",
+                   help="the plant runs free at RTF simulated seconds per wall second instead "
+                   "of in lockstep (0, the default: lockstep)")
     a = p.parse_args(argv)
     try:
         plan = FaultPlan.from_options(a.kill, a.drop, a.delay, a.seed, topics=list(RELAYABLE))
@@ -285,7 +288,8 @@ def main(argv: list[str] | None = None) -> int:
                              runs_dir=a.runs_dir, timeout_s=a.timeout,
                              compare_offline=not a.no_offline, faults=plan,
                              fault_setpoint_timeout_s=a.fault_setpoint_timeout,
-                             timeout_policy=a.timeout_policy, disturbed=a.disturbed)
+                             timeout_policy=a.timeout_policy, disturbed=a.disturbed,
+                             real_time_factor=a.free_running)
     except (FaultPlanError, ValueError) as exc:
         print(f"flight: {exc}", file=sys.stderr)
         return 2

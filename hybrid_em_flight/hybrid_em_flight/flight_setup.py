@@ -126,8 +126,15 @@ class FlightOptions:
     with that study's estimator settings; None: the configured plant."""
     solver_config: str = ""
     """The energy manager's solver_config (a YAML path); empty: its configured one."""
+    real_time_factor: float = 0.0
+    """0: the plant flies in lockstep (state k, then the setpoint of step k; never more than
+    RECORDER_LEAD steps ahead of the recorder); > 0: it runs free at this many simulated
+    seconds per wall second, each step flown with the setpoint received for it by its end."""
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.real_time_factor) and self.real_time_factor >= 0):
+            raise ValueError(f"real_time_factor={self.real_time_factor!r}: must be >= 0 "
+                             "(0: lockstep)")
         if self.disturbed is not None and not 0 <= self.disturbed <= MAX_DISTURBED_SEED:
             raise ValueError(f"disturbed={self.disturbed!r}: must be a seed within 0 and "
                              f"{MAX_DISTURBED_SEED}")
@@ -259,7 +266,10 @@ def commands(opts: FlightOptions, bag_dir: Path, executable: Callable[[str, str]
             *(["-p", f"solver_config:={opts.solver_config}"] if opts.solver_config else [])],
         "plant_sim": params_file(names.PLANT_NODE) + [
             "-p", f"params_set:={opts.params_set}", "-p", f"architecture:={opts.architecture}",
-            "-p", f"sample_interval:={delta}", "-p", "lockstep:=true", *served,
+            "-p", f"sample_interval:={delta}", *served,
+            *(["-p", "lockstep:=false", "-p",
+               f"real_time_factor:={ros_double(opts.real_time_factor)}"]
+              if opts.real_time_factor > 0 else ["-p", "lockstep:=true"]),
             "-p", f"max_steps:={opts.max_steps}",
             "-p", f"setpoint_timeout:={ros_double(timeout)}",
             "-p", f"start_delay:={ros_double(opts.start_delay_s)}",
