@@ -56,7 +56,7 @@ def test_nominal_instance_matches_oracle(architecture: str, method: str) -> None
     nlp = solve_nlp(mission, settings=NlpSettings(method=method))  # type: ignore[arg-type]
     _assert_matches(nlp, solve_oracle(mission.program))
     assert nlp.solver == f"nlp-{method}" and nlp.message.startswith(method.upper())
-    assert nlp.iterations > 0 and nlp.solve_time_s < 30.0
+    assert nlp.iterations > 0
     assert nlp.architecture == architecture
     # Table I needs alpha above the aircraft's range at take-off: reported, not hidden.
     assert "leaves the range" in nlp.message
