@@ -207,6 +207,8 @@ def test_compiled_tail_is_the_numpy_program_on_many_states() -> None:
         m = p.motor_map
         motor = QuadraticMap(*(np.asarray(c)[k:stop] for c in (m.c0, m.c1, m.c2)))
         return dataclasses.replace(p, drive=p.drive[k:stop], motor_map=motor,
+                                   step_end_drive=None if p.step_end_drive is None
+                                   else p.step_end_drive[k:stop],
                                    initial_mass_kg=mass, initial_energy_mj=energy,
                                    step_offset=p.step_offset + k)
 

@@ -34,11 +34,10 @@ from typing import Any
 
 import numpy as np
 
-from . import battery
 from .estimation import Estimate, EstimatorSettings, ModelBasis, Reported, StateEstimator
 from .mission import Mission
 from .params import ConfigError, from_mapping, load_yaml
-from .program import HorizonProgram, ProgramBounds, ProgramError
+from .program import HorizonProgram, ProgramError
 from .result import PlanSource, SolveResult, SolverStatus
 from .setpoint import Setpoint
 from .solvers.admm import AdmmSettings, AdmmState, solve_admm_with_state
@@ -76,14 +75,12 @@ class MpcSettings:
     reported), else the held plan, else the safe default (the fallback solver is not tried:
     the time is spent). None: no deadline. The oracle planner gets it as Clarabel's
     time_limit, which returns no plan: then the held plan or the safe default."""
-    motor_margin_mw: float = 0.0
-    """Parallel: the motor's bound held this far below the predicted drive power less the gas
-    turbine's minimum (MW): the battery power the propulsor could not use within the step
-    (the drive power falls while P_c is held) is not planned. 0: the program's own bound."""
     motor_bound_within_step: bool = False
-    """Parallel: the motor's bound at the lower of the predicted drive powers at the start and
-    the end of the step (where the drive power falls within the step, P_c held above the end
-    value would be spent for nothing), less the gas turbine's minimum and the margin."""
+    """The programs' propulsor bound (``battery_upper_bound: propulsor``) at the drive power's
+    minimum over each step, its end taken as the next step's start (an aircraft whose drive
+    power moves within a step, as the point-mass plant's does: P_c held above the end value
+    would be spent for nothing); False: the drive power held over the step, as the program's
+    own dynamics have it."""
     model_factors: tuple[float, float] = (1.0, 1.0)
     """The drag and fuel-map factors the programs are built with (:class:`ModelBasis`), unless
     the estimator adapts them: (1, 1) is the nominal model; a plant's true factors
@@ -103,9 +100,6 @@ class MpcSettings:
         object.__setattr__(self, "model_factors", factors)
         if isinstance(self.estimator, Mapping):
             object.__setattr__(self, "estimator", EstimatorSettings(**self.estimator))
-        if not (math.isfinite(self.motor_margin_mw) and self.motor_margin_mw >= 0):
-            raise ValueError(f"mpc.motor_margin_mw={self.motor_margin_mw!r}: must be a "
-                             "finite number >= 0")
         if not (math.isfinite(self.energy_reserve_mj) and self.energy_reserve_mj >= 0):
             raise ValueError(f"mpc.energy_reserve_mj={self.energy_reserve_mj!r}: must be a "
                              "finite number >= 0")
@@ -178,12 +172,14 @@ def check_settings(mission: Mission, settings: MpcSettings) -> None:
 
 
 def constant_mass_program(program: HorizonProgram) -> HorizonProgram:
-    """The program with the drive power frozen at the current mass (no mass dependence)."""
+    """The program with the drive power frozen at the current mass (no mass dependence), its
+    bounds the program's own (the propulsor bound's reachable masses are the real ones)."""
     from .aircraft import DrivePowerCoefficients
 
     n = program.horizon
     frozen = DrivePowerCoefficients(np.zeros(n), np.zeros(n), program.prior_drive_power_mw.copy())
-    return dataclasses.replace(program, drive=frozen)
+    out = dataclasses.replace(program, drive=frozen, step_end_drive=None)
+    return _sharing(out, bounds=program.bounds, bounds_rows=program.bounds_rows)
 
 
 def load_mpc_settings(path: str | Path,
@@ -280,25 +276,22 @@ class ShrinkingHorizonMPC:
             mass_kg = estimate.mass_kg
             energy_mj = min(max(estimate.energy_mj, 0.0),
                             self.mission.scenario.battery.capacity_mj)
-            reserve += estimator.reserve_mj()
+            reserve += estimator.reserve_mj(self.mission.n_steps - 1 - k)
             if estimator.settings.adapt:
                 drag = round(max(estimate.drag_factor - estimator.settings.drag_factor_offset,
                                  0.5), 4)
                 fuel = round(estimate.fuel_factor, 4)
-        if (drag, fuel) == (1.0, 1.0):
+        within = self.settings.motor_bound_within_step
+        if (drag, fuel, within) == (1.0, 1.0, False):
             program = self.mission.program_at(k, mass_kg, energy_mj)
         else:
-            program = self.basis.program_at(k, mass_kg, energy_mj, drag, fuel)
+            program = self.basis.program_at(k, mass_kg, energy_mj, drag, fuel, within)
         lo, up = program.energy_bounds_mj
         floor = min(lo + reserve, up)
         if energy_mj < floor:
             floor = energy_mj  # below the floor: recover, spend nothing below the state
         if floor != lo:
             program = _sharing(program, energy_bounds_mj=(floor, up))
-        if (self.settings.motor_margin_mw > 0 or self.settings.motor_bound_within_step) \
-                and program.architecture == "parallel":
-            program = with_motor_margin(program, self.settings.motor_margin_mw,
-                                        self.settings.motor_bound_within_step)
         planned = constant_mass_program(program) if self.settings.solver == "constant_mass" \
             else program
         budget = self.settings.time_budget_s
@@ -451,29 +444,6 @@ class ShrinkingHorizonMPC:
                            traj.battery_power_mw, trajectory=traj)
 
 
-def with_motor_margin(program: HorizonProgram, margin_mw: float,
-                      within_step: bool = False) -> HorizonProgram:
-    """A parallel program whose motor bound is at most the prior drive power (``within_step``:
-    the lower of the step's and the next step's) less the gas turbine's minimum less
-    ``margin_mw`` (never below the lower bound; steps with a fixed battery power keep theirs);
-    the same program otherwise, its caches shared."""
-    b = program.bounds
-    u, r = program.voltage_v, program.resistance_ohm
-    motor = program.motor_map
-    up_em = motor.inverse(battery.output_power_mw(b.battery_power_up_mw, u, r))
-    prior = program.prior_drive_power_mw
-    if within_step and prior.size > 1:
-        prior = np.minimum(prior, np.append(prior[1:], prior[-1]))
-    cap = np.maximum(prior, 0.0) - program._gas_turbine_floor_mw() - margin_mw
-    pb_up = np.asarray(battery.chemical_power_mw(motor(np.minimum(up_em, cap)), u, r))
-    pb_up = np.where(b.fixed, b.battery_power_up_mw,
-                     np.minimum(np.maximum(pb_up, b.battery_power_low_mw), b.battery_power_up_mw))
-    rows = np.array(program.bounds_rows)
-    rows[3] = pb_up
-    return _sharing(program, bounds_rows=rows, bounds=ProgramBounds(
-        rows[0], rows[1], rows[2], rows[3], b.fixed, b.floor_drive_power))
-
-
 def _sharing(program: HorizonProgram, **values: Any) -> HorizonProgram:
     """The program with ``values`` replaced (fields or caches that the rest do not depend
     on: the energy bounds, the battery-power bounds), every other cache shared (the tail's
@@ -505,6 +475,5 @@ def battery_idle_result(program: HorizonProgram, why: str,
 
 
 __all__ = ["MpcSettings", "MpcDecision", "ShrinkingHorizonMPC", "check_settings",
-           "with_motor_margin",
            "constant_mass_program", "output_problem",
            "battery_idle_result", "plan_tail", "load_mpc_settings", "PlanSource", "ProgramError"]

@@ -177,7 +177,7 @@ class PowertrainParams:
 KineticTerm = Literal["half_delta_v2", "v_delta_v"]
 AtmosphereModel = Literal["cruise_reference", "isa"]
 HorizonGrid = Literal["paper", "code"]
-BatteryUpperBound = Literal["drive_power_prior", "motor_rating"]
+BatteryUpperBound = Literal["propulsor", "drive_power_prior", "motor_rating"]
 SeriesGeneratorFloor = Literal["monotonicity", "zero_generator_power"]
 
 
@@ -194,10 +194,11 @@ class ModelOptions:
     """'paper': N = ceil(T/delta) - k steps; 'code': the authors' T/delta + 1 points."""
     windmilling: bool = False
     windmilling_efficiency: float = 0.5
-    battery_upper_bound: BatteryUpperBound = "drive_power_prior"
-    """'drive_power_prior': the motor may not exceed the drive power estimated at the current
-    mass minus the gas turbine's minimum (no battery energy is spent for nothing);
-    'motor_rating': the paper's bounds, from the motor's rating alone."""
+    battery_upper_bound: BatteryUpperBound = "propulsor"
+    """'propulsor': the motor may not exceed what the propulsor can use over each step at a
+    mass reachable by then, minus the gas turbine's minimum (hybrid_em.program);
+    'drive_power_prior': the drive power at the current mass held over the horizon, minus the
+    gas turbine's minimum; 'motor_rating': the paper's bounds, from the motor's rating alone."""
     series_generator_floor: SeriesGeneratorFloor = "monotonicity"
     """Series lower bound on the generator: 'monotonicity' is the paper's -nu1/(2 nu2), which
     vanishes when nu2 = 0; 'zero_generator_power' forbids the generator from motoring."""

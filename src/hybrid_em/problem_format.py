@@ -78,7 +78,7 @@ LIMITS: dict[str, float] = {
 #: Largest drive power per system at the initial mass (MW).
 MAX_DRIVE_POWER_MW = 1e3
 _OPTION_DEFAULTS: dict[str, Any] = {
-    "battery_upper_bound": "drive_power_prior",
+    "battery_upper_bound": "propulsor",
     "series_generator_floor": "monotonicity",
 }
 _DRIVE_KEYS = ("eta2_mw_per_kg2", "eta1_mw_per_kg", "eta0_mw")
@@ -244,7 +244,7 @@ def program_from_json(obj: Any, max_horizon: int = MAX_HORIZON) -> HorizonProgra
         "windmilling_efficiency": _number("windmilling.efficiency",
                                           wind.get("efficiency", 0.5)),
         "battery_upper_bound": _string("options.battery_upper_bound", opts["battery_upper_bound"],
-                                    ("drive_power_prior", "motor_rating")),
+                                    ("propulsor", "drive_power_prior", "motor_rating")),
         "series_generator_floor": _string("options.series_generator_floor",
                                        opts["series_generator_floor"],
                                        ("monotonicity", "zero_generator_power")),

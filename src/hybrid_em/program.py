@@ -10,10 +10,18 @@ Choices where the paper is silent or ambiguous (each reachable through a setting
 - A loss map with a zero quadratic coefficient is monotone everywhere, so its monotonicity bound
   (-c1/(2 c2) = -inf) is dropped; ``series_generator_floor='zero_generator_power'`` instead keeps
   the generator from motoring (P_gen >= 0).
-- ``battery_upper_bound='drive_power_prior'`` (default) caps the motor at the drive power
-  predicted at the current mass less the gas turbine's minimum, so no battery energy is spent for
-  nothing and the derived P_gt stays within its bounds; ``'motor_rating'`` is the paper's bound.
-  The prior is exact for the first step, the one an MPC applies.
+- ``battery_upper_bound='propulsor'`` (default) caps the motor at what the propulsor can use:
+  at step i, the largest over the masses the aircraft can reach by then (every earlier step's
+  fuel rate within its bounds) of the drive power's minimum over the step (the lower of its
+  start and end values; the end is the start, the drive power held as (30) has it, unless
+  ``step_end_drive`` gives it, e.g. the next step's start: :func:`next_step_drive`), less the
+  gas turbine's minimum (:func:`usable_drive_power_mw`). It never cuts a plan the propulsor
+  can fly (its motor power within the drive power it can use over each step, at its own mass):
+  where the motor-rating optimum is such a plan it is this program's optimum too; and no plan
+  holds the motor above what the step's drive power can take at any mass.
+  ``'drive_power_prior'`` caps it at the drive power at the current mass held over the horizon
+  less the gas turbine's minimum (exact for the first step only); ``'motor_rating'`` is the
+  paper's bound.
 - With windmilling, steps whose prior drive power is negative have P_b fixed to
   g(h(eta_w * P_drv)) with the motor clipped at -P_em_up (Section VI-B); other steps keep their
   ordinary bounds.
@@ -33,9 +41,22 @@ from . import battery
 from .aircraft import DrivePowerCoefficients
 from .fuel_rate import drive_power_array, fuel_rate_terms_array
 from .powertrain import QuadraticMap
+from .propulsor import usable_drive_power_mw
 
 Architecture = Literal["parallel", "series"]
 ARCHITECTURES = ("parallel", "series")
+
+
+BATTERY_UPPER_BOUNDS = ("propulsor", "drive_power_prior", "motor_rating")
+
+
+def next_step_drive(drive: DrivePowerCoefficients) -> DrivePowerCoefficients:
+    """Each step's end taken as the next step's start (the last step's its own): the
+    ``step_end_drive`` of an aircraft whose drive power moves within a step from one sampled
+    value to the next."""
+    return DrivePowerCoefficients(*(np.append(a[1:], a[-1:]) for a in (
+        np.asarray(drive.eta2_mw_per_kg2, dtype=float),
+        np.asarray(drive.eta1_mw_per_kg, dtype=float), np.asarray(drive.eta0_mw, dtype=float))))
 
 
 class ProgramError(ValueError):
@@ -144,8 +165,13 @@ class HorizonProgram:
     drive: DrivePowerCoefficients
     windmilling: bool = False
     windmilling_efficiency: float = 0.5
-    battery_upper_bound: str = "drive_power_prior"
+    battery_upper_bound: str = "propulsor"
     series_generator_floor: str = "monotonicity"
+    step_end_drive: DrivePowerCoefficients | None = None
+    """Drive-power coefficients at the end of each step, for the propulsor bound's minimum
+    over the step (:func:`next_step_drive`: an aircraft whose drive power moves within a step
+    towards the next step's); None: the step's own (the drive power held over the step, as
+    the program's dynamics have it). A tail's are its origin's."""
     step_offset: int = field(default=0, compare=False)
     """Global index of the first step (for messages and plots)."""
 
@@ -222,9 +248,15 @@ class HorizonProgram:
             bad("motor_map.kappa2_per_mw", "< 0", "must be >= 0 (convex map)")
         if not 0.0 <= self.windmilling_efficiency <= 1.0:
             bad("windmilling.efficiency", self.windmilling_efficiency, "must be in [0, 1]")
-        if self.battery_upper_bound not in ("drive_power_prior", "motor_rating"):
+        if self.battery_upper_bound not in BATTERY_UPPER_BOUNDS:
             bad("battery_upper_bound", self.battery_upper_bound,
-                "must be 'drive_power_prior' or 'motor_rating'")
+                f"must be one of {list(BATTERY_UPPER_BOUNDS)}")
+        if self.step_end_drive is not None:
+            for key in ("eta2_mw_per_kg2", "eta1_mw_per_kg", "eta0_mw"):
+                arr = np.asarray(getattr(self.step_end_drive, key), dtype=float)
+                if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+                    bad(f"step_end_drive.{key}", f"length {arr.size}",
+                        f"must be finite with the horizon's length {n}")
         if self.series_generator_floor not in ("monotonicity", "zero_generator_power"):
             bad("series_generator_floor", self.series_generator_floor,
                 "must be 'monotonicity' or 'zero_generator_power'")
@@ -276,6 +308,30 @@ class HorizonProgram:
         return self.drive.power_mw(self.initial_mass_kg)
 
     @cached_property
+    def end_drive(self) -> DrivePowerCoefficients:
+        """The drive-power coefficients at the end of each step (``step_end_drive``, or the
+        step's own: the drive power held over the step, as (30) models it)."""
+        return self.drive if self.step_end_drive is None else self.step_end_drive
+
+    @cached_property
+    def usable_drive_power_mw(self) -> np.ndarray:
+        """Per step, the most drive power the propulsor can use throughout the step at a mass
+        the aircraft can reach by then (:func:`usable_drive_power_mw`), floored at 0."""
+        n = self.horizon
+        d, e = self.drive, self.end_drive
+        phi_lo = float(self.fuel_map(self._gas_turbine_floor_mw()))
+        phi_up = float(self.fuel_map(self.gas_turbine_power_bounds_mw[1]))
+        step = self.n_systems * self.delta
+        out = np.empty(n)
+        m0 = self.initial_mass_kg
+        for i in range(n):
+            out[i] = max(usable_drive_power_mw(
+                float(d.eta2_mw_per_kg2[i]), float(d.eta1_mw_per_kg[i]), float(d.eta0_mw[i]),
+                float(e.eta2_mw_per_kg2[i]), float(e.eta1_mw_per_kg[i]), float(e.eta0_mw[i]),
+                m0 - i * (step * phi_up), m0 - i * (step * phi_lo)), 0.0)
+        return out
+
+    @cached_property
     def battery_power_limit_mw(self) -> float:
         return battery.max_chemical_power_mw(self.voltage_v, self.resistance_ohm)
 
@@ -309,6 +365,8 @@ class HorizonProgram:
             up_em = np.minimum(em_up, r_max)
             if self.battery_upper_bound == "drive_power_prior":
                 up_em = np.minimum(up_em, prior_pos - gt_lo)
+            elif self.battery_upper_bound == "propulsor":
+                up_em = np.minimum(up_em, self.usable_drive_power_mw - gt_lo)
             up_em = np.maximum(up_em, lo_em)
             pb_lo = g(motor(lo_em))
             pb_up = g(motor(up_em))
@@ -318,6 +376,8 @@ class HorizonProgram:
             pb_lo = g(motor(np.full(n, max(em_lo, 0.0))) - gen_up)
             if self.battery_upper_bound == "drive_power_prior":
                 demand = motor(np.minimum(prior_pos, em_up))
+            elif self.battery_upper_bound == "propulsor":
+                demand = motor(np.minimum(self.usable_drive_power_mw, em_up))
             else:
                 demand = motor(np.full(n, em_up))
             pb_up = np.maximum(g(demand - gen_lo), pb_lo)
@@ -465,8 +525,11 @@ class HorizonProgram:
         root, offset = self.origin or (self, 0)
         tables = root.tables
         drive, motor = tables.cut(offset + start, offset + end)
+        end_drive = None if root.step_end_drive is None \
+            else tables.end_cut(offset + start, offset + end)
         if not compiled:
             return dataclasses.replace(self, drive=drive, motor_map=motor,
+                                       step_end_drive=end_drive,
                                        initial_mass_kg=float(initial_mass_kg),
                                        initial_energy_mj=float(initial_energy_mj),
                                        step_offset=self.step_offset + k)
@@ -478,7 +541,8 @@ class HorizonProgram:
         # compiled pass (program_kernel), the same numbers as .bounds and .fuel_rate give.
         child = object.__new__(HorizonProgram)
         values = {name: getattr(self, name) for name in _FIELDS}
-        values.update(drive=drive, motor_map=motor, initial_mass_kg=float(initial_mass_kg),
+        values.update(drive=drive, motor_map=motor, step_end_drive=end_drive,
+                      initial_mass_kg=float(initial_mass_kg),
                       initial_energy_mj=float(initial_energy_mj),
                       step_offset=self.step_offset + k)
         child.__dict__.update(values)
@@ -494,7 +558,9 @@ class HorizonProgram:
         rows[1] = const[K_PHI_UP]
         prior = np.empty(n)
         fixed = np.empty(n, dtype=bool)
+        ends = drive if end_drive is None else end_drive
         worst, least = state_bounds(drive.eta2_mw_per_kg2, drive.eta1_mw_per_kg, drive.eta0_mw,
+                                    ends.eta2_mw_per_kg2, ends.eta1_mw_per_kg, ends.eta0_mw,
                                     motor.c0, motor.c1, motor.c2, m0, const, prior, rows[2],
                                     rows[3], fixed)
         child.__dict__.update(prior_drive_power_mw=prior, bounds_rows=rows, bounds=ProgramBounds(
@@ -516,6 +582,7 @@ class MissionTables:
     def __init__(self, program: HorizonProgram) -> None:
         self.program = program
         self._cuts: dict[tuple[int, int], tuple[DrivePowerCoefficients, QuadraticMap]] = {}
+        self._end_cuts: dict[tuple[int, int], DrivePowerCoefficients] = {}
         self.kernel_models: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         """The ADMM kernel's (coefficients, scalars) of steps [start, end), by (start, end)."""
 
@@ -528,6 +595,13 @@ class MissionTables:
             cut = self._cuts[start, end] = (p.drive[start:end], QuadraticMap(
                 np.asarray(m.c0)[start:end], np.asarray(m.c1)[start:end],
                 np.asarray(m.c2)[start:end]))
+        return cut
+
+    def end_cut(self, start: int, end: int) -> DrivePowerCoefficients:
+        """Steps [start, end) of the drive-power coefficients at each step's end (views)."""
+        cut = self._end_cuts.get((start, end))
+        if cut is None:
+            cut = self._end_cuts[start, end] = self.program.end_drive[start:end]
         return cut
 
     @cached_property
@@ -554,6 +628,9 @@ class MissionTables:
                 (pk.K_WIND_EFF, p.windmilling_efficiency),
                 (pk.K_SERIES, p.architecture == "series"),
                 (pk.K_PRIOR_CAP, p.battery_upper_bound == "drive_power_prior"),
+                (pk.K_PROPULSOR, p.battery_upper_bound == "propulsor"),
+                (pk.K_STEP_FUEL_LO, p.n_systems * p.delta * float(fuel(gt_lo))),
+                (pk.K_STEP_FUEL_UP, p.n_systems * p.delta * float(fuel(gt_up))),
                 (pk.K_WINDMILLING, p.windmilling)):
             const[key] = float(np.asarray(value))
         return const, float(fuel(gt_lo))

@@ -16,17 +16,20 @@ import numpy as np
 
 from . import fuel_rate as _fuel_rate
 from .jit import kernel
+from .propulsor import usable_drive_power_mw as _usable_drive_power_mw
 
 drive_power = kernel(inline="always")(_fuel_rate.drive_power)
 """fuel_rate.drive_power compiled (every compiled loop of the core calls this one)."""
 fuel_rate_terms = kernel(inline="always")(_fuel_rate.fuel_rate_terms)
 """fuel_rate.fuel_rate_terms compiled (every compiled loop of the core calls this one)."""
+usable_drive_power_mw = kernel(inline="always")(_usable_drive_power_mw)
+"""propulsor.usable_drive_power_mw compiled."""
 
 # Entries of the constants array (the state-independent scalars of a program).
 (K_GT_LO, K_PHI_UP, K_EM_LO, K_EM_UP, K_PC_LIMIT, K_U2R, K_GEN_LO, K_GEN_UP, K_F0, K_F1,
  K_F2, K_FV, K_N0, K_N1, K_N2, K_NV, K_WIND_EFF, K_SERIES, K_PRIOR_CAP,
- K_WINDMILLING) = range(20)
-N_CONSTANTS = 20
+ K_WINDMILLING, K_PROPULSOR, K_STEP_FUEL_LO, K_STEP_FUEL_UP) = range(23)
+N_CONSTANTS = 23
 
 
 @kernel(inline="always")
@@ -57,10 +60,11 @@ def _vertex(c1, c2):  # type: ignore[no-untyped-def]
 
 
 @kernel()
-def state_bounds(eta2, eta1, eta0, k0, k1, k2, m0, const, prior, pb_lo, pb_up,
-                 fixed):  # type: ignore[no-untyped-def]
+def state_bounds(eta2, eta1, eta0, end2, end1, end0, k0, k1, k2, m0, const, prior, pb_lo,
+                 pb_up, fixed):  # type: ignore[no-untyped-def]
     """Fill the prior drive power, the battery-power bounds and the windmilling steps of the
-    program at initial mass m0 (as HorizonProgram.prior_drive_power_mw and .bounds); returns
+    program at initial mass m0 (as HorizonProgram.prior_drive_power_mw and .bounds; end*: the
+    drive-power coefficients at each step's end, HorizonProgram.end_drive); returns
     (worst, phi_min): the step where the least fuel rate reachable (battery at its upper
     bound) most exceeds the fuel-rate upper bound, and that fuel rate (the demand check)."""
     n = eta0.shape[0]
@@ -72,6 +76,8 @@ def state_bounds(eta2, eta1, eta0, k0, k1, k2, m0, const, prior, pb_lo, pb_up,
     n0, n1, n2 = const[K_N0], const[K_N1], const[K_N2]
     series = const[K_SERIES] != 0.0
     prior_cap = const[K_PRIOR_CAP] != 0.0
+    propulsor = const[K_PROPULSOR] != 0.0
+    fuel_lo, fuel_up = const[K_STEP_FUEL_LO], const[K_STEP_FUEL_UP]
     windmilling = const[K_WINDMILLING] != 0.0
     phi_up = const[K_PHI_UP]
     worst = 0
@@ -82,17 +88,24 @@ def state_bounds(eta2, eta1, eta0, k0, k1, k2, m0, const, prior, pb_lo, pb_up,
         d = drive_power(eta2[i], eta1[i], eta0[i], False, m0)[0]
         prior[i] = d
         pos = max(d, 0.0)
+        usable = 0.0
+        if propulsor:
+            usable = max(usable_drive_power_mw(eta2[i], eta1[i], eta0[i], end2[i], end1[i],
+                                               end0[i], m0 - i * fuel_up, m0 - i * fuel_lo), 0.0)
         if not series:
             lo_em = max(em_lo, _vertex(c1, c2)) * 1.0
             up_em = min(em_up, _inverse(c0, c1, c2, pc_limit))
             if prior_cap:
                 up_em = min(up_em, pos - gt_lo)
+            elif propulsor:
+                up_em = min(up_em, usable - gt_lo)
             up_em = max(up_em, lo_em)
             lo = _chemical(_quad(c0, c1, c2, lo_em), pc_limit, u2r)
             up = _chemical(_quad(c0, c1, c2, up_em), pc_limit, u2r)
         else:
             lo = _chemical(_quad(c0, c1, c2, max(em_lo, 0.0)) - const[K_GEN_UP], pc_limit, u2r)
-            demand = _quad(c0, c1, c2, min(pos, em_up) if prior_cap else em_up)
+            demand = _quad(c0, c1, c2, min(pos, em_up) if prior_cap
+                           else min(usable, em_up) if propulsor else em_up)
             up = max(_chemical(demand - const[K_GEN_LO], pc_limit, u2r), lo)
         fix = windmilling and d < 0.0
         if fix:

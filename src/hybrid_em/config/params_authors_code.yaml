@@ -47,5 +47,5 @@ options:
   horizon_grid: paper           # our default; the code's T/delta + 1 grid is the option 'code'
   windmilling: false
   windmilling_efficiency: 0.5   # code's recovery efficiency when windmilling is on
-  battery_upper_bound: drive_power_prior
+  battery_upper_bound: propulsor
   series_generator_floor: monotonicity

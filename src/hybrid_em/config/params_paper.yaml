@@ -47,5 +47,5 @@ options:
   horizon_grid: paper           # N = ceil(T/delta) - k (Sec. III)
   windmilling: false            # Sec. VI-B extension, off in Table II
   windmilling_efficiency: 0.5   # value of the authors' code, used when windmilling is on
-  battery_upper_bound: drive_power_prior
+  battery_upper_bound: propulsor
   series_generator_floor: monotonicity

@@ -60,7 +60,7 @@ class EstimatorSettings:
     """Reported drive and gas-turbine powers (MW per system)."""
     battery_power_noise_std_mw: float = 0.0
     """Reported battery power (MW per system)."""
-    command_error_std_mw: float = 0.001
+    command_error_std_mw: float = 0.0003
     """How closely the battery's chemical power follows the commanded one (MW per system):
     the inverter's tracking; a physical limit holding the command back shows in the energy
     measurements."""
@@ -216,10 +216,35 @@ class StateEstimator:
                 + (slope * s.drive_power_noise_std_mw * self._f) ** 2
             self._f, self._pf = _scalar(self._f, self._pf, phi, phi0, var)
 
-    def reserve_mj(self) -> float:
-        """k sigma_E of the last estimate (0 before the first)."""
+    def reserve_mj(self, remaining_steps: int = 0) -> float:
+        """k sigma_E of the energy at the end of the flight, as the filter will know it (0
+        before the first estimate): the last estimate's variance carried through the
+        ``remaining_steps`` predictions and corrections still to come before the last
+        decision (:meth:`final_energy_std_mj`). The reserve is what the last decision keeps
+        above E_low: the plan's floor at the end of its horizon."""
+        if self.estimate is None:
+            return 0.0
+        return self.settings.reserve_sigmas * self.final_energy_std_mj(remaining_steps)
+
+    def final_energy_std_mj(self, remaining_steps: int = 0) -> float:
+        """The standard deviation of the energy estimate at the last decision of the flight,
+        ``remaining_steps`` corrections after the last estimate: the energy variance P through
+        P <- (P + q) r / (P + q + r) (the energy channel's prediction with the command's error
+        q = (delta s_cmd)^2, then its measurement's correction, r = s_E^2) ``remaining_steps``
+        times. It shrinks with the remaining horizon to the filter's steady state (the reserve
+        does not hold back at take-off what the measurements to come will resolve), and at the
+        last step it is the estimate's own."""
         e = self.estimate
-        return 0.0 if e is None else self.settings.reserve_sigmas * e.energy_std_mj
+        if e is None:
+            return 0.0
+        s = self.settings
+        p = e.energy_std_mj ** 2
+        q = (self.mission.delta * s.command_error_std_mw) ** 2
+        r = s.energy_noise_std_mj ** 2
+        for _ in range(max(int(remaining_steps), 0)):
+            p += q
+            p = p * r / (p + r) if p + r > 0.0 else 0.0
+        return math.sqrt(p)
 
 
 def _scalar(x: float, p: float, y: float, h: float, r: float) -> tuple[float, float]:

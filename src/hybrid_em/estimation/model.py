@@ -16,7 +16,7 @@ import numpy as np
 from ..aircraft import DrivePowerCoefficients
 from ..mission import Mission
 from ..powertrain import QuadraticMap
-from ..program import HorizonProgram
+from ..program import HorizonProgram, next_step_drive
 
 _CACHE = 8
 """Root programs kept per basis (the last few factor pairs asked for)."""
@@ -39,7 +39,7 @@ class ModelBasis:
             two.eta2_mw_per_kg2 - one.eta2_mw_per_kg2, two.eta1_mw_per_kg - one.eta1_mw_per_kg,
             two.eta0_mw - one.eta0_mw)
         """The drive power's part proportional to the drag factor (at factor 1)."""
-        self._roots: dict[tuple[float, float], HorizonProgram] = {}
+        self._roots: dict[tuple[float, float, bool], HorizonProgram] = {}
 
     def drive_power_mw(self, step: int, mass_kg: float, drag_factor: float = 1.0) -> float:
         """Predicted drive power of ``step`` at ``mass_kg`` (MW per system)."""
@@ -50,10 +50,13 @@ class ModelBasis:
         """d P_drv / d(drag factor) at ``step`` and ``mass_kg``: the drag's share at factor 1."""
         return float(self.drag_part[step:step + 1].power_mw(mass_kg)[0])
 
-    def program(self, drag_factor: float = 1.0, fuel_factor: float = 1.0) -> HorizonProgram:
-        """The mission's program (k = 0) for the factors; the mission's own at (1, 1)."""
-        key = (float(drag_factor), float(fuel_factor))
-        if key == (1.0, 1.0):
+    def program(self, drag_factor: float = 1.0, fuel_factor: float = 1.0,
+                within_step: bool = False) -> HorizonProgram:
+        """The mission's program (k = 0) for the factors; the mission's own at (1, 1).
+        ``within_step``: its propulsor bound takes the drive power's minimum over each step
+        towards the next step's (``HorizonProgram.step_end_drive``, program.next_step_drive)."""
+        key = (float(drag_factor), float(fuel_factor), bool(within_step))
+        if key == (1.0, 1.0, False):
             return self.mission.program
         root = self._roots.get(key)
         if root is None:
@@ -72,15 +75,16 @@ class ModelBasis:
             root = object.__new__(HorizonProgram)
             root.__dict__.update({f.name: getattr(base, f.name)
                                   for f in dataclasses.fields(HorizonProgram)})
-            root.__dict__.update(drive=drive, fuel_map=fuel)
+            root.__dict__.update(drive=drive, fuel_map=fuel,
+                                 step_end_drive=next_step_drive(drive) if within_step else None)
             if len(self._roots) >= _CACHE:
                 self._roots.pop(next(iter(self._roots)))
             self._roots[key] = root
         return root
 
     def program_at(self, k: int, mass_kg: float, energy_mj: float, drag_factor: float = 1.0,
-                   fuel_factor: float = 1.0) -> HorizonProgram:
+                   fuel_factor: float = 1.0, within_step: bool = False) -> HorizonProgram:
         """The shrinking-horizon program at step k for the factors (N - k steps)."""
         if not 0 <= k < self.mission.n_steps:
             raise ValueError(f"step={k}: must be in [0, {self.mission.n_steps - 1}]")
-        return self.program(drag_factor, fuel_factor).tail(k, mass_kg, energy_mj)
+        return self.program(drag_factor, fuel_factor, within_step).tail(k, mass_kg, energy_mj)

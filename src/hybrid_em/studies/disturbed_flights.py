@@ -7,17 +7,16 @@ correlation time) and sensor noise on the measured mass and battery energy and o
 fuel flow, shaft powers and battery power. The controller is the shrinking-horizon MPC with the
 state estimator (:mod:`hybrid_em.estimation`: a Kalman filter on E and m, the drag and fuel-map
 factors adapted online, the drag factor planned with DRAG_FACTOR_OFFSET below its estimate,
-the energy reserve RESERVE_SIGMAS sigma_E of the filter) and the motor held MOTOR_MARGIN_MW
-below the predicted drive power.
+the energy reserve RESERVE_SIGMAS sigma_E of the filter at the end of the flight) and the
+propulsor bound taken over each step (``mpc.motor_bound_within_step``: the drive power's
+minimum over the step at a reachable mass).
 
 The measure of a flight is its **regret**: its fuel against ``clairvoyant_fuel_kg``, the best
 closed-loop flight of the same plant (the same drag and fuel-map errors, the same power-demand
 disturbance, the same seed) by the same MPC given perfect knowledge: the true drag and fuel-map
 factors (``mpc.model_factors``), the exact state (no sensor noise, no estimator), no energy
-reserve, and the best of the motor margins CLAIRVOYANT_MARGINS_MW (the held-drive structure of
-the prediction model makes a small margin pay) and of CLAIRVOYANT_LOWERED (the true drag
-factor lowered as the controller lowers its estimate). It does not know the future disturbance (no
-controller can). ``regret_pct`` = 100 (fuel / clairvoyant - 1); ``fuel_penalty_pct`` is the
+reserve, the same propulsor bound. It does not know the future disturbance (no controller
+can). ``regret_pct`` = 100 (fuel / clairvoyant - 1); ``fuel_penalty_pct`` is the
 fuel against the undisturbed flight (the plant's own physics, kept as a separate column).
 
 Per flight also: ``idle_steps`` (steps on the safe default), ``unused_energy_mj`` (final true
@@ -54,15 +53,10 @@ DRAG_FACTOR_OFFSET = 0.02
 energy into the descent that the propulsor cannot use (left at landing or spent for nothing),
 under-predicted costs little, and the power-demand disturbance biases the estimate over a
 flight phase by about its own size (a few per cent over a cruise)."""
-MOTOR_MARGIN_MW = 0.03
-"""The controller's motor margin below the predicted drive power, at delta = 60 s."""
-CLAIRVOYANT_MARGINS_MW = (0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07, 0.08)
-"""The motor margins the clairvoyant reference is the best of, at delta = 60 s. Margins
-scale with delta / 60 s: what they allow for, the drive power's fall over one step while P_c
-is held, grows with the step."""
-CLAIRVOYANT_LOWERED = ((0.03, DRAG_FACTOR_OFFSET), (0.05, DRAG_FACTOR_OFFSET))
-"""Further clairvoyant candidates (margin, drag factor lowered by): the true model with the
-structural allowance the controller makes (its drag factor below the truth)."""
+MOTOR_MARGIN_MW = 0.0
+CLAIRVOYANT_MARGINS_MW = (0.0,)
+"""The motor margin of the controller and of the clairvoyant reference (none: the propulsor
+bound is the program's)."""
 MARGIN_DELTA_S = 60.0
 
 
@@ -101,9 +95,9 @@ def plant_of(drag: float, fuel: float, seed: int, base: dict[str, Any],
 
 
 def controller(scale: float = 1.0) -> dict[str, Any]:
-    """The MPC settings of a disturbed flight (MpcSettings fields); ``scale``: of the margin
-    (delta / MARGIN_DELTA_S)."""
-    return {"motor_margin_mw": MOTOR_MARGIN_MW * scale, "estimator": {
+    """The MPC settings of a disturbed flight (MpcSettings fields); ``scale``: delta /
+    MARGIN_DELTA_S (the motor margin's, 0)."""
+    return {"motor_bound_within_step": True, "estimator": {
         "enabled": True, "mass_noise_std_kg": MASS_NOISE_KG,
         "energy_noise_std_mj": ENERGY_NOISE_MJ, "fuel_rate_noise_std_kg_s": FUEL_RATE_NOISE_KG_S,
         "drive_power_noise_std_mw": DRIVE_POWER_NOISE_MW,
@@ -125,17 +119,16 @@ def disturbed_cases(opts: StudyOptions) -> list[Case]:
         drag, fuel, seed = draw(rng, opts.seed, i)
         label = {"flight": i, "drag_error": drag, "fuel_map_error": fuel}
         plant = plant_of(drag, fuel, seed, base)
-        out.append(make_case(_spec(opts, label, delta=delta, plant=plant, mpc=controller(scale)),
+        out.append(make_case(_spec(opts, label, delta=delta, plant=plant, mpc=controller()),
                              f"flight-{i}"))
-        candidates = [(m, 0.0) for m in CLAIRVOYANT_MARGINS_MW] + list(CLAIRVOYANT_LOWERED)
-        for margin, lowered in ((m * scale, low) for m, low in candidates):
+        for margin in (m * scale for m in CLAIRVOYANT_MARGINS_MW):
             out.append(make_case(_spec(
                 opts, {**label, "clairvoyant_margin_mw": margin,
-                       "clairvoyant_drag_lowered": lowered}, delta=delta,
+                       "clairvoyant_drag_lowered": 0.0}, delta=delta,
                 plant=plant_of(drag, fuel, seed, base, noisy=False),
-                mpc={"model_factors": [1.0 + drag - lowered, 1.0 + fuel],
-                     "motor_margin_mw": margin}),
-                f"clairvoyant-{i}-{margin:g}-{lowered:g}"))
+                mpc={"model_factors": [1.0 + drag, 1.0 + fuel],
+                     "motor_bound_within_step": True}),
+                f"clairvoyant-{i}-{margin:g}-0"))
     return out
 
 
