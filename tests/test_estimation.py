@@ -244,3 +244,44 @@ def test_session_passes_what_the_plant_reports_to_the_estimator() -> None:
                             nxt.gas_turbine_power_mw)
         state = nxt
     assert est.energy_std_mj < 2.0 and est.mass_std_kg < 5.0
+
+
+def test_a_series_state_below_the_floor_climbs_back_above_it() -> None:
+    """Where the physics allows a recharge (a series generator with power to spare), a state
+    below E_low + reserve is planned back up: the floor planned against lies above the state
+    (a share of the first step's largest recharge), the first step recharges, the plan never
+    drops below that floor, and flown step by step the energy climbs back above E_low +
+    reserve; no step idles. A parallel aircraft, whose motor does not generate, keeps the
+    state's own floor."""
+    from hybrid_em.mpc import recovery_floor
+
+    series = Scenario(architecture="series", sample_interval_s=300.0)
+    mission = Mission(series)
+    lo, _ = series.battery.energy_bounds_mj
+    reserve = 30.0
+    mpc = ShrinkingHorizonMPC(mission, MpcSettings(energy_reserve_mj=reserve))
+    m0 = series.aircraft.initial_mass_kg
+    k, mass, energy = 3, m0 - 400.0, lo + 1.0
+    program = mission.program_at(k, mass, energy)
+    assert recovery_floor(program, energy, lo + reserve) > energy
+    d = mpc.step(k, mass, energy)
+    assert d.source is PlanSource.SOLVER, d.fallback_reason
+    assert energy < d.energy_floor_mj <= lo + reserve
+    assert d.result.battery_power_mw[0] < 0.0  # recharging
+    assert np.min(d.result.energy_mj) >= d.energy_floor_mj - 1e-6
+    # Flown on the prediction model: back above the floor within a few steps.
+    climbed = None
+    while k < mission.n_steps - 1:
+        e_next = float(d.result.energy_mj[0])
+        mass = float(d.result.mass_kg[1]) if d.result.horizon > 1 else mass
+        k += 1
+        d = mpc.step(k, mass, e_next)
+        assert d.source is PlanSource.SOLVER, d.fallback_reason
+        if e_next >= lo + reserve - 1e-6:
+            climbed = k
+            break
+    assert climbed is not None
+    # Parallel: no recharge, the state's own floor.
+    parallel = Mission(QUICK)
+    p = parallel.program_at(5, QUICK.aircraft.initial_mass_kg - 500.0, lo + 1.0)
+    assert recovery_floor(p, lo + 1.0, lo + 6.0) == lo + 1.0

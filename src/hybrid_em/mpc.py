@@ -13,8 +13,12 @@ mass and energy and what the plant reports of the step just flown go through a K
 the plan starts from its estimate, the energy kept above E_low is k sigma_E of the estimate
 (besides ``energy_reserve_mj``), and with ``estimator.adapt`` the program's drag and fuel-map
 factors are the filter's. A state below the planning floor (E_low + reserve) is planned, not
-refused: the floor is lowered to that state, so the plan spends no battery energy below it
-(the recovery's least-fuel plan), and only a failing solve leaves the battery idle.
+refused (:func:`recovery_floor`): where the first step can recharge the battery (a series
+generator with power to spare), the floor is the state raised by RECOVERY_SHARE of that
+step's largest recharge, so the plan climbs back towards the floor step by step, the rest of
+it least fuel; where it cannot (a parallel motor that does not generate), the floor is the
+state itself, so the plan spends no battery energy below it. Should the climbing plan not
+solve, the state's own floor is solved; only a failing solve leaves the battery idle.
 
 Output guard (:func:`output_problem`): the plan applied must be finite throughout and its first
 step within the program's bounds (battery power, fuel rate); otherwise the safe default (battery
@@ -34,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from . import battery
 from .estimation import Estimate, EstimatorSettings, ModelBasis, Reported, StateEstimator
 from .mission import Mission
 from .params import ConfigError, from_mapping, load_yaml
@@ -288,14 +293,23 @@ class ShrinkingHorizonMPC:
             program = self.basis.program_at(k, mass_kg, energy_mj, drag, fuel, within)
         lo, up = program.energy_bounds_mj
         floor = min(lo + reserve, up)
-        if energy_mj < floor:
-            floor = energy_mj  # below the floor: recover, spend nothing below the state
+        below = energy_mj < floor
+        if below:
+            floor = recovery_floor(program, energy_mj, floor)
+        unfloored = program
         if floor != lo:
             program = _sharing(program, energy_bounds_mj=(floor, up))
         planned = constant_mass_program(program) if self.settings.solver == "constant_mass" \
             else program
         budget = self.settings.time_budget_s
         primary = self._solve(planned, k, None if budget is None else t0 + budget)
+        if below and floor > energy_mj and not primary.success:
+            # No plan climbs back this fast: the state's own floor.
+            floor = energy_mj
+            program = _sharing(unfloored, energy_bounds_mj=(floor, up))
+            planned = constant_mass_program(program) if self.settings.solver == \
+                "constant_mass" else program
+            primary = self._solve(planned, k, None if budget is None else t0 + budget)
         if planned is not program and primary.success:
             # The constant-mass plan's battery powers, flown on the true (variable-mass) model.
             primary = make_result(program, primary.solver, primary.status, primary.message,
@@ -444,6 +458,31 @@ class ShrinkingHorizonMPC:
                            traj.battery_power_mw, trajectory=traj)
 
 
+RECOVERY_SHARE = 0.5
+"""The share of the first step's largest recharge a state below the planning floor is asked to
+climb by (the rest is room for the fuel-rate bound and the later steps)."""
+
+
+def recovery_floor(program: HorizonProgram, energy_mj: float, floor_mj: float) -> float:
+    """The energy floor to plan a state below ``floor_mj`` with: the state raised by
+    RECOVERY_SHARE of the largest recharge its first step allows (series: the generator at its
+    maximum against the motor's demand at the prior drive power; a fixed windmilling step: its
+    fixed power), at most ``floor_mj``; the state itself where the step cannot recharge."""
+    b = program.bounds
+    pb_min = float(b.battery_power_low_mw[0])
+    if program.architecture == "series" and not bool(b.fixed[0]):
+        u, r = program.voltage_v, program.resistance_ohm
+        motor = program.motor_map
+        drive = max(float(program.prior_drive_power_mw[0]), 0.0)
+        c0, c1, c2 = (float(np.asarray(c)[0]) for c in (motor.c0, motor.c1, motor.c2))
+        demand = c0 + (c1 + c2 * drive) * drive
+        gen_up = float(program.generator_map.inverse(program.gas_turbine_power_bounds_mw[1]))
+        pb_min = max(pb_min, float(battery.chemical_power_mw(demand - gen_up, u, r)))
+    if pb_min >= 0.0:
+        return energy_mj
+    return min(floor_mj, energy_mj - RECOVERY_SHARE * program.delta * pb_min)
+
+
 def _sharing(program: HorizonProgram, **values: Any) -> HorizonProgram:
     """The program with ``values`` replaced (fields or caches that the rest do not depend
     on: the energy bounds, the battery-power bounds), every other cache shared (the tail's
@@ -475,5 +514,5 @@ def battery_idle_result(program: HorizonProgram, why: str,
 
 
 __all__ = ["MpcSettings", "MpcDecision", "ShrinkingHorizonMPC", "check_settings",
-           "constant_mass_program", "output_problem",
+           "constant_mass_program", "output_problem", "recovery_floor", "RECOVERY_SHARE",
            "battery_idle_result", "plan_tail", "load_mpc_settings", "PlanSource", "ProgramError"]
