@@ -45,22 +45,21 @@ class SensorNoise:
         0; then, when a reported flow or power is noisy, four more (fuel flow, drive power,
         gas-turbine power, battery power).
         """
-        out = true
+        changes = {}
         if self.mass_std_kg > 0.0 or self.energy_std_mj > 0.0:
-            dm, de = self._rng.standard_normal(2)
+            dm, de = self._rng.standard_normal(2).tolist()
             dm *= self.mass_std_kg
             de *= self.energy_std_mj
-            out = replace(out, mass_kg=true.mass_kg + dm, fuel_mass_kg=true.fuel_mass_kg + dm,
-                          energy_mj=true.energy_mj + de)
+            changes.update(mass_kg=true.mass_kg + dm, fuel_mass_kg=true.fuel_mass_kg + dm,
+                           energy_mj=true.energy_mj + de)
         if self._reported:
-            df, dd, dg, db = self._rng.standard_normal(4)
-            out = replace(out, fuel_rate_kg_s=true.fuel_rate_kg_s + df * self.fuel_rate_std_kg_s,
-                          drive_power_mw=true.drive_power_mw + dd * self.drive_power_std_mw,
-                          gas_turbine_power_mw=true.gas_turbine_power_mw
-                          + dg * self.drive_power_std_mw,
-                          battery_power_mw=true.battery_power_mw
-                          + db * self.battery_power_std_mw)
-        return out
+            df, dd, dg, db = self._rng.standard_normal(4).tolist()
+            changes.update(
+                fuel_rate_kg_s=true.fuel_rate_kg_s + df * self.fuel_rate_std_kg_s,
+                drive_power_mw=true.drive_power_mw + dd * self.drive_power_std_mw,
+                gas_turbine_power_mw=true.gas_turbine_power_mw + dg * self.drive_power_std_mw,
+                battery_power_mw=true.battery_power_mw + db * self.battery_power_std_mw)
+        return replace(true, **changes) if changes else true
 
 
 class MeasuredPlant:

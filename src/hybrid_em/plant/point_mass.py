@@ -77,6 +77,30 @@ class GuidanceReference:
         self._dv = self._v.derivative()
         self._dh = self._h.derivative()
         self._ddh = self._h.derivative(2)
+        self._steps: dict[tuple[float, int], np.ndarray] = {}
+
+    def step_references(self, k: int, delta_s: float, n_substeps: int) -> np.ndarray:
+        """The references of step k's RK4 sub-steps: rows (v, vdot, gamma, gammadot) at the
+        2 n + 1 half sub-steps k delta + j delta / (2 n), j = 0..2n; the same numbers as
+        :meth:`sample` at those times, sampled for every step of the mission at once on the
+        first call (one vectorised pass instead of one per step)."""
+        table = self._steps.get((delta_s, n_substeps))
+        if table is None:
+            n_rows = math.ceil(self.duration_s / delta_s - 1e-9) + 1
+            dt = delta_s / n_substeps
+            t = (np.arange(n_rows)[:, None] * delta_s
+                 + 0.5 * dt * np.arange(2 * n_substeps + 1)[None, :])
+            ref = self.sample(t)
+            table = np.stack((ref.airspeed_m_s, ref.airspeed_rate_m_s2,
+                              ref.flight_path_angle_rad, ref.flight_path_angle_rate_rad_s),
+                             axis=-1)
+            self._steps[delta_s, n_substeps] = table
+        if k < table.shape[0]:
+            return table[k]
+        dt = delta_s / n_substeps
+        ref = self.sample(k * delta_s + 0.5 * dt * np.arange(2 * n_substeps + 1))
+        return np.column_stack((ref.airspeed_m_s, ref.airspeed_rate_m_s2,
+                                ref.flight_path_angle_rad, ref.flight_path_angle_rate_rad_s))
 
     def sample(self, t_s: np.ndarray) -> GuidanceSample:
         t = np.asarray(t_s, dtype=float)
@@ -160,6 +184,7 @@ class PointMassPlant(NoiseFree):
         self.disturbance = PowerDisturbance(settings.power_disturbance_std,
                                             settings.power_disturbance_time_s, settings.seed)
         self._kernel = None
+        self._params: tuple[Mission, np.ndarray] | None = None
         if settings.compiled and self._parallel and not self._isa and not settings.thrust_term:
             # Imported here: only a compiled plant loads numba (plant_sim never does).
             import hybrid_em.plant.point_mass_kernel as point_mass_kernel
@@ -197,13 +222,10 @@ class PointMassPlant(NoiseFree):
         delta = self.mission.delta
         n_sub = self.n_substeps
         dt = delta / n_sub
-        t0 = k * delta
-        ref = self.guidance.sample(t0 + 0.5 * dt * np.arange(2 * n_sub + 1))
+        ref = self.guidance.step_references(k, delta, n_sub)
         if self._kernel is not None:
             return self._advance_compiled(st, inputs, ref, dt)
-        refs = list(zip(ref.airspeed_m_s.tolist(), ref.airspeed_rate_m_s2.tolist(),
-                        ref.flight_path_angle_rad.tolist(),
-                        ref.flight_path_angle_rate_rad_s.tolist(), strict=True))
+        refs = ref.tolist()
         x: tuple[float, ...] = (st.airspeed_m_s, st.flight_path_angle_rad, st.altitude_m,
                                 st.mass_kg)
         # Integrals over the step of: drive, gas turbine, motor, generator power, shortfall.
@@ -264,26 +286,15 @@ class PointMassPlant(NoiseFree):
             **counted(st, inputs.battery_deficit_mw, limits, excursion))
         return self.state
 
-    def _advance_compiled(self, st: PlantState, inputs: StepInputs, ref: GuidanceSample,
+    def _advance_compiled(self, st: PlantState, inputs: StepInputs, refs: np.ndarray,
                           dt: float) -> PlantState:
         """advance() by the compiled kernel (the same operations, see point_mass_kernel)."""
         pk = self._kernel
         assert pk is not None
-        ac = self.mission.scenario.aircraft
-        p = np.empty(pk.N_PARAMS)
-        p[[pk.P_G, pk.P_NSYS, pk.P_DRAG, pk.P_KV, pk.P_KG, pk.P_RHO, pk.P_S, pk.P_B0, pk.P_B1,
-           pk.P_A0, pk.P_A1, pk.P_A2]] = (
-            ac.gravity_m_s2, ac.n_systems, 1.0 + self.settings.drag_error,
-            self.settings.speed_gain_per_s, self.settings.path_angle_gain_per_s,
-            self._rho_const, ac.wing_area_m2, ac.lift_b0, ac.lift_b1_per_deg, ac.drag_a0,
-            ac.drag_a1_per_deg, ac.drag_a2_per_deg2)
-        p[[pk.P_MOTOR, pk.P_FLOORED, pk.P_GT_LO, pk.P_GT_UP, pk.P_F0, pk.P_F1, pk.P_F2,
-           pk.P_PHI_LO, pk.P_FUEL_ERR, pk.P_ALPHA_LO, pk.P_ALPHA_UP]] = (
-            inputs.motor_power_mw, float(inputs.floored), self._gt_bounds[0],
-            self._gt_bounds[1], *self._fuel, inputs.fuel_rate_low_kg_s,
-            self.settings.fuel_map_error, *ac.alpha_range_deg)
-        refs = np.column_stack((ref.airspeed_m_s, ref.airspeed_rate_m_s2,
-                                ref.flight_path_angle_rad, ref.flight_path_angle_rate_rad_s))
+        p = self._kernel_parameters()
+        p[pk.P_MOTOR] = inputs.motor_power_mw
+        p[pk.P_FLOORED] = float(inputs.floored)
+        p[pk.P_PHI_LO] = inputs.fuel_rate_low_kg_s
         w = np.asarray(self.disturbance.draw(self.n_substeps, dt), dtype=float)
         err = np.array([*self.max_tracking_error, 0.0])
         x0 = np.array([st.airspeed_m_s, st.flight_path_angle_rad, st.altitude_m, st.mass_kg])
@@ -293,6 +304,27 @@ class PointMassPlant(NoiseFree):
         self.max_tracking_error = (float(err[0]), float(err[1]))
         return self._finish(st, inputs, tuple(float(v) for v in x),
                             [float(v) for v in acc])
+
+    def _kernel_parameters(self) -> np.ndarray:
+        """The compiled kernel's parameter vector: the mission's and the plant's numbers, set
+        once per mission; the step's (motor power, floor, fuel-rate floor) are the caller's."""
+        pk = self._kernel
+        assert pk is not None
+        if self._params is not None and self._params[0] is self.mission:
+            return self._params[1]
+        ac = self.mission.scenario.aircraft
+        p = np.empty(pk.N_PARAMS)
+        p[[pk.P_G, pk.P_NSYS, pk.P_DRAG, pk.P_KV, pk.P_KG, pk.P_RHO, pk.P_S, pk.P_B0, pk.P_B1,
+           pk.P_A0, pk.P_A1, pk.P_A2]] = (
+            ac.gravity_m_s2, ac.n_systems, 1.0 + self.settings.drag_error,
+            self.settings.speed_gain_per_s, self.settings.path_angle_gain_per_s,
+            self._rho_const, ac.wing_area_m2, ac.lift_b0, ac.lift_b1_per_deg, ac.drag_a0,
+            ac.drag_a1_per_deg, ac.drag_a2_per_deg2)
+        p[[pk.P_GT_LO, pk.P_GT_UP, pk.P_F0, pk.P_F1, pk.P_F2, pk.P_FUEL_ERR, pk.P_ALPHA_LO,
+           pk.P_ALPHA_UP]] = (self._gt_bounds[0], self._gt_bounds[1], *self._fuel,
+                              self.settings.fuel_map_error, *ac.alpha_range_deg)
+        self._params = (self.mission, p)
+        return p
 
     # ------------------------------------------------------------------ physics
 
