@@ -96,7 +96,7 @@ def step_inputs(mission: Mission, state: PlantState, setpoint: Setpoint | None) 
         pc, limits = floor, limits | floor_bit
     if pc > ceiling:
         pc, limits = ceiling, (limits & ~floor_bit) | ceiling_bit
-    pb = float(battery.chemical_power_mw(pc, table.voltage_v, table.resistance_ohm))
+    pb = _chemical(table, pc)
     capacity = table.capacity_mj
     energy = min(max(state.energy_mj, 0.0), capacity)
     delta = mission.delta
@@ -150,6 +150,8 @@ class _ProgramTable:
     """U^2 / 4R: the largest P_c."""
     peak_chemical_mw: float
     """U^2 / 2R: the P_b at which P_c peaks."""
+    circuit_mw: float
+    """U^2 / R (MW), the circuit's scale in g and g^-1."""
     gas_turbine_up_mw: float
     motor_up_mw: float
     generator_up_mw: float
@@ -201,10 +203,28 @@ def _build_table(mission: Mission) -> _ProgramTable:
         parallel=parallel, voltage_v=u, resistance_ohm=r,
         capacity_mj=mission.scenario.battery.capacity_mj,
         circuit_max_mw=battery.max_output_power_mw(u, r),
-        peak_chemical_mw=battery.max_chemical_power_mw(u, r), gas_turbine_up_mw=gt_up,
+        peak_chemical_mw=battery.max_chemical_power_mw(u, r),
+        circuit_mw=4.0 * battery.max_output_power_mw(u, r),  # U^2/R exactly (x 4)
+        gas_turbine_up_mw=gt_up,
         motor_up_mw=em_up,
         generator_up_mw=math.nan if parallel else float(program.generator_map.inverse(gt_up)),
         steps=tuple(rows))
+
+
+def _chemical(table: _ProgramTable, pc: float) -> float:
+    """battery.chemical_power_mw of one P_c in floats (its formula, the same rounding and the
+    same ValueError)."""
+    k = table.circuit_mw
+    disc = 1.0 - 4.0 * pc / k
+    if disc < -1e-12:
+        raise ValueError(f"battery output power {pc:.6g} MW exceeds U^2/4R = {k / 4:.6g} MW")
+    return 2.0 * pc / (1.0 + math.sqrt(max(disc, 0.0)))
+
+
+def _output(table: _ProgramTable, pb: float) -> float:
+    """battery.output_power_mw of one P_b in floats (its formula, the same rounding)."""
+    a = 1.0 / table.circuit_mw
+    return pb - a * pb * pb
 
 
 def _map(c: tuple[float, float, float], x: float) -> float:
@@ -229,17 +249,15 @@ def _inverse(c: tuple[float, float, float], y: float) -> float:
 def _output_limits(mission: Mission, state: PlantState, table: _ProgramTable, row: _StepRow
                    ) -> tuple[list[tuple[float, int]], list[tuple[float, int]]]:
     """The physical lower and upper limits on P_c over the step, each with its LIMIT_* bit."""
-    u, r = table.voltage_v, table.resistance_ohm
     delta = mission.delta
     capacity = table.capacity_mj
     energy = min(max(state.energy_mj, 0.0), capacity)
     upper = [(table.circuit_max_mw, LIMIT_CIRCUIT_MAX)]
     # The energy held: P_b <= E / delta (g^-1 is increasing up to the circuit's peak).
     if energy / delta < table.peak_chemical_mw:
-        upper.append((float(battery.output_power_mw(energy / delta, u, r)), LIMIT_BATTERY_EMPTY))
+        upper.append((_output(table, energy / delta), LIMIT_BATTERY_EMPTY))
     # Room left: P_b >= (E - capacity) / delta (a charge, g^-1 increasing there).
-    lower = [(float(battery.output_power_mw((energy - capacity) / delta, u, r)),
-              LIMIT_BATTERY_FULL)]
+    lower = [(_output(table, (energy - capacity) / delta), LIMIT_BATTERY_FULL)]
     gt_up = table.gas_turbine_up_mw
     eta2, eta1, eta0 = row.drive
     mass = state.mass_kg

@@ -7,6 +7,7 @@ settings ask for noise; the physics themselves are noise-free.
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -45,7 +46,7 @@ class SensorNoise:
         0; then, when a reported flow or power is noisy, four more (fuel flow, drive power,
         gas-turbine power, battery power).
         """
-        changes = {}
+        changes: dict[str, Any] = {}
         if self.mass_std_kg > 0.0 or self.energy_std_mj > 0.0:
             dm, de = self._rng.standard_normal(2).tolist()
             dm *= self.mass_std_kg

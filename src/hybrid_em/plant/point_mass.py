@@ -296,11 +296,11 @@ class PointMassPlant(NoiseFree):
         p[pk.P_FLOORED] = float(inputs.floored)
         p[pk.P_PHI_LO] = inputs.fuel_rate_low_kg_s
         w = np.asarray(self.disturbance.draw(self.n_substeps, dt), dtype=float)
-        err = np.array([*self.max_tracking_error, 0.0])
+        err = np.array([*self.max_tracking_error, self.alpha_excursion_s])
         x0 = np.array([st.airspeed_m_s, st.flight_path_angle_rad, st.altitude_m, st.mass_kg])
         x, acc, alpha = pk.integrate(x0, refs, w, dt, p, err)
         self.alpha_deg = float(alpha)
-        self.alpha_excursion_s += float(err[2])
+        self.alpha_excursion_s = float(err[2])  # summed sub-step by sub-step, as advance()
         self.max_tracking_error = (float(err[0]), float(err[1]))
         return self._finish(st, inputs, tuple(float(v) for v in x),
                             [float(v) for v in acc])

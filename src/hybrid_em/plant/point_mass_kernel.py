@@ -69,7 +69,7 @@ def _rhs(v, gamma, m, v_ref, v_rate, g_ref, g_rate, w, p, out):  # type: ignore[
 def integrate(x0, refs, disturbance, dt, p, err):  # type: ignore[no-untyped-def]
     """RK4 over len(disturbance) sub-steps of dt from x0 = (v, gamma, h, m); refs: the guidance
     at the 2 n + 1 half sub-steps (v, vdot, gamma, gammadot per row); err: (|v - v_ref| max,
-    |gamma - gamma_ref| max, time outside the alpha range), updated in place. Returns the
+    |gamma - gamma_ref| max, time outside the alpha range) so far, updated in place. Returns the
     state (4), the integrals (5) and the last alpha."""
     x = x0.copy()
     acc = np.zeros(5)

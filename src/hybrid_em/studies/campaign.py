@@ -146,7 +146,7 @@ def execute(key: str, spec: Mapping[str, Any], log_path: str | None = None,
                       traceback=traceback.format_exc())
     record["elapsed_s"] = time.perf_counter() - t0
     if out_dir is not None:
-        write_json(Path(out_dir) / "cases" / f"{key}.json", record)
+        write_json(Path(out_dir) / "cases" / f"{key}.json", record, indent=None)
     _log(log_path, f"end\t{key}\t{pid}\t{record['status']}")
     return record
 
@@ -166,10 +166,11 @@ def _json_safe(obj: Any) -> Any:
     return obj
 
 
-def write_json(path: Path, doc: Any) -> None:
-    """Write JSON whole, then rename: a reader sees the old file or the new, never a part."""
+def write_json(path: Path, doc: Any, indent: int | None = 1) -> None:
+    """Write JSON whole, then rename: a reader sees the old file or the new, never a part.
+    ``indent=None``: on one line (a case record: the C encoder, several times faster)."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(_json_safe(doc), indent=1, allow_nan=False) + "\n",
+    tmp.write_text(json.dumps(_json_safe(doc), indent=indent, allow_nan=False) + "\n",
                    encoding="utf-8")
     os.replace(tmp, path)
 
@@ -222,7 +223,7 @@ def run_campaign(cases: Sequence[Case], out_dir: str | Path,
 
     def done(rec: dict[str, Any]) -> None:
         if remote:  # local workers wrote it themselves
-            write_json(out / "cases" / f"{rec['key']}.json", rec)
+            write_json(out / "cases" / f"{rec['key']}.json", rec, indent=None)
         report.records[rec["key"]] = rec
         report.ran += 1
         report.failed += rec["status"] != "ok"

@@ -23,14 +23,16 @@ A spec is a plain mapping (so that it hashes, pickles and round-trips through a 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import os
 import time
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from ..params import ConfigError, Scenario, from_mapping, load_scenario
+from ..params import PARAMETER_SETS, ConfigError, Scenario, from_mapping, load_scenario
 
 STRATEGIES = ("admm", "oracle", "constant_mass", "cdcs", "conventional", "nlp")
 MODES = ("open_loop", "closed_loop")
@@ -106,9 +108,28 @@ def _positive(key: str, value: Any) -> float:
     return float(value)
 
 
+_SCENARIOS: dict[str, Scenario] = {}
+"""The scenarios of specs on a named parameter set, by what defines them (a campaign's cases
+share a few: parsing the YAML again cost each case ~10 ms)."""
+
+
 def scenario_of(spec: Mapping[str, Any]) -> Scenario:
     """The scenario a spec describes."""
     check_spec(spec)
+    if str(spec.get("params", "paper")) not in PARAMETER_SETS:
+        return _scenario_of(spec)  # a YAML file: read every time (it may change)
+    key = json.dumps([os.environ.get("HYBRID_EM_CONFIG_DIR")] + [
+        spec.get(k) for k in ("params", "architecture", "delta", "set",
+                              "battery_moves_aircraft")], sort_keys=True, default=repr)
+    scenario = _SCENARIOS.get(key)
+    if scenario is None:
+        if len(_SCENARIOS) >= 256:  # a grid of many scenarios: keep the memory bounded
+            _SCENARIOS.clear()
+        scenario = _SCENARIOS[key] = _scenario_of(spec)
+    return scenario
+
+
+def _scenario_of(spec: Mapping[str, Any]) -> Scenario:
     top: dict[str, Any] = {"architecture": spec.get("architecture", "parallel")}
     if spec.get("delta") is not None:
         top["sample_interval_s"] = spec["delta"]

@@ -6,7 +6,7 @@ import csv
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -83,7 +83,10 @@ class ClosedLoopResult:
     plant's true mass and energy."""
 
     def records(self) -> list[dict[str, Any]]:
-        return [asdict(s) for s in self.steps]
+        # A StepRecord's fields are scalars: a flat dict is asdict's result without its deep
+        # copy (a tenth of a short flight's CPU).
+        names = _STEP_FIELDS
+        return [{name: getattr(s, name) for name in names} for s in self.steps]
 
     def write_csv(self, path: str | Path) -> None:
         rows = self.records()
@@ -117,6 +120,9 @@ class ClosedLoopResult:
     def write_json(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps({"summary": self.summary(), "steps": self.records()},
                                          indent=1), encoding="utf-8")
+
+
+_STEP_FIELDS = tuple(f.name for f in fields(StepRecord))
 
 
 Planner = Callable[..., tuple[Setpoint, SolveResult, PlanSource, str]]
@@ -225,7 +231,7 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
         estimator = None if mpc is None else mpc.estimator
         if estimator is not None and estimator.estimate is not None:
             true = plant.true_state
-            estimates.append({**asdict(estimator.estimate), "true_mass_kg": true.mass_kg,
+            estimates.append({**_flat(estimator.estimate), "true_mass_kg": true.mass_kg,
                               "true_energy_mj": true.energy_mj})
         nxt = plant.advance(setpoint)
         flown.append(FlownStep(k, state.mass_kg, state.energy_mj, nxt.battery_power_mw))
@@ -251,3 +257,16 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
                             float(shortfall), lowest_energy_mj=float(min(energies)),
                             revisions=tuple(revisions), solver_load_s=load_s,
                             estimates=estimates)
+
+
+def _flat(record: Any) -> dict[str, Any]:
+    """A dataclass of scalars and tuples of them as a dict: asdict's result without its deep
+    copy (immutable values need none); asdict for one that holds anything else."""
+    out = {f.name: getattr(record, f.name) for f in fields(record)}
+    return out if all(_immutable(v) for v in out.values()) else asdict(record)
+
+
+def _immutable(value: Any) -> bool:
+    if isinstance(value, tuple):
+        return all(_immutable(v) for v in value)
+    return isinstance(value, (int, float, str, bool, type(None))) and not is_dataclass(value)

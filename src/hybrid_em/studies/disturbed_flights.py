@@ -22,7 +22,9 @@ fuel against the undisturbed flight (the plant's own physics, kept as a separate
 
 Per flight also: ``idle_steps`` (steps on the safe default), ``unused_energy_mj`` (final true
 E - E_low), ``violated`` (true E below E_low at some step), the final factor estimates and the
-CPU time of the flight. The summary aggregates them and prints the campaign's time.
+CPU time of the flight. The summary aggregates them and prints the campaign's time: the CPU of
+a disturbed flight (the closed loop alone), the CPU of a flight with its clairvoyant flights
+(what the campaign spends per flight) and the campaign's wall time.
 """
 
 from __future__ import annotations
@@ -116,8 +118,8 @@ def disturbed_cases(opts: StudyOptions) -> list[Case]:
     """The undisturbed flight, then per flight the disturbed one and its clairvoyant runs."""
     n = opts.flights or (4 if opts.quick else 1000)
     rng = np.random.default_rng(opts.seed)
-    base = {"physics": "point_mass"} if not opts.quick else \
-        {"physics": "point_mass", "integration_step_s": 5.0}
+    base = {"physics": "point_mass", "compiled": True} if not opts.quick else \
+        {"physics": "point_mass", "compiled": True, "integration_step_s": 5.0}
     delta = QUICK_DELTA_S if opts.quick else None
     scale = (delta or MARGIN_DELTA_S) / MARGIN_DELTA_S
     out = [make_case(_spec(opts, {"flight": -1}, delta=delta, plant=base), "undisturbed")]
@@ -160,11 +162,14 @@ def disturbed_assemble(cases: list[Case], report: CampaignReport, opts: StudyOpt
     flights: dict[int, dict[str, Any]] = {}
     clairvoyant: dict[int, list[tuple[float, float, float]]] = {}
     cpu: list[float] = []
+    cpu_all: dict[int, float] = {}
     for c in cases[1:]:
         res = report.result(c.key)
         if res is None:
             continue
         label = c.spec["label"]
+        cpu_all[label["flight"]] = cpu_all.get(label["flight"], 0.0) + (
+            res.get("cpu_time_s") or 0.0)
         if "clairvoyant_margin_mw" in label:
             clairvoyant.setdefault(label["flight"], []).append(
                 (res["fuel_kg"], label["clairvoyant_margin_mw"],
@@ -207,6 +212,9 @@ def disturbed_assemble(cases: list[Case], report: CampaignReport, opts: StudyOpt
                                          default=None),
         "fuel_penalty_pct_mean": _mean(penalties), "fuel_penalty_pct_max": _max(penalties),
         "undisturbed_fuel_kg": ref_fuel, "cpu_time_per_flight_s_mean": _mean(cpu),
+        "cpu_time_per_flight_with_clairvoyant_s_mean": _mean(
+            [cpu_all[i] for i in flights if i in cpu_all]),
+        "clairvoyant_runs_per_flight": len(CLAIRVOYANT_MARGINS_MW) + len(CLAIRVOYANT_LOWERED),
         "disturbance": DISTURBANCE, "mass_noise_std_kg": MASS_NOISE_KG,
         "energy_noise_std_mj": ENERGY_NOISE_MJ, "fuel_rate_noise_std_kg_s": FUEL_RATE_NOISE_KG_S,
         "drive_power_noise_std_mw": DRIVE_POWER_NOISE_MW,
@@ -237,7 +245,9 @@ def summary_line(summary: dict[str, Any]) -> str:
             f"steps {summary.get('idle_steps')}, unused energy mean "
             f"{num('unused_energy_mj_mean', '.2f')} MJ; fuel vs undisturbed mean "
             f"{num('fuel_penalty_pct_mean', '+.2f')} %; CPU per flight "
-            f"{num('cpu_time_per_flight_s_mean', '.3f')} s; campaign "
+            f"{num('cpu_time_per_flight_s_mean', '.3f')} s (with its "
+            f"{summary.get('clairvoyant_runs_per_flight')} clairvoyant flights "
+            f"{num('cpu_time_per_flight_with_clairvoyant_s_mean', '.3f')} s); campaign "
             f"{num('wall_time_s', '.1f')} s wall")
 
 
