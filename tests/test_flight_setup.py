@@ -136,7 +136,7 @@ def test_a_disturbed_flight_is_the_studys_first_flight(tmp_path: Path) -> None:
     assert "solver_config:=/runs/x/solver.yaml" in cmds["energy_manager"]
     clean = commands(FlightOptions(), tmp_path / "bag", _exe, _share)
     assert not any("noise" in a or "solver_config" in a for c in clean.values() for a in c)
-    path = write_solver_config(tmp_path / "solver.yaml", disturbed_controller(60.0))
+    path = write_solver_config(tmp_path / "solver.yaml", disturbed_controller())
     settings = load_mpc_settings(path)
     assert settings == MpcSettings(**study["mpc"])  # the study's controller, on the defaults
     assert settings.estimator.enabled and settings.estimator.reserve_sigmas == 3.0

@@ -242,7 +242,6 @@ def test_disturbed_flights_keep_the_energy_bound_and_plot_the_table(outputs: dic
         assert r["regret_pct"] == pytest.approx(
             100.0 * (r["fuel_kg"] / r["clairvoyant_fuel_kg"] - 1.0))
         assert r["regret_pct"] >= -0.01, r
-        assert r["clairvoyant_margin_mw"] in s["clairvoyant_margins_mw"]
     # Different disturbances burn different fuel than the undisturbed flight.
     assert len({round(r["fuel_penalty_pct"], 6) for r in out.rows}) == 4
     assert s["regret_pct_max"] == pytest.approx(max(r["regret_pct"] for r in out.rows))

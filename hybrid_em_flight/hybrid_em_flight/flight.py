@@ -126,7 +126,7 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
                                f"({exc.strerror or exc})") from None
     if opts.disturbed is not None:
         opts = dataclasses.replace(opts, solver_config=str(write_solver_config(
-            run_dir / "solver.yaml", disturbed_controller(opts.sample_interval_s))))
+            run_dir / "solver.yaml", disturbed_controller())))
     facts = fly_processes(opts, run_dir)
     # A recorder killed before it wrote a complete record leaves no bag to read (its repair
     # says so in the summary's repairs).

@@ -202,13 +202,13 @@ def disturbed_plant(seed: int) -> dict[str, Any]:
     return plant
 
 
-def disturbed_controller(sample_interval_s: float) -> dict[str, Any]:
+def disturbed_controller() -> dict[str, Any]:
     """The MpcSettings keys of a disturbed flight's energy manager: the disturbed-flights
-    study's controller (estimator on, its sensor model, reserve and drag offset; the motor
-    margin scaled with delta)."""
-    from hybrid_em.studies.disturbed_flights import MARGIN_DELTA_S, controller
+    study's controller (estimator on, its sensor model, reserve and drag offset, the propulsor
+    bound over each step)."""
+    from hybrid_em.studies.disturbed_flights import controller
 
-    return controller(sample_interval_s / MARGIN_DELTA_S)
+    return controller()
 
 
 def plant_args(plant: dict[str, Any]) -> list[str]:

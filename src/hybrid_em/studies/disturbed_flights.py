@@ -55,11 +55,6 @@ DRAG_FACTOR_OFFSET = 0.02
 energy into the descent that the propulsor cannot use (left at landing or spent for nothing),
 under-predicted costs little, and the power-demand disturbance biases the estimate over a
 flight phase by about its own size (a few per cent over a cruise)."""
-MOTOR_MARGIN_MW = 0.0
-CLAIRVOYANT_MARGINS_MW = (0.0,)
-"""The motor margin of the controller and of the clairvoyant reference (none: the propulsor
-bound is the program's)."""
-MARGIN_DELTA_S = 60.0
 
 
 def _spec(opts: StudyOptions, label: dict[str, Any], **kw: Any) -> dict[str, Any]:
@@ -96,9 +91,8 @@ def plant_of(drag: float, fuel: float, seed: int, base: dict[str, Any],
     return plant
 
 
-def controller(scale: float = 1.0) -> dict[str, Any]:
-    """The MPC settings of a disturbed flight (MpcSettings fields); ``scale``: delta /
-    MARGIN_DELTA_S (the motor margin's, 0)."""
+def controller() -> dict[str, Any]:
+    """The MPC settings of a disturbed flight (MpcSettings fields)."""
     return {"motor_bound_within_step": True, "estimator": {
         "enabled": True, "mass_noise_std_kg": MASS_NOISE_KG,
         "energy_noise_std_mj": ENERGY_NOISE_MJ, "fuel_rate_noise_std_kg_s": FUEL_RATE_NOISE_KG_S,
@@ -115,7 +109,6 @@ def disturbed_cases(opts: StudyOptions) -> list[Case]:
     base = {"physics": "point_mass", "compiled": True} if not opts.quick else \
         {"physics": "point_mass", "compiled": True, "integration_step_s": 5.0}
     delta = QUICK_DELTA_S if opts.quick else None
-    scale = (delta or MARGIN_DELTA_S) / MARGIN_DELTA_S
     out = [make_case(_spec(opts, {"flight": -1}, delta=delta, plant=base), "undisturbed")]
     for i in range(n):
         drag, fuel, seed = draw(rng, opts.seed, i)
@@ -123,19 +116,12 @@ def disturbed_cases(opts: StudyOptions) -> list[Case]:
         plant = plant_of(drag, fuel, seed, base)
         out.append(make_case(_spec(opts, label, delta=delta, plant=plant, mpc=controller()),
                              f"flight-{i}"))
-        for margin in (m * scale for m in CLAIRVOYANT_MARGINS_MW):
-            out.append(make_case(_spec(
-                opts, {**label, "clairvoyant_margin_mw": margin,
-                       "clairvoyant_drag_lowered": 0.0}, delta=delta,
-                plant=plant_of(drag, fuel, seed, base, noisy=False),
-                mpc={"model_factors": [1.0 + drag, 1.0 + fuel],
-                     "motor_bound_within_step": True}),
-                f"clairvoyant-{i}-{margin:g}-0"))
+        out.append(make_case(_spec(
+            opts, {**label, "clairvoyant": True}, delta=delta,
+            plant=plant_of(drag, fuel, seed, base, noisy=False),
+            mpc={"model_factors": [1.0 + drag, 1.0 + fuel], "motor_bound_within_step": True}),
+            f"clairvoyant-{i}"))
     return out
-
-
-def _scale(opts: StudyOptions) -> float:
-    return (QUICK_DELTA_S if opts.quick else MARGIN_DELTA_S) / MARGIN_DELTA_S
 
 
 def _mean(values: Sequence[float]) -> float | None:
@@ -153,7 +139,7 @@ def disturbed_assemble(cases: list[Case], report: CampaignReport, opts: StudyOpt
     ref = report.result(cases[0].key)
     ref_fuel = ref["fuel_kg"] if ref else None
     flights: dict[int, dict[str, Any]] = {}
-    clairvoyant: dict[int, list[tuple[float, float, float]]] = {}
+    clairvoyant: dict[int, float] = {}
     cpu: list[float] = []
     cpu_all: dict[int, float] = {}
     for c in cases[1:]:
@@ -163,10 +149,8 @@ def disturbed_assemble(cases: list[Case], report: CampaignReport, opts: StudyOpt
         label = c.spec["label"]
         cpu_all[label["flight"]] = cpu_all.get(label["flight"], 0.0) + (
             res.get("cpu_time_s") or 0.0)
-        if "clairvoyant_margin_mw" in label:
-            clairvoyant.setdefault(label["flight"], []).append(
-                (res["fuel_kg"], label["clairvoyant_margin_mw"],
-                 label.get("clairvoyant_drag_lowered", 0.0)))
+        if label.get("clairvoyant"):
+            clairvoyant[label["flight"]] = res["fuel_kg"]
         else:
             flights[label["flight"]] = {"label": label, "res": res}
             if res.get("cpu_time_s") is not None:
@@ -174,14 +158,12 @@ def disturbed_assemble(cases: list[Case], report: CampaignReport, opts: StudyOpt
     rows: Rows = []
     for i, f in sorted(flights.items()):
         res = f["res"]
-        best = min(clairvoyant.get(i, []), default=None)
-        regret = 100.0 * (res["fuel_kg"] / best[0] - 1.0) if best else None
+        best = clairvoyant.get(i)
+        regret = 100.0 * (res["fuel_kg"] / best - 1.0) if best else None
         penalty = 100.0 * (res["fuel_kg"] / ref_fuel - 1.0) if ref_fuel else None
         est = res.get("estimate") or {}
         rows.append({**f["label"], "fuel_kg": res["fuel_kg"],
-                     "clairvoyant_fuel_kg": best[0] if best else None,
-                     "clairvoyant_margin_mw": best[1] if best else None,
-                     "clairvoyant_drag_lowered": best[2] if best else None,
+                     "clairvoyant_fuel_kg": best,
                      "regret_pct": regret, "fuel_penalty_pct": penalty,
                      "idle_steps": res["idle_steps"],
                      "unused_energy_mj": res["final_energy_mj"] - res["energy_bounds_mj"][0],
@@ -207,7 +189,6 @@ def disturbed_assemble(cases: list[Case], report: CampaignReport, opts: StudyOpt
         "undisturbed_fuel_kg": ref_fuel, "cpu_time_per_flight_s_mean": _mean(cpu),
         "cpu_time_per_flight_with_clairvoyant_s_mean": _mean(
             [cpu_all[i] for i in flights if i in cpu_all]),
-        "clairvoyant_runs_per_flight": len(CLAIRVOYANT_MARGINS_MW) + len(CLAIRVOYANT_LOWERED),
         "disturbance": DISTURBANCE, "mass_noise_std_kg": MASS_NOISE_KG,
         "energy_noise_std_mj": ENERGY_NOISE_MJ, "fuel_rate_noise_std_kg_s": FUEL_RATE_NOISE_KG_S,
         "drive_power_noise_std_mw": DRIVE_POWER_NOISE_MW,
@@ -215,8 +196,6 @@ def disturbed_assemble(cases: list[Case], report: CampaignReport, opts: StudyOpt
         "power_disturbance_std": POWER_DISTURBANCE_STD,
         "power_disturbance_time_s": POWER_DISTURBANCE_TIME_S, "reserve_sigmas": RESERVE_SIGMAS,
         "drag_factor_offset": DRAG_FACTOR_OFFSET,
-        "motor_margin_mw": MOTOR_MARGIN_MW * _scale(opts),
-        "clairvoyant_margins_mw": [m * _scale(opts) for m in CLAIRVOYANT_MARGINS_MW],
         "failures": [{"key": c.key, "label": c.spec.get("label"),
                       "error": report.records.get(c.key, {}).get("error", "not run")}
                      for c in cases if report.records.get(c.key, {}).get("status") != "ok"]}
@@ -238,8 +217,7 @@ def summary_line(summary: dict[str, Any]) -> str:
             f"steps {summary.get('idle_steps')}, unused energy mean "
             f"{num('unused_energy_mj_mean', '.2f')} MJ; fuel vs undisturbed mean "
             f"{num('fuel_penalty_pct_mean', '+.2f')} %; CPU per flight "
-            f"{num('cpu_time_per_flight_s_mean', '.3f')} s (with its "
-            f"{summary.get('clairvoyant_runs_per_flight')} clairvoyant flights "
+            f"{num('cpu_time_per_flight_s_mean', '.3f')} s (with its clairvoyant flight "
             f"{num('cpu_time_per_flight_with_clairvoyant_s_mean', '.3f')} s); campaign "
             f"{num('wall_time_s', '.1f')} s wall")
 
