@@ -11,7 +11,16 @@ Usage: ``flight [--arch parallel|series] [--params paper|authors-code|FILE] [--d
 [--max-steps N] [--solver NAME] [--time-budget S] [--name NAME] [--runs-dir DIR] [--timeout S]
 [--no-offline] [--kill NODE@STEP[+RESTART_S]]... [--drop TOPIC=FRACTION]... [--delay TOPIC=MS]...
 [--seed N] [--fault-setpoint-timeout S] [--timeout-policy hold_last|battery_idle]
-[--disturbed SEED]``.
+[--disturbed SEED] [--amend FILE]``.
+
+``--amend FILE`` (the YAML list of ``hybrid-em simulate --amend FILE``) amends the flight plan in
+flight: the launcher sends each amendment to the flight-plan node's service at the step boundary
+the offline flight takes it at (:mod:`.amending`). The summary lists each revision (the
+amendment, the step it took effect at, the new mission length; a refused one with its reason),
+the revisions in the bag and the step each took effect at in the recorded states,
+``clairvoyant_fuel_kg`` (the same planner flown offline on the final plan known from take-off)
+and ``regret_pct``; its offline reference is ``simulate --amend`` with the same file, and its
+margins are those of the final plan.
 
 ``--disturbed SEED`` flies the first flight of ``hybrid-em study disturbed-flights --seed SEED``:
 the point-mass plant with its drawn drag and fuel-map errors, sensor and report noise and
@@ -40,16 +49,19 @@ import dataclasses
 import json
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from hybrid_em import names
+from hybrid_em.amendments import Amendment
 from hybrid_em.folders import check_folder_name
 from hybrid_em.mission import Mission
-from hybrid_em.params import Scenario, load_scenario
+from hybrid_em.params import ConfigError, Scenario, load_scenario
 from hybrid_em.studies.flight_summary import (
     FlightRecord,
     FlightRecordError,
+    amended_summary,
     merge_records,
     read_bag,
     summarise_flight,
@@ -60,6 +72,7 @@ from .fault_injection import RELAYABLE
 from .faults import FaultPlan, FaultPlanError
 from .flight_setup import (
     DIAGNOSTICS,
+    PROFILE,
     SETPOINT,
     STATE,
     TRUE_STATE,
@@ -99,11 +112,13 @@ def read_record(bag_dir: Path, state_topic: str = STATE) -> FlightRecord:
     from hybrid_em_node.recorder import jazzy_typestore
 
     return read_bag(bag_dir, state_topic=state_topic, setpoint_topic=SETPOINT,
-                    diagnostics_topic=DIAGNOSTICS, typestore=jazzy_typestore())
+                    diagnostics_topic=DIAGNOSTICS, typestore=jazzy_typestore(),
+                    profile_topic=PROFILE)
 
 
-def run_flight(opts: FlightOptions) -> dict[str, Any]:
-    """Fly, record, summarise: writes runs/<name>/summary.json and runs/latest; returns it."""
+def run_flight(opts: FlightOptions, amendments: Sequence[Amendment] = ()) -> dict[str, Any]:
+    """Fly, record, summarise: writes runs/<name>/summary.json and runs/latest; returns it.
+    ``amendments``: sent to the flight-plan node in flight (``--amend``)."""
     t0 = time.monotonic()
     name = opts.run_name()
     check_name("--name", name)
@@ -127,7 +142,10 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
     if opts.disturbed is not None:
         opts = dataclasses.replace(opts, solver_config=str(write_solver_config(
             run_dir / "solver.yaml", disturbed_controller(opts.sample_interval_s))))
-    facts = fly_processes(opts, run_dir)
+    facts = fly_processes(opts, run_dir, amendments)
+    if amendments:  # the outcome is judged on the plan flown last
+        scenario = scenario.replace(flight_plan=facts["final_plan"])
+        mission_steps = Mission(scenario).n_steps
     # A recorder killed before it wrote a complete record leaves no bag to read (its repair
     # says so in the summary's repairs).
     unreadable = {r["bag"] for r in facts.get("repairs", []) if "error" in r}
@@ -145,6 +163,10 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
     summary.update(apply_plant_account(
         summarise_flight(scenario, record, allow_empty=account is not None), account,
         scenario.aircraft.initial_mass_kg))
+    if amendments:
+        summary.update(amended_summary(scenario, record, facts["amendments"]["revisions"],
+                                       summary["fuel_burnt_kg"], opts.solver,
+                                       facts["amendments"]["not_reached"]))
     if opts.disturbed is not None:
         # The outcome is what the aircraft flew: its true states (the measured ones are what
         # the energy manager saw, kept under "measured").
@@ -161,15 +183,22 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
         from hybrid_em.plant import PlantSettings, make_plant
         from hybrid_em.studies.closed_loop import fly
 
+        filed = load_scenario(opts.params_set, architecture=opts.architecture,
+                              sample_interval_s=opts.sample_interval_s)
         if opts.disturbed is None:
-            offline = fly(scenario, opts.solver)
+            offline = fly(filed, opts.solver, amendments=amendments)
         else:
-            offline = fly(scenario, opts.solver,
+            offline = fly(filed, opts.solver,
                           load_mpc_settings(opts.solver_config, {"solver": opts.solver}),
-                          make_plant(Mission(scenario),
-                                     PlantSettings(**disturbed_plant(opts.disturbed))))
+                          make_plant(Mission(filed),
+                                     PlantSettings(**disturbed_plant(opts.disturbed))),
+                          amendments=amendments)
         summary["offline_fuel_burnt_kg"] = float(offline.fuel_kg)
         summary["fuel_vs_offline_rel"] = float(summary["fuel_burnt_kg"] / offline.fuel_kg - 1.0)
+        if amendments:  # simulate --amend's revisions, to compare with the flight's
+            summary["offline_revisions"] = [
+                {"step": r.step, "accepted": r.accepted, "revision": r.revision}
+                for r in offline.revisions]
     summary["bag"] = str(run_dir / "bag")
     if opts.faults:
         summary["faults"] = facts["faults"]
@@ -276,6 +305,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="fly the point-mass plant with the drag and fuel-map errors, noise and "
                    "power disturbance of the disturbed-flights study's first flight of SEED, "
                    "and the energy manager with its estimator")
+    p.add_argument("--amend", metavar="FILE", default="",
+                   help="YAML list of flight-plan amendments sent in flight, each at the step "
+                   "boundary 'hybrid-em simulate --amend FILE' takes it at, e.g. "
+                   "'- {at_s: 1200, hold_s: 600}'")
     p.add_argument("--free-running", type=float, default=0.0, metavar="RTF",
                    help="the plant runs free at RTF simulated seconds per wall second instead "
                    "of in lockstep (0, the default: lockstep)")
@@ -290,11 +323,16 @@ def main(argv: list[str] | None = None) -> int:
                              fault_setpoint_timeout_s=a.fault_setpoint_timeout,
                              timeout_policy=a.timeout_policy, disturbed=a.disturbed,
                              real_time_factor=a.free_running)
-    except (FaultPlanError, ValueError) as exc:
+        amendments: tuple[Amendment, ...] = ()
+        if a.amend:
+            from hybrid_em.amendments import load_amendments
+
+            amendments = load_amendments(a.amend)
+    except (FaultPlanError, ConfigError, ValueError) as exc:
         print(f"flight: {exc}", file=sys.stderr)
         return 2
     try:
-        summary = run_flight(opts)
+        summary = run_flight(opts, amendments)
     except FlightInputError as exc:
         print(f"flight: {exc}", file=sys.stderr)
         return 2

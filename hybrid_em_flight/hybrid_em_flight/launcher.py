@@ -18,6 +18,10 @@ environment and ROS_DOMAIN_ID. :func:`fly_processes`:
 5. waits for the recorder to exit (it stops after the final state), then stops every process
    still running by PID: SIGINT, then SIGTERM, then SIGKILL after timeouts.
 
+With ``amendments`` (``flight --amend FILE``) the probe also sends them to the flight-plan node,
+each at its step boundary, pausing the plant there (:mod:`.amending`): those due at step 0
+before step 4's release, the others while step 5 waits.
+
 The time of each phase is kept (``phases``: per process its start, imports done and node up, as
 the nodes report them, :data:`node_main.TIMING_DIR_ENV`, and when the probe first saw it; the
 energy manager's configure and activate; the release). With a fault plan the probe also relays
@@ -33,13 +37,17 @@ import json
 import os
 import signal
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from hybrid_em_ros.node_main import TIMING_DIR_ENV
 from hybrid_em_ros.recording import repair_summary
 
+from hybrid_em.amendments import Amendment
+
 from . import flight_setup
+from .amending import AmendmentClient, plant_arguments
 from .fault_injection import FaultInjection
 from .faults import relay_endpoints
 from .flight_setup import ENDPOINTS, HOLD_PARAMETER, PROBE_NODE, FlightOptions
@@ -62,6 +70,8 @@ from .processes import (
 
 __all__ = ["FlightError", "FlightOptions", "commands", "executable", "fly_processes"]
 
+#: Flights with amendments: the probe's spin slice (s) while the flight runs.
+AMEND_POLL_S = 0.01
 #: Fault flights: the probe's spin slice (s), the resolution of kills and restarts.
 FAULT_POLL_S = 0.01
 #: Fault flights: how long after the probe saw the final state a recorder may take to exit
@@ -109,14 +119,19 @@ def _interrupt(signum: int, _frame: Any) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
 
 
-def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
+def fly_processes(opts: FlightOptions, run_dir: Path,
+                  amendments: Sequence[Amendment] = ()) -> dict[str, Any]:
     """Run the four processes until the recorder has the final state; returns timing facts.
 
     Times in the facts are seconds since the launch (the first process started); the launch
     itself is ``launch_time_ns`` (wall clock, the bag's time base). A fault flight adds
     ``faults`` (what was injected), ``bags`` (every bag directory written) and ``repairs``
-    (the killed recorders' bags, repaired).
+    (the killed recorders' bags, repaired). With ``amendments``: ``amendments`` (each
+    revision, the amendments not reached) and ``final_plan`` (the FlightPlan flown last).
     """
+    scenario = None
+    if amendments:
+        opts, scenario = _amendment_options(opts, amendments)
     bag_dir = run_dir / "bag"
     log_dir = run_dir / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -130,6 +145,8 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
     children: list[Child] = []
     # The launcher's own participant first: it is announcing before any child exists.
     probe = GraphProbe(env, PROBE_NODE)
+    client = None if scenario is None else AmendmentClient(
+        probe.node, lambda t: probe.executor.spin_once(timeout_sec=t), scenario, amendments)
     launch_ns = time.time_ns()
     t0 = time.monotonic()
     deadline = t0 + opts.timeout_s
@@ -178,16 +195,25 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
 
         plant_ready = wait_for_endpoints(probe.node, expected["plant_sim"], ready_deadline,
                                          check=alive_and_watching, what="plant_sim")
+        if client is not None:
+            client.wait_ready(ready_deadline, alive_and_watching)
+            client.before_release(ready_deadline, alive_and_watching)
         if opts.hold_plant:
             phases["plant_sim.released"] = set_parameter(
                 probe, "plant_sim", HOLD_PARAMETER, False, ready_deadline, alive_and_watching)
         plant_started = phases.get("plant_sim.released", phases["plant_sim.started"])
         if injection is None:
             by_name = {c.name: c for c in children}
-            wait_for_exit(by_name["recorder"], [c for c in children if c.name != "recorder"],
-                          deadline, lambda: (f"no final state recorded within "
-                                             f"{opts.timeout_s:g} s; plant log:\n"
-                                             f"{by_name['plant_sim'].tail()}"))
+            others = [c for c in children if c.name != "recorder"]
+
+            def late() -> str:
+                return (f"no final state recorded within {opts.timeout_s:g} s; plant log:\n"
+                        f"{by_name['plant_sim'].tail()}")
+
+            if client is None:
+                wait_for_exit(by_name["recorder"], others, deadline, late)
+            else:
+                _fly_with_amendments(client, by_name["recorder"], others, deadline, late)
         else:
             injection.supervisor.current.update({c.name: c for c in children})
             _fly_with_faults(injection, deadline, opts.timeout_s)
@@ -209,11 +235,50 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
         "lifecycle": lifecycle, "exit_codes": codes,
         "ros_domain_id": int(env["ROS_DOMAIN_ID"]),
         "commands": {k: " ".join(v) for k, v in cmds.items()}}
+    if client is not None:
+        facts["amendments"] = client.report()
+        facts["final_plan"] = client.mission.scenario.flight_plan
     if injection is not None:
         facts["faults"] = injection.report()
         facts["bags"] = [str(b) for b in injection.supervisor.bags]
         facts["repairs"] = [repair_summary(b) for b in injection.supervisor.killed_bags]
     return facts
+
+
+def _amendment_options(opts: FlightOptions, amendments: Sequence[Amendment]
+                       ) -> tuple[FlightOptions, Any]:
+    """The options of a flight with amendments (the plant paused before the first one, the
+    probe among its states' readers) and its scenario; FlightError for a flight that cannot
+    take them (a free-running plant, faults, a plant not held at the start)."""
+    from hybrid_em.params import load_scenario
+
+    if opts.real_time_factor > 0 or opts.faults or not opts.hold_plant:
+        raise FlightError("--amend: needs a lockstep flight without faults, its plant held at "
+                          "the start")
+    scenario = load_scenario(opts.params_set, architecture=opts.architecture,
+                             sample_interval_s=opts.sample_interval_s)
+    # The energy manager's and the recorder's subscriptions of the states, and the probe's.
+    extra = [*opts.extra_args.get("plant_sim", []), *plant_arguments(scenario, amendments, 3)]
+    return dataclasses.replace(opts, extra_args={**opts.extra_args, "plant_sim": extra}), \
+        scenario
+
+
+def _fly_with_amendments(client: AmendmentClient, recorder: Child, others: list[Child],
+                         deadline: float, late: Callable[[], str]) -> None:
+    """Until the recorder exits (status 0): spin the probe, sending each amendment when the
+    plant is paused for it; FlightError when a process fails or at the deadline."""
+    def alive() -> None:
+        check_running(others, allowed=(None, 0))
+
+    while recorder.popen.poll() is None:
+        alive()
+        if time.monotonic() >= deadline:
+            raise FlightError(late())
+        client.poll(deadline, alive)
+        client.spin(AMEND_POLL_S)
+    if recorder.popen.returncode != 0:
+        raise FlightError(f"{recorder.name} exited with {recorder.popen.returncode}:\n"
+                          f"{recorder.tail()}")
 
 
 def _discovered(probe: GraphProbe, children: list[Child], phases: dict[str, float]) -> None:

@@ -106,6 +106,8 @@ def format_summary(s: dict[str, Any]) -> str:
         f"  bag                 {s['bag']} ({s['bag_size_bytes'] / 1024:.1f} KiB)",
     ]
     lines += [f"    {topic:32s} {n:6d}" for topic, n in s["message_counts"].items()]
+    if "revisions" in s:
+        lines += format_amendments(s)
     on = s.get("steps_flown_on")
     if on is not None and (on["held"] or on["idle"]):
         lines.append(f"  steps flown on      setpoint {on['setpoint']}, held plan {on['held']}, "
@@ -148,6 +150,25 @@ def _ranges(steps: Sequence[int]) -> str:
         else:
             parts.append((k, k))
     return ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in parts)
+
+
+def format_amendments(s: dict[str, Any]) -> list[str]:
+    """A flight's amendments as lines: each revision or refusal (as ``simulate --amend``
+    prints them), the revisions in the bag, the clairvoyant flight and the regret."""
+    from hybrid_em.studies.amended_flight import RevisionRecord
+    from hybrid_em.studies.regret import format_revisions
+
+    figures = {k: s[k] for k in ("clairvoyant_fuel_kg", "regret_pct") if k in s}
+    records = [RevisionRecord(**r) for r in s["revisions"]]
+    lines = [f"  amendments          plan {s['plan_id']!r} revision {s['plan_revision']}, "
+             f"mission {s['mission_length_s']:g} s; the bag holds revisions "
+             f"{s['profile_revisions_recorded']}, flown from steps "
+             + ", ".join(f"{k}: {v}" for k, v in s["revision_steps_recorded"].items())]
+    lines += [f"    {line}" for line in format_revisions(records, figures or None,
+                                                          int(s["plan_revision"]))]
+    lines += [f"    not reached (after the end of the flight): {a}"
+              for a in s.get("amendments_not_reached", [])]
+    return lines
 
 
 def format_faults(f: dict[str, Any]) -> list[str]:

@@ -67,6 +67,7 @@ def recorded_topics() -> list[tuple[str, Any, str, QoSProfile]]:
     # The flight's own topics with their history: a restarted recorder gets the flight so far.
     stream = interfaces.qos("history")
     latched = interfaces.qos("latched")
+    latched.depth = RECORD_DEPTH  # every revision of the profile, however close together
     clock = interfaces.qos("clock")
     clock.depth = RECORD_DEPTH
     return [

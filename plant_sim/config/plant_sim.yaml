@@ -21,6 +21,8 @@ plant_sim:
     hold_start: false           # publish no state while true (a launcher clears it when ready)
     wait_for_subscribers: 0     # also wait until N readers of the state are matched (flight: 2)
     recorder_lead: 0            # lockstep: steps ahead of the recorder's progress (flight: 1); 0: none
+    pause_at_step: -1           # lockstep: stop at this step until set to another (-1: none)
+    min_plan_revision: 0        # lockstep: fly no step before this plan revision is heard
     max_steps: 0                # 0: the whole mission; N > 0 ends it after N steps
     resume: false               # true (resume a flight after a restart) is not supported yet:
                                 # a restarted plant starts a new flight (a new flight_id)

@@ -18,6 +18,13 @@ state goes out before it is heard; an error is logged after ``profile_timeout``)
 is read: with 'profile', ``flight_plan_file`` is ignored. States carry the plan's id and
 revision; a setpoint planned on another revision is refused like any other mismatch.
 
+Amendments in flight (a launcher's ``flight --amend``): with ``pause_at_step`` the plant stops
+at that step once its state is out, and flies it only when the launcher moves the parameter on
+(it amends the flight plan meanwhile, so the amendment takes effect at the next step boundary
+exactly as offline); with ``min_plan_revision`` it flies no step before it has heard that
+revision of the served profile. While stopped it holds setpoints back, times nothing out and
+re-publishes nothing, as while it waits for its recorder.
+
 Every state carries the flight's ``flight_id`` (new at each start: ``resume`` is not supported
 yet) and the scenario's fingerprint, with the physical limits and excursions of the step; a
 setpoint of another flight is ignored, one planned for another mission (sample interval,
@@ -151,6 +158,15 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "state of this flight it recorded); 0: no recorder required. A killed "
               "recorder's restart then finds the flight waiting for it; a launcher sets 0 "
               "when the recorder is gone for good (1)", low=0, high=1_000_000),
+    ParamSpec("pause_at_step", -1,
+              "Lockstep: the step at which the plant stops once its state is out: it flies it "
+              "only after this is set to another step (a launcher amends the flight plan "
+              "meanwhile); no timeout, no re-publication while stopped; -1: none (1)",
+              low=-1, high=10_000_000),
+    ParamSpec("min_plan_revision", 0,
+              "Lockstep: the plant flies no step (nor publishes its first state) before it has "
+              "heard this revision of the served flight plan, however long that takes (a "
+              "launcher raises it with an accepted amendment) (1)", low=0, high=1_000_000),
     ParamSpec("max_steps", 0,
               "Steps to fly: 0 for the whole mission; fewer end the mission early (1)",
               read_only=True, low=0, high=10_000_000),
@@ -278,6 +294,8 @@ class PlantSimNode(Node):
             lambda m: self.gate.acknowledge(int(m.data)), interfaces.qos("latched"))
         self._wait_for_subscribers = int(self.get_parameter("wait_for_subscribers").value)
         self.held = bool(self.get_parameter("hold_start").value)
+        self.pause_at_step = int(self.get_parameter("pause_at_step").value)
+        self.min_plan_revision = int(self.get_parameter("min_plan_revision").value)
         self._timer = self.create_timer(TICK_S, self._on_tick, clock=self._steady)
         if self.stepper is None:
             self.get_logger().info(
@@ -349,6 +367,8 @@ class PlantSimNode(Node):
 
     def _on_parameters_set(self, params: list[Any]) -> None:
         self.held = bool(self.get_parameter("hold_start").value)
+        self.pause_at_step = int(self.get_parameter("pause_at_step").value)
+        self.min_plan_revision = int(self.get_parameter("min_plan_revision").value)
         if self.config.stepping.lockstep:
             self.gate.lead = int(self.get_parameter("recorder_lead").value)
         self.config = PlantSimConfig.from_values(parameters.values(self, PARAMETERS))
@@ -378,8 +398,8 @@ class PlantSimNode(Node):
             self._state_pub.get_subscription_count() < self._wait_for_subscribers
         if self.stepper.phase is Phase.STARTING and waiting:
             return  # held by the launcher, or the readers of the first state are not matched
-        if self._recorder_behind():
-            return  # no timeout, no next state: the flight waits for its recorder
+        if self._recorder_behind() or self.paused():
+            return  # no timeout, no next state: the flight waits for its recorder, or is paused
         stashed, self._stashed = self._stashed, []
         for msg in stashed:
             self._on_setpoint(msg)
@@ -406,10 +426,22 @@ class PlantSimNode(Node):
                 f"up to step {self.gate.recorded}; recorder_lead {self.gate.lead})")
         return True
 
+    def paused(self) -> bool:
+        """Lockstep: whether the plant is stopped before flying its current step (or before
+        its first state): at ``pause_at_step``, or without the served profile of
+        ``min_plan_revision`` yet."""
+        stepper = self.stepper
+        if stepper is None or not self.config.stepping.lockstep:
+            return False
+        if stepper.phase is Phase.WAITING and stepper.state.step == self.pause_at_step:
+            return True
+        return stepper.phase in (Phase.STARTING, Phase.WAITING) and \
+            stepper.pending_plan().revision < self.min_plan_revision
+
     def _on_setpoint(self, msg: PowerSplitSetpoint) -> None:
         if self.stepper is None:
             return  # no mission yet: no state was published, no setpoint answers one
-        if self._recorder_behind():
+        if self._recorder_behind() or self.paused():
             self._stashed.append(msg)
             return
         try:

@@ -3,12 +3,15 @@
 An amendment arriving at ``at_s`` takes effect at the first step boundary at or after it (the
 plant switches guidance there, the planner replans the rest of the flight from the measured
 state); its change of the plan starts at that boundary (:mod:`.regret` compares the flight
-with the clairvoyant one).
+with the clairvoyant one). :func:`arrival_steps` says which boundary each amendment of a flight
+is due at, so that a flight over ROS can take each at the same boundary (``flight --amend``);
+:func:`revision_record` is what became of one, offline or in that flight.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -68,27 +71,65 @@ class AmendmentQueue:
         return out
 
 
+def arrival_step(at_s: float, delta_s: float) -> int:
+    """The step boundary an amendment arriving at ``at_s`` is due at: the first at or after it
+    (within ARRIVAL_TOL_S), as :meth:`AmendmentQueue.due` takes it."""
+    return max(0, math.ceil((at_s - ARRIVAL_TOL_S) / delta_s))
+
+
+def arrival_steps(amendments: Iterable[Amendment], delta_s: float
+                  ) -> list[tuple[int, tuple[Amendment, ...]]]:
+    """The amendments of a flight grouped by the step boundary they are due at, in the order
+    of :class:`AmendmentQueue` (by arrival, stable for equal times)."""
+    out: list[tuple[int, tuple[Amendment, ...]]] = []
+    for amendment in AmendmentQueue(amendments).pending:
+        k = arrival_step(amendment.at_s, delta_s)
+        if out and out[-1][0] == k:
+            out[-1] = (k, (*out[-1][1], amendment))
+        else:
+            out.append((k, (amendment,)))
+    return out
+
+
+def anchored(amendment: Amendment, time_s: float) -> Amendment:
+    """``amendment`` started at the step boundary ``time_s`` it is taken at, if later."""
+    return dataclasses.replace(amendment, at_s=max(amendment.at_s, time_s))
+
+
+def revision_record(mission: Mission, amendment: Amendment, step: int,
+                    new: Mission | None = None,
+                    refused: AmendmentRefused | None = None) -> RevisionRecord:
+    """What became of ``amendment`` taken at ``step`` of ``mission``: accepted, ``new`` is the
+    amended mission (its steps carried over counted from ``step``); else ``refused`` says why."""
+    time_s = step * mission.delta
+    if new is None:
+        plan = mission.scenario.flight_plan
+        reason, kind = (refused.reason, refused.kind) if refused is not None else ("", "")
+        return RevisionRecord(amendment.describe(), amendment.at_s, step, time_s, False,
+                              plan.revision, plan.duration_s, mission.n_steps, reason, kind)
+    old_steps = step_correspondence(mission, new, anchored(amendment, time_s))
+    carried = int(np.count_nonzero(old_steps[step:] >= 0))
+    plan = new.scenario.flight_plan
+    return RevisionRecord(amendment.describe(), amendment.at_s, step, time_s, True,
+                          plan.revision, plan.duration_s, new.n_steps, carried_steps=carried)
+
+
 def amend_in_flight(mission: Mission, amendment: Amendment, state: PlantState, plant: Plant,
                     planner: Replanner) -> tuple[Mission, RevisionRecord]:
     """Apply ``amendment`` at the step boundary of ``state``: the amended mission (the plant
     and the planner switched to it) and its record; a refused one leaves all as it was."""
     plan = mission.scenario.flight_plan
-    anchored = dataclasses.replace(amendment, at_s=max(amendment.at_s, state.time_s))
+    at = anchored(amendment, state.time_s)
     try:
-        new_plan = apply(plan, anchored, state.time_s, mission.scenario, state.mass_kg,
+        new_plan = apply(plan, at, state.time_s, mission.scenario, state.mass_kg,
                          state.energy_mj)
     except AmendmentRefused as exc:
-        return mission, RevisionRecord(
-            amendment.describe(), amendment.at_s, state.step, state.time_s, False,
-            plan.revision, plan.duration_s, mission.n_steps, exc.reason, exc.kind)
+        return mission, revision_record(mission, amendment, state.step, refused=exc)
     new = Mission(mission.scenario.replace(flight_plan=new_plan))
-    old_steps = step_correspondence(mission, new, anchored)
-    planner.replace_mission(new, old_steps)
+    planner.replace_mission(new, step_correspondence(mission, new, at))
     switch_mission(plant, new)
-    carried = int(np.count_nonzero(old_steps[state.step:] >= 0))
-    return new, RevisionRecord(amendment.describe(), amendment.at_s, state.step, state.time_s,
-                               True, new_plan.revision, new_plan.duration_s, new.n_steps,
-                               carried_steps=carried)
+    return new, revision_record(mission, amendment, state.step, new)
 
 
-__all__ = ["AmendmentQueue", "RevisionRecord", "amend_in_flight"]
+__all__ = ["ARRIVAL_TOL_S", "AmendmentQueue", "RevisionRecord", "amend_in_flight", "anchored",
+           "arrival_step", "arrival_steps", "revision_record"]

@@ -1,11 +1,13 @@
 """The figures of a recorded flight, from its rosbag2 bag alone (no ROS needed).
 
 A flight's bag holds the plant's AircraftStates, the energy manager's setpoints and solver
-diagnostics, each with the time the recorder received it. :func:`read_bag` reads them with
-rosbags (a pure-Python library, imported only there); :func:`summarise_flight` turns them into
-the summary of ``make flight``: fuel, final energy, the constraint margins (the core's
-:func:`hybrid_em.studies.margins.flight_margins`), solver effort, message counts, bag size and
-the per-step latency from a state to its setpoint.
+diagnostics, each with the time the recorder received it, and every revision of the served
+GuidanceProfile (:func:`plan_from_profile` rebuilds its FlightPlan; :func:`amended_summary` adds
+the revisions of a flight whose plan was amended, the clairvoyant flight and the regret).
+:func:`read_bag` reads them with rosbags (a pure-Python library, imported only there);
+:func:`summarise_flight` turns them into the summary of ``make flight``: fuel, final energy,
+the constraint margins (the core's :func:`hybrid_em.studies.margins.flight_margins`), solver
+effort, message counts, bag size and the per-step latency from a state to its setpoint.
 
 Messages are used by attribute (``msg.step``, ``msg.battery_energy``, ...) in the units of
 hybrid_em_msgs (SI: kg, J, W, s), so rosbags' decoded messages, rclpy's and plain test objects
@@ -37,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from ..mission import Mission
-from ..params import Scenario
+from ..params import FlightPlan, PlanChange, PlanChangeKind, Scenario
 from ..result import PlanSource, SolverStatus
 from ..units import J_PER_MJ, W_PER_MW
 from .margins import FlownStep, flight_margins
@@ -63,6 +65,8 @@ class FlightRecord:
     states: list[Received] = field(default_factory=list)
     setpoints: list[Received] = field(default_factory=list)
     diagnostics: list[Received] = field(default_factory=list)
+    profiles: list[Received] = field(default_factory=list)
+    """The served GuidanceProfiles (one per revision of the plan), when read."""
     message_counts: dict[str, int] = field(default_factory=dict)
     """Messages per topic, every recorded topic (re-sent copies included)."""
     size_bytes: int = 0
@@ -96,14 +100,17 @@ class Percentiles:
 
 
 def read_bag(bag_dir: Path, *, state_topic: str, setpoint_topic: str, diagnostics_topic: str,
-             typestore: Any = None) -> FlightRecord:
+             typestore: Any = None, profile_topic: str | None = None) -> FlightRecord:
     """Read a flight's bag with rosbags' AnyReader (``typestore``: the store to decode with,
-    e.g. the Jazzy store with hybrid_em_msgs registered; None: the bag's own definitions)."""
+    e.g. the Jazzy store with hybrid_em_msgs registered; None: the bag's own definitions);
+    ``profile_topic``: also the served profiles."""
     from rosbags.highlevel import AnyReader
 
     record = FlightRecord()
     roles = {state_topic: record.states, setpoint_topic: record.setpoints,
              diagnostics_topic: record.diagnostics}
+    if profile_topic is not None:
+        roles[profile_topic] = record.profiles
     counts: Counter[str] = Counter()
     with AnyReader([Path(bag_dir)], default_typestore=typestore) as reader:
         for conn, stamp_ns, raw in reader.messages():
@@ -124,9 +131,10 @@ def merge_records(records: Sequence[FlightRecord]) -> FlightRecord:
         out.states += r.states
         out.setpoints += r.setpoints
         out.diagnostics += r.diagnostics
+        out.profiles += r.profiles
         counts.update(r.message_counts)
         out.size_bytes += r.size_bytes
-    for items in (out.states, out.setpoints, out.diagnostics):
+    for items in (out.states, out.setpoints, out.diagnostics, out.profiles):
         items.sort(key=lambda r: r.receive_ns)
     out.message_counts = dict(sorted(counts.items()))
     return out
@@ -286,6 +294,77 @@ def summarise_flight(scenario: Scenario, record: FlightRecord, allow_empty: bool
         "message_counts": dict(record.message_counts),
         "bag_size_bytes": int(record.size_bytes),
     }
+
+
+#: PlanChange.kind codes of hybrid_em_msgs (HOLD=0, CRUISE_ALTITUDE=1, CRUISE_AIRSPEED=2, CUT=3).
+CHANGE_KINDS: tuple[PlanChangeKind, ...] = ("hold", "cruise_altitude", "cruise_airspeed", "cut")
+
+
+def plan_from_profile(msg: Any) -> FlightPlan:
+    """The FlightPlan a recorded GuidanceProfile defines (its id, waypoints as filed and
+    changes); FlightRecordError naming the field when it defines none."""
+    if not str(msg.plan_id):
+        raise FlightRecordError("GuidanceProfile.plan_id='': no flight plan defined")
+    try:
+        changes = tuple(PlanChange(CHANGE_KINDS[int(c.kind)], float(c.start_time),
+                                   float(c.value), float(c.rate)) for c in msg.changes)
+        plan = FlightPlan(
+            duration_s=float(msg.duration), plan_id=str(msg.plan_id), changes=changes,
+            speed_waypoints=tuple(zip(map(float, msg.speed_waypoint_time),
+                                      map(float, msg.speed_waypoint_value), strict=True)),
+            altitude_waypoints=tuple(zip(map(float, msg.altitude_waypoint_time),
+                                         map(float, msg.altitude_waypoint_value), strict=True)))
+    except (ValueError, IndexError) as exc:
+        raise FlightRecordError(f"GuidanceProfile: {exc}") from None
+    if plan.revision != int(msg.revision):
+        raise FlightRecordError(f"GuidanceProfile.revision={int(msg.revision)}: must be the "
+                                f"number of its changes ({plan.revision})")
+    return plan
+
+
+def recorded_plans(record: FlightRecord) -> list[FlightPlan]:
+    """Every revision of the plan the bag holds, in the order of revision (one each)."""
+    plans: dict[int, FlightPlan] = {}
+    for r in record.profiles:
+        plan = plan_from_profile(r.msg)
+        plans.setdefault(plan.revision, plan)
+    return [plans[k] for k in sorted(plans)]
+
+
+def revision_steps(states: Iterable[Received]) -> dict[int, int]:
+    """Per plan revision the states carry, the first step flown on it."""
+    out: dict[int, int] = {}
+    for k, r in first_by_step(states).items():
+        out.setdefault(int(getattr(r.msg, "plan_revision", 0)), k)
+    return dict(sorted(out.items()))
+
+
+def amended_summary(scenario: Scenario, record: FlightRecord, revisions: Sequence[Any],
+                    fuel_kg: float, strategy: str, not_reached: Sequence[str] = ()
+                    ) -> dict[str, Any]:
+    """The figures of a flight whose plan was amended: ``scenario`` on its final plan,
+    ``revisions`` what became of each amendment (RevisionRecords or their dicts), the plan's
+    revisions in the bag and the step each took effect at in the recorded states, and, when the
+    plan changed, ``clairvoyant_fuel_kg`` (``strategy`` flown on the final plan known from
+    take-off, :func:`hybrid_em.studies.regret.clairvoyant_of`) and ``regret_pct``."""
+    from dataclasses import asdict, is_dataclass
+
+    plan = scenario.flight_plan
+    out: dict[str, Any] = {
+        "plan_id": plan.plan_id, "plan_revision": plan.revision,
+        "mission_length_s": plan.duration_s,
+        "revisions": [asdict(r) if is_dataclass(r) else dict(r) for r in revisions],
+        "amendments_not_reached": list(not_reached),
+        "profile_revisions_recorded": [p.revision for p in recorded_plans(record)],
+        "revision_steps_recorded": {str(k): v for k, v in
+                                    revision_steps(split_flights(record.states)[-1]
+                                                   if record.states else []).items()},
+    }
+    if plan.revision:
+        from .regret import clairvoyant_of
+
+        out.update(clairvoyant_of(scenario, strategy, fuel_kg))
+    return out
 
 
 def _nothing_recorded(scenario: Scenario, record: FlightRecord) -> dict[str, Any]:

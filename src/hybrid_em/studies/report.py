@@ -146,7 +146,8 @@ def build_report(runs: Sequence[RunData], out_dir: str | Path) -> Report:
 
 _CAPTIONS = {
     "power_split": "Power split per system (Fig. 6): applied (solid, from the states) and "
-                   "commanded (dashed, the setpoints)",
+                   "commanded (dashed, the setpoints); below, the flown profile (altitude, "
+                   "airspeed); revisions of the flight plan marked (dash-dot)",
     "energy_fuel": "Battery energy / SOC and fuel burnt (Fig. 9)",
     "solver": "Solver per step: iterations, solve time, status and plan source",
     "margins": "Margins to the bounds: energy to [E_low, E_up], battery power to its step's "
@@ -168,7 +169,8 @@ def _sections(runs: Sequence[RunData], names: dict[str, dict[str, str]]
         captions = dict(_CAPTIONS)
         if run.setpoints is None:
             captions["power_split"] = ("Power split per system (Fig. 6): applied (an offline "
-                                       "flight records no setpoints)")
+                                       "flight records no setpoints); below, the plan's "
+                                       "profile (altitude, airspeed)")
         parts.append((run.label, notes,
                       [(captions[k], names[run.label][k]) for k in figure_kinds(run)]))
     return parts

@@ -5,7 +5,10 @@ step holds (a power applied over it, its bounds) is drawn with ``stairs`` — va
 edges exactly as in the run, no resampling —, what a state holds (energy, fuel burnt) as a line
 through the states. Every artist drawn from data carries a ``gid`` naming what it is
 (``applied:P_gt``, ``setpoint:P_gt``, ``energy``, ``iterations``, ``run:<label>:soc``, ...), so
-a test reads the data back from the figure.
+a test reads the data back from the figure. The revisions of an amended flight plan are marked
+on every time axis (:func:`mark_revisions`: a labelled vertical line, ``revision:<r>``), and the
+power split is drawn above the flown profile (altitude and airspeed, ``profile:altitude``,
+``profile:airspeed``).
 """
 
 from __future__ import annotations
@@ -42,10 +45,46 @@ def _finish(*axes: Any) -> None:
             ax.legend(fontsize=7, ncol=2)
 
 
+def mark_revisions(ax: Any, run: RunData, by_step: bool = False,
+                   labelled: bool = True) -> list[tuple[int, float, str]]:
+    """A vertical line at each revision of the flight plan after the first (where the states
+    first carry it; at its step with ``by_step``), labelled with its amendment; returns the
+    marks drawn (revision, x, label)."""
+    marks = []
+    for m in run.revisions:
+        x = float(m.step) if by_step else m.time_s
+        ax.axvline(x, color="tab:gray", lw=1.0, ls="-.", gid=f"revision:{m.revision}")
+        if labelled:
+            ax.annotate(m.label, (x, 1.0), xycoords=("data", "axes fraction"),
+                        xytext=(2, -2), textcoords="offset points", rotation=90, va="top",
+                        fontsize=6, color="tab:gray", gid=f"revision_label:{m.revision}")
+        marks.append((m.revision, x, m.label))
+    return marks
+
+
+def _profile(ax: Any, run: RunData) -> None:
+    """The flown profile: altitude (left axis) and airspeed (right axis) per state."""
+    if run.altitude_m is None or run.airspeed_m_s is None:
+        return
+    ax.plot(run.time_s, run.altitude_m / 1e3, color="tab:brown", lw=1.4, label="altitude",
+            gid="profile:altitude")
+    ax.set(xlabel="time (s)", ylabel="altitude (km)")
+    right = ax.twinx()
+    right.plot(run.time_s, run.airspeed_m_s, color="tab:cyan", lw=1.2, label="airspeed",
+               gid="profile:airspeed")
+    right.set_ylabel("true airspeed (m/s)")
+    handles = [*ax.get_legend_handles_labels()[0], *right.get_legend_handles_labels()[0]]
+    ax.legend(handles, [str(h.get_label()) for h in handles], fontsize=7, loc="lower center")
+    ax.grid(alpha=0.3)
+
+
 def power_split(run: RunData) -> Figure:
     """The power terms of eq. (13) (parallel: P_drv, P_em, P_gt) or (14) (series: P_el, P_c,
-    P_gen) per system over time (Fig. 6): applied solid, setpoints dashed."""
-    fig, (ax,) = new_figure(height=4.0)
+    P_gen) per system over time (Fig. 6): applied solid, setpoints dashed; below them the
+    flown profile (altitude and airspeed); the plan's revisions marked on both."""
+    has_profile = run.altitude_m is not None and run.airspeed_m_s is not None
+    fig, axes = new_figure(2 if has_profile else 1, 1, height=4.0 if not has_profile else 3.0)
+    ax = axes[0]
     a = run.applied
     for key in POWER_TERMS[run.architecture]:
         label, colour = TERMS[key]
@@ -58,7 +97,12 @@ def power_split(run: RunData) -> Figure:
     ax.axhline(0.0, color="k", lw=0.6)
     ax.set(xlabel="time (s)", ylabel="power per system (MW)",
            title=_title(run, "Power split"))
+    mark_revisions(ax, run)
     _finish(ax)
+    if has_profile:
+        axes[1].sharex(ax)
+        _profile(axes[1], run)
+        mark_revisions(axes[1], run, labelled=False)
     return fig
 
 
@@ -83,6 +127,8 @@ def energy_fuel(run: RunData) -> Figure:
     bottom.plot(run.time_s, run.fuel_burnt_kg, color="tab:red", marker=".", ms=3,
                 label="fuel burnt", gid="fuel")
     bottom.set(xlabel="time (s)", ylabel="fuel burnt, aircraft (kg)")
+    mark_revisions(top, run)
+    mark_revisions(bottom, run, labelled=False)
     _finish(top, bottom)
     return fig
 
@@ -172,6 +218,8 @@ def solver_steps(run: RunData) -> Figure:
     stat.set(ylabel="status")
     _categories(src, s.step, s.source, "source", s.fallback)
     src.set(ylabel="plan source", xlabel="step")
+    for i, ax in enumerate(axes):
+        mark_revisions(ax, run, by_step=True, labelled=i == 0)
     for ax in axes[1:]:
         ax.sharex(axes[0])
     _finish(*axes)
@@ -200,6 +248,8 @@ def margins(run: RunData) -> Figure:
     m_ax.set(ylabel=r"$P_\mathrm{b}$ margin (MW)", xlabel="time (s)")
     for ax in (e_ax, m_ax):
         ax.axhline(0.0, color="tab:red", lw=0.8)
+    for i, ax in enumerate((e_ax, p_ax, m_ax)):
+        mark_revisions(ax, run, labelled=i == 0)
     _finish(e_ax, p_ax, m_ax)
     return fig
 

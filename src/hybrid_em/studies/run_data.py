@@ -22,7 +22,10 @@ Where the numbers come from:
 
 The scenario (limits, bounds, capacity) is the run's summary.json's; for a bare bag or a CSV it is
 the ``params`` set (default ``paper``) with the architecture and sample interval found in the
-data, unless given.
+data, unless given. A bag's flight plan is the last revision of the served profile it recorded
+(a plan amended in flight); the revisions are marked where the states first carry them
+(:class:`RevisionMark`), and the flown profile (altitude, airspeed) is the states'; an offline
+run's is its plan's.
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ import numpy as np
 from .. import names
 from ..battery import output_power_mw
 from ..mission import Mission
-from ..names import DIAGNOSTICS_TYPE, SETPOINT_TYPE, STATE_TYPE
+from ..names import DIAGNOSTICS_TYPE, PROFILE_TYPE, SETPOINT_TYPE, STATE_TYPE
 from ..params import PARAMETER_SETS, Scenario, load_scenario
 from ..result import PlanSource, SolverStatus
 from ..units import J_PER_MJ, W_PER_MW
@@ -50,6 +53,9 @@ from .flight_summary import (
     FlightRecordError,
     first_by_step,
     read_bag,
+    recorded_plans,
+    revision_steps,
+    split_flights,
     summarise_flight,
 )
 from .margins import FlownStep, flight_margins
@@ -112,6 +118,18 @@ class EstimateSeries:
     true_fuel_factor: float | None = None
 
 
+@dataclass(frozen=True)
+class RevisionMark:
+    """Where a revision of the flight plan took effect in a run."""
+
+    revision: int
+    step: int
+    """The first step flown on it."""
+    time_s: float
+    label: str
+    """What the revision changed (its amendment), e.g. 'rev 1: hold 600 s at 1200 s'."""
+
+
 @dataclass
 class RunData:
     """One run, as the report draws it."""
@@ -144,6 +162,12 @@ class RunData:
     estimates: EstimateSeries | None = None
     """The state estimates the plans started from (a bag whose energy manager ran the
     estimator); None: none recorded."""
+    altitude_m: np.ndarray | None = None
+    """The flown profile per state: altitude (a bag's states; an offline run's plan)."""
+    airspeed_m_s: np.ndarray | None = None
+    """... and true airspeed."""
+    revisions: list[RevisionMark] = field(default_factory=list)
+    """The revisions of the flight plan after the first, where they took effect."""
 
     @property
     def architecture(self) -> str:
@@ -236,6 +260,10 @@ def _bag_topics(bag: Path) -> dict[str, str]:
         topics[msgtype] = default if default in found or not found else found[0]
     if not by_type.get(STATE_TYPE):
         raise ReportError(f"{bag}: no {STATE_TYPE} topic: not a bag of a hybrid-em flight")
+    profiles = by_type.get(PROFILE_TYPE, [])
+    if profiles:
+        default = names.absolute(names.PROFILE_TOPIC)
+        topics[PROFILE_TYPE] = default if default in profiles else profiles[0]
     return topics
 
 
@@ -244,7 +272,8 @@ def _load_bag(bag: Path, *, kind: str, run_dir: Path | None, params: str | None,
     topics = _bag_topics(bag)
     record = read_bag(bag, state_topic=topics[STATE_TYPE],
                       setpoint_topic=topics[SETPOINT_TYPE],
-                      diagnostics_topic=topics[DIAGNOSTICS_TYPE])
+                      diagnostics_topic=topics[DIAGNOSTICS_TYPE],
+                      profile_topic=topics.get(PROFILE_TYPE))
     states = {k: r.msg for k, r in first_by_step(record.states).items()}
     if not states:
         raise ReportError(f"{bag}: no AircraftState recorded: nothing to report")
@@ -261,6 +290,12 @@ def _load_bag(bag: Path, *, kind: str, run_dir: Path | None, params: str | None,
         raise ReportError(f"{bag}: architecture {arch!r}: must be parallel or series")
     delta = float(meta.get("sample_interval_s") or _bag_delta(times, record))
     scenario = _scenario(params or meta.get("params_set") or "paper", arch, delta, bag)
+    try:
+        plans = recorded_plans(record)
+    except FlightRecordError as exc:
+        raise ReportError(f"{bag}: {exc}") from None
+    if plans:  # the plan flown last (amended in flight: its final revision)
+        scenario = scenario.replace(flight_plan=plans[-1])
     _check_delta(scenario, times, np.array(list(states)), bag)
     truth_topic = _true_state_topic(bag)
     try:
@@ -340,8 +375,13 @@ def _load_bag(bag: Path, *, kind: str, run_dir: Path | None, params: str | None,
         notes.append(f"{len(missing)} of {k_last + 1} states not in the bag (steps "
                      f"{_ranges(missing)}): the steps they start or end are left blank")
     estimates = _estimates(diags, states, _true_states(bag, truth_topic), disturbed)
+    marks = _revision_marks(record, states, plans, meta.get("revisions") or [])
+    notes += [f"flight plan {m.label}, from step {m.step} ({m.time_s:g} s)" for m in marks]
+    ordered = [states[k] for k in steps]
     return RunData(
-        estimates=estimates,
+        altitude_m=np.array([float(st.altitude) for st in ordered]),
+        airspeed_m_s=np.array([float(st.airspeed) for st in ordered]),
+        revisions=marks, estimates=estimates,
         label=label, kind=kind, path=run_dir or bag, scenario=scenario, strategy=strategy,
         steps=steps, time_s=np.array([float(states[k].time) for k in steps]),
         mass_kg=np.array([float(states[k].mass) for k in steps]),
@@ -349,6 +389,39 @@ def _load_bag(bag: Path, *, kind: str, run_dir: Path | None, params: str | None,
         applied=StepSeries(edges, applied), setpoints=StepSeries(edges, setpoints),
         solver=solver, power_bounds_mw=(low, up), summary=summary, default_out=out,
         notes=notes)
+
+
+#: How a recorded plan change is named when no summary says its amendment.
+_CHANGE_LABELS = {"hold": "hold {:g} s", "cut": "cut {:g} s", "cruise_altitude":
+                  "cruise altitude {:g} m", "cruise_airspeed": "cruise airspeed {:g} m/s"}
+
+
+def _revision_marks(record: Any, states: dict[int, Any], plans: Sequence[Any],
+                    revisions: Sequence[dict[str, Any]]) -> list[RevisionMark]:
+    """Each revision after the first that the states carry, at its first step; labelled with
+    its amendment (the summary's, else the recorded plan's change)."""
+    flights = split_flights(record.states)
+    first = revision_steps(flights[-1]) if flights else {}
+    said = {int(r["revision"]): str(r["amendment"]) for r in revisions if r.get("accepted")}
+    by_revision = {p.revision: p for p in plans}
+    marks = []
+    for rev, step in first.items():
+        if rev == 0 or step not in states:
+            continue
+        what = said.get(rev)
+        if what is None and rev in by_revision:
+            c = by_revision[rev].changes[-1]
+            what = _CHANGE_LABELS[c.kind].format(c.value) + f" at {c.start_s:g} s"
+        marks.append(RevisionMark(rev, step, float(states[step].time),
+                                  f"rev {rev}: {what or 'amended'}"))
+    return marks
+
+
+def _offline_marks(summary: dict[str, Any]) -> list[RevisionMark]:
+    """The accepted revisions of a ``simulate --amend`` JSON's summary."""
+    return [RevisionMark(int(r["revision"]), int(r["step"]), float(r["time_s"]),
+                         f"rev {int(r['revision'])}: {r['amendment']}")
+            for r in summary.get("revisions", []) if r.get("accepted")]
 
 
 def _true_state_topic(bag: Path) -> str | None:
@@ -539,10 +612,16 @@ def _load_offline(path: Path, *, params: str | None, architecture: str | None) -
         "solver_iterations_max": int(max(iters)), "solve_time_total_s": float(sum(times_s)),
         "fallbacks": int(sum(r["fallback"] for r in rows)), "params_set": set_name,
     }
-    notes = [f"scenario: {set_name}, {arch}, delta {delta:g} s"]
+    notes = [f"scenario: {set_name}, {arch}, delta {delta:g} s; the profile drawn is the plan's"]
     if not summary_in:
         notes.append("final state rebuilt from the last step (a CSV does not hold it)")
+    from ..profile import FlightProfile
+
+    planned = FlightProfile(scenario.flight_plan)
     return RunData(
+        altitude_m=np.asarray(planned.altitude_m(edges), dtype=float),
+        airspeed_m_s=np.asarray(planned.airspeed_m_s(edges), dtype=float),
+        revisions=_offline_marks(summary_in),
         label=path.stem, kind=path.suffix.lstrip("."), path=path, scenario=scenario,
         strategy=strategy, steps=np.arange(len(rows) + 1), time_s=edges, mass_kg=mass,
         energy_mj=energy, applied=StepSeries(edges, applied), setpoints=None,
