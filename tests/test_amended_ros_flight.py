@@ -138,3 +138,102 @@ def test_four_kinds_in_flight_equal_simulate_amend(ros_context, ros_executor) ->
         client.close()
         for node in nodes:
             node.destroy_node()
+
+
+def test_the_recorder_follows_its_flight_onto_an_amended_plan() -> None:
+    """The fingerprint covers the plan's revision: the followed flight on a later revision is
+    still the flight (its new fingerprint followed from then on); another flight, or an older
+    revision's fingerprint after it, is not."""
+    from hybrid_em.flight_identity import FlightFollower, StateIdentity
+
+    def s(flight_id: int, step: int, fingerprint: int, revision: int) -> StateIdentity:
+        return StateIdentity(flight_id, fingerprint, step, False, (1.0,), revision)
+
+    f = FlightFollower()
+    assert f.follows(s(7, 3, 100, 0)) and f.follows(s(7, 4, 101, 1))
+    assert f.fingerprint == 101 and f.plan_revision == 1
+    assert not f.follows(s(7, 5, 100, 0))  # the old revision's fingerprint
+    assert not f.follows(s(8, 5, 102, 2))  # another flight on some revision
+    assert f.follows(s(7, 5, 102, 2)) and f.fingerprint == 102
+
+
+@pytest.fixture(scope="module")
+def amended_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    """``flight --amend`` as separate processes: a hold at 1200 s and a refused cut."""
+    import_or_skip("rclpy")
+    import_or_skip("plant_sim.node")
+    from hybrid_em_flight.flight import main
+
+    runs = tmp_path_factory.mktemp("runs")
+    path = runs / "amend.yaml"
+    path.write_text("".join(f"- {json.dumps(item)}\n" for item in HOLD_AND_REFUSED))
+    assert main(["--delta", str(DELTA), "--amend", str(path), "--name", "amended",
+                 "--runs-dir", str(runs), "--timeout", "300"]) == 0
+    run = runs / "amended"
+    return run, json.loads((run / "summary.json").read_text())
+
+
+def test_flight_amend_lists_the_revisions_and_equals_simulate(
+        amended_run: tuple[Path, dict[str, Any]]) -> None:
+    _, s = amended_run
+    offline = _offline(HOLD_AND_REFUSED)
+    _same_revisions(s["revisions"], offline)
+    hold, cut = s["revisions"]
+    assert (hold["accepted"], hold["step"], hold["revision"], hold["mission_length_s"]) == \
+        (True, 4, 1, 4200.0)
+    assert not cut["accepted"] and cut["refusal"] == "unflyable" and cut["revision"] == 1
+    assert "cut_s=4000: longer than the cruise left" in cut["reason"]
+    assert (s["plan_revision"], s["mission_length_s"], s["steps_flown"]) == (1, 4200.0, 14)
+    assert s["record_complete"] and s["steps_flown_on"]["setpoint"] == 14
+    assert s["profile_revisions_recorded"] == [0, 1]
+    assert s["revision_steps_recorded"] == {"0": 0, "1": 4}
+    assert s["offline_fuel_burnt_kg"] == pytest.approx(offline.fuel_kg, rel=1e-12)
+    assert abs(s["fuel_vs_offline_rel"]) <= REL_FUEL
+    assert s["offline_revisions"] == [{"step": r.step, "accepted": r.accepted,
+                                       "revision": r.revision} for r in offline.revisions]
+    assert abs(s["regret_pct"]) <= 0.1
+    assert s["fuel_burnt_kg"] == pytest.approx(
+        s["clairvoyant_fuel_kg"] * (1 + s["regret_pct"] / 100), rel=1e-12)
+    lo = s["energy_bounds_j"][0]
+    assert abs(s["final_battery_energy_j"] - lo) <= 1e6 and s["min_energy_margin_mj"] >= -1e-6
+
+
+def test_report_marks_the_revisions_and_draws_the_flown_profile(
+        amended_run: tuple[Path, dict[str, Any]], tmp_path: Path) -> None:
+    import numpy as np
+    from rosbags.highlevel import AnyReader
+
+    from hybrid_em.studies.report import make_report
+
+    run, s = amended_run
+    report = make_report([run], tmp_path / "report")
+    (data,) = report.runs
+    assert [(m.revision, m.step, m.time_s) for m in data.revisions] == [(1, 4, 1200.0)]
+    assert data.revisions[0].label == "rev 1: hold 600 s at 1200 s"
+    assert data.scenario.flight_plan.revision == 1 and data.time_s[-1] == 4200.0
+    with AnyReader([run / "bag"]) as reader:
+        states: dict[int, Any] = {}
+        conns = [c for c in reader.connections if c.topic == "/aircraft/state"]
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            states.setdefault(int(msg.step), msg)
+    for name in ("power_split.png", "energy_fuel.png", "margins.png", "solver.png"):
+        fig = report.figures[name]
+        marks = [ln for ax in fig.axes for ln in ax.lines if ln.get_gid() == "revision:1"]
+        assert marks, name
+        x = 4.0 if name == "solver.png" else 1200.0
+        assert all(np.allclose(ln.get_xdata(), x) for ln in marks), name
+        labels = [t.get_text() for ax in fig.axes for t in ax.texts
+                  if t.get_gid() == "revision_label:1"]
+        assert labels == ["rev 1: hold 600 s at 1200 s"], name
+    fig = report.figures["power_split.png"]
+    lines = {ln.get_gid(): ln for ax in fig.axes for ln in ax.lines}
+    altitude, airspeed = lines["profile:altitude"], lines["profile:airspeed"]
+    assert np.array_equal(altitude.get_xdata(), [float(states[k].time) for k in sorted(states)])
+    assert np.allclose(altitude.get_ydata(), [states[k].altitude / 1e3 for k in sorted(states)])
+    assert np.allclose(airspeed.get_ydata(), [states[k].airspeed for k in sorted(states)])
+    # The hold: level at the cruise altitude and airspeed from 1200 s to 1800 s.
+    hold = [k for k in sorted(states) if 1200.0 <= states[k].time <= 1800.0]
+    assert len(hold) == 3 and np.ptp([states[k].altitude for k in hold]) < 1e-6
+    assert s["fuel_burnt_kg"] == pytest.approx(report.table[0]["fuel_burnt_kg"], rel=1e-12)
+    assert any("rev 1: hold 600 s at 1200 s, from step 4" in n for n in data.notes)

@@ -5,7 +5,9 @@ launcher's step watch) follows one flight: :class:`FlightFollower` adopts the fi
 state's ``flight_id`` and scenario fingerprint (or the fingerprint it is given), and from then
 on takes a state as the flight's only when both match and its values are finite. A plant that
 restarts starts a new flight at step 0 with a new ``flight_id`` and the same fingerprint: that
-flight is followed from then on. Anything else (another flight_id mid-mission, another
+flight is followed from then on. The fingerprint covers the flight plan's revision: a state of
+the flight followed on a later revision (its plan amended in flight) is the flight's, and its
+fingerprint is followed from then on. Anything else (another flight_id mid-mission, another
 scenario's fingerprint, a NaN mass) is foreign: counted, never acted on.
 
 A recorder announces how far it has recorded the flight it follows (:func:`progress_value`),
@@ -38,13 +40,16 @@ class StateIdentity:
     final: bool
     values: tuple[float, ...] = ()
     """The physical quantities that must be finite (mass, fuel mass, battery energy, ...)."""
+    plan_revision: int = 0
+    """The revision of the flight plan the state's step is flown on."""
 
 
 def state_identity(msg: Any) -> StateIdentity:
     """An AircraftState message (any object with its fields) as a :class:`StateIdentity`."""
     return StateIdentity(int(msg.flight_id), int(msg.scenario_fingerprint), int(msg.step),
                          bool(msg.final), (float(msg.time), float(msg.mass),
-                                           float(msg.fuel_mass), float(msg.battery_energy)))
+                                           float(msg.fuel_mass), float(msg.battery_energy)),
+                         int(getattr(msg, "plan_revision", 0)))
 
 
 class FlightFollower:
@@ -59,12 +64,19 @@ class FlightFollower:
         """States refused so far."""
         self.last_refusal = ""
         """Why the last foreign state was refused."""
+        self.plan_revision = 0
+        """The plan revision of the flight's latest state followed."""
+
+    def _amended(self, s: StateIdentity) -> bool:
+        """Whether ``s`` is the followed flight's on a later revision of its plan."""
+        return self.flight_id is not None and s.flight_id == self.flight_id \
+            and s.plan_revision > self.plan_revision
 
     def why_foreign(self, s: StateIdentity) -> str:
         """Why ``s`` is not the followed flight's ('' if it is); changes nothing."""
         if not all(math.isfinite(v) for v in s.values):
             return "a non-finite value"
-        if self.fingerprint and s.fingerprint != self.fingerprint:
+        if self.fingerprint and s.fingerprint != self.fingerprint and not self._amended(s):
             return (f"scenario_fingerprint={s.fingerprint}, this flight's is "
                     f"{self.fingerprint}")
         if self.flight_id is not None and s.flight_id != self.flight_id and s.step != 0:
@@ -80,9 +92,11 @@ class FlightFollower:
             self.foreign += 1
             self.last_refusal = why
             return False
-        self.flight_id = s.flight_id
-        if not self.fingerprint:
+        if not self.fingerprint or self._amended(s):
             self.fingerprint = s.fingerprint
+        if s.flight_id != self.flight_id or s.plan_revision > self.plan_revision:
+            self.plan_revision = s.plan_revision
+        self.flight_id = s.flight_id
         return True
 
 
