@@ -347,13 +347,13 @@ def amended_summary(scenario: Scenario, record: FlightRecord, revisions: Sequenc
     revisions in the bag and the step each took effect at in the recorded states, and, when the
     plan changed, ``clairvoyant_fuel_kg`` (``strategy`` flown on the final plan known from
     take-off, :func:`hybrid_em.studies.regret.clairvoyant_of`) and ``regret_pct``."""
-    from dataclasses import asdict, is_dataclass
+    from dataclasses import asdict
 
     plan = scenario.flight_plan
     out: dict[str, Any] = {
         "plan_id": plan.plan_id, "plan_revision": plan.revision,
         "mission_length_s": plan.duration_s,
-        "revisions": [asdict(r) if is_dataclass(r) else dict(r) for r in revisions],
+        "revisions": [dict(r) if isinstance(r, dict) else asdict(r) for r in revisions],
         "amendments_not_reached": list(not_reached),
         "profile_revisions_recorded": [p.revision for p in recorded_plans(record)],
         "revision_steps_recorded": {str(k): v for k, v in
