@@ -59,6 +59,12 @@ def test_the_pause_steps_are_the_offline_boundaries() -> None:
     assert plant_arguments(scenario, amendments, 3) == [
         "-p", "pause_at_step:=2", "-p", "wait_for_subscribers:=3"]
     assert first_pause(scenario, parse_amendments([{"at_s": 0, "hold_s": 60}])) == -1
+    # The sample file of the README: all four kinds and a refused cut.
+    from hybrid_em.amendments import KINDS, load_amendments
+
+    root = Path(__file__).resolve().parents[1]
+    sample = load_amendments(root / "hybrid_em_flight" / "config" / "amendments.yaml")
+    assert {type(a) for a in sample} == set(KINDS) and len(sample) == 5
     assert first_pause(scenario, parse_amendments([{"at_s": 3500, "hold_s": 60}])) == -1
 
 
