@@ -20,6 +20,7 @@ import pytest
 from ros_helpers import import_or_skip, spin_until
 
 from hybrid_em.amendments import parse_amendments
+from hybrid_em.mission import Mission
 from hybrid_em.params import load_scenario
 from hybrid_em.studies.closed_loop import ClosedLoopResult, fly
 
@@ -68,7 +69,16 @@ def test_the_pause_steps_are_the_offline_boundaries() -> None:
     assert first_pause(scenario, parse_amendments([{"at_s": 3500, "hold_s": 60}])) == -1
 
 
-def test_four_kinds_in_flight_equal_simulate_amend(ros_context, ros_executor) -> None:  # noqa: ANN001
+AT_TAKE_OFF = [{"at_s": 0, "hold_s": 300}, {"at_s": 1200, "hold_s": 300}]
+"""One due at step 0 (sent before the plant is released; refused: the aircraft cannot hold at
+take-off speed on the ground), one accepted later."""
+
+
+@pytest.mark.parametrize(("items", "first_steps", "not_reached"), [
+    (FOUR_KINDS, {0: 0, 1: 3, 2: 4, 3: 6, 4: 7}, ["hold 60 s at 5000 s"]),
+    (AT_TAKE_OFF, {0: 0, 1: 4}, [])], ids=["four_kinds", "at_take_off"])
+def test_amendments_in_flight_equal_simulate_amend(
+        ros_context, ros_executor, items, first_steps, not_reached) -> None:  # noqa: ANN001
     rclpy = import_or_skip("rclpy")
     plant_node = import_or_skip("plant_sim.node")
     from hybrid_em_flight.amending import AmendmentClient, first_pause
@@ -80,7 +90,7 @@ def test_four_kinds_in_flight_equal_simulate_amend(ros_context, ros_executor) ->
     from hybrid_em_ros import interfaces
 
     scenario = load_scenario("paper", sample_interval_s=DELTA)
-    amendments = parse_amendments(FOUR_KINDS)
+    amendments = parse_amendments(items)
     served = [Parameter("mission_source", value="profile"),
               Parameter("sample_interval", value=DELTA)]
     flight_plan = FlightPlanNode(context=ros_context, parameter_overrides=[
@@ -120,14 +130,14 @@ def test_four_kinds_in_flight_equal_simulate_amend(ros_context, ros_executor) ->
 
         assert spin_until(ros_executor, flown, 300.0), \
             f"flight stuck at step {plant.state.step} (pause {plant.pause_at_step})"
-        offline = _offline(FOUR_KINDS)
+        offline = _offline(items)
         report = client.report()
         _same_revisions(report["revisions"], offline)
-        assert report["not_reached"] == ["hold 60 s at 5000 s"]
+        assert report["not_reached"] == not_reached
         summary = plant.summary()
         assert summary["rejected"] == summary["mismatched"] == summary["timeouts"] == 0
         assert manager.rejections == 0
-        assert summary["steps"] == offline.revisions[-2].n_steps == 13
+        assert summary["steps"] == Mission(offline.scenario).n_steps
         assert summary["fuel_burnt_kg"] == pytest.approx(offline.fuel_kg, rel=REL_FUEL)
         assert plant.states[-1].energy_mj == pytest.approx(
             offline.final_state.energy_mj, abs=1e-3)
@@ -137,9 +147,9 @@ def test_four_kinds_in_flight_equal_simulate_amend(ros_context, ros_executor) ->
         first: dict[int, int] = {}
         for step, revision in sorted(revision_of.items()):
             first.setdefault(revision, step)
-        assert first == {0: 0, 1: 3, 2: 4, 3: 6, 4: 7}
+        assert first == first_steps
         assert client.mission.scenario.flight_plan == offline.scenario.flight_plan
-        assert sorted({int(p.revision) for p in profiles}) == [0, 1, 2, 3, 4]
+        assert sorted({int(p.revision) for p in profiles}) == sorted(first_steps)
     finally:
         client.close()
         for node in nodes:
@@ -243,3 +253,20 @@ def test_report_marks_the_revisions_and_draws_the_flown_profile(
     assert len(hold) == 3 and np.ptp([states[k].altitude for k in hold]) < 1e-6
     assert s["fuel_burnt_kg"] == pytest.approx(report.table[0]["fuel_burnt_kg"], rel=1e-12)
     assert any("rev 1: hold 600 s at 1200 s, from step 4" in n for n in data.notes)
+
+
+def test_flight_amend_refuses_a_free_running_or_faulted_flight(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import_or_skip("rclpy")
+    from hybrid_em_flight.flight import main
+
+    path = tmp_path / "amend.yaml"
+    path.write_text("- {at_s: 1200, hold_s: 600}\n")
+    for extra in (["--free-running", "60"], ["--kill", "energy_manager@3"]):
+        assert main(["--amend", str(path), "--runs-dir", str(tmp_path), *extra]) == 2
+        assert "--amend: needs a lockstep flight" in capsys.readouterr().err
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("- {at_s: 1200, hold: 600}\n")
+    assert main(["--amend", str(bad), "--runs-dir", str(tmp_path)]) == 2
+    assert "bad.yaml[0]: must hold exactly one of" in capsys.readouterr().err
+    assert {p.name for p in tmp_path.iterdir()} == {"amend.yaml", "bad.yaml"}  # no run made

@@ -134,6 +134,9 @@ def run_flight(opts: FlightOptions, amendments: Sequence[Amendment] = ()) -> dic
         opts.faults.check_steps(flown)
     except FaultPlanError as exc:
         raise FlightInputError(str(exc)) from None
+    if amendments and (opts.faults or opts.real_time_factor > 0 or not opts.hold_plant):
+        raise FlightInputError("--amend: needs a lockstep flight (no --free-running) without "
+                               "faults (--kill, --drop, --delay)")
     try:
         run_dir.mkdir(parents=True)
     except OSError as exc:
