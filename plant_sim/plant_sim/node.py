@@ -296,6 +296,9 @@ class PlantSimNode(Node):
         self.held = bool(self.get_parameter("hold_start").value)
         self.pause_at_step = int(self.get_parameter("pause_at_step").value)
         self.min_plan_revision = int(self.get_parameter("min_plan_revision").value)
+        self._stopped: tuple[int, float | None] | None = None
+        """The step the plant last stopped at (pause_at_step), and when it was released
+        (wall s; None: not yet)."""
         self._timer = self.create_timer(TICK_S, self._on_tick, clock=self._steady)
         if self.stepper is None:
             self.get_logger().info(
@@ -428,13 +431,26 @@ class PlantSimNode(Node):
 
     def paused(self) -> bool:
         """Lockstep: whether the plant is stopped before flying its current step (or before
-        its first state): at ``pause_at_step``, or without the served profile of
-        ``min_plan_revision`` yet."""
+        its first state): at ``pause_at_step``; released from there, until the setpoint of the
+        step is in (it was held back, or is on its way; at most setpoint_timeout: the state
+        is not re-published meanwhile, which an answer planned on the old revision of an
+        amended plan would then answer); without the served profile of ``min_plan_revision``
+        yet."""
         stepper = self.stepper
         if stepper is None or not self.config.stepping.lockstep:
             return False
-        if stepper.phase is Phase.WAITING and stepper.state.step == self.pause_at_step:
+        waiting, step = stepper.phase is Phase.WAITING, stepper.state.step
+        if waiting and step == self.pause_at_step:
+            self._stopped = (step, None)
             return True
+        if waiting and self._stopped is not None and self._stopped[0] == step:
+            released = self._wall() if self._stopped[1] is None else self._stopped[1]
+            self._stopped = (step, released)
+            if any(int(m.step) == step for m in self._stashed) or \
+                    self._wall() - released >= self.config.stepping.setpoint_timeout_s:
+                self._stopped = None  # flown now, with the setpoint held back (or as due)
+            else:
+                return True
         return stepper.phase in (Phase.STARTING, Phase.WAITING) and \
             stepper.pending_plan().revision < self.min_plan_revision
 
