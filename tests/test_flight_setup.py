@@ -7,14 +7,19 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
+import yaml
 from hybrid_em_flight.faults import FaultPlan
+from hybrid_em_flight.fleet import FleetInputError, child_arguments, fleet_namespaces
 from hybrid_em_flight.flight_setup import (
     ENDPOINTS,
     PARAMS_FILES,
     PROCESSES,
     FlightOptions,
     commands,
+    endpoints,
+    point_latest,
     ros_double,
+    topic,
 )
 from hybrid_em_flight.summary import format_phases, timeline
 from hybrid_em_ros.recording import repair_summary
@@ -40,6 +45,10 @@ def _share(package: str) -> Path:
     ({"timeout_policy": "pray"}, "timeout_policy='pray': must be hold_last or battery_idle"),
     ({"extra_args": {"planner": []}}, "extra_args: unknown process(es) ['planner']"),
     ({"faults": FaultPlan.from_options(drops=["/clock=0.5"])}, "faults: no relay for ['/clock']"),
+    ({"namespace": "ac/1"}, "namespace='ac/1': must be one ROS name token"),
+    ({"namespace": "1ac"}, "namespace='1ac': must be one ROS name token"),
+    ({"namespace": "ac1", "faults": FaultPlan.from_options(kills=["recorder@2"])},
+     "namespace='ac1': a fault flight (kills, drops, delays) runs in the root namespace only"),
 ])
 def test_bad_options_name_the_field_and_rule(kwargs: dict, names: str) -> None:
     with pytest.raises(ValueError) as exc:
@@ -75,6 +84,54 @@ def test_commands_of_a_clean_and_a_fault_flight(tmp_path: Path) -> None:
     assert faulty["plant_sim"][-2:] == ["-r", "/energy_manager/setpoint:="
                                         "/faults/energy_manager/setpoint"]
     assert [ros_double(60), ros_double(0.25), ros_double(1e-7)] == ["60.0", "0.25", "1e-07"]
+
+
+def test_a_namespaced_flight_puts_every_node_topic_and_output_in_its_namespace(
+        tmp_path: Path) -> None:
+    opts = FlightOptions(namespace="ac2", runs_dir=tmp_path)
+    cmds = commands(opts, tmp_path / "bag", _exe, _share)
+    placed = ["-r", "__ns:=/ac2", "-r", "/clock:=/ac2/clock", "-r",
+              "/diagnostics:=/ac2/diagnostics"]
+    for name in PROCESSES:
+        assert cmds[name][2:8] == placed, name
+    root = commands(FlightOptions(), tmp_path / "bag", _exe, _share)
+    assert all(not any("__ns" in a for a in cmd) for cmd in root.values())
+    # The launcher passes the served profile explicitly; the nodes' own files say 'file'.
+    for node in ("energy_manager", "plant_sim"):
+        assert "mission_source:=profile" in cmds[node] and "mission_source:=profile" in root[node]
+        package, name = PARAMS_FILES[node]
+        values = yaml.safe_load((_share(package) / name).read_text())[node]["ros__parameters"]
+        assert values["mission_source"] == "file", node
+    assert topic("aircraft/state", "ac2") == "/ac2/aircraft/state"
+    assert topic("/clock", "ac2") == "/ac2/clock" and topic("/clock") == "/clock"
+    assert topic("/diagnostics", "ac2") == "/ac2/diagnostics"
+    assert opts.ros_namespace == "/ac2" and FlightOptions().ros_namespace == "/"
+    assert opts.output_dir("run") == tmp_path / "run" / "ac2"
+    assert FlightOptions(runs_dir=tmp_path).output_dir("run") == tmp_path / "run"
+    # The launcher waits for the endpoints of its namespace's nodes on its namespace's topics.
+    ours = endpoints("ac2")
+    assert list(ours) == list(ENDPOINTS)
+    for name, expected in ours.items():
+        assert [(e.node, e.kind) for e in expected] == [(e.node, e.kind) for e in ENDPOINTS[name]]
+        assert all(e.namespace == "/ac2" and e.topic.startswith("/ac2/") for e in expected)
+    assert all(e.namespace == "/" for es in ENDPOINTS.values() for e in es)
+
+
+def test_the_latest_link_is_replaced_atomically(tmp_path: Path) -> None:
+    for name in ("one", "two"):
+        (tmp_path / name).mkdir()
+        point_latest(tmp_path, name)
+        assert (tmp_path / "latest").resolve() == (tmp_path / name).resolve()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["latest", "one", "two"]
+
+
+def test_the_fleets_aircraft_and_what_each_launcher_is_given() -> None:
+    assert fleet_namespaces(3) == ["ac1", "ac2", "ac3"]
+    with pytest.raises(FleetInputError, match="--aircraft 0: must be an integer >= 1"):
+        fleet_namespaces(0)
+    argv = ["--delta", "300", "--aircraft", "2", "--name=f", "--runs-dir", "r", "--no-offline",
+            "--namespace", "x", "--max-steps", "3"]
+    assert child_arguments(argv) == ["--delta", "300", "--no-offline", "--max-steps", "3"]
 
 
 def _received(t_s: float, step: int, final: bool = False) -> Received:

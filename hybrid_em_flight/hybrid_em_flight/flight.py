@@ -59,12 +59,10 @@ from hybrid_em.units import J_PER_MJ
 from .fault_injection import RELAYABLE
 from .faults import FaultPlan, FaultPlanError
 from .flight_setup import (
-    DIAGNOSTICS,
-    SETPOINT,
-    STATE,
-    TRUE_STATE,
     disturbed_controller,
     disturbed_plant,
+    point_latest,
+    topic,
 )
 from .launcher import FlightError, FlightOptions, commands, fly_processes
 from .readiness import ReadinessError
@@ -93,13 +91,16 @@ OUTCOME_KEYS = ("final_mass_kg", "fuel_burnt_kg", "final_battery_energy_j",
                 "min_battery_power_margin_w", "min_battery_power_margin_mw")
 
 
-def read_record(bag_dir: Path, state_topic: str = STATE) -> FlightRecord:
+def read_record(bag_dir: Path, state_topic: str = names.STATE_TOPIC, namespace: str = ""
+                ) -> FlightRecord:
     """The flight's bag, decoded with the Jazzy typestore plus hybrid_em_msgs (``state_topic``:
-    which states are the record's, the measured ones by default)."""
+    which states are the record's, the measured ones by default; ``namespace``: the flight's)."""
     from hybrid_em_node.recorder import jazzy_typestore
 
-    return read_bag(bag_dir, state_topic=state_topic, setpoint_topic=SETPOINT,
-                    diagnostics_topic=DIAGNOSTICS, typestore=jazzy_typestore())
+    return read_bag(bag_dir, state_topic=topic(state_topic, namespace),
+                    setpoint_topic=topic(names.SETPOINT_TOPIC, namespace),
+                    diagnostics_topic=topic(names.DIAGNOSTICS_TOPIC, namespace),
+                    typestore=jazzy_typestore())
 
 
 def run_flight(opts: FlightOptions) -> dict[str, Any]:
@@ -108,7 +109,7 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
     name = opts.run_name()
     check_name("--name", name)
     runs_dir = Path(opts.runs_dir)
-    run_dir = runs_dir / name
+    run_dir = opts.output_dir(name)
     if run_dir.exists():
         raise FlightInputError(f"{run_dir}: exists already")
     scenario: Scenario = load_scenario(opts.params_set, architecture=opts.architecture,
@@ -132,14 +133,14 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
     # says so in the summary's repairs).
     unreadable = {r["bag"] for r in facts.get("repairs", []) if "error" in r}
     bags = [Path(b) for b in facts.get("bags", [run_dir / "bag"])]
-    record = merge_records([read_record(b) for b in bags
+    record = merge_records([read_record(b, namespace=opts.namespace) for b in bags
                             if b.is_dir() and str(b) not in unreadable])
     account = read_account(Path(facts["plant_log"])) if facts.get("plant_log") else None
     summary: dict[str, Any] = {
         "name": name, "architecture": opts.architecture, "params_set": opts.params_set,
         "sample_interval_s": opts.sample_interval_s, "max_steps": opts.max_steps,
         "solver": opts.solver, "time_budget_s": opts.time_budget_s,
-        "mission_steps": mission_steps,
+        "mission_steps": mission_steps, "namespace": opts.namespace,
         "ros_domain_id": facts["ros_domain_id"], "lifecycle": facts["lifecycle"],
     }
     summary.update(apply_plant_account(
@@ -148,13 +149,13 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
     if opts.disturbed is not None:
         # The outcome is what the aircraft flew: its true states (the measured ones are what
         # the energy manager saw, kept under "measured").
-        truth = merge_records([read_record(b, TRUE_STATE) for b in bags
+        truth = merge_records([read_record(b, names.TRUE_STATE_TOPIC, opts.namespace) for b in bags
                                if b.is_dir() and str(b) not in unreadable])
         if truth.states:
             true = summarise_flight(scenario, truth)
             summary["measured"] = {k: summary[k] for k in OUTCOME_KEYS}
             summary.update({k: true[k] for k in OUTCOME_KEYS})
-            summary["outcome_states"] = names.absolute(names.TRUE_STATE_TOPIC)
+            summary["outcome_states"] = topic(names.TRUE_STATE_TOPIC, opts.namespace)
         summary["disturbed"] = disturbed_summary(opts.disturbed, record, summary)
     if opts.compare_offline and opts.max_steps == 0:
         from hybrid_em.mpc import load_mpc_settings
@@ -184,10 +185,7 @@ def run_flight(opts: FlightOptions) -> dict[str, Any]:
     summary["commands"] = facts["commands"]
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n",
                                           encoding="utf-8")
-    latest = runs_dir / "latest"
-    if latest.is_symlink() or latest.exists():
-        latest.unlink()
-    latest.symlink_to(name)
+    point_latest(runs_dir, name)
     return summary
 
 
@@ -279,6 +277,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--free-running", type=float, default=0.0, metavar="RTF",
                    help="the plant runs free at RTF simulated seconds per wall second instead "
                    "of in lockstep (0, the default: lockstep)")
+    p.add_argument("--namespace", default="", metavar="NAME",
+                   help="fly under the ROS namespace /NAME; outputs in runs/<name>/NAME/")
+    p.add_argument("--aircraft", type=int, default=0, metavar="N",
+                   help="fly N flights side by side in one ROS domain, in namespaces ac1..acN "
+                   "(hybrid_em_flight.fleet)")
     a = p.parse_args(argv)
     try:
         plan = FaultPlan.from_options(a.kill, a.drop, a.delay, a.seed, topics=list(RELAYABLE))
@@ -289,10 +292,14 @@ def main(argv: list[str] | None = None) -> int:
                              compare_offline=not a.no_offline, faults=plan,
                              fault_setpoint_timeout_s=a.fault_setpoint_timeout,
                              timeout_policy=a.timeout_policy, disturbed=a.disturbed,
-                             real_time_factor=a.free_running)
+                             real_time_factor=a.free_running, namespace=a.namespace)
     except (FaultPlanError, ValueError) as exc:
         print(f"flight: {exc}", file=sys.stderr)
         return 2
+    if a.aircraft:
+        from .fleet import fly_fleet_cli
+
+        return fly_fleet_cli(sys.argv[1:] if argv is None else argv, opts, a.aircraft)
     try:
         summary = run_flight(opts)
     except FlightInputError as exc:

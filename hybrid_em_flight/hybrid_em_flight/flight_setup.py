@@ -9,6 +9,7 @@ hybrid_em_msgs interfaces' (``hybrid_em_ros.interfaces``, checked equal by the t
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -19,15 +20,47 @@ from hybrid_em import names
 from hybrid_em.units import J_PER_MJ, W_PER_MW
 
 from .faults import RELAY_CONSUMERS, FaultPlan, remap_args
-from .readiness import Endpoint
+from .readiness import Endpoint, EndpointKind
 
-#: The topics as the graph shows them: a flight runs in the root namespace.
+#: The topics as the graph shows them in a flight in the root namespace.
 STATE, SETPOINT, DIAGNOSTICS, PROFILE, CLOCK = (
     names.absolute(t) for t in (names.STATE_TOPIC, names.SETPOINT_TOPIC,
                                 names.DIAGNOSTICS_TOPIC, names.PROFILE_TOPIC, names.CLOCK_TOPIC))
 
 #: The noisy plant's true states (ground truth for the record).
 TRUE_STATE = names.absolute(names.TRUE_STATE_TOPIC)
+
+#: A flight namespace: one ROS name token, which is also the folder of its outputs.
+NAMESPACE_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+#: The absolute topics that a flight in a namespace moves into it (``-r /clock:=/ac1/clock``):
+#: each aircraft has its own simulated time and its own ROS diagnostics.
+NAMESPACED_GLOBALS = (names.CLOCK_TOPIC, names.ROS_DIAGNOSTICS_TOPIC)
+
+
+def ros_namespace(namespace: str) -> str:
+    """The ROS namespace of a flight's ``namespace`` option: '/' for '', else '/<namespace>'."""
+    return "/" + namespace if namespace else "/"
+
+
+def topic(name: str, namespace: str = "") -> str:
+    """A hybrid-em topic as the graph shows it in the flight of ``namespace`` ('' the root one):
+    the node-relative ones in it, and /clock and /diagnostics moved into it
+    (:data:`NAMESPACED_GLOBALS`)."""
+    ns = ros_namespace(namespace)
+    if name in NAMESPACED_GLOBALS and namespace:
+        return ns + name
+    return names.absolute(name, ns)
+
+
+def namespace_args(namespace: str) -> list[str]:
+    """The ``--ros-args`` that put a node of the flight in ``namespace`` ('' none): ``__ns`` and
+    the remaps of :data:`NAMESPACED_GLOBALS`."""
+    if not namespace:
+        return []
+    out = ["-r", f"__ns:={ros_namespace(namespace)}"]
+    for name in NAMESPACED_GLOBALS:
+        out += ["-r", f"{name}:={topic(name, namespace)}"]
+    return out
 
 #: Node processes: name -> (package, executable), in start order.
 PROCESSES = {
@@ -51,18 +84,34 @@ HOLD_PARAMETER = "hold_start"
 #: restart finds the flight waiting (it gets the steps so far from the publishers' history).
 LEAD_PARAMETER, RECORDER_LEAD = "recorder_lead", 1
 
-#: What each node must have in the graph before the flight may start.
-ENDPOINTS: dict[str, tuple[Endpoint, ...]] = {
-    "recorder": tuple(Endpoint("recorder", "subscription", t)
-                      for t in (STATE, SETPOINT, DIAGNOSTICS, PROFILE, CLOCK)),
-    "flight_plan": (Endpoint("flight_plan", "publisher", PROFILE),),
-    "energy_manager": (Endpoint("energy_manager", "subscription", STATE),
-                       Endpoint("energy_manager", "publisher", SETPOINT),
-                       Endpoint("energy_manager", "publisher", DIAGNOSTICS)),
-    "plant_sim": (Endpoint("plant_sim", "publisher", STATE),
-                  Endpoint("plant_sim", "publisher", CLOCK),
-                  Endpoint("plant_sim", "subscription", SETPOINT)),
-}
+
+def endpoints(namespace: str = "") -> dict[str, tuple[Endpoint, ...]]:
+    """What each node of the flight in ``namespace`` ('' the root one) must have in the graph
+    before the flight may start (the nodes of that namespace, on its topics)."""
+    ns = ros_namespace(namespace)
+    state, setpoint, diagnostics, profile, clock = (
+        topic(t, namespace) for t in (names.STATE_TOPIC, names.SETPOINT_TOPIC,
+                                      names.DIAGNOSTICS_TOPIC, names.PROFILE_TOPIC,
+                                      names.CLOCK_TOPIC))
+
+    def e(node: str, kind: EndpointKind, on: str) -> Endpoint:
+        return Endpoint(node, kind, on, ns)
+
+    return {
+        "recorder": tuple(e("recorder", "subscription", t)
+                          for t in (state, setpoint, diagnostics, profile, clock)),
+        "flight_plan": (e("flight_plan", "publisher", profile),),
+        "energy_manager": (e("energy_manager", "subscription", state),
+                           e("energy_manager", "publisher", setpoint),
+                           e("energy_manager", "publisher", diagnostics)),
+        "plant_sim": (e("plant_sim", "publisher", state),
+                      e("plant_sim", "publisher", clock),
+                      e("plant_sim", "subscription", setpoint)),
+    }
+
+
+#: What each node must have in the graph before a flight in the root namespace may start.
+ENDPOINTS: dict[str, tuple[Endpoint, ...]] = endpoints()
 
 
 @dataclass(frozen=True)
@@ -126,12 +175,23 @@ class FlightOptions:
     with that study's estimator settings; None: the configured plant."""
     solver_config: str = ""
     """The energy manager's solver_config (a YAML path); empty: its configured one."""
+    namespace: str = ""
+    """The flight's ROS namespace (one name token, e.g. 'ac1'): every node and topic of the
+    flight under /<namespace> (also its /clock and /diagnostics, :data:`NAMESPACED_GLOBALS`),
+    the launcher's requests to the nodes there, its outputs in runs/<name>/<namespace>/;
+    '' (the default): the root namespace, outputs in runs/<name>/."""
     real_time_factor: float = 0.0
     """0: the plant flies in lockstep (state k, then the setpoint of step k; never more than
     RECORDER_LEAD steps ahead of the recorder); > 0: it runs free at this many simulated
     seconds per wall second, each step flown with the setpoint received for it by its end."""
 
     def __post_init__(self) -> None:
+        if self.namespace and not NAMESPACE_PATTERN.fullmatch(self.namespace):
+            raise ValueError(f"namespace={self.namespace!r}: must be one ROS name token (a "
+                             "letter, then letters, digits or '_'), e.g. ac1")
+        if self.namespace and self.faults:
+            raise ValueError(f"namespace={self.namespace!r}: a fault flight (kills, drops, "
+                             "delays) runs in the root namespace only")
         if not (math.isfinite(self.real_time_factor) and self.real_time_factor >= 0):
             raise ValueError(f"real_time_factor={self.real_time_factor!r}: must be >= 0 "
                              "(0: lockstep)")
@@ -164,6 +224,16 @@ class FlightOptions:
             raise ValueError(f"extra_args: unknown process(es) {sorted(unknown)}; "
                              f"must be among {list(PROCESSES)}")
 
+    @property
+    def ros_namespace(self) -> str:
+        """The flight's ROS namespace ('/' or '/<namespace>')."""
+        return ros_namespace(self.namespace)
+
+    def output_dir(self, name: str) -> Path:
+        """Where the flight of run ``name`` writes: runs_dir/name[/namespace]."""
+        run = Path(self.runs_dir) / name
+        return run / self.namespace if self.namespace else run
+
     def run_name(self) -> str:
         if self.name:
             return self.name
@@ -187,6 +257,17 @@ PLANT_DISTURBANCE_PARAMETERS = (
     ("battery_power_noise_std", "battery_power_noise_std_mw", W_PER_MW),
     ("power_disturbance_std", "power_disturbance_std", 1.0),
     ("power_disturbance_time", "power_disturbance_time_s", 1.0), ("seed", "seed", 0))
+
+
+def point_latest(runs_dir: Path, name: str) -> None:
+    """Point ``runs_dir/latest`` at the run ``name``, atomically (the flights of a fleet finish
+    at the same time)."""
+    import os
+
+    fresh = Path(runs_dir) / f".latest-{os.getpid()}"
+    fresh.unlink(missing_ok=True)
+    fresh.symlink_to(name)
+    os.replace(fresh, Path(runs_dir) / "latest")
 
 
 def disturbed_plant(seed: int) -> dict[str, Any]:
@@ -284,6 +365,7 @@ def commands(opts: FlightOptions, bag_dir: Path, executable: Callable[[str, str]
             *(plant_args(disturbed_plant(opts.disturbed)) if opts.disturbed is not None
               else [])],
     }
-    return {name: [str(executable(package, exe)), "--ros-args", *args[name],
+    placed = namespace_args(opts.namespace)
+    return {name: [str(executable(package, exe)), "--ros-args", *placed, *args[name],
                    *remaps.get(name, []), *opts.extra_args.get(name, [])]
             for name, (package, exe) in PROCESSES.items()}

@@ -48,9 +48,11 @@ DDS_ENVIRONMENT = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
 
 
 class GraphProbe:
-    """An rclpy node of the launcher's, on a private Context, in the children's DDS domain."""
+    """An rclpy node of the launcher's, on a private Context, in the children's DDS domain and
+    in their namespace: the nodes it addresses by name are that namespace's."""
 
-    def __init__(self, env: Mapping[str, str], name: str = PROBE_NODE) -> None:
+    def __init__(self, env: Mapping[str, str], name: str = PROBE_NODE,
+                 namespace: str = "/") -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -65,13 +67,28 @@ class GraphProbe:
         rclpy.init(context=self.context, domain_id=int(env["ROS_DOMAIN_ID"]),
                    signal_handler_options=SignalHandlerOptions.NO)
         try:
-            self.node = rclpy.create_node(name, context=self.context,
+            self.node = rclpy.create_node(name, namespace=namespace, context=self.context,
                                           start_parameter_services=False)
             self.executor = SingleThreadedExecutor(context=self.context)
             self.executor.add_node(self.node)
         except BaseException:
             rclpy.try_shutdown(context=self.context)
             raise
+
+    @property
+    def namespace(self) -> str:
+        """The probe's namespace, that of the nodes it addresses ('/' or '/ac1', say)."""
+        return str(self.node.get_namespace())
+
+    def service(self, node: str, service: str) -> str:
+        """The full name of ``node``'s ``service`` in the probe's namespace
+        (``/ac1/energy_manager/change_state``)."""
+        return self.namespace.rstrip("/") + f"/{node}/{service}"
+
+    def node_names(self) -> set[str]:
+        """The names of the nodes in the probe's namespace that its graph view shows."""
+        return {n for n, ns in self.node.get_node_names_and_namespaces()
+                if ns == self.namespace}
 
     def spin_until(self, done: Callable[[], bool], deadline: float,
                    check: Callable[[], None] | None = None) -> bool:
@@ -89,7 +106,7 @@ class GraphProbe:
              check: Callable[[], None] | None = None, retry: Retry | None = None) -> Any:
         """``request`` to ``client``'s service, sent again on the ``retry`` schedule until an
         answer comes; ReadinessError at the deadline."""
-        node = client.srv_name.strip("/").split("/")[0]
+        node = client.srv_name.rsplit("/", 1)[0].lstrip("/")
         if not self.spin_until(client.service_is_ready, deadline, check):
             raise ReadinessError(f"{node}: service {client.srv_name} not available in time")
         for wait in (retry or Retry()).waits():
@@ -119,7 +136,7 @@ def wait_until_responsive(probe: GraphProbe, node: str, deadline: float,
     services). Raises ReadinessError at the deadline."""
     from rcl_interfaces.srv import GetParameters
 
-    client = probe.node.create_client(GetParameters, f"/{node}/get_parameters")
+    client = probe.node.create_client(GetParameters, probe.service(node, "get_parameters"))
     try:
         probe.call(client, GetParameters.Request(names=[]), deadline, "get_parameters", check)
         return time.monotonic()
@@ -134,7 +151,7 @@ def set_parameter(probe: GraphProbe, node: str, name: str, value: bool, deadline
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
 
-    client = probe.node.create_client(SetParameters, f"/{node}/set_parameters")
+    client = probe.node.create_client(SetParameters, probe.service(node, "set_parameters"))
     try:
         value_msg = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
         req = SetParameters.Request(parameters=[Parameter(name=name, value=value_msg)])
@@ -161,11 +178,11 @@ def activate_managed(probe: GraphProbe, node: str, deadline: float,
     ids = {"configure": Transition.TRANSITION_CONFIGURE,
            "activate": Transition.TRANSITION_ACTIVATE}
     phases = {} if phases is None else phases
-    change = probe.node.create_client(ChangeState, f"/{node}/change_state")
-    get = probe.node.create_client(GetState, f"/{node}/get_state")
+    change = probe.node.create_client(ChangeState, probe.service(node, "change_state"))
+    get = probe.node.create_client(GetState, probe.service(node, "get_state"))
     try:
         if not probe.spin_until(change.service_is_ready, deadline, check):
-            raise ReadinessError(f"{node}: its lifecycle service /{node}/change_state did not "
+            raise ReadinessError(f"{node}: its lifecycle service {change.srv_name} did not "
                                  "come up in time")
         phases["found"] = time.monotonic()
 

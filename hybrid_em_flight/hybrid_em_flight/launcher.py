@@ -42,7 +42,7 @@ from hybrid_em_ros.recording import repair_summary
 from . import flight_setup
 from .fault_injection import FaultInjection
 from .faults import relay_endpoints
-from .flight_setup import ENDPOINTS, HOLD_PARAMETER, PROBE_NODE, FlightOptions
+from .flight_setup import ENDPOINTS, HOLD_PARAMETER, PROBE_NODE, FlightOptions, endpoints
 from .graph_readiness import (
     GraphProbe,
     activate_managed,
@@ -126,10 +126,10 @@ def fly_processes(opts: FlightOptions, run_dir: Path) -> dict[str, Any]:
     # What a restart runs: a restarted plant is never held.
     plain = commands(dataclasses.replace(opts, hold_plant=False), bag_dir)
     expected = relay_endpoints(opts.faults, ENDPOINTS, PROBE_NODE) \
-        if opts.faults else dict(ENDPOINTS)
+        if opts.faults else endpoints(opts.namespace)
     children: list[Child] = []
     # The launcher's own participant first: it is announcing before any child exists.
-    probe = GraphProbe(env, PROBE_NODE)
+    probe = GraphProbe(env, PROBE_NODE, opts.ros_namespace)  # addresses its namespace's nodes
     launch_ns = time.time_ns()
     t0 = time.monotonic()
     deadline = t0 + opts.timeout_s
@@ -222,7 +222,7 @@ def _discovered(probe: GraphProbe, children: list[Child], phases: dict[str, floa
                                            if k.endswith(".discovered")}
     if names:
         now = time.monotonic()
-        for seen in set(probe.node.get_node_names()) & names:
+        for seen in probe.node_names() & names:
             phases[f"{seen}.discovered"] = now
 
 

@@ -29,13 +29,16 @@ class Endpoint:
     """A publisher or subscription that a node must have on a topic."""
 
     node: str
-    """Node name (root namespace)."""
+    """Node name (in ``namespace``)."""
     kind: EndpointKind
     topic: str
     """Fully qualified topic name."""
+    namespace: str = "/"
+    """The node's namespace: a node of the same name in another one is not this endpoint's."""
 
     def __str__(self) -> str:
-        return f"{self.node}'s {self.kind} on {self.topic}"
+        who = self.node if self.namespace == "/" else f"{self.namespace}/{self.node}"
+        return f"{who}'s {self.kind} on {self.topic}"
 
 
 class GraphView(Protocol):
@@ -48,15 +51,16 @@ class GraphView(Protocol):
 
 def missing_endpoints(graph: GraphView, expected: Iterable[Endpoint]) -> list[Endpoint]:
     """The expected endpoints not (yet) in the graph, in the order given."""
-    seen: dict[tuple[EndpointKind, str], set[str]] = {}
+    seen: dict[tuple[EndpointKind, str], set[tuple[str, str]]] = {}
     missing = []
     for e in expected:
         key = (e.kind, e.topic)
         if key not in seen:
             query = graph.get_publishers_info_by_topic if e.kind == "publisher" \
                 else graph.get_subscriptions_info_by_topic
-            seen[key] = {info.node_name for info in query(e.topic)}
-        if e.node not in seen[key]:
+            seen[key] = {(info.node_name, getattr(info, "node_namespace", "/"))
+                         for info in query(e.topic)}
+        if (e.node, e.namespace) not in seen[key]:
             missing.append(e)
     return missing
 

@@ -9,6 +9,9 @@ energy_manager:
     sample_interval: 60.0       # delta (s)
     solver_config: ""           # MPC/ADMM settings file; empty: the package's solver.yaml
     autostart: false            # true: configure and activate at start-up (no lifecycle transitions)
+    mission_source: file        # standalone: 'file' (below); the launcher passes 'profile'
+    profile_timeout: 10.0       # 'profile': wall s that configure waits for the served profile
+    flight_plan_file: ""        # 'file': waypoint YAML; empty: the parameter set's flight plan
     # Planner settings come from solver_config (config/solver.yaml). A parameter given here,
     # with -p or set at run time overrides that file's key; one left out does not, e.g.
     #   solver: admm                # 'admm', 'oracle' or 'constant_mass'  (solver)

@@ -40,6 +40,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from hybrid_em.amendments import amendment_of
+from hybrid_em.flight_identity import foreign_flight
 from hybrid_em.mission import Mission
 from hybrid_em.mpc import (
     PLANNERS,
@@ -190,6 +191,8 @@ class EnergyManagerNode(LifecycleNode):
         """(flight_id, step) and (mass, energy, fuel) of the last state answered."""
         self.differing_states = 0
         """States for an answered step that differed from the one answered."""
+        self.foreign_states, self._followed = 0, None
+        """States of another flight_id mid-mission refused (flight_identity.foreign_flight)."""
         self._throttle = Throttle(WARN_THROTTLE_S)
         """One warning per kind of answer (a refusal by the field it names) per period."""
         if self.get_parameter("autostart").value:
@@ -355,6 +358,14 @@ class EnergyManagerNode(LifecycleNode):
     def _on_state(self, msg: AircraftState) -> None:
         if not self.active or self.session is None or msg.final:  # the final asks for nothing
             return
+        why = foreign_flight(self._followed, int(msg.flight_id), int(msg.step))
+        if why:  # another aircraft's: never answered, never a reset of this flight's plan
+            self.foreign_states += 1
+            suffix = self._throttle.allow("flight_id", self._steady.now().nanoseconds * 1e-9)
+            if suffix is not None:
+                self.get_logger().warning(f"state for step {msg.step} refused: {why}{suffix}")
+            return
+        self._followed = int(msg.flight_id)
         self._catch_up(msg)
         answer = conversions.answer_state(self.session, msg)
         self._note_differing(answer, msg)

@@ -7,7 +7,7 @@ plant_sim:
     params_set: paper           # 'paper', 'authors-code' or the path of a scenario YAML
     architecture: parallel      # 'parallel' or 'series'
     sample_interval: 60.0       # plant step = decision interval delta (s)
-    mission_source: file        # 'profile': the flight_plan node's served plan; 'file': below
+    mission_source: file        # standalone: 'file' (below); the launcher passes 'profile'
     profile_timeout: 10.0       # 'profile': wall s after which a missing profile is logged
     flight_plan_file: ""        # 'file': waypoint YAML; empty: the parameter set's flight plan
 

@@ -6,7 +6,9 @@ state's ``flight_id`` and scenario fingerprint (or the fingerprint it is given),
 on takes a state as the flight's only when both match and its values are finite. A plant that
 restarts starts a new flight at step 0 with a new ``flight_id`` and the same fingerprint: that
 flight is followed from then on. Anything else (another flight_id mid-mission, another
-scenario's fingerprint, a NaN mass) is foreign: counted, never acted on.
+scenario's fingerprint, a NaN mass) is foreign: counted, never acted on. The energy manager
+refuses states of another flight_id mid-mission by the same rule (:func:`foreign_flight`): in a
+graph of many aircraft each follows its own.
 
 A recorder announces how far it has recorded the flight it follows (:func:`progress_value`),
 and a lockstep plant that requires it keeps within a bounded number of steps of it
@@ -24,8 +26,8 @@ ACCOUNT_PREFIX = "flight account: "
 """Start of the plant's log line with its own account of the flight (its stepper's summary as
 JSON, logged once with the final state), which the launcher reads when the bag lacks states."""
 
-__all__ = ["FlightFollower", "RecorderGate", "StateIdentity", "progress_of", "progress_value",
-           "state_identity"]
+__all__ = ["FlightFollower", "RecorderGate", "StateIdentity", "foreign_flight", "progress_of",
+           "progress_value", "state_identity"]
 
 
 @dataclass(frozen=True)
@@ -45,6 +47,16 @@ def state_identity(msg: Any) -> StateIdentity:
     return StateIdentity(int(msg.flight_id), int(msg.scenario_fingerprint), int(msg.step),
                          bool(msg.final), (float(msg.time), float(msg.mass),
                                            float(msg.fuel_mass), float(msg.battery_energy)))
+
+
+def foreign_flight(followed: int | None, flight_id: int, step: int) -> str:
+    """Why a state of ``flight_id`` at ``step`` is not of the flight ``followed`` ('' if it is,
+    or when none is followed yet): another flight_id is a new flight only at step 0 (a plant
+    restarts its flight from the start); mid-mission it is another aircraft's."""
+    if followed is not None and flight_id != followed and step != 0:
+        return (f"flight_id={flight_id} at step {step}, the flight followed is {followed} "
+                "(a new flight starts at step 0)")
+    return ""
 
 
 class FlightFollower:
@@ -67,10 +79,7 @@ class FlightFollower:
         if self.fingerprint and s.fingerprint != self.fingerprint:
             return (f"scenario_fingerprint={s.fingerprint}, this flight's is "
                     f"{self.fingerprint}")
-        if self.flight_id is not None and s.flight_id != self.flight_id and s.step != 0:
-            return (f"flight_id={s.flight_id} at step {s.step}, the flight followed is "
-                    f"{self.flight_id} (a new flight starts at step 0)")
-        return ""
+        return foreign_flight(self.flight_id, s.flight_id, s.step)
 
     def follows(self, s: StateIdentity) -> bool:
         """Whether ``s`` is the followed flight's; adopts its flight (a first plausible state,

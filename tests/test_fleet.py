@@ -1,0 +1,137 @@
+"""Many aircraft in one ROS domain: ``flight --aircraft 2`` flies two complete namespaced flights
+(each ``flight --namespace acK``: its outputs under runs/<name>/acK/, its bag of /acK's topics
+only, its own flight_id), each burning what the mission flown offline (a solo lockstep flight)
+burns; and a launcher's lifecycle requests reach only the managed node of its own namespace."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from ros_helpers import import_or_skip
+
+import_or_skip("rclpy")
+import_or_skip("plant_sim.node")
+
+from hybrid_em_flight.graph_readiness import (  # noqa: E402
+    GraphProbe,
+    ReadinessError,
+    activate_managed,
+)
+from rosbags.highlevel import AnyReader  # noqa: E402
+
+DELTA = 300.0
+#: The topics each aircraft's bag holds: its namespace's, its own /clock and /diagnostics.
+TOPICS = {"aircraft/state", "energy_manager/setpoint", "energy_manager/diagnostics",
+          "diagnostics", "flight_plan/profile", "clock"}
+
+
+def _managed(probe: GraphProbe, namespace: str, calls: list[str]):  # noqa: ANN202
+    from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+
+    class Managed(LifecycleNode):
+        def on_configure(self, state):  # noqa: ANN001, ANN201
+            calls.append("configure")
+            return TransitionCallbackReturn.SUCCESS
+
+        def on_activate(self, state):  # noqa: ANN001, ANN201
+            calls.append("activate")
+            return TransitionCallbackReturn.SUCCESS
+
+    node = Managed("energy_manager", namespace=namespace, context=probe.context)
+    probe.executor.add_node(node)
+    return node
+
+
+def test_a_launchers_lifecycle_requests_reach_only_its_namespace() -> None:
+    """Two energy managers of the same name in /ac1 and /ac2 (spun all along by the /ac2
+    launcher's probe): the /ac2 launcher configures and activates its own only; a launcher in the
+    root namespace finds no energy manager at all; the /ac1 launcher then brings up its own and
+    the /ac2 one sees nothing of it."""
+    env = dict(os.environ)
+    second = GraphProbe(env, "launcher_b", "/ac2")
+    first, root = GraphProbe(env, "launcher_a", "/ac1"), GraphProbe(env, "launcher_r")
+    calls: dict[str, list[str]] = {"/ac1": [], "/ac2": []}
+    nodes = [_managed(second, ns, calls[ns]) for ns in calls]
+    try:
+        assert second.service("energy_manager", "change_state") == \
+            "/ac2/energy_manager/change_state"
+        assert activate_managed(second, "energy_manager", time.monotonic() + 30.0) == \
+            "configure, activate"
+        assert calls == {"/ac1": [], "/ac2": ["configure", "activate"]}
+
+        def spin_second() -> None:
+            second.executor.spin_once(timeout_sec=0.0)
+
+        with pytest.raises(ReadinessError, match="/energy_manager/change_state did not come up"):
+            activate_managed(root, "energy_manager", time.monotonic() + 1.0, spin_second)
+        assert activate_managed(first, "energy_manager", time.monotonic() + 30.0,
+                                spin_second) == "configure, activate"
+        assert calls == {"/ac1": ["configure", "activate"], "/ac2": ["configure", "activate"]}
+        assert [n.get_fully_qualified_name() for n in nodes] == ["/ac1/energy_manager",
+                                                                 "/ac2/energy_manager"]
+    finally:
+        for node in nodes:
+            second.executor.remove_node(node)
+            node.destroy_node()
+        for probe in (first, second, root):
+            probe.close()
+
+
+@pytest.fixture(scope="module")
+def fleet(tmp_path_factory):  # noqa: ANN201
+    runs = tmp_path_factory.mktemp("runs")
+    cmd = [sys.executable, "-m", "hybrid_em_flight.flight", "--aircraft", "2", "--delta",
+           str(DELTA), "--name", "pair", "--runs-dir", str(runs), "--timeout", "240"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=420, check=False)
+    return runs, done
+
+
+def test_two_aircraft_fly_complete_flights_side_by_side(fleet) -> None:  # noqa: ANN001
+    runs, done = fleet
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "/ac1" in done.stdout and "/ac2" in done.stdout
+    fleet_summary = json.loads((runs / "pair" / "summary.json").read_text())
+    assert (runs / "latest").resolve() == (runs / "pair").resolve()
+    assert fleet_summary["aircraft"] == 2
+    flights = fleet_summary["flights"]
+    assert [f["namespace"] for f in flights] == ["ac1", "ac2"]
+    offline = fleet_summary["offline_fuel_burnt_kg"]
+    ids = set()
+    for f in flights:
+        ns = f["namespace"]
+        out = runs / "pair" / ns
+        own = json.loads((out / "summary.json").read_text())
+        assert f["summary"] == str(out / "summary.json") and f["exit_code"] == 0
+        assert own["namespace"] == ns and own["bag"] == str(out / "bag")
+        assert own["ros_domain_id"] == fleet_summary["ros_domain_id"]  # one domain
+        assert own["lifecycle"] == "configure, activate"
+        assert own["record_complete"] and own["steps_flown"] == own["mission_steps"] == 12
+        assert own["solves"] == 12 and own["fallbacks"] == 0
+        assert (out / "logs" / "plant_sim.log").is_file()
+        # Every command line puts its node in the namespace.
+        assert all(f"__ns:=/{ns}" in c for c in own["commands"].values())
+        # The bag holds this aircraft's topics only, and its states one flight's.
+        assert set(own["message_counts"]) == {f"/{ns}/{t}" for t in TOPICS}
+        with AnyReader([out / "bag"]) as reader:
+            assert {c.topic for c in reader.connections} == {f"/{ns}/{t}" for t in TOPICS}
+        assert isinstance(f["flight_id"], int) and f["flight_id"] == own["plant"]["flight_id"]
+        ids.add(f["flight_id"])
+        # A solo lockstep flight burns what the offline loop does: so does each of the fleet.
+        assert f["fuel_burnt_kg"] == own["fuel_burnt_kg"] == pytest.approx(offline, rel=1e-9)
+    assert len(ids) == 2  # two flights, told apart by their flight_id
+    assert fleet_summary["fuel_spread_kg"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_namespace_the_fleet_refuses_is_named() -> None:
+    cmd = [sys.executable, "-m", "hybrid_em_flight.flight", "--aircraft", "2", "--namespace",
+           "ac9", "--runs-dir", "/nonexistent/never"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 2
+    assert "--aircraft with --namespace ac9" in done.stderr
+    assert not Path("/nonexistent/never").exists()
