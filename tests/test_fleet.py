@@ -50,12 +50,12 @@ def _managed(probe: GraphProbe, namespace: str, calls: list[str]):  # noqa: ANN2
 
 def test_a_launchers_lifecycle_requests_reach_only_its_namespace() -> None:
     """Two energy managers of the same name in /ac1 and /ac2 (spun all along by the /ac2
-    launcher's probe): the /ac2 launcher configures and activates its own only; a launcher in the
-    root namespace finds no energy manager at all; the /ac1 launcher then brings up its own and
-    the /ac2 one sees nothing of it."""
+    launcher's probe): the /ac2 launcher configures and activates its own only; a launcher of
+    /ac3 finds no energy manager at all; the /ac1 launcher then brings up its own and the /ac2
+    one sees nothing of it."""
     env = dict(os.environ)
     second = GraphProbe(env, "launcher_b", "/ac2")
-    first, root = GraphProbe(env, "launcher_a", "/ac1"), GraphProbe(env, "launcher_r")
+    first, third = GraphProbe(env, "launcher_a", "/ac1"), GraphProbe(env, "launcher_c", "/ac3")
     calls: dict[str, list[str]] = {"/ac1": [], "/ac2": []}
     nodes = [_managed(second, ns, calls[ns]) for ns in calls]
     try:
@@ -68,8 +68,8 @@ def test_a_launchers_lifecycle_requests_reach_only_its_namespace() -> None:
         def spin_second() -> None:
             second.executor.spin_once(timeout_sec=0.0)
 
-        with pytest.raises(ReadinessError, match="/energy_manager/change_state did not come up"):
-            activate_managed(root, "energy_manager", time.monotonic() + 1.0, spin_second)
+        with pytest.raises(ReadinessError, match="/ac3/energy_manager/change_state did not "):
+            activate_managed(third, "energy_manager", time.monotonic() + 1.0, spin_second)
         assert activate_managed(first, "energy_manager", time.monotonic() + 30.0,
                                 spin_second) == "configure, activate"
         assert calls == {"/ac1": ["configure", "activate"], "/ac2": ["configure", "activate"]}
@@ -79,7 +79,7 @@ def test_a_launchers_lifecycle_requests_reach_only_its_namespace() -> None:
         for node in nodes:
             second.executor.remove_node(node)
             node.destroy_node()
-        for probe in (first, second, root):
+        for probe in (first, second, third):
             probe.close()
 
 

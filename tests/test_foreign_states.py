@@ -138,7 +138,7 @@ def test_a_state_of_another_flight_is_refused_by_the_energy_manager(ros_context,
     from hybrid_em.mission import Mission
     from hybrid_em.params import load_scenario
     from hybrid_em.plant import PredictionModelPlant
-    from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint
+    from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint, SolverDiagnostics
     from hybrid_em_ros import conversions, interfaces
 
     rclpy = import_or_skip("rclpy")
@@ -148,8 +148,11 @@ def test_a_state_of_another_flight_is_refused_by_the_energy_manager(ros_context,
     pub = talker.create_publisher(AircraftState, interfaces.STATE_TOPIC,
                                   interfaces.qos("history"))
     setpoints: list[PowerSplitSetpoint] = []
+    diagnostics: list[SolverDiagnostics] = []
     sub = talker.create_subscription(PowerSplitSetpoint, interfaces.SETPOINT_TOPIC,
                                      setpoints.append, interfaces.qos("stream"))
+    talker.create_subscription(SolverDiagnostics, interfaces.DIAGNOSTICS_TOPIC,
+                               diagnostics.append, interfaces.qos("stream"))
     for n in (node, talker):
         ros_executor.add_node(n)
     assert spin_until(ros_executor, lambda: pub.get_subscription_count() > 0
@@ -172,6 +175,9 @@ def test_a_state_of_another_flight_is_refused_by_the_energy_manager(ros_context,
     send(state0, 9)  # a restarted plant: a new flight from step 0
     assert spin_until(ros_executor, lambda: len(setpoints) == 3, 20.0)
     assert (setpoints[2].flight_id, setpoints[2].step) == (9, 0) and node.foreign_states == 1
+    # The diagnostics carry the flight they are of, like the setpoints.
+    assert spin_until(ros_executor, lambda: len(diagnostics) == 3, 10.0)
+    assert [(d.flight_id, d.step) for d in diagnostics] == [(7, 0), (7, 1), (9, 0)]
 
 
 def test_the_fallbacks_solver_is_loaded_at_configure(tmp_path) -> None:  # noqa: ANN001

@@ -11,7 +11,11 @@ Usage: ``flight [--arch parallel|series] [--params paper|authors-code|FILE] [--d
 [--max-steps N] [--solver NAME] [--time-budget S] [--name NAME] [--runs-dir DIR] [--timeout S]
 [--no-offline] [--kill NODE@STEP[+RESTART_S]]... [--drop TOPIC=FRACTION]... [--delay TOPIC=MS]...
 [--seed N] [--fault-setpoint-timeout S] [--timeout-policy hold_last|battery_idle]
-[--disturbed SEED]``.
+[--disturbed SEED] [--namespace NAME | --aircraft N]``.
+
+``--namespace NAME`` flies under /NAME (every node and topic; the launcher addresses the nodes
+there) with the outputs in ``runs/<name>/NAME/``; ``--aircraft N`` flies N such flights, ac1..acN,
+side by side in one ROS domain (:mod:`.fleet`), with a fleet summary in ``runs/<name>/``.
 
 ``--disturbed SEED`` flies the first flight of ``hybrid-em study disturbed-flights --seed SEED``:
 the point-mass plant with its drawn drag and fuel-map errors, sensor and report noise and

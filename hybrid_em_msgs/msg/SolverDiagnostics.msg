@@ -43,3 +43,4 @@ float64 drag_factor                   # estimated drag factor: real drag / the m
 float64 drag_factor_std               # standard deviation of drag_factor (1)
 float64 fuel_map_factor               # estimated fuel-map factor: real fuel flow / the map's (1)
 float64 fuel_map_factor_std           # standard deviation of fuel_map_factor (1)
+uint32 flight_id                      # flight_id of the AircraftState answered: the flight it is of (1)

@@ -400,7 +400,8 @@ class EnergyManagerNode(LifecycleNode):
                 if self.session else 0, flight_id, *self._plan_identity())))
         if answer.repeated:  # a re-sent state: its diagnostics are out already
             return
-        diagnostics = self._stamp(conversions.diagnostics_to_msg(answer, SolverDiagnostics()))
+        diagnostics = self._stamp(conversions.diagnostics_to_msg(answer, SolverDiagnostics(),
+                                                                 flight_id))
         diagnostics_pub.publish(diagnostics)
         status = conversions.diagnostic_status(answer, diagnostics, DiagnosticStatus(), KeyValue,
                                                self.scenario.battery.energy_bounds_mj)

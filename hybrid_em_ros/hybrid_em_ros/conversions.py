@@ -209,9 +209,10 @@ def setpoint_from_msg(msg: Any) -> Setpoint:
 DIAGNOSTIC_NAME = "energy_manager: solver"
 
 
-def diagnostics_to_msg(answer: Answer, msg: Any) -> Any:
+def diagnostics_to_msg(answer: Answer, msg: Any, flight_id: int = 0) -> Any:
     """Fill a SolverDiagnostics message from a session's answer (header left to the caller):
-    the primary solve's outcome, the applied plan's horizon and predicted fuel."""
+    the primary solve's outcome, the applied plan's horizon and predicted fuel, the flight
+    answered."""
     none = SolveResult("", answer.status, answer.message)  # no solve / no plan: zeros
     solve = answer.decision.primary if answer.decision is not None else none
     plan = answer.plan if answer.plan is not None else none
@@ -229,6 +230,7 @@ def diagnostics_to_msg(answer: Answer, msg: Any) -> Any:
     msg.lower_bound = _nan_to_zero(solve.lower_bound_kg) if own else 0.0
     msg.duality_gap = msg.predicted_fuel - msg.lower_bound
     msg.fallback, msg.fallback_reason = not own, answer.reason
+    msg.flight_id = int(flight_id)
     for field, value in estimate_fields(answer).items():
         setattr(msg, field, value)
     return msg
@@ -270,7 +272,8 @@ def diagnostic_status(answer: Answer, diagnostics: Any, msg: Any, key_value: Any
     values = {"step": answer.step, "status": answer.status.label,
               "source": answer.source.label, "solver": d.solver, "iterations": d.iterations,
               "solve_time_s": d.solve_time, "duality_gap_kg": d.duality_gap,
-              "predicted_fuel_kg": d.predicted_fuel, "fallback_reason": answer.reason}
+              "predicted_fuel_kg": d.predicted_fuel, "fallback_reason": answer.reason,
+              "flight_id": int(d.flight_id)}
     if answer.decision is not None and answer.decision.estimate is not None:
         for field, unit in (("estimated_battery_energy", "_j"),
                             ("estimated_battery_energy_std", "_j"), ("estimated_mass", "_kg"),
