@@ -1,6 +1,7 @@
 """Many aircraft in one ROS domain: ``flight --aircraft 2`` flies two complete namespaced flights
 (each ``flight --namespace acK``: its outputs under runs/<name>/acK/, its bag of /acK's topics
 only, its own flight_id), each burning what the mission flown offline (a solo lockstep flight)
+burns, which is what a solo flight in the root namespace flown at the same time in the same domain
 burns; and a launcher's lifecycle requests reach only the managed node of its own namespace."""
 
 from __future__ import annotations
@@ -83,19 +84,39 @@ def test_a_launchers_lifecycle_requests_reach_only_its_namespace() -> None:
             probe.close()
 
 
+def _flight(*args: str) -> subprocess.Popen[str]:
+    cmd = [sys.executable, "-m", "hybrid_em_flight.flight", "--delta", str(DELTA),
+           "--timeout", "240", *args]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
 @pytest.fixture(scope="module")
-def fleet(tmp_path_factory):  # noqa: ANN201
+def flights(tmp_path_factory):  # noqa: ANN201
+    """The fleet, and at the same time in the same domain a solo flight in the root namespace
+    (laid out as ever: runs/<name>/summary.json), whose launcher's requests go to its own nodes
+    only."""
     runs = tmp_path_factory.mktemp("runs")
-    cmd = [sys.executable, "-m", "hybrid_em_flight.flight", "--aircraft", "2", "--delta",
-           str(DELTA), "--name", "pair", "--runs-dir", str(runs), "--timeout", "240"]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=420, check=False)
-    return runs, done
+    fleet = _flight("--aircraft", "2", "--name", "pair", "--runs-dir", str(runs))
+    solo = _flight("--name", "solo", "--runs-dir", str(runs / "solo-runs"), "--no-offline")
+    try:
+        outputs = [p.communicate(timeout=420)[0] for p in (fleet, solo)]
+    finally:
+        for p in (fleet, solo):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    assert solo.returncode == 0, outputs[1]
+    summary = json.loads((runs / "solo-runs" / "solo" / "summary.json").read_text())
+    assert summary["namespace"] == "" and summary["bag"] == str(runs / "solo-runs" / "solo"
+                                                                 / "bag")
+    assert "/aircraft/state" in summary["message_counts"]
+    return runs, (fleet.returncode, outputs[0]), summary
 
 
-def test_two_aircraft_fly_complete_flights_side_by_side(fleet) -> None:  # noqa: ANN001
-    runs, done = fleet
-    assert done.returncode == 0, done.stdout + done.stderr
-    assert "/ac1" in done.stdout and "/ac2" in done.stdout
+def test_two_aircraft_fly_complete_flights_side_by_side(flights) -> None:  # noqa: ANN001
+    runs, (code, output), solo = flights
+    assert code == 0, output
+    assert "/ac1" in output and "/ac2" in output
     fleet_summary = json.loads((runs / "pair" / "summary.json").read_text())
     assert (runs / "latest").resolve() == (runs / "pair").resolve()
     assert fleet_summary["aircraft"] == 2
@@ -122,8 +143,10 @@ def test_two_aircraft_fly_complete_flights_side_by_side(fleet) -> None:  # noqa:
             assert {c.topic for c in reader.connections} == {f"/{ns}/{t}" for t in TOPICS}
         assert isinstance(f["flight_id"], int) and f["flight_id"] == own["plant"]["flight_id"]
         ids.add(f["flight_id"])
-        # A solo lockstep flight burns what the offline loop does: so does each of the fleet.
-        assert f["fuel_burnt_kg"] == own["fuel_burnt_kg"] == pytest.approx(offline, rel=1e-9)
+        # Each burns what a solo flight burns, and what the offline loop does.
+        assert f["fuel_burnt_kg"] == own["fuel_burnt_kg"] == solo["fuel_burnt_kg"]
+        assert own["final_battery_energy_j"] == solo["final_battery_energy_j"]
+        assert f["fuel_burnt_kg"] == pytest.approx(offline, rel=1e-9)
     assert len(ids) == 2  # two flights, told apart by their flight_id
     assert fleet_summary["fuel_spread_kg"] == pytest.approx(0.0, abs=1e-9)
 
