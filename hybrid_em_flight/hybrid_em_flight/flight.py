@@ -316,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
         print("flight: interrupted; processes stopped", file=sys.stderr)
         return 130
     print(format_summary(summary))
-    print(f"  summary             {Path(opts.runs_dir) / summary['name'] / 'summary.json'}")
+    print(f"  summary             {opts.output_dir(summary['name']) / 'summary.json'}")
     if not summary["record_complete"]:
         missing = summary["missing_steps"]
         print(f"flight: the record is incomplete: the bag lacks "
