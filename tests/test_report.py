@@ -150,7 +150,7 @@ def _write_bag(bag: Path, result: ClosedLoopResult, skip_states: tuple[int, ...]
             source=2 if fb else 0, message="", iterations=10 * (k + 1), primal_residual=0.0,
             dual_residual=0.0, solve_time=1e-3 * (k + 1), horizon_length=len(steps) - k,
             predicted_fuel=0.0, lower_bound=0.0, duality_gap=0.0, fallback=fb,
-            fallback_reason="max iterations" if fb else "",
+            fallback_reason="max iterations" if fb else "", flight_id=1,
             **(_estimate(k, s.energy_mj, s.mass_kg) if estimates else NO_ESTIMATE)))
     writer.close()
 
