@@ -6,8 +6,10 @@ burns; and a launcher's lifecycle requests reach only the managed node of its ow
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -158,3 +160,85 @@ def test_a_namespace_the_fleet_refuses_is_named() -> None:
     assert done.returncode == 2
     assert "--aircraft with --namespace ac9" in done.stderr
     assert not Path("/nonexistent/never").exists()
+
+
+def _descendants(root: int) -> dict[int, str]:
+    """The running processes below ``root`` (PID -> command line), from /proc."""
+    parents: dict[int, int] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] not in ("Z", "X"):
+            parents[int(stat.parent.name)] = int(fields[1])
+    found: dict[int, str] = {}
+    frontier = [root]
+    while frontier:
+        pid = frontier.pop()
+        for child, parent in parents.items():
+            if parent == pid and child not in found:
+                try:
+                    found[child] = (Path(f"/proc/{child}/cmdline").read_bytes()
+                                    .replace(b"\0", b" ").decode(errors="replace"))
+                except OSError:
+                    continue
+                frontier.append(child)
+    return found
+
+
+def _still_running(processes: dict[int, str]) -> dict[int, str]:
+    """Those of ``processes`` (PID -> command line) still running as that command (a PID
+    reused by another process is not one of them)."""
+    out = {}
+    for pid, cmd in processes.items():
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+            now = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(
+                errors="replace")
+        except OSError:
+            continue
+        if state not in ("Z", "X") and now == cmd:
+            out[pid] = cmd
+    return out
+
+
+def _wait_for(predicate, timeout_s: float) -> bool:  # noqa: ANN001
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="prctl(PR_SET_PDEATHSIG)")
+def test_a_sigkilled_fleet_takes_its_aircraft_with_it(tmp_path: Path) -> None:
+    fleet = subprocess.Popen([sys.executable, "-m", "hybrid_em_flight.flight", "--aircraft", "1",
+                              "--delta", str(DELTA), "--name", "killed", "--runs-dir",
+                              str(tmp_path), "--no-offline"], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    below: dict[int, str] = {}
+    try:
+        nodes = ("lib/plant_sim/plant_sim", "lib/hybrid_em_node/energy_manager",
+                 "lib/hybrid_em_node/recorder", "lib/hybrid_em_node/flight_plan")
+
+        def all_up() -> bool:  # each node exec'd (past its parent-death trampoline)
+            below.update(_descendants(fleet.pid))
+            return all(any(n in cmd and "prctl" not in cmd for cmd in below.values())
+                       for n in nodes)
+
+        assert _wait_for(all_up, 120.0), f"the aircraft's nodes did not start: {below}"
+        fleet.send_signal(signal.SIGKILL)
+        fleet.wait(timeout=10)
+        assert _wait_for(lambda: not _still_running(below), 60.0), \
+            f"outlived the fleet: {list(_still_running(below).values())}"
+        # Killed before the flight ended: the aircraft wrote no summary.
+        assert not (tmp_path / "killed" / "ac1" / "summary.json").exists()
+    finally:
+        if fleet.poll() is None:
+            fleet.kill()
+            fleet.wait(timeout=10)
+        for pid in _still_running(below):  # never leave one behind, even when the test fails
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
