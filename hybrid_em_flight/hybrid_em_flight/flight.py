@@ -11,7 +11,7 @@ Usage: ``flight [--arch parallel|series] [--params paper|authors-code|FILE] [--d
 [--max-steps N] [--solver NAME] [--time-budget S] [--name NAME] [--runs-dir DIR] [--timeout S]
 [--no-offline] [--kill NODE@STEP[+RESTART_S]]... [--drop TOPIC=FRACTION]... [--delay TOPIC=MS]...
 [--seed N] [--fault-setpoint-timeout S] [--timeout-policy hold_last|battery_idle]
-[--disturbed SEED] [--amend FILE]``.
+[--disturbed SEED] [--amend FILE] [--namespace NAME | --aircraft N]``.
 
 ``--amend FILE`` (the YAML list of ``hybrid-em simulate --amend FILE``) amends the flight plan in
 flight: the launcher sends each amendment to the flight-plan node's service at the step boundary
@@ -21,6 +21,10 @@ the revisions in the bag and the step each took effect at in the recorded states
 ``clairvoyant_fuel_kg`` (the same planner flown offline on the final plan known from take-off)
 and ``regret_pct``; its offline reference is ``simulate --amend`` with the same file, and its
 margins are those of the final plan.
+
+``--namespace NAME`` flies under /NAME (every node and topic; the launcher addresses the nodes
+there) with the outputs in ``runs/<name>/NAME/``; ``--aircraft N`` flies N such flights, ac1..acN,
+side by side in one ROS domain (:mod:`.fleet`), with a fleet summary in ``runs/<name>/``.
 
 ``--disturbed SEED`` flies the first flight of ``hybrid-em study disturbed-flights --seed SEED``:
 the point-mass plant with its drawn drag and fuel-map errors, sensor and report noise and
@@ -71,13 +75,10 @@ from hybrid_em.units import J_PER_MJ
 from .fault_injection import RELAYABLE
 from .faults import FaultPlan, FaultPlanError
 from .flight_setup import (
-    DIAGNOSTICS,
-    PROFILE,
-    SETPOINT,
-    STATE,
-    TRUE_STATE,
     disturbed_controller,
     disturbed_plant,
+    point_latest,
+    topic,
 )
 from .launcher import FlightError, FlightOptions, commands, fly_processes
 from .readiness import ReadinessError
@@ -106,14 +107,17 @@ OUTCOME_KEYS = ("final_mass_kg", "fuel_burnt_kg", "final_battery_energy_j",
                 "min_battery_power_margin_w", "min_battery_power_margin_mw")
 
 
-def read_record(bag_dir: Path, state_topic: str = STATE) -> FlightRecord:
+def read_record(bag_dir: Path, state_topic: str = names.STATE_TOPIC, namespace: str = ""
+                ) -> FlightRecord:
     """The flight's bag, decoded with the Jazzy typestore plus hybrid_em_msgs (``state_topic``:
-    which states are the record's, the measured ones by default)."""
+    which states are the record's, the measured ones by default; ``namespace``: the flight's)."""
     from hybrid_em_node.recorder import jazzy_typestore
 
-    return read_bag(bag_dir, state_topic=state_topic, setpoint_topic=SETPOINT,
-                    diagnostics_topic=DIAGNOSTICS, typestore=jazzy_typestore(),
-                    profile_topic=PROFILE)
+    return read_bag(bag_dir, state_topic=topic(state_topic, namespace),
+                    setpoint_topic=topic(names.SETPOINT_TOPIC, namespace),
+                    diagnostics_topic=topic(names.DIAGNOSTICS_TOPIC, namespace),
+                    typestore=jazzy_typestore(),
+                    profile_topic=topic(names.PROFILE_TOPIC, namespace))
 
 
 def run_flight(opts: FlightOptions, amendments: Sequence[Amendment] = ()) -> dict[str, Any]:
@@ -123,7 +127,7 @@ def run_flight(opts: FlightOptions, amendments: Sequence[Amendment] = ()) -> dic
     name = opts.run_name()
     check_name("--name", name)
     runs_dir = Path(opts.runs_dir)
-    run_dir = runs_dir / name
+    run_dir = opts.output_dir(name)
     if run_dir.exists():
         raise FlightInputError(f"{run_dir}: exists already")
     scenario: Scenario = load_scenario(opts.params_set, architecture=opts.architecture,
@@ -153,14 +157,14 @@ def run_flight(opts: FlightOptions, amendments: Sequence[Amendment] = ()) -> dic
     # says so in the summary's repairs).
     unreadable = {r["bag"] for r in facts.get("repairs", []) if "error" in r}
     bags = [Path(b) for b in facts.get("bags", [run_dir / "bag"])]
-    record = merge_records([read_record(b) for b in bags
+    record = merge_records([read_record(b, namespace=opts.namespace) for b in bags
                             if b.is_dir() and str(b) not in unreadable])
     account = read_account(Path(facts["plant_log"])) if facts.get("plant_log") else None
     summary: dict[str, Any] = {
         "name": name, "architecture": opts.architecture, "params_set": opts.params_set,
         "sample_interval_s": opts.sample_interval_s, "max_steps": opts.max_steps,
         "solver": opts.solver, "time_budget_s": opts.time_budget_s,
-        "mission_steps": mission_steps,
+        "mission_steps": mission_steps, "namespace": opts.namespace,
         "ros_domain_id": facts["ros_domain_id"], "lifecycle": facts["lifecycle"],
     }
     summary.update(apply_plant_account(
@@ -173,13 +177,13 @@ def run_flight(opts: FlightOptions, amendments: Sequence[Amendment] = ()) -> dic
     if opts.disturbed is not None:
         # The outcome is what the aircraft flew: its true states (the measured ones are what
         # the energy manager saw, kept under "measured").
-        truth = merge_records([read_record(b, TRUE_STATE) for b in bags
+        truth = merge_records([read_record(b, names.TRUE_STATE_TOPIC, opts.namespace) for b in bags
                                if b.is_dir() and str(b) not in unreadable])
         if truth.states:
             true = summarise_flight(scenario, truth)
             summary["measured"] = {k: summary[k] for k in OUTCOME_KEYS}
             summary.update({k: true[k] for k in OUTCOME_KEYS})
-            summary["outcome_states"] = names.absolute(names.TRUE_STATE_TOPIC)
+            summary["outcome_states"] = topic(names.TRUE_STATE_TOPIC, opts.namespace)
         summary["disturbed"] = disturbed_summary(opts.disturbed, record, summary)
     if opts.compare_offline and opts.max_steps == 0:
         from hybrid_em.mpc import load_mpc_settings
@@ -216,10 +220,7 @@ def run_flight(opts: FlightOptions, amendments: Sequence[Amendment] = ()) -> dic
     summary["commands"] = facts["commands"]
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n",
                                           encoding="utf-8")
-    latest = runs_dir / "latest"
-    if latest.is_symlink() or latest.exists():
-        latest.unlink()
-    latest.symlink_to(name)
+    point_latest(runs_dir, name)
     return summary
 
 
@@ -315,6 +316,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--free-running", type=float, default=0.0, metavar="RTF",
                    help="the plant runs free at RTF simulated seconds per wall second instead "
                    "of in lockstep (0, the default: lockstep)")
+    p.add_argument("--namespace", default="", metavar="NAME",
+                   help="fly under the ROS namespace /NAME; outputs in runs/<name>/NAME/")
+    p.add_argument("--aircraft", type=int, default=0, metavar="N",
+                   help="fly N flights side by side in one ROS domain, in namespaces ac1..acN "
+                   "(hybrid_em_flight.fleet)")
     a = p.parse_args(argv)
     try:
         plan = FaultPlan.from_options(a.kill, a.drop, a.delay, a.seed, topics=list(RELAYABLE))
@@ -325,7 +331,7 @@ def main(argv: list[str] | None = None) -> int:
                              compare_offline=not a.no_offline, faults=plan,
                              fault_setpoint_timeout_s=a.fault_setpoint_timeout,
                              timeout_policy=a.timeout_policy, disturbed=a.disturbed,
-                             real_time_factor=a.free_running)
+                             real_time_factor=a.free_running, namespace=a.namespace)
         amendments: tuple[Amendment, ...] = ()
         if a.amend:
             from hybrid_em.amendments import load_amendments
@@ -334,6 +340,10 @@ def main(argv: list[str] | None = None) -> int:
     except (FaultPlanError, ConfigError, ValueError) as exc:
         print(f"flight: {exc}", file=sys.stderr)
         return 2
+    if a.aircraft:
+        from .fleet import fly_fleet_cli
+
+        return fly_fleet_cli(sys.argv[1:] if argv is None else argv, opts, a.aircraft)
     try:
         summary = run_flight(opts, amendments)
     except FlightInputError as exc:
@@ -346,7 +356,7 @@ def main(argv: list[str] | None = None) -> int:
         print("flight: interrupted; processes stopped", file=sys.stderr)
         return 130
     print(format_summary(summary))
-    print(f"  summary             {Path(opts.runs_dir) / summary['name'] / 'summary.json'}")
+    print(f"  summary             {opts.output_dir(summary['name']) / 'summary.json'}")
     if not summary["record_complete"]:
         missing = summary["missing_steps"]
         print(f"flight: the record is incomplete: the bag lacks "
