@@ -111,6 +111,7 @@ def test_mpc_with_a_budget_too_short_flies_the_mission_within_its_bounds(
         raise AssertionError("the oracle was tried after the time budget ran out")
 
     monkeypatch.setattr("hybrid_em.solvers.oracle.solve_oracle", no_oracle)
+    monkeypatch.setattr("hybrid_em.solvers.fallback.solve_fallback", no_oracle)
     mass, energy = mission.program.initial_mass_kg, mission.program.initial_energy_mj
     statuses, sources = set(), set()
     for k in range(mission.n_steps):

@@ -404,9 +404,9 @@ class ShrinkingHorizonMPC:
             return held, PlanSource.HELD, f"{why}; holding the previous plan"
         if (self.settings.fallback_solver == "oracle" and not primary.solver.startswith("oracle")
                 and primary.status != SolverStatus.TIME_LIMIT):
-            from .solvers.oracle import solve_oracle
+            from .solvers.fallback import solve_fallback  # the oracle's program, no CVXPY
 
-            alt = solve_oracle(program)
+            alt = solve_fallback(program)
             if alt.success:
                 return alt, PlanSource.FALLBACK, f"{why}; fell back to {alt.solver}"
         idle = battery_idle_result(program, why, primary.status)
