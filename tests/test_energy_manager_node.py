@@ -114,6 +114,10 @@ def test_state_answered_with_setpoint_and_diagnostics(ros_context, ros_executor)
     assert float(values["predicted_fuel_kg"]) == pytest.approx(diag.predicted_fuel, rel=1e-5)
     assert int(values["iterations"]) == diag.iterations
     assert float(values["min_margin_to_energy_low_j"]) >= -1.0  # J, within the tolerance
+    # The solvers were loaded at configure: reported apart from the step's solve time.
+    assert set(node.solver_load_s) == {"admm", "fallback"}
+    assert float(values["solver_load_s"]) == pytest.approx(sum(node.solver_load_s.values()),
+                                                           rel=1e-5)
 
     # A re-sent copy of the same step gets the same answer again, without a new solve.
     plant.send(state0)
@@ -125,6 +129,37 @@ def test_state_answered_with_setpoint_and_diagnostics(ros_context, ros_executor)
     final = dataclasses.replace(state0, step=12, final=True)
     plant.send(final)
     assert not spin_until(ros_executor, lambda: len(plant.setpoints) > 2, 0.3)
+
+
+def test_failed_admm_answered_by_the_fallback_loaded_at_configure(ros_context, ros_executor,
+                                                                  tmp_path) -> None:
+    """ADMM stopped at its iteration limit, its plan not accepted: the fallback (the oracle's
+    program on Clarabel) plans the step, loaded at configure beside the kernel, and the load
+    is reported apart from the step's solve time."""
+    own = tmp_path / "solver.yaml"
+    own.write_text("accept_max_iterations: false\nadmm:\n  max_iterations: 10\n"
+                   "  check_interval: 10\n")
+    node, plant = _setup(ros_context, ros_executor, solver_config=str(own))
+    assert set(node.solver_load_s) == {"admm", "fallback"}
+    assert all(s > 0 for s in node.solver_load_s.values())
+    mission = Mission(load_scenario("paper", sample_interval_s=DELTA))
+    state0 = PredictionModelPlant(mission).reset()
+    plant.send(state0)
+    assert spin_until(ros_executor, lambda: plant.setpoints and plant.diagnostics
+                      and plant.arrays, 20.0)
+    sp, diag = plant.setpoints[0], plant.diagnostics[0]
+    assert diag.solver == "admm" and diag.status == SolverDiagnostics.STATUS_MAX_ITERATIONS
+    assert diag.source == SolverDiagnostics.SOURCE_FALLBACK and diag.fallback
+    assert "fell back to oracle-direct" in diag.fallback_reason
+    reference = ShrinkingHorizonMPC(mission, load_mpc_settings(own)).step(
+        0, state0.mass_kg, state0.energy_mj)
+    assert reference.result.solver == "oracle-direct"
+    assert sp.battery_power == pytest.approx(reference.setpoint.battery_power_mw * 1e6,
+                                             rel=1e-6, abs=1e-3)
+    (status,) = plant.arrays[0].status
+    values = {kv.key: kv.value for kv in status.values}
+    assert float(values["solver_load_s"]) == pytest.approx(sum(node.solver_load_s.values()),
+                                                           rel=1e-5)
 
 
 def test_nan_state_rejected_and_last_plan_held(ros_context, ros_executor) -> None:
@@ -294,6 +329,7 @@ def test_bad_parameters_refused_with_a_reason(ros_context) -> None:
                                       Parameter("solver", value="oracle")])[0]
         assert result.successful, result.reason
         assert node.config.overrides == {"admm.eps_rel": 1e-4, "solver": "oracle"}
+        assert node.solver_load_s["oracle"] > 0  # loaded when switched to, not in a step
         state0 = PredictionModelPlant(Mission(load_scenario("paper",
                                                             sample_interval_s=DELTA))).reset()
         answer = node.session.handle(0, state0.mass_kg, state0.energy_mj)

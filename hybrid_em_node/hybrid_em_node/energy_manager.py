@@ -12,8 +12,11 @@ The flight plan (``mission_source``): 'profile' takes the flight_plan node's ser
 'file' (standalone) reads ``flight_plan_file``, or the parameter set's plan when that is empty.
 Only one is read: with 'profile', ``flight_plan_file`` is ignored.
 
-Lifecycle: ``configure`` loads and checks the scenario and settings and compiles the ADMM kernel
-(refused, with the reason logged, on a bad one); ``activate`` starts answering; ``deactivate``
+Lifecycle: ``configure`` loads and checks the scenario and settings and loads the solvers the
+settings may use (refused, with the reason logged, on a bad one): the ADMM kernel's cached code,
+the fallback (program (30) on Clarabel's own interface, no CVXPY) and, for the 'oracle' planner,
+CVXPY; the seconds it took are ``solver_load_s`` on every /diagnostics status, outside every
+step's ``solve_time``. ``activate`` starts answering; ``deactivate``
 stops (the plant's timeout policy flies the steps); ``cleanup``/``shutdown`` release everything.
 ``autostart`` (read-only) configures and activates at start-up; otherwise ``ros2 lifecycle set``
 or the services ``/energy_manager/change_state`` and ``/energy_manager/get_state``. A transition
@@ -29,6 +32,7 @@ measured to add 0.1-2 s of latency to single messages).
 from __future__ import annotations
 
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -192,6 +196,9 @@ class EnergyManagerNode(LifecycleNode):
         """States for an answered step that differed from the one answered."""
         self._throttle = Throttle(WARN_THROTTLE_S)
         """One warning per kind of answer (a refusal by the field it names) per period."""
+        self.solver_load_s: dict[str, float] = {}
+        """Seconds each solver took to load in this process ('admm', 'fallback', 'oracle'),
+        before any step that uses it."""
         if self.get_parameter("autostart").value:
             start(self)
 
@@ -215,15 +222,15 @@ class EnergyManagerNode(LifecycleNode):
     def _on_parameters_set(self, params: list[Any]) -> None:
         self.config = self._config()
         if self.session is not None:
-            self.session.update_settings(self.config.mpc_settings())
+            settings = self.config.mpc_settings()
+            self._load_solvers(settings)  # a planner switched to: loaded before its first step
+            self.session.update_settings(settings)
         self.get_logger().info("parameters set: " + ", ".join(f"{p.name}={p.value!r}"
                                                                for p in params))
 
     # ------------------------------------------------------------------ lifecycle
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        from hybrid_em.solvers.admm import compile_kernel
-
         config = self._config()
         try:
             scenario = config.scenario()
@@ -239,8 +246,7 @@ class EnergyManagerNode(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self.config, self.scenario, self.configure_error = config, scenario, ""
         self.session = MpcSession(mpc)
-        seconds = compile_kernel()
-        preload_fallback(settings)
+        self._load_solvers(settings)
         stream, history = interfaces.qos("stream"), interfaces.qos("history")
         self._entities = [self.create_lifecycle_publisher(cls, topic, history) for cls, topic in (
             (PowerSplitSetpoint, interfaces.SETPOINT_TOPIC),
@@ -255,8 +261,14 @@ class EnergyManagerNode(LifecycleNode):
         self.get_logger().info(
             f"configured: {scenario.name} {scenario.architecture}, delta "
             f"{scenario.sample_interval_s:g} s, {mission.n_steps} steps, solver "
-            f"{settings.solver} ({config.solver_config}); ADMM kernel ready in {seconds:.2f} s")
+            f"{settings.solver} ({config.solver_config}); solvers loaded in "
+            + ", ".join(f"{k} {v:.3f} s" for k, v in self.solver_load_s.items()))
         return super().on_configure(state)
+
+    def _load_solvers(self, settings: MpcSettings) -> None:
+        """Load the solvers ``settings`` may use that this process has not loaded yet, timing
+        each into :attr:`solver_load_s` (:func:`load_solvers`)."""
+        self.solver_load_s.update(load_solvers(settings, set(self.solver_load_s)))
 
     def _served_plan(self, config: EnergyManagerConfig) -> FlightPlan:
         """The flight plan of the served profile: the latest heard, or the transient-local one
@@ -393,6 +405,9 @@ class EnergyManagerNode(LifecycleNode):
         diagnostics_pub.publish(diagnostics)
         status = conversions.diagnostic_status(answer, diagnostics, DiagnosticStatus(), KeyValue,
                                                self.scenario.battery.energy_bounds_mj)
+        # Loaded at configure (or when a planner was switched to), outside solve_time_s.
+        status.values.append(KeyValue(key="solver_load_s",
+                                      value=f"{sum(self.solver_load_s.values()):.6g}"))
         array_pub.publish(DiagnosticArray(header=diagnostics.header, status=[status]))
         if answer.reason:
             suffix = self._throttle.allow(answer.kind, self._steady.now().nanoseconds * 1e-9)
@@ -427,13 +442,38 @@ class _ChangesMap:
         return t
 
 
-def preload_fallback(settings: MpcSettings) -> None:
-    """Import the CVXPY reference at configure when it may be needed (the fallback, or the
-    planner): imported on the first infeasible state instead, it takes seconds (more than a
-    fault flight's setpoint timeout) to answer that state; imported in a thread, it competes
-    with the first steps for the interpreter (a step's latency up to 0.1 s)."""
-    if settings.fallback_solver == "oracle" or settings.solver == "oracle":
-        import cvxpy  # noqa: F401
+def load_solvers(settings: MpcSettings, loaded: set[str] | frozenset[str] = frozenset()
+                 ) -> dict[str, float]:
+    """Load what the steps planned with ``settings`` may need, except the names in ``loaded``;
+    returns the seconds each took: 'admm' (the kernel's cached code, every planner but the
+    oracle; hybrid_em.solvers.admm.compile_kernel), 'fallback' (Clarabel and a first solve,
+    when the fallback is on; hybrid_em.solvers.fallback.load) and 'oracle' (CVXPY and a first
+    solve, for the 'oracle' planner). Loaded at the first failed step instead, the fallback
+    would take its load inside that step; CVXPY loaded in a thread competes with the first
+    steps for the interpreter (a step's latency up to 0.1 s)."""
+    seconds: dict[str, float] = {}
+    if settings.solver != "oracle" and "admm" not in loaded:
+        from hybrid_em.solvers.admm import compile_kernel
+
+        seconds["admm"] = compile_kernel()
+    if settings.fallback_solver == "oracle" and settings.solver != "oracle" \
+            and "fallback" not in loaded:
+        from hybrid_em.solvers import fallback
+
+        seconds["fallback"] = fallback.load()
+    if settings.solver == "oracle" and "oracle" not in loaded:
+        seconds["oracle"] = _load_oracle()
+    return seconds
+
+
+def _load_oracle() -> float:
+    """Import CVXPY and solve a 6-step instance with the oracle once; the seconds it took."""
+    from hybrid_em.params import Scenario
+    from hybrid_em.solvers.oracle import solve_oracle
+
+    t0 = time.perf_counter()
+    solve_oracle(Mission(Scenario(sample_interval_s=600.0)).program)
+    return time.perf_counter() - t0
 
 
 def start(node: EnergyManagerNode) -> None:
