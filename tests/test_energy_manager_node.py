@@ -383,6 +383,36 @@ def test_lifecycle_transitions_and_a_refused_configure(ros_context) -> None:
                                                Parameter("autostart", value=True)])
 
 
+def test_solvers_loaded_at_the_first_spin_before_configure(ros_context, ros_executor) -> None:
+    """A managed node loads its solvers at its first spin (while it is discovered); configure
+    then loads nothing again, and the load stays reported apart from the steps."""
+    node = EnergyManagerNode(context=ros_context, parameter_overrides=[
+        Parameter("sample_interval", value=DELTA), Parameter("autostart", value=False)])
+    ros_executor.add_node(node)
+    try:
+        assert node.session is None and node.solver_load_s == {}
+        assert spin_until(ros_executor, lambda: set(node.solver_load_s) == {"admm", "fallback"},
+                          20.0)
+        loaded = dict(node.solver_load_s)
+        assert node.session is None  # loaded, not configured
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        assert node.solver_load_s == loaded
+    finally:
+        ros_executor.remove_node(node)
+        node.destroy_node()
+    # A solver_config the core refuses is left to configure, which names it.
+    bad = EnergyManagerNode(context=ros_context, parameter_overrides=[
+        Parameter("solver_config", value="/nonexistent/solver.yaml")])
+    ros_executor.add_node(bad)
+    try:
+        assert not spin_until(ros_executor, lambda: bool(bad.solver_load_s), 0.3)
+        assert bad.trigger_configure() == TransitionCallbackReturn.FAILURE
+        assert "solver" in bad.configure_error
+    finally:
+        ros_executor.remove_node(bad)
+        bad.destroy_node()
+
+
 def test_lifecycle_services_mid_flight_with_the_plant(ros_context, ros_executor) -> None:
     """configure -> activate -> deactivate -> activate over the standard services while a
     lockstep plant flies: the inactive steps are flown by the plant's safe default."""

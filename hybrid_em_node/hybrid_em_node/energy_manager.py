@@ -16,8 +16,10 @@ Lifecycle: ``configure`` loads and checks the scenario and settings and loads th
 settings may use (refused, with the reason logged, on a bad one): the ADMM kernel's cached code,
 the fallback (program (30) on Clarabel's own interface, no CVXPY) and, for the 'oracle' planner,
 CVXPY; the seconds it took are ``solver_load_s`` on every /diagnostics status, outside every
-step's ``solve_time``. ``activate`` starts answering; ``deactivate``
-stops (the plant's timeout policy flies the steps); ``cleanup``/``shutdown`` release everything.
+step's ``solve_time``. Without ``autostart`` the solvers are loaded at the node's first spin,
+while it is being discovered, and configure finds them loaded. ``activate`` starts answering;
+``deactivate`` stops (the plant's timeout policy flies the steps); ``cleanup``/``shutdown``
+release everything.
 ``autostart`` (read-only) configures and activates at start-up; otherwise ``ros2 lifecycle set``
 or the services ``/energy_manager/change_state`` and ``/energy_manager/get_state``. A transition
 the current state does not offer (``activate`` twice, an unknown id) is answered
@@ -43,7 +45,6 @@ from hybrid_em_ros.parameters import ParamSpec
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
-from hybrid_em.amendments import amendment_of
 from hybrid_em.mission import Mission
 from hybrid_em.mpc import (
     PLANNERS,
@@ -61,7 +62,6 @@ from hybrid_em.params import (
     load_flight_plan,
     load_scenario,
 )
-from hybrid_em.retiming import step_correspondence
 from hybrid_em.session import Answer, MpcSession
 from hybrid_em.throttle import Throttle
 from hybrid_em.units import J_PER_MJ
@@ -199,8 +199,11 @@ class EnergyManagerNode(LifecycleNode):
         self.solver_load_s: dict[str, float] = {}
         """Seconds each solver took to load in this process ('admm', 'fallback', 'oracle'),
         before any step that uses it."""
+        self._early_load = None
         if self.get_parameter("autostart").value:
             start(self)
+        else:  # at the first spin, while the launcher discovers the node (steady: no /clock)
+            self._early_load = self.create_timer(0.0, self._load_early, clock=self._steady)
 
     @property
     def solves(self) -> int:
@@ -265,6 +268,20 @@ class EnergyManagerNode(LifecycleNode):
             + ", ".join(f"{k} {v:.3f} s" for k, v in self.solver_load_s.items()))
         return super().on_configure(state)
 
+    def _load_early(self) -> None:
+        """Once, at the first spin: load the solvers the parameters' settings name, while the
+        node is being discovered and asked to configure; configure then finds them loaded
+        (and a bad setting is left to configure to refuse, with its reason)."""
+        if self._early_load is not None:
+            self._early_load.cancel()
+            self.destroy_timer(self._early_load)
+            self._early_load = None
+        try:
+            settings = self._config().mpc_settings()
+        except (ValueError, OSError):
+            return
+        self._load_solvers(settings)
+
     def _load_solvers(self, settings: MpcSettings) -> None:
         """Load the solvers ``settings`` may use that this process has not loaded yet, timing
         each into :attr:`solver_load_s` (:func:`load_solvers`)."""
@@ -307,6 +324,9 @@ class EnergyManagerNode(LifecycleNode):
         current = old.scenario.flight_plan
         if plan.plan_id != current.plan_id or plan.revision <= current.revision:
             return
+        from hybrid_em.amendments import amendment_of  # only a new revision needs these
+        from hybrid_em.retiming import step_correspondence
+
         if plan.changes[:current.revision] != current.changes:
             self.get_logger().error(
                 f"flight plan {plan.plan_id!r} revision {plan.revision}: its changes do not "
