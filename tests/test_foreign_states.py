@@ -126,8 +126,9 @@ def test_a_differing_state_for_an_answered_step_is_noted(ros_context, ros_execut
 
 
 def test_the_fallbacks_solver_is_loaded_at_configure(tmp_path) -> None:  # noqa: ANN001
-    """The first infeasible state falls back to the CVXPY reference; importing CVXPY takes
-    seconds, beyond a fault flight's 1 s setpoint timeout, so it is imported at configure."""
+    """The first infeasible state falls back to the oracle's program on Clarabel; its load (and
+    a first solve) is done at configure, not inside a step that a fault flight's 1 s setpoint
+    timeout bounds, and it needs no CVXPY (seconds to import)."""
     import subprocess
     import sys
 
@@ -137,12 +138,13 @@ def test_the_fallbacks_solver_is_loaded_at_configure(tmp_path) -> None:  # noqa:
         "from rclpy.parameter import Parameter\n"
         "from hybrid_em_node.energy_manager import EnergyManagerNode\n"
         "rclpy.init()\n"
-        "assert 'cvxpy' not in sys.modules\n"
+        "assert 'clarabel' not in sys.modules\n"
         "node = EnergyManagerNode(parameter_overrides=[Parameter('sample_interval', "
         "value=300.0), Parameter('autostart', value=True)])\n"
-        "print('cvxpy' in sys.modules)\n"
+        "print('clarabel' in sys.modules, 'cvxpy' in sys.modules, "
+        "node.solver_load_s['fallback'] > 0)\n"
         "node.destroy_node(); rclpy.try_shutdown()\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=300, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip().splitlines()[-1] == "True"
+    assert done.stdout.strip().splitlines()[-1] == "True False True"
