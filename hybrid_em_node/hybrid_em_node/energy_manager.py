@@ -425,7 +425,7 @@ class EnergyManagerNode(LifecycleNode):
         diagnostics_pub.publish(diagnostics)
         status = conversions.diagnostic_status(answer, diagnostics, DiagnosticStatus(), KeyValue,
                                                self.scenario.battery.energy_bounds_mj)
-        # Loaded at configure (or when a planner was switched to), outside solve_time_s.
+        # Loaded before the first step that uses them, outside every solve_time_s.
         status.values.append(KeyValue(key="solver_load_s",
                                       value=f"{sum(self.solver_load_s.values()):.6g}"))
         array_pub.publish(DiagnosticArray(header=diagnostics.header, status=[status]))
