@@ -209,7 +209,8 @@ def test_fuel_rate_convex_along_random_segments() -> None:
 
 def test_status_max_iterations() -> None:
     program = Mission(Scenario()).program
-    res = solve_admm(program, AdmmSettings(max_iterations=20, check_interval=10))
+    res = solve_admm(program, AdmmSettings(max_iterations=20, check_interval=10,
+                                           dual_passes=0))
     assert res.status == SolverStatus.MAX_ITERATIONS
     assert res.iterations == 20
     assert "iteration limit" in res.message
@@ -220,7 +221,7 @@ def test_status_max_iterations() -> None:
 def test_status_inaccurate_on_stall() -> None:
     program = Mission(Scenario()).program
     res = solve_admm(program, AdmmSettings(stall_window=10, stall_tolerance=0.5,
-                                           check_interval=10))
+                                           check_interval=10, dual_passes=0))
     assert res.status == SolverStatus.INACCURATE
     assert "stalled" in res.message
     assert res.success
@@ -277,14 +278,16 @@ def test_saturation_and_windmilling_case() -> None:
 
 
 def test_warm_start_converges_faster() -> None:
+    """The iterations alone (no dual search): a warm start needs fewer of them."""
     mission = Mission(Scenario())
     program = mission.program
-    first = solve_admm_with_state(program)
+    alone = AdmmSettings(dual_passes=0)
+    first = solve_admm_with_state(program, alone)
     assert first.state is not None
     nxt = mission.program_at(1, float(first.result.mass_kg[1]),
                              float(first.result.energy_mj[0]))
-    cold = solve_admm(nxt)
-    warm = solve_admm(nxt, warm_start=first.state.shifted(1))
+    cold = solve_admm(nxt, alone)
+    warm = solve_admm(nxt, alone, warm_start=first.state.shifted(1))
     assert warm.fuel_kg == pytest.approx(cold.fuel_kg, rel=FUEL_RTOL)
     assert warm.iterations < cold.iterations
 
@@ -296,15 +299,18 @@ def test_settings_validation_names_the_field() -> None:
         AdmmSettings(newton_steps=0)
     with pytest.raises(ValueError, match="admm.eps_rel"):
         AdmmSettings(eps_abs=0.0, eps_rel=0.0)
+    with pytest.raises(ValueError, match="admm.dual_passes"):
+        AdmmSettings(dual_passes=-1)
 
 
 def test_status_error_on_a_non_finite_iterate() -> None:
     program = Mission(Scenario()).program
-    first = solve_admm_with_state(program, AdmmSettings(max_iterations=20, check_interval=10))
+    alone = AdmmSettings(max_iterations=20, check_interval=10, dual_passes=0)
+    first = solve_admm_with_state(program, alone)
     assert first.state is not None
     poisoned = first.state.shifted(0)
     poisoned.lam[0][:] = np.nan
-    res = solve_admm(program, warm_start=poisoned)
+    res = solve_admm(program, AdmmSettings(dual_passes=0), warm_start=poisoned)
     assert res.status == SolverStatus.ERROR
     assert "non-finite" in res.message
     assert not res.success and res.horizon == 0

@@ -171,7 +171,8 @@ def test_newton_steps_change_the_iterations_on_a_table_i_instance() -> None:
     """The linear-map path (Table I) takes the setting's Newton steps per sub-problem."""
     program = Mission(Scenario()).program
     assert model.linear_maps(program)
-    runs = {k: solve_admm(program, AdmmSettings(newton_steps=k)) for k in (1, 2, 3)}
+    runs = {k: solve_admm(program, AdmmSettings(newton_steps=k, dual_passes=0))
+            for k in (1, 2, 3)}
     assert runs[2].success and runs[3].success
     iterations = {k: r.iterations for k, r in runs.items()}
     assert len(set(iterations.values())) > 1, iterations

@@ -25,6 +25,7 @@ from hybrid_em.params import ModelOptions, PowertrainParams, Scenario, load_scen
 from hybrid_em.program import HorizonProgram, ProgramError
 from hybrid_em.result import SolveResult, SolverStatus
 from hybrid_em.solvers.admm import (
+    AdmmSettings,
     certificate,
     layout,
     model,
@@ -295,7 +296,7 @@ def test_a_certified_warm_start_passes_its_weights_on() -> None:
     weights (``AdmmState.cert_weights``), which bound the plan they certified within the gap;
     after a solve that iterated the row is NaN (the ADMM's multipliers are the fresher)."""
     mission = Mission(load_scenario("paper", sample_interval_s=60.0))
-    first = solve_admm_with_state(mission.program)
+    first = solve_admm_with_state(mission.program, AdmmSettings(dual_passes=0))
     assert first.state is not None and first.result.iterations > 0
     assert np.all(np.isnan(first.state.cert_weights))
     res = first.result
@@ -409,8 +410,9 @@ def test_warm_starts_certified_without_iterating_are_within_the_gap(architecture
         res = decision.primary
         warm += state.step > 0 and res.status == SolverStatus.OPTIMAL
         if res.status == SolverStatus.OPTIMAL and res.iterations == 0:
-            at_start += 1
-            assert "warm start" in res.message
+            at_start += state.step > 0
+            # Step 0 is cold: the dual's search certifies it.
+            assert ("warm start" if state.step else "by the dual") in res.message
             ref = solve_oracle(mission.program_at(state.step, state.mass_kg, state.energy_mj),
                                "CLARABEL", **TIGHT)
             assert ref.status == SolverStatus.OPTIMAL

@@ -54,7 +54,8 @@ def test_paused_and_resumed_solve_is_the_uninterrupted_one() -> None:
 @pytest.mark.usefixtures("small_chunks")
 def test_resumed_warm_start_and_iteration_limit_are_the_uninterrupted_ones() -> None:
     program = Mission(load_scenario("paper", architecture="series")).program
-    settings = AdmmSettings(max_iterations=95)  # not a multiple of the check interval
+    # Not a multiple of the check interval; the iterations alone (the dual would certify).
+    settings = AdmmSettings(max_iterations=95, dual_passes=0)
     a = solve_admm(program, settings)
     b = solve_admm_with_state(program, settings, deadline=float("inf")).result
     assert a.status == b.status == SolverStatus.MAX_ITERATIONS

@@ -5,8 +5,11 @@ delta = 60, 10, 1 s), in each architecture. Per instance, R repeats (at most ``r
 N >= LARGE_N), the solvers interleaved within each repeat so that a change of load on the
 machine hits all of them alike:
 
-- ADMM from its cold start (``solve_admm``): iterations, time per iteration, the relative
-  duality gap ``duality_gap_kg / fuel_kg`` (null while the solver reports no bound);
+- ADMM from its cold start (``solve_admm``): the dual's search first, its passes when it
+  certifies, the iterations otherwise; the relative duality gap ``duality_gap_kg / fuel_kg``
+  (null while the solver reports no bound); beside it the iterations alone
+  (``AdmmSettings(dual_passes=0)``, ``iterations_alone``): their count, time per iteration
+  and per horizon step and iteration;
 - the oracle (``solve_oracle``, CVXPY + Clarabel): Clarabel's own time (``backend_time_s``) and
   the whole call (CVXPY's model build and compilation included, as an MPC step pays them);
 - ECOS through the same CVXPY program (``solve_oracle(program, "ECOS")``), timed alike;
@@ -60,7 +63,7 @@ from ..plant import MeasuredPlant, PredictionModelPlant, SensorNoise
 from ..problem_format import finite_or_none
 from ..program import HorizonProgram
 from ..result import SolveResult, SolverStatus
-from ..solvers.admm import solve_admm
+from ..solvers.admm import AdmmSettings, dual_passes_of, solve_admm
 from ..solvers.admm.model import linear_maps
 from ..solvers.nlp import load_nlp, solve_nlp
 from ..solvers.oracle import solve_oracle
@@ -87,6 +90,8 @@ def solve_ecos(program: HorizonProgram) -> SolveResult:
 
 SOLVERS: dict[str, Solver] = {"admm": solve_admm, "oracle": solve_oracle, "ecos": solve_ecos,
                               "nlp": solve_nlp}
+ITERATIONS_ALONE = AdmmSettings(dual_passes=0)
+"""ADMM without the dual's search: the iterations' own figures."""
 PEERS = {"oracle": "clarabel", "ecos": "ecos"}
 """The interior-point solvers ADMM is compared with: result key -> name in the tables."""
 
@@ -216,18 +221,17 @@ def bench_instance(program: HorizonProgram, repeats: int, nlp: bool) -> dict[str
     ref, kind = _reference(program)
     names = ["admm", "oracle", "ecos"] + (["nlp"] if nlp else [])
     runs: dict[str, list[SolveResult]] = {name: [] for name in names}
+    alone: list[SolveResult] = []
     for _ in range(repeats):
         for name in names:
             runs[name].append(SOLVERS[name](program))
+        alone.append(solve_admm(program, ITERATIONS_ALONE))
     solvers = {name: _solver_entry(program, runs[name], ref.fuel_kg) for name in names}
     admm = runs["admm"]
     solvers["admm"].update(
-        time_per_iteration_s=_spread([r.solve_time_s / r.iterations for r in admm
-                                      if r.iterations]),
-        # Per horizon step and iteration: the cost of the kernel's loop (the linear-map path
-        # on the Table I instances), its checks and set-up included.
-        time_per_step_iteration_s=_spread([r.solve_time_s / r.iterations / program.horizon
-                                           for r in admm if r.iterations]),
+        **_per_iteration(program, admm), dual_passes=dual_passes_of(admm[-1]),
+        iterations_alone={**_solver_entry(program, alone, ref.fuel_kg),
+                          **_per_iteration(program, alone)},
         linear_maps=linear_maps(program),
         lower_bound_kg=finite_or_none(admm[-1].lower_bound_kg),
         duality_gap_rel=_ratio(admm[-1].duality_gap_kg, admm[-1].fuel_kg))
@@ -239,6 +243,16 @@ def bench_instance(program: HorizonProgram, repeats: int, nlp: bool) -> dict[str
                           "fuel_kg": finite_or_none(ref.fuel_kg),
                           "settings": TIGHT if kind == "tight" else {}},
             "solvers": solvers, "peer": _peer(solvers)}
+
+
+def _per_iteration(program: HorizonProgram, runs: list[SolveResult]) -> dict[str, Any]:
+    """Time per iteration and per horizon step and iteration (the cost of the kernel's loop,
+    the linear-map path on the Table I instances, its checks and set-up included) of the runs
+    that iterated."""
+    it = [r for r in runs if r.iterations]
+    return {"time_per_iteration_s": _spread([r.solve_time_s / r.iterations for r in it]),
+            "time_per_step_iteration_s": _spread([r.solve_time_s / r.iterations
+                                                  / program.horizon for r in it])}
 
 
 def _peer(solvers: dict[str, Any]) -> dict[str, Any]:
@@ -253,9 +267,12 @@ def _peer(solvers: dict[str, Any]) -> dict[str, Any]:
             "admm_speedup": _ratio(known[key], admm) if admm else None}
 
 
-EXPONENTS = {"admm_time_per_iteration": ("admm", "time_per_iteration_s"),
-             "admm_time": ("admm", "time_s"), "clarabel_time": ("oracle", "backend_time_s"),
+EXPONENTS = {"admm_time_per_iteration": ("admm", "iterations_alone", "time_per_iteration_s"),
+             "admm_time": ("admm", "time_s"),
+             "admm_iterations_alone_time": ("admm", "iterations_alone", "time_s"),
+             "clarabel_time": ("oracle", "backend_time_s"),
              "cvxpy_clarabel_time": ("oracle", "time_s"), "ecos_time": ("ecos", "backend_time_s")}
+"""Each timing's path in an instance's ``solvers`` entry."""
 
 
 def exponents(instances: Sequence[dict[str, Any]]) -> dict[str, dict[str, float | None]]:
@@ -264,9 +281,15 @@ def exponents(instances: Sequence[dict[str, Any]]) -> dict[str, dict[str, float 
     for arch in dict.fromkeys(d["architecture"] for d in instances):
         rows = [d for d in instances if d["architecture"] == arch]
         out[arch] = {key: _slope([d["n"] for d in rows],
-                                 [d["solvers"][s][field]["median"] for d in rows])
-                     for key, (s, field) in EXPONENTS.items()}
+                                 [_at(d["solvers"], path)["median"] for d in rows])
+                     for key, path in EXPONENTS.items()}
     return out
+
+
+def _at(entry: dict[str, Any], path: Sequence[str]) -> Any:
+    for key in path:
+        entry = entry[key]
+    return entry
 
 
 # --------------------------------------------------------------------------- warm MPC
@@ -459,18 +482,26 @@ def format_table(doc: dict[str, Any]) -> str:
              f"{doc['compile_time_s']:.2f} s before any timing",
              "Clarabel and ECOS: their own solve times; vs peer: the faster one's median over "
              "ADMM's; NLP: IPOPT through CasADi, the whole call",
-             f"{'arch':<9}{'N':>5}  {'ADMM':<20}{'iters':>6}{'us/iter':>9}{'ns/step':>8}  "
+             "ADMM: the dual's search, its passes (0: it did not certify) and the iterations "
+             "after it; alone: ADMM's iterations without the search, ms (iterations), and "
+             "their cost per iteration and per horizon step and iteration",
+             f"{'arch':<9}{'N':>5}  {'ADMM':<20}{'pass':>5}{'iters':>6}  "
+             f"{'alone':<16}{'us/iter':>8}{'ns/step':>8}  "
              f"{'Clarabel':<20}{'ECOS':<20}{'vs peer':<15}{'CVXPY+Clarabel':<20}{'NLP':<18}"
              f"{'reps':>4}"]
     for d in doc["instances"]:
         s = d["solvers"]
         a, o = s["admm"], s["oracle"]
-        per = a["time_per_iteration_s"]["median"]
+        alone = a.get("iterations_alone") or {"time_s": None, "iterations": 0,
+                                              "time_per_iteration_s": {"median": None}}
+        per = alone["time_per_iteration_s"]["median"]
         per_step = "-" if per is None else f"{1e9 * per / d['n']:.0f}"
+        own = f"{_ms(alone['time_s']['median'] if alone['time_s'] else None)} " \
+              f"({alone['iterations']})"
         lines.append(
             f"{d['architecture']:<9}{d['n']:>5}  {_ms_spread(a['time_s']):<20}"
-            f"{a['iterations']:>6}{'-' if per is None else f'{1e6 * per:.1f}':>9}"
-            f"{per_step:>8}  "
+            f"{a.get('dual_passes', 0):>5}{a['iterations']:>6}  {own:<16}"
+            f"{'-' if per is None else f'{1e6 * per:.1f}':>8}{per_step:>8}  "
             f"{_ms_spread(o['backend_time_s']):<20}"
             f"{_ms_spread(s['ecos']['backend_time_s']) if 'ecos' in s else '-':<20}"
             f"{_vs_peer(d.get('peer')):<15}{_ms_spread(o['time_s']):<20}"
@@ -494,11 +525,13 @@ def format_table(doc: dict[str, Any]) -> str:
             f"{_e(s['oracle']['max_violation']):>9}{_e(ecos.get('max_violation')):>9}"
             f"{_e(nlp.get('max_violation')):>9}")
     lines += ["", "fitted exponents: slope of log(median time) on log(N)",
-              f"{'arch':<9}{'ADMM/iter':>10}{'ADMM':>8}{'Clarabel':>10}{'CVXPY+Clarabel':>16}"
-              f"{'ECOS':>8}"]
+              f"{'arch':<9}{'ADMM/iter':>10}{'ADMM':>8}{'alone':>8}{'Clarabel':>10}"
+              f"{'CVXPY+Clarabel':>16}{'ECOS':>8}"]
     for arch, ex in doc["exponents"].items():
         lines.append(f"{arch:<9}{_e(ex['admm_time_per_iteration'], '.2f'):>10}"
-                     f"{_e(ex['admm_time'], '.2f'):>8}{_e(ex['clarabel_time'], '.2f'):>10}"
+                     f"{_e(ex['admm_time'], '.2f'):>8}"
+                     f"{_e(ex.get('admm_iterations_alone_time'), '.2f'):>8}"
+                     f"{_e(ex['clarabel_time'], '.2f'):>10}"
                      f"{_e(ex['cvxpy_clarabel_time'], '.2f'):>16}"
                      f"{_e(ex.get('ecos_time'), '.2f'):>8}")
     if doc["mpc"]:
@@ -510,7 +543,8 @@ def format_table(doc: dict[str, Any]) -> str:
                       + "): ms per step, mean / median / max over the warm-started steps;",
                   "triv: of them, ADMM's trivial shortcut; cold: later steps without a state "
                   "to start from; ratio: of the means (ADMM / Clarabel), also without triv",
-                  "at 0: certified at the warm start, before any iteration; speed-up: the "
+                  "at 0: certified before any iteration (at the warm start or by the dual); "
+                  "speed-up: the "
                   "faster peer's mean (Clarabel or ECOS) over ADMM's; all-in: the whole MPC "
                   "step (program, solve, guard, setpoint), mean",
                   f"{'arch':<9}{'delta':>6}{'warm':>5}{'triv':>5}{'at 0':>5}{'cold':>5}  "

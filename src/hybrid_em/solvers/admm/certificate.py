@@ -425,7 +425,10 @@ def level_plan(model, weight, w, flown, bnd, least, plan):  # type: ignore[no-un
     g_a = _minimisers(model, weight, w, 0.0, pb, mass, bottom, top, plan) - target
     if abs(g_a) <= tol:
         return
-    reach = 1e-3 * (1.0 + np.max(np.abs(w)))
+    largest = 0.0
+    for k in range(n):
+        largest = max(largest, abs(w[k]))
+    reach = 1e-3 * (1.0 + largest)
     a = 0.0
     b = reach if g_a > 0.0 else -reach
     g_b = _minimisers(model, weight, w, b, pb, mass, bottom, top, plan) - target

@@ -86,6 +86,7 @@ from .layout import (
     O_R,
     O_S,
     P_DELTA,
+    P_DUAL_PASSES,
     P_E0,
     P_E_LO,
     P_E_UP,
@@ -118,9 +119,11 @@ from .layout import (
 )
 from .model import model_of
 from .repair import finish
-from .warm import begin
+from .warm import begin, certified_state, dual_search
 
 NAME = "admm"
+DUAL_CERTIFIED = "by the dual in {passes} passes"
+"""How a result's message says that the dual's search certified it (see dual_passes_of)."""
 FEASIBILITY_TOL_KG_S = 1e-12
 """A repaired plan whose fuel rate exceeds its upper bound by more is not a candidate."""
 
@@ -163,6 +166,11 @@ class AdmmSettings:
     gap_interval: int = 40
     """Iterations between evaluations of the lower bound; it is also evaluated at the first
     check and at every check once the plan's fuel has settled."""
+    dual_passes: int = 8
+    """Passes of the dual's search (warm.dual_search: the certificate's weight fits and
+    level plan) before any iteration, from the cold start or after a warm start's own
+    certificate fails; the iterations start from its best plan and bound when it does not
+    certify. 0: the iterations alone. Needs eps_gap > 0."""
 
     @cached_property
     def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray]:
@@ -199,7 +207,7 @@ class AdmmSettings:
         for key in ("max_iterations", "check_interval", "newton_steps", "gap_interval"):
             if getattr(self, key) < 1:
                 bad(key, getattr(self, key), "must be >= 1")
-        for key in ("penalty_update_interval", "stall_window"):
+        for key in ("penalty_update_interval", "stall_window", "dual_passes"):
             if getattr(self, key) < 0:
                 bad(key, getattr(self, key), "must be >= 0")
         if self.tau_max <= 1:
@@ -310,9 +318,13 @@ def compile_kernel() -> float:
 
     t0 = time.perf_counter()
     program = Mission(Scenario(sample_interval_s=600.0)).program  # 6 steps, not trivial
-    out = solve_admm_with_state(program, AdmmSettings(max_iterations=10, check_interval=10))
+    out = solve_admm_with_state(program, AdmmSettings(max_iterations=10, check_interval=10,
+                                                      dual_passes=0))
     if out.result.iterations == 0 or out.state is None:  # pragma: no cover - it iterates
         raise RuntimeError(f"kernel warm-up did not iterate: {out.result.message}")
+    # The dual's search, within one call and (a deadline) one pass per call.
+    solve_admm_with_state(program)
+    solve_admm_with_state(program, deadline=math.inf)
     # A warm start on a shrinking-horizon tail: the compiled tail and warm-start checks.
     solve_admm_with_state(program.tail(1, program.initial_mass_kg, program.initial_energy_mj),
                           warm_start=out.state.shifted(1))
@@ -359,21 +371,33 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
                        (P_DELTA, p.sample_interval_s), (P_M_FLOOR, 0.0),
                        (P_TOL_MJ, FEASIBILITY_TOL_MJ), (P_EPS_GAP, settings.eps_gap),
                        (P_FEAS_KG_S, FEASIBILITY_TOL_KG_S),
-                       (P_SIGMA3, 0.0 if warm is None else warm.sigma[2])):
+                       (P_SIGMA3, 0.0 if warm is None else warm.sigma[2]),
+                       # With a deadline one pass here, the others between clock readings.
+                       (P_DUAL_PASSES, settings.dual_passes if deadline is None
+                        else min(settings.dual_passes, 1))):
         prob[key] = value
     energy, split, viol = np.empty(n), np.empty((6, n)), np.empty(5)
-    (code, where, phi_s, p_s, data, best, done, fuel, bound, rates,
-     objective) = begin(model[0], model[1], _NO_STATE if warm is None else warm.data, bnd, prob,
-                        energy, split, viol)
+    (code, where, phi_s, p_s, data, best, done, fuel, bound, rates, objective, weights,
+     passes) = begin(model[0], model[1], _NO_STATE if warm is None else warm.data, bnd, prob,
+                     energy, split, viol)
+    if code == CHECK_OPEN and not done and deadline is not None and passes > 0:
+        done, fuel, bound, passes = _dual_until(model, data, best, weights, bnd, prob, warm,
+                                                settings, deadline, fuel, bound, passes)
+        if done:
+            rates = float(finish(model, best, bnd, prob, energy, split, viol))
+            objective = prob[P_STEP] * rates
     if code == CHECK_OPEN and done:
-        # The shifted plan, re-flown from the measured state, is certified already.
+        # The shifted plan, re-flown from the measured state, or the dual's plan is certified.
         gap = fuel - bound
         setup = time.perf_counter() - t0
-        res = _built(p, SolverStatus.OPTIMAL, f"certified at the warm start (gap "
-                     f"{gap / abs(fuel):.1e})", best, (energy, split, viol, rates), t0,
-                     lower_bound_kg=bound, duality_gap_kg=gap, objective_iterate_kg=objective,
-                     setup_time_s=setup)
-        return AdmmOutcome(res, AdmmState(data, warm.sigma.copy()))  # type: ignore[union-attr]
+        how = "at the warm start" if passes == 0 else \
+            DUAL_CERTIFIED.format(passes=passes) + (" from the warm start" if warm else "")
+        sigma = warm.sigma.copy() if warm is not None else _initial_penalties(p, settings,
+                                                                              phi_s, p_s)
+        res = _built(p, SolverStatus.OPTIMAL, f"certified {how} (gap {gap / abs(fuel):.1e})",
+                     best, (energy, split, viol, rates), t0, lower_bound_kg=bound,
+                     duality_gap_kg=gap, objective_iterate_kg=objective, setup_time_s=setup)
+        return AdmmOutcome(res, AdmmState(data, sigma))
     if code in (CHECK_BELOW_LOW, CHECK_ABOVE_UP):
         return AdmmOutcome(failed_result(p, NAME, SolverStatus.INFEASIBLE,
                                          energy_check_message(p, code, where),
@@ -398,6 +422,9 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     penalties[SIG_HI] = sigma0 * settings.sigma_range
     fset, iset = settings.kernel_arrays
     info = fresh_info()
+    if math.isfinite(fuel):  # the dual's best plan (in best) and bound: where ADMM starts
+        info[O_FUEL] = fuel
+    info[O_BOUND] = bound
     scratch = np.empty((SCRATCH_ROWS, n))
     setup = time.perf_counter() - t0
 
@@ -449,6 +476,40 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     if res.status == SolverStatus.INFEASIBLE:
         res = replace(res, message=res.message + " (ADMM did not reach a feasible plan)")
     return AdmmOutcome(res, st)
+
+
+def dual_passes_of(result: SolveResult) -> int:
+    """The passes of the dual's search that certified ``result`` (0: it did not)."""
+    head, _, tail = DUAL_CERTIFIED.partition("{passes}")
+    at = result.message.find(head)
+    if at < 0:
+        return 0
+    count = result.message[at + len(head):].partition(tail)[0]
+    return int(count) if count.isdigit() else 0
+
+
+def _dual_until(model: tuple[np.ndarray, np.ndarray], data: np.ndarray, best: np.ndarray,
+                weights: np.ndarray, bnd: np.ndarray, prob: np.ndarray,
+                warm: AdmmState | None, settings: AdmmSettings, deadline: float, fuel: float,
+                bound: float, passes: int) -> tuple[bool, float, float, int]:
+    """The dual's passes after begin's first, one per call, until it certifies, stops making
+    progress, has made settings.dual_passes, or ``deadline`` passes: the passes, bound and
+    plan of begin's uninterrupted search. On a certificate the state goes to its plan."""
+    n = best.shape[1]
+    final_energy = float(data[ENERGY, n - 1]) if warm is not None else float(prob[P_E_LO])
+    done = False
+    while passes < settings.dual_passes and time.perf_counter() < deadline:
+        done, value, low, _ = dual_search(model, best[PLAN_PB].copy(), weights, bnd, prob,
+                                          final_energy, best, 1, bound)
+        passes += 1
+        progress = value < fuel or low > bound
+        fuel, bound = min(fuel, value), max(bound, low)
+        if done or not progress:
+            break
+    if done:
+        certified_state(model, best, weights, data)
+        data[CERT_WEIGHTS] = weights
+    return done, fuel, bound, passes
 
 
 def _iterate_until(run: Any, info: np.ndarray, settings: AdmmSettings, deadline: float) -> int:

@@ -120,7 +120,7 @@ from .model import (
     scalars,
     terms,
 )
-from .repair import simulate_plan
+from .repair import copy_rows, simulate_plan
 
 # ------------------------------------------------------------------------ structured solves
 
@@ -178,13 +178,14 @@ def factors(sigma, prob, n):  # type: ignore[no-untyped-def]
 # ------------------------------------------------------------------------ the z sub-problems
 
 
-@kernel(inline="always")
+@kernel()
 def _scalar_newton(r, sc, m, pb, a, s1, s2, target, lo, hi, wrt_mass, steps,
                    now):  # type: ignore[no-untyped-def]
     """Safeguarded Newton on s1/2 (a + f)^2 + s2/2 (x - target)^2 over x = m or P_b.
 
     ``now`` are f_phi's (f, f_m, f_mm, f_p, f_pp) at (m, P_b); returns the new x and the terms
-    there, so that every evaluation serves both the line search and the next step.
+    there, so that every evaluation serves both the line search and the next step. Not
+    inlined (the maps that are not linear take it; inlined, it doubled iterate's compile).
     """
     x = m if wrt_mass else pb
     for _ in range(steps):
@@ -546,7 +547,7 @@ def run(model, state, penalties, bnd, prob, fset, iset, best, info, scratch,
         if excess <= fset[F_FEAS_TOL] and fuel < best_fuel:
             best_fuel = fuel
             best_iter = iteration
-            best[:, :] = trial
+            copy_rows(trial, best)
         # The bound costs a few iterations: evaluate it at the first check (a warm start may
         # be certified at once), every gap_every iterations, and at every check once the
         # repaired plan's fuel has settled (moved by less than 10 eps_gap since the last

@@ -40,10 +40,11 @@ B_PHI_LO, B_PHI_UP, B_PB_LO, B_PB_UP = range(4)
 
 # ---------------------------------------------------------------- the problem's scalars
 (P_M0, P_E0, P_E_LO, P_E_UP, P_STEP, P_DELTA, P_M_FLOOR, P_TOL_MJ, P_EPS_GAP, P_FEAS_KG_S,
- P_SIGMA3) = range(11)
+ P_SIGMA3, P_DUAL_PASSES) = range(12)
 """m0, E0, E_low, E_up, n*delta, delta, the mass sub-problem's floor, the energy check's
-tolerance, eps_gap, the fuel-rate feasibility tolerance, and the warm state's sigma_3."""
-PROBLEM_SCALARS = 11
+tolerance, eps_gap, the fuel-rate feasibility tolerance, the warm state's sigma_3, and the
+passes of the dual's search that warm.begin may make before the iterations."""
+PROBLEM_SCALARS = 12
 
 # ---------------------------------------------------------------- the penalties (3 x 5)
 SIG_NOW, SIG_LO, SIG_HI = range(3)

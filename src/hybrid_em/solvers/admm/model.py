@@ -148,8 +148,17 @@ def terms(r, sc, m, pb):  # type: ignore[no-untyped-def]
         am = r[C_LIN_AM]
         ap = r[C_LIN_AP]
         return r[C_LIN_K] + am * d - ap * c, am * d1, am * d2, -ap * c1, -ap * c2
-    return fuel_rate_terms(arch == SERIES, d, d1, d2, pb, a_bat, r[C_K0], r[C_K1], r[C_K2],
-                           sc[S_NU0], sc[S_NU1], sc[S_NU2], sc[S_B0], sc[S_B1], sc[S_B2])
+    return general_terms(arch == SERIES, d, d1, d2, pb, a_bat, r[C_K0], r[C_K1], r[C_K2],
+                         sc[S_NU0], sc[S_NU1], sc[S_NU2], sc[S_B0], sc[S_B1], sc[S_B2])
+
+
+@kernel()
+def general_terms(series, d, d1, d2, pb, a_bat, k0, k1, k2, nu0, nu1, nu2, b0, b1,
+                  b2):  # type: ignore[no-untyped-def]
+    """fuel_rate_terms for maps that are not all linear, as one compiled function: terms is
+    inlined wherever f_phi is evaluated, and with fuel_rate_terms' code inlined into each of
+    those sites (several dozen) the kernel's first compile took twice as long."""
+    return fuel_rate_terms(series, d, d1, d2, pb, a_bat, k0, k1, k2, nu0, nu1, nu2, b0, b1, b2)
 
 
 @kernel(inline="always")

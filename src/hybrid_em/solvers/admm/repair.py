@@ -38,6 +38,23 @@ from .model import C_K0, C_K1, C_K2, S_A_BAT, S_NU0, S_NU1, S_NU2, S_SERIES, dri
 
 
 @kernel()
+def copy_rows(src, dst):  # type: ignore[no-untyped-def]
+    """dst[k, i] = src[k, i] for two arrays of one 2-D shape, as a loop: numba's array
+    assignment checks the shapes with an error message whose formatting compiles with each
+    kernel that assigns (a tenth of the first compile)."""
+    for k in range(dst.shape[0]):
+        for i in range(dst.shape[1]):
+            dst[k, i] = src[k, i]
+
+
+@kernel()
+def copy_row(src, dst):  # type: ignore[no-untyped-def]
+    """dst[i] = src[i] (see copy_rows)."""
+    for i in range(dst.shape[0]):
+        dst[i] = src[i]
+
+
+@kernel()
 def simulate_plan(model, pb_in, bnd, prob, plan):  # type: ignore[no-untyped-def]
     """Repair a battery plan (:func:`repair_plan`) and fly it (as
     :meth:`HorizonProgram.simulate`) into ``plan`` (PLAN_* rows: the plan, the mass at the

@@ -1,10 +1,16 @@
-"""The warm start of the compiled ADMM: what a warm-started solve needs before (and instead
+"""The start of a solve of the compiled ADMM: what a solve needs before (and often instead
 of) iterating, in one call (:func:`begin`).
 
 Measured noise moves the state a little, so the previous step's plan is often still within
 eps_gap of the new optimum: :func:`warm_certificate` repairs, flies and bounds the shifted
 plan before any iteration; the certificate then holds at iteration 0, and the step costs one
 flight of the plan and one bound instead of a block of iterations.
+
+The same pass is a solver of its own (:func:`dual_search`): the Lagrangian dual over the
+energy weights, searched by the certificate's one-dimensional fits, with the level plan (the
+dual's primal) flown and bounded at each pass. From a cold start (the usable energy spread
+evenly, no weights) it certifies the Table I instances in 3-4 passes, each a few linear
+sweeps of the horizon; the ADMM iterations are its fall-back when it does not certify.
 
 Arrays by their layout names (:mod:`.layout`).
 """
@@ -25,10 +31,13 @@ from .layout import (
     CHECK_ABOVE_UP,
     CHECK_BELOW_LOW,
     CHECK_TRIVIAL,
+    CHI,
     ENERGY,
+    LAM1,
     LAM3,
     MASS,
     P_DELTA,
+    P_DUAL_PASSES,
     P_E0,
     P_E_LO,
     P_E_UP,
@@ -49,7 +58,15 @@ from .layout import (
     XI,
     ZETA,
 )
-from .repair import energy_check, finish, simulate_plan, start_values
+from .model import fphi
+from .repair import (
+    copy_row,
+    copy_rows,
+    energy_check,
+    finish,
+    simulate_plan,
+    start_values,
+)
 
 
 @kernel()
@@ -76,12 +93,12 @@ def prepare(model, warm_state, bnd, prob):  # type: ignore[no-untyped-def]
     if trivial:
         # Section V's shortcut (see driver.solve_admm_with_state).
         simulate_plan(model, pb_up, bnd, prob, best)
-        state[XI, :] = best[PLAN_PHI]
-        state[ZETA, :] = best[PLAN_PB]
-        state[ENERGY, :] = best[PLAN_ENERGY]
-        state[PHI, :] = best[PLAN_PHI]
-        state[MASS, :] = best[PLAN_MASS]
-        state[PB, :] = best[PLAN_PB]
+        copy_row(best[PLAN_PHI], state[XI])
+        copy_row(best[PLAN_PB], state[ZETA])
+        copy_row(best[PLAN_ENERGY], state[ENERGY])
+        copy_row(best[PLAN_PHI], state[PHI])
+        copy_row(best[PLAN_MASS], state[MASS])
+        copy_row(best[PLAN_PB], state[PB])
     phi_s, p_s, m_floor = start_values(model, bnd, prob, not warm and not trivial, state)
     prob[P_M_FLOOR] = m_floor
     return code, where, phi_s, p_s, state, best
@@ -122,8 +139,8 @@ def _spreadable(p, phi, lo, up, phi_lo, floor_aware):  # type: ignore[no-untyped
 
 
 @kernel()
-def warm_certificate(model, pb_in, w, bnd, prob, final_energy,
-                     best):  # type: ignore[no-untyped-def]
+def warm_certificate(model, pb_in, w, bnd, prob, final_energy, best,
+                     bound):  # type: ignore[no-untyped-def]
     """Try to certify a warm start without iterating; returns (certified, fuel, bound).
 
     The warm plan is repaired and flown into ``best`` (PLAN_* rows, as iteration.run keeps
@@ -134,7 +151,8 @@ def warm_certificate(model, pb_in, w, bnd, prob, final_energy,
     the previous plan meant to end: optimal up to the mass and segment changes the noise
     made), flown and bounded again; the better plan stays in ``best``. A plan over its
     fuel-rate bound is no candidate (fuel inf). ``w`` is left holding the weights of the
-    best bound (those of the certificate when it holds)."""
+    best bound (those of the certificate when it holds); ``bound``: a lower bound known
+    already (-inf: none), kept when no evaluation here beats it."""
     n = pb_in.shape[0]
     feas_tol = prob[P_FEAS_KG_S]
     e0, e_lo, e_up, delta = prob[P_E0], prob[P_E_LO], prob[P_E_UP], prob[P_DELTA]
@@ -144,7 +162,7 @@ def warm_certificate(model, pb_in, w, bnd, prob, final_energy,
     omega = np.empty(n)
     weight = np.empty(n)
     kept = w.copy()
-    done, bound = _bound_twice(model, w, kept, omega, weight, best, bnd, prob, fuel, -np.inf)
+    done, bound = _bound_twice(model, w, kept, omega, weight, best, bnd, prob, fuel, bound)
     if not done:
         plan = np.empty(n)
         aim = (e0 - min(max(final_energy, e_lo), e_up)) / delta
@@ -152,11 +170,11 @@ def warm_certificate(model, pb_in, w, bnd, prob, final_energy,
         trial = np.empty((PLAN_ROWS, n))
         polished, _, excess = simulate_plan(model, plan, bnd, prob, trial)
         if excess <= feas_tol and polished < fuel:
-            best[:, :] = trial
+            copy_rows(trial, best)
             fuel = polished
             done, bound = _bound_twice(model, w, kept, omega, weight, best, bnd, prob, fuel,
                                        bound)
-    w[:] = kept
+    copy_row(kept, w)
     return done, fuel, bound
 
 
@@ -171,11 +189,72 @@ def _bound_twice(model, w, kept, omega, weight, best, bnd, prob, fuel,
         value = lower_bound(model, w, best, bnd, prob, omega, weight)
         if value > bound:
             bound = value
-            kept[:] = w
+            copy_row(w, kept)
         if certified(fuel, bound, eps_gap):
             return True, bound
         fit_weights(model, weight, omega, best, bnd, prob, w)
     return False, bound
+
+
+@kernel()
+def dual_search(model, pb_in, w, bnd, prob, final_energy, best, passes,
+                bound):  # type: ignore[no-untyped-def]
+    """The dual's search: up to ``passes`` passes of :func:`warm_certificate`, the first from
+    the battery plan ``pb_in``, each later one from the best plan so far (in ``best``) and the
+    weights of the best bound (in ``w``); the bound is kept across passes. Stops when the
+    plan is certified, or when a pass improves neither the plan's fuel nor the bound (the
+    fits have converged short of the certificate). Returns (certified, fuel, bound, passes
+    made)."""
+    pb = pb_in.copy()
+    fuel = np.inf
+    done = False
+    made = 0
+    for _ in range(passes):
+        done, value, low = warm_certificate(model, pb, w, bnd, prob, final_energy, best, bound)
+        made += 1
+        progress = value < fuel or low > bound
+        fuel = min(fuel, value)
+        bound = max(bound, low)
+        if done or certified(fuel, bound, prob[P_EPS_GAP]):
+            done = True
+            break
+        if not progress:
+            break
+        copy_row(best[PLAN_PB], pb)
+    return done, fuel, bound, made
+
+
+@kernel()
+def cold_plan(bnd, prob, pb):  # type: ignore[no-untyped-def]
+    """The dual's cold start: the usable energy (E0 down to E_low) spread evenly over the
+    horizon, each step clipped to its power bounds (the repair keeps E within its bounds),
+    into ``pb``."""
+    pb_lo, pb_up = bnd[B_PB_LO], bnd[B_PB_UP]
+    n = pb.shape[0]
+    even = (prob[P_E0] - prob[P_E_LO]) / (n * prob[P_DELTA])
+    for i in range(n):
+        pb[i] = min(max(even, pb_lo[i]), pb_up[i])
+
+
+@kernel()
+def certified_state(model, best, w, state):  # type: ignore[no-untyped-def]
+    """The solver state at a plan certified by the dual (``best``, PLAN_* rows): the primal
+    rows at the plan, the multipliers 0 and the certificate's weights ``w``, from which the
+    next MPC step starts warm."""
+    n = best.shape[1]
+    for i in range(n):
+        phi = best[PLAN_PHI, i]
+        p = best[PLAN_PB, i]
+        state[CHI, i] = max(phi - fphi(model, i, best[PLAN_MASS, i], p), 0.0)
+        state[XI, i] = phi
+        state[ZETA, i] = p
+        state[ENERGY, i] = best[PLAN_ENERGY, i]
+        state[PHI, i] = phi
+        state[MASS, i] = best[PLAN_MASS, i]
+        state[PB, i] = p
+        for k in range(5):
+            state[LAM1 + k, i] = 0.0
+        state[CERT_WEIGHTS, i] = w[i]
 
 
 @kernel()
@@ -185,14 +264,19 @@ def begin(coef, scal, warm_state, bnd, prob, energy, split,
     call from Python, a few hundred ns per array: few arguments).
 
     :func:`prepare`, then the trivial plan or, from a fitting warm state, :func:`respread`
-    and :func:`warm_certificate`; when either is the answer (``done``), the flown plan's
-    figures (repair.finish into energy, split, violation). Returns (code, step, phi_s, p_s,
-    state, best, done, fuel, bound, sum of the fuel rates, iterate objective); the mass
-    floor is left in prob[P_M_FLOOR].
+    and :func:`warm_certificate`, and then (cold, or the warm start not certified) up to
+    prob[P_DUAL_PASSES] passes of :func:`dual_search` (cold: from :func:`cold_plan`); when
+    one of them is the answer (``done``), the flown plan's figures (repair.finish into
+    energy, split, violation) and, after the dual's search, the state at its plan
+    (:func:`certified_state`). Returns (code, step, phi_s, p_s, state, best, done, fuel,
+    bound, sum of the fuel rates, iterate objective, the energy weights of the best bound,
+    the dual's passes); the mass floor is left in prob[P_M_FLOOR]. Without a certificate
+    ``best``, ``fuel`` and ``bound`` are the best plan and bound found (fuel inf, bound
+    -inf: none), which the iterations start from.
     """
     model = (coef, scal)
     pb_lo, pb_up, phi_lo = bnd[B_PB_LO], bnd[B_PB_UP], bnd[B_PHI_LO]
-    e0, step, delta = prob[P_E0], prob[P_STEP], prob[P_DELTA]
+    e0, e_lo, step, delta = prob[P_E0], prob[P_E_LO], prob[P_STEP], prob[P_DELTA]
     n = pb_lo.shape[0]
     code, where, phi_s, p_s, state, best = prepare(model, warm_state, bnd, prob)
     done = False
@@ -200,35 +284,50 @@ def begin(coef, scal, warm_state, bnd, prob, energy, split,
     bound = -np.inf
     rates = 0.0
     objective = 0.0
+    passes = 0
+    w = np.zeros(n)
     if code == CHECK_BELOW_LOW or code == CHECK_ABOVE_UP:  # noqa: SIM109 - numba
-        return code, where, phi_s, p_s, state, best, done, fuel, bound, rates, objective
+        return (code, where, phi_s, p_s, state, best, done, fuel, bound, rates, objective, w,
+                passes)
     if code == CHECK_TRIVIAL:
         done = True
-    elif warm_state.shape[1] == n and prob[P_EPS_GAP] > 0.0:
+    elif prob[P_EPS_GAP] > 0.0:
         plan = np.empty(n)
-        w = np.empty(n)
-        final_energy = state[ENERGY, n - 1]
-        # The surplus spread over the steps above their rate floor, then (when that plan is
-        # not certified) over every step inside its power bounds: in the bench's noisy loops
-        # each rule alone left warm steps iterating that the other certifies.
-        for floor_aware in (True, False):
-            respread(state[PB], state[PHI], pb_lo, pb_up, phi_lo, e0, delta, final_energy,
-                     floor_aware, plan)
-            w[:] = state[CERT_WEIGHTS]
-            if not math.isfinite(w[0]):
-                energy_weights(prob[P_SIGMA3], state[LAM3], delta, w)
-            done, fuel, bound = warm_certificate(model, plan, w, bnd, prob, final_energy,
-                                                 best)
+        warm = warm_state.shape[1] == n
+        final_energy = e_lo
+        if warm:
+            final_energy = state[ENERGY, n - 1]
+            # The surplus spread over the steps above their rate floor, then (when that plan
+            # is not certified) over every step inside its power bounds: in the bench's noisy
+            # loops each rule alone left warm steps iterating that the other certifies.
+            for floor_aware in (True, False):
+                respread(state[PB], state[PHI], pb_lo, pb_up, phi_lo, e0, delta, final_energy,
+                         floor_aware, plan)
+                copy_row(state[CERT_WEIGHTS], w)
+                if not math.isfinite(w[0]):
+                    energy_weights(prob[P_SIGMA3], state[LAM3], delta, w)
+                done, fuel, low = warm_certificate(model, plan, w, bnd, prob, final_energy,
+                                                   best, -np.inf)
+                bound = max(bound, low)
+                if done:
+                    break
+            copy_row(best[PLAN_PB], plan)
+        else:
+            cold_plan(bnd, prob, plan)
+        if not done and prob[P_DUAL_PASSES] > 0:
+            done, fuel, bound, passes = dual_search(model, plan, w, bnd, prob, final_energy,
+                                                    best, int(prob[P_DUAL_PASSES]), bound)
             if done:
-                break
+                certified_state(model, best, w, state)
         for i in range(n):
             objective += step * state[XI, i]
         # The next warm start's first bound: this certificate's weights, or (after
         # iterations, which refresh the multipliers) the ADMM's own.
         if done:
-            state[CERT_WEIGHTS, :] = w
+            copy_row(w, state[CERT_WEIGHTS])
         else:
             state[CERT_WEIGHTS, :] = np.nan
     if done:
         rates = finish(model, best, bnd, prob, energy, split, violation)
-    return code, where, phi_s, p_s, state, best, done, fuel, bound, rates, objective
+    return (code, where, phi_s, p_s, state, best, done, fuel, bound, rates, objective, w,
+            passes)
