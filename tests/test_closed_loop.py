@@ -105,8 +105,8 @@ def test_mpc_holds_the_previous_plan_when_the_solver_fails() -> None:
 
 def test_mpc_falls_back_to_the_oracle_then_to_battery_idle() -> None:
     mission = Mission(Scenario())
-    settings = MpcSettings(admm=AdmmSettings(max_iterations=10, check_interval=10),
-                           accept_max_iterations=False)
+    settings = MpcSettings(admm=AdmmSettings(max_iterations=10, check_interval=10,
+                                             dual_passes=0), accept_max_iterations=False)
     mpc = ShrinkingHorizonMPC(mission, settings)
     d = mpc.step(0, 42000.0, 1487.5)
     assert d.fallback and "fell back to oracle" in d.fallback_reason

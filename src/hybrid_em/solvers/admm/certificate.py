@@ -74,6 +74,13 @@ def _argmin_power(r, sc, m, y1, w, p, lo, hi):  # type: ignore[no-untyped-def]
             return lo if w > y1 * r[C_LIN_AP] else hi
         q = (1.0 - w / (y1 * r[C_LIN_AP])) / (2.0 * ab)
         return lo if q < lo else (hi if q > hi else q)
+    return _argmin_power_newton(r, sc, m, y1, w, p, lo, hi)
+
+
+@kernel()
+def _argmin_power_newton(r, sc, m, y1, w, p, lo, hi):  # type: ignore[no-untyped-def]
+    """_argmin_power's Newton search for maps that are not all linear, compiled once (not
+    inlined at each of _argmin_power's sites)."""
     for _ in range(6):
         t = terms(r, sc, m, p)
         g = y1 * t[3] + w
@@ -97,6 +104,13 @@ def _power_at_rate(r, sc, m, target, p, lo, hi):  # type: ignore[no-untyped-def]
         disc = 1.0 - 4.0 * ab * rhs
         q = 2.0 * rhs / (1.0 + math.sqrt(disc)) if disc > 0.0 else 0.5 / ab
         return lo if q < lo else (hi if q > hi else q)
+    return _power_at_rate_newton(r, sc, m, target, p, lo, hi)
+
+
+@kernel()
+def _power_at_rate_newton(r, sc, m, target, p, lo, hi):  # type: ignore[no-untyped-def]
+    """_power_at_rate's Newton search for maps that are not all linear (see
+    _argmin_power_newton)."""
     for _ in range(8):
         t = terms(r, sc, m, p)
         if t[3] >= 0.0:
