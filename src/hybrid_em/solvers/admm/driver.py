@@ -21,9 +21,14 @@ step's); the adaptive rule (F_sigma, tau_max, mu) is bounded and rescales the sc
 by sigma_old/sigma_new. The solve stops on a certificate: the best feasible repaired plan's fuel
 minus a Lagrangian lower bound within eps_gap of the bound (the residual rule, a stall and the
 iteration cap are fall-backs). The plan returned is that best plan, re-simulated forward; the
-reported fuel is that plan's, never the iterate's own objective. The whole solve is two
-calls into the compiled kernels (:mod:`.warm` for the set-up, :mod:`.iteration` for the
-iterations).
+reported fuel is that plan's, never the iterate's own objective.
+
+Before any iteration, a cold solve (and a warm start its own certificate does not close) runs
+the dual's search (warm.dual_search, ``AdmmSettings.dual_passes``): the certificate's weight
+fits and level plan, flown and bounded pass after pass; it certifies the Table I instances in
+3-4 passes, and when it does not certify the iterations start from its plan and bound. The
+whole solve is two calls into the compiled kernels (:mod:`.warm` for the set-up and the
+dual's search, :mod:`.iteration` for the iterations).
 """
 
 from __future__ import annotations
