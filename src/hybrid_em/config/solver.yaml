@@ -9,6 +9,7 @@ accept_max_iterations: true   # use an iteration-limited plan if its repaired ve
 energy_reserve_mj: 0.0        # plan against E_low + reserve (noise, model mismatch), per system
 time_budget_s: null           # wall time per step's solve (s): then the best feasible plan so far; null: none
 admm:
+  dual_passes: 8              # cold solves (and failed warm certificates): passes of the dual search first; 0: iterations alone
   eps_abs: 0.0
   eps_gap: 1.0e-5             # certified stop: (fuel - Lagrangian bound) / bound; 0 switches it off
   gap_interval: 40            # iterations between evaluations of the bound (and at every check once the fuel settles)
