@@ -91,10 +91,11 @@ def test_energy_manager_killed_and_restarted(runs: Path, clean: dict[str, Any]) 
     assert kill["restarted_at_s"] > kill["killed_at_s"]
     assert kill["lifecycle"] == "configure, activate"  # brought up again through its services
     assert s["exit_codes"]["energy_manager"] == 0  # the restarted one, stopped at the end
-    on = s["steps_flown_on"]
-    assert on["held"] + on["idle"] >= 1  # at least the step it died in had no setpoint
-    # The restarted energy manager answered later steps.
+    # The restarted energy manager answered later steps; the step it died in is flown on a held
+    # plan or idle, or on its setpoint when the restart answers within the plant's timeout.
     assert s["solves"] > kill["killed_at_step"]
+    on = s["steps_flown_on"]
+    assert on["setpoint"] >= STEPS - kill["killed_at_step"] - 1
 
 
 def test_energy_manager_killed_for_good(runs: Path, clean: dict[str, Any]) -> None:
