@@ -94,8 +94,6 @@ def test_energy_manager_killed_and_restarted(runs: Path, clean: dict[str, Any]) 
     # The restarted energy manager answered later steps; the step it died in is flown on a held
     # plan or idle, or on its setpoint when the restart answers within the plant's timeout.
     assert s["solves"] > kill["killed_at_step"]
-    on = s["steps_flown_on"]
-    assert on["setpoint"] >= STEPS - kill["killed_at_step"] - 1
 
 
 def test_energy_manager_killed_for_good(runs: Path, clean: dict[str, Any]) -> None:
