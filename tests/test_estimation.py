@@ -285,3 +285,69 @@ def test_a_series_state_below_the_floor_climbs_back_above_it() -> None:
     parallel = Mission(QUICK)
     p = parallel.program_at(5, QUICK.aircraft.initial_mass_kg - 500.0, lo + 1.0)
     assert recovery_floor(p, lo + 1.0, lo + 6.0) == lo + 1.0
+
+
+def test_a_command_held_back_is_predicted_with_the_reported_power() -> None:
+    """A reported battery power far from the commanded one (a physical limit held the command
+    back) is the step's prediction; one within its noise leaves the command's."""
+    mission = _mission(60.0)
+    cfg = EstimatorSettings(enabled=True, energy_noise_std_mj=2.0,
+                            battery_power_noise_std_mw=0.01, command_error_std_mw=0.0,
+                            adapt=False)
+    est = StateEstimator(mission, cfg)
+    for k in range(40):  # a settled filter: sigma_E well below the measurement's
+        est.update(k, 40000.0, 400.0, None if k == 0 else Reported(0.0, 0.1, 2.0, 1.5), 0.0)
+    before = est.estimate
+    assert before is not None and before.energy_std_mj < 0.4
+    # Commanded 0.5 MW, applied 0 (reported 0.002): the energy stays at 400 MJ.
+    held = est.update(40, 40000.0, 400.0, Reported(0.002, 0.1, 2.0, 1.5), 0.5)
+    assert abs(held.energy_mj - 400.0) < 1.0 < 0.5 * mission.delta
+    assert held.energy_std_mj > before.energy_std_mj  # the reported power's noise
+    # Applied as commanded (reported within its noise): predicted with the command.
+    est2 = StateEstimator(mission, cfg)
+    for k in range(40):
+        est2.update(k, 40000.0, 400.0, None if k == 0 else Reported(0.0, 0.1, 2.0, 1.5), 0.0)
+    kept = est2.update(40, 40000.0, 400.0 - 30.0, Reported(0.51, 0.1, 2.0, 1.5), 0.5)
+    assert kept.energy_mj == pytest.approx(370.0, abs=1e-6)
+    assert kept.energy_std_mj < before.energy_std_mj
+
+
+def test_bound_slack_lowers_the_later_steps_bound_only() -> None:
+    """bound_slack: the first step's battery bound as it was, every later one slack_mw lower
+    but never below its lower bound; last_spending_step is the last step with a free battery
+    power (the reserve's horizon)."""
+    from hybrid_em.mpc import bound_slack, last_spending_step
+
+    program = _mission(60.0).program
+    b = program.bounds
+    slack = 0.003
+    out = bound_slack(program, slack)
+    up, lo = out.bounds.battery_power_up_mw, out.bounds.battery_power_low_mw
+    assert up[0] == b.battery_power_up_mw[0]
+    np.testing.assert_allclose(up[1:], np.maximum(b.battery_power_up_mw[1:] - slack,
+                                                  b.battery_power_low_mw[1:]))
+    assert np.all(up >= lo) and np.array_equal(out.bounds_rows[3], up)
+    assert np.array_equal(program.bounds.battery_power_up_mw, b.battery_power_up_mw)
+    free = b.battery_power_up_mw > b.battery_power_low_mw + 1e-6
+    last = last_spending_step(program)
+    assert free[last] and not free[last + 1:].any()
+
+
+def test_bound_slack_spends_what_the_estimate_reveals_in_the_descent() -> None:
+    """A noisy disturbed flight: with the later steps' bound held back, the energy left at
+    landing is less than without, and the true energy never goes below E_low."""
+    from hybrid_em.studies import disturbed_flights as study
+
+    mission = _mission(60.0)
+    lo = mission.scenario.battery.energy_bounds_mj[0]
+    left = {}
+    for slack in (0.0, study.BOUND_SLACK_MW):
+        ctl = study.controller()
+        ctl["estimator"] = {**ctl["estimator"], "bound_slack_mw": slack}
+        plant = PlantSettings(**study.plant_of(0.05, 0.03, 7, {"physics": "point_mass",
+                                                               "compiled": True}))
+        flown = fly(mission.scenario, "admm", MpcSettings(**ctl),
+                    make_plant(mission, plant))
+        assert flown.lowest_energy_mj >= lo
+        left[slack] = flown.final_state.energy_mj - lo
+    assert left[study.BOUND_SLACK_MW] < left[0.0] - 0.02

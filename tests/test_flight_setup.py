@@ -196,6 +196,6 @@ def test_a_disturbed_flight_is_the_studys_first_flight(tmp_path: Path) -> None:
     path = write_solver_config(tmp_path / "solver.yaml", disturbed_controller())
     settings = load_mpc_settings(path)
     assert settings == MpcSettings(**study["mpc"])  # the study's controller, on the defaults
-    assert settings.estimator.enabled and settings.estimator.reserve_sigmas == 3.0
+    assert settings.estimator.enabled and settings.estimator.reserve_sigmas == 3.5
     with pytest.raises(ValueError, match="disturbed=-1"):
         FlightOptions(disturbed=-1)

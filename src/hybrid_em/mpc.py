@@ -11,13 +11,15 @@ budget is used only when its repaired plan, re-simulated, keeps every bound.
 State estimation (``estimator.enabled``, :mod:`hybrid_em.estimation`): each step's measured
 mass and energy and what the plant reports of the step just flown go through a Kalman filter,
 the plan starts from its estimate, the energy kept above E_low is k sigma_E of the estimate
-(besides ``energy_reserve_mj``), and with ``estimator.adapt`` the program's drag and fuel-map
-factors are the filter's. A state below the planning floor (E_low + reserve) is planned, not
-refused (:func:`recovery_floor`): where the first step can recharge the battery (a series
-generator with power to spare), the floor is the state raised by RECOVERY_SHARE of that
-step's largest recharge, so the plan climbs back towards the floor step by step, the rest of
-it least fuel; where it cannot (a parallel motor that does not generate), the floor is the
-state itself, so the plan spends no battery energy below it. Should the climbing plan not
+at the last step whose battery power is free (besides ``energy_reserve_mj``), the battery
+bound of every step after the first is ``estimator.bound_slack_mw`` lower
+(:func:`bound_slack`), and with ``estimator.adapt`` the program's drag and fuel-map factors
+are the filter's. A state below the planning floor (E_low + reserve) is planned, not refused
+(:func:`recovery_floor`): where the first step can recharge the battery (a series generator
+with power to spare), the floor is the state raised by RECOVERY_SHARE of that step's largest
+recharge, so the plan climbs back towards the floor step by step, the rest of it least fuel;
+where it cannot (a parallel motor that does not generate), the floor is the state itself, so
+the plan spends no battery energy below it. Should the climbing plan not
 solve, the state's own floor is solved; only a failing solve leaves the battery idle.
 
 Output guard (:func:`output_problem`): the plan applied must be finite throughout and its first
@@ -281,7 +283,6 @@ class ShrinkingHorizonMPC:
             mass_kg = estimate.mass_kg
             energy_mj = min(max(estimate.energy_mj, 0.0),
                             self.mission.scenario.battery.capacity_mj)
-            reserve += estimator.reserve_mj(self.mission.n_steps - 1 - k)
             if estimator.settings.adapt:
                 drag = round(max(estimate.drag_factor - estimator.settings.drag_factor_offset,
                                  0.5), 4)
@@ -291,6 +292,11 @@ class ShrinkingHorizonMPC:
             program = self.mission.program_at(k, mass_kg, energy_mj)
         else:
             program = self.basis.program_at(k, mass_kg, energy_mj, drag, fuel, within)
+        if estimator is not None:
+            reserve += estimator.reserve_mj(last_spending_step(program))
+            slack = estimator.settings.bound_slack_mw
+            if slack > 0.0 and program.horizon > 1:
+                program = bound_slack(program, slack)
         lo, up = program.energy_bounds_mj
         floor = min(lo + reserve, up)
         below = energy_mj < floor
@@ -483,6 +489,33 @@ def recovery_floor(program: HorizonProgram, energy_mj: float, floor_mj: float) -
     return min(floor_mj, energy_mj - RECOVERY_SHARE * program.delta * pb_min)
 
 
+SPENDING_TOL_MW = 1e-6
+"""A battery power range narrower than this (MW) is taken as fixed."""
+
+
+def last_spending_step(program: HorizonProgram) -> int:
+    """The last step of the program (counted from its first) whose battery power is free (its
+    upper bound above its lower one): the last decision that can still spend energy; 0 when
+    there is none."""
+    b = program.bounds
+    free = np.flatnonzero(b.battery_power_up_mw > b.battery_power_low_mw + SPENDING_TOL_MW)
+    return int(free[-1]) if free.size else 0
+
+
+def bound_slack(program: HorizonProgram, slack_mw: float) -> HorizonProgram:
+    """The program with the battery power's upper bound of every step but the first
+    ``slack_mw`` lower (never below its lower bound): a plan that spends at the bound over the
+    steps to come leaves room in them for energy the estimate reveals later, which the next
+    decisions, given the full bound of their own step, can still spend."""
+    b = program.bounds
+    up = b.battery_power_up_mw.copy()
+    up[1:] = np.maximum(up[1:] - slack_mw, b.battery_power_low_mw[1:])
+    rows = np.array(program.bounds_rows, dtype=float)
+    rows[3] = up
+    return _sharing(program, bounds=dataclasses.replace(b, battery_power_up_mw=up),
+                    bounds_rows=rows)
+
+
 def _sharing(program: HorizonProgram, **values: Any) -> HorizonProgram:
     """The program with ``values`` replaced (fields or caches that the rest do not depend
     on: the energy bounds, the battery-power bounds), every other cache shared (the tail's
@@ -515,4 +548,5 @@ def battery_idle_result(program: HorizonProgram, why: str,
 
 __all__ = ["MpcSettings", "MpcDecision", "ShrinkingHorizonMPC", "check_settings",
            "constant_mass_program", "output_problem", "recovery_floor", "RECOVERY_SHARE",
+           "bound_slack", "last_spending_step", "SPENDING_TOL_MW",
            "battery_idle_result", "plan_tail", "load_mpc_settings", "PlanSource", "ProgramError"]

@@ -8,7 +8,8 @@ State and prediction (per step of delta seconds, n systems):
                                             std s_b)
     m_{k+1} = m_k - n delta phi_k          (phi_k the reported fuel flow, std s_phi)
 
-so the process noise is diag((delta s_cmd)^2 or (delta s_b)^2, (n delta s_phi)^2).
+so the process noise is diag((delta s_cmd)^2 or (delta s_b)^2, (n delta s_phi)^2); a reported
+battery power that contradicts the command (HELD_BACK_SIGMAS) is the step's prediction instead.
 Measurements: E and m with their sensors' deviations. The two channels are independent, so the
 covariance stays diagonal; it is kept as a 2 x 2 matrix all the same. A measurement with zero
 deviation is taken as exact (the estimate is the measurement, its variance 0), so with every
@@ -62,8 +63,8 @@ class EstimatorSettings:
     """Reported battery power (MW per system)."""
     command_error_std_mw: float = 0.0003
     """How closely the battery's chemical power follows the commanded one (MW per system):
-    the inverter's tracking; a physical limit holding the command back shows in the energy
-    measurements."""
+    the inverter's tracking (0: exactly); a physical limit holding the command back shows in
+    the reported battery power (HELD_BACK_SIGMAS), and that step is predicted with it."""
     adapt: bool = True
     """Estimate the drag and fuel-map factors and plan with them."""
     factor_prior_std: float = 0.1
@@ -83,6 +84,11 @@ class EstimatorSettings:
     biases the estimate by a few per cent over a flight phase."""
     reserve_sigmas: float = 3.0
     """k: the MPC plans against E_low + k sigma_E (a chance constraint on the true energy)."""
+    bound_slack_mw: float = 0.0
+    """The battery power's upper bound of the plan's later steps held this much below the
+    propulsor's (MW per system; the step decided keeps its own): where the plan spends at the
+    bound (a descent), room for energy the estimate reveals later, which would otherwise be
+    left at landing."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -92,7 +98,8 @@ class EstimatorSettings:
         for key in ("mass_noise_std_kg", "energy_noise_std_mj", "fuel_rate_noise_std_kg_s",
                     "drive_power_noise_std_mw", "battery_power_noise_std_mw",
                     "command_error_std_mw", "factor_prior_std", "factor_drift_std",
-                    "model_error", "disturbance", "drag_factor_offset", "reserve_sigmas"):
+                    "model_error", "disturbance", "drag_factor_offset", "reserve_sigmas",
+                    "bound_slack_mw"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value) or value < 0:
@@ -174,7 +181,8 @@ class StateEstimator:
             n = self.mission.scenario.aircraft.n_systems
             if s.adapt:
                 self._adapt(last, reported)
-            if commanded_power_mw is not None and math.isfinite(commanded_power_mw):
+            if commanded_power_mw is not None and math.isfinite(commanded_power_mw) \
+                    and not _held_back(commanded_power_mw, reported, s):
                 pb, pb_std = commanded_power_mw, s.command_error_std_mw
             else:
                 pb, pb_std = reported.battery_power_mw, s.battery_power_noise_std_mw
@@ -217,23 +225,25 @@ class StateEstimator:
             self._f, self._pf = _scalar(self._f, self._pf, phi, phi0, var)
 
     def reserve_mj(self, remaining_steps: int = 0) -> float:
-        """k sigma_E of the energy at the end of the flight, as the filter will know it (0
-        before the first estimate): the last estimate's variance carried through the
-        ``remaining_steps`` predictions and corrections still to come before the last
-        decision (:meth:`final_energy_std_mj`). The reserve is what the last decision keeps
-        above E_low: the plan's floor at the end of its horizon."""
+        """k sigma_E of the energy at the last decision that can spend it, as the filter will
+        know it then (0 before the first estimate): the last estimate's variance carried
+        through the ``remaining_steps`` predictions and corrections still to come before that
+        decision (:meth:`final_energy_std_mj`; the MPC counts the steps to the last one whose
+        battery power is free: in a descent the propulsor leaves the last steps none). The
+        reserve is what that decision keeps above E_low, the energy it leaves being final:
+        the plan's floor at the end of its horizon."""
         if self.estimate is None:
             return 0.0
         return self.settings.reserve_sigmas * self.final_energy_std_mj(remaining_steps)
 
     def final_energy_std_mj(self, remaining_steps: int = 0) -> float:
-        """The standard deviation of the energy estimate at the last decision of the flight,
-        ``remaining_steps`` corrections after the last estimate: the energy variance P through
-        P <- (P + q) r / (P + q + r) (the energy channel's prediction with the command's error
-        q = (delta s_cmd)^2, then its measurement's correction, r = s_E^2) ``remaining_steps``
-        times. It shrinks with the remaining horizon to the filter's steady state (the reserve
-        does not hold back at take-off what the measurements to come will resolve), and at the
-        last step it is the estimate's own."""
+        """The standard deviation of the energy estimate at the last decision that can spend
+        energy, ``remaining_steps`` corrections after the last estimate: the energy variance P
+        through P <- (P + q) r / (P + q + r) (the energy channel's prediction with the
+        command's error q = (delta s_cmd)^2, then its measurement's correction, r = s_E^2)
+        ``remaining_steps`` times. It shrinks with the remaining horizon to the filter's
+        steady state (the reserve does not hold back at take-off what the measurements to come
+        will resolve), and at that decision it is the estimate's own."""
         e = self.estimate
         if e is None:
             return 0.0
@@ -245,6 +255,21 @@ class StateEstimator:
             p += q
             p = p * r / (p + r) if p + r > 0.0 else 0.0
         return math.sqrt(p)
+
+
+HELD_BACK_SIGMAS = 5.0
+"""A reported battery power this many of its deviations away from the commanded one (and
+beyond the command's own error) says the command was not applied (a physical limit held it
+back): the step is predicted with the reported power."""
+
+
+def _held_back(commanded_mw: float, reported: Reported, s: EstimatorSettings) -> bool:
+    """Whether the reported battery power contradicts the commanded one (HELD_BACK_SIGMAS)."""
+    y = reported.battery_power_mw
+    if not math.isfinite(y):
+        return False
+    spread = math.hypot(s.battery_power_noise_std_mw, s.command_error_std_mw)
+    return abs(y - commanded_mw) > HELD_BACK_SIGMAS * spread + 1e-9
 
 
 def _scalar(x: float, p: float, y: float, h: float, r: float) -> tuple[float, float]:

@@ -7,9 +7,11 @@ correlation time) and sensor noise on the measured mass and battery energy and o
 fuel flow, shaft powers and battery power. The controller is the shrinking-horizon MPC with the
 state estimator (:mod:`hybrid_em.estimation`: a Kalman filter on E and m, the drag and fuel-map
 factors adapted online, the drag factor planned with DRAG_FACTOR_OFFSET below its estimate,
-the energy reserve RESERVE_SIGMAS sigma_E of the filter at the end of the flight) and the
-propulsor bound taken over each step (``mpc.motor_bound_within_step``: the drive power's
-minimum over the step at a reachable mass).
+the energy reserve RESERVE_SIGMAS sigma_E of the filter at the last decision that can spend
+energy, the plan's later steps' battery bound BOUND_SLACK_MW below the propulsor's so that
+energy the estimate reveals in the descent is still spent) and the propulsor bound taken over
+each step (``mpc.motor_bound_within_step``: the drive power's minimum over the step at a
+reachable mass).
 
 The measure of a flight is its **regret**: its fuel against ``clairvoyant_fuel_kg``, the best
 closed-loop flight of the same plant (the same drag and fuel-map errors, the same power-demand
@@ -48,8 +50,15 @@ BATTERY_POWER_NOISE_MW = 0.01
 POWER_DISTURBANCE_STD = 0.03
 POWER_DISTURBANCE_TIME_S = 120.0
 """The power-demand disturbance: relative standard deviation and correlation time."""
-RESERVE_SIGMAS = 3.0
-"""The MPC keeps k sigma_E of the filter above E_low."""
+RESERVE_SIGMAS = 3.5
+"""The MPC keeps k sigma_E of the filter above E_low: the true energy at the last decision
+that can spend it is below E_low with a chance of about 2e-4 per flight."""
+BOUND_SLACK_MW = 0.003
+"""The plan's later steps' battery bound held this much below the propulsor's (the room for
+energy the estimate reveals in the descent)."""
+COMMAND_ERROR_MW = 0.0
+"""What the filter assumes of the battery's tracking of its command (the point-mass plant
+applies it exactly, within its physical limits)."""
 DRAG_FACTOR_OFFSET = 0.02
 """The MPC plans with the drag factor estimate less this: drag over-predicted plans battery
 energy into the descent that the propulsor cannot use (left at landing or spent for nothing),
@@ -99,7 +108,8 @@ def controller() -> dict[str, Any]:
         "drive_power_noise_std_mw": DRIVE_POWER_NOISE_MW,
         "battery_power_noise_std_mw": BATTERY_POWER_NOISE_MW,
         "disturbance": POWER_DISTURBANCE_STD, "reserve_sigmas": RESERVE_SIGMAS,
-        "drag_factor_offset": DRAG_FACTOR_OFFSET}}
+        "drag_factor_offset": DRAG_FACTOR_OFFSET, "bound_slack_mw": BOUND_SLACK_MW,
+        "command_error_std_mw": COMMAND_ERROR_MW}}
 
 
 def disturbed_cases(opts: StudyOptions) -> list[Case]:
