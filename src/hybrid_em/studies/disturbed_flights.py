@@ -205,6 +205,7 @@ def disturbed_assemble(cases: list[Case], report: CampaignReport, opts: StudyOpt
         "battery_power_noise_std_mw": BATTERY_POWER_NOISE_MW,
         "power_disturbance_std": POWER_DISTURBANCE_STD,
         "power_disturbance_time_s": POWER_DISTURBANCE_TIME_S, "reserve_sigmas": RESERVE_SIGMAS,
+        "bound_slack_mw": BOUND_SLACK_MW, "command_error_std_mw": COMMAND_ERROR_MW,
         "drag_factor_offset": DRAG_FACTOR_OFFSET,
         "failures": [{"key": c.key, "label": c.spec.get("label"),
                       "error": report.records.get(c.key, {}).get("error", "not run")}
