@@ -44,11 +44,6 @@ FUEL_RTOL = 1e-5
 ARCHS = ("parallel", "series")
 HELD_OUT_SEEDS = range(30)
 """End-to-end instances: held_out_program(default_rng(seed)), the architecture by parity."""
-UNCERTIFIED_SEEDS = {11: "series, delta 45 s: with the propulsor bound ADMM stops on its "
-                         "residuals at a plan 6e-4 above the optimum, its gap not closed"}
-"""Held-out seeds on which ADMM (default settings) stops before its certificate closes: its
-lower bound must still be valid and its error within its gap; it must not be certified (a
-seed that becomes certified leaves this list)."""
 
 
 def _tight_oracle(program: HorizonProgram) -> SolveResult:
@@ -343,12 +338,7 @@ def test_admm_certified_on_held_out_instances() -> None:
         problems = []
         if res.status != SolverStatus.OPTIMAL:
             problems.append(f"status {res.status.label} ({res.message})")
-        if seed in UNCERTIFIED_SEEDS:
-            if abs(err) <= FUEL_RTOL:
-                problems.append(f"certified (fuel error {err:.3e}): leaves UNCERTIFIED_SEEDS")
-            else:
-                print(f"  uncertified {label}: fuel error {err:.3e} ({res.message})")
-        elif not abs(err) <= FUEL_RTOL:
+        if not abs(err) <= FUEL_RTOL:
             problems.append(f"fuel error {err:.3e}")
         if not res.lower_bound_kg <= opt * (1.0 + VALID_RTOL):
             problems.append(f"lower bound above the optimum by {excess:.3e}")
@@ -378,6 +368,41 @@ def test_admm_certified_on_held_out_instances() -> None:
     for f in failures:
         print(f"  FAIL {f}")
     assert not failures, "\n".join(failures)
+
+
+def test_a_plan_a_little_over_its_rate_limit_is_flown_within_it() -> None:
+    """Held-out seed 11 holds the gas turbine at its limit for its first steps: an iterate
+    near the optimum has those fuel rates a little over their bound (the mass its own errors
+    leave). Flown, such a plan draws the battery power that brings them down to it, within
+    the power and energy bounds, and costs no more than the optimum's error; a plan within
+    its bounds flies unchanged."""
+    program, oracle = _held_out(11, "series")
+    case = _case("held-out seed 11 series", program, oracle)
+    assert case.saturates  # the case this is about
+    up = program.bounds.fuel_rate_up_kg_s
+    at_limit = oracle.fuel_rate_kg_s >= up * (1 - 1e-7)
+    flown = case.simulate(oracle.battery_power_mw)
+    assert np.max(flown[layout.PLAN_PHI] - up) <= 1e-12
+    short = oracle.battery_power_mw - 1e-5 * at_limit  # over the limit where it binds
+    # The plan as it is, without the flight's correction, is over the limit.
+    assert np.max(program.simulate(short).fuel_rate_kg_s - up) > 1e-7
+    out = np.empty((layout.PLAN_ROWS, program.horizon))
+    fuel, _, excess = repair.simulate_plan(case.model, short, *case.data, out)
+    assert excess <= 1e-12
+    assert np.all(out[layout.PLAN_PB] >= short - 1e-15)
+    assert np.all(out[layout.PLAN_PB] <= program.bounds.battery_power_up_mw)
+    lo, hi = program.energy_bounds_mj
+    assert np.all(out[layout.PLAN_ENERGY] >= lo - 1e-9)
+    assert np.all(out[layout.PLAN_ENERGY] <= hi + 1e-9)
+    assert abs(fuel - oracle.fuel_kg) <= 1e-7 * oracle.fuel_kg
+    # A plan under the limit: flown as repaired (the energy bounds only).
+    more = oracle.battery_power_mw + 1e-4 * at_limit
+    assert np.max(program.simulate(more).fuel_rate_kg_s - up) < 0.0
+    repaired = np.empty(program.horizon)
+    b = program.bounds
+    repair.repair_plan(more, b.battery_power_low_mw, b.battery_power_up_mw,
+                       program.initial_energy_mj, lo, hi, program.delta, repaired)
+    assert np.array_equal(case.simulate(more)[layout.PLAN_PB], repaired)
 
 
 def test_held_out_generator_is_outside_the_tuning_set() -> None:

@@ -4,8 +4,8 @@
   the optimum of the paper's literal motor-rating program is realizable (its plan never asks
   the motor for more than the drive power it can use over a step, at the plan's own mass), the
   default program's optimum (the tight oracle) agrees with it within 1e-6, and ADMM at its
-  default settings is certified against it (its lower bound below it, its gap within 1e-5
-  but on test_certificate.UNCERTIFIED_SEEDS, its error within its gap).
+  default settings is certified against it (its lower bound below it, its gap within 1e-5,
+  its error within its gap).
 - It never lets the motor exceed what a step's drive power can take at any reachable mass:
   the bound is the drive power's minimum over the step at the best reachable mass, by brute
   force over the reachable masses.
@@ -21,7 +21,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-from test_certificate import UNCERTIFIED_SEEDS
 
 from hybrid_em.mission import Mission
 from hybrid_em.params import load_scenario
@@ -86,7 +85,7 @@ def test_agrees_with_the_motor_rating_optimum_where_it_is_realizable() -> None:
                             "motor-rating optimum")
         elif not abs(res.fuel_kg - ref.fuel_kg) <= res.duality_gap_kg + 1e-9 * ref.fuel_kg:
             failures.append(f"{label}: ADMM error exceeds its certified gap")
-        elif seed not in UNCERTIFIED_SEEDS and not res.duality_gap_kg <= 1e-5 * res.lower_bound_kg:
+        elif not res.duality_gap_kg <= 1e-5 * res.lower_bound_kg:
             failures.append(f"{label}: ADMM not certified ({res.message})")
     print(f"\npropulsor bound: {compared} held-out instances compared, {unrealizable} whose "
           f"motor-rating optimum is not realizable; worst |error| against it: the optimum "

@@ -33,7 +33,7 @@ from .layout import (
     PLAN_PB,
     PLAN_PHI,
 )
-from .model import C_LIN_AP, LINEAR, S_A_BAT, S_ARCH, row, scalars, terms
+from .model import C_LIN_AP, LINEAR, S_A_BAT, S_ARCH, power_at_rate, row, scalars, terms
 
 CHECK_PASSES = 2
 """Bound evaluations per check (ADMM's weights, one refit) while the plan still moves."""
@@ -95,34 +95,6 @@ def _argmin_power_newton(r, sc, m, y1, w, p, lo, hi):  # type: ignore[no-untyped
     return p
 
 
-@kernel(inline="always")
-def _power_at_rate(r, sc, m, target, p, lo, hi):  # type: ignore[no-untyped-def]
-    """P_b in [lo, hi] with f_phi(m, P_b) = target (f_phi decreasing in P_b), Newton from p."""
-    if sc[S_ARCH] == LINEAR:  # a_p (P - a_bat P^2) = f(m, 0) - target, the root below the peak
-        ab = sc[S_A_BAT]
-        rhs = (terms(r, sc, m, 0.0)[0] - target) / r[C_LIN_AP]
-        disc = 1.0 - 4.0 * ab * rhs
-        q = 2.0 * rhs / (1.0 + math.sqrt(disc)) if disc > 0.0 else 0.5 / ab
-        return lo if q < lo else (hi if q > hi else q)
-    return _power_at_rate_newton(r, sc, m, target, p, lo, hi)
-
-
-@kernel()
-def _power_at_rate_newton(r, sc, m, target, p, lo, hi):  # type: ignore[no-untyped-def]
-    """_power_at_rate's Newton search for maps that are not all linear (see
-    _argmin_power_newton)."""
-    for _ in range(8):
-        t = terms(r, sc, m, p)
-        if t[3] >= 0.0:
-            break
-        q = p - (t[0] - target) / t[3]
-        q = lo if q < lo else (hi if q > hi else q)
-        if abs(q - p) <= 1e-13 * (1.0 + abs(p)):
-            return q
-        p = q
-    return p
-
-
 @kernel()
 def lower_bound(model, w, plan, bnd, prob, omega, weight):  # type: ignore[no-untyped-def]
     """A lower bound on the optimum of (30): the Lagrangian dual function at multipliers built
@@ -160,7 +132,7 @@ def lower_bound(model, w, plan, bnd, prob, omega, weight):  # type: ignore[no-un
         t = terms(rk, sc, m, p)
         if t[0] < phi_lo[k] or t[0] > phi_up[k]:
             target = phi_lo[k] if t[0] < phi_lo[k] else phi_up[k]
-            q = _power_at_rate(rk, sc, m, target, p, lo, hi)
+            q = power_at_rate(rk, sc, m, target, p, lo, hi)
             tq = terms(rk, sc, m, q)
             y = wk / -tq[3] if tq[3] < 0.0 else 0.0
             if t[0] < phi_lo[k]:  # noqa: SIM108 - two clamps read better apart
@@ -200,9 +172,9 @@ def rate_ranges(model, plan, bnd, bottom, top):  # type: ignore[no-untyped-def]
         b = lo
         t = hi
         if terms(r, sc, m, hi)[0] < phi_lo[k]:
-            t = _power_at_rate(r, sc, m, phi_lo[k], pb[k], lo, hi)
+            t = power_at_rate(r, sc, m, phi_lo[k], pb[k], lo, hi)
         if terms(r, sc, m, lo)[0] > phi_up[k]:
-            b = _power_at_rate(r, sc, m, phi_up[k], pb[k], lo, hi)
+            b = power_at_rate(r, sc, m, phi_up[k], pb[k], lo, hi)
         bottom[k] = b
         top[k] = t if t > b else b
 

@@ -485,12 +485,14 @@ def run(model, state, penalties, bnd, prob, fset, iset, best, info, scratch,
 
     ``state`` and the penalties (``penalties[SIG_NOW]``, adapted within SIG_LO..SIG_HI) are
     updated in place (warm starts); ``best`` (PLAN_ROWS x N) receives the best feasible
-    repaired plan seen and ``info`` (from layout.fresh_info) the figures named by O_*. The
-    call returns STOP_PAUSED once the solve reaches ``chunk_end`` iterations (before the
-    limit): called again with the same arrays (``scratch``: SCRATCH_ROWS x N) it goes on as
-    if it had not paused, which is how a caller keeps a wall-clock deadline (numba has no
-    clock). Pauses at multiples of the check interval leave the iterates exactly those of one
-    uninterrupted call.
+    repaired plan seen (repair.simulate_plan, which brings a fuel rate the iterate leaves a
+    little over its bound down to it: at an optimum that holds the gas turbine at its limit
+    every iterate's plan is over it otherwise) and ``info`` (from layout.fresh_info) the
+    figures named by O_*. The call returns STOP_PAUSED once the solve reaches ``chunk_end``
+    iterations (before the limit): called again with the same arrays (``scratch``:
+    SCRATCH_ROWS x N) it goes on as if it had not paused, which is how a caller keeps a
+    wall-clock deadline (numba has no clock). Pauses at multiples of the check interval
+    leave the iterates exactly those of one uninterrupted call.
     """
     chi, xi, zeta, energy = state[CHI], state[XI], state[ZETA], state[ENERGY]
     phi, mass, pb = state[PHI], state[MASS], state[PB]

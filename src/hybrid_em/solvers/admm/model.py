@@ -8,6 +8,8 @@ arrays rather than a long tuple, which LLVM keeps in registers.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ...jit import kernel
@@ -170,3 +172,31 @@ def fphi_terms(model, i, m, pb):  # type: ignore[no-untyped-def]
 @kernel(inline="always")
 def fphi(model, i, m, pb):  # type: ignore[no-untyped-def]
     return fphi_terms(model, i, m, pb)[0]
+
+
+@kernel(inline="always")
+def power_at_rate(r, sc, m, target, p, lo, hi):  # type: ignore[no-untyped-def]
+    """P_b in [lo, hi] with f_phi(m, P_b) = target (f_phi decreasing in P_b), Newton from p."""
+    if sc[S_ARCH] == LINEAR:  # a_p (P - a_bat P^2) = f(m, 0) - target, the root below the peak
+        ab = sc[S_A_BAT]
+        rhs = (terms(r, sc, m, 0.0)[0] - target) / r[C_LIN_AP]
+        disc = 1.0 - 4.0 * ab * rhs
+        q = 2.0 * rhs / (1.0 + math.sqrt(disc)) if disc > 0.0 else 0.5 / ab
+        return lo if q < lo else (hi if q > hi else q)
+    return _power_at_rate_newton(r, sc, m, target, p, lo, hi)
+
+
+@kernel()
+def _power_at_rate_newton(r, sc, m, target, p, lo, hi):  # type: ignore[no-untyped-def]
+    """power_at_rate's Newton search for maps that are not all linear, compiled once (not
+    inlined at each of its sites)."""
+    for _ in range(8):
+        t = terms(r, sc, m, p)
+        if t[3] >= 0.0:
+            break
+        q = p - (t[0] - target) / t[3]
+        q = lo if q < lo else (hi if q > hi else q)
+        if abs(q - p) <= 1e-13 * (1.0 + abs(p)):
+            return q
+        p = q
+    return p

@@ -34,7 +34,21 @@ from .layout import (
     XI,
     ZETA,
 )
-from .model import C_K0, C_K1, C_K2, S_A_BAT, S_NU0, S_NU1, S_NU2, S_SERIES, drive_at, fphi
+from .model import (
+    C_K0,
+    C_K1,
+    C_K2,
+    S_A_BAT,
+    S_NU0,
+    S_NU1,
+    S_NU2,
+    S_SERIES,
+    drive_at,
+    fphi,
+    power_at_rate,
+    row,
+    scalars,
+)
 
 
 @kernel()
@@ -59,20 +73,37 @@ def simulate_plan(model, pb_in, bnd, prob, plan):  # type: ignore[no-untyped-def
     """Repair a battery plan (:func:`repair_plan`) and fly it (as
     :meth:`HorizonProgram.simulate`) into ``plan`` (PLAN_* rows: the plan, the mass at the
     start of each step, the fuel rates and E_1..E_N); returns (fuel, final mass, largest
-    fuel-rate excess over its upper bound)."""
+    fuel-rate excess over its upper bound).
+
+    A step whose fuel rate at the flown mass is above its upper bound draws the battery power
+    that brings it down to the bound, within its power bound and the energy left above E_low
+    (a plan at an optimum that holds the gas turbine at its limit misses it by the mass its
+    own errors leave, however small); a later step then gives up that energy where it runs
+    out. A plan within its fuel-rate bounds flies unchanged."""
     n = pb_in.shape[0]
-    phi_lo, phi_up = bnd[B_PHI_LO], bnd[B_PHI_UP]
-    e0, step, delta = prob[P_E0], prob[P_STEP], prob[P_DELTA]
+    phi_lo, phi_up, pb_lo, pb_up = bnd[B_PHI_LO], bnd[B_PHI_UP], bnd[B_PB_LO], bnd[B_PB_UP]
+    e0, e_lo, step, delta = prob[P_E0], prob[P_E_LO], prob[P_STEP], prob[P_DELTA]
     pb, mass, phi, energy = plan[PLAN_PB], plan[PLAN_MASS], plan[PLAN_PHI], plan[PLAN_ENERGY]
-    repair_plan(pb_in, bnd[B_PB_LO], bnd[B_PB_UP], e0, prob[P_E_LO], prob[P_E_UP], delta, pb)
+    repair_plan(pb_in, pb_lo, pb_up, e0, e_lo, prob[P_E_UP], delta, pb)
+    sc = scalars(model)
     e = e0
     m = prob[P_M0]
     fuel = 0.0
     excess = 0.0
     for i in range(n):
         p = pb[i]
-        e -= delta * p
+        if e - delta * p < e_lo:  # an earlier step drew more than the repair left it
+            p = max((e - e_lo) / delta, pb_lo[i])
         rate = fphi(model, i, m, p)
+        if rate > phi_up[i]:
+            most = min(pb_up[i], (e - e_lo) / delta)
+            if most > p:
+                q = power_at_rate(row(model, i), sc, m, phi_up[i], p, p, most)
+                if q > p:
+                    p = q
+                    rate = fphi(model, i, m, p)
+        pb[i] = p
+        e -= delta * p
         if rate < phi_lo[i]:
             rate = phi_lo[i]
         if rate - phi_up[i] > excess:

@@ -149,10 +149,11 @@ def warm_certificate(model, pb_in, w, bnd, prob, final_energy, best,
     If the gap is still open, the plan is polished once (certificate.level_plan: the dual's
     primal at those weights, spending at least the energy down to ``final_energy``, where
     the previous plan meant to end: optimal up to the mass and segment changes the noise
-    made), flown and bounded again; the better plan stays in ``best``. A plan over its
-    fuel-rate bound is no candidate (fuel inf). ``w`` is left holding the weights of the
-    best bound (those of the certificate when it holds); ``bound``: a lower bound known
-    already (-inf: none), kept when no evaluation here beats it."""
+    made), flown and bounded again; the better plan stays in ``best``. A plan still over its
+    fuel-rate bound once flown (repair.simulate_plan) is no candidate (fuel inf). ``w`` is
+    left holding the weights of the best bound (those of the certificate when it holds);
+    ``bound``: a lower bound known already (-inf: none), kept when no evaluation here beats
+    it."""
     n = pb_in.shape[0]
     feas_tol = prob[P_FEAS_KG_S]
     e0, e_lo, e_up, delta = prob[P_E0], prob[P_E_LO], prob[P_E_UP], prob[P_DELTA]
