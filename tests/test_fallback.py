@@ -123,7 +123,7 @@ def test_mpc_fallback_uses_the_direct_solver_without_importing_cvxpy() -> None:
         "from hybrid_em.params import Scenario\n"
         "from hybrid_em.solvers.admm import AdmmSettings\n"
         "mpc = ShrinkingHorizonMPC(Mission(Scenario()), MpcSettings(\n"
-        "    admm=AdmmSettings(max_iterations=10, check_interval=10),\n"
+        "    admm=AdmmSettings(max_iterations=10, check_interval=10, dual_passes=0),\n"
         "    accept_max_iterations=False))\n"
         "d = mpc.step(0, 42000.0, 1487.5)\n"
         "print(d.source.name, d.result.solver, d.result.status.name, 'cvxpy' in sys.modules)\n")
@@ -137,7 +137,7 @@ def test_mpc_fallback_uses_the_direct_solver_without_importing_cvxpy() -> None:
 
 def test_mpc_fallback_plan_matches_the_oracle_plan() -> None:
     mission = Mission(Scenario())
-    settings = MpcSettings(admm=AdmmSettings(max_iterations=10, check_interval=10),
+    settings = MpcSettings(admm=AdmmSettings(max_iterations=10, check_interval=10, dual_passes=0),
                            accept_max_iterations=False)
     d = ShrinkingHorizonMPC(mission, settings).step(0, 42000.0, 1487.5)
     assert d.source is PlanSource.FALLBACK and d.result.solver == NAME
