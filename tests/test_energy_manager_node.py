@@ -138,7 +138,7 @@ def test_failed_admm_answered_by_the_fallback_loaded_at_configure(ros_context, r
     is reported apart from the step's solve time."""
     own = tmp_path / "solver.yaml"
     own.write_text("accept_max_iterations: false\nadmm:\n  max_iterations: 10\n"
-                   "  check_interval: 10\n")
+                   "  check_interval: 10\n  dual_passes: 0\n")
     node, plant = _setup(ros_context, ros_executor, solver_config=str(own))
     assert set(node.solver_load_s) == {"admm", "fallback"}
     assert all(s > 0 for s in node.solver_load_s.values())
