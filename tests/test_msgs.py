@@ -261,3 +261,24 @@ def test_reported_is_what_a_state_says_of_the_step_before() -> None:
         state(3), msg.AircraftState(), "parallel", 4)))
     assert (r.battery_power_mw, r.fuel_rate_kg_s, r.drive_power_mw,
             r.gas_turbine_power_mw) == pytest.approx((0.35, 0.08, 1.5, 1.2))
+
+
+def test_amendments_round_trip_through_the_amend_request() -> None:
+    """The launcher's request for each kind of amendment is what the flight-plan node reads
+    back; the codes are the service's constants; a refusal code names the core's kind."""
+    from hybrid_em.amendments import AmendmentRefused, CruiseAirspeed, CruiseAltitude, Cut, Hold
+    from hybrid_em_ros import conversions
+
+    req = srv.AmendFlightPlan.Request
+    for amendment, kind in [(Hold(1200.0, 600.0), req.HOLD), (Cut(2100.0, 300.0), req.CUT),
+                            (CruiseAltitude(1900.0, 11000.0, 5.0), req.CRUISE_ALTITUDE),
+                            (CruiseAirspeed(900.0, 170.0, 0.1), req.CRUISE_AIRSPEED)]:
+        request = req(**conversions.amend_request_fields(amendment, amendment.at_s))
+        assert request.kind == kind
+        assert conversions.amendment_from_request(request) == amendment
+    with pytest.raises(AmendmentRefused, match="kind=9"):
+        conversions.amendment_from_request(req(kind=9, at_time=0.0, value=1.0))
+    res = srv.AmendFlightPlan.Response
+    assert conversions.REFUSAL_CODES == {"past": res.REFUSAL_PAST,
+                                         "malformed": res.REFUSAL_MALFORMED,
+                                         "unflyable": res.REFUSAL_UNFLYABLE}

@@ -27,14 +27,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from typing import Any
 
-from hybrid_em.amendments import (
-    Amendment,
-    AmendmentRefused,
-    CruiseAirspeed,
-    CruiseAltitude,
-    Cut,
-    Hold,
-)
+from hybrid_em_ros.conversions import REFUSAL_KINDS, amend_request_fields
+
+from hybrid_em.amendments import Amendment, AmendmentRefused
 from hybrid_em.mission import Mission
 from hybrid_em.params import Scenario
 from hybrid_em.studies.amended_flight import (
@@ -54,9 +49,6 @@ ANSWER_TIMEOUT_S = 30.0
 #: The plant's parameters of the pause.
 PAUSE_PARAMETER, REVISION_PARAMETER = "pause_at_step", "min_plan_revision"
 #: AmendFlightPlan.Response.refusal codes.
-REFUSALS = {1: "past", 2: "malformed", 3: "unflyable"}
-
-
 def first_pause(scenario: Scenario, amendments: Sequence[Amendment]) -> int:
     """The step the plant is started paused at: the one before the first amendment due after
     step 0 (-1: none)."""
@@ -71,24 +63,6 @@ def plant_arguments(scenario: Scenario, amendments: Sequence[Amendment],
     ``subscribers`` readers of its states to wait for (the launcher's probe among them)."""
     return ["-p", f"{PAUSE_PARAMETER}:={first_pause(scenario, amendments)}",
             "-p", f"wait_for_subscribers:={subscribers}"]
-
-
-def request_fields(amendment: Amendment, at_time_s: float) -> dict[str, Any]:
-    """The AmendFlightPlan request's fields for ``amendment`` started at ``at_time_s``."""
-    from hybrid_em_msgs.srv import AmendFlightPlan
-
-    r = AmendFlightPlan.Request
-    if isinstance(amendment, Hold):
-        return {"kind": r.HOLD, "at_time": at_time_s, "value": amendment.hold_s, "rate": 0.0}
-    if isinstance(amendment, Cut):
-        return {"kind": r.CUT, "at_time": at_time_s, "value": amendment.cut_s, "rate": 0.0}
-    if isinstance(amendment, CruiseAltitude):
-        return {"kind": r.CRUISE_ALTITUDE, "at_time": at_time_s,
-                "value": amendment.cruise_altitude_m, "rate": amendment.vertical_rate_m_s}
-    if isinstance(amendment, CruiseAirspeed):
-        return {"kind": r.CRUISE_AIRSPEED, "at_time": at_time_s,
-                "value": amendment.cruise_airspeed_m_s, "rate": amendment.acceleration_m_s2}
-    raise TypeError(f"amendment={amendment!r}: not an amendment")
 
 
 class AmendmentClient:
@@ -209,7 +183,7 @@ class AmendmentClient:
 
     def _send(self, amendment: Amendment, step: int, time_s: float, deadline: float,
               check: Callable[[], None] | None) -> RevisionRecord:
-        fields = request_fields(amendment, anchored(amendment, time_s).at_s)
+        fields = amend_request_fields(amendment, anchored(amendment, time_s).at_s)
         future = self._amend.call_async(self._request(**fields))
         # Once only (an amendment sent twice would be applied twice): the client was matched
         # long before the first one.
@@ -217,7 +191,7 @@ class AmendmentClient:
                     f"an answer to {amendment.describe()}", check)
         answer = future.result()
         if not answer.accepted:
-            kind: Any = REFUSALS.get(int(answer.refusal), "malformed")
+            kind: Any = REFUSAL_KINDS.get(int(answer.refusal), "malformed")
             refused = AmendmentRefused(kind, str(answer.reason))
             return revision_record(self.mission, amendment, step, refused=refused)
         if int(answer.effective_step) != step:
@@ -262,4 +236,4 @@ class AmendmentClient:
                 "not_reached": list(self.not_reached)}
 
 
-__all__ = ["AmendmentClient", "first_pause", "plant_arguments", "request_fields"]
+__all__ = ["AmendmentClient", "first_pause", "plant_arguments"]

@@ -32,10 +32,6 @@ from hybrid_em.amendments import (
     TIME_TOL_S,
     Amendment,
     AmendmentRefused,
-    CruiseAirspeed,
-    CruiseAltitude,
-    Cut,
-    Hold,
     apply,
 )
 from hybrid_em.params import (
@@ -217,10 +213,10 @@ class FlightPlanNode(Node):
         entry: dict[str, Any] = {"kind": int(request.kind), "at_s": float(request.at_time),
                                  "value": float(request.value), "rate": float(request.rate)}
         try:
-            new, step = self.amend(amendment_from_request(request))
+            new, step = self.amend(conversions.amendment_from_request(request))
         except AmendmentRefused as exc:
             response.accepted = False
-            response.refusal = REFUSAL_CODES[exc.kind]
+            response.refusal = conversions.REFUSAL_CODES[exc.kind]
             response.reason = exc.reason
             response.revision = self.plan.revision
             response.duration = float(self.plan.duration_s)
@@ -265,30 +261,6 @@ class FlightPlanNode(Node):
         response.message = ""
         conversions.fill_guidance(response, conversions.guidance_fields(window))
         return response
-
-
-#: AmendFlightPlan.Response.refusal of each kind of AmendmentRefused.
-REFUSAL_CODES = {"past": 1, "malformed": 2, "unflyable": 3}
-
-
-def amendment_from_request(request: Any) -> Amendment:
-    """The core's amendment an AmendFlightPlan request asks for (rate 0: the default);
-    AmendmentRefused('malformed') naming the field and the rule."""
-    kind, at_s, value, rate = (int(request.kind), float(request.at_time),
-                               float(request.value), float(request.rate))
-    try:
-        if kind == AmendFlightPlan.Request.HOLD:
-            return Hold(at_s, value)
-        if kind == AmendFlightPlan.Request.CUT:
-            return Cut(at_s, value)
-        if kind == AmendFlightPlan.Request.CRUISE_ALTITUDE:
-            return CruiseAltitude(at_s, value, rate) if rate else CruiseAltitude(at_s, value)
-        if kind == AmendFlightPlan.Request.CRUISE_AIRSPEED:
-            return CruiseAirspeed(at_s, value, rate) if rate else CruiseAirspeed(at_s, value)
-    except ValueError as exc:
-        raise AmendmentRefused("malformed", str(exc)) from None
-    raise AmendmentRefused("malformed", f"kind={kind}: must be HOLD (0), CRUISE_ALTITUDE (1), "
-                           "CRUISE_AIRSPEED (2) or CUT (3)")
 
 
 def main(args: list[str] | None = None) -> int:

@@ -342,6 +342,60 @@ CHANGE_CODES = {"hold": 0, "cruise_altitude": 1, "cruise_airspeed": 2, "cut": 3}
 CHANGE_KINDS = {v: k for k, v in CHANGE_CODES.items()}
 
 
+#: AmendFlightPlan.Response.refusal codes of the core's refusal kinds (AmendmentRefused.kind).
+REFUSAL_CODES = {"past": 1, "malformed": 2, "unflyable": 3}
+REFUSAL_KINDS = {v: k for k, v in REFUSAL_CODES.items()}
+
+
+def amend_request_fields(amendment: Any, at_time_s: float) -> dict[str, Any]:
+    """An AmendFlightPlan request's fields for the core's ``amendment`` (hybrid_em.amendments)
+    started at ``at_time_s``; the request's kinds are PlanChange's (CHANGE_CODES)."""
+    from hybrid_em.amendments import CruiseAirspeed, CruiseAltitude, Cut, Hold
+
+    if isinstance(amendment, Hold):
+        kind, value, rate = "hold", amendment.hold_s, 0.0
+    elif isinstance(amendment, Cut):
+        kind, value, rate = "cut", amendment.cut_s, 0.0
+    elif isinstance(amendment, CruiseAltitude):
+        kind, value, rate = ("cruise_altitude", amendment.cruise_altitude_m,
+                             amendment.vertical_rate_m_s)
+    elif isinstance(amendment, CruiseAirspeed):
+        kind, value, rate = ("cruise_airspeed", amendment.cruise_airspeed_m_s,
+                             amendment.acceleration_m_s2)
+    else:
+        raise TypeError(f"amendment={amendment!r}: not an amendment")
+    return {"kind": CHANGE_CODES[kind], "at_time": float(at_time_s), "value": float(value),
+            "rate": float(rate)}
+
+
+def amendment_from_request(request: Any) -> Any:
+    """The core's amendment an AmendFlightPlan request asks for (rate 0: the default);
+    AmendmentRefused('malformed') naming the field and the rule."""
+    from hybrid_em.amendments import (
+        AmendmentRefused,
+        CruiseAirspeed,
+        CruiseAltitude,
+        Cut,
+        Hold,
+    )
+
+    kind, at_s, value, rate = (int(request.kind), float(request.at_time),
+                               float(request.value), float(request.rate))
+    try:
+        if kind == CHANGE_CODES["hold"]:
+            return Hold(at_s, value)
+        if kind == CHANGE_CODES["cut"]:
+            return Cut(at_s, value)
+        if kind == CHANGE_CODES["cruise_altitude"]:
+            return CruiseAltitude(at_s, value, rate) if rate else CruiseAltitude(at_s, value)
+        if kind == CHANGE_CODES["cruise_airspeed"]:
+            return CruiseAirspeed(at_s, value, rate) if rate else CruiseAirspeed(at_s, value)
+    except ValueError as exc:
+        raise AmendmentRefused("malformed", str(exc)) from None
+    raise AmendmentRefused("malformed", f"kind={kind}: must be HOLD (0), CRUISE_ALTITUDE (1), "
+                           "CRUISE_AIRSPEED (2) or CUT (3)")
+
+
 def fill_plan(msg: Any, plan: FlightPlan, change_cls: Any) -> Any:
     """Fill a GuidanceProfile's definition of ``plan`` (its id, revision, duration, the filed
     waypoints and the accepted changes as ``change_cls`` messages, PlanChange)."""
