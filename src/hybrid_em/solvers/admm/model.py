@@ -60,12 +60,19 @@ def model_of(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
     model = models.get(key)
     if model is not None:
         return model
-    if origin is not None:
-        coef, scal = model_of(root)
+    root_model = models.get((0, root.horizon))
+    if origin is not None and root_model is not None:
+        coef, scal = root_model
         # A linear root has every step linear, so has every cut of it; otherwise a cut may
         # differ in its architecture code: rebuild it.
         if scal[S_ARCH] == LINEAR:
             model = (np.ascontiguousarray(coef[:, key[0]:key[1]]), scal)
+    elif origin is not None and len(models) > 0:
+        # The root's table from its first cut on, then cuts of it (a root with a single cut,
+        # such as one a factor estimate makes per step, builds only that cut's table: the
+        # root's bounds are then never computed).
+        model_of(root)
+        return model_of(program)
     if model is None:
         model = model_arrays(program)
     models[key] = model
