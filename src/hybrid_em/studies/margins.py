@@ -48,8 +48,12 @@ def energy_margin_mj(mission: Mission, energy_mj: float) -> float:
 
 def power_margin_mw(mission: Mission, flown: FlownStep) -> float:
     """Distance of a step's applied battery power to that step's bounds (MW; negative:
-    outside), with the bounds of the program seen from the state at the start of the step."""
-    b = mission.program_at(flown.step, flown.mass_kg, flown.energy_mj).bounds
+    outside), with the bounds of the program seen from the state at the start of the step
+    (each step's bounds are its own: a one-step window of that program gives them)."""
+    if not 0 <= flown.step < mission.n_steps:
+        raise ValueError(f"step={flown.step}: must be in [0, {mission.n_steps - 1}]")
+    b = mission.program.tail(flown.step, flown.mass_kg, flown.energy_mj,
+                             stop=flown.step + 1).bounds
     pb = flown.battery_power_mw
     return min(pb - float(b.battery_power_low_mw[0]), float(b.battery_power_up_mw[0]) - pb)
 
