@@ -148,16 +148,19 @@ class MpcDecision:
         return self.source is not PlanSource.SOLVER
 
 
+_PLAN_FIELDS = tuple(f.name for f in dataclasses.fields(SolveResult))
+
+
 def output_problem(program: HorizonProgram, plan: SolveResult) -> str | None:
     """Why a plan may not be applied (the field and the rule), or None: every figure of it
     finite, and its first step's battery power and fuel rate within the program's bounds."""
     if plan.horizon != program.horizon:
         return f"horizon={plan.horizon}: must be the program's ({program.horizon})"
-    for f in dataclasses.fields(plan):
-        value = getattr(plan, f.name)
-        if isinstance(value, np.ndarray) and value.size and not np.all(np.isfinite(value)):
+    for name in _PLAN_FIELDS:
+        value = getattr(plan, name)
+        if isinstance(value, np.ndarray) and value.size and not np.isfinite(value).all():
             i = int(np.flatnonzero(~np.isfinite(value))[0])
-            return f"{f.name}[{i}]={float(value[i])!r}: must be finite"
+            return f"{name}[{i}]={float(value[i])!r}: must be finite"
     b = program.bounds
     for name, value, lo, up, tol in (
             ("battery_power_mw", plan.battery_power_mw[0], b.battery_power_low_mw[0],
