@@ -266,7 +266,12 @@ def _flat(record: Any) -> dict[str, Any]:
     return out if all(_immutable(v) for v in out.values()) else asdict(record)
 
 
+_SCALARS = frozenset((float, int, str, bool, type(None)))
+
+
 def _immutable(value: Any) -> bool:
+    if type(value) in _SCALARS:
+        return True
     if isinstance(value, tuple):
         return all(_immutable(v) for v in value)
     return isinstance(value, (int, float, str, bool, type(None))) and not is_dataclass(value)
