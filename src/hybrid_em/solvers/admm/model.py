@@ -28,6 +28,12 @@ COEF_ROWS = 10
 S_ARCH, S_A_BAT, S_NU0, S_NU1, S_NU2, S_B0, S_B1, S_B2, S_SERIES = range(9)
 
 
+ROOT_TABLE_AFTER = 4
+"""Cuts of a mission program whose tables model_of builds from their own (compiled) bounds
+before it builds the program's whole table and slices it: a cut's table is a few microseconds,
+the whole program's bounds a Python pass over its horizon."""
+
+
 def model_arrays(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
     """The coefficients f_phi needs for the compiled code: the per-step table (C_* rows) and
     the table of scalars (S_* entries)."""
@@ -67,10 +73,10 @@ def model_of(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
         # differ in its architecture code: rebuild it.
         if scal[S_ARCH] == LINEAR:
             model = (np.ascontiguousarray(coef[:, key[0]:key[1]]), scal)
-    elif origin is not None and len(models) > 0:
-        # The root's table from its first cut on, then cuts of it (a root with a single cut,
-        # such as one a factor estimate makes per step, builds only that cut's table: the
-        # root's bounds are then never computed).
+    elif origin is not None and len(models) >= ROOT_TABLE_AFTER:
+        # The root's table once it has had a few cuts, then cuts of it (a root with a few
+        # cuts, such as one a factor estimate makes per step, builds only those cuts'
+        # tables: the root's bounds are then never computed).
         model_of(root)
         return model_of(program)
     if model is None:
