@@ -22,6 +22,10 @@ class QuadraticMap:
 
     def vertex(self) -> np.ndarray:
         """Left end of the monotone region: -c1/(2 c2), -inf where c2 = 0."""
+        if np.ndim(self.c1) == 0 and np.ndim(self.c2) == 0:
+            # Scalar maps (the gas turbine's and generator's): the same division in floats.
+            c2_ = float(self.c2)
+            return np.asarray(-float(self.c1) / (2.0 * c2_) if c2_ > 0.0 else -np.inf)
         c1 = np.asarray(self.c1, dtype=float)
         c2 = np.asarray(self.c2, dtype=float)
         with np.errstate(divide="ignore"):
