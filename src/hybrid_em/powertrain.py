@@ -7,6 +7,7 @@ bounds (21)-(23) enforce, and it keeps every composition in f_phi convex.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +46,13 @@ class QuadraticMap:
 
     def inverse(self, y: np.ndarray | float) -> np.ndarray:
         """The x >= vertex with map(x) = y (y below the minimum maps to the vertex)."""
+        if np.ndim(y) == 0 and np.ndim(self.c0) == 0 and np.ndim(self.c1) == 0 \
+                and np.ndim(self.c2) == 0:
+            # A scalar map at one value (the generator's at the gas turbine's bounds): the
+            # same operations in floats; a division by zero takes the array path's inf/NaN.
+            x = _scalar_inverse(float(y), float(self.c0), float(self.c1), float(self.c2))
+            if x is not None:
+                return np.asarray(x)
         y = np.asarray(y, dtype=float)
         c0 = np.asarray(self.c0, dtype=float)
         c1 = np.asarray(self.c1, dtype=float)
@@ -62,3 +70,16 @@ class QuadraticMap:
         d1 = self.c1 + 2.0 * self.c2 * x
         d1 = np.maximum(d1, 1e-12)
         return x, 1.0 / d1, -2.0 * self.c2 / d1**3
+
+
+def _scalar_inverse(y: float, c0: float, c1: float, c2: float) -> float | None:
+    """QuadraticMap.inverse of scalars in floats (None where it would divide by zero)."""
+    quad = c2 > 0.0
+    safe_c2 = c2 if quad else 1.0
+    disc = max(c1 * c1 - 4.0 * safe_c2 * (c0 - y), 0.0)
+    try:
+        if quad:
+            return 2.0 * (y - c0) / (c1 + math.sqrt(disc))
+        return (y - c0) / c1
+    except (ZeroDivisionError, OverflowError):
+        return None
