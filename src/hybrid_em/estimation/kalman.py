@@ -286,8 +286,12 @@ def _correct(x: np.ndarray, cov: np.ndarray, z: np.ndarray, r: np.ndarray
     """The Kalman correction of a direct measurement z of x (H = I); an exact channel
     (variance 0) is taken as measured."""
     s = cov + r
-    out_x, out_cov = x.copy(), cov.copy()
     exact = np.diag(r) == 0.0
+    if not exact.any():
+        # Every channel noisy: the same products on the whole (contiguous) arrays.
+        gain = cov @ np.linalg.inv(s)
+        return x + gain @ (z - x), (np.eye(len(x)) - gain) @ cov
+    out_x, out_cov = x.copy(), cov.copy()
     for i in np.flatnonzero(exact):
         out_x[i] = z[i]
         out_cov[i, :] = out_cov[:, i] = 0.0
