@@ -3,7 +3,10 @@
   Loopback-only Fast DDS profile for hybrid-em (mandatory on shared machines: no multicast, no
   traffic on any interface but lo). Point FASTRTPS_DEFAULT_PROFILES_FILE at this file (Fast DDS 2.14
   ignores FASTDDS_DEFAULT_PROFILES_FILE); tools/ros_env.sh and tests/conftest.py do so. It is the
-  second guard next to ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
+  second guard next to ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. No shared-memory transport: a
+  SIGKILLed process (the fault flights kill nodes) leaves its port segments in /dev/shm, which
+  `fastdds shm clean` does not always remove and a later participant of the same port may open;
+  the messages here are small, so UDP on lo costs nothing that matters.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -16,18 +19,12 @@
           <address>127.0.0.1</address>
         </interfaceWhiteList>
       </transport_descriptor>
-      <!-- Shared memory between processes on this machine. -->
-      <transport_descriptor>
-        <transport_id>hybrid_em_shm</transport_id>
-        <type>SHM</type>
-      </transport_descriptor>
     </transport_descriptors>
 
     <participant profile_name="hybrid_em_loopback" is_default_profile="true">
       <rtps>
         <userTransports>
           <transport_id>hybrid_em_udp_loopback</transport_id>
-          <transport_id>hybrid_em_shm</transport_id>
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
         <builtin>
