@@ -55,13 +55,11 @@ from hybrid_em.mpc import (
     load_mpc_settings,
 )
 from hybrid_em.params import (
-    PARAMETER_SETS,
     ConfigError,
     FlightPlan,
     Scenario,
     config_dir,
     load_flight_plan,
-    load_scenario,
 )
 from hybrid_em.session import Answer, MpcSession
 from hybrid_em.throttle import Throttle
@@ -158,12 +156,8 @@ class EnergyManagerConfig:
     def scenario(self) -> Scenario:
         """The scenario with the parameter set's flight plan, or flight_plan_file's when
         mission_source is 'file' and it is given (ConfigError naming the key)."""
-        parameters.check_yaml_file("params_set", self.params_set, allow_names=PARAMETER_SETS)
-        try:
-            scenario = load_scenario(self.params_set, architecture=self.architecture,
-                                     sample_interval_s=self.sample_interval_s)
-        except ConfigError as exc:
-            raise ConfigError(f"params_set={self.params_set!r}: {exc}") from None
+        scenario = parameters.load_params_set(self.params_set, self.architecture,
+                                              self.sample_interval_s)
         if self.mission_source == "file" and self.flight_plan_file:
             parameters.check_yaml_file("flight_plan_file", self.flight_plan_file)
             try:

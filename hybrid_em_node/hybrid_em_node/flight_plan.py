@@ -35,14 +35,12 @@ from hybrid_em.amendments import (
     apply,
 )
 from hybrid_em.params import (
-    PARAMETER_SETS,
     ConfigError,
     FlightPlan,
     HorizonGrid,
     Scenario,
     config_dir,
     load_flight_plan,
-    load_scenario,
 )
 from hybrid_em.profile import FlightProfile, SampledProfile
 from hybrid_em.units import J_PER_MJ
@@ -99,12 +97,8 @@ class FlightPlanConfig:
 
     def scenario(self, plan: FlightPlan) -> Scenario:
         """The scenario flown on ``plan`` (ConfigError naming the key)."""
-        parameters.check_yaml_file("params_set", self.params_set, allow_names=PARAMETER_SETS)
-        try:
-            scenario = load_scenario(self.params_set, architecture=self.architecture,
-                                     sample_interval_s=self.sample_interval_s)
-        except ConfigError as exc:
-            raise ConfigError(f"params_set={self.params_set!r}: {exc}") from None
+        scenario = parameters.load_params_set(self.params_set, self.architecture,
+                                              self.sample_interval_s)
         return scenario.replace(flight_plan=plan)
 
 

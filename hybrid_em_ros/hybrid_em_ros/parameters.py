@@ -224,6 +224,19 @@ def check_yaml_file(key: str, value: str, allow_names: Iterable[str] = ()) -> No
                                                               if names else ""))
 
 
+def load_params_set(params_set: str, architecture: str, sample_interval_s: float) -> Any:
+    """The Scenario of a node's ``params_set`` parameter (a set's name or a YAML file), its
+    ``architecture`` and ``sample_interval``: ConfigError naming ``params_set`` and the rule."""
+    from hybrid_em.params import PARAMETER_SETS, ConfigError, load_scenario
+
+    check_yaml_file("params_set", params_set, allow_names=PARAMETER_SETS)
+    try:
+        return load_scenario(params_set, architecture=architecture,
+                             sample_interval_s=sample_interval_s)
+    except ConfigError as exc:
+        raise ConfigError(f"params_set={params_set!r}: {exc}") from None
+
+
 def params_files(argv: list[str]) -> list[str]:
     """The ``--params-file`` paths among ROS arguments."""
     return [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "--params-file"]
