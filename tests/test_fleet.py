@@ -34,56 +34,67 @@ TOPICS = {"aircraft/state", "energy_manager/setpoint", "energy_manager/diagnosti
           "diagnostics", "flight_plan/profile", "clock"}
 
 
-def _managed(probe: GraphProbe, namespace: str, calls: list[str]):  # noqa: ANN202
-    from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+#: A child process spinning a lifecycle node named energy_manager in each namespace of argv[1:];
+#: it prints "<namespace> <transition>" for each transition and ends when its stdin closes. The
+#: nodes live in their own process, as in a flight: only the launchers are in the test's.
+_MANAGED = """
+import sys, threading
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 
-    class Managed(LifecycleNode):
-        def on_configure(self, state):  # noqa: ANN001, ANN201
-            calls.append("configure")
-            return TransitionCallbackReturn.SUCCESS
+class Managed(LifecycleNode):
+    def on_configure(self, state):
+        print(self.get_namespace(), "configure", flush=True)
+        return TransitionCallbackReturn.SUCCESS
 
-        def on_activate(self, state):  # noqa: ANN001, ANN201
-            calls.append("activate")
-            return TransitionCallbackReturn.SUCCESS
+    def on_activate(self, state):
+        print(self.get_namespace(), "activate", flush=True)
+        return TransitionCallbackReturn.SUCCESS
 
-    node = Managed("energy_manager", namespace=namespace, context=probe.context)
-    probe.executor.add_node(node)
-    return node
+rclpy.init()
+executor = SingleThreadedExecutor()
+for namespace in sys.argv[1:]:
+    executor.add_node(Managed("energy_manager", namespace=namespace))
+closed = threading.Event()
+threading.Thread(target=lambda: (sys.stdin.read(), closed.set()), daemon=True).start()
+while not closed.is_set():
+    executor.spin_once(timeout_sec=0.05)
+rclpy.shutdown()
+"""
+
+
+def _activate(namespace: str, deadline_s: float) -> str:
+    """What a launcher of ``namespace`` does to the energy manager it addresses (its probe the
+    only participant in this process while it runs)."""
+    probe = GraphProbe(dict(os.environ), "launcher", namespace)
+    try:
+        return activate_managed(probe, "energy_manager", time.monotonic() + deadline_s)
+    finally:
+        probe.close()
 
 
 def test_a_launchers_lifecycle_requests_reach_only_its_namespace() -> None:
-    """Two energy managers of the same name in /ac1 and /ac2 (spun all along by the /ac2
-    launcher's probe): the /ac2 launcher configures and activates its own only; a launcher of
-    /ac3 finds no energy manager at all; the /ac1 launcher then brings up its own and the /ac2
-    one sees nothing of it."""
-    env = dict(os.environ)
-    second = GraphProbe(env, "launcher_b", "/ac2")
-    first, third = GraphProbe(env, "launcher_a", "/ac1"), GraphProbe(env, "launcher_c", "/ac3")
-    calls: dict[str, list[str]] = {"/ac1": [], "/ac2": []}
-    nodes = [_managed(second, ns, calls[ns]) for ns in calls]
+    """Two energy managers of the same name in /ac1 and /ac2 (one process): the /ac2 launcher
+    configures and activates its own only; a launcher of /ac3 finds no energy manager at all; the
+    /ac1 launcher then brings up its own."""
+    managed = subprocess.Popen([sys.executable, "-c", _MANAGED, "/ac1", "/ac2"],
+                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
-        assert second.service("energy_manager", "change_state") == \
-            "/ac2/energy_manager/change_state"
-        assert activate_managed(second, "energy_manager", time.monotonic() + 30.0) == \
-            "configure, activate"
-        assert calls == {"/ac1": [], "/ac2": ["configure", "activate"]}
-
-        def spin_second() -> None:
-            second.executor.spin_once(timeout_sec=0.0)
-
+        assert _activate("/ac2", 30.0) == "configure, activate"
         with pytest.raises(ReadinessError, match="/ac3/energy_manager/change_state did not "):
-            activate_managed(third, "energy_manager", time.monotonic() + 1.0, spin_second)
-        assert activate_managed(first, "energy_manager", time.monotonic() + 30.0,
-                                spin_second) == "configure, activate"
-        assert calls == {"/ac1": ["configure", "activate"], "/ac2": ["configure", "activate"]}
-        assert [n.get_fully_qualified_name() for n in nodes] == ["/ac1/energy_manager",
-                                                                 "/ac2/energy_manager"]
+            _activate("/ac3", 1.0)
+        assert _activate("/ac1", 30.0) == "configure, activate"
     finally:
-        for node in nodes:
-            second.executor.remove_node(node)
-            node.destroy_node()
-        for probe in (first, second, third):
-            probe.close()
+        try:
+            output = managed.communicate(timeout=30)[0]
+        finally:
+            if managed.poll() is None:
+                managed.kill()
+                managed.wait()
+    assert managed.returncode == 0, output
+    assert output.split("\n") == ["/ac2 configure", "/ac2 activate", "/ac1 configure",
+                                   "/ac1 activate", ""]
 
 
 def _flight(*args: str) -> subprocess.Popen[str]:
