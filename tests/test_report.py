@@ -24,6 +24,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from hybrid_em import cli, names
 from hybrid_em.battery import output_power_mw
 from hybrid_em.params import load_scenario
+from hybrid_em.profile import FlightProfile
 from hybrid_em.studies import report as report_module
 from hybrid_em.studies.closed_loop import ClosedLoopResult, fly
 from hybrid_em.studies.flight_summary import read_bag, summarise_flight
@@ -492,6 +493,31 @@ def test_offline_csv_and_json_through_the_cli(tmp_path: Path,
     assert run.architecture == "series" and run.kind == "json"
     assert run.summary["fuel_burnt_kg"] == pytest.approx(doc["summary"]["fuel_burnt_kg"])
     assert run.energy_mj[-1] == doc["summary"]["final_energy_mj"]
+
+
+def test_an_amended_offline_flight_is_drawn_on_its_amended_plan(tmp_path: Path) -> None:
+    """``simulate --amend`` JSON: the report flies the plan its summary's changes make (a hold
+    makes it a step longer), draws that plan's profile and marks the revision."""
+    amendments, json_path = tmp_path / "amend.yaml", tmp_path / "amended.json"
+    amendments.write_text("- {at_s: 1200, hold_s: 600}\n", encoding="utf-8")
+    assert cli.main(["simulate", "--delta", str(DELTA), "--amend", str(amendments),
+                     "-o", str(json_path)]) == 0
+    summary = json.loads(json_path.read_text())["summary"]
+    assert summary["plan_changes"] == [{"kind": "hold", "start_s": 1200.0, "value": 600.0,
+                                        "rate": 0.0}]
+    run = load_run(json_path)
+    plan = run.scenario.flight_plan
+    assert plan.revision == 1 and plan.duration_s == 4200.0
+    assert run.steps.tolist() == list(range(8))  # 7 steps flown and the final state
+    assert [(m.revision, m.step) for m in run.revisions] == [(1, 2)]
+    assert run.altitude_m.tolist() == FlightProfile(plan).altitude_m(run.time_s).tolist()
+    # Level from 1200 s to 1800 s at the altitude of 1200 s.
+    assert run.altitude_m[2] == run.altitude_m[3]
+    doc = json.loads(json_path.read_text())
+    doc["summary"]["plan_changes"] = [{"kind": "hold", "start_s": 1200.0}]
+    json_path.write_text(json.dumps(doc), encoding="utf-8")
+    with pytest.raises(ReportError, match="summary.plan_changes: not a flown plan's changes"):
+        load_run(json_path)
 
 
 @pytest.mark.parametrize("kind", ["missing", "empty_dir", "text_file", "not_a_bag"])

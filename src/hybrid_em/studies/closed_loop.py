@@ -114,6 +114,10 @@ class ClosedLoopResult:
             "plan_revision": self.scenario.flight_plan.revision,
             "mission_length_s": self.scenario.flight_plan.duration_s,
             **({"revisions": [asdict(r) for r in self.revisions]} if self.revisions else {}),
+            # The flown plan's amendments, in the order applied: what a report needs to rebuild
+            # the plan of an amended flight (the revisions above say when each was accepted).
+            **({"plan_changes": [asdict(c) for c in self.scenario.flight_plan.changes]}
+               if self.scenario.flight_plan.changes else {}),
             **self.extra,
         }
 

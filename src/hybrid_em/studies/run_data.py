@@ -31,6 +31,7 @@ run's is its plan's.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import re
@@ -45,7 +46,8 @@ from .. import names
 from ..battery import output_power_mw
 from ..mission import Mission
 from ..names import DIAGNOSTICS_TYPE, PROFILE_TYPE, SETPOINT_TYPE, STATE_TYPE
-from ..params import PARAMETER_SETS, Scenario, load_scenario
+from ..params import PARAMETER_SETS, PlanChange, Scenario, load_scenario
+from ..profile import FlightProfile
 from ..result import PlanSource, SolverStatus
 from ..units import J_PER_MJ, W_PER_MW
 from .closed_loop import STRATEGIES
@@ -547,6 +549,25 @@ def _offline_rows(path: Path) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     return out, summary
 
 
+def _offline_plan(scenario: Scenario, summary: dict[str, Any], path: Path) -> Scenario:
+    """The scenario with the plan a ``simulate --amend`` JSON flew: its filed plan amended by
+    the summary's ``plan_changes`` (none: the scenario's own plan)."""
+    changes = summary.get("plan_changes")
+    if not changes:
+        return scenario
+    plan = scenario.flight_plan
+    try:
+        made = tuple(PlanChange(**c) for c in changes)
+        amended = dataclasses.replace(
+            plan, changes=(*plan.changes, *made),
+            duration_s=plan.duration_s + sum(c.length_change_s for c in made))
+        FlightProfile(amended)
+    except (TypeError, ValueError) as exc:
+        raise ReportError(f"{path}: summary.plan_changes: not a flown plan's changes "
+                          f"({exc})") from None
+    return scenario.replace(flight_plan=amended)
+
+
 def _load_offline(path: Path, *, params: str | None, architecture: str | None) -> RunData:
     rows, summary_in = _offline_rows(path)
     times = np.array([r["time_s"] for r in rows])
@@ -564,7 +585,7 @@ def _load_offline(path: Path, *, params: str | None, architecture: str | None) -
         raise ReportError(f"{path}: one step and no summary: cannot tell the sample interval")
     set_name = params or (summary_in.get("scenario") if summary_in.get("scenario")
                           in PARAMETER_SETS else None) or "paper"
-    scenario = _scenario(set_name, arch, delta, path)
+    scenario = _offline_plan(_scenario(set_name, arch, delta, path), summary_in, path)
     mission = Mission(scenario)
     _check_delta(scenario, times, np.arange(times.size), path)
     if len(rows) != mission.n_steps:
@@ -615,7 +636,6 @@ def _load_offline(path: Path, *, params: str | None, architecture: str | None) -
     notes = [f"scenario: {set_name}, {arch}, delta {delta:g} s; the profile drawn is the plan's"]
     if not summary_in:
         notes.append("final state rebuilt from the last step (a CSV does not hold it)")
-    from ..profile import FlightProfile
 
     planned = FlightProfile(scenario.flight_plan)
     return RunData(
