@@ -48,13 +48,7 @@ from std_msgs.msg import UInt64
 from hybrid_em import names
 from hybrid_em.flight_identity import ACCOUNT_PREFIX, RecorderGate
 from hybrid_em.mission import Mission
-from hybrid_em.params import (
-    PARAMETER_SETS,
-    ConfigError,
-    Scenario,
-    load_flight_plan,
-    load_scenario,
-)
+from hybrid_em.params import ConfigError, Scenario, load_flight_plan
 from hybrid_em.plant import PHYSICS, PlantSettings, PlantState, make_plant
 from hybrid_em.plant.consistency import new_flight_id
 from hybrid_em.plant.stepping import (
@@ -226,9 +220,8 @@ class PlantSimConfig:
     def scenario(self) -> Scenario:
         """The scenario flown (raises ConfigError naming the offending key); with
         mission_source 'profile' its flight plan is replaced by the served one."""
-        parameters.check_yaml_file("params_set", self.params_set, allow_names=PARAMETER_SETS)
-        scenario = load_scenario(self.params_set, architecture=self.architecture,
-                                 sample_interval_s=self.sample_interval_s)
+        scenario = parameters.load_params_set(self.params_set, self.architecture,
+                                              self.sample_interval_s)
         if self.mission_source == "file" and self.flight_plan_file:
             parameters.check_yaml_file("flight_plan_file", self.flight_plan_file)
             scenario = scenario.replace(flight_plan=load_flight_plan(self.flight_plan_file))
