@@ -170,6 +170,46 @@ def test_power_disturbance_is_an_ou_process() -> None:
     assert rho == pytest.approx(math.exp(-1.0), abs=0.05)
 
 
+def test_draws_in_blocks_are_the_generators_sequence() -> None:
+    """The disturbance and the sensor noise draw their normals a block at a time: the values
+    are the generator's own sequence, across block boundaries, restarted by reset()."""
+    from hybrid_em.plant.noise import BLOCK, SensorNoise
+    from hybrid_em.plant.point_mass import DISTURBANCE_BLOCK, PowerDisturbance
+
+    std, tau, dt, seed = 0.03, 120.0, 1.0, 11
+    dist = PowerDisturbance(std, tau, seed)
+    got = [v for _ in range(3 * DISTURBANCE_BLOCK // 60 + 2) for v in dist.draw(60, dt)]
+    rng = np.random.default_rng([seed, 0x0D15])
+    w = std * rng.standard_normal()
+    a = math.exp(-dt / tau)
+    want = []
+    for xi in rng.standard_normal(len(got)):
+        want.append(w)
+        w = a * w + std * math.sqrt(1.0 - a * a) * xi
+    assert got == want
+    dist.reset()
+    assert dist.draw(5, dt) == want[:5]
+
+    noise = SensorNoise(5.0, 2.0, seed, 0.002, 0.02, 0.01)
+    mission = _mission(300.0)
+    state = make_plant(mission, PlantSettings()).state
+    n = BLOCK // 6 + 3
+    measured = [noise.measure(state) for _ in range(n)]
+    xi = np.random.default_rng(seed).standard_normal(6 * n).reshape(n, 6)
+    assert [m.mass_kg for m in measured] == (state.mass_kg + 5.0 * xi[:, 0]).tolist()
+    assert [m.energy_mj for m in measured] == (state.energy_mj + 2.0 * xi[:, 1]).tolist()
+    assert [m.battery_power_mw for m in measured] == \
+        (state.battery_power_mw + 0.01 * xi[:, 5]).tolist()
+    assert dataclasses.replace(measured[0], mass_kg=state.mass_kg, energy_mj=state.energy_mj,
+                               fuel_mass_kg=state.fuel_mass_kg,
+                               fuel_rate_kg_s=state.fuel_rate_kg_s,
+                               drive_power_mw=state.drive_power_mw,
+                               gas_turbine_power_mw=state.gas_turbine_power_mw,
+                               battery_power_mw=state.battery_power_mw) == state
+    noise.reset()
+    assert noise.measure(state) == measured[0]
+
+
 def test_reported_noise_is_seeded_and_separate() -> None:
     mission = _mission(300.0)
     cfg = PlantSettings(fuel_rate_noise_std_kg_s=0.01, drive_power_noise_std_mw=0.1,

@@ -352,3 +352,31 @@ def test_noise_is_seeded_reproducible_and_leaves_the_truth_alone(physics: str) -
         assert dataclasses.replace(n, mass_kg=0.0, fuel_mass_kg=0.0, energy_mj=0.0) == \
             dataclasses.replace(c, mass_kg=0.0, fuel_mass_kg=0.0, energy_mj=0.0)
 
+
+
+def test_step_bounds_are_the_one_step_windows() -> None:
+    """The plant's and a flight's per-step check (HorizonProgram.step_battery_power_bounds_mw)
+    gives the one-step window's bounds bit for bit, on a mission's program, on a factor root
+    with a step-end drive and on a tail of it, and refuses what tail refuses, alike."""
+    from hybrid_em.estimation import ModelBasis
+    from hybrid_em.program import ProgramError
+
+    for architecture in ("parallel", "series"):
+        mission = Mission(load_scenario("paper", architecture=architecture))
+        basis = ModelBasis(mission)
+        rng = np.random.default_rng(8)
+        root = basis.program(1.04, 0.97, True)
+        for program in (mission.program, root, root.tail(7, 41_000.0, 900.0)):
+            for _ in range(25):
+                k = int(rng.integers(0, program.horizon))
+                mass, energy = float(rng.uniform(36_000, 43_000)), float(rng.uniform(0, 1400))
+                b = program.tail(k, mass, energy, stop=k + 1).bounds
+                assert program.step_battery_power_bounds_mw(k, mass, energy) == (
+                    float(b.battery_power_low_mw[0]), float(b.battery_power_up_mw[0]))
+            for k, mass, energy in ((0, float("nan"), 10.0), (0, 40_000.0, -1.0),
+                                    (program.horizon, 40_000.0, 10.0), (0, 1e9, 10.0)):
+                with pytest.raises(ProgramError) as want:
+                    program.tail(k, mass, energy, stop=k + 1)
+                with pytest.raises(ProgramError) as got:
+                    program.step_battery_power_bounds_mw(k, mass, energy)
+                assert str(got.value) == str(want.value)

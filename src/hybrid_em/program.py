@@ -568,6 +568,39 @@ class HorizonProgram:
         child._validate_state((int(worst), float(least)))
         return child
 
+    def step_battery_power_bounds_mw(self, k: int, initial_mass_kg: float,
+                                     initial_energy_mj: float) -> tuple[float, float]:
+        """Step k's battery-power bounds (low, up) from the state given: those of
+        ``tail(k, initial_mass_kg, initial_energy_mj, stop=k + 1)`` (the same compiled pass,
+        the same rules checked, ProgramError alike) without building that program (a plant's
+        and a flight's per-step check)."""
+        from .program_kernel import K_PHI_UP, state_bounds
+
+        if not 0 <= k < self.horizon:
+            raise ProgramError(f"step={k}: must be in [0, {self.horizon - 1}]")
+        m0, e0 = float(initial_mass_kg), float(initial_energy_mj)
+        if not (math.isfinite(m0) and m0 > 0):
+            raise ProgramError(f"initial_mass_kg={m0!r}: must be a finite number > 0")
+        if not math.isfinite(e0) or e0 < 0:
+            raise ProgramError(f"initial_energy_mj={e0!r}: must be a finite number >= 0")
+        root, offset = self.origin or (self, 0)
+        tables = root.tables
+        start = offset + k
+        drive, motor = tables.cut(start, start + 1)
+        ends = drive if root.step_end_drive is None else tables.end_cut(start, start + 1)
+        const, _ = tables.constants
+        out = tables.step_scratch
+        fixed = tables.step_fixed
+        worst, least = state_bounds(drive.eta2_mw_per_kg2, drive.eta1_mw_per_kg, drive.eta0_mw,
+                                    ends.eta2_mw_per_kg2, ends.eta1_mw_per_kg, ends.eta0_mw,
+                                    motor.c0, motor.c1, motor.c2, m0, const, out[0], out[1],
+                                    out[2], fixed)
+        if float(least) > const[K_PHI_UP] * (1 + 1e-9) + 1e-12:
+            raise ProgramError(f"drive_power[{int(worst)}]={round(float(out[0, 0]), 6)!r}: "
+                               "exceeds what the gas turbine and motor can deliver at their "
+                               "upper bounds")
+        return float(out[1, 0]), float(out[2, 0])
+
 
 _FIELDS = tuple(f.name for f in dataclasses.fields(HorizonProgram))
 
@@ -585,6 +618,9 @@ class MissionTables:
         self._end_cuts: dict[tuple[int, int], DrivePowerCoefficients] = {}
         self.kernel_models: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         """The ADMM kernel's (coefficients, scalars) of steps [start, end), by (start, end)."""
+        self.step_scratch = np.empty((3, 1))
+        """HorizonProgram.step_battery_power_bounds_mw's prior drive power and bounds."""
+        self.step_fixed = np.empty(1, dtype=bool)
 
     def cut(self, start: int, end: int) -> tuple[DrivePowerCoefficients, QuadraticMap]:
         """Steps [start, end) of the drive-power coefficients and the motor map (views)."""

@@ -171,11 +171,12 @@ class StateEstimator:
         power commanded for it (None: the reported one); otherwise the filter starts again
         from the measurement, keeping its factors."""
         s = self.settings
-        r = np.diag([s.energy_noise_std_mj ** 2, s.mass_noise_std_kg ** 2])
-        z = np.array([energy_mj, mass_kg], dtype=float)
+        r_e, r_m = s.energy_noise_std_mj ** 2, s.mass_noise_std_kg ** 2
         last = self.estimate
         if last is None or reported is None or step != last.step + 1:
-            x, cov = z.copy(), r.copy()  # no prior: the measurement itself
+            # No prior: the measurement itself.
+            self.estimate = self._estimate(step, float(energy_mj), float(mass_kg),
+                                           ((r_e, 0.0), (0.0, r_m)))
         else:
             delta = self.mission.delta
             n = self.mission.scenario.aircraft.n_systems
@@ -186,17 +187,32 @@ class StateEstimator:
                 pb, pb_std = commanded_power_mw, s.command_error_std_mw
             else:
                 pb, pb_std = reported.battery_power_mw, s.battery_power_noise_std_mw
-            x = np.array([last.energy_mj - delta * pb,
-                          last.mass_kg - n * delta * reported.fuel_rate_kg_s])
-            q = np.diag([(delta * pb_std) ** 2, (n * delta * s.fuel_rate_noise_std_kg_s) ** 2])
-            cov = np.array(last.covariance) + q
-            x, cov = _correct(x, cov, z, r)
-        self.estimate = Estimate(
-            step, float(x[1]), float(x[0]), math.sqrt(max(cov[1, 1], 0.0)),
-            math.sqrt(max(cov[0, 0], 0.0)), self._d, math.sqrt(self._pd), self._f,
-            math.sqrt(self._pf), ((float(cov[0, 0]), float(cov[0, 1])),
-                                  (float(cov[1, 0]), float(cov[1, 1]))))
+            x_e = float(last.energy_mj - delta * pb)
+            x_m = float(last.mass_kg - n * delta * reported.fuel_rate_kg_s)
+            q_e = (delta * pb_std) ** 2
+            q_m = (n * delta * s.fuel_rate_noise_std_kg_s) ** 2
+            (c_ee, c_em), (c_me, c_mm) = last.covariance
+            if c_em == 0.0 and c_me == 0.0 and r_e > 0.0 and r_m > 0.0:
+                # Diagonal, every channel noisy: _correct's products, one channel at a time.
+                self.estimate = self._estimate(step, *_correct_diagonal(
+                    x_e, x_m, c_ee + q_e, c_mm + q_m, float(energy_mj), float(mass_kg),
+                    r_e, r_m))
+            else:
+                x, cov = _correct(
+                    np.array([x_e, x_m]),
+                    np.array(last.covariance) + np.diag([q_e, q_m]),
+                    np.array([energy_mj, mass_kg], dtype=float), np.diag([r_e, r_m]))
+                self.estimate = self._estimate(
+                    step, float(x[0]), float(x[1]), ((float(cov[0, 0]), float(cov[0, 1])),
+                                                     (float(cov[1, 0]), float(cov[1, 1]))))
         return self.estimate
+
+    def _estimate(self, step: int, energy_mj: float, mass_kg: float,
+                  cov: tuple[tuple[float, float], tuple[float, float]]) -> Estimate:
+        return Estimate(
+            step, mass_kg, energy_mj, math.sqrt(max(cov[1][1], 0.0)),
+            math.sqrt(max(cov[0][0], 0.0)), self._d, math.sqrt(self._pd), self._f,
+            math.sqrt(self._pf), cov)
 
     def _adapt(self, last: Estimate, rep: Reported) -> None:
         """One observation of each factor from the step just flown (``last.step``)."""
@@ -279,6 +295,19 @@ def _scalar(x: float, p: float, y: float, h: float, r: float) -> tuple[float, fl
         return x, p
     gain = p * h / s
     return x + gain * (y - h * x), (1.0 - gain * h) * p
+
+
+def _correct_diagonal(x_e: float, x_m: float, c_e: float, c_m: float, z_e: float, z_m: float,
+                      r_e: float, r_m: float
+                      ) -> tuple[float, float, tuple[tuple[float, float], tuple[float, float]]]:
+    """:func:`_correct` of a diagonal covariance (c_e, c_m) with both channels noisy, in
+    scalars: the gain c / (c + r) as c (1 / (c + r)) (the inverse, then the product, as the
+    matrix form takes it), the state x + g (z - x), the variance (1 - g) c; the channels do
+    not mix. Returns (E, m, covariance)."""
+    g_e = c_e * (1.0 / (c_e + r_e))
+    g_m = c_m * (1.0 / (c_m + r_m))
+    return (x_e + g_e * (z_e - x_e), x_m + g_m * (z_m - x_m),
+            (((1.0 - g_e) * c_e, 0.0), (0.0, (1.0 - g_m) * c_m)))
 
 
 def _correct(x: np.ndarray, cov: np.ndarray, z: np.ndarray, r: np.ndarray

@@ -27,28 +27,29 @@ class ModelBasis:
 
     def __init__(self, mission: Mission) -> None:
         self.mission = mission
-        s = mission.scenario
-        ac = s.aircraft
-        doubled = Mission(s.replace(aircraft=dataclasses.replace(
-            ac, drag_a0=2.0 * ac.drag_a0, drag_a1_per_deg=2.0 * ac.drag_a1_per_deg,
-            drag_a2_per_deg2=2.0 * ac.drag_a2_per_deg2)))
-        one, two = mission.drive, doubled.drive
-        self.drive = one
+        parts = _PARTS.get(id(mission))
+        if parts is None or parts[0] is not mission:
+            parts = _drag_parts(mission)
+            if len(_PARTS) >= _CACHE:
+                _PARTS.pop(next(iter(_PARTS)))
+            _PARTS[id(mission)] = parts
+        self.drive = parts[1]
         """The drive-power coefficients at drag factor 1."""
-        self.drag_part = DrivePowerCoefficients(
-            two.eta2_mw_per_kg2 - one.eta2_mw_per_kg2, two.eta1_mw_per_kg - one.eta1_mw_per_kg,
-            two.eta0_mw - one.eta0_mw)
+        self.drag_part = parts[2]
         """The drive power's part proportional to the drag factor (at factor 1)."""
         self._roots: dict[tuple[float, float, bool], HorizonProgram] = {}
+        # Per step as floats: the filter's one-step predictions in scalar arithmetic (the
+        # same operations as DrivePowerCoefficients.power_mw, without an array per call).
+        self._one, self._part = parts[3], parts[4]
 
     def drive_power_mw(self, step: int, mass_kg: float, drag_factor: float = 1.0) -> float:
         """Predicted drive power of ``step`` at ``mass_kg`` (MW per system)."""
-        base = float(self.drive[step:step + 1].power_mw(mass_kg)[0])
+        base = _power(self._one, step, mass_kg)
         return base + (drag_factor - 1.0) * self.drag_power_mw(step, mass_kg)
 
     def drag_power_mw(self, step: int, mass_kg: float) -> float:
         """d P_drv / d(drag factor) at ``step`` and ``mass_kg``: the drag's share at factor 1."""
-        return float(self.drag_part[step:step + 1].power_mw(mass_kg)[0])
+        return _power(self._part, step, mass_kg)
 
     def program(self, drag_factor: float = 1.0, fuel_factor: float = 1.0,
                 within_step: bool = False) -> HorizonProgram:
@@ -88,3 +89,40 @@ class ModelBasis:
         if not 0 <= k < self.mission.n_steps:
             raise ValueError(f"step={k}: must be in [0, {self.mission.n_steps - 1}]")
         return self.program(drag_factor, fuel_factor, within_step).tail(k, mass_kg, energy_mj)
+
+
+Rows = tuple[list[float], list[float], list[float]]
+Parts = tuple[Mission, DrivePowerCoefficients, DrivePowerCoefficients, Rows, Rows]
+
+_PARTS: dict[int, Parts] = {}
+"""The drag parts of the last few missions (by identity; each entry holds its mission, so the
+id is not reused while it is kept): a campaign's flights of one mission share them."""
+
+
+def _drag_parts(mission: Mission) -> Parts:
+    """The mission's drive power at drag factor 1 and its part proportional to the factor
+    (the drive power at twice the drag coefficients less that at once), and both as rows."""
+    s = mission.scenario
+    ac = s.aircraft
+    doubled = Mission(s.replace(aircraft=dataclasses.replace(
+        ac, drag_a0=2.0 * ac.drag_a0, drag_a1_per_deg=2.0 * ac.drag_a1_per_deg,
+        drag_a2_per_deg2=2.0 * ac.drag_a2_per_deg2)))
+    one, two = mission.drive, doubled.drive
+    part = DrivePowerCoefficients(
+        two.eta2_mw_per_kg2 - one.eta2_mw_per_kg2, two.eta1_mw_per_kg - one.eta1_mw_per_kg,
+        two.eta0_mw - one.eta0_mw)
+    return mission, one, part, _rows(one), _rows(part)
+
+
+def _rows(drive: DrivePowerCoefficients) -> Rows:
+    return (np.asarray(drive.eta2_mw_per_kg2, dtype=float).tolist(),
+            np.asarray(drive.eta1_mw_per_kg, dtype=float).tolist(),
+            np.asarray(drive.eta0_mw, dtype=float).tolist())
+
+
+def _power(rows: Rows, step: int, mass_kg: float) -> float:
+    """(eta2 m + eta1) m + eta0 of one step, as DrivePowerCoefficients.power_mw has it."""
+    if not 0 <= step < len(rows[2]):
+        raise IndexError(f"step={step}: must be in [0, {len(rows[2]) - 1}]")
+    m = float(mass_kg)
+    return (rows[0][step] * m + rows[1][step]) * m + rows[2][step]

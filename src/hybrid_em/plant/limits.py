@@ -79,9 +79,11 @@ def battery_power_bounds_mw(mission: Mission, step: int, mass_kg: float,
     program = mission.program
     lo_e = mission.scenario.battery.energy_bounds_mj[0]
     try:
+        if compiled:
+            return program.step_battery_power_bounds_mw(step, mass_kg, lo_e)
         # NumPy: the plant's process does not load numba (its start-up is on make flight's
         # critical path).
-        b = program.tail(step, mass_kg, lo_e, stop=step + 1, compiled=compiled).bounds
+        b = program.tail(step, mass_kg, lo_e, stop=step + 1, compiled=False).bounds
         return float(b.battery_power_low_mw[0]), float(b.battery_power_up_mw[0])
     except (ProgramError, ValueError):
         b = program.bounds

@@ -6,13 +6,15 @@ settings ask for noise; the physics themselves are noise-free.
 
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from ..setpoint import Setpoint
 from .state import Plant, PlantState
+
+BLOCK = 256
+"""Normals drawn from the generator at a time (SensorNoise)."""
 
 
 class SensorNoise:
@@ -33,6 +35,19 @@ class SensorNoise:
 
     def reset(self) -> None:
         self._rng = np.random.default_rng(self.seed)
+        self._block: list[float] = []
+        self._next = 0
+
+    def _normals(self, n: int) -> list[float]:
+        """The next ``n`` standard normals of the sequence: drawn BLOCK at a time (the
+        generator's normals are the same drawn one call or many), handed out in order."""
+        if self._next + n > len(self._block):
+            rest = self._block[self._next:]
+            self._block = rest + self._rng.standard_normal(max(BLOCK, n)).tolist()
+            self._next = 0
+        out = self._block[self._next:self._next + n]
+        self._next += n
+        return out
 
     @property
     def _reported(self) -> bool:
@@ -48,19 +63,25 @@ class SensorNoise:
         """
         changes: dict[str, Any] = {}
         if self.mass_std_kg > 0.0 or self.energy_std_mj > 0.0:
-            dm, de = self._rng.standard_normal(2).tolist()
+            dm, de = self._normals(2)
             dm *= self.mass_std_kg
             de *= self.energy_std_mj
             changes.update(mass_kg=true.mass_kg + dm, fuel_mass_kg=true.fuel_mass_kg + dm,
                            energy_mj=true.energy_mj + de)
         if self._reported:
-            df, dd, dg, db = self._rng.standard_normal(4).tolist()
+            df, dd, dg, db = self._normals(4)
             changes.update(
                 fuel_rate_kg_s=true.fuel_rate_kg_s + df * self.fuel_rate_std_kg_s,
                 drive_power_mw=true.drive_power_mw + dd * self.drive_power_std_mw,
                 gas_turbine_power_mw=true.gas_turbine_power_mw + dg * self.drive_power_std_mw,
                 battery_power_mw=true.battery_power_mw + db * self.battery_power_std_mw)
-        return replace(true, **changes) if changes else true
+        if not changes:
+            return true
+        # dataclasses.replace without its per-field pass (PlantState has no __post_init__).
+        out = object.__new__(PlantState)
+        out.__dict__.update(true.__dict__)
+        out.__dict__.update(changes)
+        return out
 
 
 class MeasuredPlant:

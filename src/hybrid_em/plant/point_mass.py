@@ -117,6 +117,21 @@ class GuidanceReference:
         return GuidanceSample(v, dv, self._h(tc), gamma, gamma_rate)
 
 
+_GUIDANCE: dict[int, tuple[FlightProfile, GuidanceReference]] = {}
+"""The guidance of the last few flight profiles (by identity; each entry holds its profile)."""
+
+
+def guidance_of(profile: FlightProfile) -> GuidanceReference:
+    """The profile's guidance, shared by the plants that fly it (it holds no state of a flight:
+    the interpolants and the table of the steps' references, sampled once)."""
+    entry = _GUIDANCE.get(id(profile))
+    if entry is None or entry[0] is not profile:
+        if len(_GUIDANCE) >= 8:
+            _GUIDANCE.pop(next(iter(_GUIDANCE)))
+        entry = _GUIDANCE[id(profile)] = (profile, GuidanceReference(profile))
+    return entry[1]
+
+
 class PowerDisturbance:
     """A seeded Ornstein-Uhlenbeck process w on the relative drive power: stationary standard
     deviation ``std``, correlation time ``time_s``; sampled exactly at each sub-step,
@@ -132,21 +147,41 @@ class PowerDisturbance:
     def reset(self) -> None:
         # Its own stream, so that the sensor noise of the same seed is not correlated with it.
         self._rng = np.random.default_rng([self.seed, 0x0D15])
-        self.value = float(self.std * self._rng.standard_normal()) if self.std > 0.0 else 0.0
+        self._block: list[float] = []
+        self._next = 0
+        self._step: tuple[float, float, float] | None = None
+        self.value = float(self.std * self._normals(1)[0]) if self.std > 0.0 else 0.0
+
+    def _normals(self, n: int) -> list[float]:
+        """The next ``n`` normals of the stream, drawn a block at a time (the generator's
+        normals are the same drawn in one call or many)."""
+        if self._next + n > len(self._block):
+            self._block = self._block[self._next:] + self._rng.standard_normal(
+                max(DISTURBANCE_BLOCK, n)).tolist()
+            self._next = 0
+        out = self._block[self._next:self._next + n]
+        self._next += n
+        return out
 
     def draw(self, n: int, dt_s: float) -> list[float]:
         """The values held over the next ``n`` sub-steps of ``dt_s`` each (zeros when off)."""
         if self.std == 0.0:
             return [0.0] * n
-        a = math.exp(-dt_s / self.time_s)
-        kick = self.std * math.sqrt(1.0 - a * a)
-        out = []
+        if self._step is None or self._step[0] != dt_s:
+            a = math.exp(-dt_s / self.time_s)
+            self._step = (dt_s, a, self.std * math.sqrt(1.0 - a * a))
+        _, a, kick = self._step
+        out = [0.0] * n
         w = self.value
-        for xi in self._rng.standard_normal(n).tolist():
-            out.append(w)
+        for j, xi in enumerate(self._normals(n)):
+            out[j] = w
             w = a * w + kick * xi
         self.value = w
         return out
+
+
+DISTURBANCE_BLOCK = 1024
+"""Normals PowerDisturbance draws from its generator at a time."""
 
 
 class PointMassPlant(NoiseFree):
@@ -167,7 +202,7 @@ class PointMassPlant(NoiseFree):
         self.mission = mission
         self.settings = settings
         s = mission.scenario
-        self.guidance = GuidanceReference(mission.flight_profile)
+        self.guidance = guidance_of(mission.flight_profile)
         self.n_substeps = max(1, math.ceil(mission.delta / settings.integration_step_s - 1e-9))
         atmosphere = settings.atmosphere or s.options.atmosphere
         self._isa = atmosphere == "isa"

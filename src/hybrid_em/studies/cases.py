@@ -129,6 +129,24 @@ def scenario_of(spec: Mapping[str, Any]) -> Scenario:
     return scenario
 
 
+_MISSIONS: dict[int, Any] = {}
+"""The Mission of each scenario scenario_of gave (by the scenario's identity; each entry holds
+its scenario): a campaign's flights of one scenario share its profile, programs and tables."""
+
+
+def mission_of(scenario: Scenario) -> Any:
+    """The scenario's Mission, built once per process for a scenario scenario_of keeps (its
+    caches are functions of the scenario alone, whichever flight fills them)."""
+    from ..mission import Mission
+
+    entry = _MISSIONS.get(id(scenario))
+    if entry is None or entry[0] is not scenario:
+        if len(_MISSIONS) >= 16:
+            _MISSIONS.clear()
+        entry = _MISSIONS[id(scenario)] = (scenario, Mission(scenario))
+    return entry[1]
+
+
 def _scenario_of(spec: Mapping[str, Any]) -> Scenario:
     top: dict[str, Any] = {"architecture": spec.get("architecture", "parallel")}
     if spec.get("delta") is not None:
@@ -234,7 +252,6 @@ def run_case(spec: Mapping[str, Any]) -> dict[str, Any]:
         strategy = spec.get("strategy", "admm")
         if strategy in ("admm", "constant_mass"):
             _warm_up("admm")
-        from ..mission import Mission
         from ..plant import PlantSettings, make_plant
         try:
             settings = MpcSettings(admm=_admm_settings(spec), **dict(spec.get("mpc") or {}))
@@ -242,7 +259,8 @@ def run_case(spec: Mapping[str, Any]) -> dict[str, Any]:
         except TypeError as exc:
             raise CaseError(f"mpc/plant: {exc}") from None
         cpu = time.process_time()
-        flown = fly(scenario, strategy, settings, make_plant(Mission(scenario), plant_settings))
+        flown = fly(scenario, strategy, settings, make_plant(mission_of(scenario),
+                                                             plant_settings))
         cpu = time.process_time() - cpu
         rows = flown.records()
         series = {k: _numbers([r[k] for r in rows]) for k in (

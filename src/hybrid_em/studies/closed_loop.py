@@ -205,7 +205,9 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
 
     ``amendments`` change the flight plan in flight, each at the first step boundary at or
     after its time (studies.amended_flight); the result's scenario is the final revision's."""
-    mission = Mission(scenario)
+    # The plant's mission where it flies this scenario (one set of tables for both).
+    mission = plant.mission if plant is not None and plant.mission.scenario is scenario \
+        else Mission(scenario)
     plant = plant or PredictionModelPlant(mission)
     state = plant.reset()
     planner = make_planner(mission, strategy, settings)

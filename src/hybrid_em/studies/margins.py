@@ -52,10 +52,10 @@ def power_margin_mw(mission: Mission, flown: FlownStep) -> float:
     (each step's bounds are its own: a one-step window of that program gives them)."""
     if not 0 <= flown.step < mission.n_steps:
         raise ValueError(f"step={flown.step}: must be in [0, {mission.n_steps - 1}]")
-    b = mission.program.tail(flown.step, flown.mass_kg, flown.energy_mj,
-                             stop=flown.step + 1).bounds
+    low, up = mission.program.step_battery_power_bounds_mw(flown.step, flown.mass_kg,
+                                                           flown.energy_mj)
     pb = flown.battery_power_mw
-    return min(pb - float(b.battery_power_low_mw[0]), float(b.battery_power_up_mw[0]) - pb)
+    return min(pb - low, up - pb)
 
 
 def flight_margins(mission: Mission, energies_mj: Iterable[float],
