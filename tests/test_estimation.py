@@ -121,6 +121,27 @@ def test_model_basis_is_the_scenario_with_scaled_drag_and_fuel_map() -> None:
     np.testing.assert_allclose(a.fuel_rate(m, pb), b.fuel_rate(m, pb), rtol=1e-12)
 
 
+def test_model_basis_roots_share_nothing_their_factors_change() -> None:
+    """A factor root's tables take the mission's constants but the fuel map's (the same
+    numbers as computing all of them), shared by the roots of one fuel factor; its step-end
+    drive is next_step_drive of its drive, bit for bit."""
+    from hybrid_em.program import MissionTables, next_step_drive
+
+    for architecture in ("parallel", "series"):
+        mission = Mission(Scenario(architecture=architecture))
+        basis = ModelBasis(mission)
+        for drag, fuel in ((1.03, 0.96), (0.97, 0.96), (1.0, 1.04), (0.91, 1.0)):
+            root = basis.program(drag, fuel, True)
+            const, phi_lo = root.tables.constants
+            full, full_lo = MissionTables(root).constants
+            assert np.array_equal(const, full) and phi_lo == full_lo
+            end = next_step_drive(root.drive)
+            for name in ("eta2_mw_per_kg2", "eta1_mw_per_kg", "eta0_mw"):
+                assert np.array_equal(getattr(root.step_end_drive, name), getattr(end, name))
+        assert basis.program(1.03, 0.96, True).tables.constants is \
+            basis.program(0.97, 0.96, True).tables.constants
+
+
 @pytest.mark.parametrize("drag,fuel", [(0.08, -0.06), (-0.09, 0.05)])
 def test_adaptation_converges_to_a_known_factor(drag: float, fuel: float) -> None:
     """On a point-mass plant with known drag and fuel-map errors, the factor estimates end

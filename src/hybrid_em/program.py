@@ -640,6 +640,30 @@ class MissionTables:
             cut = self._end_cuts[start, end] = self.program.end_drive[start:end]
         return cut
 
+    def refuelled(self, program: HorizonProgram) -> tuple[np.ndarray, float] | None:
+        """The :attr:`constants` of ``program``, a program that differs from this one's only
+        in its drive-power coefficients, its step-end drive and its fuel map (a model
+        factor's root, hybrid_em.estimation.ModelBasis): these constants where they do not
+        depend on the fuel map, the fuel map's computed again (the same operations); None
+        where the gas turbine's floor moves (then all of them are computed again)."""
+        from . import program_kernel as pk
+
+        const, _ = self.constants
+        gt_lo = program._gas_turbine_floor_mw()
+        if gt_lo != const[pk.K_GT_LO]:
+            return None
+        p = program
+        fuel = p.fuel_map
+        gt_up = p.gas_turbine_power_bounds_mw[1]
+        mine = const.copy()
+        for key, value in (
+                (pk.K_PHI_UP, fuel(gt_up)), (pk.K_F0, fuel.c0), (pk.K_F1, fuel.c1),
+                (pk.K_F2, fuel.c2), (pk.K_FV, fuel.vertex()),
+                (pk.K_STEP_FUEL_LO, p.n_systems * p.delta * float(fuel(gt_lo))),
+                (pk.K_STEP_FUEL_UP, p.n_systems * p.delta * float(fuel(gt_up)))):
+            mine[key] = float(np.asarray(value))
+        return mine, float(fuel(gt_lo))
+
     @cached_property
     def constants(self) -> tuple[np.ndarray, float]:
         """The state-independent scalars program_kernel.state_bounds takes, and the fuel-rate

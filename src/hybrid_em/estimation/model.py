@@ -16,7 +16,7 @@ import numpy as np
 from ..aircraft import DrivePowerCoefficients
 from ..mission import Mission
 from ..powertrain import QuadraticMap
-from ..program import HorizonProgram, next_step_drive
+from ..program import _FIELDS, HorizonProgram, MissionTables, next_step_drive
 
 _CACHE = 8
 """Root programs kept per basis (the last few factor pairs asked for)."""
@@ -41,6 +41,10 @@ class ModelBasis:
         # Per step as floats: the filter's one-step predictions in scalar arithmetic (the
         # same operations as DrivePowerCoefficients.power_mw, without an array per call).
         self._one, self._part = parts[3], parts[4]
+        self._next_one, self._next_part = next_step_drive(self.drive), next_step_drive(
+            self.drag_part)
+        self._constants: dict[float, tuple[np.ndarray, float] | None] = {}
+        """The root programs' constants (MissionTables.refuelled), by fuel factor."""
 
     def drive_power_mw(self, step: int, mass_kg: float, drag_factor: float = 1.0) -> float:
         """Predicted drive power of ``step`` at ``mass_kg`` (MW per system)."""
@@ -67,6 +71,14 @@ class ModelBasis:
                 self.drive.eta2_mw_per_kg2 + d * self.drag_part.eta2_mw_per_kg2,
                 self.drive.eta1_mw_per_kg + d * self.drag_part.eta1_mw_per_kg,
                 self.drive.eta0_mw + d * self.drag_part.eta0_mw)
+            end = None
+            if within_step:
+                # next_step_drive(drive), element for element: the shift of each term.
+                one, part = self._next_one, self._next_part
+                end = DrivePowerCoefficients(
+                    one.eta2_mw_per_kg2 + d * part.eta2_mw_per_kg2,
+                    one.eta1_mw_per_kg + d * part.eta1_mw_per_kg,
+                    one.eta0_mw + d * part.eta0_mw)
             fm = base.fuel_map
             fuel = QuadraticMap(*(np.asarray(c, dtype=float) * key[1]
                                   for c in (fm.c0, fm.c1, fm.c2)))
@@ -74,10 +86,17 @@ class ModelBasis:
             # (they depend on the maps); its rules hold for any factor > 0 but the demand
             # check, which every tail makes again from its state.
             root = object.__new__(HorizonProgram)
-            root.__dict__.update({f.name: getattr(base, f.name)
-                                  for f in dataclasses.fields(HorizonProgram)})
-            root.__dict__.update(drive=drive, fuel_map=fuel,
-                                 step_end_drive=next_step_drive(drive) if within_step else None)
+            root.__dict__.update({name: getattr(base, name) for name in _FIELDS})
+            root.__dict__.update(drive=drive, fuel_map=fuel, step_end_drive=end)
+            tables = root.__dict__["tables"] = MissionTables(root)
+            # The constants depend on the fuel factor alone: shared by its roots.
+            if key[1] not in self._constants:
+                if len(self._constants) >= _CACHE:
+                    self._constants.pop(next(iter(self._constants)))
+                self._constants[key[1]] = base.tables.refuelled(root)
+            constants = self._constants[key[1]]
+            if constants is not None:
+                tables.__dict__["constants"] = constants
             if len(self._roots) >= _CACHE:
                 self._roots.pop(next(iter(self._roots)))
             self._roots[key] = root
