@@ -41,8 +41,11 @@ class ModelBasis:
         # Per step as floats: the filter's one-step predictions in scalar arithmetic (the
         # same operations as DrivePowerCoefficients.power_mw, without an array per call).
         self._one, self._part = parts[3], parts[4]
-        self._next_one, self._next_part = next_step_drive(self.drive), next_step_drive(
-            self.drag_part)
+        self._stack_one, self._stack_part = (np.vstack((
+            d.eta2_mw_per_kg2, d.eta1_mw_per_kg, d.eta0_mw, e.eta2_mw_per_kg2, e.eta1_mw_per_kg,
+            e.eta0_mw)).astype(float) for d, e in ((c, next_step_drive(c)) for c in (
+                self.drive, self.drag_part)))
+        self._fuel_maps: dict[float, QuadraticMap] = {}
         self._constants: dict[float, tuple[np.ndarray, float] | None] = {}
         """The root programs' constants (MissionTables.refuelled), by fuel factor."""
 
@@ -67,21 +70,18 @@ class ModelBasis:
         if root is None:
             base = self.mission.program
             d = key[0] - 1.0
-            drive = DrivePowerCoefficients(
-                self.drive.eta2_mw_per_kg2 + d * self.drag_part.eta2_mw_per_kg2,
-                self.drive.eta1_mw_per_kg + d * self.drag_part.eta1_mw_per_kg,
-                self.drive.eta0_mw + d * self.drag_part.eta0_mw)
-            end = None
-            if within_step:
-                # next_step_drive(drive), element for element: the shift of each term.
-                one, part = self._next_one, self._next_part
-                end = DrivePowerCoefficients(
-                    one.eta2_mw_per_kg2 + d * part.eta2_mw_per_kg2,
-                    one.eta1_mw_per_kg + d * part.eta1_mw_per_kg,
-                    one.eta0_mw + d * part.eta0_mw)
-            fm = base.fuel_map
-            fuel = QuadraticMap(*(np.asarray(c, dtype=float) * key[1]
-                                  for c in (fm.c0, fm.c1, fm.c2)))
+            # Each coefficient at factor 1 plus d times its drag part, the step-end drive's
+            # (next_step_drive of the drive: the shift of each term) beside them, in one pass.
+            rows = self._stack_one + d * self._stack_part
+            drive = DrivePowerCoefficients(rows[0], rows[1], rows[2])
+            end = DrivePowerCoefficients(rows[3], rows[4], rows[5]) if within_step else None
+            fuel = self._fuel_maps.get(key[1])
+            if fuel is None:
+                if len(self._fuel_maps) >= _CACHE:
+                    self._fuel_maps.pop(next(iter(self._fuel_maps)))
+                fm = base.fuel_map
+                fuel = self._fuel_maps[key[1]] = QuadraticMap(
+                    *(np.asarray(c, dtype=float) * key[1] for c in (fm.c0, fm.c1, fm.c2)))
             # The mission program's fields with the two maps replaced, none of its caches
             # (they depend on the maps); its rules hold for any factor > 0 but the demand
             # check, which every tail makes again from its state.

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -78,6 +79,13 @@ class GuidanceReference:
         self._dh = self._h.derivative()
         self._ddh = self._h.derivative(2)
         self._steps: dict[tuple[float, int], np.ndarray] = {}
+
+    @cached_property
+    def take_off(self) -> tuple[float, float, float]:
+        """Airspeed, flight-path angle and altitude at t = 0 (the plant's initial state)."""
+        g0 = self.sample(np.array([0.0]))
+        return (float(g0.airspeed_m_s[0]), float(g0.flight_path_angle_rad[0]),
+                float(g0.altitude_m[0]))
 
     def step_references(self, k: int, delta_s: float, n_substeps: int) -> np.ndarray:
         """The references of step k's RK4 sub-steps: rows (v, vdot, gamma, gammadot) at the
@@ -230,10 +238,8 @@ class PointMassPlant(NoiseFree):
     # ------------------------------------------------------------------ interface
 
     def reset(self) -> PlantState:
-        g0 = self.guidance.sample(np.array([0.0]))
-        self.state = PlantState.at_take_off(
-            self.mission, float(g0.airspeed_m_s[0]), float(g0.flight_path_angle_rad[0]),
-            float(g0.altitude_m[0]))
+        v0, gamma0, h0 = self.guidance.take_off
+        self.state = PlantState.at_take_off(self.mission, v0, gamma0, h0)
         self.disturbance.reset()
         self.alpha_deg = float("nan")
         """Angle of attack at the end of the last step (deg)."""
