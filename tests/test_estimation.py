@@ -210,6 +210,11 @@ def test_draws_in_blocks_are_the_generators_sequence() -> None:
     assert got == want
     dist.reset()
     assert dist.draw(5, dt) == want[:5]
+    import hybrid_em.plant.point_mass_kernel as kernel
+
+    compiled = PowerDisturbance(std, tau, seed)
+    assert [v for _ in range(len(got) // 60)
+            for v in compiled.draw_array(60, dt, kernel).tolist()] == got
 
     noise = SensorNoise(5.0, 2.0, seed, 0.002, 0.02, 0.01)
     mission = _mission(300.0)

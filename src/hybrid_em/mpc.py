@@ -156,11 +156,13 @@ def output_problem(program: HorizonProgram, plan: SolveResult) -> str | None:
     finite, and its first step's battery power and fuel rate within the program's bounds."""
     if plan.horizon != program.horizon:
         return f"horizon={plan.horizon}: must be the program's ({program.horizon})"
-    for name in _PLAN_FIELDS:
-        value = getattr(plan, name)
-        if isinstance(value, np.ndarray) and value.size and not np.isfinite(value).all():
-            i = int(np.flatnonzero(~np.isfinite(value))[0])
-            return f"{name}[{i}]={float(value[i])!r}: must be finite"
+    arrays = [(name, value) for name in _PLAN_FIELDS
+              if isinstance(value := getattr(plan, name), np.ndarray) and value.size]
+    if arrays and not np.isfinite(np.concatenate([v.ravel() for _, v in arrays])).all():
+        for name, value in arrays:  # one pass over all of them, then the first one found
+            if not np.isfinite(value).all():
+                i = int(np.flatnonzero(~np.isfinite(value))[0])
+                return f"{name}[{i}]={float(value[i])!r}: must be finite"
     b = program.bounds
     for name, value, lo, up, tol in (
             ("battery_power_mw", plan.battery_power_mw[0], b.battery_power_low_mw[0],

@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -155,36 +156,50 @@ class PowerDisturbance:
     def reset(self) -> None:
         # Its own stream, so that the sensor noise of the same seed is not correlated with it.
         self._rng = np.random.default_rng([self.seed, 0x0D15])
-        self._block: list[float] = []
+        self._block = np.zeros(0)
         self._next = 0
         self._step: tuple[float, float, float] | None = None
         self.value = float(self.std * self._normals(1)[0]) if self.std > 0.0 else 0.0
 
-    def _normals(self, n: int) -> list[float]:
+    def _normals(self, n: int) -> np.ndarray:
         """The next ``n`` normals of the stream, drawn a block at a time (the generator's
         normals are the same drawn in one call or many)."""
         if self._next + n > len(self._block):
-            self._block = self._block[self._next:] + self._rng.standard_normal(
-                max(DISTURBANCE_BLOCK, n)).tolist()
+            self._block = np.concatenate((self._block[self._next:], self._rng.standard_normal(
+                max(DISTURBANCE_BLOCK, n))))
             self._next = 0
         out = self._block[self._next:self._next + n]
         self._next += n
         return out
 
+    def _coefficients(self, dt_s: float) -> tuple[float, float]:
+        """a = exp(-dt / time_s) and the kick std sqrt(1 - a^2) of a sub-step of ``dt_s``."""
+        if self._step is None or self._step[0] != dt_s:
+            a = math.exp(-dt_s / self.time_s)
+            self._step = (dt_s, a, self.std * math.sqrt(1.0 - a * a))
+        return self._step[1], self._step[2]
+
     def draw(self, n: int, dt_s: float) -> list[float]:
         """The values held over the next ``n`` sub-steps of ``dt_s`` each (zeros when off)."""
         if self.std == 0.0:
             return [0.0] * n
-        if self._step is None or self._step[0] != dt_s:
-            a = math.exp(-dt_s / self.time_s)
-            self._step = (dt_s, a, self.std * math.sqrt(1.0 - a * a))
-        _, a, kick = self._step
+        a, kick = self._coefficients(dt_s)
         out = [0.0] * n
         w = self.value
-        for j, xi in enumerate(self._normals(n)):
+        for j, xi in enumerate(self._normals(n).tolist()):
             out[j] = w
             w = a * w + kick * xi
         self.value = w
+        return out
+
+    def draw_array(self, n: int, dt_s: float, kernel: Any) -> np.ndarray:
+        """:meth:`draw` as an array, the recursion by the compiled ``kernel`` (the plant's
+        point_mass_kernel: the same operations)."""
+        if self.std == 0.0:
+            return np.zeros(n)
+        a, kick = self._coefficients(dt_s)
+        out = np.empty(n)
+        self.value = float(kernel.ou_path(self.value, a, kick, self._normals(n), out))
         return out
 
 
@@ -336,7 +351,7 @@ class PointMassPlant(NoiseFree):
         p[pk.P_MOTOR] = inputs.motor_power_mw
         p[pk.P_FLOORED] = float(inputs.floored)
         p[pk.P_PHI_LO] = inputs.fuel_rate_low_kg_s
-        w = np.asarray(self.disturbance.draw(self.n_substeps, dt), dtype=float)
+        w = self.disturbance.draw_array(self.n_substeps, dt, pk)
         err = np.array([*self.max_tracking_error, self.alpha_excursion_s])
         x0 = np.array([st.airspeed_m_s, st.flight_path_angle_rad, st.altitude_m, st.mass_kg])
         x, acc, alpha = pk.integrate(x0, refs, w, dt, p, err)

@@ -102,3 +102,13 @@ def integrate(x0, refs, disturbance, dt, p, err):  # type: ignore[no-untyped-def
         err[0] = max(err[0], abs(x[0] - refs[r2, 0]))
         err[1] = max(err[1], abs(x[1] - refs[r2, 2]))
     return x, acc, alpha
+
+
+@kernel()
+def ou_path(w, a, kick, normals, out):  # type: ignore[no-untyped-def]
+    """PowerDisturbance.draw's recursion: out[j] = w_j, w_{j+1} = a w_j + kick normals[j];
+    returns the value after the last."""
+    for j in range(normals.shape[0]):
+        out[j] = w
+        w = a * w + kick * normals[j]
+    return w
