@@ -264,16 +264,26 @@ def fly(scenario: Scenario, strategy: str = "admm", settings: MpcSettings | None
 def _flat(record: Any) -> dict[str, Any]:
     """A dataclass of scalars and tuples of them as a dict: asdict's result without its deep
     copy (immutable values need none); asdict for one that holds anything else."""
-    out = {f.name: getattr(record, f.name) for f in fields(record)}
+    names = _NAMES.get(type(record))
+    if names is None:
+        names = _NAMES[type(record)] = tuple(f.name for f in fields(record))
+    out = {name: getattr(record, name) for name in names}
     return out if all(_immutable(v) for v in out.values()) else asdict(record)
+
+
+_NAMES: dict[type, tuple[str, ...]] = {}
+"""The field names of each dataclass _flat has seen."""
 
 
 _SCALARS = frozenset((float, int, str, bool, type(None)))
 
 
 def _immutable(value: Any) -> bool:
-    if type(value) in _SCALARS:
+    kind = type(value)
+    if kind in _SCALARS:
         return True
+    if kind is tuple:
+        return all(type(v) in _SCALARS or _immutable(v) for v in value)
     if isinstance(value, tuple):
         return all(_immutable(v) for v in value)
     return isinstance(value, (int, float, str, bool, type(None))) and not is_dataclass(value)
