@@ -267,10 +267,23 @@ class StateEstimator:
         p = e.energy_std_mj ** 2
         q = (self.mission.delta * s.command_error_std_mw) ** 2
         r = s.energy_noise_std_mj ** 2
-        for _ in range(max(int(remaining_steps), 0)):
-            p += q
-            p = p * r / (p + r) if p + r > 0.0 else 0.0
-        return math.sqrt(p)
+        n = max(int(remaining_steps), 0)
+        # The variance's path does not depend on the measurements: flights of one mission and
+        # settings ask for the same few (p, n), each computed once.
+        key = (p, q, r, n)
+        out = _FINAL_STD.get(key)
+        if out is None:
+            for _ in range(n):
+                p += q
+                p = p * r / (p + r) if p + r > 0.0 else 0.0
+            if len(_FINAL_STD) >= 4096:
+                _FINAL_STD.clear()
+            out = _FINAL_STD[key] = math.sqrt(p)
+        return out
+
+
+_FINAL_STD: dict[tuple[float, float, float, int], float] = {}
+"""final_energy_std_mj by (variance, q, r, steps)."""
 
 
 HELD_BACK_SIGMAS = 5.0
