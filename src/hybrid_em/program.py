@@ -589,8 +589,7 @@ class HorizonProgram:
         drive, motor = tables.cut(start, start + 1)
         ends = drive if root.step_end_drive is None else tables.end_cut(start, start + 1)
         const, _ = tables.constants
-        out = tables.step_scratch
-        fixed = tables.step_fixed
+        out, fixed = tables.step_scratch
         worst, least = state_bounds(drive.eta2_mw_per_kg2, drive.eta1_mw_per_kg, drive.eta0_mw,
                                     ends.eta2_mw_per_kg2, ends.eta1_mw_per_kg, ends.eta0_mw,
                                     motor.c0, motor.c1, motor.c2, m0, const, out[0], out[1],
@@ -618,9 +617,12 @@ class MissionTables:
         self._end_cuts: dict[tuple[int, int], DrivePowerCoefficients] = {}
         self.kernel_models: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         """The ADMM kernel's (coefficients, scalars) of steps [start, end), by (start, end)."""
-        self.step_scratch = np.empty((3, 1))
-        """HorizonProgram.step_battery_power_bounds_mw's prior drive power and bounds."""
-        self.step_fixed = np.empty(1, dtype=bool)
+
+    @cached_property
+    def step_scratch(self) -> tuple[np.ndarray, np.ndarray]:
+        """HorizonProgram.step_battery_power_bounds_mw's prior drive power and bounds (3 x 1)
+        and windmilling flag (1)."""
+        return np.empty((3, 1)), np.empty(1, dtype=bool)
 
     def cut(self, start: int, end: int) -> tuple[DrivePowerCoefficients, QuadraticMap]:
         """Steps [start, end) of the drive-power coefficients and the motor map (views)."""
@@ -654,15 +656,20 @@ class MissionTables:
             return None
         p = program
         fuel = p.fuel_map
-        gt_up = p.gas_turbine_power_bounds_mw[1]
+        if np.ndim(fuel.c0) or np.ndim(fuel.c1) or np.ndim(fuel.c2):
+            return None
+        # QuadraticMap's operations on floats (the same IEEE products and sums).
+        c0, c1, c2 = float(fuel.c0), float(fuel.c1), float(fuel.c2)
+        gt_up = float(p.gas_turbine_power_bounds_mw[1])
+        phi_up = c0 + (c1 + c2 * gt_up) * gt_up
+        phi_lo = c0 + (c1 + c2 * gt_lo) * gt_lo
         mine = const.copy()
-        for key, value in (
-                (pk.K_PHI_UP, fuel(gt_up)), (pk.K_F0, fuel.c0), (pk.K_F1, fuel.c1),
-                (pk.K_F2, fuel.c2), (pk.K_FV, fuel.vertex()),
-                (pk.K_STEP_FUEL_LO, p.n_systems * p.delta * float(fuel(gt_lo))),
-                (pk.K_STEP_FUEL_UP, p.n_systems * p.delta * float(fuel(gt_up)))):
-            mine[key] = float(np.asarray(value))
-        return mine, float(fuel(gt_lo))
+        mine[pk.K_PHI_UP] = phi_up
+        mine[pk.K_F0], mine[pk.K_F1], mine[pk.K_F2] = c0, c1, c2
+        mine[pk.K_FV] = -c1 / (2.0 * c2) if c2 > 0.0 else -np.inf
+        mine[pk.K_STEP_FUEL_LO] = p.n_systems * p.delta * phi_lo
+        mine[pk.K_STEP_FUEL_UP] = p.n_systems * p.delta * phi_up
+        return mine, phi_lo
 
     @cached_property
     def constants(self) -> tuple[np.ndarray, float]:
