@@ -121,6 +121,27 @@ def test_model_basis_is_the_scenario_with_scaled_drag_and_fuel_map() -> None:
     np.testing.assert_allclose(a.fuel_rate(m, pb), b.fuel_rate(m, pb), rtol=1e-12)
 
 
+def test_model_basis_roots_share_nothing_their_factors_change() -> None:
+    """A factor root's tables take the mission's constants but the fuel map's (the same
+    numbers as computing all of them), shared by the roots of one fuel factor; its step-end
+    drive is next_step_drive of its drive, bit for bit."""
+    from hybrid_em.program import MissionTables, next_step_drive
+
+    for architecture in ("parallel", "series"):
+        mission = Mission(Scenario(architecture=architecture))
+        basis = ModelBasis(mission)
+        for drag, fuel in ((1.03, 0.96), (0.97, 0.96), (1.0, 1.04), (0.91, 1.0)):
+            root = basis.program(drag, fuel, True)
+            const, phi_lo = root.tables.constants
+            full, full_lo = MissionTables(root).constants
+            assert np.array_equal(const, full) and phi_lo == full_lo
+            end = next_step_drive(root.drive)
+            for name in ("eta2_mw_per_kg2", "eta1_mw_per_kg", "eta0_mw"):
+                assert np.array_equal(getattr(root.step_end_drive, name), getattr(end, name))
+        assert basis.program(1.03, 0.96, True).tables.constants is \
+            basis.program(0.97, 0.96, True).tables.constants
+
+
 @pytest.mark.parametrize("drag,fuel", [(0.08, -0.06), (-0.09, 0.05)])
 def test_adaptation_converges_to_a_known_factor(drag: float, fuel: float) -> None:
     """On a point-mass plant with known drag and fuel-map errors, the factor estimates end
@@ -168,6 +189,51 @@ def test_power_disturbance_is_an_ou_process() -> None:
     lag = 120
     rho = np.corrcoef(w[:-lag], w[lag:])[0, 1]
     assert rho == pytest.approx(math.exp(-1.0), abs=0.05)
+
+
+def test_draws_in_blocks_are_the_generators_sequence() -> None:
+    """The disturbance and the sensor noise draw their normals a block at a time: the values
+    are the generator's own sequence, across block boundaries, restarted by reset()."""
+    from hybrid_em.plant.noise import BLOCK, SensorNoise
+    from hybrid_em.plant.point_mass import DISTURBANCE_BLOCK, PowerDisturbance
+
+    std, tau, dt, seed = 0.03, 120.0, 1.0, 11
+    dist = PowerDisturbance(std, tau, seed)
+    got = [v for _ in range(3 * DISTURBANCE_BLOCK // 60 + 2) for v in dist.draw(60, dt)]
+    rng = np.random.default_rng([seed, 0x0D15])
+    w = std * rng.standard_normal()
+    a = math.exp(-dt / tau)
+    want = []
+    for xi in rng.standard_normal(len(got)):
+        want.append(w)
+        w = a * w + std * math.sqrt(1.0 - a * a) * xi
+    assert got == want
+    dist.reset()
+    assert dist.draw(5, dt) == want[:5]
+    import hybrid_em.plant.point_mass_kernel as kernel
+
+    compiled = PowerDisturbance(std, tau, seed)
+    assert [v for _ in range(len(got) // 60)
+            for v in compiled.draw_array(60, dt, kernel).tolist()] == got
+
+    noise = SensorNoise(5.0, 2.0, seed, 0.002, 0.02, 0.01)
+    mission = _mission(300.0)
+    state = make_plant(mission, PlantSettings()).state
+    n = BLOCK // 6 + 3
+    measured = [noise.measure(state) for _ in range(n)]
+    xi = np.random.default_rng(seed).standard_normal(6 * n).reshape(n, 6)
+    assert [m.mass_kg for m in measured] == (state.mass_kg + 5.0 * xi[:, 0]).tolist()
+    assert [m.energy_mj for m in measured] == (state.energy_mj + 2.0 * xi[:, 1]).tolist()
+    assert [m.battery_power_mw for m in measured] == \
+        (state.battery_power_mw + 0.01 * xi[:, 5]).tolist()
+    assert dataclasses.replace(measured[0], mass_kg=state.mass_kg, energy_mj=state.energy_mj,
+                               fuel_mass_kg=state.fuel_mass_kg,
+                               fuel_rate_kg_s=state.fuel_rate_kg_s,
+                               drive_power_mw=state.drive_power_mw,
+                               gas_turbine_power_mw=state.gas_turbine_power_mw,
+                               battery_power_mw=state.battery_power_mw) == state
+    noise.reset()
+    assert noise.measure(state) == measured[0]
 
 
 def test_reported_noise_is_seeded_and_separate() -> None:

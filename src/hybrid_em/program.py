@@ -568,6 +568,38 @@ class HorizonProgram:
         child._validate_state((int(worst), float(least)))
         return child
 
+    def step_battery_power_bounds_mw(self, k: int, initial_mass_kg: float,
+                                     initial_energy_mj: float) -> tuple[float, float]:
+        """Step k's battery-power bounds (low, up) from the state given: those of
+        ``tail(k, initial_mass_kg, initial_energy_mj, stop=k + 1)`` (the same compiled pass,
+        the same rules checked, ProgramError alike) without building that program (a plant's
+        and a flight's per-step check)."""
+        from .program_kernel import K_PHI_UP, state_bounds
+
+        if not 0 <= k < self.horizon:
+            raise ProgramError(f"step={k}: must be in [0, {self.horizon - 1}]")
+        m0, e0 = float(initial_mass_kg), float(initial_energy_mj)
+        if not (math.isfinite(m0) and m0 > 0):
+            raise ProgramError(f"initial_mass_kg={m0!r}: must be a finite number > 0")
+        if not math.isfinite(e0) or e0 < 0:
+            raise ProgramError(f"initial_energy_mj={e0!r}: must be a finite number >= 0")
+        root, offset = self.origin or (self, 0)
+        tables = root.tables
+        start = offset + k
+        drive, motor = tables.cut(start, start + 1)
+        ends = drive if root.step_end_drive is None else tables.end_cut(start, start + 1)
+        const, _ = tables.constants
+        out, fixed = tables.step_scratch
+        worst, least = state_bounds(drive.eta2_mw_per_kg2, drive.eta1_mw_per_kg, drive.eta0_mw,
+                                    ends.eta2_mw_per_kg2, ends.eta1_mw_per_kg, ends.eta0_mw,
+                                    motor.c0, motor.c1, motor.c2, m0, const, out[0], out[1],
+                                    out[2], fixed)
+        if float(least) > const[K_PHI_UP] * (1 + 1e-9) + 1e-12:
+            raise ProgramError(f"drive_power[{int(worst)}]={round(float(out[0, 0]), 6)!r}: "
+                               "exceeds what the gas turbine and motor can deliver at their "
+                               "upper bounds")
+        return float(out[1, 0]), float(out[2, 0])
+
 
 _FIELDS = tuple(f.name for f in dataclasses.fields(HorizonProgram))
 
@@ -586,6 +618,12 @@ class MissionTables:
         self.kernel_models: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         """The ADMM kernel's (coefficients, scalars) of steps [start, end), by (start, end)."""
 
+    @cached_property
+    def step_scratch(self) -> tuple[np.ndarray, np.ndarray]:
+        """HorizonProgram.step_battery_power_bounds_mw's prior drive power and bounds (3 x 1)
+        and windmilling flag (1)."""
+        return np.empty((3, 1)), np.empty(1, dtype=bool)
+
     def cut(self, start: int, end: int) -> tuple[DrivePowerCoefficients, QuadraticMap]:
         """Steps [start, end) of the drive-power coefficients and the motor map (views)."""
         cut = self._cuts.get((start, end))
@@ -603,6 +641,35 @@ class MissionTables:
         if cut is None:
             cut = self._end_cuts[start, end] = self.program.end_drive[start:end]
         return cut
+
+    def refuelled(self, program: HorizonProgram) -> tuple[np.ndarray, float] | None:
+        """The :attr:`constants` of ``program``, a program that differs from this one's only
+        in its drive-power coefficients, its step-end drive and its fuel map (a model
+        factor's root, hybrid_em.estimation.ModelBasis): these constants where they do not
+        depend on the fuel map, the fuel map's computed again (the same operations); None
+        where the gas turbine's floor moves (then all of them are computed again)."""
+        from . import program_kernel as pk
+
+        const, _ = self.constants
+        gt_lo = program._gas_turbine_floor_mw()
+        if gt_lo != const[pk.K_GT_LO]:
+            return None
+        p = program
+        fuel = p.fuel_map
+        if np.ndim(fuel.c0) or np.ndim(fuel.c1) or np.ndim(fuel.c2):
+            return None
+        # QuadraticMap's operations on floats (the same IEEE products and sums).
+        c0, c1, c2 = float(fuel.c0), float(fuel.c1), float(fuel.c2)
+        gt_up = float(p.gas_turbine_power_bounds_mw[1])
+        phi_up = c0 + (c1 + c2 * gt_up) * gt_up
+        phi_lo = c0 + (c1 + c2 * gt_lo) * gt_lo
+        mine = const.copy()
+        mine[pk.K_PHI_UP] = phi_up
+        mine[pk.K_F0], mine[pk.K_F1], mine[pk.K_F2] = c0, c1, c2
+        mine[pk.K_FV] = -c1 / (2.0 * c2) if c2 > 0.0 else -np.inf
+        mine[pk.K_STEP_FUEL_LO] = p.n_systems * p.delta * phi_lo
+        mine[pk.K_STEP_FUEL_UP] = p.n_systems * p.delta * phi_up
+        return mine, phi_lo
 
     @cached_property
     def constants(self) -> tuple[np.ndarray, float]:

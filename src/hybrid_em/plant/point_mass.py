@@ -37,6 +37,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -79,6 +81,13 @@ class GuidanceReference:
         self._ddh = self._h.derivative(2)
         self._steps: dict[tuple[float, int], np.ndarray] = {}
 
+    @cached_property
+    def take_off(self) -> tuple[float, float, float]:
+        """Airspeed, flight-path angle and altitude at t = 0 (the plant's initial state)."""
+        g0 = self.sample(np.array([0.0]))
+        return (float(g0.airspeed_m_s[0]), float(g0.flight_path_angle_rad[0]),
+                float(g0.altitude_m[0]))
+
     def step_references(self, k: int, delta_s: float, n_substeps: int) -> np.ndarray:
         """The references of step k's RK4 sub-steps: rows (v, vdot, gamma, gammadot) at the
         2 n + 1 half sub-steps k delta + j delta / (2 n), j = 0..2n; the same numbers as
@@ -117,6 +126,21 @@ class GuidanceReference:
         return GuidanceSample(v, dv, self._h(tc), gamma, gamma_rate)
 
 
+_GUIDANCE: dict[int, tuple[FlightProfile, GuidanceReference]] = {}
+"""The guidance of the last few flight profiles (by identity; each entry holds its profile)."""
+
+
+def guidance_of(profile: FlightProfile) -> GuidanceReference:
+    """The profile's guidance, shared by the plants that fly it (it holds no state of a flight:
+    the interpolants and the table of the steps' references, sampled once)."""
+    entry = _GUIDANCE.get(id(profile))
+    if entry is None or entry[0] is not profile:
+        if len(_GUIDANCE) >= 8:
+            _GUIDANCE.pop(next(iter(_GUIDANCE)))
+        entry = _GUIDANCE[id(profile)] = (profile, GuidanceReference(profile))
+    return entry[1]
+
+
 class PowerDisturbance:
     """A seeded Ornstein-Uhlenbeck process w on the relative drive power: stationary standard
     deviation ``std``, correlation time ``time_s``; sampled exactly at each sub-step,
@@ -132,21 +156,55 @@ class PowerDisturbance:
     def reset(self) -> None:
         # Its own stream, so that the sensor noise of the same seed is not correlated with it.
         self._rng = np.random.default_rng([self.seed, 0x0D15])
-        self.value = float(self.std * self._rng.standard_normal()) if self.std > 0.0 else 0.0
+        self._block = np.zeros(0)
+        self._next = 0
+        self._step: tuple[float, float, float] | None = None
+        self.value = float(self.std * self._normals(1)[0]) if self.std > 0.0 else 0.0
+
+    def _normals(self, n: int) -> np.ndarray:
+        """The next ``n`` normals of the stream, drawn a block at a time (the generator's
+        normals are the same drawn in one call or many)."""
+        if self._next + n > len(self._block):
+            self._block = np.concatenate((self._block[self._next:], self._rng.standard_normal(
+                max(DISTURBANCE_BLOCK, n))))
+            self._next = 0
+        out = self._block[self._next:self._next + n]
+        self._next += n
+        return out
+
+    def _coefficients(self, dt_s: float) -> tuple[float, float]:
+        """a = exp(-dt / time_s) and the kick std sqrt(1 - a^2) of a sub-step of ``dt_s``."""
+        if self._step is None or self._step[0] != dt_s:
+            a = math.exp(-dt_s / self.time_s)
+            self._step = (dt_s, a, self.std * math.sqrt(1.0 - a * a))
+        return self._step[1], self._step[2]
 
     def draw(self, n: int, dt_s: float) -> list[float]:
         """The values held over the next ``n`` sub-steps of ``dt_s`` each (zeros when off)."""
         if self.std == 0.0:
             return [0.0] * n
-        a = math.exp(-dt_s / self.time_s)
-        kick = self.std * math.sqrt(1.0 - a * a)
-        out = []
+        a, kick = self._coefficients(dt_s)
+        out = [0.0] * n
         w = self.value
-        for xi in self._rng.standard_normal(n).tolist():
-            out.append(w)
+        for j, xi in enumerate(self._normals(n).tolist()):
+            out[j] = w
             w = a * w + kick * xi
         self.value = w
         return out
+
+    def draw_array(self, n: int, dt_s: float, kernel: Any) -> np.ndarray:
+        """:meth:`draw` as an array, the recursion by the compiled ``kernel`` (the plant's
+        point_mass_kernel: the same operations)."""
+        if self.std == 0.0:
+            return np.zeros(n)
+        a, kick = self._coefficients(dt_s)
+        out = np.empty(n)
+        self.value = float(kernel.ou_path(self.value, a, kick, self._normals(n), out))
+        return out
+
+
+DISTURBANCE_BLOCK = 1024
+"""Normals PowerDisturbance draws from its generator at a time."""
 
 
 class PointMassPlant(NoiseFree):
@@ -167,7 +225,7 @@ class PointMassPlant(NoiseFree):
         self.mission = mission
         self.settings = settings
         s = mission.scenario
-        self.guidance = GuidanceReference(mission.flight_profile)
+        self.guidance = guidance_of(mission.flight_profile)
         self.n_substeps = max(1, math.ceil(mission.delta / settings.integration_step_s - 1e-9))
         atmosphere = settings.atmosphere or s.options.atmosphere
         self._isa = atmosphere == "isa"
@@ -195,10 +253,8 @@ class PointMassPlant(NoiseFree):
     # ------------------------------------------------------------------ interface
 
     def reset(self) -> PlantState:
-        g0 = self.guidance.sample(np.array([0.0]))
-        self.state = PlantState.at_take_off(
-            self.mission, float(g0.airspeed_m_s[0]), float(g0.flight_path_angle_rad[0]),
-            float(g0.altitude_m[0]))
+        v0, gamma0, h0 = self.guidance.take_off
+        self.state = PlantState.at_take_off(self.mission, v0, gamma0, h0)
         self.disturbance.reset()
         self.alpha_deg = float("nan")
         """Angle of attack at the end of the last step (deg)."""
@@ -295,7 +351,7 @@ class PointMassPlant(NoiseFree):
         p[pk.P_MOTOR] = inputs.motor_power_mw
         p[pk.P_FLOORED] = float(inputs.floored)
         p[pk.P_PHI_LO] = inputs.fuel_rate_low_kg_s
-        w = np.asarray(self.disturbance.draw(self.n_substeps, dt), dtype=float)
+        w = self.disturbance.draw_array(self.n_substeps, dt, pk)
         err = np.array([*self.max_tracking_error, self.alpha_excursion_s])
         x0 = np.array([st.airspeed_m_s, st.flight_path_angle_rad, st.altitude_m, st.mass_kg])
         x, acc, alpha = pk.integrate(x0, refs, w, dt, p, err)
