@@ -107,6 +107,7 @@ from .layout import (
     PLAN_MASS,
     PLAN_PB,
     PLAN_PHI,
+    PLAN_ROWS,
     PROBLEM_SCALARS,
     SCRATCH_ROWS,
     SIG_HI,
@@ -124,7 +125,17 @@ from .layout import (
 )
 from .model import model_of
 from .repair import finish
-from .warm import begin, certified_state, dual_search
+from .warm import (
+    OUT_BEST,
+    OUT_ENERGY,
+    OUT_ROWS,
+    OUT_SPLIT,
+    OUT_STATE,
+    OUT_WEIGHTS,
+    begin,
+    certified_state,
+    dual_search,
+)
 
 NAME = "admm"
 DUAL_CERTIFIED = "by the dual in {passes} passes"
@@ -369,27 +380,25 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     n = bnd.shape[1]
     e_lo, e_up = p.energy_bounds_mj
     warm = warm_start if warm_start is not None and warm_start.data.shape[1] == n else None
-    prob = np.empty(PROBLEM_SCALARS)
-    for key, value in ((P_M0, p.initial_mass_kg), (P_E0, p.initial_energy_mj),
-                       (P_E_LO, e_lo), (P_E_UP, e_up),
-                       (P_STEP, p.n_systems * p.sample_interval_s),
-                       (P_DELTA, p.sample_interval_s), (P_M_FLOOR, 0.0),
-                       (P_TOL_MJ, FEASIBILITY_TOL_MJ), (P_EPS_GAP, settings.eps_gap),
-                       (P_FEAS_KG_S, FEASIBILITY_TOL_KG_S),
-                       (P_SIGMA3, 0.0 if warm is None else warm.sigma[2]),
-                       # With a deadline one pass here, the others between clock readings.
-                       (P_DUAL_PASSES, settings.dual_passes if deadline is None
-                        else min(settings.dual_passes, 1))):
-        prob[key] = value
-    energy, split, viol = np.empty(n), np.empty((6, n)), np.empty(5)
-    (code, where, phi_s, p_s, data, best, done, fuel, bound, rates, objective, weights,
-     passes) = begin(model[0], model[1], _NO_STATE if warm is None else warm.data, bnd, prob,
-                     energy, split, viol)
+    # The problem's scalars in layout order (P_M0 ... P_DUAL_PASSES; checked at import).
+    prob = np.array((p.initial_mass_kg, p.initial_energy_mj, e_lo, e_up,
+                     p.n_systems * p.sample_interval_s, p.sample_interval_s, 0.0,
+                     FEASIBILITY_TOL_MJ, settings.eps_gap, FEASIBILITY_TOL_KG_S,
+                     0.0 if warm is None else warm.sigma[2],
+                     # With a deadline one pass here, the others between clock readings.
+                     settings.dual_passes if deadline is None
+                     else min(settings.dual_passes, 1)), dtype=float)
+    out = np.empty((OUT_ROWS, n))
+    viol = np.empty(5)
+    code, where, phi_s, p_s, done, fuel, bound, rates, objective, passes = begin(
+        model[0], model[1], _NO_STATE if warm is None else warm.data, bnd, prob, out, viol)
+    data, best = out[OUT_STATE:OUT_STATE + STATE_ROWS], out[OUT_BEST:OUT_BEST + PLAN_ROWS]
     if code == CHECK_OPEN and not done and deadline is not None and passes > 0:
-        done, fuel, bound, passes = _dual_until(model, data, best, weights, bnd, prob, warm,
-                                                settings, deadline, fuel, bound, passes)
+        done, fuel, bound, passes = _dual_until(model, data, best, out[OUT_WEIGHTS], bnd, prob,
+                                                warm, settings, deadline, fuel, bound, passes)
         if done:
-            rates = float(finish(model, best, bnd, prob, energy, split, viol))
+            rates = float(finish(model, best, bnd, prob, out[OUT_ENERGY],
+                                 out[OUT_SPLIT:OUT_SPLIT + 6], viol))
             objective = prob[P_STEP] * rates
     if code == CHECK_OPEN and done:
         # The shifted plan, re-flown from the measured state, or the dual's plan is certified.
@@ -400,26 +409,29 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
         sigma = warm.sigma.copy() if warm is not None else _initial_penalties(p, settings,
                                                                               phi_s, p_s)
         res = _built(p, SolverStatus.OPTIMAL, f"certified {how} (gap {gap / abs(fuel):.1e})",
-                     best, (energy, split, viol, rates), t0, lower_bound_kg=bound,
-                     duality_gap_kg=gap, objective_iterate_kg=objective, setup_time_s=setup)
+                     out, viol, rates, t0, lower_bound_kg=bound, duality_gap_kg=gap,
+                     objective_iterate_kg=objective, setup_time_s=setup)
         return AdmmOutcome(res, AdmmState(data, sigma))
     if code in (CHECK_BELOW_LOW, CHECK_ABOVE_UP):
         return AdmmOutcome(failed_result(p, NAME, SolverStatus.INFEASIBLE,
                                          energy_check_message(p, code, where),
                                          solve_time_s=time.perf_counter() - t0))
-    sigma0 = _initial_penalties(p, settings, phi_s, p_s)
     if code == CHECK_TRIVIAL:
         # Section V's shortcut, optimal by construction (each step's fuel rate is least at
         # the largest P_b, which also leaves the lightest aircraft): ``begin`` flew it into
-        # ``best``; the plan is its own certificate, and a state at it (multipliers 0) lets
-        # the next MPC step start warm.
-        fuel = prob[P_STEP] * float(best[PLAN_PHI].sum())
+        # the best plan; the plan is its own certificate, and a state at it (multipliers 0)
+        # lets the next MPC step start warm (its penalties the warm start's, else the
+        # problem's initial ones).
+        fuel = prob[P_STEP] * rates
+        sigma = warm.sigma.copy() if warm is not None else _initial_penalties(p, settings,
+                                                                              phi_s, p_s)
         res = _built(p, SolverStatus.TRIVIAL,
-                     "battery at its upper bound throughout (Section V shortcut)", best,
-                     (energy, split, viol, rates), t0, primal_residual=0.0, dual_residual=0.0,
+                     "battery at its upper bound throughout (Section V shortcut)", out, viol,
+                     rates, t0, primal_residual=0.0, dual_residual=0.0,
                      lower_bound_kg=fuel, duality_gap_kg=0.0,
                      setup_time_s=time.perf_counter() - t0)
-        return AdmmOutcome(res, AdmmState(data, sigma0))
+        return AdmmOutcome(res, AdmmState(data, sigma))
+    sigma0 = _initial_penalties(p, settings, phi_s, p_s)
     st = AdmmState(data, warm.sigma.copy() if warm is not None else sigma0.copy())
     penalties = np.empty((3, 5))
     penalties[SIG_NOW] = st.sigma
@@ -544,44 +556,55 @@ def _next_chunk(check: int, elapsed_s: float, iterations: int, left_s: float) ->
 def _result(p: HorizonProgram, model: tuple[np.ndarray, np.ndarray], status: SolverStatus,
             message: str, flown: np.ndarray, t0: float, **extra: float) -> SolveResult:
     """The result of a plan flown by the kernel (PLAN_* rows), its figures compiled."""
-    n = p.horizon
     lo, up = p.energy_bounds_mj
-    energy = np.empty(n)
-    split = np.empty((6, n))
+    out = np.empty((OUT_ROWS, p.horizon))
+    best = out[OUT_BEST:OUT_BEST + PLAN_ROWS]
+    best[:] = flown
     viol = np.empty(5)
     prob = np.empty(PROBLEM_SCALARS)
     prob[P_E0], prob[P_E_LO], prob[P_E_UP] = p.initial_energy_mj, lo, up
     prob[P_DELTA] = p.delta
-    rates = finish(model, flown, p.bounds_rows, prob, energy, split, viol)
-    return _built(p, status, message, flown, (energy, split, viol, rates), t0, **extra)
+    rates = finish(model, best, p.bounds_rows, prob, out[OUT_ENERGY],
+                   out[OUT_SPLIT:OUT_SPLIT + 6], viol)
+    return _built(p, status, message, out, viol, rates, t0, **extra)
 
 
-def _built(p: HorizonProgram, status: SolverStatus, message: str, flown: np.ndarray,
-           figures: tuple[np.ndarray, np.ndarray, np.ndarray, float], t0: float,
-           **extra: float) -> SolveResult:
-    """The result of a flown plan from repair.finish's figures (energy, split, violations,
-    sum of the fuel rates)."""
-    energy, split, viol, rates = figures
-    pb, mass, phi = flown[PLAN_PB], flown[PLAN_MASS], flown[PLAN_PHI]
+def _built(p: HorizonProgram, status: SolverStatus, message: str, out: np.ndarray,
+           viol: np.ndarray, rates: float, t0: float, **extra: float) -> SolveResult:
+    """The result of a flown plan from warm.begin's output block (the plan in its OUT_BEST
+    rows, repair.finish's energy and split in its OUT_ENERGY and OUT_SPLIT rows), the
+    violations and the sum of the fuel rates; the result's arrays are rows of ``out``."""
+    pb, mass, phi = out[_PB_ROW], out[_MASS_ROW], out[_PHI_ROW]
+    energy = out[OUT_ENERGY]
     step = p.n_systems * p.sample_interval_s
     v = viol.tolist()
     if status in USABLE and not (v[0] <= FEASIBILITY_TOL_MJ and v[1] <= FEASIBILITY_TOL_MJ
                                  and v[2] <= FEASIBILITY_TOL_MW and v[3] <= FEASIBILITY_TOL_MW
                                  and v[4] <= FEASIBILITY_TOL_KG_S_PLAN):
         # A bound broken after all: make_result reports it (INFEASIBLE, what is broken).
+        split = out[OUT_SPLIT:OUT_SPLIT + 6]
         traj = Trajectory(pb, phi, mass, float(mass[-1] - step * phi[-1]), energy,
                           step * rates, summarise_violations(tuple(v)))
         return make_result(p, NAME, status, message, pb, trajectory=traj,
                            split=dict(zip(SPLIT_NAMES, split, strict=True)), started=t0,
                            **extra)  # type: ignore[arg-type]
     # What make_result builds from this plan, without its intermediate objects.
+    s = OUT_SPLIT
     return new_result({
         "solver": NAME, "status": status, "message": message, "architecture": p.architecture,
         "fuel_kg": step * rates, "battery_power_mw": pb, "fuel_rate_kg_s": phi,
-        "mass_kg": mass, "energy_mj": energy, "drive_power_mw": split[0],
-        "battery_output_power_mw": split[1], "motor_power_mw": split[2],
-        "gas_turbine_power_mw": split[3], "generator_power_mw": split[4],
-        "electrical_power_mw": split[5], **extra}, t0, complete=True)
+        "mass_kg": mass, "energy_mj": energy, "drive_power_mw": out[s],
+        "battery_output_power_mw": out[s + 1], "motor_power_mw": out[s + 2],
+        "gas_turbine_power_mw": out[s + 3], "generator_power_mw": out[s + 4],
+        "electrical_power_mw": out[s + 5], **extra}, t0, complete=True)
+
+
+_PB_ROW, _MASS_ROW, _PHI_ROW = OUT_BEST + PLAN_PB, OUT_BEST + PLAN_MASS, OUT_BEST + PLAN_PHI
+_PROB_ORDER = (P_M0, P_E0, P_E_LO, P_E_UP, P_STEP, P_DELTA, P_M_FLOOR, P_TOL_MJ, P_EPS_GAP,
+               P_FEAS_KG_S, P_SIGMA3, P_DUAL_PASSES)
+if tuple(range(PROBLEM_SCALARS)) != _PROB_ORDER:  # pragma: no cover
+    raise ImportError("layout.P_*: solve_admm_with_state builds the problem's scalars in "
+                      "the order P_M0 ... P_DUAL_PASSES, 0 ... PROBLEM_SCALARS - 1")
 
 
 _NO_STATE = np.zeros((STATE_ROWS, 0))

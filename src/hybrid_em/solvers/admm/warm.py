@@ -68,27 +68,39 @@ from .repair import (
     start_values,
 )
 
+OUT_STATE = 0
+"""The rows of :func:`begin`'s output block: the solver state (STATE_ROWS rows) ..."""
+OUT_BEST = STATE_ROWS
+"""... the best plan (PLAN_ROWS rows) ..."""
+OUT_ENERGY = OUT_BEST + PLAN_ROWS
+"""... the flown plan's E_1 ... E_N ..."""
+OUT_SPLIT = OUT_ENERGY + 1
+"""... its power split (repair.finish's six SPLIT_* rows) ..."""
+OUT_WEIGHTS = OUT_SPLIT + 6
+"""... and the energy weights of the best bound."""
+OUT_ROWS = OUT_WEIGHTS + 1
+
 
 @kernel()
-def prepare(model, warm_state, bnd, prob):  # type: ignore[no-untyped-def]
+def prepare(model, warm_state, bnd, prob, state, best):  # type: ignore[no-untyped-def]
     """The set-up of a solve in one call: repair.energy_check (code, step), then the state
-    (a copy of ``warm_state`` when it fits and the plan is not trivial, else zeros with no
+    (``warm_state`` copied when it fits and the plan is not trivial, else zeros with no
     certificate weights; the trivial plan flown into ``best`` and the state's primal rows),
     and repair.start_values, whose mass floor goes into prob[P_M_FLOOR]; returns (code,
-    step, phi_s, p_s, state, best)."""
+    step, phi_s, p_s)."""
     pb_lo, pb_up = bnd[B_PB_LO], bnd[B_PB_UP]
     n = pb_lo.shape[0]
     code, where = energy_check(pb_lo, pb_up, prob[P_E0], prob[P_E_LO], prob[P_E_UP],
                                prob[P_DELTA], prob[P_TOL_MJ])
-    best = np.empty((PLAN_ROWS, n))
     if code == CHECK_BELOW_LOW or code == CHECK_ABOVE_UP:  # noqa: SIM109 - numba
-        return code, where, 0.0, 0.0, np.zeros((STATE_ROWS, n)), best
+        _zero(state)
+        return code, where, 0.0, 0.0
     trivial = code == CHECK_TRIVIAL
     warm = warm_state.shape[1] == n and not trivial
     if warm:
-        state = warm_state.copy()
+        copy_rows(warm_state, state)
     else:
-        state = np.zeros((STATE_ROWS, n))
+        _zero(state)
         state[CERT_WEIGHTS, :] = np.nan
     if trivial:
         # Section V's shortcut (see driver.solve_admm_with_state).
@@ -101,7 +113,15 @@ def prepare(model, warm_state, bnd, prob):  # type: ignore[no-untyped-def]
         copy_row(best[PLAN_PB], state[PB])
     phi_s, p_s, m_floor = start_values(model, bnd, prob, not warm and not trivial, state)
     prob[P_M_FLOOR] = m_floor
-    return code, where, phi_s, p_s, state, best
+    return code, where, phi_s, p_s
+
+
+@kernel(inline="always")
+def _zero(a):  # type: ignore[no-untyped-def]
+    """a[k, i] = 0 throughout (a loop, as repair.copy_rows)."""
+    for k in range(a.shape[0]):
+        for i in range(a.shape[1]):
+            a[k, i] = 0.0
 
 
 @kernel()
@@ -259,37 +279,41 @@ def certified_state(model, best, w, state):  # type: ignore[no-untyped-def]
 
 
 @kernel()
-def begin(coef, scal, warm_state, bnd, prob, energy, split,
-          violation):  # type: ignore[no-untyped-def]
+def begin(coef, scal, warm_state, bnd, prob, out, violation):  # type: ignore[no-untyped-def]
     """A solve up to its iterations, in one call (numba checks every argument's type on each
-    call from Python, a few hundred ns per array: few arguments).
+    call from Python and boxes every array it returns, each a few hundred ns: few arguments,
+    one output block ``out`` of OUT_ROWS rows allocated by the caller, scalars returned).
 
     :func:`prepare`, then the trivial plan or, from a fitting warm state, :func:`respread`
     and :func:`warm_certificate`, and then (cold, or the warm start not certified) up to
     prob[P_DUAL_PASSES] passes of :func:`dual_search` (cold: from :func:`cold_plan`); when
-    one of them is the answer (``done``), the flown plan's figures (repair.finish into
-    energy, split, violation) and, after the dual's search, the state at its plan
-    (:func:`certified_state`). Returns (code, step, phi_s, p_s, state, best, done, fuel,
-    bound, sum of the fuel rates, iterate objective, the energy weights of the best bound,
-    the dual's passes); the mass floor is left in prob[P_M_FLOOR]. Without a certificate
-    ``best``, ``fuel`` and ``bound`` are the best plan and bound found (fuel inf, bound
-    -inf: none), which the iterations start from.
+    one of them is the answer (``done``), the flown plan's figures (repair.finish into the
+    OUT_ENERGY and OUT_SPLIT rows and ``violation``) and, after the dual's search, the state
+    at its plan (:func:`certified_state`). Into ``out``: the state (OUT_STATE rows), the best
+    plan (OUT_BEST), the energy weights of the best bound (OUT_WEIGHTS). Returns (code, step,
+    phi_s, p_s, done, fuel, bound, sum of the fuel rates, iterate objective, the dual's
+    passes); the mass floor is left in prob[P_M_FLOOR]. Without a certificate the best plan,
+    ``fuel`` and ``bound`` are the best plan and bound found (fuel inf, bound -inf: none),
+    which the iterations start from.
     """
     model = (coef, scal)
     pb_lo, pb_up, phi_lo = bnd[B_PB_LO], bnd[B_PB_UP], bnd[B_PHI_LO]
     e0, e_lo, step, delta = prob[P_E0], prob[P_E_LO], prob[P_STEP], prob[P_DELTA]
     n = pb_lo.shape[0]
-    code, where, phi_s, p_s, state, best = prepare(model, warm_state, bnd, prob)
+    state = out[OUT_STATE:OUT_STATE + STATE_ROWS]
+    best = out[OUT_BEST:OUT_BEST + PLAN_ROWS]
+    w = out[OUT_WEIGHTS]
+    code, where, phi_s, p_s = prepare(model, warm_state, bnd, prob, state, best)
     done = False
     fuel = np.inf
     bound = -np.inf
     rates = 0.0
     objective = 0.0
     passes = 0
-    w = np.zeros(n)
+    for i in range(n):
+        w[i] = 0.0
     if code == CHECK_BELOW_LOW or code == CHECK_ABOVE_UP:  # noqa: SIM109 - numba
-        return (code, where, phi_s, p_s, state, best, done, fuel, bound, rates, objective, w,
-                passes)
+        return code, where, phi_s, p_s, done, fuel, bound, rates, objective, passes
     if code == CHECK_TRIVIAL:
         done = True
     elif prob[P_EPS_GAP] > 0.0:
@@ -329,6 +353,6 @@ def begin(coef, scal, warm_state, bnd, prob, energy, split,
         else:
             state[CERT_WEIGHTS, :] = np.nan
     if done:
-        rates = finish(model, best, bnd, prob, energy, split, violation)
-    return (code, where, phi_s, p_s, state, best, done, fuel, bound, rates, objective, w,
-            passes)
+        rates = finish(model, best, bnd, prob, out[OUT_ENERGY],
+                       out[OUT_SPLIT:OUT_SPLIT + 6], violation)
+    return code, where, phi_s, p_s, done, fuel, bound, rates, objective, passes
