@@ -104,6 +104,7 @@ from .layout import (
     P_TOL_MJ,
     PB,
     PHI,
+    PLAN_ENERGY,
     PLAN_MASS,
     PLAN_PB,
     PLAN_PHI,
@@ -574,8 +575,9 @@ def _built(p: HorizonProgram, status: SolverStatus, message: str, out: np.ndarra
     """The result of a flown plan from warm.begin's output block (the plan in its OUT_BEST
     rows, repair.finish's energy and split in its OUT_ENERGY and OUT_SPLIT rows), the
     violations and the sum of the fuel rates; the result's arrays are rows of ``out``."""
-    pb, mass, phi = out[_PB_ROW], out[_MASS_ROW], out[_PHI_ROW]
-    energy = out[OUT_ENERGY]
+    # One unpacking of the block's rows (the plan's PLAN_* rows, E, the six split rows).
+    pb, mass, phi, _, energy, drive, battery_out, motor, turbine, generator, electrical = \
+        out[OUT_BEST:OUT_WEIGHTS]
     step = p.n_systems * p.sample_interval_s
     v = viol.tolist()
     if status in USABLE and not (v[0] <= FEASIBILITY_TOL_MJ and v[1] <= FEASIBILITY_TOL_MJ
@@ -589,22 +591,24 @@ def _built(p: HorizonProgram, status: SolverStatus, message: str, out: np.ndarra
                            split=dict(zip(SPLIT_NAMES, split, strict=True)), started=t0,
                            **extra)  # type: ignore[arg-type]
     # What make_result builds from this plan, without its intermediate objects.
-    s = OUT_SPLIT
     return new_result({
         "solver": NAME, "status": status, "message": message, "architecture": p.architecture,
         "fuel_kg": step * rates, "battery_power_mw": pb, "fuel_rate_kg_s": phi,
-        "mass_kg": mass, "energy_mj": energy, "drive_power_mw": out[s],
-        "battery_output_power_mw": out[s + 1], "motor_power_mw": out[s + 2],
-        "gas_turbine_power_mw": out[s + 3], "generator_power_mw": out[s + 4],
-        "electrical_power_mw": out[s + 5], **extra}, t0, complete=True)
+        "mass_kg": mass, "energy_mj": energy, "drive_power_mw": drive,
+        "battery_output_power_mw": battery_out, "motor_power_mw": motor,
+        "gas_turbine_power_mw": turbine, "generator_power_mw": generator,
+        "electrical_power_mw": electrical, **extra}, t0, complete=True)
 
 
-_PB_ROW, _MASS_ROW, _PHI_ROW = OUT_BEST + PLAN_PB, OUT_BEST + PLAN_MASS, OUT_BEST + PLAN_PHI
 _PROB_ORDER = (P_M0, P_E0, P_E_LO, P_E_UP, P_STEP, P_DELTA, P_M_FLOOR, P_TOL_MJ, P_EPS_GAP,
                P_FEAS_KG_S, P_SIGMA3, P_DUAL_PASSES)
-if tuple(range(PROBLEM_SCALARS)) != _PROB_ORDER:  # pragma: no cover
-    raise ImportError("layout.P_*: solve_admm_with_state builds the problem's scalars in "
-                      "the order P_M0 ... P_DUAL_PASSES, 0 ... PROBLEM_SCALARS - 1")
+if tuple(range(PROBLEM_SCALARS)) != _PROB_ORDER or (PLAN_PB, PLAN_MASS, PLAN_PHI, PLAN_ENERGY,
+                                                    OUT_ENERGY, OUT_WEIGHTS) != (
+        0, 1, 2, 3, OUT_BEST + PLAN_ROWS, OUT_SPLIT + 6):  # pragma: no cover
+    raise ImportError("layout.P_* and PLAN_*: solve_admm_with_state builds the problem's "
+                      "scalars in the order P_M0 ... P_DUAL_PASSES, and _built unpacks the "
+                      "output block's rows in the order PLAN_PB, PLAN_MASS, PLAN_PHI, "
+                      "PLAN_ENERGY, OUT_ENERGY, the split")
 
 
 _NO_STATE = np.zeros((STATE_ROWS, 0))
