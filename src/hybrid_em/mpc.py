@@ -156,18 +156,22 @@ def output_problem(program: HorizonProgram, plan: SolveResult) -> str | None:
     finite, and its first step's battery power and fuel rate within the program's bounds."""
     if plan.horizon != program.horizon:
         return f"horizon={plan.horizon}: must be the program's ({program.horizon})"
-    for name in _PLAN_FIELDS:
-        value = getattr(plan, name)
-        if isinstance(value, np.ndarray) and value.size and not np.isfinite(value).all():
-            i = int(np.flatnonzero(~np.isfinite(value))[0])
-            return f"{name}[{i}]={float(value[i])!r}: must be finite"
+    values = [getattr(plan, name) for name in _PLAN_FIELDS]
+    arrays = [v if v.ndim == 1 else v.reshape(-1) for v in values
+              if isinstance(v, np.ndarray) and v.size]
+    # One pass over every array at once; the field and entry named only when one fails.
+    if arrays and not np.isfinite(np.concatenate(arrays)).all():
+        for name, value in zip(_PLAN_FIELDS, values, strict=True):
+            if isinstance(value, np.ndarray) and value.size and not np.isfinite(value).all():
+                i = int(np.flatnonzero(~np.isfinite(value))[0])
+                return f"{name}[{i}]={float(value.reshape(-1)[i])!r}: must be finite"
     b = program.bounds
     for name, value, lo, up, tol in (
             ("battery_power_mw", plan.battery_power_mw[0], b.battery_power_low_mw[0],
              b.battery_power_up_mw[0], FEASIBILITY_TOL_MW),
             ("fuel_rate_kg_s", plan.fuel_rate_kg_s[0], b.fuel_rate_low_kg_s[0],
              b.fuel_rate_up_kg_s[0], FEASIBILITY_TOL_KG_S)):
-        if not lo - tol <= value <= up + tol:
+        if not float(lo) - tol <= float(value) <= float(up) + tol:
             return (f"{name}={float(value)!r}: must lie within the program's bounds "
                     f"[{float(lo):.6g}, {float(up):.6g}] at step {program.step_offset}")
     return None
