@@ -39,13 +39,18 @@ ends at E_low the noise puts the measured energy below it now and then: no plan 
 E_low from there, both solvers say so, and the controller idles the battery (counted as
 ``skipped_below_floor``). ADMM's time is its ``solve_time_s``, Clarabel's and ECOS's their own
 (``admm_over_peer_mean``: ADMM's mean over the smaller of theirs); beside them the whole MPC step
-(``MpcDecision.wall_time_s``: program, solve, output guard and setpoint).
+(``MpcDecision.wall_time_s``: program, solve, output guard and setpoint); ``all_steps``: the
+same figures over every step both solved, the first (cold) step and any restart included. The
+process's heap as it stands before a flight is frozen out of the garbage collector for the
+flight (``gc.freeze``, as a real-time process does once set up): the collections the flight's
+own allocations trigger scan its objects only.
 
 Figures to compare, never assertions.
 """
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import platform
@@ -333,21 +338,31 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
     mpc = ShrinkingHorizonMPC(mission)
     state = plant.reset()
     e_low = mission.program.energy_bounds_mj[0]
+    # The heap built so far (the kernel, CVXPY, the instances' programs and results) frozen
+    # out of the collector for the flight, as a real-time process does once it is set up:
+    # the collections the flight's own allocations trigger then scan the flight's objects
+    # alone (a collection that also scans those left by the earlier solves took 0.2-4 ms,
+    # the largest warm step times of the loop). Unfrozen after the flight.
+    gc.collect()
+    gc.freeze()
     # The controller flies alone, as deployed; Clarabel solves each step's program after the
     # flight. Inside the loop, CVXPY's model build between two MPC steps leaves the caches
     # cold for the next ADMM solve (its step times ~1.4x their values in a loop without it).
     # (``mpc_interleaved``: Clarabel inside the loop, right after each step.)
     flown: list[tuple[int, float, float, bool, Any, tuple[SolveResult, SolveResult] | None]] = []
-    while not state.final and (config.mpc_steps is None or len(flown) < config.mpc_steps):
-        # The controller warm-starts from its last ADMM state; a failed solve
-        # leaves none, so the next step starts cold (a restart).
-        warm_started = mpc.has_warm_state
-        decision = mpc.step(state.step, state.mass_kg, state.energy_mj)
-        inside = _peers_on(mission.program_at(state.step, state.mass_kg, state.energy_mj)) \
-            if config.mpc_interleaved else None
-        flown.append((state.step, state.mass_kg, state.energy_mj, warm_started, decision,
-                      inside))
-        state = plant.advance(decision.setpoint)
+    try:
+        while not state.final and (config.mpc_steps is None or len(flown) < config.mpc_steps):
+            # The controller warm-starts from its last ADMM state; a failed solve
+            # leaves none, so the next step starts cold (a restart).
+            warm_started = mpc.has_warm_state
+            decision = mpc.step(state.step, state.mass_kg, state.energy_mj)
+            inside = _peers_on(mission.program_at(state.step, state.mass_kg, state.energy_mj)) \
+                if config.mpc_interleaved else None
+            flown.append((state.step, state.mass_kg, state.energy_mj, warm_started, decision,
+                          inside))
+            state = plant.advance(decision.setpoint)
+    finally:
+        gc.unfreeze()
     steps: list[dict[str, Any]] = []
     for k, mass_kg, energy_mj, warm_started, decision, inside in flown:
         admm = decision.primary
@@ -386,6 +401,8 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
                                             for s in steps[1:]),
                  "max_abs_fuel_rel_diff": max(diffs) if diffs else None},
         "warm_nontrivial": _compare(solved),
+        # Every step both solved, the first (cold) one and any restart included.
+        "all_steps": _compare([s for s in steps if s["compared"]]),
         "restarts": _compare([s for s in later if not s["warm_started"]]),
         "steps": steps,
     }
@@ -545,11 +562,12 @@ def format_table(doc: dict[str, Any]) -> str:
                   "to start from; ratio: of the means (ADMM / Clarabel), also without triv",
                   "at 0: certified before any iteration (at the warm start or by the dual); "
                   "speed-up: the "
-                  "faster peer's mean (Clarabel or ECOS) over ADMM's; all-in: the whole MPC "
-                  "step (program, solve, guard, setpoint), mean",
+                  "faster peer's mean (Clarabel or ECOS) over ADMM's; first in: the same over "
+                  "every step both solved, the first (cold) one included; all-in: the whole "
+                  "MPC step (program, solve, guard, setpoint), mean",
                   f"{'arch':<9}{'delta':>6}{'warm':>5}{'triv':>5}{'at 0':>5}{'cold':>5}  "
                   f"{'ADMM warm':<20}{'iters':>6}  {'Clarabel':<20}{'ECOS':<20}{'ratio':>6}"
-                  f"{'w/o triv':>9}{'speed-up':>9}{'all-in':>8}  "
+                  f"{'w/o triv':>9}{'speed-up':>9}{'first in':>9}{'all-in':>8}  "
                   "first step ADMM / Clarabel / ECOS"]
         for m in doc["mpc"]:
             w, f = m["warm"], m["first_step"]
@@ -564,6 +582,7 @@ def format_table(doc: dict[str, Any]) -> str:
                 f"{_e(w['admm_over_clarabel_mean'], '.2f'):>6}"
                 f"{_e(m['warm_nontrivial']['admm_over_clarabel_mean'], '.2f'):>9}"
                 f"{_speedup(w['admm_over_peer_mean']):>9}"
+                f"{_speedup(m['all_steps']['admm_over_peer_mean']):>9}"
                 f"{_ms(w['mpc_step_time_s']['mean']):>8}  "
                 f"{_ms(f.get('admm_time_s'))} / {_ms(f.get('clarabel_time_s'))} / "
                 f"{_ms(f.get('ecos_time_s'))}{skipped}")
