@@ -171,6 +171,8 @@ def _cmd_table2(args: argparse.Namespace) -> int:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     """One closed-loop flight; the time series to CSV or JSON, the fuel burnt on stdout."""
+    import gc
+
     from .params import load_scenario
     from .studies.closed_loop import fly
 
@@ -183,6 +185,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         from .amendments import load_amendments
 
         amendments = load_amendments(args.amend)
+    # A one-shot process: the heap built so far (imports, the scenario) frozen out of the
+    # garbage collector, so that the collections the flight's allocations trigger scan the
+    # flight's objects only (as in the bench's closed loops).
+    gc.freeze()
     result = fly(scenario, args.strategy, amendments=amendments)
     if amendments:
         from .studies.regret import clairvoyant, revision_lines
