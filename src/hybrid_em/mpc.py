@@ -156,20 +156,22 @@ def output_problem(program: HorizonProgram, plan: SolveResult) -> str | None:
     finite, and its first step's battery power and fuel rate within the program's bounds."""
     if plan.horizon != program.horizon:
         return f"horizon={plan.horizon}: must be the program's ({program.horizon})"
-    arrays = [(name, value) for name in _PLAN_FIELDS
-              if isinstance(value := getattr(plan, name), np.ndarray) and value.size]
-    if arrays and not np.isfinite(np.concatenate([v.ravel() for _, v in arrays])).all():
-        for name, value in arrays:  # one pass over all of them, then the first one found
-            if not np.isfinite(value).all():
+    values = [getattr(plan, name) for name in _PLAN_FIELDS]
+    arrays = [v if v.ndim == 1 else v.reshape(-1) for v in values
+              if isinstance(v, np.ndarray) and v.size]
+    # One pass over every array at once; the field and entry named only when one fails.
+    if arrays and not np.isfinite(np.concatenate(arrays)).all():
+        for name, value in zip(_PLAN_FIELDS, values, strict=True):
+            if isinstance(value, np.ndarray) and value.size and not np.isfinite(value).all():
                 i = int(np.flatnonzero(~np.isfinite(value))[0])
-                return f"{name}[{i}]={float(value[i])!r}: must be finite"
+                return f"{name}[{i}]={float(value.reshape(-1)[i])!r}: must be finite"
     b = program.bounds
     for name, value, lo, up, tol in (
             ("battery_power_mw", plan.battery_power_mw[0], b.battery_power_low_mw[0],
              b.battery_power_up_mw[0], FEASIBILITY_TOL_MW),
             ("fuel_rate_kg_s", plan.fuel_rate_kg_s[0], b.fuel_rate_low_kg_s[0],
              b.fuel_rate_up_kg_s[0], FEASIBILITY_TOL_KG_S)):
-        if not lo - tol <= value <= up + tol:
+        if not float(lo) - tol <= float(value) <= float(up) + tol:
             return (f"{name}={float(value)!r}: must lie within the program's bounds "
                     f"[{float(lo):.6g}, {float(up):.6g}] at step {program.step_offset}")
     return None
@@ -228,6 +230,18 @@ class ShrinkingHorizonMPC:
         self._basis: ModelBasis | None = None
         self._estimator: StateEstimator | None = None
         self.reset()
+        self._prepare_tables()
+
+    def _prepare_tables(self) -> None:
+        """The mission's ADMM coefficient table, built once per mission (every step's program
+        on the nominal model takes a cut of it): otherwise the first step's solve builds it
+        (~40 us of Python) inside its solve_time_s."""
+        nominal = self.settings.model_factors == (1.0, 1.0) \
+            and not self.settings.motor_bound_within_step
+        if self.settings.solver == "admm" and nominal:
+            from .solvers.admm.model import model_of
+
+            model_of(self.mission.program)
 
     @property
     def basis(self) -> ModelBasis:
@@ -384,6 +398,7 @@ class ShrinkingHorizonMPC:
             self._state = None
         self._last_plan, self._last_plan_step = None, None
         self.mission = mission
+        self._prepare_tables()
 
     # ------------------------------------------------------------------ internals
 
