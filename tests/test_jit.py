@@ -1,8 +1,9 @@
-"""hybrid_em.jit: numba imported without what no kernel uses, and a stale cache dropped."""
+"""hybrid_em.jit_startup: numba imported without what no kernel uses, a stale cache dropped."""
 
 from __future__ import annotations
 
 import ast
+import importlib.util
 import os
 import subprocess
 import sys
@@ -10,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from hybrid_em import jit
+from hybrid_em import jit_startup as jit
 
 PACKAGE = Path(jit.__file__).resolve().parent
 SRC = PACKAGE.parent
@@ -43,7 +44,7 @@ def test_kernel_sources_cover_every_compiled_module_and_what_it_imports() -> Non
     assert compiled <= listed, f"compiled modules missing from KERNEL_SOURCES: {compiled - listed}"
     for rel in sorted(listed):
         assert (PACKAGE / rel).is_file(), rel
-        missing = _package_imports(rel) - listed - {"program.py"}
+        missing = _package_imports(rel) - listed - {"program.py", "jit_startup.py"}
         assert not missing, f"{rel} imports {missing}, not in KERNEL_SOURCES"
 
 
@@ -88,20 +89,22 @@ def test_fingerprint_follows_the_sources() -> None:
 @pytest.mark.timeout(600)
 def test_kernel_loads_without_scipy_linalg_or_coverage() -> None:
     """In a fresh interpreter the ADMM kernel loads (or compiles) and solves without
-    ``scipy.linalg`` or ``coverage`` imported; both stay importable, and a compiled np.dot
-    still uses numba's BLAS path."""
+    ``scipy.linalg``, ``coverage`` or ``cffi`` imported; each stays importable, and a compiled
+    np.dot still uses numba's BLAS path (importing ``scipy.linalg`` then)."""
     code = (
         "import sys\n"
         "from hybrid_em.jit import BLAS_CHECK_DEFERRED, kernel\n"
         "from hybrid_em.solvers.admm import compile_kernel\n"
         "compile_kernel()\n"
-        "print(BLAS_CHECK_DEFERRED, 'scipy.linalg' in sys.modules, 'coverage' in sys.modules)\n"
+        "print(BLAS_CHECK_DEFERRED, 'scipy.linalg' in sys.modules, 'coverage' in sys.modules,\n"
+        "      'cffi' in sys.modules)\n"
         "import numba, numpy as np\n"
         "dot = numba.njit(lambda a, b: np.dot(a, b))\n"
         "a = np.arange(6.0).reshape(2, 3)\n"
         "print(float(np.abs(dot(a, a.T) - a @ a.T).max()), 'scipy.linalg' in sys.modules)\n"
-        "import coverage\n"
-        "print(coverage.__name__)\n"
+        "import importlib\n"
+        "print(*[importlib.import_module(m).__name__ for m in ('coverage', 'cffi')\n"
+        "        if importlib.util.find_spec(m) is not None])\n"
     )
     env = {k: v for k, v in os.environ.items() if not k.startswith("COV_CORE")}
     env["PYTHONPATH"] = os.pathsep.join([str(SRC), env.get("PYTHONPATH", "")])
@@ -109,6 +112,7 @@ def test_kernel_loads_without_scipy_linalg_or_coverage() -> None:
                          timeout=600, check=False)
     assert out.returncode == 0, out.stderr
     lines = out.stdout.split("\n")
-    assert lines[0] == "True False False", out.stdout
+    assert lines[0] == "True False False False", out.stdout
     assert lines[1] == "0.0 True", out.stdout
-    assert lines[2] == "coverage", out.stdout
+    installed = [m for m in ("coverage", "cffi") if importlib.util.find_spec(m) is not None]
+    assert lines[2] == " ".join(installed), out.stdout

@@ -37,7 +37,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hybrid_em_ros.node_main import run_node
@@ -47,13 +47,6 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 
 from hybrid_em.flight_identity import foreign_flight
 from hybrid_em.mission import Mission
-from hybrid_em.mpc import (
-    PLANNERS,
-    MpcSettings,
-    ShrinkingHorizonMPC,
-    check_settings,
-    load_mpc_settings,
-)
 from hybrid_em.params import (
     ConfigError,
     FlightPlan,
@@ -61,7 +54,7 @@ from hybrid_em.params import (
     config_dir,
     load_flight_plan,
 )
-from hybrid_em.session import Answer, MpcSession
+from hybrid_em.planners import PLANNERS
 from hybrid_em.throttle import Throttle
 from hybrid_em.units import J_PER_MJ
 from hybrid_em_msgs.msg import (
@@ -73,6 +66,10 @@ from hybrid_em_msgs.msg import (
 from hybrid_em_ros import conversions, interfaces, parameters
 
 from .lifecycle_guard import guard_change_state
+
+if TYPE_CHECKING:  # imported where used: the planner's modules import numba (see load_solvers)
+    from hybrid_em.mpc import MpcSettings
+    from hybrid_em.session import Answer, MpcSession
 
 _UNSET = " Unset: solver_config's value."
 #: One warning per kind of answer per this many wall seconds (the plant's period too).
@@ -151,6 +148,8 @@ class EnergyManagerConfig:
 
     def mpc_settings(self) -> MpcSettings:
         """The core's MPC settings (ConfigError naming the key on a value the core refuses)."""
+        from hybrid_em.mpc import load_mpc_settings
+
         return load_mpc_settings(self.solver_config, self.overrides)
 
     def scenario(self) -> Scenario:
@@ -214,6 +213,8 @@ class EnergyManagerNode(LifecycleNode):
         """Refuse parameter values the core refuses (ConfigError naming the key)."""
         settings = self._config(v).mpc_settings()
         if self.session is not None:
+            from hybrid_em.mpc import check_settings
+
             check_settings(self.session.mpc.mission, settings)
 
     def _config(self, v: dict[str, Any] | None = None) -> EnergyManagerConfig:
@@ -231,6 +232,9 @@ class EnergyManagerNode(LifecycleNode):
     # ------------------------------------------------------------------ lifecycle
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        from hybrid_em.mpc import ShrinkingHorizonMPC
+        from hybrid_em.session import MpcSession
+
         config = self._config()
         try:
             scenario = config.scenario()

@@ -44,6 +44,7 @@ from . import battery
 from .estimation import Estimate, EstimatorSettings, ModelBasis, Reported, StateEstimator
 from .mission import Mission
 from .params import ConfigError, from_mapping, load_yaml
+from .planners import PLANNERS
 from .program import HorizonProgram, ProgramError
 from .result import PlanSource, SolveResult, SolverStatus
 from .setpoint import Setpoint
@@ -56,8 +57,6 @@ from .solvers.plan import (
     make_result,
     repair_battery_plan,
 )
-
-PLANNERS = ("admm", "oracle", "constant_mass")
 
 
 @dataclass(frozen=True)
