@@ -116,11 +116,9 @@ test: venv build
 
 ## flight: plant (lockstep), flight_plan, energy_manager and recorder as separate processes;
 ## writes runs/<name>/{bag,logs,summary.json}, points runs/latest at it and prints the summary.
-## The ADMM kernel is compiled (first time, a minute or more) or loaded from numba's cache before
-## the launch, so that the energy manager's configure only loads it.
+## The flight command compiles the ADMM kernel (first time, a minute or more) or loads it from
+## numba's cache before the launch, so that the energy manager's configure only loads it.
 flight: venv build
-	$(ROS_ENV) cd $(ROOT) && python -c 'from hybrid_em.solvers.admm import compile_kernel; \
-	  print(f"== ADMM kernel ready in {compile_kernel():.1f} s")'
 	$(ROS_ENV) cd $(ROOT) && install/hybrid_em_flight/lib/hybrid_em_flight/flight \
 	  --arch $(ARCH) --params $(PARAMS) --delta $(DELTA) --runs-dir $(ROOT)/runs $(FLIGHT_ARGS)
 

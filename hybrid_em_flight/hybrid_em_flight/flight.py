@@ -149,7 +149,17 @@ def run_flight(opts: FlightOptions, amendments: Sequence[Amendment] = ()) -> dic
     if opts.disturbed is not None:
         opts = dataclasses.replace(opts, solver_config=str(write_solver_config(
             run_dir / "solver.yaml", disturbed_controller())))
-    facts = fly_processes(opts, run_dir, amendments)
+    kernel_load_s = load_offline_solver(opts)
+
+    def read_own_bag() -> FlightRecord:
+        bag = run_dir / "bag"
+        return merge_records([read_record(bag, namespace=opts.namespace)] if bag.is_dir()
+                             else [])
+
+    # Without faults the one bag is complete once the recorder exits: read while the
+    # processes stop.
+    facts = fly_processes(opts, run_dir, amendments,
+                          while_stopping=None if opts.faults else read_own_bag)
     if amendments:  # the outcome is judged on the plan flown last
         scenario = scenario.replace(flight_plan=facts["final_plan"])
         mission_steps = Mission(scenario).n_steps
@@ -157,8 +167,9 @@ def run_flight(opts: FlightOptions, amendments: Sequence[Amendment] = ()) -> dic
     # says so in the summary's repairs).
     unreadable = {r["bag"] for r in facts.get("repairs", []) if "error" in r}
     bags = [Path(b) for b in facts.get("bags", [run_dir / "bag"])]
-    record = merge_records([read_record(b, namespace=opts.namespace) for b in bags
-                            if b.is_dir() and str(b) not in unreadable])
+    record = facts["while_stopping"] if "while_stopping" in facts else merge_records(
+        [read_record(b, namespace=opts.namespace) for b in bags
+         if b.is_dir() and str(b) not in unreadable])
     account = read_account(Path(facts["plant_log"])) if facts.get("plant_log") else None
     summary: dict[str, Any] = {
         "name": name, "architecture": opts.architecture, "params_set": opts.params_set,
@@ -216,12 +227,26 @@ def run_flight(opts: FlightOptions, amendments: Sequence[Amendment] = ()) -> dic
     summary["ready_before_first_state"] = summary["timeline_s"]["ready_before_first_state"]
     summary["flight_wall_time_s"] = facts["flight_wall_time_s"]
     summary["wall_time_s"] = time.monotonic() - t0
+    if kernel_load_s is not None:
+        summary["offline_solver_load_s"] = kernel_load_s
     summary["exit_codes"] = facts["exit_codes"]
     summary["commands"] = facts["commands"]
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n",
                                           encoding="utf-8")
     point_latest(runs_dir, name)
     return summary
+
+
+def load_offline_solver(opts: FlightOptions) -> float | None:
+    """Load the offline reference's solver in this process before the launch; the seconds it
+    took (None: no offline reference follows). The ADMM kernel is compiled here on a fresh
+    clone (a minute or more), so that the energy manager's configure only loads its cached
+    code, and the offline flight after the flight finds it loaded."""
+    if not (opts.compare_offline and opts.max_steps == 0):
+        return None
+    from hybrid_em.studies.closed_loop import load_solver
+
+    return load_solver(opts.solver)
 
 
 def write_solver_config(path: Path, overrides: dict[str, Any]) -> Path:

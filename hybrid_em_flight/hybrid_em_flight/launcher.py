@@ -38,6 +38,7 @@ import os
 import signal
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -120,7 +121,8 @@ def _interrupt(signum: int, _frame: Any) -> None:
 
 
 def fly_processes(opts: FlightOptions, run_dir: Path,
-                  amendments: Sequence[Amendment] = ()) -> dict[str, Any]:
+                  amendments: Sequence[Amendment] = (),
+                  while_stopping: Callable[[], Any] | None = None) -> dict[str, Any]:
     """Run the four processes until the recorder has the final state; returns timing facts.
 
     Times in the facts are seconds since the launch (the first process started); the launch
@@ -128,6 +130,9 @@ def fly_processes(opts: FlightOptions, run_dir: Path,
     ``faults`` (what was injected), ``bags`` (every bag directory written) and ``repairs``
     (the killed recorders' bags, repaired). With ``amendments``: ``amendments`` (each
     revision, the amendments not reached) and ``final_plan`` (the FlightPlan flown last).
+    ``while_stopping`` (a flight without faults): run in a thread while the processes stop
+    (their shutdown takes most of a second), once the recorder has exited with the final
+    state; its value is ``facts["while_stopping"]`` (its exception is raised from here).
     """
     scenario = None
     if amendments:
@@ -153,6 +158,7 @@ def fly_processes(opts: FlightOptions, run_dir: Path,
     ready_deadline = min(deadline, t0 + opts.ready_timeout_s)
     phases: dict[str, float] = {}
     injection: FaultInjection | None = None
+    overlapped: Future[Any] | None = None
     if opts.faults:
         injection = FaultInjection(opts.faults, probe, plain, env, log_dir, run_dir, t0,
                                    deadline, children=children, bags=[bag_dir])
@@ -218,6 +224,10 @@ def fly_processes(opts: FlightOptions, run_dir: Path,
             injection.supervisor.current.update({c.name: c for c in children})
             _fly_with_faults(injection, deadline, opts.timeout_s)
         flight_s = time.monotonic() - t0
+        if while_stopping is not None and injection is None:
+            meanwhile = ThreadPoolExecutor(max_workers=1, thread_name_prefix="while_stopping")
+            overlapped = meanwhile.submit(while_stopping)
+            meanwhile.shutdown(wait=False)
     finally:
         stop(list(reversed(children)), opts.stop_timeout_s)
         # Per node, its last process (a restarted one's, not the killed one's).
@@ -238,6 +248,8 @@ def fly_processes(opts: FlightOptions, run_dir: Path,
     if client is not None:
         facts["amendments"] = client.report()
         facts["final_plan"] = client.mission.scenario.flight_plan
+    if overlapped is not None:
+        facts["while_stopping"] = overlapped.result()
     if injection is not None:
         facts["faults"] = injection.report()
         facts["bags"] = [str(b) for b in injection.supervisor.bags]

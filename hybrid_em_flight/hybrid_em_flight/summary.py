@@ -135,9 +135,11 @@ def format_summary(s: dict[str, Any]) -> str:
     if not s["ready_before_first_state"]:
         lines.append("  WARNING             the first state went out before the graph was "
                      "complete (re-sent, or before the probe saw the plant): raise start_delay_s")
+    loaded = (f", offline solver loaded {s['offline_solver_load_s']:.1f} s before the launch"
+              if "offline_solver_load_s" in s else "")
     lines.append(f"  wall time           {s['wall_time_s']:.1f} s "
-                 f"(flight {s['flight_wall_time_s']:.1f} s), ROS_DOMAIN_ID {s['ros_domain_id']}"
-                 f", energy manager {s['lifecycle']}")
+                 f"(flight {s['flight_wall_time_s']:.1f} s{loaded}), ROS_DOMAIN_ID "
+                 f"{s['ros_domain_id']}, energy manager {s['lifecycle']}")
     return "\n".join(lines)
 
 
