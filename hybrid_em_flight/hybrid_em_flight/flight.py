@@ -149,7 +149,7 @@ def run_flight(opts: FlightOptions, amendments: Sequence[Amendment] = ()) -> dic
     if opts.disturbed is not None:
         opts = dataclasses.replace(opts, solver_config=str(write_solver_config(
             run_dir / "solver.yaml", disturbed_controller())))
-    kernel_load_s = load_offline_solver(opts)
+    solver_load_s = load_offline_solver(opts)
 
     def read_own_bag() -> FlightRecord:
         bag = run_dir / "bag"
@@ -227,8 +227,8 @@ def run_flight(opts: FlightOptions, amendments: Sequence[Amendment] = ()) -> dic
     summary["ready_before_first_state"] = summary["timeline_s"]["ready_before_first_state"]
     summary["flight_wall_time_s"] = facts["flight_wall_time_s"]
     summary["wall_time_s"] = time.monotonic() - t0
-    if kernel_load_s is not None:
-        summary["offline_solver_load_s"] = kernel_load_s
+    if solver_load_s is not None:
+        summary["offline_solver_load_s"] = solver_load_s
     summary["exit_codes"] = facts["exit_codes"]
     summary["commands"] = facts["commands"]
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n",
