@@ -12,14 +12,16 @@ from hybrid_em_flight.launcher import FlightOptions  # noqa: E402
 from hybrid_em_flight.summary import apply_plant_account, format_summary  # noqa: E402
 
 from hybrid_em.params import load_scenario  # noqa: E402
+from hybrid_em.studies import closed_loop  # noqa: E402
 from hybrid_em.studies.flight_summary import FlightRecord, summarise_flight  # noqa: E402
 
 
 def test_offline_solver_loaded_only_when_an_offline_flight_follows() -> None:
     assert load_offline_solver(FlightOptions(compare_offline=False)) is None
     assert load_offline_solver(FlightOptions(max_steps=3)) is None  # no offline flight then
-    first = load_offline_solver(FlightOptions())
-    assert first is not None and first > 0.0
+    first = load_offline_solver(FlightOptions())  # 0.0 when an earlier test loaded it
+    assert first is not None and first >= 0.0
+    assert "admm" in closed_loop._LOADED
     assert load_offline_solver(FlightOptions()) == 0.0  # once per process
 
 
