@@ -1,8 +1,17 @@
-"""The one way the core compiles its loops (numba): :func:`kernel`."""
+"""The one way the core compiles its loops (numba): :func:`kernel`.
+
+numba is imported through :func:`hybrid_em.jit_startup.start` (without what no kernel uses, and
+with a cache whose compiled callees changed dropped first).
+"""
 
 from __future__ import annotations
 
-from numba import njit
+from .jit_startup import start
+
+BLAS_CHECK_DEFERRED = start()
+"""Whether numba's BLAS check was answered without importing ``scipy.linalg``."""
+
+from numba import njit  # noqa: E402  (after numba's start-up above)
 
 
 def kernel(inline: str = "never"):  # type: ignore[no-untyped-def]
