@@ -250,6 +250,7 @@ MALFORMED = [
     (_set("n_systems", 1000), "n_systems", "physical range"),
     (_set("initial_mass_kg", 400.0), "initial_mass_kg", "mass would turn negative"),
     (_set("sample_interval_s", 1e9), "sample_interval_s", "physical range"),
+    (_set("sample_interval_s", 1e-300), "sample_interval_s", "shortest step"),
     (_set("battery.open_circuit_voltage_v", 1e12), "battery.open_circuit_voltage_v",
      "physical range"),
     (_set("energy_bounds_mj", [350.0, 1e200]), "energy_bounds_mj", "physical range"),

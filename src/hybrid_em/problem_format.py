@@ -77,6 +77,9 @@ LIMITS: dict[str, float] = {
 }
 #: Largest drive power per system at the initial mass (MW).
 MAX_DRIVE_POWER_MW = 1e3
+#: Shortest sample interval (s): a supervisory step of at least a millisecond; far below it
+#: the solver's scaling (which squares the step's energy per MW) underflows.
+MIN_SAMPLE_INTERVAL_S = 1e-3
 _OPTION_DEFAULTS: dict[str, Any] = {
     "battery_upper_bound": "propulsor",
     "series_generator_floor": "monotonicity",
@@ -273,6 +276,9 @@ def _check_ranges(kwargs: Mapping[str, Any]) -> None:
                 _within(key, value, limit)
         else:
             _within(key, plain[key] if key in plain else kwargs[key], limit)
+    if 0 < kwargs["sample_interval_s"] < MIN_SAMPLE_INTERVAL_S:  # <= 0: the program says
+        raise _bad("sample_interval_s", kwargs["sample_interval_s"],
+                   f"below the shortest step of {MIN_SAMPLE_INTERVAL_S:g} s")
     d = kwargs["drive"]
     m = kwargs["initial_mass_kg"]
     with np.errstate(all="ignore"):
