@@ -33,6 +33,7 @@ measured to add 0.1-2 s of latency to single messages).
 
 from __future__ import annotations
 
+import gc
 import sys
 import time
 from dataclasses import dataclass
@@ -362,8 +363,16 @@ class EnergyManagerNode(LifecycleNode):
         if ok and profile is not None:
             self._on_profile(profile)
 
+    freeze_heap_on_activate = False
+    """Freeze the heap out of the garbage collector on activation (set by the process's own
+    entry point, never in a process that hosts other nodes or tests): the collections a
+    step's allocations trigger then scan the flight's objects only, not the imports and the
+    solvers loaded (the same as ``hybrid-em simulate`` and the bench)."""
+
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.active = True
+        if self.freeze_heap_on_activate:
+            gc.freeze()
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -516,6 +525,7 @@ def start(node: EnergyManagerNode) -> None:
 
 def main(args: list[str] | None = None) -> int:
     """Entry point ``energy_manager``: spin the node until shutdown."""
+    EnergyManagerNode.freeze_heap_on_activate = True  # this process hosts this node only
     return run_node(EnergyManagerNode, args)
 
 
