@@ -3,10 +3,11 @@
   Loopback-only Fast DDS profile for hybrid-em (mandatory on shared machines: no multicast, no
   traffic on any interface but lo). Point FASTRTPS_DEFAULT_PROFILES_FILE at this file (Fast DDS 2.14
   ignores FASTDDS_DEFAULT_PROFILES_FILE); tools/ros_env.sh and tests/conftest.py do so. It is the
-  second guard next to ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. No shared-memory transport: a
-  SIGKILLed process (the fault flights kill nodes) leaves its port segments in /dev/shm, which
-  `fastdds shm clean` does not always remove and a later participant of the same port may open;
-  the messages here are small, so UDP on lo costs nothing that matters.
+  second guard next to ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, under which rmw_fastrtps adds
+  transports of its own beside this one: shared memory, and UDPv4 towards the initial peers on
+  127.0.0.1 (its participants' range, 32 per host and domain). This profile adds no shared-memory
+  transport itself; rmw's cannot be removed here, so a SIGKILLed process (the fault flights kill
+  nodes) still leaves its port segments in /dev/shm.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
