@@ -36,7 +36,7 @@ from typing import Any
 from hybrid_em.folders import check_folder_name
 
 from .flight_setup import FlightOptions, point_latest
-from .processes import Child, FlightError, start, stop
+from .processes import Child, FlightError, run_for_status, start, stop
 
 __all__ = ["FleetInputError", "child_arguments", "fleet_namespaces", "fly_fleet",
            "fly_fleet_cli", "format_fleet"]
@@ -210,17 +210,10 @@ def fly_fleet_cli(argv: list[str], opts: FlightOptions, n: int) -> int:
     docstring)."""
     from .readiness import ReadinessError
 
-    try:
-        summary = fly_fleet(argv, opts, n)
-    except FleetInputError as exc:
-        print(f"flight: {exc}", file=sys.stderr)
-        return 2
-    except (FlightError, ReadinessError, ValueError) as exc:
-        print(f"flight: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("flight: interrupted; aircraft stopped", file=sys.stderr)
-        return 130
+    summary, status = run_for_status(lambda: fly_fleet(argv, opts, n), FleetInputError,
+                                     (FlightError, ReadinessError, ValueError), "aircraft")
+    if status is not None:
+        return status
     print(format_fleet(summary))
     print(f"  summary             {Path(opts.runs_dir) / summary['name'] / 'summary.json'}")
     for f in summary["flights"]:

@@ -81,6 +81,7 @@ from .flight_setup import (
     topic,
 )
 from .launcher import FlightError, FlightOptions, commands, fly_processes
+from .processes import run_for_status
 from .readiness import ReadinessError
 from .summary import apply_plant_account, format_summary, read_account, timeline
 
@@ -369,17 +370,11 @@ def main(argv: list[str] | None = None) -> int:
         from .fleet import fly_fleet_cli
 
         return fly_fleet_cli(sys.argv[1:] if argv is None else argv, opts, a.aircraft)
-    try:
-        summary = run_flight(opts, amendments)
-    except FlightInputError as exc:
-        print(f"flight: {exc}", file=sys.stderr)
-        return 2
-    except (FlightError, ReadinessError, FlightRecordError, ValueError) as exc:
-        print(f"flight: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("flight: interrupted; processes stopped", file=sys.stderr)
-        return 130
+    summary, status = run_for_status(
+        lambda: run_flight(opts, amendments), FlightInputError,
+        (FlightError, ReadinessError, FlightRecordError, ValueError), "processes")
+    if status is not None:
+        return status
     print(format_summary(summary))
     print(f"  summary             {opts.output_dir(summary['name']) / 'summary.json'}")
     if not summary["record_complete"]:

@@ -10,16 +10,37 @@ import os
 import random
 import signal
 import subprocess
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from .parent_death import with_parent_death_signal
 
 
 class FlightError(RuntimeError):
     """The flight could not be completed (a process failed, or the time ran out)."""
+
+
+def run_for_status(call: Callable[[], Any], input_error: type[Exception],
+                   failures: tuple[type[BaseException], ...], stopped: str
+                   ) -> tuple[Any, int | None]:
+    """``call()`` for a command line: ``(its result, None)``, or ``(None, exit status)`` with the
+    reason on stderr: 2 for an ``input_error`` (a bad option), 1 for one of ``failures``, 130 on
+    Ctrl-C (``stopped``: what was stopped then)."""
+    try:
+        return call(), None
+    except input_error as exc:
+        print(f"flight: {exc}", file=sys.stderr)
+        return None, 2
+    except failures as exc:
+        print(f"flight: {exc}", file=sys.stderr)
+        return None, 1
+    except KeyboardInterrupt:
+        print(f"flight: interrupted; {stopped} stopped", file=sys.stderr)
+        return None, 130
 
 
 def ros_environment(dds_profile: Path, base: dict[str, str] | None = None
