@@ -15,6 +15,7 @@ from hybrid_em_flight.readiness import (
     lifecycle_done,
     lifecycle_step,
     missing_endpoints,
+    spin_until,
     wait_for_endpoints,
 )
 
@@ -85,3 +86,18 @@ def test_lifecycle_steps_towards_active() -> None:
     assert lifecycle_done("unconfigured") == "configure, activate"
     assert lifecycle_done("inactive") == "activate"
     assert lifecycle_done("active") == "already active"
+
+
+def test_spin_until_spins_to_done_or_the_deadline_and_runs_the_check() -> None:
+    spins: list[float] = []
+    assert spin_until(lambda: len(spins) == 3, time.monotonic() + 60.0, spins.append,
+                      poll_s=0.5)
+    assert spins == [0.5, 0.5, 0.5]
+    assert not spin_until(lambda: False, time.monotonic() - 1.0, spins.append)
+    assert len(spins) == 3  # past its deadline: no spin at all
+
+    def failing() -> None:
+        raise RuntimeError("a child exited")
+
+    with pytest.raises(RuntimeError, match="a child exited"):
+        spin_until(lambda: False, time.monotonic() + 60.0, spins.append, failing)

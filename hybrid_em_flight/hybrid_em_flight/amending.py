@@ -40,6 +40,7 @@ from hybrid_em.studies.amended_flight import (
 )
 
 from .processes import FlightError
+from .readiness import spin_until
 
 #: Slice of the probe's spins while waiting for an answer (s).
 POLL_S = 0.01
@@ -127,13 +128,8 @@ class AmendmentClient:
 
     def _until(self, done: Callable[[], bool], deadline: float, what: str,
                check: Callable[[], None] | None = None) -> None:
-        while not done():
-            if check is not None:
-                check()
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise FlightError(f"amendments: {what} not in time")
-            self._spin(min(POLL_S, left))
+        if not spin_until(done, deadline, self._spin, check, POLL_S):
+            raise FlightError(f"amendments: {what} not in time")
 
     def wait_ready(self, deadline: float, check: Callable[[], None] | None = None) -> None:
         """Until the service answers requests and the probe hears the plant's states and the

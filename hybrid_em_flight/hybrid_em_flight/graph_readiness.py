@@ -28,6 +28,7 @@ from .readiness import (
     lifecycle_done,
     lifecycle_step,
     missing_endpoints,
+    spin_until,
     wait_for_endpoints,
 )
 
@@ -93,14 +94,8 @@ class GraphProbe:
     def spin_until(self, done: Callable[[], bool], deadline: float,
                    check: Callable[[], None] | None = None) -> bool:
         """Spin the probe's executor until ``done()`` or the (monotonic) deadline."""
-        while not done():
-            if check is not None:
-                check()
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return False
-            self.executor.spin_once(timeout_sec=min(POLL_S, left))
-        return True
+        return spin_until(done, deadline, lambda t: self.executor.spin_once(timeout_sec=t),
+                          check, POLL_S)
 
     def call(self, client: Any, request: Any, deadline: float, what: str,
              check: Callable[[], None] | None = None, retry: Retry | None = None) -> Any:

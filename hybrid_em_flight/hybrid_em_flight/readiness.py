@@ -87,6 +87,20 @@ def wait_for_endpoints(graph: GraphView, expected: Iterable[Endpoint], deadline:
         time.sleep(min(poll_s, max(deadline - now, 0.0)))
 
 
+def spin_until(done: Callable[[], bool], deadline: float, spin: Callable[[float], None],
+               check: Callable[[], None] | None = None, poll_s: float = POLL_S) -> bool:
+    """``spin(timeout_s)`` (an executor's spin_once, say) until ``done()`` or the (monotonic)
+    deadline; whether it is done. ``check`` runs before every spin and may raise."""
+    while not done():
+        if check is not None:
+            check()
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return False
+        spin(min(poll_s, left))
+    return True
+
+
 @dataclass(frozen=True)
 class Retry:
     """How long each attempt of a request waits for its reply before it is sent again: from
