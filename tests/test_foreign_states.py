@@ -81,55 +81,10 @@ def test_recorder_ignores_a_foreign_final_state(ros_context, ros_executor, tmp_p
     assert recorder.counts["/aircraft/state"] == 6
 
 
-def test_a_differing_state_for_an_answered_step_is_noted(ros_context, ros_executor) -> None:
-    """A second, different state for a step already answered gets the answer given (the step
-    is not solved twice) and is counted and logged; a re-sent copy is not."""
-    import dataclasses
-
-    import_or_skip("rclpy")
-    import_or_skip("hybrid_em_msgs.msg")
-    from hybrid_em_node.energy_manager import EnergyManagerNode
-    from rclpy.parameter import Parameter
-
-    from hybrid_em.mission import Mission
-    from hybrid_em.params import load_scenario
-    from hybrid_em.plant import PredictionModelPlant
-    from hybrid_em_msgs.msg import AircraftState, PowerSplitSetpoint
-    from hybrid_em_ros import conversions, interfaces
-
-    rclpy = import_or_skip("rclpy")
-    node = EnergyManagerNode(context=ros_context, parameter_overrides=[
-        Parameter("sample_interval", value=300.0), Parameter("autostart", value=True)])
-    plant = rclpy.create_node("fake_plant", context=ros_context)
-    pub = plant.create_publisher(AircraftState, interfaces.STATE_TOPIC, interfaces.qos("history"))
-    setpoints: list[PowerSplitSetpoint] = []
-    sub = plant.create_subscription(PowerSplitSetpoint, interfaces.SETPOINT_TOPIC,
-                                    setpoints.append, interfaces.qos("stream"))
-    for n in (node, plant):
-        ros_executor.add_node(n)
-    assert spin_until(ros_executor, lambda: pub.get_subscription_count() > 0
-                      and sub.get_publisher_count() > 0, 10.0)
-    state0 = PredictionModelPlant(Mission(load_scenario("paper", sample_interval_s=300.0))
-                                  ).reset()
-
-    def send(state) -> None:  # noqa: ANN001
-        pub.publish(conversions.state_to_msg(state, AircraftState(), "parallel", 4))
-
-    send(state0)
-    assert spin_until(ros_executor, lambda: len(setpoints) == 1, 20.0)
-    send(state0)  # a re-sent copy
-    assert spin_until(ros_executor, lambda: len(setpoints) == 2, 5.0)
-    assert node.differing_states == 0
-    send(dataclasses.replace(state0, mass_kg=state0.mass_kg - 100.0))
-    assert spin_until(ros_executor, lambda: len(setpoints) == 3, 5.0)
-    assert node.differing_states == 1 and node.solves == 1
-    assert setpoints[2].battery_power == setpoints[0].battery_power  # the answer given stands
-
-
-def test_a_state_of_another_flight_is_refused_by_the_energy_manager(ros_context,
-                                                                    ros_executor) -> None:
-    """A state with another flight_id mid-mission (another aircraft's) is not answered and does
-    not restart the flight's plan; a new flight at step 0 (a restarted plant) is answered."""
+def _manager_and_fake_plant(ros_context, ros_executor):  # noqa: ANN001, ANN202
+    """An energy manager (delta 300 s, autostart) and a fake plant matched with it: the
+    manager, a send(state, **kwargs) of AircraftState messages, the setpoints and diagnostics
+    received, and the first state of the paper mission."""
     import_or_skip("rclpy")
     import_or_skip("hybrid_em_msgs.msg")
     from hybrid_em_node.energy_manager import EnergyManagerNode
@@ -159,20 +114,48 @@ def test_a_state_of_another_flight_is_refused_by_the_energy_manager(ros_context,
                       and sub.get_publisher_count() > 0, 10.0)
     plant = PredictionModelPlant(Mission(load_scenario("paper", sample_interval_s=300.0)))
 
-    def send(state, flight_id: int) -> None:  # noqa: ANN001
-        pub.publish(conversions.state_to_msg(state, AircraftState(), "parallel", 4,
-                                             flight_id=flight_id))
+    def send(state, **kwargs) -> None:  # noqa: ANN001, ANN003
+        pub.publish(conversions.state_to_msg(state, AircraftState(), "parallel", 4, **kwargs))
 
+    return node, send, setpoints, diagnostics, plant
+
+
+def test_a_differing_state_for_an_answered_step_is_noted(ros_context, ros_executor) -> None:
+    """A second, different state for a step already answered gets the answer given (the step
+    is not solved twice) and is counted and logged; a re-sent copy is not."""
+    import dataclasses
+
+    node, send, setpoints, _, plant = _manager_and_fake_plant(ros_context, ros_executor)
     state0 = plant.reset()
-    send(state0, 7)
+    send(state0)
+    assert spin_until(ros_executor, lambda: len(setpoints) == 1, 20.0)
+    send(state0)  # a re-sent copy
+    assert spin_until(ros_executor, lambda: len(setpoints) == 2, 5.0)
+    assert node.differing_states == 0
+    send(dataclasses.replace(state0, mass_kg=state0.mass_kg - 100.0))
+    assert spin_until(ros_executor, lambda: len(setpoints) == 3, 5.0)
+    assert node.differing_states == 1 and node.solves == 1
+    assert setpoints[2].battery_power == setpoints[0].battery_power  # the answer given stands
+
+
+def test_a_state_of_another_flight_is_refused_by_the_energy_manager(ros_context,
+                                                                    ros_executor) -> None:
+    """A state with another flight_id mid-mission (another aircraft's) is not answered and does
+    not restart the flight's plan; a new flight at step 0 (a restarted plant) is answered."""
+    from hybrid_em_ros import conversions
+
+    node, send, setpoints, diagnostics, plant = _manager_and_fake_plant(ros_context,
+                                                                        ros_executor)
+    state0 = plant.reset()
+    send(state0, flight_id=7)
     assert spin_until(ros_executor, lambda: len(setpoints) == 1, 20.0)
     state1 = plant.advance(conversions.setpoint_from_msg(setpoints[0]))
-    send(state1, 8)  # another aircraft's state at step 1: refused
-    send(state1, 7)  # delivered after it, in order
+    send(state1, flight_id=8)  # another aircraft's state at step 1: refused
+    send(state1, flight_id=7)  # delivered after it, in order
     assert spin_until(ros_executor, lambda: len(setpoints) == 2, 20.0)
     assert [(sp.flight_id, sp.step) for sp in setpoints] == [(7, 0), (7, 1)]
     assert node.foreign_states == 1 and node.solves == 2
-    send(state0, 9)  # a restarted plant: a new flight from step 0
+    send(state0, flight_id=9)  # a restarted plant: a new flight from step 0
     assert spin_until(ros_executor, lambda: len(setpoints) == 3, 20.0)
     assert (setpoints[2].flight_id, setpoints[2].step) == (9, 0) and node.foreign_states == 1
     # The diagnostics carry the flight they are of, like the setpoints.
