@@ -5,6 +5,7 @@
 #                 (ARCH=parallel|series PARAMS=paper|authors-code|FILE DELTA=60 FLIGHT_ARGS=...)
 #   make build    colcon build of the ROS packages directly under the repo root
 #   make venv     .venv with the pinned requirements and the core library (editable)
+#   make kernel   the ADMM kernel compiled ahead of time (src/hybrid_em/_kernels*.so)
 #   make clean    remove .venv and colcon's build/ install/ log/
 #
 # ROS comes from one of two places (see README.md):
@@ -70,7 +71,7 @@ PARAMS ?= paper
 DELTA ?= 60
 FLIGHT_ARGS ?=
 
-.PHONY: venv build test flight clean
+.PHONY: venv build kernel test flight clean
 
 ## venv: (re)made only when requirements.txt or pyproject.toml change.
 venv: $(VENV_STAMP)
@@ -102,8 +103,15 @@ $(BUILD_STAMP): $(VENV_STAMP) colcon.meta $(PKG_FILES)
 	$(BUILD_ENV) cd $(ROOT) && $(COLCON_BUILD)
 	touch $@
 
+## kernel: the compiled functions the core calls from Python, built ahead of time by numba
+## (python -m hybrid_em.aot_build; the first time a minute or more, then only when a kernel source
+## changed: the module's stamp says what it was built from, and the command returns at once when
+## it is current). A process using it never imports numba.
+kernel: venv
+	$(VENV)/bin/python -m hybrid_em.aot_build
+
 ## test: pytest over tests/ in the ROS environment; prints a timing line.
-test: venv build
+test: venv build kernel
 	@t1=$$(date +%s.%N); rc=0; \
 	$(ROS_ENV) cd $(ROOT) && echo "== pytest (ROS_DOMAIN_ID=$$ROS_DOMAIN_ID)" && \
 	  HYBRID_EM_REQUIRE_ROS=1 python -m pytest tests $(PYTEST_ARGS) || rc=$$?; \
@@ -116,9 +124,9 @@ test: venv build
 
 ## flight: plant (lockstep), flight_plan, energy_manager and recorder as separate processes;
 ## writes runs/<name>/{bag,logs,summary.json}, points runs/latest at it and prints the summary.
-## The flight command compiles the ADMM kernel (first time, a minute or more) or loads it from
-## numba's cache before the launch, so that the energy manager's configure only loads it.
-flight: venv build
+## The kernel is built ahead of time first (see kernel), so that no process of the flight
+## compiles or imports numba.
+flight: venv build kernel
 	$(ROS_ENV) cd $(ROOT) && install/hybrid_em_flight/lib/hybrid_em_flight/flight \
 	  --arch $(ARCH) --params $(PARAMS) --delta $(DELTA) --runs-dir $(ROOT)/runs $(FLIGHT_ARGS)
 

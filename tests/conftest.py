@@ -8,6 +8,9 @@ variables through tools/ros_env.sh; a bare ``pytest`` gets them here.
   unset range means multicast discovery on every interface, which is not allowed on these machines.
 - ``RMW_IMPLEMENTATION`` and ``ROS_DOMAIN_ID`` keep the caller's value; the domain is otherwise
   random per run (1..100), so concurrent test runs do not see each other's nodes.
+- ``HYBRID_EM_KERNEL_CHECKS=1``: every call of an ahead-of-time compiled kernel checks its
+  arguments' types (hybrid_em.aot), in this process and the nodes and commands it starts, so the
+  suite shows that the core's callers pass what the exports take.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(LOOPBACK_PROFILE)
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
 os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 100)))
+os.environ["HYBRID_EM_KERNEL_CHECKS"] = "1"
 
 # The ROS packages' ROS-free modules (the launcher's options, readiness, faults; bag repair) are
 # tested without a colcon build too: their sources come after the installed packages, if any.

@@ -44,7 +44,7 @@ def test_kernel_sources_cover_every_compiled_module_and_what_it_imports() -> Non
     assert compiled <= listed, f"compiled modules missing from KERNEL_SOURCES: {compiled - listed}"
     for rel in sorted(listed):
         assert (PACKAGE / rel).is_file(), rel
-        missing = _package_imports(rel) - listed - {"program.py", "jit_startup.py"}
+        missing = _package_imports(rel) - listed - {"program.py", "jit_startup.py", "aot.py"}
         assert not missing, f"{rel} imports {missing}, not in KERNEL_SOURCES"
 
 
@@ -93,10 +93,10 @@ def test_kernel_loads_without_scipy_linalg_or_coverage() -> None:
     np.dot still uses numba's BLAS path (importing ``scipy.linalg`` then)."""
     code = (
         "import sys\n"
-        "from hybrid_em.jit import BLAS_CHECK_DEFERRED, kernel\n"
+        "from hybrid_em.jit import use_numba\n"
         "from hybrid_em.solvers.admm import compile_kernel\n"
         "compile_kernel()\n"
-        "print(BLAS_CHECK_DEFERRED, 'scipy.linalg' in sys.modules, 'coverage' in sys.modules,\n"
+        "print(use_numba(), 'scipy.linalg' in sys.modules, 'coverage' in sys.modules,\n"
         "      'cffi' in sys.modules)\n"
         "import numba, numpy as np\n"
         "dot = numba.njit(lambda a, b: np.dot(a, b))\n"
@@ -108,6 +108,7 @@ def test_kernel_loads_without_scipy_linalg_or_coverage() -> None:
     )
     env = {k: v for k, v in os.environ.items() if not k.startswith("COV_CORE")}
     env["PYTHONPATH"] = os.pathsep.join([str(SRC), env.get("PYTHONPATH", "")])
+    env["HYBRID_EM_KERNEL"] = "jit"  # numba's jit, not the module compiled ahead of time
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          timeout=600, check=False)
     assert out.returncode == 0, out.stderr

@@ -1,4 +1,5 @@
-"""numba's start-up as the core uses it: :func:`start` (which :mod:`hybrid_em.jit` calls).
+"""numba's start-up as the core uses it: :func:`start` (which :func:`hybrid_em.jit.use_numba`
+calls when a kernel first runs through numba's jit).
 
 It imports numba without three things of its start-up that no compiled function of the core
 uses (the energy manager's start-up decides when a flight starts):
@@ -47,8 +48,8 @@ KERNEL_SOURCES = (
 )
 """The modules (paths in the package) whose compiled code numba caches, with every module of
 the package they import from, transitively (but ``program.py``, imported for the type of a
-Python argument only, and this module, which compiles nothing); tests/test_jit.py checks the
-list."""
+Python argument only, and this module and ``aot.py``, which compile nothing); tests/test_jit.py
+checks the list."""
 _STAMP = "hybrid_em-kernels.sha256"
 
 

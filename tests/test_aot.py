@@ -1,0 +1,163 @@
+"""hybrid_em.aot: the kernel compiled ahead of time, what it exports, when it is used, and that
+it computes what numba's jit of the same kernels computes."""
+
+from __future__ import annotations
+
+import importlib
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hybrid_em import aot
+from hybrid_em.jit import Kernel
+from hybrid_em.mission import Mission
+from hybrid_em.params import Scenario
+from hybrid_em.solvers.admm import AdmmSettings, solve_admm_with_state
+from hybrid_em.studies.instances import random_program
+
+SRC = Path(aot.__file__).resolve().parent.parent
+BUILD_HINT = "the kernel compiled ahead of time is not current: run `make kernel`"
+
+
+def _kernels() -> list[tuple[str, Kernel]]:
+    found = []
+    for module, function, _, _ in aot.ENTRY_POINTS:
+        k = getattr(importlib.import_module(f"hybrid_em.{module}"), function)
+        assert isinstance(k, Kernel), f"{module}.{function} is not a kernel"
+        found.append((aot.export_name(module, function), k))
+    return found
+
+
+def test_the_module_is_current_and_exports_every_entry_point() -> None:
+    module = aot.loaded()
+    assert module is not None, BUILD_HINT
+    for name, k in _kernels():
+        assert callable(getattr(module, name, None)), f"{name} not exported"
+        assert name.endswith("__" + k.py_func.__name__)
+
+
+def test_every_kernel_python_calls_is_an_entry_point() -> None:
+    """The compiled functions the core calls from Python code (not from compiled code) are
+    exported: a process that solves, plans and steps the MPC imports no numba (the test
+    below); the plant's kernels are used by the offline studies, through numba."""
+    code = (
+        "import sys\n"
+        "from hybrid_em.mission import Mission\n"
+        "from hybrid_em.mpc import MpcSettings, ShrinkingHorizonMPC\n"
+        "from hybrid_em.params import Scenario\n"
+        "from hybrid_em.solvers.admm import compile_kernel\n"
+        "from hybrid_em.solvers.plan import repair_battery_plan\n"
+        "compile_kernel()\n"
+        "mission = Mission(Scenario(sample_interval_s=300.0))\n"
+        "mpc = ShrinkingHorizonMPC(mission, MpcSettings())\n"
+        "p = mission.program\n"
+        "m, e = p.initial_mass_kg, p.initial_energy_mj\n"
+        "for k in range(4):\n"
+        "    r = mpc.step(k, m, e).result\n"
+        "    assert r.status.name in ('OPTIMAL', 'TRIVIAL'), r.message\n"
+        "    m, e = float(r.mass_kg[1]), float(r.energy_mj[0])\n"
+        "repair_battery_plan(p, p.bounds.battery_power_low_mw.copy())\n"
+        "print('numba' in sys.modules)\n"
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SRC), os.environ.get("PYTHONPATH",
+                                                                                   "")]))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=300, check=False)
+    assert out.returncode == 0, out.stderr
+    assert aot.is_current(), BUILD_HINT
+    assert out.stdout.strip().splitlines()[-1] == "False", "numba was imported"
+
+
+@pytest.fixture
+def through_jit() -> Iterator[None]:
+    """Every entry point bound to numba's jit for the test, the exports after it."""
+    bound = [(k, k._target) for _, k in _kernels()]
+    for k, _ in bound:
+        k._target = k.jitted()
+    yield
+    for k, target in bound:
+        k._target = target
+
+
+def _solves(programs: list) -> list[tuple]:
+    rows = []
+    for p in programs:
+        for settings in (AdmmSettings(), AdmmSettings(dual_passes=0)):
+            out = solve_admm_with_state(p, settings)
+            r = out.result
+            rows.append((r.status, r.iterations, r.fuel_kg, r.lower_bound_kg,
+                         np.asarray(r.battery_power_mw).copy()))
+            if out.state is not None and p.horizon > 2:
+                tail = p.tail(1, p.initial_mass_kg - 1.0, p.initial_energy_mj - 0.5)
+                w = solve_admm_with_state(tail, settings, warm_start=out.state.shifted(1)).result
+                rows.append((w.status, w.iterations, w.fuel_kg, w.lower_bound_kg,
+                             np.asarray(w.battery_power_mw).copy()))
+    return rows
+
+
+def _instances() -> list:
+    rng = np.random.default_rng(20261221)
+    programs = [random_program(rng, architecture=("parallel", "series")[i % 2])
+                for i in range(12)]
+    return programs + [Mission(Scenario(sample_interval_s=60.0)).program]
+
+
+def _compare(exported: list[tuple], jitted: list[tuple]) -> None:
+    assert len(exported) == len(jitted)
+    for i, (a, b) in enumerate(zip(exported, jitted, strict=True)):
+        assert a[:2] == b[:2], f"solve {i}: status/iterations {a[:2]} (export) vs {b[:2]} (jit)"
+        assert a[2] == pytest.approx(b[2], rel=1e-12, abs=1e-12), f"solve {i}: fuel"
+        assert a[3] == pytest.approx(b[3], rel=1e-12, abs=1e-12), f"solve {i}: bound"
+        np.testing.assert_allclose(a[4], b[4], rtol=1e-10, atol=1e-12, err_msg=f"solve {i}")
+
+
+def test_exports_compute_what_numbas_jit_computes(request: pytest.FixtureRequest) -> None:
+    """Cold (the dual's search), iterations alone and warm steps on random missions of both
+    architectures: the same statuses, iterations, fuel, bounds and plans."""
+    assert aot.loaded() is not None, BUILD_HINT
+    programs = _instances()
+    exported = _solves(programs)
+    request.getfixturevalue("through_jit")
+    _compare(exported, _solves(programs))
+
+
+def test_a_checked_export_names_the_argument_that_does_not_fit(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    assert aot.loaded() is not None, BUILD_HINT
+    from hybrid_em.solvers.plan_kernel import repair_plan
+
+    monkeypatch.setenv(aot.CHECKS_ENV, "1")
+    export = aot.export_of(repair_plan.py_func)
+    good = np.zeros(4)
+    with pytest.raises(TypeError, match=r"repair_plan: argument pb_lo=float64\(4,\): must be "
+                                        r"f8\[::1\]"):
+        export(good, np.zeros(8)[::2], good, 1.0, 0.0, 2.0, 60.0, good)
+    with pytest.raises(TypeError, match=r"argument pb_in=float32\(4,\)"):
+        export(good.astype(np.float32), good, good, 1.0, 0.0, 2.0, 60.0, good)
+    with pytest.raises(TypeError, match=r"argument e0=str"):
+        export(good, good, good, "1", 0.0, 2.0, 60.0, good)
+    with pytest.raises(TypeError, match="7 arguments, expected 8"):
+        export(good, good, good, 1.0, 0.0, 2.0, 60.0)
+    pb = np.empty(4)
+    export(np.array([1.0, -5.0, 0.5, 9.0]), np.full(4, -1.0), np.full(4, 1.0), 10.0, 0.0, 20.0,
+           1.0, pb)
+    np.testing.assert_array_equal(pb, [1.0, -1.0, 0.5, 1.0])
+
+
+def test_a_module_not_built_from_the_current_sources_is_left_unused(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    name = aot.module_path().name
+    assert not aot.is_current(tmp_path)  # nothing built
+    (tmp_path / name).write_bytes(b"")
+    assert not aot.is_current(tmp_path)  # no stamp
+    (tmp_path / aot.STAMP).write_text("0" * 64 + "\n", encoding="ascii")
+    assert not aot.is_current(tmp_path)  # built from other sources
+    (tmp_path / aot.STAMP).write_text(aot.fingerprint() + "\n", encoding="ascii")
+    assert aot.is_current(tmp_path)
+    monkeypatch.setenv(aot.JIT_ENV, "jit")
+    assert not aot.is_current(tmp_path)
