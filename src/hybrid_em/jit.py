@@ -73,7 +73,7 @@ def kernel(inline: str = "never"):  # type: ignore[no-untyped-def]
             _KERNELS.append(k)
             njit = _NUMBA.get("njit")
             if njit is not None:
-                k.dispatcher = njit(cache=True, error_model="numpy", inline=inline)(fn)
+                k.dispatcher = _jit(njit, k)
         return k
 
     return make
@@ -97,11 +97,11 @@ def use_numba() -> bool:
                 return types.Dispatcher(val.jitted())
 
             for k in _KERNELS:
-                k.dispatcher = njit(cache=True, error_model="numpy", inline=k.inline)(k.py_func)
+                k.dispatcher = _jit(njit, k)
             _NUMBA.update(njit=njit, blas_check_deferred=deferred)
         return bool(_NUMBA["blas_check_deferred"])
 
 
-def numba_in_use() -> bool:
-    """Whether a kernel of this process runs (or was bound) through numba."""
-    return "njit" in _NUMBA
+def _jit(njit: Any, k: Kernel) -> Any:
+    return njit(cache=True, error_model="numpy", inline=k.inline)(k.py_func)
+
