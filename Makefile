@@ -71,7 +71,7 @@ PARAMS ?= paper
 DELTA ?= 60
 FLIGHT_ARGS ?=
 
-.PHONY: venv build kernel test flight clean
+.PHONY: venv build kernel test flight clean FORCE
 
 ## venv: (re)made only when requirements.txt or pyproject.toml change.
 venv: $(VENV_STAMP)
@@ -106,9 +106,19 @@ $(BUILD_STAMP): $(VENV_STAMP) colcon.meta $(PKG_FILES)
 ## kernel: the compiled functions the core calls from Python, built ahead of time by numba
 ## (python -m hybrid_em.aot_build; the first time a minute or more, then only when a kernel source
 ## changed: the module's stamp says what it was built from, and the command returns at once when
-## it is current). A process using it never imports numba.
-kernel: venv
+## it is current; make runs it when a core source is newer than the stamp). A process using it
+## never imports numba.
+KERNEL_STAMP := $(ROOT)/src/hybrid_em/_kernels.sha256
+CORE_FILES := $(shell find src/hybrid_em -name '*.py' -not -path '*/__pycache__/*' 2>/dev/null)
+# No module built (or it was deleted): check even when no source is newer than the stamp.
+KERNEL_FORCE := $(if $(wildcard $(ROOT)/src/hybrid_em/_kernels.*.so),,FORCE)
+kernel: $(KERNEL_STAMP)
+
+$(KERNEL_STAMP): $(VENV_STAMP) $(CORE_FILES) $(KERNEL_FORCE)
 	$(VENV)/bin/python -m hybrid_em.aot_build
+	touch $@
+
+FORCE:
 
 ## test: pytest over tests/ in the ROS environment; prints a timing line.
 test: venv build kernel
