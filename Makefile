@@ -61,6 +61,11 @@ COLCON_BUILD := colcon build --symlink-install $(COLCON_ARGS)
 # Extra pytest arguments, e.g. `make test PYTEST_ARGS='-k msgs -x'`.
 PYTEST_ARGS ?=
 
+# The sources' bytecode, written once here: a process then reads it instead of compiling every
+# module from source at each start (~0.2 s of a node's start-up), also where the environment
+# forbids writing bytecode at import (PYTHONDONTWRITEBYTECODE, which only stops the writing).
+PYCOMPILE := $(VENV)/bin/python -m compileall -q
+
 # pip's local mirror prints one "Location ... is ignored" warning per package: drop that noise.
 PIP_FILTER := sed -e "/^WARNING: Location '.*' is ignored: it is neither a file nor a directory\.$$/d"
 
@@ -101,6 +106,7 @@ build: $(BUILD_STAMP)
 $(BUILD_STAMP): $(VENV_STAMP) colcon.meta $(PKG_FILES)
 	@echo "== colcon build ($(ROS_SOURCE) ROS): $(PKG_DIRS)"
 	$(BUILD_ENV) cd $(ROOT) && $(COLCON_BUILD)
+	$(PYCOMPILE) $(addprefix $(ROOT)/build/,$(PKG_DIRS))
 	touch $@
 
 ## kernel: the compiled functions the core calls from Python, built ahead of time by numba
@@ -116,6 +122,7 @@ kernel: $(KERNEL_STAMP)
 
 $(KERNEL_STAMP): $(VENV_STAMP) $(CORE_FILES) $(KERNEL_FORCE)
 	$(VENV)/bin/python -m hybrid_em.aot_build
+	$(PYCOMPILE) $(ROOT)/src/hybrid_em
 	touch $@
 
 FORCE:

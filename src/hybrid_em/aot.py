@@ -18,9 +18,10 @@ call of an export checks its arguments first and raises TypeError naming the arg
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib
-import importlib.metadata
+import importlib.util
 import inspect
 import os
 import sysconfig
@@ -80,7 +81,11 @@ def fingerprint() -> str:
 
     digest = hashlib.sha256(kernel_fingerprint().encode())
     digest.update(repr((ENTRY_POINTS, ARG_TYPES)).encode())
-    digest.update(importlib.metadata.version("numba").encode())
+    # numba's version file, found without importing numba or importlib.metadata (~0.1 s).
+    spec = importlib.util.find_spec("numba")
+    if spec is not None and spec.origin:
+        with contextlib.suppress(OSError):
+            digest.update((Path(spec.origin).parent / "_version.py").read_bytes())
     return digest.hexdigest()
 
 
