@@ -16,7 +16,7 @@ rclpy = import_or_skip("rclpy")
 import_or_skip("hybrid_em_msgs.msg")
 
 from builtin_interfaces.msg import Time  # noqa: E402
-from hybrid_em_node.recorder import RecorderNode, jazzy_typestore  # noqa: E402
+from hybrid_em_node.recorder import RecorderNode, flight_typestore  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
@@ -102,9 +102,28 @@ def test_refuses_existing_bag_path(ros_context, tmp_path) -> None:
 
 
 def test_typestore_has_custom_types() -> None:
-    store = jazzy_typestore()
+    store = flight_typestore()
     assert "hybrid_em_msgs/msg/SolverDiagnostics" in store.types
     assert store.hash_rihs01("hybrid_em_msgs/msg/AircraftState").startswith("RIHS01_")
+
+
+def test_flight_typestore_defines_every_recorded_type_as_jazzys_store_does() -> None:
+    """The lean store holds every recorded type and what it uses, with the definitions and
+    type hashes of rosbags' whole Jazzy store (with hybrid_em_msgs registered)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from hybrid_em_node.recorder import recorded_topics
+
+    store = flight_typestore()
+    jazzy = get_typestore(Stores.ROS2_JAZZY)
+    jazzy.register({k: v for k, v in store.fielddefs.items() if k.startswith("hybrid_em_msgs/")})
+    recorded = {type_name for _, _, type_name, _ in recorded_topics()}
+    assert recorded <= set(store.fielddefs)
+    assert {"std_msgs/msg/Header", "builtin_interfaces/msg/Time",
+            "diagnostic_msgs/msg/KeyValue"} <= set(store.fielddefs)
+    for name in sorted(store.fielddefs):
+        assert store.generate_msgdef(name) == jazzy.generate_msgdef(name), name
+        assert store.hash_rihs01(name) == jazzy.hash_rihs01(name), name
 
 
 def _recorder_process(bag, **params):  # noqa: ANN001, ANN202

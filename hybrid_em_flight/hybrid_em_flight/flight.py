@@ -112,12 +112,12 @@ def read_record(bag_dir: Path, state_topic: str = names.STATE_TOPIC, namespace: 
                 ) -> FlightRecord:
     """The flight's bag, decoded with the Jazzy typestore plus hybrid_em_msgs (``state_topic``:
     which states are the record's, the measured ones by default; ``namespace``: the flight's)."""
-    from hybrid_em_node.recorder import jazzy_typestore
+    from hybrid_em_node.recorder import flight_typestore
 
     return read_bag(bag_dir, state_topic=topic(state_topic, namespace),
                     setpoint_topic=topic(names.SETPOINT_TOPIC, namespace),
                     diagnostics_topic=topic(names.DIAGNOSTICS_TOPIC, namespace),
-                    typestore=jazzy_typestore(),
+                    typestore=flight_typestore(),
                     profile_topic=topic(names.PROFILE_TOPIC, namespace))
 
 

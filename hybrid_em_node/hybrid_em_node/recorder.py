@@ -119,26 +119,49 @@ class RecorderConfig:
                    float(v["flush_interval"]))
 
 
-def jazzy_typestore(msg_dirs: list[Path] | None = None) -> Any:
-    """rosbags' Jazzy typestore with the hybrid_em_msgs types registered from their .msg files.
-
-    ``msg_dirs`` defaults to the installed ``share/hybrid_em_msgs/msg``.
-    """
+def flight_typestore(msg_dirs: list[Path] | None = None) -> Any:
+    """A rosbags typestore of what a flight records: the hybrid_em_msgs types (their .msg files
+    in ``msg_dirs``, by default the installed ``share/hybrid_em_msgs/msg``) and the types they
+    and the other recorded topics use, read from the installed .msg files of their packages
+    (std_msgs/Header, builtin_interfaces, diagnostic_msgs, rosgraph_msgs/Clock). About ten
+    definitions, instead of rosbags' whole Jazzy store, whose import costs ~0.3 s of a
+    recorder's start-up and of reading a bag; the same definitions and hashes (tested)."""
+    from ament_index_python.packages import get_package_share_directory
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     if msg_dirs is None:
-        from ament_index_python.packages import get_package_share_directory
-
         msg_dirs = [Path(get_package_share_directory("hybrid_em_msgs")) / "msg"]
-    store = get_typestore(Stores.ROS2_JAZZY)
     types: dict[str, Any] = {}
     for d in msg_dirs:
-        pkg = d.parent.name
         for path in sorted(d.glob("*.msg")):
             types.update(get_types_from_msg(path.read_text(encoding="utf-8"),
-                                            f"{pkg}/msg/{path.stem}"))
+                                            f"{d.parent.name}/msg/{path.stem}"))
+    wanted = [type_name for _, _, type_name, _ in recorded_topics()]
+    wanted += [ref for fields in list(types.values()) for ref in _references(fields)]
+    while wanted:
+        name = wanted.pop()
+        if name in types:
+            continue
+        package, _, stem = name.split("/")
+        path = Path(get_package_share_directory(package)) / "msg" / f"{stem}.msg"
+        found = get_types_from_msg(path.read_text(encoding="utf-8"), name)
+        types.update(found)
+        wanted += [ref for fields in found.values() for ref in _references(fields)]
+    store = get_typestore(Stores.EMPTY)
     store.register(types)
     return store
+
+
+def _references(node: Any) -> list[str]:
+    """The message types a parsed definition (rosbags' nested tuples) refers to by name."""
+    from rosbags.typesys.base import Nodetype
+
+    if isinstance(node, tuple) and len(node) == 2 and node[0] == Nodetype.NAME \
+            and isinstance(node[1], str):
+        return [node[1]]
+    if isinstance(node, (tuple, list)):
+        return [ref for item in node for ref in _references(item)]
+    return []
 
 
 def rosbags_qos(profile: Any) -> Any:
@@ -173,7 +196,7 @@ class RecorderNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         parameters.declare(self, PARAMETERS)
         self.config = RecorderConfig.from_values(parameters.values(self, PARAMETERS))
-        self.typestore = jazzy_typestore()
+        self.typestore = flight_typestore()
         if self.config.bag_path.exists():
             raise ValueError(f"bag_path={str(self.config.bag_path)!r}: exists already")
         try:
