@@ -16,12 +16,18 @@ rclpy = import_or_skip("rclpy")
 import_or_skip("hybrid_em_msgs.msg")
 
 from builtin_interfaces.msg import Time  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from hybrid_em_node.recorder import RecorderNode, flight_typestore  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
-from hybrid_em_msgs.msg import AircraftState, GuidanceProfile, PowerSplitSetpoint  # noqa: E402
+from hybrid_em_msgs.msg import (  # noqa: E402
+    AircraftState,
+    GuidanceProfile,
+    PowerSplitSetpoint,
+    SolverDiagnostics,
+)
 from hybrid_em_ros import interfaces  # noqa: E402
 
 
@@ -101,6 +107,58 @@ def test_refuses_existing_bag_path(ros_context, tmp_path) -> None:
                      parameter_overrides=[Parameter("bag_path", value=str(tmp_path))])
 
 
+@pytest.mark.parametrize("lost", [None, "diagnostics"])
+def test_stops_once_the_last_steps_messages_are_in(ros_context, ros_executor, tmp_path,
+                                                   lost) -> None:
+    """With a long stop_delay the recorder is done as soon as the final state and the last
+    step's setpoint, diagnostics and clock are recorded, in whatever order they come; with one
+    of them lost it keeps recording (until stop_delay)."""
+    talker = rclpy.create_node("talker", context=ros_context)
+    stream = interfaces.qos("history")
+    pubs = {
+        "state": talker.create_publisher(AircraftState, interfaces.STATE_TOPIC, stream),
+        "setpoint": talker.create_publisher(PowerSplitSetpoint, interfaces.SETPOINT_TOPIC,
+                                            stream),
+        "diagnostics": talker.create_publisher(SolverDiagnostics, interfaces.DIAGNOSTICS_TOPIC,
+                                               stream),
+        "ros_diagnostics": talker.create_publisher(DiagnosticArray,
+                                                   interfaces.ROS_DIAGNOSTICS_TOPIC, stream),
+        "clock": talker.create_publisher(Clock, interfaces.CLOCK_TOPIC, interfaces.qos("clock")),
+    }
+    recorder = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter("bag_path", value=str(tmp_path / "bag")), Parameter("stop_on_final", value=True),
+        Parameter("stop_delay", value=60.0)])
+    ros_executor.add_node(talker)
+    ros_executor.add_node(recorder)
+    assert spin_until(ros_executor, lambda: all(p.get_subscription_count() > 0
+                                                for p in pubs.values()), 10.0)
+    final = 3
+    for k in range(final):
+        pubs["state"].publish(AircraftState(step=k, mass=42000.0 - k))
+        pubs["clock"].publish(Clock(clock=Time(sec=60 * k)))
+        pubs["setpoint"].publish(PowerSplitSetpoint(step=k))
+        pubs["ros_diagnostics"].publish(DiagnosticArray())
+        if not (lost == "diagnostics" and k == final - 1):
+            pubs["diagnostics"].publish(SolverDiagnostics(step=k))
+    # The final state overtakes the last step's diagnostics and clock.
+    pubs["state"].publish(AircraftState(step=final, mass=42000.0 - final, final=True))
+    assert spin_until(ros_executor, lambda: recorder.counts["/aircraft/state"] == final + 1,
+                      10.0)
+    last = final - 1 if lost == "diagnostics" else final
+    assert spin_until(ros_executor, lambda: recorder.counts["/energy_manager/diagnostics"]
+                      == last and recorder.counts["/clock"] == final, 10.0)
+    if lost is None:
+        assert not recorder.done  # the final step's clock is still to come
+        pubs["clock"].publish(Clock(clock=Time(sec=60 * final)))
+        assert spin_until(ros_executor, lambda: recorder.done, 10.0)
+        assert recorder.counts["/clock"] == final + 1
+    else:
+        pubs["clock"].publish(Clock(clock=Time(sec=60 * final)))
+        assert spin_until(ros_executor, lambda: recorder.counts["/clock"] == final + 1, 10.0)
+        assert not recorder.done  # the diagnostics of step final - 1 never came
+    recorder.close()
+
+
 def test_typestore_has_custom_types() -> None:
     store = flight_typestore()
     assert "hybrid_em_msgs/msg/SolverDiagnostics" in store.types
@@ -110,9 +168,8 @@ def test_typestore_has_custom_types() -> None:
 def test_flight_typestore_defines_every_recorded_type_as_jazzys_store_does() -> None:
     """The lean store holds every recorded type and what it uses, with the definitions and
     type hashes of rosbags' whole Jazzy store (with hybrid_em_msgs registered)."""
-    from rosbags.typesys import Stores, get_typestore
-
     from hybrid_em_node.recorder import recorded_topics
+    from rosbags.typesys import Stores, get_typestore
 
     store = flight_typestore()
     jazzy = get_typestore(Stores.ROS2_JAZZY)

@@ -12,12 +12,14 @@ Crash-safe (:mod:`hybrid_em_ros.recording`): the bag is flushed (MCAP chunk clos
 and every ``flush_interval`` seconds, so a crash loses at most the messages since; ``ros2 run
 hybrid_em_flight bag_repair BAG`` then makes the footer-less bag readable. ``metadata.yaml``
 exists from the start. SIGINT and SIGTERM close the bag cleanly. With ``stop_on_final`` the node
-closes the bag and exits ``stop_delay`` seconds after it recorded an AircraftState with
-``final=True`` of the flight it follows (:class:`hybrid_em.flight_identity.FlightFollower`: its
-flight_id and fingerprint, finite values); a foreign final state is recorded and logged, never
-acted on. After each state of that flight it publishes its progress (flight_id and step,
-std_msgs/UInt64 on :data:`interfaces.RECORDER_PROGRESS_TOPIC`), which a lockstep plant with
-``recorder_lead`` waits for. The flight's topics are subscribed transient-local: a restarted
+closes the bag and exits once it recorded an AircraftState with ``final=True`` of the flight it
+follows (:class:`hybrid_em.flight_identity.FlightFollower`: its flight_id and fingerprint, finite
+values) and the messages of the last step that may arrive after it (the energy manager's
+setpoint and diagnostics, the plant's clock), or ``stop_delay`` seconds after the final state
+when one of them does not come; a foreign final state is recorded and logged, never acted on.
+After each state of that flight it publishes its progress (flight_id and step, std_msgs/UInt64
+on :data:`interfaces.RECORDER_PROGRESS_TOPIC`), which a lockstep plant with ``recorder_lead``
+waits for. The flight's topics are subscribed transient-local: a restarted
 recorder receives the flight so far from the publishers' history.
 """
 
@@ -90,7 +92,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "Close the bag and exit once the final AircraftState is recorded (1)",
               read_only=True),
     ParamSpec("stop_delay", 0.5,
-              "Wall time to keep recording after the final state, for late messages (s)",
+              "Longest wall time to keep recording after the final state, for the last "
+              "step's late messages (s)",
               read_only=True, low=0.0, high=60.0),
     ParamSpec("flush_interval", 0.25,
               "Wall time between flushes of the bag to disk, besides the flush after every "
@@ -212,6 +215,7 @@ class RecorderNode(Node):
         self._metadata_total = 0
         """Messages counted in metadata.yaml as last written."""
         self.final_recorded_at: float | None = None
+        self.final_step = 0
         self.follower = FlightFollower()
         """The flight whose final state stops the recording (a foreign one does not)."""
         self._throttle = Throttle(WARN_THROTTLE_S)
@@ -240,9 +244,25 @@ class RecorderNode(Node):
 
     @property
     def done(self) -> bool:
-        """True once the final state was recorded and stop_delay has passed (stop_on_final)."""
+        """True once the final state was recorded (stop_on_final) and either every per-step
+        topic holds its message of the last step or stop_delay has passed (a message lost)."""
         return (self.config.stop_on_final and self.final_recorded_at is not None
-                and time.monotonic() - self.final_recorded_at >= self.config.stop_delay_s)
+                and (self._last_step_recorded()
+                     or time.monotonic() - self.final_recorded_at >= self.config.stop_delay_s))
+
+    def _last_step_recorded(self) -> bool:
+        """Whether the messages that may still follow the final state are in: the energy
+        manager's setpoint and both diagnostics of every step before it, the plant's clock and
+        true state of every step to it (those the plant publishes at all)."""
+        final = self.final_step
+
+        def count(topic: str) -> int:
+            return self.counts.get(self.resolve_topic_name(topic), 0)
+
+        return (all(count(t) >= final for t in (names.SETPOINT_TOPIC, names.DIAGNOSTICS_TOPIC,
+                                                 names.ROS_DIAGNOSTICS_TOPIC))
+                and all(count(t) == 0 or count(t) >= final + 1
+                        for t in (names.CLOCK_TOPIC, names.TRUE_STATE_TOPIC)))
 
     def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
         why = parameters.check(PARAMETERS, params)
@@ -266,6 +286,7 @@ class RecorderNode(Node):
             self._progress_pub.publish(UInt64(data=progress_value(int(msg.flight_id),
                                                                   int(msg.step))))
             if self.final_recorded_at is None and msg.final:
+                self.final_step = int(msg.step)
                 self.final_recorded_at = time.monotonic()
                 self.get_logger().info(f"final state recorded (flight_id {msg.flight_id})")
 
