@@ -248,3 +248,27 @@ def test_wait_for_exit_notices_a_failing_other_and_the_deadline(tmp_path: Path) 
                           lambda: "no final state, said lazily")
     finally:
         stop([sleeper, failing], 5.0)
+
+
+def test_a_child_done_with_its_work_is_left_to_exit_by_itself(tmp_path: Path) -> None:
+    """wait_for_exit returns once ``finished`` says the work is done (the process still
+    running); stop then signals the others but waits for it, which exits 0 by itself (a
+    SIGINT would end it with KeyboardInterrupt's status)."""
+    env = os.environ.copy()
+    marker = tmp_path / "finished"
+    code = (f"import pathlib, time\npathlib.Path({str(marker)!r}).write_text('x')\n"
+            f"deadline = time.monotonic() + 60\n"
+            f"while not pathlib.Path({str(marker)!r} + '.go').exists():\n"
+            f"    assert time.monotonic() < deadline\n    time.sleep(0.01)\n")
+    finishing = start("recorder", [sys.executable, "-c", code], env, tmp_path)
+    sleeper = start("plant_sim", SLEEPER, env, tmp_path)
+    try:
+        assert wait_for_exit(finishing, [sleeper], time.monotonic() + 60.0, lambda: "timeout",
+                             finished=marker.exists)
+        assert finishing.popen.poll() is None
+        (tmp_path / "finished.go").write_text("x")  # it may exit now, on its own
+        codes = stop([sleeper, finishing], 30.0, exiting=[finishing])
+        assert codes["recorder"] == 0
+        assert codes["plant_sim"] not in (None, 0)  # the sleeper was signalled
+    finally:
+        stop([sleeper, finishing], 5.0)

@@ -131,8 +131,9 @@ def fly_processes(opts: FlightOptions, run_dir: Path,
     (the killed recorders' bags, repaired). With ``amendments``: ``amendments`` (each
     revision, the amendments not reached) and ``final_plan`` (the FlightPlan flown last).
     ``while_stopping`` (a flight without faults): run in a thread while the processes stop
-    (their shutdown takes most of a second), once the recorder has exited with the final
-    state; its value is ``facts["while_stopping"]`` (its exception is raised from here).
+    (their shutdown takes most of a second), once the recorder has closed its bag with the
+    final state; its value is ``facts["while_stopping"]`` (its exception is raised from
+    here).
     """
     scenario = None
     if amendments:
@@ -159,6 +160,7 @@ def fly_processes(opts: FlightOptions, run_dir: Path,
     phases: dict[str, float] = {}
     injection: FaultInjection | None = None
     overlapped: Future[Any] | None = None
+    exiting: list[Child] = []
     if opts.faults:
         injection = FaultInjection(opts.faults, probe, plain, env, log_dir, run_dir, t0,
                                    deadline, children=children, bags=[bag_dir])
@@ -217,7 +219,10 @@ def fly_processes(opts: FlightOptions, run_dir: Path,
                         f"{by_name['plant_sim'].tail()}")
 
             if client is None:
-                wait_for_exit(by_name["recorder"], others, deadline, late)
+                # Done once the recorder has closed its bag: the others stop while it exits.
+                if wait_for_exit(by_name["recorder"], others, deadline, late,
+                                 finished=lambda: _finished(log_dir, by_name["recorder"])):
+                    exiting.append(by_name["recorder"])
             else:
                 _fly_with_amendments(client, by_name["recorder"], others, deadline, late)
         else:
@@ -229,11 +234,14 @@ def fly_processes(opts: FlightOptions, run_dir: Path,
             overlapped = meanwhile.submit(while_stopping)
             meanwhile.shutdown(wait=False)
     finally:
-        stop(list(reversed(children)), opts.stop_timeout_s)
+        stop(list(reversed(children)), opts.stop_timeout_s, exiting)
         # Per node, its last process (a restarted one's, not the killed one's).
         codes = {c.name: c.popen.poll() for c in children}
         probe.close()
         signal.signal(signal.SIGTERM, previous)
+    for c in exiting:  # finished its work, then did not exit cleanly by itself
+        if codes[c.name] != 0:
+            raise FlightError(f"{c.name} exited with {codes[c.name]}:\n{c.tail()}")
     phases.update(_reported(log_dir, children))
     plants = [c for c in children if c.name == "plant_sim"]
     facts: dict[str, Any] = {
@@ -303,8 +311,18 @@ def _discovered(probe: GraphProbe, children: list[Child], phases: dict[str, floa
             phases[f"{seen}.discovered"] = now
 
 
+def _finished(log_dir: Path, child: Child) -> bool:
+    """Whether ``child``'s node reported ``finished`` (destroyed: the recorder's bag closed)."""
+    path = log_dir / f"{child.name}-{child.popen.pid}.timing.json"
+    try:
+        return "finished" in json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+
+
 def _reported(log_dir: Path, children: list[Child]) -> dict[str, float]:
-    """The phases the nodes reported (node_main's timing files), as monotonic times."""
+    """The start-up phases the nodes reported (node_main's timing files), as monotonic
+    times."""
     out: dict[str, float] = {}
     offset = time.monotonic() - time.time()
     for c in children:
@@ -312,7 +330,8 @@ def _reported(log_dir: Path, children: list[Child]) -> dict[str, float]:
         if c.name in {k.split(".")[0] for k in out} or not path.is_file():
             continue
         for key, wall in json.loads(path.read_text(encoding="utf-8")).items():
-            out[f"{c.name}.{key}"] = wall + offset
+            if key != "finished":  # the start-up's phases only
+                out[f"{c.name}.{key}"] = wall + offset
     return out
 
 

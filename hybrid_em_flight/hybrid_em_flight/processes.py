@@ -12,7 +12,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -116,13 +116,17 @@ def restart(child: Child, cmd: list[str], env: dict[str, str], log_dir: Path,
     return start(child.name, cmd, env, log_dir, log_name=f"{child.name}-{generation}")
 
 
-def stop(children: list[Child], timeout_s: float) -> dict[str, int | None]:
-    """Stop every child still running, by PID: SIGINT, then SIGTERM, then SIGKILL."""
+def stop(children: list[Child], timeout_s: float,
+         exiting: Sequence[Child] = ()) -> dict[str, int | None]:
+    """Stop every child still running, by PID: SIGINT, then SIGTERM, then SIGKILL. Those in
+    ``exiting`` (exiting by themselves) are waited for in the first round, not signalled."""
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
         running = [c for c in children if c.popen.poll() is None]
         if not running:
             break
         for c in running:
+            if sig == signal.SIGINT and c in exiting:
+                continue
             with contextlib.suppress(ProcessLookupError):  # exited meanwhile
                 c.popen.send_signal(sig)
         deadline = time.monotonic() + timeout_s
@@ -145,12 +149,17 @@ EXIT_POLL_S = 0.1
 
 
 def wait_for_exit(child: Child, others: list[Child], deadline: float,
-                  timeout_message: Callable[[], str]) -> None:
-    """Block until ``child`` exits with status 0, in slices that notice any of ``others``
-    failing (exit status not 0) meanwhile, without taking CPU from them; FlightError on a
-    failure, or at the (monotonic) deadline with ``timeout_message()``."""
+                  timeout_message: Callable[[], str],
+                  finished: Callable[[], bool] | None = None) -> bool:
+    """Block until ``child`` exits with status 0 (returns False) or, with ``finished``, until
+    that says its work is done while it exits (True: its exit status is yet to be checked), in
+    slices that notice any of ``others`` failing (exit status not 0) meanwhile, without taking
+    CPU from them; FlightError on a failure, or at the (monotonic) deadline with
+    ``timeout_message()``."""
     while True:
         check_running(others, allowed=(None, 0))
+        if finished is not None and child.popen.poll() is None and finished():
+            return True
         left = deadline - time.monotonic()
         if left <= 0:
             raise FlightError(timeout_message())
@@ -161,3 +170,4 @@ def wait_for_exit(child: Child, others: list[Child], deadline: float,
             pass
     if child.popen.returncode != 0:
         raise FlightError(f"{child.name} exited with {child.popen.returncode}:\n{child.tail()}")
+    return False

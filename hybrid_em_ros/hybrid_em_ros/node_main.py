@@ -12,7 +12,9 @@ launcher and the tests need besides:
   traceback (:func:`run_node`).
 - With :data:`TIMING_DIR_ENV` set (the flight launcher sets it), the node's start-up times go to
   ``<dir>/<node>-<pid>.timing.json``: ``imports`` (its modules imported, ``main`` entered) and
-  ``node_up`` (the node constructed), wall seconds since the epoch.
+  ``node_up`` (the node constructed), wall seconds since the epoch; and ``finished`` once the
+  node is destroyed (what it wrote is closed: the recorder's bag), before the context's shutdown
+  and the interpreter's exit (a few tenths of a second), which the launcher need not wait for.
 """
 
 from __future__ import annotations
@@ -66,12 +68,14 @@ def run_node(factory: Callable[..., Any], args: list[str] | None = None,
     previous = {s: signal.signal(s, lambda signum, _: stop.append(signum))
                 for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
+    times: dict[str, float] = {}
     try:
         try:
             node = factory()
         except (ValueError, OSError, ParameterException) as exc:
             return _refuse(name, _one_line(exc))
-        _write_timing(node.get_name(), {"imports": imported, "node_up": time.time()})
+        times = {"imports": imported, "node_up": time.time()}
+        _write_timing(node.get_name(), times)
         why = _unused_configuration(node, argv, sections)
         if why:
             # A node that made something at start-up (the recorder's bag) takes it back.
@@ -87,7 +91,10 @@ def run_node(factory: Callable[..., Any], args: list[str] | None = None,
         pass
     finally:
         if node is not None:
+            node_name = node.get_name()
             node.destroy_node()
+            if times:
+                _write_timing(node_name, {**times, "finished": time.time()})
         rclpy.try_shutdown()
         for s, handler in previous.items():
             signal.signal(s, handler)
@@ -103,9 +110,10 @@ def _write_timing(node: str, times: dict[str, float]) -> None:
     """The start-up times, when the launcher asked for them (never fails the node)."""
     folder = os.environ.get(TIMING_DIR_ENV)
     if folder:
-        with contextlib.suppress(OSError):
-            (Path(folder) / f"{node}-{os.getpid()}.timing.json").write_text(
-                json.dumps(times), encoding="utf-8")
+        path = Path(folder) / f"{node}-{os.getpid()}.timing.json"
+        with contextlib.suppress(OSError):  # replaced whole: a reader never sees half of it
+            path.with_suffix(".tmp").write_text(json.dumps(times), encoding="utf-8")
+            os.replace(path.with_suffix(".tmp"), path)
 
 
 def _unused_configuration(node: Any, argv: list[str],
