@@ -157,10 +157,27 @@ def run_flight(opts: FlightOptions, amendments: Sequence[Amendment] = ()) -> dic
         return merge_records([read_record(bag, namespace=opts.namespace)] if bag.is_dir()
                              else [])
 
-    # Without faults the one bag is complete once the recorder exits: read while the
-    # processes stop.
-    facts = fly_processes(opts, run_dir, amendments,
-                          while_stopping=None if opts.faults else read_own_bag)
+    def offline_flight() -> Any:
+        """The offline reference: the same mission flown by simulate's loop (None: none)."""
+        if not (opts.compare_offline and opts.max_steps == 0):
+            return None
+        from hybrid_em.mpc import load_mpc_settings
+        from hybrid_em.plant import PlantSettings, make_plant
+        from hybrid_em.studies.closed_loop import fly
+
+        filed = load_scenario(opts.params_set, architecture=opts.architecture,
+                              sample_interval_s=opts.sample_interval_s)
+        if opts.disturbed is None:
+            return fly(filed, opts.solver, amendments=amendments)
+        return fly(filed, opts.solver,
+                   load_mpc_settings(opts.solver_config, {"solver": opts.solver}),
+                   make_plant(Mission(filed), PlantSettings(**disturbed_plant(opts.disturbed))),
+                   amendments=amendments)
+
+    # Without faults the one bag is complete once the recorder has closed it: read it, and fly
+    # the offline reference, while the processes stop.
+    facts = fly_processes(opts, run_dir, amendments, while_stopping=None if opts.faults else
+                          lambda: (read_own_bag(), offline_flight()))
     if amendments:  # the outcome is judged on the plan flown last
         scenario = scenario.replace(flight_plan=facts["final_plan"])
         mission_steps = Mission(scenario).n_steps
@@ -168,9 +185,9 @@ def run_flight(opts: FlightOptions, amendments: Sequence[Amendment] = ()) -> dic
     # says so in the summary's repairs).
     unreadable = {r["bag"] for r in facts.get("repairs", []) if "error" in r}
     bags = [Path(b) for b in facts.get("bags", [run_dir / "bag"])]
-    record = facts["while_stopping"] if "while_stopping" in facts else merge_records(
-        [read_record(b, namespace=opts.namespace) for b in bags
-         if b.is_dir() and str(b) not in unreadable])
+    record, offline = facts["while_stopping"] if "while_stopping" in facts else (
+        merge_records([read_record(b, namespace=opts.namespace) for b in bags
+                       if b.is_dir() and str(b) not in unreadable]), offline_flight())
     account = read_account(Path(facts["plant_log"])) if facts.get("plant_log") else None
     summary: dict[str, Any] = {
         "name": name, "architecture": opts.architecture, "params_set": opts.params_set,
@@ -197,21 +214,7 @@ def run_flight(opts: FlightOptions, amendments: Sequence[Amendment] = ()) -> dic
             summary.update({k: true[k] for k in OUTCOME_KEYS})
             summary["outcome_states"] = topic(names.TRUE_STATE_TOPIC, opts.namespace)
         summary["disturbed"] = disturbed_summary(opts.disturbed, record, summary)
-    if opts.compare_offline and opts.max_steps == 0:
-        from hybrid_em.mpc import load_mpc_settings
-        from hybrid_em.plant import PlantSettings, make_plant
-        from hybrid_em.studies.closed_loop import fly
-
-        filed = load_scenario(opts.params_set, architecture=opts.architecture,
-                              sample_interval_s=opts.sample_interval_s)
-        if opts.disturbed is None:
-            offline = fly(filed, opts.solver, amendments=amendments)
-        else:
-            offline = fly(filed, opts.solver,
-                          load_mpc_settings(opts.solver_config, {"solver": opts.solver}),
-                          make_plant(Mission(filed),
-                                     PlantSettings(**disturbed_plant(opts.disturbed))),
-                          amendments=amendments)
+    if offline is not None:
         summary["offline_fuel_burnt_kg"] = float(offline.fuel_kg)
         summary["fuel_vs_offline_rel"] = float(summary["fuel_burnt_kg"] / offline.fuel_kg - 1.0)
         if amendments:  # simulate --amend's revisions, to compare with the flight's
