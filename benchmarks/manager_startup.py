@@ -58,7 +58,8 @@ def main() -> int:
     for _ in range(args.runs):
         for kernel in rows:
             rows[kernel].append(one(kernel))
-    print("kernel  imports cpu  node cpu  configure cpu  total cpu (wall)  numba imported")
+    print("kernel  imports cpu  node cpu  configure cpu  total cpu (wall)  numba imported;"
+          "  wall: imports, node, configure")
     for kernel, runs in rows.items():
         def med(kind: str, part: str, runs: list[dict] = runs) -> float:
             return statistics.median(r[kind][part] for r in runs)
@@ -67,7 +68,9 @@ def main() -> int:
         wall = [sum(r["wall"].values()) for r in runs]
         print(f"{kernel:6}  {med('cpu', 'imports'):11.3f}  {med('cpu', 'node'):8.3f}  "
               f"{med('cpu', 'configure'):13.3f}  {statistics.median(total):9.3f} "
-              f"({statistics.median(wall):.3f})  {sorted({r['numba'] for r in runs})}")
+              f"({statistics.median(wall):.3f})  {sorted({r['numba'] for r in runs})};  "
+              f"{med('wall', 'imports'):.3f}, {med('wall', 'node'):.3f}, "
+              f"{med('wall', 'configure'):.3f}")
         print(f"        total cpu per run: {', '.join(f'{t:.3f}' for t in total)}")
     return 0
 
