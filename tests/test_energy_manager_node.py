@@ -246,7 +246,7 @@ def test_params_file_applied(ros_context, tmp_path) -> None:
         assert settings.admm.eps_rel == 1e-5 and settings.admm.max_iterations == 777
         assert settings.energy_reserve_mj == pytest.approx(2.5)  # the parameter is in J
         # Keys without a parameter keep the file's values.
-        assert settings.fallback_solver == "oracle" and settings.admm.penalty_update_interval == 20
+        assert settings.fallback_solver == "oracle" and settings.admm.penalty_update_interval == 10
     finally:
         node.destroy_node()
 

@@ -17,7 +17,7 @@ energy_manager:
     #   solver: admm                # 'admm', 'oracle' or 'constant_mass'  (solver)
     #   eps_rel: 1.0e-6             # ADMM relative residual tolerance     (admm.eps_rel)
     #   max_iterations: 20000       # ADMM iteration limit per solve       (admm.max_iterations)
-    #   penalty_update_interval: 20 # 0 = off                 (admm.penalty_update_interval)
+    #   penalty_update_interval: 10 # 0 = off                 (admm.penalty_update_interval)
     #   warm_start: true            #                                      (warm_start)
     #   fallback_solver: oracle     # 'oracle' or 'none'                   (fallback_solver)
     #   energy_reserve: 0.0         # per system, J                        (energy_reserve_mj, MJ)

@@ -17,12 +17,13 @@ admm:
   max_iterations: 20000
   time_limit_s: .inf           # wall-clock limit per solve (s); the MPC's time_budget_s sets it per step
   check_interval: 10          # residuals every 10 iterations
-  penalty_update_interval: 20 # F_sigma; 0 switches the adaptive rule off
-  tau_max: 2.0                # as in the authors' code
-  mu: 5.0                     # as in the authors' code
+  penalty_update_interval: 10 # F_sigma; 0 switches the adaptive rule off (the authors' code: 20)
+  tau_max: 4.0                # largest factor of one update (the authors' code: 2)
+  mu: 3.0                     # residual ratio that triggers an update (the authors' code: 5)
+  penalty_rule: rows          # rows: each row against its own dual residual; shared: Section V's
   sigma_range: 1000.0         # adapted penalties stay within [1/1000, 1000] x their start
   penalty_weights: null       # per architecture (hybrid_em.solvers.admm.DEFAULT_WEIGHTS); or five numbers
   newton_steps: 2             # per z sub-problem and iteration; one stalls near 1e-4 (errata)
-  over_relaxation: 1.6
+  over_relaxation: 1.8
   stall_window: 2000
   stall_tolerance: 1.0e-9

@@ -21,9 +21,12 @@ from .campaign import CampaignReport, Case
 Rows = list[dict[str, Any]]
 
 PAPER_CONVERGENCE = {"eps_abs": 0.0, "eps_rel": 5e-5, "penalty_update_interval": 50,
-                     "eps_gap": 0.0, "stall_window": 0, "max_iterations": 100000}
+                     "eps_gap": 0.0, "stall_window": 0, "max_iterations": 100000,
+                     "penalty_rule": "shared", "tau_max": 2.0, "mu": 5.0,
+                     "over_relaxation": 1.6}
 """Section VI-C's ADMM settings (eps_abs = 0, eps_rel = 5e-5, F_sigma = 50, at most 1e5
-iterations), with our certificate and stall stop off so that the residual rule decides."""
+iterations) and Section V's penalty rule (tau_max = 2, mu = 5, as in the authors' code), with
+our certificate and stall stop off so that the residual rule decides."""
 TIGHT_ORACLE = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
 FINE_DELTA_S = 10.0
 """The sample interval of Section VI-C's solves (Figs. 12-17)."""

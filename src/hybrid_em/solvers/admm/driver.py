@@ -65,6 +65,7 @@ from .layout import (
     CHI,
     ENERGY,
     F_ALPHA,
+    F_ENTRIES,
     F_EPS_ABS,
     F_EPS_GAP,
     F_EPS_REL,
@@ -73,10 +74,12 @@ from .layout import (
     F_STALL_TOL,
     F_TAU_MAX,
     I_CHECK,
+    I_ENTRIES,
     I_GAP,
     I_MAX_ITER,
     I_NEWTON,
     I_PENALTY,
+    I_RULE,
     I_STALL,
     I_USE_GAP,
     LAM1,
@@ -111,8 +114,6 @@ from .layout import (
     PLAN_ROWS,
     PROBLEM_SCALARS,
     SCRATCH_ROWS,
-    SIG_HI,
-    SIG_LO,
     SIG_NOW,
     STATE_ROWS,
     STOP_GAP,
@@ -123,6 +124,7 @@ from .layout import (
     XI,
     ZETA,
     fresh_info,
+    fresh_penalties,
 )
 from .model import model_of
 from .repair import finish
@@ -139,6 +141,8 @@ from .warm import (
 )
 
 NAME = "admm"
+RULES = ("shared", "rows")
+"""AdmmSettings.penalty_rule's values, in the order of layout's RULE_* codes."""
 DUAL_CERTIFIED = "by the dual in {passes} passes"
 """How a result's message says that the dual's search certified it (see dual_passes_of)."""
 FEASIBILITY_TOL_KG_S = 1e-12
@@ -156,10 +160,20 @@ class AdmmSettings:
     max_iterations: int = 20000
     check_interval: int = 10
     """Residuals and the stopping rule are evaluated every this many iterations."""
-    penalty_update_interval: int = 20
+    penalty_update_interval: int = 10
     """F_sigma: iterations between adaptive penalty updates; 0 switches the rule off."""
-    tau_max: float = 2.0
-    mu: float = 5.0
+    tau_max: float = 4.0
+    """Largest factor of one penalty update."""
+    mu: float = 3.0
+    """A penalty changes when its row's primal and dual residuals differ by more than mu."""
+    penalty_rule: str = "rows"
+    """"rows": each row's primal residual balanced against the row's own dual residual (the
+    change of its second block, f_phi, m, E, phi or P_b, over the last iteration), a row's
+    largest factor halved (in log) whenever its direction reverses; "shared": every row's
+    against the one dual residual of (m, P_b), Section V's rule (the authors' code: F_sigma
+    20, tau_max 2, mu 5; over-relaxation 1.6 was tuned with it). The defaults were tuned
+    together on the tuning set and checked on held-out instances (docs/performance.md,
+    "series iterations")."""
     sigma_range: float = 1e3
     """Adapted penalties stay within [1/range, range] times their initial values."""
     penalty_weights: tuple[float, float, float, float, float] | None = None
@@ -167,8 +181,8 @@ class AdmmSettings:
     newton_steps: int = 2
     """Newton (Gauss-Newton) steps per z sub-problem and iteration; one stalls near 1e-4
     relative error (errata)."""
-    over_relaxation: float = 1.6
-    """alpha of over-relaxation (1 = none); 1.6 cut iterations 10-40 % (tuned as above)."""
+    over_relaxation: float = 1.8
+    """alpha of over-relaxation (1 = none; tuned with the penalty rule above)."""
     stall_window: int = 2000
     """Stop as stalled when the repaired fuel has not improved by stall_tolerance over this
     many iterations (0 disables)."""
@@ -193,19 +207,20 @@ class AdmmSettings:
     def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray]:
         """The settings as iteration.run takes them (layout's F_* and I_* entries); built
         once."""
-        fset = np.empty(8)
+        fset = np.empty(F_ENTRIES)
         for key, value in ((F_EPS_ABS, self.eps_abs), (F_EPS_REL, self.eps_rel),
                            (F_EPS_GAP, self.eps_gap), (F_ALPHA, self.over_relaxation),
                            (F_TAU_MAX, self.tau_max), (F_MU, self.mu),
                            (F_STALL_TOL, self.stall_tolerance),
                            (F_FEAS_TOL, FEASIBILITY_TOL_KG_S)):
             fset[key] = value
-        iset = np.empty(7, dtype=np.int64)
+        iset = np.empty(I_ENTRIES, dtype=np.int64)
         for key, count in ((I_MAX_ITER, self.max_iterations), (I_CHECK, self.check_interval),
                            (I_GAP, self.gap_interval),
                            (I_PENALTY, self.penalty_update_interval),
                            (I_NEWTON, self.newton_steps), (I_STALL, self.stall_window),
-                           (I_USE_GAP, int(self.eps_gap > 0))):
+                           (I_USE_GAP, int(self.eps_gap > 0)),
+                           (I_RULE, RULES.index(self.penalty_rule))):
             iset[key] = count
         return fset, iset
 
@@ -231,6 +246,8 @@ class AdmmSettings:
             bad("tau_max", self.tau_max, "must be > 1")
         if self.mu <= 1:
             bad("mu", self.mu, "must be > 1")
+        if self.penalty_rule not in RULES:
+            bad("penalty_rule", self.penalty_rule, f"must be one of {list(RULES)}")
         if self.sigma_range < 1:
             bad("sigma_range", self.sigma_range, "must be >= 1")
         if self.penalty_weights is not None and (len(self.penalty_weights) != 5 or not all(
@@ -434,10 +451,7 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
         return AdmmOutcome(res, AdmmState(data, sigma))
     sigma0 = _initial_penalties(p, settings, phi_s, p_s)
     st = AdmmState(data, warm.sigma.copy() if warm is not None else sigma0.copy())
-    penalties = np.empty((3, 5))
-    penalties[SIG_NOW] = st.sigma
-    penalties[SIG_LO] = sigma0 / settings.sigma_range
-    penalties[SIG_HI] = sigma0 * settings.sigma_range
+    penalties = fresh_penalties(st.sigma, sigma0, settings.sigma_range)
     fset, iset = settings.kernel_arrays
     info = fresh_info()
     if math.isfinite(fuel):  # the dual's best plan (in best) and bound: where ADMM starts

@@ -34,6 +34,7 @@ from .layout import (
     I_MAX_ITER,
     I_NEWTON,
     I_PENALTY,
+    I_RULE,
     I_STALL,
     I_USE_GAP,
     LAM1,
@@ -74,9 +75,12 @@ from .layout import (
     R_MASS,
     R_PB,
     R_PHI,
+    RULE_ROWS,
     S_MASS,
     S_PB,
+    SIG_ALLOW,
     SIG_HI,
+    SIG_LAST,
     SIG_LO,
     SIG_NOW,
     STOP_GAP,
@@ -99,6 +103,11 @@ from .layout import (
     T_FP,
     T_FPP,
     T_PREV_BURNT,
+    T_PREV_ENERGY,
+    T_PREV_F,
+    T_PREV_MASS,
+    T_PREV_PB,
+    T_PREV_PHI,
     T_PREV_SLACK,
     T_PREV_ZETA,
     T_RHS,
@@ -403,6 +412,9 @@ def iterate(model, iters, state, sigma, facs, bnd, prob, alpha, newton_steps, ou
     rhs, work, burnt, used = scratch[T_RHS], scratch[T_WORK], scratch[T_BURNT], scratch[T_USED]
     prev_slack, prev_burnt = scratch[T_PREV_SLACK], scratch[T_PREV_BURNT]
     prev_zeta = scratch[T_PREV_ZETA]
+    prev_mass, prev_pb, prev_energy = scratch[T_PREV_MASS], scratch[T_PREV_PB], \
+        scratch[T_PREV_ENERGY]
+    prev_phi, prev_f = scratch[T_PREV_PHI], scratch[T_PREV_F]
     sweep = scratch[T_SWEEP:]
     for it in range(iters):
         last = it == iters - 1
@@ -414,6 +426,11 @@ def iterate(model, iters, state, sigma, facs, bnd, prob, alpha, newton_steps, ou
                 prev_burnt[i] = acc
                 acc += step * xi[i]
                 prev_zeta[i] = zeta[i]
+                prev_mass[i] = mass[i]
+                prev_pb[i] = pb[i]
+                prev_energy[i] = energy[i]
+                prev_phi[i] = phi[i]
+                prev_f[i] = f[i]
         for i in range(n):
             v = xi[i] - f[i] - lam1[i]
             chi[i] = v if v > 0.0 else 0.0
@@ -505,6 +522,9 @@ def run(model, state, penalties, bnd, prob, fset, iset, best, info, scratch,
     check = iset[I_CHECK]
     gap_every = iset[I_GAP]
     penalty_every = iset[I_PENALTY]
+    rule = iset[I_RULE]
+    rel_r = np.empty(5)
+    rel_d = np.empty(5)
     stall_window = iset[I_STALL]
     eps_abs = fset[F_EPS_ABS]
     eps_rel = fset[F_EPS_REL]
@@ -593,7 +613,17 @@ def run(model, state, penalties, bnd, prob, fset, iset, best, info, scratch,
             elif iteration - stall_iter >= stall_window:
                 status = STOP_STALL
                 break
-        if penalty_every > 0 and iteration % penalty_every < batch:
+        if penalty_every > 0 and iteration % penalty_every < batch and rule == RULE_ROWS:
+            _own_duals(state, scratch, sigma, eps_p, root * eps_abs, eps_rel, rel_r, rel_d,
+                       r_blocks)
+            worst = 0.0
+            for k in range(5):
+                worst = max(worst, rel_r[k], rel_d[k])
+            if worst > 10.0 and adapt_rows(penalties, rel_r, rel_d, fset[F_TAU_MAX],
+                                           fset[F_MU], state):
+                changes += 1
+                facs = factors(sigma, prob, n)
+        elif penalty_every > 0 and iteration % penalty_every < batch:
             rel_s = s_norm / max(eps_d, 1e-300)
             r_tot = 0.0
             worst = rel_s
@@ -650,6 +680,69 @@ def adapt(penalties, r_blocks, eps_p, s_rel, r_tot, tau_max, mu,
             new = sigma[k] * tau
         elif s_rel > mu * rel:
             new = sigma[k] / tau
+        new = min(max(new, sig_lo[k]), sig_hi[k])
+        if new != sigma[k]:
+            _rescale(state[LAM1 + k], sigma[k] / new)
+            sigma[k] = new
+            changed = True
+    return changed
+
+
+@kernel()
+def _own_duals(state, scratch, sigma, eps_p, abs_part, eps_rel, rel_r, rel_d,
+               r_blocks):  # type: ignore[no-untyped-def]
+    """Each row's primal residual over its tolerance (rel_r) and its own dual residual over
+    its own (rel_d): sigma_k times the change over the last iteration of the row's second
+    block (f_phi, m, E, phi, P_b), against sigma_k times the larger of its scaled
+    multiplier and its values' scale (eps_p's relative part over eps_rel)."""
+    n = state.shape[1]
+    now = (scratch[T_F], state[MASS], state[ENERGY], state[PHI], state[PB])
+    before = (scratch[T_PREV_F], scratch[T_PREV_MASS], scratch[T_PREV_ENERGY],
+              scratch[T_PREV_PHI], scratch[T_PREV_PB])
+    for k in range(5):
+        a, b = now[k], before[k]
+        acc = 0.0
+        lam = 0.0
+        lk = state[LAM1 + k]
+        for i in range(n):
+            d = a[i] - b[i]
+            acc += d * d
+            lam += lk[i] * lk[i]
+        scale = max(math.sqrt(lam), (eps_p[k] - abs_part) / max(eps_rel, 1e-300))
+        rel_r[k] = r_blocks[k] / max(eps_p[k], 1e-300)
+        rel_d[k] = math.sqrt(acc) / max(abs_part / sigma[k] + eps_rel * scale, 1e-300)
+
+
+@kernel()
+def adapt_rows(penalties, rel_r, rel_d, tau_max, mu, state):  # type: ignore[no-untyped-def]
+    """The penalty rule row by row: a row whose relative primal residual exceeds mu times its
+    own relative dual residual has its penalty multiplied by sqrt(rel_r / rel_d), one whose
+    dual exceeds mu times its primal divided by sqrt(rel_d / rel_r); each factor at most the
+    row's allowance (tau_max at first, its square root after every reversal of direction, so
+    that a row which swings back and forth settles); bounded to SIG_LO..SIG_HI, the scaled
+    multipliers rescaled by sigma_old / sigma_new; True if a penalty changed."""
+    sigma = penalties[SIG_NOW]
+    sig_lo = penalties[SIG_LO]
+    sig_hi = penalties[SIG_HI]
+    allow = penalties[SIG_ALLOW]
+    last = penalties[SIG_LAST]
+    changed = False
+    for k in range(5):
+        r, d = rel_r[k], rel_d[k]
+        if r > mu * d:
+            way = 1.0
+        elif d > mu * r:
+            way = -1.0
+        else:
+            continue
+        if way * last[k] < 0.0:
+            allow[k] = math.sqrt(min(allow[k], tau_max))
+        last[k] = way
+        top = min(allow[k], tau_max)
+        if way > 0.0:
+            new = sigma[k] * (min(math.sqrt(r / d), top) if d > 0.0 else top)
+        else:
+            new = sigma[k] / (min(math.sqrt(d / r), top) if r > 0.0 else top)
         new = min(max(new, sig_lo[k]), sig_hi[k])
         if new != sigma[k]:
             _rescale(state[LAM1 + k], sigma[k] / new)

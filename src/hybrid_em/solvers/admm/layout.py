@@ -46,13 +46,34 @@ tolerance, eps_gap, the fuel-rate feasibility tolerance, the warm state's sigma_
 passes of the dual's search that warm.begin may make before the iterations."""
 PROBLEM_SCALARS = 12
 
-# ---------------------------------------------------------------- the penalties (3 x 5)
-SIG_NOW, SIG_LO, SIG_HI = range(3)
-"""Rows of the penalty array: the current sigma_1..5 and the bounds of the adaptive rule."""
+# ---------------------------------------------------------------- the penalties (5 x 5)
+SIG_NOW, SIG_LO, SIG_HI, SIG_ALLOW, SIG_LAST = range(5)
+"""Rows of the penalty array: the current sigma_1..5, the bounds of the adaptive rule, and the
+row-by-row rule's memory: the largest factor a row's next update may take (inf: tau_max) and
+the direction of its last update (+1 up, -1 down, 0 none yet)."""
+PENALTY_ROWS = 5
+
+
+def fresh_penalties(sigma: np.ndarray, sigma0: np.ndarray, sigma_range: float) -> np.ndarray:
+    """The penalty array of a solve starting at ``sigma``, adapted within
+    [sigma0 / sigma_range, sigma0 * sigma_range], no update made yet."""
+    penalties = np.empty((PENALTY_ROWS, 5))
+    penalties[SIG_NOW] = sigma
+    penalties[SIG_LO] = sigma0 / sigma_range
+    penalties[SIG_HI] = sigma0 * sigma_range
+    penalties[SIG_ALLOW] = np.inf
+    penalties[SIG_LAST] = 0.0
+    return penalties
+
 
 # ---------------------------------------------------------------- the settings
 F_EPS_ABS, F_EPS_REL, F_EPS_GAP, F_ALPHA, F_TAU_MAX, F_MU, F_STALL_TOL, F_FEAS_TOL = range(8)
-I_MAX_ITER, I_CHECK, I_GAP, I_PENALTY, I_NEWTON, I_STALL, I_USE_GAP = range(7)
+F_ENTRIES = 8
+I_MAX_ITER, I_CHECK, I_GAP, I_PENALTY, I_NEWTON, I_STALL, I_USE_GAP, I_RULE = range(8)
+I_ENTRIES = 8
+RULE_SHARED, RULE_ROWS = range(2)
+"""I_RULE's penalty rules (iteration.adapt): every row's primal residual against the one dual
+residual of (m, P_b) (RULE_SHARED), or against the row's own dual residual (RULE_ROWS)."""
 
 # ---------------------------------------------------------------- the running figures
 (O_ITER, O_R, O_S, O_FUEL, O_BOUND, O_CHANGES, O_OBJECTIVE, O_BEST_ITER, O_STALL_FUEL,
@@ -88,7 +109,10 @@ T_F, T_FM, T_FMM, T_FP, T_FPP = range(5)
 T_RHS, T_WORK, T_BURNT, T_USED, T_PREV_SLACK, T_PREV_BURNT, T_PREV_ZETA = range(5, 12)
 """The structured solves' right-hand side and work row, the running sums, and the previous
 iteration's Bx (for the dual residual)."""
-T_SWEEP = 12
+T_PREV_MASS, T_PREV_PB, T_PREV_ENERGY, T_PREV_PHI, T_PREV_F = range(12, 17)
+"""m, P_b, E, phi and f_phi before the last iteration of a batch (the rows' own dual
+residuals)."""
+T_SWEEP = 17
 """The first of the stages' rows (SW_*)."""
 SW_A, SW_TARGET_P, SW_TARGET_M, SW_BURNT, SW_USED, SW_ZETA, SW_XI = range(7)
 """The stages' rows: a = chi - xi + lambda_1, the P_b and m sub-problems' targets, and the
