@@ -262,9 +262,12 @@ class AdmmSettings:
 
 
 DEFAULT_WEIGHTS = {"parallel": (10.0, 0.1, 0.03, 10.0, 0.1),
-                   "series": (10.0, 0.3, 1.0, 10.0, 0.3)}
-"""Penalty weights (rows 1-5) tuned on the reference missions at N = 60, 360 and 3600; the
-series missions want heavier energy and battery-power rows (E_up binds at take-off there)."""
+                   "series": (5.0, 0.15, 0.5, 5.0, 0.15)}
+"""Penalty weights (rows 1-5) tuned on the reference missions at N = 60, 360 and 3600 and the
+tuning set; the series missions want heavier energy and battery-power rows (E_up binds at
+take-off there). Series' were halved with the row-by-row rule (fewer iterations on the tuning
+set, at long horizons and on held-out instances); halving or doubling any of parallel's
+brought no gain there."""
 
 
 DEFAULT_SETTINGS = AdmmSettings()
