@@ -1,6 +1,7 @@
 """The iteration of the compiled ADMM: the structured x-block solves, the stages of one
-iteration (over-relaxation and projections, the z sub-problems, the multipliers), Section V's
-adaptive penalty rule, and :func:`run`, the whole solve with its stopping rules.
+iteration (over-relaxation and projections, the z sub-problems, the multipliers), the adaptive
+penalty rules (:func:`adapt_rows`, each row against its own dual residual, and Section V's
+:func:`adapt`), and :func:`run`, the whole solve with its stopping rules.
 
 Arrays by their layout names (:mod:`.layout`): ``state`` the solver state, ``bnd`` the
 bounds, ``prob`` the problem's scalars, ``sigma`` the penalties (SIG_* rows), ``out`` and
