@@ -125,7 +125,15 @@ from .layout import (
     fresh_info,
 )
 from .model import model_of
-from .repair import finish
+from .repair import (
+    SPLIT_BATTERY_OUT,
+    SPLIT_DRIVE,
+    SPLIT_ELECTRICAL,
+    SPLIT_GAS_TURBINE,
+    SPLIT_GENERATOR,
+    SPLIT_MOTOR,
+    finish,
+)
 from .warm import (
     OUT_BEST,
     OUT_ENERGY,
@@ -265,7 +273,8 @@ class AdmmState:
     One STATE_ROWS x N array (layout's rows) holds chi, xi, zeta, E, phi, m, P_b, the five
     scaled multipliers and the energy weights of the certificate that ended the solve
     (CERT_WEIGHTS; NaN after iterations); the attributes are views of its rows, so a shifted
-    copy for the next MPC step is one copy.
+    copy for the next MPC step is one copy. ``sigma`` (the five penalties) is never written
+    in place: a solve's state and the states shifted from it may share it.
     """
 
     data: np.ndarray
@@ -287,8 +296,9 @@ class AdmmState:
         return [self.data[LAM1 + k] for k in range(5)]
 
     def shifted(self, k: int = 1) -> AdmmState:
-        """A copy with its first k steps dropped (the next shrinking-horizon problem)."""
-        return AdmmState(np.ascontiguousarray(self.data[:, k:]), self.sigma.copy())
+        """A copy with its first k steps dropped (the next shrinking-horizon problem), its
+        penalties shared."""
+        return AdmmState(np.ascontiguousarray(self.data[:, k:]), self.sigma)
 
 
 @dataclass(frozen=True)
@@ -393,45 +403,52 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     viol = np.empty(5)
     code, where, phi_s, p_s, done, fuel, bound, rates, objective, passes = begin(
         model[0], model[1], _NO_STATE if warm is None else warm.data, bnd, prob, out, viol)
-    data, best = out[OUT_STATE:OUT_STATE + STATE_ROWS], out[OUT_BEST:OUT_BEST + PLAN_ROWS]
+    data = out[OUT_STATE:OUT_STATE + STATE_ROWS]
     if code == CHECK_OPEN and not done and deadline is not None and passes > 0:
+        best = out[OUT_BEST:OUT_BEST + PLAN_ROWS]
         done, fuel, bound, passes = _dual_until(model, data, best, out[OUT_WEIGHTS], bnd, prob,
                                                 warm, settings, deadline, fuel, bound, passes)
         if done:
             rates = float(finish(model, best, bnd, prob, out[OUT_ENERGY],
                                  out[OUT_SPLIT:OUT_SPLIT + 6], viol))
             objective = prob[P_STEP] * rates
-    if code == CHECK_OPEN and done:
+    if done and code == CHECK_OPEN:
         # The shifted plan, re-flown from the measured state, or the dual's plan is certified.
         gap = fuel - bound
         setup = time.perf_counter() - t0
-        how = "at the warm start" if passes == 0 else \
-            DUAL_CERTIFIED.format(passes=passes) + (" from the warm start" if warm else "")
-        sigma = warm.sigma.copy() if warm is not None else _initial_penalties(p, settings,
-                                                                              phi_s, p_s)
-        res = _built(p, SolverStatus.OPTIMAL, f"certified {how} (gap {gap / abs(fuel):.1e})",
-                     out, viol, rates, t0, lower_bound_kg=bound, duality_gap_kg=gap,
-                     objective_iterate_kg=objective, setup_time_s=setup)
-        return AdmmOutcome(res, AdmmState(data, sigma))
-    if code in (CHECK_BELOW_LOW, CHECK_ABOVE_UP):
-        return AdmmOutcome(failed_result(p, NAME, SolverStatus.INFEASIBLE,
-                                         energy_check_message(p, code, where),
-                                         solve_time_s=time.perf_counter() - t0))
+        if passes == 0:
+            message = f"certified at the warm start (gap {gap / abs(fuel):.1e})"
+        else:
+            how = DUAL_CERTIFIED.format(passes=passes) + (" from the warm start" if warm
+                                                          else "")
+            message = f"certified {how} (gap {gap / abs(fuel):.1e})"
+        # A warm start's penalties carry over (AdmmState.sigma is never written in place).
+        sigma = warm.sigma if warm is not None else _initial_penalties(p, settings, phi_s,
+                                                                       p_s)
+        res = _built(p, SolverStatus.OPTIMAL, message, out, viol, rates, t0,
+                     {"lower_bound_kg": bound, "duality_gap_kg": gap,
+                      "objective_iterate_kg": objective, "setup_time_s": setup})
+        return _outcome(res, AdmmState(data, sigma))
     if code == CHECK_TRIVIAL:
         # Section V's shortcut, optimal by construction (each step's fuel rate is least at
         # the largest P_b, which also leaves the lightest aircraft): ``begin`` flew it into
         # the best plan; the plan is its own certificate, and a state at it (multipliers 0)
         # lets the next MPC step start warm (its penalties the warm start's, else the
         # problem's initial ones).
-        fuel = prob[P_STEP] * rates
-        sigma = warm.sigma.copy() if warm is not None else _initial_penalties(p, settings,
-                                                                              phi_s, p_s)
+        fuel = p.n_systems * p.sample_interval_s * rates
+        sigma = warm.sigma if warm is not None else _initial_penalties(p, settings, phi_s,
+                                                                       p_s)
         res = _built(p, SolverStatus.TRIVIAL,
                      "battery at its upper bound throughout (Section V shortcut)", out, viol,
-                     rates, t0, primal_residual=0.0, dual_residual=0.0,
-                     lower_bound_kg=fuel, duality_gap_kg=0.0,
-                     setup_time_s=time.perf_counter() - t0)
-        return AdmmOutcome(res, AdmmState(data, sigma))
+                     rates, t0, {"primal_residual": 0.0, "dual_residual": 0.0,
+                                 "lower_bound_kg": fuel, "duality_gap_kg": 0.0,
+                                 "setup_time_s": time.perf_counter() - t0})
+        return _outcome(res, AdmmState(data, sigma))
+    if code in (CHECK_BELOW_LOW, CHECK_ABOVE_UP):
+        return AdmmOutcome(failed_result(p, NAME, SolverStatus.INFEASIBLE,
+                                         energy_check_message(p, code, where),
+                                         solve_time_s=time.perf_counter() - t0))
+    best = out[OUT_BEST:OUT_BEST + PLAN_ROWS]
     sigma0 = _initial_penalties(p, settings, phi_s, p_s)
     st = AdmmState(data, warm.sigma.copy() if warm is not None else sigma0.copy())
     penalties = np.empty((3, 5))
@@ -567,37 +584,70 @@ def _result(p: HorizonProgram, model: tuple[np.ndarray, np.ndarray], status: Sol
     prob[P_DELTA] = p.delta
     rates = finish(model, best, p.bounds_rows, prob, out[OUT_ENERGY],
                    out[OUT_SPLIT:OUT_SPLIT + 6], viol)
-    return _built(p, status, message, out, viol, rates, t0, **extra)
+    return _built(p, status, message, out, viol, rates, t0, extra)
 
 
 def _built(p: HorizonProgram, status: SolverStatus, message: str, out: np.ndarray,
-           viol: np.ndarray, rates: float, t0: float, **extra: float) -> SolveResult:
+           viol: np.ndarray, rates: float, t0: float, extra: dict[str, Any]) -> SolveResult:
     """The result of a flown plan from warm.begin's output block (the plan in its OUT_BEST
     rows, repair.finish's energy and split in its OUT_ENERGY and OUT_SPLIT rows), the
-    violations and the sum of the fuel rates; the result's arrays are rows of ``out``."""
-    # One unpacking of the block's rows (the plan's PLAN_* rows, E, the six split rows).
-    pb, mass, phi, _, energy, drive, battery_out, motor, turbine, generator, electrical = \
-        out[OUT_BEST:OUT_WEIGHTS]
+    violations and the sum of the fuel rates; the result's arrays are rows of ``out``,
+    ``extra`` its other figures (field names)."""
+    v0, v1, v2, v3, v4 = viol.tolist()
     step = p.n_systems * p.sample_interval_s
-    v = viol.tolist()
-    if status in USABLE and not (v[0] <= FEASIBILITY_TOL_MJ and v[1] <= FEASIBILITY_TOL_MJ
-                                 and v[2] <= FEASIBILITY_TOL_MW and v[3] <= FEASIBILITY_TOL_MW
-                                 and v[4] <= FEASIBILITY_TOL_KG_S_PLAN):
+    if status in USABLE and not (v0 <= FEASIBILITY_TOL_MJ and v1 <= FEASIBILITY_TOL_MJ
+                                 and v2 <= FEASIBILITY_TOL_MW and v3 <= FEASIBILITY_TOL_MW
+                                 and v4 <= FEASIBILITY_TOL_KG_S_PLAN):
         # A bound broken after all: make_result reports it (INFEASIBLE, what is broken).
+        pb, mass, phi, _, energy = out[OUT_BEST:OUT_SPLIT]
         split = out[OUT_SPLIT:OUT_SPLIT + 6]
         traj = Trajectory(pb, phi, mass, float(mass[-1] - step * phi[-1]), energy,
-                          step * rates, summarise_violations(tuple(v)))
+                          step * rates, summarise_violations((v0, v1, v2, v3, v4)))
         return make_result(p, NAME, status, message, pb, trajectory=traj,
                            split=dict(zip(SPLIT_NAMES, split, strict=True)), started=t0,
-                           **extra)  # type: ignore[arg-type]
-    # What make_result builds from this plan, without its intermediate objects.
-    return new_result({
-        "solver": NAME, "status": status, "message": message, "architecture": p.architecture,
-        "fuel_kg": step * rates, "battery_power_mw": pb, "fuel_rate_kg_s": phi,
-        "mass_kg": mass, "energy_mj": energy, "drive_power_mw": drive,
-        "battery_output_power_mw": battery_out, "motor_power_mw": motor,
-        "gas_turbine_power_mw": turbine, "generator_power_mw": generator,
-        "electrical_power_mw": electrical, **extra}, t0, complete=True)
+                           **extra)
+    # What make_result builds from this plan, without its intermediate objects: the
+    # instance's dict filled at once (plan.new_result's fast path).
+    result = object.__new__(SolveResult)
+    d = result.__dict__
+    d.update(_RESULT_DEFAULTS)
+    d.update(extra)
+    d["solver"] = NAME
+    d["status"] = status
+    d["message"] = message
+    d["architecture"] = p.architecture
+    d["fuel_kg"] = step * rates
+    d["battery_power_mw"] = out[_ROW_PB]
+    d["mass_kg"] = out[_ROW_MASS]
+    d["fuel_rate_kg_s"] = out[_ROW_PHI]
+    d["energy_mj"] = out[OUT_ENERGY]
+    d["drive_power_mw"] = out[_ROW_DRIVE]
+    d["battery_output_power_mw"] = out[_ROW_BATTERY_OUT]
+    d["motor_power_mw"] = out[_ROW_MOTOR]
+    d["gas_turbine_power_mw"] = out[_ROW_TURBINE]
+    d["generator_power_mw"] = out[_ROW_GENERATOR]
+    d["electrical_power_mw"] = out[_ROW_ELECTRICAL]
+    d["solve_time_s"] = time.perf_counter() - t0
+    return result
+
+
+def _outcome(result: SolveResult, state: AdmmState) -> AdmmOutcome:
+    """``AdmmOutcome(result, state)`` without its frozen ``__init__``'s per-field
+    ``object.__setattr__``."""
+    outcome = object.__new__(AdmmOutcome)
+    d = outcome.__dict__
+    d["result"] = result
+    d["state"] = state
+    return outcome
+
+
+_RESULT_DEFAULTS = {f.name: f.default for f in dataclasses.fields(SolveResult)
+                    if f.default is not dataclasses.MISSING}
+_ROW_PB, _ROW_MASS, _ROW_PHI = OUT_BEST + PLAN_PB, OUT_BEST + PLAN_MASS, OUT_BEST + PLAN_PHI
+_ROW_DRIVE, _ROW_BATTERY_OUT = OUT_SPLIT + SPLIT_DRIVE, OUT_SPLIT + SPLIT_BATTERY_OUT
+_ROW_MOTOR, _ROW_TURBINE = OUT_SPLIT + SPLIT_MOTOR, OUT_SPLIT + SPLIT_GAS_TURBINE
+_ROW_GENERATOR, _ROW_ELECTRICAL = OUT_SPLIT + SPLIT_GENERATOR, OUT_SPLIT + SPLIT_ELECTRICAL
+"""The rows of the output block the result's arrays are."""
 
 
 _PROB_ORDER = (P_M0, P_E0, P_E_LO, P_E_UP, P_STEP, P_DELTA, P_M_FLOOR, P_TOL_MJ, P_EPS_GAP,
