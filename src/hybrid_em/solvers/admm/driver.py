@@ -51,7 +51,6 @@ from ..plan import (
     energy_check_message,
     failed_result,
     make_result,
-    new_result,
     repair_battery_plan,
 )
 from .certificate import closing_bound
