@@ -199,6 +199,45 @@ def warm_certificate(model, pb_in, w, bnd, prob, final_energy, best,
     return done, fuel, bound
 
 
+@kernel()
+def shifted_certificate(model, pb_in, w, bnd, prob, final_energy,
+                        best):  # type: ignore[no-untyped-def]
+    """:func:`warm_certificate` of a shifted plan whose weights ``w`` are those of the
+    certificate it had; returns (certified, fuel, bound). The noise moved the optimum by
+    little, so the weights still price the energy: the plan, flown into ``best``, is bounded
+    at them and, when that leaves the gap open, polished at them (certificate.level_plan,
+    with the bound's fuel weights) before any refit, flown and bounded at them again (the
+    better plan stays in ``best``). Only when neither certifies does warm_certificate refit
+    the weights to the best plan (``w`` then left as it leaves them)."""
+    n = pb_in.shape[0]
+    feas_tol, eps_gap = prob[P_FEAS_KG_S], prob[P_EPS_GAP]
+    fuel, _, excess = simulate_plan(model, pb_in, bnd, prob, best)
+    if not excess <= feas_tol:
+        fuel = np.inf
+    omega = np.empty(n)
+    weight = np.empty(n)
+    bound = lower_bound(model, w, best, bnd, prob, omega, weight)
+    if certified(fuel, bound, eps_gap):
+        return True, fuel, bound
+    if not bound > -np.inf:  # NaN: weights that price nothing; refit them
+        return warm_certificate(model, pb_in, w, bnd, prob, final_energy, best, -np.inf)
+    plan = np.empty(n)
+    aim = (prob[P_E0] - min(max(final_energy, prob[P_E_LO]), prob[P_E_UP])) / prob[P_DELTA]
+    level_plan(model, weight, w, best, bnd, aim, plan)
+    trial = np.empty((PLAN_ROWS, n))
+    polished, _, excess = simulate_plan(model, plan, bnd, prob, trial)
+    if excess <= feas_tol and polished < fuel:
+        copy_rows(trial, best)
+        fuel = polished
+        value = lower_bound(model, w, best, bnd, prob, omega, weight)
+        if value > bound:
+            bound = value
+        if certified(fuel, bound, eps_gap):
+            return True, fuel, bound
+    copy_row(best[PLAN_PB], plan)
+    return warm_certificate(model, plan, w, bnd, prob, final_energy, best, bound)
+
+
 @kernel(inline="always")
 def _bound_twice(model, w, kept, omega, weight, best, bnd, prob, fuel,
                  bound):  # type: ignore[no-untyped-def]
@@ -285,7 +324,8 @@ def begin(coef, scal, warm_state, bnd, prob, out, violation):  # type: ignore[no
     one output block ``out`` of OUT_ROWS rows allocated by the caller, scalars returned).
 
     :func:`prepare`, then the trivial plan or, from a fitting warm state, :func:`respread`
-    and :func:`warm_certificate`, and then (cold, or the warm start not certified) up to
+    and :func:`shifted_certificate` (:func:`warm_certificate` when the state has no
+    certificate's weights), and then (cold, or the warm start not certified) up to
     prob[P_DUAL_PASSES] passes of :func:`dual_search` (cold: from :func:`cold_plan`); when
     one of them is the answer (``done``), the flown plan's figures (repair.finish into the
     OUT_ENERGY and OUT_SPLIT rows and ``violation``) and, after the dual's search, the state
@@ -329,10 +369,13 @@ def begin(coef, scal, warm_state, bnd, prob, out, violation):  # type: ignore[no
                 respread(state[PB], state[PHI], pb_lo, pb_up, phi_lo, e0, delta, final_energy,
                          floor_aware, plan)
                 copy_row(state[CERT_WEIGHTS], w)
-                if not math.isfinite(w[0]):
+                if math.isfinite(w[0]):
+                    done, fuel, low = shifted_certificate(model, plan, w, bnd, prob,
+                                                          final_energy, best)
+                else:
                     energy_weights(prob[P_SIGMA3], state[LAM3], delta, w)
-                done, fuel, low = warm_certificate(model, plan, w, bnd, prob, final_energy,
-                                                   best, -np.inf)
+                    done, fuel, low = warm_certificate(model, plan, w, bnd, prob,
+                                                       final_energy, best, -np.inf)
                 bound = max(bound, low)
                 if done:
                     break
@@ -342,6 +385,21 @@ def begin(coef, scal, warm_state, bnd, prob, out, violation):  # type: ignore[no
         if not done and prob[P_DUAL_PASSES] > 0:
             done, fuel, bound, passes = dual_search(model, plan, w, bnd, prob, final_energy,
                                                     best, int(prob[P_DUAL_PASSES]), bound)
+            if not done and final_energy > e_lo:
+                # The previous plan left energy over (a trivial one ends where the battery's
+                # power bound left it, which no longer holds once E_low binds): the search
+                # again from the same plan and weights, levelled down to E_low; its plan
+                # taken when it certifies or is better.
+                w_low = w.copy()
+                low_best = np.empty((PLAN_ROWS, n))
+                done, value, bound, more = dual_search(model, plan, w_low, bnd, prob, e_lo,
+                                                       low_best, int(prob[P_DUAL_PASSES]),
+                                                       bound)
+                passes += more
+                if done or value < fuel:
+                    fuel = value
+                    copy_rows(low_best, best)
+                    copy_row(w_low, w)
             if done:
                 certified_state(model, best, w, state)
         for i in range(n):
