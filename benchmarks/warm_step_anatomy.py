@@ -51,6 +51,9 @@ def main() -> None:
     ap.add_argument("flights", type=int)
     ap.add_argument("--pieces", action="store_true")
     ap.add_argument("--steps", action="store_true", help="print every step's figures")
+    ap.add_argument("--collect-first", action="store_true",
+                    help="collect and freeze the heap before the flight's objects are built "
+                         "(then freeze those too), not after")
     args = ap.parse_args()
     load_solver("admm")
     spent = dict.fromkeys(PIECES, 0.0)
@@ -65,11 +68,15 @@ def main() -> None:
     for _ in range(args.flights):
         # A mission of its own for each flight, as the bench's loop has (its tables, the
         # model's cuts among them, built in that flight).
+        if args.collect_first:
+            gc.collect()
+            gc.freeze()
         mission = Mission(scenario)
         plant = MeasuredPlant(PredictionModelPlant(mission), SensorNoise(1.0, 0.5, 0))
         mpc = ShrinkingHorizonMPC(mission)
         state = plant.reset()
-        gc.collect()
+        if not args.collect_first:
+            gc.collect()
         gc.freeze()
         t_row, f_row, c_row, p_row = [], [], [], []
         while not state.final:

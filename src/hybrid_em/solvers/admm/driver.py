@@ -390,14 +390,15 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
     n = bnd.shape[1]
     e_lo, e_up = p.energy_bounds_mj
     warm = warm_start if warm_start is not None and warm_start.data.shape[1] == n else None
-    # The problem's scalars in layout order (P_M0 ... P_DUAL_PASSES; checked at import).
+    # The problem's scalars in layout order (P_M0 ... P_DUAL_PASSES; checked at import), all
+    # Python floats (float64 without a dtype argument, whose conversion costs ~0.3 us).
     prob = np.array((p.initial_mass_kg, p.initial_energy_mj, e_lo, e_up,
                      p.n_systems * p.sample_interval_s, p.sample_interval_s, 0.0,
                      FEASIBILITY_TOL_MJ, settings.eps_gap, FEASIBILITY_TOL_KG_S,
-                     0.0 if warm is None else warm.sigma[2],
+                     0.0 if warm is None else warm.sigma.item(2),
                      # With a deadline one pass here, the others between clock readings.
-                     settings.dual_passes if deadline is None
-                     else min(settings.dual_passes, 1)), dtype=float)
+                     float(settings.dual_passes if deadline is None
+                           else min(settings.dual_passes, 1))))
     out = np.empty((OUT_ROWS, n))
     viol = np.empty(5)
     code, where, phi_s, p_s, done, fuel, bound, rates, objective, passes = begin(
