@@ -54,6 +54,11 @@ def main() -> None:
     ap.add_argument("--collect-first", action="store_true",
                     help="collect and freeze the heap before the flight's objects are built "
                          "(then freeze those too), not after")
+    ap.add_argument("--noise-free", action="store_true",
+                    help="the plant's own state, no sensor noise (as hybrid-em simulate)")
+    ap.add_argument("--keep", action="store_true",
+                    help="keep every step's decision (its plan's arrays) until the flight "
+                         "ends, as the bench's loop does")
     args = ap.parse_args()
     load_solver("admm")
     spent = dict.fromkeys(PIECES, 0.0)
@@ -72,13 +77,15 @@ def main() -> None:
             gc.collect()
             gc.freeze()
         mission = Mission(scenario)
-        plant = MeasuredPlant(PredictionModelPlant(mission), SensorNoise(1.0, 0.5, 0))
+        plant = PredictionModelPlant(mission) if args.noise_free else \
+            MeasuredPlant(PredictionModelPlant(mission), SensorNoise(1.0, 0.5, 0))
         mpc = ShrinkingHorizonMPC(mission)
         state = plant.reset()
         if not args.collect_first:
             gc.collect()
         gc.freeze()
         t_row, f_row, c_row, p_row = [], [], [], []
+        kept = []
         while not state.final:
             for name in PIECES:
                 spent[name] = 0.0
@@ -89,6 +96,8 @@ def main() -> None:
             c_row.append(collections[0] - c0)
             t_row.append(decision.primary.solve_time_s)
             p_row.append([spent[name] for name in PIECES])
+            if args.keep:
+                kept.append(decision)
             state = plant.advance(decision.setpoint)
         gc.unfreeze()
         solve.append(t_row)

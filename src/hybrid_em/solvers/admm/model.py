@@ -72,7 +72,8 @@ def model_of(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
         # A linear root has every step linear, so has every cut of it; otherwise a cut may
         # differ in its architecture code: rebuild it.
         if scal[S_ARCH] == LINEAR:
-            model = (np.ascontiguousarray(coef[:, key[0]:key[1]]), scal)
+            # ndarray.copy is C-contiguous, at half np.ascontiguousarray's call cost.
+            model = (coef[:, key[0]:key[1]].copy(), scal)
     elif origin is not None and len(models) >= ROOT_TABLE_AFTER:
         # The root's table once it has had a few cuts, then cuts of it (a root with a few
         # cuts, such as one a factor estimate makes per step, builds only those cuts'
