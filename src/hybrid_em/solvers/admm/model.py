@@ -62,7 +62,9 @@ def model_of(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
         return model_arrays(program)  # the floor depends on the state: no cut fits
     root, k = origin or (program, 0)
     key = (k, k + program.horizon)
-    models = program.tables.kernel_models
+    # The root's tables, which a tail's are (a tail's own cached_property not read: its first
+    # read is a locked Python call, ~1 us of each MPC step's solve).
+    models = root.tables.kernel_models
     model = models.get(key)
     if model is not None:
         return model
