@@ -23,8 +23,9 @@ def test_quick_bench_writes_the_figures(tmp_path: Path,
     assert "CVXPY+Clarabel" in printed and "ECOS" in printed and "warm MPC" in printed
     doc = json.loads(out.read_text(encoding="utf-8"))
     assert doc["format"] == bench.BENCH_FORMAT
-    assert set(doc) == {"format", "config", "platform", "compile_time_s", "instances",
-                        "exponents", "mpc"}
+    assert set(doc) == {"format", "config", "platform", "compile_time_s", "kernel",
+                        "instances", "exponents", "mpc"}
+    assert doc["kernel"] == "compiled ahead of time"  # make builds it
     assert doc["config"]["sizes"] == [60] and doc["config"]["repeat"] == 1
     assert {(d["architecture"], d["n"]) for d in doc["instances"]} == {("parallel", 60),
                                                                        ("series", 60)}

@@ -20,11 +20,11 @@ machine hits all of them alike:
 
 Every time is a result's ``solve_time_s`` (from the program in memory to the plan, before the
 common re-simulation) or, for Clarabel's and ECOS's own, ``backend_time_s``; the ADMM kernel is
-loaded (``compile_time_s``), CVXPY with both backends and CasADi's IPOPT warmed up before any of
-them. Accuracy: each solver's fuel relative to a tight oracle solve
-(Clarabel tolerances TIGHT; the default solve when the tight one does not end optimal), and the
-worst bound violation of its plan re-simulated through the program. Scaling: least-squares
-slopes of log(median time) on log(N), per architecture.
+loaded (``compile_time_s``; ``kernel``: compiled ahead of time or through numba's jit), CVXPY
+with both backends and CasADi's IPOPT warmed up before any of them. Accuracy: each solver's
+fuel relative to a tight oracle solve (Clarabel tolerances TIGHT; the default solve when the
+tight one does not end optimal), and the worst bound violation of its plan re-simulated through
+the program. Scaling: least-squares slopes of log(median time) on log(N), per architecture.
 
 Warm MPC: the shrinking-horizon closed loop (``ShrinkingHorizonMPC``: ADMM warm-started from the
 previous step's shifted state) flown on the prediction-model plant seen through seeded Gaussian
@@ -452,8 +452,12 @@ def run_bench(config: BenchConfig,
         for delta in config.mpc_deltas_s:
             progress(f"{arch} warm MPC, delta = {delta:g} s")
             mpc.append(bench_mpc(config, arch, delta))
+    from ..aot import loaded
+
     return {"format": BENCH_FORMAT, "config": asdict(config), "platform": _platform(),
-            "compile_time_s": compile_s, "instances": instances,
+            "compile_time_s": compile_s,
+            "kernel": "compiled ahead of time" if loaded() is not None else "numba's jit",
+            "instances": instances,
             "exponents": exponents(instances), "mpc": mpc}
 
 
@@ -495,8 +499,9 @@ def _e(x: float | None, fmt: str = ".1e") -> str:
 
 def format_table(doc: dict[str, Any]) -> str:
     """The benchmark document as text tables."""
-    lines = [f"solve times in ms, median (min-max) over the repeats; ADMM kernel compiled in "
-             f"{doc['compile_time_s']:.2f} s before any timing",
+    lines = [f"solve times in ms, median (min-max) over the repeats; ADMM kernel "
+             f"({doc.get('kernel', 'numba jit')}) loaded in {doc['compile_time_s']:.2f} s before "
+             "any timing",
              "Clarabel and ECOS: their own solve times; vs peer: the faster one's median over "
              "ADMM's; NLP: IPOPT through CasADi, the whole call",
              "ADMM: the dual's search, its passes (0: it did not certify) and the iterations "
