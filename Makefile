@@ -64,6 +64,8 @@ PYTEST_ARGS ?=
 # The sources' bytecode, written once here: a process then reads it instead of compiling every
 # module from source at each start (~0.2 s of a node's start-up), also where the environment
 # forbids writing bytecode at import (PYTHONDONTWRITEBYTECODE, which only stops the writing).
+# The packages' sources, not build/: --symlink-install links build/<pkg>/<pkg> to them, and
+# compileall does not follow a linked directory.
 PYCOMPILE := $(VENV)/bin/python -m compileall -q
 
 # pip's local mirror prints one "Location ... is ignored" warning per package: drop that noise.
@@ -106,7 +108,7 @@ build: $(BUILD_STAMP)
 $(BUILD_STAMP): $(VENV_STAMP) colcon.meta $(PKG_FILES)
 	@echo "== colcon build ($(ROS_SOURCE) ROS): $(PKG_DIRS)"
 	$(BUILD_ENV) cd $(ROOT) && $(COLCON_BUILD)
-	$(PYCOMPILE) $(addprefix $(ROOT)/build/,$(PKG_DIRS))
+	$(PYCOMPILE) $(addprefix $(ROOT)/,$(PKG_DIRS))
 	touch $@
 
 ## kernel: the compiled functions the core calls from Python, built ahead of time by numba
