@@ -283,8 +283,8 @@ class PlantSimNode(Node):
         self._stashed: list[PowerSplitSetpoint] = []
         """Setpoints held back while the gate is closed, handed to the stepper once it opens."""
         self._progress_sub = self.create_subscription(
-            UInt64, interfaces.RECORDER_PROGRESS_TOPIC,
-            lambda m: self.gate.acknowledge(int(m.data)), interfaces.qos("latched"))
+            UInt64, interfaces.RECORDER_PROGRESS_TOPIC, self._on_progress,
+            interfaces.qos("latched"))
         self._wait_for_subscribers = int(self.get_parameter("wait_for_subscribers").value)
         self.held = bool(self.get_parameter("hold_start").value)
         self.pause_at_step = int(self.get_parameter("pause_at_step").value)
@@ -446,6 +446,17 @@ class PlantSimNode(Node):
                 return True
         return stepper.phase in (Phase.STARTING, Phase.WAITING) and \
             stepper.pending_plan().revision < self.min_plan_revision
+
+    def _on_progress(self, msg: UInt64) -> None:
+        """The recorder's progress: the setpoints held back for it are handed on at once,
+        rather than at the next tick (up to TICK_S later, at every step of a flight)."""
+        self.gate.acknowledge(int(msg.data))
+        if self._stashed and self.stepper is not None \
+                and self.stepper.phase is Phase.WAITING and not self._recorder_behind() \
+                and not self.paused():
+            stashed, self._stashed = self._stashed, []
+            for setpoint in stashed:
+                self._on_setpoint(setpoint)
 
     def _on_setpoint(self, msg: PowerSplitSetpoint) -> None:
         if self.stepper is None:
