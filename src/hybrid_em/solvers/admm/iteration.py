@@ -681,10 +681,7 @@ def adapt(penalties, r_blocks, eps_p, s_rel, r_tot, tau_max, mu,
             new = sigma[k] * tau
         elif s_rel > mu * rel:
             new = sigma[k] / tau
-        new = min(max(new, sig_lo[k]), sig_hi[k])
-        if new != sigma[k]:
-            _rescale(state[LAM1 + k], sigma[k] / new)
-            sigma[k] = new
+        if _set_penalty(state, sigma, k, new, sig_lo[k], sig_hi[k]):
             changed = True
     return changed
 
@@ -744,12 +741,21 @@ def adapt_rows(penalties, rel_r, rel_d, tau_max, mu, state):  # type: ignore[no-
             new = sigma[k] * (min(math.sqrt(r / d), top) if d > 0.0 else top)
         else:
             new = sigma[k] / (min(math.sqrt(d / r), top) if r > 0.0 else top)
-        new = min(max(new, sig_lo[k]), sig_hi[k])
-        if new != sigma[k]:
-            _rescale(state[LAM1 + k], sigma[k] / new)
-            sigma[k] = new
+        if _set_penalty(state, sigma, k, new, sig_lo[k], sig_hi[k]):
             changed = True
     return changed
+
+
+@kernel(inline="always")
+def _set_penalty(state, sigma, k, new, lo, hi):  # type: ignore[no-untyped-def]
+    """Row k's penalty set to ``new`` bounded to [lo, hi], its scaled multipliers rescaled by
+    sigma_old / sigma_new; True if it changed."""
+    new = min(max(new, lo), hi)
+    if new == sigma[k]:
+        return False
+    _rescale(state[LAM1 + k], sigma[k] / new)
+    sigma[k] = new
+    return True
 
 
 @kernel(inline="always")

@@ -175,28 +175,37 @@ def warm_certificate(model, pb_in, w, bnd, prob, final_energy, best,
     ``bound``: a lower bound known already (-inf: none), kept when no evaluation here beats
     it."""
     n = pb_in.shape[0]
-    feas_tol = prob[P_FEAS_KG_S]
-    e0, e_lo, e_up, delta = prob[P_E0], prob[P_E_LO], prob[P_E_UP], prob[P_DELTA]
     fuel, _, excess = simulate_plan(model, pb_in, bnd, prob, best)
-    if not excess <= feas_tol:
+    if not excess <= prob[P_FEAS_KG_S]:
         fuel = np.inf
     omega = np.empty(n)
     weight = np.empty(n)
     kept = w.copy()
     done, bound = _bound_twice(model, w, kept, omega, weight, best, bnd, prob, fuel, bound)
     if not done:
-        plan = np.empty(n)
-        aim = (e0 - min(max(final_energy, e_lo), e_up)) / delta
-        level_plan(model, weight, w, best, bnd, aim, plan)
-        trial = np.empty((PLAN_ROWS, n))
-        polished, _, excess = simulate_plan(model, plan, bnd, prob, trial)
-        if excess <= feas_tol and polished < fuel:
-            copy_rows(trial, best)
-            fuel = polished
+        better, fuel = _polish(model, weight, w, best, bnd, prob, final_energy, fuel,
+                               np.empty(n))
+        if better:
             done, bound = _bound_twice(model, w, kept, omega, weight, best, bnd, prob, fuel,
                                        bound)
     copy_row(kept, w)
     return done, fuel, bound
+
+
+@kernel(inline="always")
+def _polish(model, weight, w, best, bnd, prob, final_energy, fuel,
+            plan):  # type: ignore[no-untyped-def]
+    """The best plan polished at the weights (certificate.level_plan, with the bound's fuel
+    weights ``weight``, spending at least the energy down to ``final_energy``) into ``plan``
+    and flown; into ``best`` when feasible and lighter than ``fuel``. Returns (better, fuel)."""
+    aim = (prob[P_E0] - min(max(final_energy, prob[P_E_LO]), prob[P_E_UP])) / prob[P_DELTA]
+    level_plan(model, weight, w, best, bnd, aim, plan)
+    trial = np.empty((PLAN_ROWS, plan.shape[0]))
+    polished, _, excess = simulate_plan(model, plan, bnd, prob, trial)
+    if excess <= prob[P_FEAS_KG_S] and polished < fuel:
+        copy_rows(trial, best)
+        return True, polished
+    return False, fuel
 
 
 @kernel()
@@ -210,9 +219,9 @@ def shifted_certificate(model, pb_in, w, bnd, prob, final_energy,
     better plan stays in ``best``). Only when neither certifies does warm_certificate refit
     the weights to the best plan (``w`` then left as it leaves them)."""
     n = pb_in.shape[0]
-    feas_tol, eps_gap = prob[P_FEAS_KG_S], prob[P_EPS_GAP]
+    eps_gap = prob[P_EPS_GAP]
     fuel, _, excess = simulate_plan(model, pb_in, bnd, prob, best)
-    if not excess <= feas_tol:
+    if not excess <= prob[P_FEAS_KG_S]:
         fuel = np.inf
     omega = np.empty(n)
     weight = np.empty(n)
@@ -222,13 +231,8 @@ def shifted_certificate(model, pb_in, w, bnd, prob, final_energy,
     if not bound > -np.inf:  # NaN: weights that price nothing; refit them
         return warm_certificate(model, pb_in, w, bnd, prob, final_energy, best, -np.inf)
     plan = np.empty(n)
-    aim = (prob[P_E0] - min(max(final_energy, prob[P_E_LO]), prob[P_E_UP])) / prob[P_DELTA]
-    level_plan(model, weight, w, best, bnd, aim, plan)
-    trial = np.empty((PLAN_ROWS, n))
-    polished, _, excess = simulate_plan(model, plan, bnd, prob, trial)
-    if excess <= feas_tol and polished < fuel:
-        copy_rows(trial, best)
-        fuel = polished
+    better, fuel = _polish(model, weight, w, best, bnd, prob, final_energy, fuel, plan)
+    if better:
         value = lower_bound(model, w, best, bnd, prob, omega, weight)
         if value > bound:
             bound = value
