@@ -161,3 +161,27 @@ def test_a_module_not_built_from_the_current_sources_is_left_unused(
     assert aot.is_current(tmp_path)
     monkeypatch.setenv(aot.JIT_ENV, "jit")
     assert not aot.is_current(tmp_path)
+
+
+def test_a_program_made_of_strided_arrays_reaches_the_exports_contiguous() -> None:
+    """A program built from strided or integer-valued coefficient arrays holds C-contiguous
+    float64 copies, which the (checked) exports take; its solve equals the contiguous one's."""
+    import dataclasses
+
+    from hybrid_em.aircraft import DrivePowerCoefficients
+
+    program = Mission(Scenario(sample_interval_s=300.0)).program
+    d = program.drive
+    wide = [np.repeat(a, 2) for a in (d.eta2_mw_per_kg2, d.eta1_mw_per_kg, d.eta0_mw)]
+    strided = DrivePowerCoefficients(*(a[::2] for a in wide))
+    assert not strided.eta0_mw.flags.c_contiguous
+    built = dataclasses.replace(program, drive=strided, step_end_drive=strided)
+    for a in (built.drive.eta2_mw_per_kg2, built.drive.eta0_mw,
+              built.step_end_drive.eta1_mw_per_kg):
+        assert a.flags.c_contiguous and a.dtype == np.float64
+    same = dataclasses.replace(program, step_end_drive=program.drive)
+    assert solve_admm_with_state(built).result.fuel_kg == \
+        solve_admm_with_state(same).result.fuel_kg
+    with pytest.raises(ValueError, match="drive: coefficients must be arrays of numbers"):
+        dataclasses.replace(program, drive=DrivePowerCoefficients(["x"], d.eta1_mw_per_kg,
+                                                                  d.eta0_mw))

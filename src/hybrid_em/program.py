@@ -176,6 +176,18 @@ class HorizonProgram:
     """Global index of the first step (for messages and plots)."""
 
     def __post_init__(self) -> None:
+        # The compiled kernels take C-contiguous float64 arrays (the exports compiled ahead of
+        # time read them unchecked): a strided or integer array given is copied into one.
+        for key in ("drive", "step_end_drive"):
+            drive = getattr(self, key)
+            if drive is None:
+                continue
+            try:
+                object.__setattr__(self, key, DrivePowerCoefficients(*(
+                    np.ascontiguousarray(c, dtype=float) for c in (
+                        drive.eta2_mw_per_kg2, drive.eta1_mw_per_kg, drive.eta0_mw))))
+            except (TypeError, ValueError):
+                raise ProgramError(f"{key}: coefficients must be arrays of numbers") from None
         n = len(self.drive.eta0_mw)
         try:
             motor = QuadraticMap(*(np.array(np.broadcast_to(np.asarray(c, dtype=float), (n,)))
