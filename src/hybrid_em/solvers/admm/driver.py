@@ -51,6 +51,7 @@ from ..plan import (
     energy_check_message,
     failed_result,
     make_result,
+    new_result,
     repair_battery_plan,
 )
 from .certificate import closing_bound
@@ -623,29 +624,16 @@ def _built(p: HorizonProgram, status: SolverStatus, message: str, out: np.ndarra
         return make_result(p, NAME, status, message, pb, trajectory=traj,
                            split=dict(zip(SPLIT_NAMES, split, strict=True)), started=t0,
                            **extra)
-    # What make_result builds from this plan, without its intermediate objects: the
-    # instance's dict filled at once (plan.new_result's fast path).
-    result = object.__new__(SolveResult)
-    d = result.__dict__
-    d.update(_RESULT_DEFAULTS)
-    d.update(extra)
-    d["solver"] = NAME
-    d["status"] = status
-    d["message"] = message
-    d["architecture"] = p.architecture
-    d["fuel_kg"] = step * rates
-    d["battery_power_mw"] = out[_ROW_PB]
-    d["mass_kg"] = out[_ROW_MASS]
-    d["fuel_rate_kg_s"] = out[_ROW_PHI]
-    d["energy_mj"] = out[OUT_ENERGY]
-    d["drive_power_mw"] = out[_ROW_DRIVE]
-    d["battery_output_power_mw"] = out[_ROW_BATTERY_OUT]
-    d["motor_power_mw"] = out[_ROW_MOTOR]
-    d["gas_turbine_power_mw"] = out[_ROW_TURBINE]
-    d["generator_power_mw"] = out[_ROW_GENERATOR]
-    d["electrical_power_mw"] = out[_ROW_ELECTRICAL]
-    d["solve_time_s"] = time.perf_counter() - t0
-    return result
+    # What make_result builds from this plan, without its intermediate objects.
+    return new_result({
+        **extra, "solver": NAME, "status": status, "message": message,
+        "architecture": p.architecture, "fuel_kg": step * rates,
+        "battery_power_mw": out[_ROW_PB], "mass_kg": out[_ROW_MASS],
+        "fuel_rate_kg_s": out[_ROW_PHI], "energy_mj": out[OUT_ENERGY],
+        "drive_power_mw": out[_ROW_DRIVE], "battery_output_power_mw": out[_ROW_BATTERY_OUT],
+        "motor_power_mw": out[_ROW_MOTOR], "gas_turbine_power_mw": out[_ROW_TURBINE],
+        "generator_power_mw": out[_ROW_GENERATOR],
+        "electrical_power_mw": out[_ROW_ELECTRICAL]}, t0, complete=True)
 
 
 def _outcome(result: SolveResult, state: AdmmState) -> AdmmOutcome:
@@ -658,8 +646,6 @@ def _outcome(result: SolveResult, state: AdmmState) -> AdmmOutcome:
     return outcome
 
 
-_RESULT_DEFAULTS = {f.name: f.default for f in dataclasses.fields(SolveResult)
-                    if f.default is not dataclasses.MISSING}
 _ROW_PB, _ROW_MASS, _ROW_PHI = OUT_BEST + PLAN_PB, OUT_BEST + PLAN_MASS, OUT_BEST + PLAN_PHI
 _ROW_DRIVE, _ROW_BATTERY_OUT = OUT_SPLIT + SPLIT_DRIVE, OUT_SPLIT + SPLIT_BATTERY_OUT
 _ROW_MOTOR, _ROW_TURBINE = OUT_SPLIT + SPLIT_MOTOR, OUT_SPLIT + SPLIT_GAS_TURBINE
