@@ -39,7 +39,7 @@ JIT_ENV = "HYBRID_EM_KERNEL"
 # Argument kinds: arrays are C-contiguous (f8, b1, i8 elements); M is a model (its coefficient
 # table and scalars, model.model_of).
 ARG_TYPES = {"A2": "f8[:,::1]", "A1": "f8[::1]", "B1": "b1[::1]", "I1": "i8[::1]",
-          "M": "Tuple((f8[:,::1], f8[::1]))", "f8": "f8", "i8": "i8"}
+             "M": "Tuple((f8[:,::1], f8[::1]))", "f8": "f8", "i8": "i8"}
 
 ENTRY_POINTS: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     # (module in the package, function, numba return type, argument kinds)
