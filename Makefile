@@ -5,7 +5,7 @@
 #                 (ARCH=parallel|series PARAMS=paper|authors-code|FILE DELTA=60 FLIGHT_ARGS=...)
 #   make build    colcon build of the ROS packages directly under the repo root
 #   make venv     .venv with the pinned requirements and the core library (editable)
-#   make kernel   the ADMM kernel compiled ahead of time (src/hybrid_em/_kernels*.so)
+#   make kernel   the ADMM kernel compiled ahead of time (src/hybrid_em/_kernels_*.so)
 #   make clean    remove .venv and colcon's build/ install/ log/
 #
 # ROS comes from one of two places (see README.md):
@@ -119,7 +119,7 @@ $(BUILD_STAMP): $(VENV_STAMP) colcon.meta $(PKG_FILES)
 KERNEL_STAMP := $(ROOT)/src/hybrid_em/_kernels.sha256
 CORE_FILES := $(shell find src/hybrid_em -name '*.py' -not -path '*/__pycache__/*' 2>/dev/null)
 # No module built (or it was deleted): check even when no source is newer than the stamp.
-KERNEL_FORCE := $(if $(wildcard $(ROOT)/src/hybrid_em/_kernels.*.so),,FORCE)
+KERNEL_FORCE := $(if $(and $(wildcard $(ROOT)/src/hybrid_em/_kernels_start.*.so),$(wildcard $(ROOT)/src/hybrid_em/_kernels_iterate.*.so)),,FORCE)
 kernel: $(KERNEL_STAMP)
 
 $(KERNEL_STAMP): $(VENV_STAMP) $(CORE_FILES) $(KERNEL_FORCE)

@@ -26,19 +26,26 @@ BUILD_HINT = "the kernel compiled ahead of time is not current: run `make kernel
 
 def _kernels() -> list[tuple[str, Kernel]]:
     found = []
-    for module, function, _, _ in aot.ENTRY_POINTS:
+    for _, module, function, _, _ in aot.ENTRY_POINTS:
         k = getattr(importlib.import_module(f"hybrid_em.{module}"), function)
         assert isinstance(k, Kernel), f"{module}.{function} is not a kernel"
         found.append((aot.export_name(module, function), k))
     return found
 
 
-def test_the_module_is_current_and_exports_every_entry_point() -> None:
-    module = aot.loaded()
-    assert module is not None, BUILD_HINT
+def test_the_modules_are_current_and_export_every_entry_point() -> None:
+    assert aot.loaded() is not None, BUILD_HINT
+    parts = {aot.export_name(e[1], e[2]): e[0] for e in aot.ENTRY_POINTS}
     for name, k in _kernels():
+        module = importlib.import_module(f"hybrid_em.{aot.module_name(parts[name])}")
         assert callable(getattr(module, name, None)), f"{name} not exported"
         assert name.endswith("__" + k.py_func.__name__)
+        assert aot.export_of(k.py_func) is not None
+    # The parts share no compiled function: each module exports only its own part's.
+    for part in aot.PARTS:
+        module = importlib.import_module(f"hybrid_em.{aot.module_name(part)}")
+        own = {n for n, p in parts.items() if p == part}
+        assert {n for n in dir(module) if n in parts} == own
 
 
 def test_every_kernel_python_calls_is_an_entry_point() -> None:
@@ -151,9 +158,14 @@ def test_a_checked_export_names_the_argument_that_does_not_fit(
 
 def test_a_module_not_built_from_the_current_sources_is_left_unused(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    name = aot.module_path().name
+    first, *others = aot.PARTS
     assert not aot.is_current(tmp_path)  # nothing built
-    (tmp_path / name).write_bytes(b"")
+    aot.module_path(first, tmp_path).write_bytes(b"")
+    (tmp_path / aot.STAMP).write_text(aot.fingerprint() + "\n", encoding="ascii")
+    assert not aot.is_current(tmp_path)  # a part missing
+    for part in others:
+        aot.module_path(part, tmp_path).write_bytes(b"")
+    (tmp_path / aot.STAMP).unlink()
     assert not aot.is_current(tmp_path)  # no stamp
     (tmp_path / aot.STAMP).write_text("0" * 64 + "\n", encoding="ascii")
     assert not aot.is_current(tmp_path)  # built from other sources
@@ -185,3 +197,33 @@ def test_a_program_made_of_strided_arrays_reaches_the_exports_contiguous() -> No
     with pytest.raises(ValueError, match="drive: coefficients must be arrays of numbers"):
         dataclasses.replace(program, drive=DrivePowerCoefficients(["x"], d.eta1_mw_per_kg,
                                                                   d.eta0_mw))
+
+
+def test_a_build_whose_part_fails_leaves_no_stamp(tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """The second part is built by a child process; when it fails the build says which part
+    and writes no stamp (the modules stay unused); a build whose modules are current returns
+    at once."""
+    from hybrid_em import aot_build
+
+    built: list[str] = []
+
+    def compile_part(part: str, out_dir: Path) -> None:
+        built.append(part)
+        aot.module_path(part, out_dir).write_bytes(b"")
+
+    monkeypatch.setattr(aot_build, "_compile", compile_part)
+    monkeypatch.setattr(aot_build, "_cores", lambda: 2)
+    failing = [sys.executable, "-c", "raise SystemExit(3)"]
+    monkeypatch.setattr(aot_build, "_spawn", lambda part, out: subprocess.Popen(failing))
+    with pytest.raises(RuntimeError, match=r"kernel part 'iterate'.*exit status 3"):
+        aot_build.build(tmp_path)
+    assert built == ["start"]
+    assert not (tmp_path / aot.STAMP).exists()
+    # One core: the parts in turn, in this process.
+    monkeypatch.setattr(aot_build, "_cores", lambda: 1)
+    assert aot_build.build(tmp_path) is not None
+    assert built == ["start", "start", "iterate"]
+    assert aot.is_current(tmp_path)
+    assert aot_build.build(tmp_path) is None
+    assert built == ["start", "start", "iterate"]

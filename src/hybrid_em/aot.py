@@ -1,13 +1,16 @@
 """The kernel compiled ahead of time: the compiled functions Python calls (:data:`ENTRY_POINTS`)
-exported by numba's ``pycc`` into one extension module, ``hybrid_em._kernels``.
+exported by numba's ``pycc`` into two extension modules, ``hybrid_em._kernels_start`` (the
+warm start, the dual's search and the plan's figures) and ``hybrid_em._kernels_iterate`` (the
+iterations and the program's bounds). The parts share no compiled function, so the two are
+built at once, one per core (most of a build is numba's compile of a part's functions).
 
-``python -m hybrid_em.aot_build`` builds it (``make`` does, and a fresh clone's first build is
-the kernel's first compile) and writes beside it a stamp of the sources it was built from (the
-fingerprint of :data:`hybrid_em.jit_startup.KERNEL_SOURCES`, the table of entry points and
+``python -m hybrid_em.aot_build`` builds them (``make`` does, and a fresh clone's first build is
+the kernel's first compile) and writes beside them a stamp of the sources they were built from
+(the fingerprint of :data:`hybrid_em.jit_startup.KERNEL_SOURCES`, the table of entry points and
 numba's version).
 :func:`export_of` answers a kernel's first call with its export only while the stamp matches the
-sources (an edited kernel module runs through numba's jit until the module is built again), so a
-process whose kernels are all exported never imports numba.
+sources (an edited kernel module runs through numba's jit until the modules are built again), so
+a process whose kernels are all exported never imports numba.
 
 An export takes exactly the types of its signature, unchecked (numba's dispatcher checks every
 argument's type on each call; an export trusts its caller): the core's callers pass arrays they
@@ -30,7 +33,9 @@ from typing import Any
 
 PACKAGE = Path(__file__).resolve().parent
 MODULE = "_kernels"
-"""The extension module's name in the package."""
+"""The extension modules' names in the package: ``_kernels_<part>``."""
+PARTS = ("start", "iterate")
+"""The modules' parts, in the order :func:`hybrid_em.aot_build.build` builds them."""
 STAMP = MODULE + ".sha256"
 CHECKS_ENV = "HYBRID_EM_KERNEL_CHECKS"
 JIT_ENV = "HYBRID_EM_KERNEL"
@@ -41,26 +46,26 @@ JIT_ENV = "HYBRID_EM_KERNEL"
 ARG_TYPES = {"A2": "f8[:,::1]", "A1": "f8[::1]", "B1": "b1[::1]", "I1": "i8[::1]",
              "M": "Tuple((f8[:,::1], f8[::1]))", "f8": "f8", "i8": "i8"}
 
-ENTRY_POINTS: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
-    # (module in the package, function, numba return type, argument kinds)
-    ("solvers.admm.warm", "begin", "Tuple((i8, i8, f8, f8, b1, f8, f8, f8, f8, i8))",
+ENTRY_POINTS: tuple[tuple[str, str, str, str, tuple[str, ...]], ...] = (
+    # (part, module in the package, function, numba return type, argument kinds)
+    ("start", "solvers.admm.warm", "begin", "Tuple((i8, i8, f8, f8, b1, f8, f8, f8, f8, i8))",
      ("A2", "A1", "A2", "A2", "A1", "A2", "A1")),
-    ("solvers.admm.warm", "dual_search", "Tuple((b1, f8, f8, i8))",
+    ("start", "solvers.admm.warm", "dual_search", "Tuple((b1, f8, f8, i8))",
      ("M", "A1", "A1", "A2", "A1", "f8", "A2", "i8", "f8")),
-    ("solvers.admm.warm", "certified_state", "void", ("M", "A2", "A1", "A2")),
-    ("solvers.admm.iteration", "run", "i8",
-     ("M", "A2", "A2", "A2", "A1", "A1", "I1", "A2", "A1", "A2", "i8")),
-    ("solvers.admm.certificate", "closing_bound", "void",
-     ("M", "A1", "A1", "A2", "A2", "A1", "f8", "A1")),
-    ("solvers.admm.repair", "finish", "f8", ("M", "A2", "A2", "A1", "A1", "A2", "A1")),
-    ("solvers.admm.model", "_table", "f8[:,::1]",
-     ("A1", "A1", "A1", "B1", "A1", "A1", "A1", "A1")),
-    ("program_kernel", "state_bounds", "Tuple((i8, f8))",
-     ("A1",) * 9 + ("f8", "A1", "A1", "A1", "A1", "B1")),
-    ("solvers.plan_kernel", "energy_check", "Tuple((i8, i8))",
+    ("start", "solvers.admm.warm", "certified_state", "void", ("M", "A2", "A1", "A2")),
+    ("start", "solvers.admm.repair", "finish", "f8", ("M", "A2", "A2", "A1", "A1", "A2", "A1")),
+    ("start", "solvers.plan_kernel", "energy_check", "Tuple((i8, i8))",
      ("A1", "A1", "f8", "f8", "f8", "f8", "f8")),
-    ("solvers.plan_kernel", "repair_plan", "void",
+    ("start", "solvers.plan_kernel", "repair_plan", "void",
      ("A1", "A1", "A1", "f8", "f8", "f8", "f8", "A1")),
+    ("iterate", "solvers.admm.iteration", "run", "i8",
+     ("M", "A2", "A2", "A2", "A1", "A1", "I1", "A2", "A1", "A2", "i8")),
+    ("iterate", "solvers.admm.certificate", "closing_bound", "void",
+     ("M", "A1", "A1", "A2", "A2", "A1", "f8", "A1")),
+    ("iterate", "solvers.admm.model", "_table", "f8[:,::1]",
+     ("A1", "A1", "A1", "B1", "A1", "A1", "A1", "A1")),
+    ("iterate", "program_kernel", "state_bounds", "Tuple((i8, f8))",
+     ("A1",) * 9 + ("f8", "A1", "A1", "A1", "A1", "B1")),
 )
 
 
@@ -70,8 +75,12 @@ def export_name(module: str, function: str) -> str:
     return module.replace(".", "_") + "__" + function
 
 
-def module_path() -> Path:
-    return PACKAGE / (MODULE + sysconfig.get_config_var("EXT_SUFFIX"))
+def module_name(part: str) -> str:
+    return f"{MODULE}_{part}"
+
+
+def module_path(part: str, package: Path = PACKAGE) -> Path:
+    return package / (module_name(part) + sysconfig.get_config_var("EXT_SUFFIX"))
 
 
 def fingerprint() -> str:
@@ -90,9 +99,10 @@ def fingerprint() -> str:
 
 
 def is_current(package: Path = PACKAGE) -> bool:
-    """Whether the extension module in ``package`` is built from the current sources (and
+    """Whether the extension modules in ``package`` are built from the current sources (and
     ``HYBRID_EM_KERNEL=jit`` is not set)."""
-    if os.environ.get(JIT_ENV, "") == "jit" or not (package / module_path().name).is_file():
+    if os.environ.get(JIT_ENV, "") == "jit" or not all(
+            module_path(part, package).is_file() for part in PARTS):
         return False
     try:
         return (package / STAMP).read_text(encoding="ascii").strip() == fingerprint()
@@ -103,28 +113,40 @@ def is_current(package: Path = PACKAGE) -> bool:
 _LOADED: dict[str, Any] = {}
 
 
-def loaded() -> Any:
-    """The extension module when it is current, else None (decided once per process)."""
-    if "module" not in _LOADED:
-        _LOADED["module"] = importlib.import_module(f"{__package__}.{MODULE}") \
-            if is_current() else None
-    return _LOADED["module"]
+def loaded() -> dict[str, Any] | None:
+    """The extension modules by part when they are current, else None (decided once per
+    process; a module is imported at the first call of one of its exports)."""
+    if "modules" not in _LOADED:
+        _LOADED["modules"] = {} if is_current() else None
+    return _LOADED["modules"]
+
+
+def _module(part: str) -> Any:
+    modules = loaded()
+    if modules is None:
+        return None
+    if part not in modules:
+        modules[part] = importlib.import_module(f"{__package__}.{module_name(part)}")
+    return modules[part]
 
 
 def export_of(fn: Any) -> Any:
     """The current export of the kernel whose Python function is ``fn``, or None."""
-    module = loaded()
-    if module is None:
-        return None
     prefix = __package__ + "."
-    if not fn.__module__.startswith(prefix):
+    if loaded() is None or not fn.__module__.startswith(prefix):
         return None
-    name = export_name(fn.__module__[len(prefix):], fn.__name__)
-    target = getattr(module, name, None)
+    entry = _ENTRIES.get((fn.__module__[len(prefix):], fn.__name__))
+    if entry is None:
+        return None
+    part, module, function, _, kinds = entry
+    name = export_name(module, function)
+    target = getattr(_module(part), name, None)
     if target is None or os.environ.get(CHECKS_ENV, "") in ("", "0"):
         return target
-    kinds = next(e[3] for e in ENTRY_POINTS if export_name(e[0], e[1]) == name)
     return _checked(target, name, fn, kinds)
+
+
+_ENTRIES = {(e[1], e[2]): e for e in ENTRY_POINTS}
 
 
 def _checked(target: Any, name: str, fn: Any, kinds: tuple[str, ...]) -> Any:

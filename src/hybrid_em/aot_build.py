@@ -1,12 +1,14 @@
 """Build the kernel compiled ahead of time (:mod:`hybrid_em.aot`): ``python -m
-hybrid_em.aot_build`` (``make kernel``). Returns at once when the module is current."""
+hybrid_em.aot_build`` (``make kernel``). Returns at once when the modules are current."""
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import fcntl
 import importlib
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -19,25 +21,55 @@ from .jit import use_numba
 
 
 def build(out_dir: Path | None = None) -> float | None:
-    """Compile :data:`hybrid_em.aot.ENTRY_POINTS` into the extension module and stamp it;
-    returns the seconds it took, None when the module was current. Under a file lock:
-    concurrent builds (two ``make`` runs) build once."""
+    """Compile :data:`hybrid_em.aot.ENTRY_POINTS` into the extension modules and stamp them;
+    returns the seconds it took, None when the modules were current. With two cores or more
+    the parts are built at once, the second by a child process. Under a file lock: concurrent
+    builds (two ``make`` runs) build once."""
     t0 = time.perf_counter()
     out_dir = out_dir or aot.PACKAGE
     stamp = aot.fingerprint()
     with open(out_dir / (aot.STAMP + ".lock"), "w", encoding="ascii") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         with contextlib.suppress(OSError):
-            if (out_dir / aot.STAMP).read_text(encoding="ascii").strip() == stamp and \
-                    (out_dir / aot.module_path().name).is_file():
+            if (out_dir / aot.STAMP).read_text(encoding="ascii").strip() == stamp and all(
+                    aot.module_path(part, out_dir).is_file() for part in aot.PARTS):
                 return None
         (out_dir / aot.STAMP).unlink(missing_ok=True)
-        _compile(out_dir)
+        first, *others = aot.PARTS
+        children = {part: _spawn(part, out_dir) for part in others} if _cores() > 1 else {}
+        try:
+            _compile(first, out_dir)
+            for part in others:
+                child = children.get(part)
+                if child is None:
+                    _compile(part, out_dir)
+                elif child.wait() != 0:
+                    raise RuntimeError(f"kernel part {part!r}: its build failed (exit status "
+                                       f"{child.returncode}; its output above)")
+        finally:
+            for child in children.values():  # this build failed: its children end with it
+                if child.poll() is None:
+                    child.kill()
+                    child.wait()
         (out_dir / aot.STAMP).write_text(stamp + "\n", encoding="ascii")
     return time.perf_counter() - t0
 
 
-def _compile(out_dir: Path) -> None:
+def _cores() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else \
+        (os.cpu_count() or 1)
+
+
+def _spawn(part: str, out_dir: Path) -> subprocess.Popen[bytes]:
+    """A child process building one part (``--part``), the same package first on its path."""
+    root = str(aot.PACKAGE.parent)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+    return subprocess.Popen([sys.executable, "-m", f"{__package__}.aot_build", "--part", part,
+                             "--out-dir", str(out_dir)], env=env)
+
+
+def _compile(part: str, out_dir: Path) -> None:
     use_numba()
     from numba.core.errors import NumbaPendingDeprecationWarning
 
@@ -46,17 +78,18 @@ def _compile(out_dir: Path) -> None:
         warnings.simplefilter("ignore", NumbaPendingDeprecationWarning)
         from numba.pycc import CC
 
-        cc = CC(aot.MODULE)
+        cc = CC(aot.module_name(part))
         cc.target_cpu = "host"
         cc.verbose = False
-        for module, function, returns, kinds in aot.ENTRY_POINTS:
-            k = getattr(importlib.import_module(f"{__package__}.{module}"), function)
-            _export(cc, aot.export_name(module, function), k.jitted(), returns, kinds)
+        for own, module, function, returns, kinds in aot.ENTRY_POINTS:
+            if own == part:
+                k = getattr(importlib.import_module(f"{__package__}.{module}"), function)
+                _export(cc, aot.export_name(module, function), k.jitted(), returns, kinds)
         with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
             cc.output_dir = tmp
             cc.compile()
-            built = Path(tmp) / aot.module_path().name
-            os.replace(built, out_dir / built.name)
+            built = aot.module_path(part, Path(tmp))
+            os.replace(built, aot.module_path(part, out_dir))
 
 
 def _export(cc: Any, name: str, dispatcher: Any, returns: str, kinds: tuple[str, ...]) -> None:
@@ -71,9 +104,17 @@ def _export(cc: Any, name: str, dispatcher: Any, returns: str, kinds: tuple[str,
 
 
 def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m hybrid_em.aot_build",
+                                     description="Build the kernel compiled ahead of time.")
+    parser.add_argument("--part", choices=aot.PARTS, help=argparse.SUPPRESS)
+    parser.add_argument("--out-dir", type=Path, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.part:  # a child of build(): one part, no stamp
+        _compile(args.part, args.out_dir or aot.PACKAGE)
+        return 0
     seconds = build()
-    name = aot.module_path().name
-    print(f"kernel compiled ahead of time: {name} " +
+    names = ", ".join(aot.module_path(part).name for part in aot.PARTS)
+    print(f"kernel compiled ahead of time: {names} " +
           ("current" if seconds is None else f"built in {seconds:.1f} s"))
     return 0
 
