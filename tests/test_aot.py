@@ -4,11 +4,13 @@ it computes what numba's jit of the same kernels computes."""
 from __future__ import annotations
 
 import importlib
+import multiprocessing
 import os
 import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -214,8 +216,12 @@ def test_a_build_whose_part_fails_leaves_no_stamp(tmp_path: Path,
 
     monkeypatch.setattr(aot_build, "_compile", compile_part)
     monkeypatch.setattr(aot_build, "_cores", lambda: 2)
-    failing = [sys.executable, "-c", "raise SystemExit(3)"]
-    monkeypatch.setattr(aot_build, "_spawn", lambda part, out: subprocess.Popen(failing))
+    def failing(part: str, out_dir: Path) -> Any:
+        child = multiprocessing.get_context("spawn").Process(target=sys.exit, args=(3,))
+        child.start()
+        return child
+
+    monkeypatch.setattr(aot_build, "_spawn", failing)
     with pytest.raises(RuntimeError, match=r"kernel part 'iterate'.*exit status 3"):
         aot_build.build(tmp_path)
     assert built == ["start"]

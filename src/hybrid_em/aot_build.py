@@ -8,7 +8,6 @@ import contextlib
 import fcntl
 import importlib
 import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -23,7 +22,8 @@ from .jit import use_numba
 def build(out_dir: Path | None = None) -> float | None:
     """Compile :data:`hybrid_em.aot.ENTRY_POINTS` into the extension modules and stamp them;
     returns the seconds it took, None when the modules were current. With two cores or more
-    the parts are built at once, the second by a child process. Under a file lock: concurrent
+    the parts are built at once, the second by a child process (multiprocessing's spawn: a
+    fresh interpreter, whose numba compiles only its part). Under a file lock: concurrent
     builds (two ``make`` runs) build once."""
     t0 = time.perf_counter()
     out_dir = out_dir or aot.PACKAGE
@@ -43,14 +43,16 @@ def build(out_dir: Path | None = None) -> float | None:
                 child = children.get(part)
                 if child is None:
                     _compile(part, out_dir)
-                elif child.wait() != 0:
+                    continue
+                child.join()
+                if child.exitcode != 0:
                     raise RuntimeError(f"kernel part {part!r}: its build failed (exit status "
-                                       f"{child.returncode}; its output above)")
+                                       f"{child.exitcode}; its output above)")
         finally:
             for child in children.values():  # this build failed: its children end with it
-                if child.poll() is None:
+                if child.is_alive():
                     child.kill()
-                    child.wait()
+                    child.join()
         (out_dir / aot.STAMP).write_text(stamp + "\n", encoding="ascii")
     return time.perf_counter() - t0
 
@@ -60,13 +62,14 @@ def _cores() -> int:
         (os.cpu_count() or 1)
 
 
-def _spawn(part: str, out_dir: Path) -> subprocess.Popen[bytes]:
-    """A child process building one part (``--part``), the same package first on its path."""
-    root = str(aot.PACKAGE.parent)
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
-    return subprocess.Popen([sys.executable, "-m", f"{__package__}.aot_build", "--part", part,
-                             "--out-dir", str(out_dir)], env=env)
+def _spawn(part: str, out_dir: Path) -> Any:
+    """A process (a fresh interpreter, the same path) building one part."""
+    import multiprocessing
+
+    child = multiprocessing.get_context("spawn").Process(target=_compile, args=(part, out_dir),
+                                                         name=f"kernel part {part}")
+    child.start()
+    return child
 
 
 def _compile(part: str, out_dir: Path) -> None:
@@ -106,12 +109,7 @@ def _export(cc: Any, name: str, dispatcher: Any, returns: str, kinds: tuple[str,
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m hybrid_em.aot_build",
                                      description="Build the kernel compiled ahead of time.")
-    parser.add_argument("--part", choices=aot.PARTS, help=argparse.SUPPRESS)
-    parser.add_argument("--out-dir", type=Path, help=argparse.SUPPRESS)
-    args = parser.parse_args(argv)
-    if args.part:  # a child of build(): one part, no stamp
-        _compile(args.part, args.out_dir or aot.PACKAGE)
-        return 0
+    parser.parse_args(argv)
     seconds = build()
     names = ", ".join(aot.module_path(part).name for part in aot.PARTS)
     print(f"kernel compiled ahead of time: {names} " +
