@@ -177,18 +177,24 @@ def test_kernel_fuel_rate_matches_program() -> None:
                 np.testing.assert_allclose(g, w, rtol=1e-10, atol=1e-14)
 
 
-def test_structured_solve_matches_dense() -> None:
+def test_structured_solves_match_dense() -> None:
+    """Both systems solved at once, each as a dense solve of it: the xi system's (strict
+    lower sums) and the zeta system's (lower sums), and with the two swapped."""
     rng = np.random.default_rng(5)
     n = 37
     lower = np.tril(np.ones((n, n)))
     strict = np.tril(np.ones((n, n)), -1)
-    for a, b, mat in ((2.5, 0.7, strict), (0.3, 11.0, lower)):
-        dense = a * np.eye(n) + b * mat.T @ mat
-        c = rng.normal(size=n)
-        inv_d, le = iteration.tridiagonal_factor(a, b, mat is strict, n)
-        out = np.empty(n)
-        iteration.structured_solve(inv_d, le, c, out, np.empty(n))
-        np.testing.assert_allclose(out, np.linalg.solve(dense, c), rtol=1e-9, atol=1e-12)
+    systems = [(2.5, 0.7, strict), (0.3, 11.0, lower)]
+    for first, second in (systems, systems[::-1]):
+        args, want = [], []
+        for a, b, mat in (first, second):
+            c = rng.normal(size=n)
+            inv_d, le = iteration.tridiagonal_factor(a, b, mat is strict, n)
+            args += [inv_d, le, c, np.empty(n), np.empty(n)]
+            want.append(np.linalg.solve(a * np.eye(n) + b * mat.T @ mat, c))
+        iteration.structured_solves(*args)
+        for got, w in ((args[3], want[0]), (args[8], want[1])):
+            np.testing.assert_allclose(got, w, rtol=1e-9, atol=1e-12)
 
 
 def test_fuel_rate_convex_along_random_segments() -> None:

@@ -112,9 +112,11 @@ from .layout import (
     T_PREV_SLACK,
     T_PREV_ZETA,
     T_RHS,
+    T_RHS_ZETA,
     T_SWEEP,
     T_USED,
     T_WORK,
+    T_WORK_ZETA,
     XI,
     ZETA,
 )
@@ -153,26 +155,41 @@ def tridiagonal_factor(a, b, strict, n):  # type: ignore[no-untyped-def]
 
 
 @kernel()
-def structured_solve(inv_d, le, c, out, y):  # type: ignore[no-untyped-def]
-    """x = D T^-1 D^T c for the factor (inv_d, le) of T, into out; y is workspace. Two passes:
-    forward substitution of D^T c, then back substitution fused with applying D."""
+def structured_solves(inv_d, le, c, out, y, inv_d2, le2, c2, out2,
+                      y2):  # type: ignore[no-untyped-def]
+    """x = D T^-1 D^T c for the factor (inv_d, le) of T, into out (y workspace), and the same
+    for a second system (inv_d2, le2, c2, out2, y2). Two passes: forward substitution of D^T c,
+    then back substitution fused with applying D; each pass does both systems, whose
+    recurrences are independent, so that the core overlaps their latency chains."""
     n = c.shape[0]
     prev = 0.0
+    prev2 = 0.0
     for i in range(n):
         v = c[i] - (c[i + 1] if i < n - 1 else 0.0) - le[i] * prev
+        v2 = c2[i] - (c2[i + 1] if i < n - 1 else 0.0) - le2[i] * prev2
         prev = v * inv_d[i]
+        prev2 = v2 * inv_d2[i]
         y[i] = prev
+        y2[i] = prev2
     nxt = 0.0
+    nxt2 = 0.0
     for i in range(n - 1, -1, -1):
         v = y[i]
+        v2 = y2[i]
         if i < n - 1:
             v -= le[i + 1] * nxt
+            v2 -= le2[i + 1] * nxt2
             v *= inv_d[i]
+            v2 *= inv_d2[i]
             out[i + 1] = nxt - v
+            out2[i + 1] = nxt2 - v2
         else:
             v *= inv_d[i]
+            v2 *= inv_d2[i]
         nxt = v
+        nxt2 = v2
     out[0] = nxt
+    out2[0] = nxt2
 
 
 @kernel()
@@ -411,6 +428,7 @@ def iterate(model, iters, state, sigma, facs, bnd, prob, alpha, newton_steps, ou
     f, fm, fmm, fp, fpp = scratch[T_F], scratch[T_FM], scratch[T_FMM], scratch[T_FP], \
         scratch[T_FPP]
     rhs, work, burnt, used = scratch[T_RHS], scratch[T_WORK], scratch[T_BURNT], scratch[T_USED]
+    rhs_z, work_z = scratch[T_RHS_ZETA], scratch[T_WORK_ZETA]
     prev_slack, prev_burnt = scratch[T_PREV_SLACK], scratch[T_PREV_BURNT]
     prev_zeta = scratch[T_PREV_ZETA]
     prev_mass, prev_pb, prev_energy = scratch[T_PREV_MASS], scratch[T_PREV_PB], \
@@ -432,21 +450,22 @@ def iterate(model, iters, state, sigma, facs, bnd, prob, alpha, newton_steps, ou
                 prev_energy[i] = energy[i]
                 prev_phi[i] = phi[i]
                 prev_f[i] = f[i]
-        for i in range(n):
+        # chi, then the right-hand sides of the xi system, -grad + s1 (chi + f + lam1)
+        # - s2 A^T (m - m0 + lam2) + s4 (phi - lam4), and of the zeta system,
+        # -s3 delta A^T (E - E0 + lam3) + s5 (P_b - lam5), in one backward pass (its two
+        # running sums are independent chains), then both systems' solves at once.
+        acc = 0.0
+        acc_z = 0.0
+        for i in range(n - 1, -1, -1):
             v = xi[i] - f[i] - lam1[i]
             chi[i] = v if v > 0.0 else 0.0
-        # xi system rhs: -grad + s1 (chi + f + lam1) - s2 A^T (m - m0 + lam2) + s4 (phi - lam4)
-        acc = 0.0
-        for i in range(n - 1, -1, -1):
             rhs[i] = (-step + s1 * (chi[i] + f[i] + lam1[i]) - s2 * step * acc
                       + s4 * (phi[i] - lam4[i]))
             acc += mass[i] - m0 + lam2[i]
-        structured_solve(fac_xi_d, fac_xi_e, rhs, xi, work)
-        acc = 0.0
-        for i in range(n - 1, -1, -1):
-            acc += energy[i] - e0 + lam3[i]
-            rhs[i] = -s3 * delta * acc + s5 * (pb[i] - lam5[i])
-        structured_solve(fac_zeta_d, fac_zeta_e, rhs, zeta, work)
+            acc_z += energy[i] - e0 + lam3[i]
+            rhs_z[i] = -s3 * delta * acc_z + s5 * (pb[i] - lam5[i])
+        structured_solves(fac_xi_d, fac_xi_e, rhs, xi, work, fac_zeta_d, fac_zeta_e, rhs_z,
+                          zeta, work_z)
         acc_b = 0.0
         acc_u = 0.0
         for i in range(n):

@@ -107,12 +107,14 @@ OUT_ROWS = 12
 T_F, T_FM, T_FMM, T_FP, T_FPP = range(5)
 """f_phi's terms at the current (m, P_b), kept across calls."""
 T_RHS, T_WORK, T_BURNT, T_USED, T_PREV_SLACK, T_PREV_BURNT, T_PREV_ZETA = range(5, 12)
-"""The structured solves' right-hand side and work row, the running sums, and the previous
+"""The xi system's right-hand side and work row, the running sums, and the previous
 iteration's Bx (for the dual residual)."""
 T_PREV_MASS, T_PREV_PB, T_PREV_ENERGY, T_PREV_PHI, T_PREV_F = range(12, 17)
 """m, P_b, E, phi and f_phi before the last iteration of a batch (the rows' own dual
 residuals)."""
-T_SWEEP = 17
+T_RHS_ZETA, T_WORK_ZETA = 17, 18
+"""The zeta system's right-hand side and work row (T_RHS and T_WORK are the xi system's)."""
+T_SWEEP = 19
 """The first of the stages' rows (SW_*)."""
 SW_A, SW_TARGET_P, SW_TARGET_M, SW_BURNT, SW_USED, SW_ZETA, SW_XI = range(7)
 """The stages' rows: a = chi - xi + lambda_1, the P_b and m sub-problems' targets, and the
