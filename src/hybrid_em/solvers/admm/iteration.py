@@ -206,13 +206,25 @@ def factors(sigma, prob, n):  # type: ignore[no-untyped-def]
 
 
 @kernel()
+def _scalar_newtons(r, sc, m, pb, a, s1, s2, s5, target_p, target_m, lo_p, hi_p, m_floor,
+                    steps, now):  # type: ignore[no-untyped-def]
+    """One step's P_b sub-problem, then its m sub-problem, for maps that are not linear
+    (:func:`_scalar_newton` each); returns the new m, P_b and f_phi's terms there. Both in one
+    call: its arguments (the step's coefficients, the model's scalars, the terms) are passed
+    once. Not inlined into iterate (inlined, it doubled iterate's compile)."""
+    pb, now = _scalar_newton(r, sc, m, pb, a, s1, s5, target_p, lo_p, hi_p, False, steps, now)
+    m, now = _scalar_newton(r, sc, m, pb, a, s1, s2, target_m, m_floor, 1e300, True, steps,
+                            now)
+    return m, pb, now
+
+
+@kernel(inline="always")
 def _scalar_newton(r, sc, m, pb, a, s1, s2, target, lo, hi, wrt_mass, steps,
                    now):  # type: ignore[no-untyped-def]
     """Safeguarded Newton on s1/2 (a + f)^2 + s2/2 (x - target)^2 over x = m or P_b.
 
     ``now`` are f_phi's (f, f_m, f_mm, f_p, f_pp) at (m, P_b); returns the new x and the terms
-    there, so that every evaluation serves both the line search and the next step. Not
-    inlined (the maps that are not linear take it; inlined, it doubled iterate's compile).
+    there, so that every evaluation serves both the line search and the next step.
     """
     x = m if wrt_mass else pb
     for _ in range(steps):
@@ -479,14 +491,11 @@ def iterate(model, iters, state, sigma, facs, bnd, prob, alpha, newton_steps, ou
                             sweep)
         else:
             for i in range(n):
-                rw = row(model, i)
                 now = (f[i], fm[i], fmm[i], fp[i], fpp[i])
-                pb[i], now = _scalar_newton(rw, sc, mass[i], pb[i], sweep[SW_A, i], s1, s5,
-                                            sweep[SW_TARGET_P, i], pb_lo[i], pb_up[i], False,
-                                            newton_steps, now)
-                mass[i], now = _scalar_newton(rw, sc, mass[i], pb[i], sweep[SW_A, i], s1, s2,
-                                              sweep[SW_TARGET_M, i], m_floor, 1e300, True,
-                                              newton_steps, now)
+                mass[i], pb[i], now = _scalar_newtons(
+                    row(model, i), sc, mass[i], pb[i], sweep[SW_A, i], s1, s2, s5,
+                    sweep[SW_TARGET_P, i], sweep[SW_TARGET_M, i], pb_lo[i], pb_up[i], m_floor,
+                    newton_steps, now)
                 f[i], fm[i], fmm[i], fp[i], fpp[i] = now
         _multiplier_stage(state, f, prob, out, last, sweep)
     # Dual residual and the quantities the stopping rule normalises by.
