@@ -112,6 +112,31 @@ def test_summary_of_a_whole_flight_matches_the_offline_closed_loop() -> None:
     assert s["message_counts"] == {"/aircraft/state": n + 1} and s["bag_size_bytes"] == 123
 
 
+def test_answers_taken_before_their_state_count_when_marked_with_the_flight() -> None:
+    """The recorder's readers are independent: under load it may take a step's setpoint and
+    diagnostics before the state they answer. Marked with the flight's id they are the
+    flight's (every solve counted); a setpoint taken before its state gives no latency."""
+    scenario = load_scenario("paper", sample_interval_s=600.0)
+    n = Mission(scenario).n_steps
+    record, _ = _flown_record(scenario, n)
+    for r in (*record.states, *record.setpoints, *record.diagnostics):
+        r.msg.flight_id = 7
+    # Step 0's answers taken 1 ms before state 0; another flight's answer is not this one's.
+    record.setpoints[0] = Received(-MS, record.setpoints[0].msg)
+    record.diagnostics[0] = Received(-MS, record.diagnostics[0].msg)
+    stray = diag(1, iterations=1000)
+    stray.flight_id = 8
+    record.diagnostics.append(Received(50 * MS, stray))
+    s = summarise_flight(scenario, record)
+    assert s["solves"] == n and s["solver_iterations_total"] == n * (n + 1) // 2
+    assert s["latency_state_to_setpoint"]["count"] == n - 1
+    # Unmarked (flight_id 0), what came before the first state is taken for another flight's
+    # (a restarted plant's): step 0's diagnostics is left out.
+    for r in (*record.states, *record.setpoints, *record.diagnostics):
+        r.msg.flight_id = 0
+    assert summarise_flight(scenario, record)["solves"] == n - 1
+
+
 def test_margins_go_negative_on_a_violated_bound() -> None:
     scenario = load_scenario("paper", sample_interval_s=600.0)
     lo_mj, up_mj = scenario.battery.energy_bounds_mj

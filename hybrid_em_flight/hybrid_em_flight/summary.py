@@ -13,7 +13,12 @@ from pathlib import Path
 from typing import Any
 
 from hybrid_em.flight_identity import ACCOUNT_PREFIX
-from hybrid_em.studies.flight_summary import FlightRecord, first_by_step, split_flights
+from hybrid_em.studies.flight_summary import (
+    FlightRecord,
+    answering,
+    first_by_step,
+    split_flights,
+)
 from hybrid_em.units import J_PER_MJ
 
 
@@ -33,8 +38,7 @@ def timeline(record: FlightRecord, facts: dict[str, Any]) -> dict[str, Any]:
         k0 = min(first)
         ending = first_by_step(flights[-1])  # the flight that ended (the last one)
         out["first_state_s"] = (first[k0].receive_ns - launch) * 1e-9
-        answers = first_by_step(r for r in record.setpoints
-                                if r.receive_ns >= first[k0].receive_ns)
+        answers = first_by_step(answering(record.setpoints, launched))
         if answers:
             out["first_setpoint_s"] = (next(iter(answers.values())).receive_ns - launch) * 1e-9
         out["final_state_s"] = (ending[max(ending)].receive_ns - launch) * 1e-9

@@ -164,8 +164,18 @@ def split_flights(states: Iterable[Received]) -> list[list[Received]]:
     return flights
 
 
-def _after(items: Iterable[Received], t_ns: int) -> list[Received]:
-    return [r for r in items if r.receive_ns >= t_ns]
+def answering(items: Iterable[Received], flight: Sequence[Received]) -> list[Received]:
+    """The setpoints or diagnostics that answer ``flight``'s states: those marked with its
+    ``flight_id`` when its states are marked, else those received after its first state. Not
+    by receive time when marked: the recorder's readers are independent, so it may take a
+    state's answer before the state."""
+    if not flight:
+        return []
+    flight_id = int(getattr(flight[0].msg, "flight_id", 0))
+    if flight_id:
+        return [r for r in items if int(getattr(r.msg, "flight_id", 0)) == flight_id]
+    start_ns = flight[0].receive_ns
+    return [r for r in items if r.receive_ns >= start_ns]
 
 
 #: Relative and absolute tolerance (W) of "the plant flew this setpoint's battery power".
@@ -208,12 +218,14 @@ def first_by_step(items: Iterable[Received]) -> dict[int, Received]:
 def latencies_s(states: Iterable[Received], setpoints: Iterable[Received]) -> list[float]:
     """Per answered step: first setpoint for step k received minus first state k received (s).
 
-    The final state asks for nothing and is skipped; a step without a setpoint is left out.
+    The final state asks for nothing and is skipped; a step without a setpoint is left out,
+    and so is one whose setpoint the recorder took before its state (its readers are
+    independent: their receive times do not order the two).
     """
     answers = first_by_step(setpoints)
     out = []
     for k, s in first_by_step(states).items():
-        if bool(s.msg.final) or k not in answers:
+        if bool(s.msg.final) or k not in answers or answers[k].receive_ns < s.receive_ns:
             continue
         out.append((answers[k].receive_ns - s.receive_ns) * 1e-9)
     return out
@@ -243,11 +255,11 @@ def summarise_flight(scenario: Scenario, record: FlightRecord, allow_empty: bool
         return _nothing_recorded(scenario, record)
     if not flights:
         raise FlightRecordError("no AircraftState recorded: nothing to summarise")
-    start_ns = flights[-1][0].receive_ns
     received = first_by_step(flights[-1])
-    setpoints = _after(record.setpoints, start_ns)
+    setpoints = answering(record.setpoints, flights[-1])
     states = {k: r.msg for k, r in received.items()}
-    diagnostics = [r.msg for r in first_by_step(_after(record.diagnostics, start_ns)).values()]
+    diagnostics = [r.msg for r in first_by_step(answering(record.diagnostics,
+                                                          flights[-1])).values()]
     mission = Mission(scenario)
     steps = [s for s in flown_steps(states) if s.step < mission.n_steps]
     margins = flight_margins(mission, (float(s.battery_energy) / J_PER_MJ
