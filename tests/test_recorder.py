@@ -107,12 +107,13 @@ def test_refuses_existing_bag_path(ros_context, tmp_path) -> None:
                      parameter_overrides=[Parameter("bag_path", value=str(tmp_path))])
 
 
-@pytest.mark.parametrize("lost", [None, "diagnostics"])
+@pytest.mark.parametrize("lost", [None, "diagnostics", "profile"])
 def test_stops_once_the_last_steps_messages_are_in(ros_context, ros_executor, tmp_path,
                                                    lost) -> None:
     """With a long stop_delay the recorder is done as soon as the final state and the last
-    step's setpoint, diagnostics and clock are recorded, in whatever order they come; with one
-    of them lost it keeps recording (until stop_delay)."""
+    step's setpoint, diagnostics and clock are recorded, in whatever order they come, and the
+    profile of a flight plan that publishes one; with one of them lost it keeps recording
+    (until stop_delay)."""
     talker = rclpy.create_node("talker", context=ros_context)
     stream = interfaces.qos("history")
     pubs = {
@@ -124,6 +125,8 @@ def test_stops_once_the_last_steps_messages_are_in(ros_context, ros_executor, tm
         "ros_diagnostics": talker.create_publisher(DiagnosticArray,
                                                    interfaces.ROS_DIAGNOSTICS_TOPIC, stream),
         "clock": talker.create_publisher(Clock, interfaces.CLOCK_TOPIC, interfaces.qos("clock")),
+        "profile": talker.create_publisher(GuidanceProfile, interfaces.PROFILE_TOPIC,
+                                           interfaces.qos("latched")),
     }
     recorder = RecorderNode(context=ros_context, parameter_overrides=[
         Parameter("bag_path", value=str(tmp_path / "bag")), Parameter("stop_on_final", value=True),
@@ -133,6 +136,8 @@ def test_stops_once_the_last_steps_messages_are_in(ros_context, ros_executor, tm
     assert spin_until(ros_executor, lambda: all(p.get_subscription_count() > 0
                                                 for p in pubs.values()), 10.0)
     final = 3
+    if lost != "profile":
+        pubs["profile"].publish(GuidanceProfile())
     for k in range(final):
         pubs["state"].publish(AircraftState(step=k, mass=42000.0 - k))
         pubs["clock"].publish(Clock(clock=Time(sec=60 * k)))
@@ -152,10 +157,15 @@ def test_stops_once_the_last_steps_messages_are_in(ros_context, ros_executor, tm
         pubs["clock"].publish(Clock(clock=Time(sec=60 * final)))
         assert spin_until(ros_executor, lambda: recorder.done, 10.0)
         assert recorder.counts["/clock"] == final + 1
+        assert recorder.counts["/flight_plan/profile"] == 1
     else:
         pubs["clock"].publish(Clock(clock=Time(sec=60 * final)))
         assert spin_until(ros_executor, lambda: recorder.counts["/clock"] == final + 1, 10.0)
-        assert not recorder.done  # the diagnostics of step final - 1 never came
+        # The diagnostics of step final - 1, or the published profile, never came.
+        assert not recorder.done
+        if lost == "profile":  # the latched profile comes late: then it is done
+            pubs["profile"].publish(GuidanceProfile())
+            assert spin_until(ros_executor, lambda: recorder.done, 10.0)
     recorder.close()
 
 

@@ -15,8 +15,9 @@ exists from the start. SIGINT and SIGTERM close the bag cleanly. With ``stop_on_
 closes the bag and exits once it recorded an AircraftState with ``final=True`` of the flight it
 follows (:class:`hybrid_em.flight_identity.FlightFollower`: its flight_id and fingerprint, finite
 values) and the messages of the last step that may arrive after it (the energy manager's
-setpoint and diagnostics, the plant's clock), or ``stop_delay`` seconds after the final state
-when one of them does not come; a foreign final state is recorded and logged, never acted on.
+setpoint and diagnostics, the plant's clock, the flight plan's profile), or ``stop_delay``
+seconds after the final state when one of them does not come; a foreign final state is
+recorded and logged, never acted on.
 After each state of that flight it publishes its progress (flight_id and step, std_msgs/UInt64
 on :data:`interfaces.RECORDER_PROGRESS_TOPIC`), which a lockstep plant with ``recorder_lead``
 waits for. The flight's topics are subscribed transient-local: a restarted
@@ -253,16 +254,20 @@ class RecorderNode(Node):
     def _last_step_recorded(self) -> bool:
         """Whether the messages that may still follow the final state are in: the energy
         manager's setpoint and both diagnostics of every step before it, the plant's clock and
-        true state of every step to it (those the plant publishes at all)."""
+        true state of every step to it (those the plant publishes at all), and the flight
+        plan's profile when a flight plan publishes one (latched: a subscription that matched
+        it late, on a loaded machine, has it still to come)."""
         final = self.final_step
 
         def count(topic: str) -> int:
             return self.counts.get(self.resolve_topic_name(topic), 0)
 
+        profile = self.resolve_topic_name(names.PROFILE_TOPIC)
         return (all(count(t) >= final for t in (names.SETPOINT_TOPIC, names.DIAGNOSTICS_TOPIC,
                                                  names.ROS_DIAGNOSTICS_TOPIC))
                 and all(count(t) == 0 or count(t) >= final + 1
-                        for t in (names.CLOCK_TOPIC, names.TRUE_STATE_TOPIC)))
+                        for t in (names.CLOCK_TOPIC, names.TRUE_STATE_TOPIC))
+                and (count(profile) > 0 or self.count_publishers(profile) == 0))
 
     def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
         why = parameters.check(PARAMETERS, params)
