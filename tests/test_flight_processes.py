@@ -62,8 +62,10 @@ def test_flight_completes_and_stops_its_processes(flight) -> None:  # noqa: ANN0
             <= phases[f"{name}.node_up"] <= tl["first_state_s"], name
         # Seen by the probe before the release (its constructor's end may follow; so may a
         # killed node's ghost of an earlier test in this domain precede it, until its lease
-        # runs out).
-        assert phases[f"{name}.discovered"] <= tl["ready_s"], name
+        # runs out): the others before they are ready, the held plant before its endpoints
+        # are (the launcher waits for those only once the others are ready).
+        seen_by = tl["plant_ready_s"] if name == "plant_sim" else tl["ready_s"]
+        assert phases[f"{name}.discovered"] <= seen_by, name
     assert phases["energy_manager.found"] <= phases["energy_manager.configured"] \
         <= phases["energy_manager.active"] <= tl["ready_s"]
     assert phases["plant_sim.released"] == tl["plant_started_s"]
