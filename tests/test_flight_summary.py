@@ -115,7 +115,7 @@ def test_summary_of_a_whole_flight_matches_the_offline_closed_loop() -> None:
 def test_answers_taken_before_their_state_count_when_marked_with_the_flight() -> None:
     """The recorder's readers are independent: under load it may take a step's setpoint and
     diagnostics before the state they answer. Marked with the flight's id they are the
-    flight's (every solve counted); a setpoint taken before its state gives no latency."""
+    flight's (every solve counted); a setpoint taken before its state has a latency below 0."""
     scenario = load_scenario("paper", sample_interval_s=600.0)
     n = Mission(scenario).n_steps
     record, _ = _flown_record(scenario, n)
@@ -129,7 +129,7 @@ def test_answers_taken_before_their_state_count_when_marked_with_the_flight() ->
     record.diagnostics.append(Received(50 * MS, stray))
     s = summarise_flight(scenario, record)
     assert s["solves"] == n and s["solver_iterations_total"] == n * (n + 1) // 2
-    assert s["latency_state_to_setpoint"]["count"] == n - 1
+    assert s["latency_state_to_setpoint"]["count"] == n
     # Unmarked (flight_id 0), what came before the first state is taken for another flight's
     # (a restarted plant's): step 0's diagnostics is left out.
     for r in (*record.states, *record.setpoints, *record.diagnostics):

@@ -218,14 +218,14 @@ def first_by_step(items: Iterable[Received]) -> dict[int, Received]:
 def latencies_s(states: Iterable[Received], setpoints: Iterable[Received]) -> list[float]:
     """Per answered step: first setpoint for step k received minus first state k received (s).
 
-    The final state asks for nothing and is skipped; a step without a setpoint is left out,
-    and so is one whose setpoint the recorder took before its state (its readers are
-    independent: their receive times do not order the two).
+    The final state asks for nothing and is skipped; a step without a setpoint is left out.
+    The recorder's readers are independent, so a step whose setpoint it took before its state
+    has a latency below 0 (the two within the executor's turn).
     """
     answers = first_by_step(setpoints)
     out = []
     for k, s in first_by_step(states).items():
-        if bool(s.msg.final) or k not in answers or answers[k].receive_ns < s.receive_ns:
+        if bool(s.msg.final) or k not in answers:
             continue
         out.append((answers[k].receive_ns - s.receive_ns) * 1e-9)
     return out
