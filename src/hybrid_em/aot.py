@@ -1,8 +1,8 @@
 """The kernel compiled ahead of time: the compiled functions Python calls (:data:`ENTRY_POINTS`)
 exported by numba's ``pycc`` into two extension modules, ``hybrid_em._kernels_start`` (the
 warm start, the dual's search and the plan's figures) and ``hybrid_em._kernels_iterate`` (the
-iterations and the program's bounds). The parts share no compiled function, so the two are
-built at once, one per core (most of a build is numba's compile of a part's functions).
+iterations and the program's bounds). The parts are chosen to share no compiled function, so the
+two are built at once, one per core (most of a build is numba's compile of a part's functions).
 
 ``python -m hybrid_em.aot_build`` builds them (``make`` does, and a fresh clone's first build is
 the kernel's first compile) and writes beside them a stamp of the sources they were built from
