@@ -396,9 +396,7 @@ class PlantSimNode(Node):
             return  # held by the launcher, or the readers of the first state are not matched
         if self._recorder_behind() or self.paused():
             return  # no timeout, no next state: the flight waits for its recorder, or is paused
-        stashed, self._stashed = self._stashed, []
-        for msg in stashed:
-            self._on_setpoint(msg)
+        self._hand_on_stashed()
         self._carry_out(self.stepper.tick(self._wall()))
 
     def _recorder_behind(self) -> bool:
@@ -454,9 +452,13 @@ class PlantSimNode(Node):
         if self._stashed and self.stepper is not None \
                 and self.stepper.phase is Phase.WAITING and not self._recorder_behind() \
                 and not self.paused():
-            stashed, self._stashed = self._stashed, []
-            for setpoint in stashed:
-                self._on_setpoint(setpoint)
+            self._hand_on_stashed()
+
+    def _hand_on_stashed(self) -> None:
+        """The setpoints held back (for the recorder, or a pause) taken now, in order."""
+        stashed, self._stashed = self._stashed, []
+        for msg in stashed:
+            self._on_setpoint(msg)
 
     def _on_setpoint(self, msg: PowerSplitSetpoint) -> None:
         if self.stepper is None:
