@@ -26,7 +26,7 @@ from hybrid_em.solvers.admm import layout as L
 from hybrid_em.solvers.admm.certificate import closing_bound
 from hybrid_em.solvers.admm.iteration import run
 from hybrid_em.solvers.admm.model import model_of
-from hybrid_em.solvers.admm.warm import OUT_BEST, OUT_STATE, begin
+from hybrid_em.solvers.admm.warm import FIG_PROBLEM, FIGURES, OUT_BEST, OUT_STATE, begin
 from hybrid_em.solvers.admm.warm import OUT_ROWS as WARM_ROWS
 from hybrid_em.solvers.oracle import solve_oracle
 
@@ -53,12 +53,12 @@ def main() -> None:
     optimum = solve_oracle(p, "CLARABEL", **TIGHT).fuel_kg
     model, bnd, n = model_of(p), p.bounds_rows, p.horizon
     e_lo, e_up = p.energy_bounds_mj
-    prob = np.array((p.initial_mass_kg, p.initial_energy_mj, e_lo, e_up,
-                     p.n_systems * p.sample_interval_s, p.sample_interval_s, 0.0,
-                     d.FEASIBILITY_TOL_MJ, settings.eps_gap, d.FEASIBILITY_TOL_KG_S, 0.0, 0.0))
-    out = np.empty((WARM_ROWS, n))
-    _, _, phi_s, p_s, _, fuel, bound, *_ = begin(model[0], model[1], d._NO_STATE, bnd, prob,
-                                                 out, np.empty(5))
+    out, figures = np.empty((WARM_ROWS, n)), np.empty(FIGURES)
+    _, _, phi_s, p_s, _, fuel, bound, *_ = begin(
+        model[0], 0, model[1], d._NO_STATE, bnd, out, figures, p.initial_mass_kg,
+        p.initial_energy_mj, e_lo, e_up, p.n_systems * p.sample_interval_s, p.sample_interval_s,
+        d.FEASIBILITY_TOL_MJ, settings.eps_gap, d.FEASIBILITY_TOL_KG_S, 0.0, 0)
+    prob = figures[FIG_PROBLEM:]
     data = out[OUT_STATE:OUT_STATE + L.STATE_ROWS]
     best = out[OUT_BEST:OUT_BEST + L.PLAN_ROWS]
     sigma0 = d._initial_penalties(p, settings, phi_s, p_s)

@@ -2,8 +2,8 @@
 (sensor noise 1 kg / 0.5 MJ, seed 0, the heap frozen as the bench does, a new mission each
 time), flown F times; per
 step its ``solve_time_s``, the page faults and collections inside the step, and (``--pieces``)
-the solve split at its calls: the model's cut (``model_of``), ``warm.begin`` and the result
-(``_built``), each timed by a wrapper (~0.1 us each added).
+the solve split at its calls: where the model is cut from (``model_source``), ``warm.begin``
+and the result (``_built``), each timed by a wrapper (~0.1 us each added).
 
     python benchmarks/warm_step_anatomy.py ARCH DELTA_S FLIGHTS [--pieces] [--steps]
 
@@ -28,7 +28,7 @@ from hybrid_em.plant import MeasuredPlant, PredictionModelPlant, SensorNoise
 from hybrid_em.solvers.admm import driver
 from hybrid_em.studies.closed_loop import load_solver
 
-PIECES = ("model_of", "begin", "_built")
+PIECES = ("model_source", "begin", "_built")
 
 
 def _wrap(name: str, spent: dict[str, float]) -> None:

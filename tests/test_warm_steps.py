@@ -18,6 +18,7 @@ from hybrid_em.solvers.admm.certificate import certified, lower_bound
 from hybrid_em.solvers.admm.model import model_of
 from hybrid_em.solvers.admm.repair import simulate_plan
 from hybrid_em.solvers.admm.warm import (
+    FIGURES,
     OUT_ROWS,
     begin,
     respread,
@@ -82,8 +83,12 @@ def _hard_step(architecture: str):  # type: ignore[no-untyped-def]
             continue
         model, bnd, prob = _inputs(program, shifted)
         n = program.horizon
-        if begin(model[0], model[1], shifted.data, bnd, prob, np.empty((OUT_ROWS, n)),
-                 np.empty(5))[0] != layout.CHECK_OPEN:
+        scalars = prob[[layout.P_M0, layout.P_E0, layout.P_E_LO, layout.P_E_UP, layout.P_STEP,
+                        layout.P_DELTA, layout.P_TOL_MJ, layout.P_EPS_GAP, layout.P_FEAS_KG_S,
+                        layout.P_SIGMA3]].tolist()
+        if begin(model[0], 0, model[1], shifted.data, bnd, np.empty((OUT_ROWS, n)),
+                 np.empty(FIGURES), *scalars,
+                 int(prob[layout.P_DUAL_PASSES]))[0] != layout.CHECK_OPEN:
             continue
         plan = np.empty(n)
         final_energy = float(shifted.energy[-1])

@@ -48,8 +48,9 @@ ARG_TYPES = {"A2": "f8[:,::1]", "A1": "f8[::1]", "B1": "b1[::1]", "I1": "i8[::1]
 
 ENTRY_POINTS: tuple[tuple[str, str, str, str, tuple[str, ...]], ...] = (
     # (part, module in the package, function, numba return type, argument kinds)
-    ("start", "solvers.admm.warm", "begin", "Tuple((i8, i8, f8, f8, b1, f8, f8, f8, f8, i8))",
-     ("A2", "A1", "A2", "A2", "A1", "A2", "A1")),
+    ("start", "solvers.admm.warm", "begin",
+     "Tuple((i8, i8, f8, f8, b1, f8, f8, f8, f8, i8))",
+     ("A2", "i8", "A1", "A2", "A2", "A2", "A1") + ("f8",) * 10 + ("i8",)),
     ("start", "solvers.admm.warm", "dual_search", "Tuple((b1, f8, f8, i8))",
      ("M", "A1", "A1", "A2", "A1", "f8", "A2", "i8", "f8")),
     ("start", "solvers.admm.warm", "certified_state", "void", ("M", "A2", "A1", "A2")),

@@ -629,6 +629,9 @@ class MissionTables:
         self._end_cuts: dict[tuple[int, int], DrivePowerCoefficients] = {}
         self.kernel_models: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         """The ADMM kernel's (coefficients, scalars) of steps [start, end), by (start, end)."""
+        self.linear_model: tuple[np.ndarray, np.ndarray] | None = None
+        """The whole program's, once built, when its maps are linear (every cut of it is the
+        cut's own model)."""
 
     @cached_property
     def step_scratch(self) -> tuple[np.ndarray, np.ndarray]:

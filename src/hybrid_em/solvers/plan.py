@@ -79,22 +79,33 @@ def new_result(values: dict[str, Any], started: float | None = None,
     """``SolveResult(**values)``, cheaply when every array field is given: its generated
     ``__init__`` (frozen: one ``object.__setattr__`` per field, a factory per array default)
     costs ~20 us, a tenth of a warm MPC step; the instance's dict is then filled at once, the
-    same fields and values. ``started``: see :func:`make_result`. ``complete``: the caller
-    gives solver, status, message and every array field, only names of fields (the check of
-    this is skipped: ~2 us of a warm step that costs ~50)."""
-    names = values.keys()
-    if not complete and not (_RESULT_ARRAYS <= names <= _RESULT_NAMES and "solver" in names
-                             and "status" in names and "message" in names):
-        if started is not None:
-            values = {**values, "solve_time_s": time.perf_counter() - started}
-        return SolveResult(**values)
+    same fields and values. ``started``: see :func:`make_result`. ``complete``: ``values`` is
+    a copy of :func:`result_template` with status, message and every array field filled in,
+    only names of fields (unchecked: ~2 us of a warm step that costs ~30), and becomes the
+    instance's dict itself."""
     result = object.__new__(SolveResult)
-    state = result.__dict__
-    state.update(_RESULT_DEFAULTS)
-    state.update(values)
+    if complete:
+        object.__setattr__(result, "__dict__", values)
+        state = values
+    else:
+        names = values.keys()
+        if not (_RESULT_ARRAYS <= names <= _RESULT_NAMES and "solver" in names
+                and "status" in names and "message" in names):
+            if started is not None:
+                values = {**values, "solve_time_s": time.perf_counter() - started}
+            return SolveResult(**values)
+        state = result.__dict__
+        state.update(_RESULT_DEFAULTS)
+        state.update(values)
     if started is not None:
         state["solve_time_s"] = time.perf_counter() - started
     return result
+
+
+def result_template(solver: str) -> dict[str, Any]:
+    """SolveResult's defaults with ``solver``: a template that new_result(complete=True)
+    takes a filled copy of."""
+    return {**_RESULT_DEFAULTS, "solver": solver}
 
 
 def failed_result(program: HorizonProgram, solver: str, status: SolverStatus, message: str,

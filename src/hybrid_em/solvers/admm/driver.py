@@ -53,6 +53,7 @@ from ..plan import (
     make_result,
     new_result,
     repair_battery_plan,
+    result_template,
 )
 from .certificate import closing_bound
 from .iteration import run as run_kernel
@@ -94,17 +95,10 @@ from .layout import (
     O_R,
     O_S,
     P_DELTA,
-    P_DUAL_PASSES,
     P_E0,
     P_E_LO,
     P_E_UP,
-    P_EPS_GAP,
-    P_FEAS_KG_S,
-    P_M0,
-    P_M_FLOOR,
-    P_SIGMA3,
     P_STEP,
-    P_TOL_MJ,
     PB,
     PHI,
     PLAN_ENERGY,
@@ -126,7 +120,7 @@ from .layout import (
     fresh_info,
     fresh_penalties,
 )
-from .model import model_of
+from .model import model_source
 from .repair import (
     SPLIT_BATTERY_OUT,
     SPLIT_DRIVE,
@@ -137,8 +131,11 @@ from .repair import (
     finish,
 )
 from .warm import (
+    FIG_PROBLEM,
+    FIGURES,
     OUT_BEST,
     OUT_ENERGY,
+    OUT_MODEL,
     OUT_ROWS,
     OUT_SPLIT,
     OUT_STATE,
@@ -406,32 +403,30 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
         own = t0 + settings.time_limit_s
         deadline = own if deadline is None else min(deadline, own)
     p = program
-    model = model_of(p)
+    table, first, scal = model_source(p)
     bnd = p.bounds_rows
     n = bnd.shape[1]
     e_lo, e_up = p.energy_bounds_mj
     warm = warm_start if warm_start is not None and warm_start.data.shape[1] == n else None
-    # The problem's scalars in layout order (P_M0 ... P_DUAL_PASSES; checked at import), all
-    # Python floats (float64 without a dtype argument, whose conversion costs ~0.3 us).
-    prob = np.array((p.initial_mass_kg, p.initial_energy_mj, e_lo, e_up,
-                     p.n_systems * p.sample_interval_s, p.sample_interval_s, 0.0,
-                     FEASIBILITY_TOL_MJ, settings.eps_gap, FEASIBILITY_TOL_KG_S,
-                     0.0 if warm is None else warm.sigma.item(2),
-                     # With a deadline one pass here, the others between clock readings.
-                     float(settings.dual_passes if deadline is None
-                           else min(settings.dual_passes, 1))))
     out = np.empty((OUT_ROWS, n))
-    viol = np.empty(5)
+    figures = np.empty(FIGURES)
+    # The problem's scalars as Python floats and ints: the compiled call's arguments.
     code, where, phi_s, p_s, done, fuel, bound, rates, objective, passes = begin(
-        model[0], model[1], _NO_STATE if warm is None else warm.data, bnd, prob, out, viol)
+        table, first, scal, _NO_STATE if warm is None else warm.data, bnd, out, figures,
+        p.initial_mass_kg, p.initial_energy_mj, e_lo, e_up, p.n_systems * p.sample_interval_s,
+        p.sample_interval_s, FEASIBILITY_TOL_MJ, settings.eps_gap, FEASIBILITY_TOL_KG_S,
+        0.0 if warm is None else warm.sigma.item(2),
+        # With a deadline one pass here, the others between clock readings.
+        settings.dual_passes if deadline is None else min(settings.dual_passes, 1))
     data = out[OUT_STATE:OUT_STATE + STATE_ROWS]
     if code == CHECK_OPEN and not done and deadline is not None and passes > 0:
+        model, prob = (out[OUT_MODEL:], scal), figures[FIG_PROBLEM:]
         best = out[OUT_BEST:OUT_BEST + PLAN_ROWS]
         done, fuel, bound, passes = _dual_until(model, data, best, out[OUT_WEIGHTS], bnd, prob,
                                                 warm, settings, deadline, fuel, bound, passes)
         if done:
             rates = float(finish(model, best, bnd, prob, out[OUT_ENERGY],
-                                 out[OUT_SPLIT:OUT_SPLIT + 6], viol))
+                                 out[OUT_SPLIT:OUT_SPLIT + 6], figures[:FIG_PROBLEM]))
             objective = prob[P_STEP] * rates
     if done and code == CHECK_OPEN:
         # The shifted plan, re-flown from the measured state, or the dual's plan is certified.
@@ -446,7 +441,7 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
         # A warm start's penalties carry over (AdmmState.sigma is never written in place).
         sigma = warm.sigma if warm is not None else _initial_penalties(p, settings, phi_s,
                                                                        p_s)
-        res = _built(p, SolverStatus.OPTIMAL, message, out, viol, rates, t0,
+        res = _built(p, SolverStatus.OPTIMAL, message, out, figures, rates, t0,
                      {"lower_bound_kg": bound, "duality_gap_kg": gap,
                       "objective_iterate_kg": objective, "setup_time_s": setup})
         return _outcome(res, AdmmState(data, sigma))
@@ -460,8 +455,8 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
         sigma = warm.sigma if warm is not None else _initial_penalties(p, settings, phi_s,
                                                                        p_s)
         res = _built(p, SolverStatus.TRIVIAL,
-                     "battery at its upper bound throughout (Section V shortcut)", out, viol,
-                     rates, t0, {"primal_residual": 0.0, "dual_residual": 0.0,
+                     "battery at its upper bound throughout (Section V shortcut)", out,
+                     figures, rates, t0, {"primal_residual": 0.0, "dual_residual": 0.0,
                                  "lower_bound_kg": fuel, "duality_gap_kg": 0.0,
                                  "setup_time_s": time.perf_counter() - t0})
         return _outcome(res, AdmmState(data, sigma))
@@ -469,6 +464,7 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
         return AdmmOutcome(failed_result(p, NAME, SolverStatus.INFEASIBLE,
                                          energy_check_message(p, code, where),
                                          solve_time_s=time.perf_counter() - t0))
+    model, prob = (out[OUT_MODEL:], scal), figures[FIG_PROBLEM:]
     best = out[OUT_BEST:OUT_BEST + PLAN_ROWS]
     sigma0 = _initial_penalties(p, settings, phi_s, p_s)
     st = AdmmState(data, warm.sigma.copy() if warm is not None else sigma0.copy())
@@ -609,9 +605,10 @@ def _built(p: HorizonProgram, status: SolverStatus, message: str, out: np.ndarra
            viol: np.ndarray, rates: float, t0: float, extra: dict[str, Any]) -> SolveResult:
     """The result of a flown plan from warm.begin's output block (the plan in its OUT_BEST
     rows, repair.finish's energy and split in its OUT_ENERGY and OUT_SPLIT rows), the
-    violations and the sum of the fuel rates; the result's arrays are rows of ``out``,
-    ``extra`` its other figures (field names)."""
-    v0, v1, v2, v3, v4 = viol.tolist()
+    violations (the first five entries of ``viol``: warm.begin's figures, or repair.finish's
+    own) and the sum of the fuel rates; the result's arrays are rows of ``out``, ``extra``
+    its other figures (field names)."""
+    v0, v1, v2, v3, v4 = viol.tolist()[:5]
     step = p.n_systems * p.sample_interval_s
     if status in USABLE and not (v0 <= FEASIBILITY_TOL_MJ and v1 <= FEASIBILITY_TOL_MJ
                                  and v2 <= FEASIBILITY_TOL_MW and v3 <= FEASIBILITY_TOL_MW
@@ -625,15 +622,23 @@ def _built(p: HorizonProgram, status: SolverStatus, message: str, out: np.ndarra
                            split=dict(zip(SPLIT_NAMES, split, strict=True)), started=t0,
                            **extra)
     # What make_result builds from this plan, without its intermediate objects.
-    return new_result({
-        **extra, "solver": NAME, "status": status, "message": message,
-        "architecture": p.architecture, "fuel_kg": step * rates,
-        "battery_power_mw": out[_ROW_PB], "mass_kg": out[_ROW_MASS],
-        "fuel_rate_kg_s": out[_ROW_PHI], "energy_mj": out[OUT_ENERGY],
-        "drive_power_mw": out[_ROW_DRIVE], "battery_output_power_mw": out[_ROW_BATTERY_OUT],
-        "motor_power_mw": out[_ROW_MOTOR], "gas_turbine_power_mw": out[_ROW_TURBINE],
-        "generator_power_mw": out[_ROW_GENERATOR],
-        "electrical_power_mw": out[_ROW_ELECTRICAL]}, t0, complete=True)
+    values = _TEMPLATE.copy()
+    values.update(extra)
+    values["status"] = status
+    values["message"] = message
+    values["architecture"] = p.architecture
+    values["fuel_kg"] = step * rates
+    values["battery_power_mw"] = out[_ROW_PB]
+    values["mass_kg"] = out[_ROW_MASS]
+    values["fuel_rate_kg_s"] = out[_ROW_PHI]
+    values["energy_mj"] = out[OUT_ENERGY]
+    values["drive_power_mw"] = out[_ROW_DRIVE]
+    values["battery_output_power_mw"] = out[_ROW_BATTERY_OUT]
+    values["motor_power_mw"] = out[_ROW_MOTOR]
+    values["gas_turbine_power_mw"] = out[_ROW_TURBINE]
+    values["generator_power_mw"] = out[_ROW_GENERATOR]
+    values["electrical_power_mw"] = out[_ROW_ELECTRICAL]
+    return new_result(values, t0, complete=True)
 
 
 def _outcome(result: SolveResult, state: AdmmState) -> AdmmOutcome:
@@ -653,16 +658,14 @@ _ROW_GENERATOR, _ROW_ELECTRICAL = OUT_SPLIT + SPLIT_GENERATOR, OUT_SPLIT + SPLIT
 """The rows of the output block the result's arrays are."""
 
 
-_PROB_ORDER = (P_M0, P_E0, P_E_LO, P_E_UP, P_STEP, P_DELTA, P_M_FLOOR, P_TOL_MJ, P_EPS_GAP,
-               P_FEAS_KG_S, P_SIGMA3, P_DUAL_PASSES)
-if tuple(range(PROBLEM_SCALARS)) != _PROB_ORDER or (PLAN_PB, PLAN_MASS, PLAN_PHI, PLAN_ENERGY,
-                                                    OUT_ENERGY, OUT_WEIGHTS) != (
+if (PLAN_PB, PLAN_MASS, PLAN_PHI, PLAN_ENERGY, OUT_ENERGY, OUT_WEIGHTS) != (
         0, 1, 2, 3, OUT_BEST + PLAN_ROWS, OUT_SPLIT + 6):  # pragma: no cover
-    raise ImportError("layout.P_* and PLAN_*: solve_admm_with_state builds the problem's "
-                      "scalars in the order P_M0 ... P_DUAL_PASSES, and _built unpacks the "
-                      "output block's rows in the order PLAN_PB, PLAN_MASS, PLAN_PHI, "
-                      "PLAN_ENERGY, OUT_ENERGY, the split")
+    raise ImportError("layout.PLAN_*: _built unpacks the output block's rows in the order "
+                      "PLAN_PB, PLAN_MASS, PLAN_PHI, PLAN_ENERGY, OUT_ENERGY, the split")
 
+
+_TEMPLATE = result_template(NAME)
+"""The fields of an ADMM result that _built does not set (SolveResult's defaults)."""
 
 _NO_STATE = np.zeros((STATE_ROWS, 0))
 """The warm state ``prepare`` takes when there is none (it fits no horizon)."""

@@ -85,7 +85,26 @@ def model_of(program: HorizonProgram) -> tuple[np.ndarray, np.ndarray]:
     if model is None:
         model = model_arrays(program)
     models[key] = model
+    if key == (0, root.horizon) and model[1][S_ARCH] == LINEAR:
+        # The whole table (a tail from step 0 has the root's own, as above).
+        root.tables.linear_model = model
     return model
+
+
+def model_source(program: HorizonProgram) -> tuple[np.ndarray, int, np.ndarray]:
+    """Where warm.begin cuts a program's model from: (table, first step, scalars).
+
+    A shrinking-horizon program of a mission whose whole table is built and linear (a cut of
+    it is the cut's own table; see :func:`model_of`) takes that table and its first step in
+    the mission, so that an MPC step makes no table of its own outside the compiled call;
+    any other program its own model (:func:`model_of`) from step 0."""
+    origin = program.origin
+    if origin is not None and not program.windmilling:
+        whole = origin[0].tables.linear_model
+        if whole is not None:
+            return whole[0], origin[1], whole[1]
+    coef, scal = model_of(program)
+    return coef, 0, scal
 
 
 def linear_maps(program: HorizonProgram) -> bool:

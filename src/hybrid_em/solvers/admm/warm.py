@@ -43,6 +43,7 @@ from .layout import (
     P_E_UP,
     P_EPS_GAP,
     P_FEAS_KG_S,
+    P_M0,
     P_M_FLOOR,
     P_SIGMA3,
     P_STEP,
@@ -54,11 +55,12 @@ from .layout import (
     PLAN_PB,
     PLAN_PHI,
     PLAN_ROWS,
+    PROBLEM_SCALARS,
     STATE_ROWS,
     XI,
     ZETA,
 )
-from .model import fphi
+from .model import COEF_ROWS, fphi
 from .repair import (
     copy_row,
     copy_rows,
@@ -77,8 +79,15 @@ OUT_ENERGY = OUT_BEST + PLAN_ROWS
 OUT_SPLIT = OUT_ENERGY + 1
 """... its power split (repair.finish's six SPLIT_* rows) ..."""
 OUT_WEIGHTS = OUT_SPLIT + 6
-"""... and the energy weights of the best bound."""
-OUT_ROWS = OUT_WEIGHTS + 1
+"""... the energy weights of the best bound ..."""
+OUT_MODEL = OUT_WEIGHTS + 1
+"""... and the step's model table (model.COEF_ROWS rows)."""
+OUT_ROWS = OUT_MODEL + COEF_ROWS
+FIG_VIOLATION = 0
+"""The entries of :func:`begin`'s figures: the flown plan's five violations ..."""
+FIG_PROBLEM = 5
+"""... and the problem's scalars (layout's P_* entries)."""
+FIGURES = FIG_PROBLEM + PROBLEM_SCALARS
 
 
 @kernel()
@@ -322,28 +331,51 @@ def certified_state(model, best, w, state):  # type: ignore[no-untyped-def]
 
 
 @kernel()
-def begin(coef, scal, warm_state, bnd, prob, out, violation):  # type: ignore[no-untyped-def]
-    """A solve up to its iterations, in one call (numba checks every argument's type on each
-    call from Python and boxes every array it returns, each a few hundred ns: few arguments,
-    one output block ``out`` of OUT_ROWS rows allocated by the caller, scalars returned).
+def begin(table, first, scal, warm_state, bnd, out, figures, m0, e0, e_lo, e_up, step, delta,
+          tol_mj, eps_gap, feas_kg_s, sigma3, dual_passes):  # type: ignore[no-untyped-def]
+    """A solve up to its iterations, in one call. Numba checks every argument of a call from
+    Python and boxes every array it returns, each a few hundred ns, and every NumPy call of
+    the caller's runs cold after the plant's step: the caller allocates the two arrays, the
+    problem's scalars come as arguments, and the step's model is cut here.
 
-    :func:`prepare`, then the trivial plan or, from a fitting warm state, :func:`respread`
-    and :func:`shifted_certificate` (:func:`warm_certificate` when the state has no
+    Into the output block ``out`` (OUT_ROWS x n): the step's model table (OUT_MODEL rows:
+    columns first ... first + n - 1 of ``table``, a mission's whole table at a
+    shrinking-horizon step's first column; model.model_source), the state (OUT_STATE rows),
+    the best plan (OUT_BEST), the energy weights of the best bound (OUT_WEIGHTS); into
+    ``figures`` (FIGURES entries) the problem's scalars (FIG_PROBLEM: layout's P_* entries,
+    the mass floor P_M_FLOOR from repair.start_values) and the violations. Then
+    :func:`prepare`, the trivial plan or, from a fitting warm state, :func:`respread` and
+    :func:`shifted_certificate` (:func:`warm_certificate` when the state has no
     certificate's weights), and then (cold, or the warm start not certified) up to
-    prob[P_DUAL_PASSES] passes of :func:`dual_search` (cold: from :func:`cold_plan`); when
-    one of them is the answer (``done``), the flown plan's figures (repair.finish into the
-    OUT_ENERGY and OUT_SPLIT rows and ``violation``) and, after the dual's search, the state
-    at its plan (:func:`certified_state`). Into ``out``: the state (OUT_STATE rows), the best
-    plan (OUT_BEST), the energy weights of the best bound (OUT_WEIGHTS). Returns (code, step,
-    phi_s, p_s, done, fuel, bound, sum of the fuel rates, iterate objective, the dual's
-    passes); the mass floor is left in prob[P_M_FLOOR]. Without a certificate the best plan,
-    ``fuel`` and ``bound`` are the best plan and bound found (fuel inf, bound -inf: none),
-    which the iterations start from.
+    ``dual_passes`` passes of :func:`dual_search` (cold: from :func:`cold_plan`); when one of
+    them is the answer (``done``), the flown plan's figures (repair.finish into the
+    OUT_ENERGY and OUT_SPLIT rows and FIG_VIOLATION) and, after the dual's search, the state
+    at its plan (:func:`certified_state`). Returns (code, step, phi_s, p_s, done, fuel,
+    bound, sum of the fuel rates, iterate objective, the dual's passes). Without a
+    certificate the best plan, ``fuel`` and ``bound`` are the best plan and bound found
+    (fuel inf, bound -inf: none), which the iterations start from.
     """
+    n = bnd.shape[1]
+    coef = out[OUT_MODEL:OUT_MODEL + COEF_ROWS]
+    for r in range(COEF_ROWS):
+        for i in range(n):
+            coef[r, i] = table[r, first + i]
     model = (coef, scal)
+    prob = figures[FIG_PROBLEM:]
+    violation = figures[FIG_VIOLATION:FIG_PROBLEM]
+    prob[P_M0] = m0
+    prob[P_E0] = e0
+    prob[P_E_LO] = e_lo
+    prob[P_E_UP] = e_up
+    prob[P_STEP] = step
+    prob[P_DELTA] = delta
+    prob[P_M_FLOOR] = 0.0
+    prob[P_TOL_MJ] = tol_mj
+    prob[P_EPS_GAP] = eps_gap
+    prob[P_FEAS_KG_S] = feas_kg_s
+    prob[P_SIGMA3] = sigma3
+    prob[P_DUAL_PASSES] = dual_passes
     pb_lo, pb_up, phi_lo = bnd[B_PB_LO], bnd[B_PB_UP], bnd[B_PHI_LO]
-    e0, e_lo, step, delta = prob[P_E0], prob[P_E_LO], prob[P_STEP], prob[P_DELTA]
-    n = pb_lo.shape[0]
     state = out[OUT_STATE:OUT_STATE + STATE_ROWS]
     best = out[OUT_BEST:OUT_BEST + PLAN_ROWS]
     w = out[OUT_WEIGHTS]
@@ -360,7 +392,7 @@ def begin(coef, scal, warm_state, bnd, prob, out, violation):  # type: ignore[no
         return code, where, phi_s, p_s, done, fuel, bound, rates, objective, passes
     if code == CHECK_TRIVIAL:
         done = True
-    elif prob[P_EPS_GAP] > 0.0:
+    elif eps_gap > 0.0:
         plan = np.empty(n)
         warm = warm_state.shape[1] == n
         final_energy = e_lo
@@ -386,9 +418,9 @@ def begin(coef, scal, warm_state, bnd, prob, out, violation):  # type: ignore[no
             copy_row(best[PLAN_PB], plan)
         else:
             cold_plan(bnd, prob, plan)
-        if not done and prob[P_DUAL_PASSES] > 0:
+        if not done and dual_passes > 0:
             done, fuel, bound, passes = dual_search(model, plan, w, bnd, prob, final_energy,
-                                                    best, int(prob[P_DUAL_PASSES]), bound)
+                                                    best, dual_passes, bound)
             if not done and final_energy > e_lo:
                 # The previous plan left energy over (a trivial one ends where the battery's
                 # power bound left it, which no longer holds once E_low binds): the search
@@ -397,8 +429,7 @@ def begin(coef, scal, warm_state, bnd, prob, out, violation):  # type: ignore[no
                 w_low = w.copy()
                 low_best = np.empty((PLAN_ROWS, n))
                 done, value, bound, more = dual_search(model, plan, w_low, bnd, prob, e_lo,
-                                                       low_best, int(prob[P_DUAL_PASSES]),
-                                                       bound)
+                                                       low_best, dual_passes, bound)
                 passes += more
                 if done or value < fuel:
                     fuel = value
