@@ -433,7 +433,9 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
         gap = fuel - bound
         setup = time.perf_counter() - t0
         if passes == 0:
-            message = f"certified at the warm start (gap {gap / abs(fuel):.1e})"
+            # Every MPC step's message: the gap is in the result's fields (duality_gap_kg,
+            # lower_bound_kg), and formatting it here too cost ~3 us of a ~25 us step in flight.
+            message = "certified at the warm start"
         else:
             how = DUAL_CERTIFIED.format(passes=passes) + (" from the warm start" if warm
                                                           else "")
