@@ -432,14 +432,13 @@ def solve_admm_with_state(program: HorizonProgram, settings: AdmmSettings | None
         # The shifted plan, re-flown from the measured state, or the dual's plan is certified.
         gap = fuel - bound
         setup = time.perf_counter() - t0
+        # The gap is in the result's fields (duality_gap_kg, lower_bound_kg): formatting it
+        # into the message too cost ~3 us of a ~20 us MPC step in flight.
         if passes == 0:
-            # Every MPC step's message: the gap is in the result's fields (duality_gap_kg,
-            # lower_bound_kg), and formatting it here too cost ~3 us of a ~25 us step in flight.
             message = "certified at the warm start"
         else:
-            how = DUAL_CERTIFIED.format(passes=passes) + (" from the warm start" if warm
-                                                          else "")
-            message = f"certified {how} (gap {gap / abs(fuel):.1e})"
+            message = "certified " + DUAL_CERTIFIED.format(passes=passes) + (
+                " from the warm start" if warm else "")
         # A warm start's penalties carry over (AdmmState.sigma is never written in place).
         sigma = warm.sigma if warm is not None else _initial_penalties(p, settings, phi_s,
                                                                        p_s)
