@@ -186,10 +186,14 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
         amendments = load_amendments(args.amend)
     # A one-shot process: the heap built so far (imports, the scenario) frozen out of the
-    # garbage collector, so that the collections the flight's allocations trigger scan the
-    # flight's objects only (as in the bench's closed loops).
+    # garbage collector and the collector off for the flight, as in the bench's closed loops
+    # (no collection lands inside a step; reference counting still frees every plan).
     gc.freeze()
-    result = fly(scenario, args.strategy, amendments=amendments)
+    gc.disable()
+    try:
+        result = fly(scenario, args.strategy, amendments=amendments)
+    finally:
+        gc.enable()
     if amendments:
         from .studies.regret import clairvoyant, revision_lines
 

@@ -41,9 +41,9 @@ E_low from there, both solvers say so, and the controller idles the battery (cou
 (``admm_over_peer_mean``: ADMM's mean over the smaller of theirs); beside them the whole MPC step
 (``MpcDecision.wall_time_s``: program, solve, output guard and setpoint); ``all_steps``: the
 same figures over every step both solved, the first (cold) step and any restart included. The
-process's heap as it stands before a flight is frozen out of the garbage collector for the
-flight (``gc.freeze``, as a real-time process does once set up): the collections the flight's
-own allocations trigger scan its objects only.
+process's heap as it stands before a flight is frozen out of the garbage collector and the
+collector is off for the flight (``gc.freeze``, ``gc.disable``, as a real-time process runs its
+loop once set up): no collection lands inside a step.
 
 Figures to compare, never assertions.
 """
@@ -339,12 +339,14 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
     state = plant.reset()
     e_low = mission.program.energy_bounds_mj[0]
     # The heap built so far (the kernel, CVXPY, the instances' programs and results) frozen
-    # out of the collector for the flight, as a real-time process does once it is set up:
-    # the collections the flight's own allocations trigger then scan the flight's objects
-    # alone (a collection that also scans those left by the earlier solves took 0.2-4 ms,
-    # the largest warm step times of the loop). Unfrozen after the flight.
+    # out of the collector, and the collector itself off for the flight, as a real-time
+    # process runs its loop once it is set up (reference counting still frees every plan):
+    # otherwise the collection the flight's allocations trigger lands inside whichever step
+    # reaches the threshold (one a flight, 0.1-1.5 ms, a solve's time 5-50x over; scanning
+    # the earlier solves' objects too, 0.2-4 ms). Collected and unfrozen after the flight.
     gc.collect()
     gc.freeze()
+    gc.disable()
     # The controller flies alone, as deployed; Clarabel solves each step's program after the
     # flight. Inside the loop, CVXPY's model build between two MPC steps leaves the caches
     # cold for the next ADMM solve (its step times ~1.4x their values in a loop without it).
@@ -362,6 +364,7 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
                           inside))
             state = plant.advance(decision.setpoint)
     finally:
+        gc.enable()
         gc.unfreeze()
     steps: list[dict[str, Any]] = []
     for k, mass_kg, energy_mj, warm_started, decision, inside in flown:
