@@ -85,12 +85,13 @@ def module_path(part: str, package: Path = PACKAGE) -> Path:
 
 
 def fingerprint() -> str:
-    """What the module is built from: the kernel sources, the entry points' table, numba's
-    version."""
+    """What the module is built from: the kernel sources, the entry points' table, the build's
+    recipe (aot_build), numba's version."""
     from .jit_startup import kernel_fingerprint
 
     digest = hashlib.sha256(kernel_fingerprint().encode())
     digest.update(repr((ENTRY_POINTS, ARG_TYPES)).encode())
+    digest.update((PACKAGE / "aot_build.py").read_bytes())
     # numba's version file, found without importing numba or importlib.metadata (~0.1 s).
     spec = importlib.util.find_spec("numba")
     if spec is not None and spec.origin:

@@ -84,6 +84,11 @@ def _compile(part: str, out_dir: Path) -> None:
         cc = CC(aot.module_name(part))
         cc.target_cpu = "host"
         cc.verbose = False
+        # pycc's C helpers (gcc, ~3.4 s a module): without debug information (-g0, the same
+        # code) and without numba's typed containers' helpers, which no kernel uses (an
+        # unresolved symbol would fail the module's import, and the build's check).
+        cc._mixin_sources = ["modulemixin.c"]
+        cc._extra_cflags = {"posix": ["-g0"]}
         for own, module, function, returns, kinds in aot.ENTRY_POINTS:
             if own == part:
                 k = getattr(importlib.import_module(f"{__package__}.{module}"), function)
