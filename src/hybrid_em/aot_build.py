@@ -109,6 +109,12 @@ def _export(cc: Any, name: str, dispatcher: Any, returns: str, kinds: tuple[str,
     exec(f"def {name}({args}):\n    return target({args})\n", namespace)  # noqa: S102
     signature = f"{returns}({', '.join(aot.ARG_TYPES[k] for k in kinds)})"
     cc.export(name, signature)(namespace[name])
+    # Compiled now, in ENTRY_POINTS' order (pycc's own is by name): the functions both parts
+    # call (the certificate's) come first in the first part, in numba's cache by the time
+    # the second part reaches them.
+    from numba.core import sigutils
+
+    dispatcher.compile(sigutils.normalize_signature(signature)[0])
 
 
 def main(argv: list[str] | None = None) -> int:
