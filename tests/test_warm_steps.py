@@ -3,6 +3,7 @@ what the step's result and state are made of."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -15,10 +16,12 @@ from hybrid_em.plant import MeasuredPlant, PredictionModelPlant, SensorNoise
 from hybrid_em.result import SolverStatus
 from hybrid_em.solvers.admm import layout, solve_admm_with_state
 from hybrid_em.solvers.admm.certificate import certified, lower_bound
-from hybrid_em.solvers.admm.model import model_of
+from hybrid_em.solvers.admm.model import model_arrays, model_of, model_source
 from hybrid_em.solvers.admm.repair import simulate_plan
 from hybrid_em.solvers.admm.warm import (
+    FIG_PROBLEM,
     FIGURES,
+    OUT_MODEL,
     OUT_ROWS,
     begin,
     respread,
@@ -162,3 +165,40 @@ def test_a_warm_step_shares_its_penalties_and_leaves_its_warm_state_as_it_was() 
     assert res.lower_bound_kg <= res.fuel_kg and res.solve_time_s > 0
     np.testing.assert_allclose(program.simulate(res.battery_power_mw).energy_mj,
                                res.energy_mj, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("windmilling", [False, True])
+def test_begin_cuts_a_steps_model_from_its_missions_table(windmilling: bool) -> None:
+    """A shrinking-horizon program (a tail, a window) takes its mission's whole table and its
+    first step there, and begin's cut of it is the table model_arrays builds for the program
+    itself; with windmilling (the table depends on the state) the program's own, from step 0.
+    The problem's scalars begin fills are the arguments it was given."""
+    scenario = load_scenario("paper", sample_interval_s=60.0)
+    if windmilling:
+        scenario = dataclasses.replace(scenario, options=dataclasses.replace(
+            scenario.options, windmilling=True))
+    mission = Mission(scenario)
+    model_of(mission.program)  # the whole table, as the MPC builds it
+    root = mission.program
+    for k, stop in ((0, None), (7, None), (7, 30), (59, None)):
+        program = root.tail(k, root.initial_mass_kg - 50.0 * k, root.initial_energy_mj - 3.0 * k,
+                            stop)
+        table, first, scal = model_source(program)
+        assert (first, table.shape[1]) == ((0, program.horizon) if windmilling
+                                           else (k, root.horizon))
+        n = program.horizon
+        out, figures = np.empty((OUT_ROWS, n)), np.empty(FIGURES)
+        lo, up = program.energy_bounds_mj
+        scalars = (program.initial_mass_kg, program.initial_energy_mj, lo, up,
+                   program.n_systems * program.delta, program.delta, 1e-9, EPS_GAP, 1e-12, 0.0)
+        begin(table, first, scal, np.zeros((layout.STATE_ROWS, 0)), program.bounds_rows, out,
+              figures, *scalars, 8)
+        own, own_scal = model_arrays(program)
+        np.testing.assert_array_equal(out[OUT_MODEL:], own)
+        np.testing.assert_array_equal(scal, own_scal)
+        prob = figures[FIG_PROBLEM:]
+        given = [layout.P_M0, layout.P_E0, layout.P_E_LO, layout.P_E_UP, layout.P_STEP,
+                 layout.P_DELTA, layout.P_TOL_MJ, layout.P_EPS_GAP, layout.P_FEAS_KG_S,
+                 layout.P_SIGMA3]
+        np.testing.assert_array_equal(prob[given], scalars)
+        assert prob[layout.P_DUAL_PASSES] == 8

@@ -333,10 +333,10 @@ def certified_state(model, best, w, state):  # type: ignore[no-untyped-def]
 @kernel()
 def begin(table, first, scal, warm_state, bnd, out, figures, m0, e0, e_lo, e_up, step, delta,
           tol_mj, eps_gap, feas_kg_s, sigma3, dual_passes):  # type: ignore[no-untyped-def]
-    """A solve up to its iterations, in one call. Numba checks every argument of a call from
-    Python and boxes every array it returns, each a few hundred ns, and every NumPy call of
-    the caller's runs cold after the plant's step: the caller allocates the two arrays, the
-    problem's scalars come as arguments, and the step's model is cut here.
+    """A solve up to its iterations, in one call. Each array a compiled call returns is boxed
+    (a few hundred ns), and each NumPy call of the caller's runs cold after the plant's step
+    (several us in flight): the caller allocates the two arrays, the problem's scalars come
+    as arguments, and the step's model is cut here.
 
     Into the output block ``out`` (OUT_ROWS x n): the step's model table (OUT_MODEL rows:
     columns first ... first + n - 1 of ``table``, a mission's whole table at a
