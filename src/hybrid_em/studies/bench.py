@@ -343,7 +343,7 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
     # process runs its loop once it is set up (reference counting still frees every plan):
     # otherwise the collection the flight's allocations trigger lands inside whichever step
     # reaches the threshold (one a flight, 0.1-1.5 ms, a solve's time 5-50x over; scanning
-    # the earlier solves' objects too, 0.2-4 ms). Collected and unfrozen after the flight.
+    # the earlier solves' objects too, 0.2-4 ms). On again, and unfrozen, after the flight.
     gc.collect()
     gc.freeze()
     gc.disable()
