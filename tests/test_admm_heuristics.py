@@ -168,7 +168,8 @@ def test_repair_plan_clips_then_stops_at_the_energy_bounds() -> None:
 
 
 def test_newton_steps_change_the_iterations_on_a_table_i_instance() -> None:
-    """The linear-map path (Table I) takes the setting's Newton steps per sub-problem."""
+    """A Table I instance takes the setting's Newton steps per sub-problem (the linear-map
+    loops at the default 2, the per-step path at other counts)."""
     program = Mission(Scenario()).program
     assert model.linear_maps(program)
     runs = {k: solve_admm(program, AdmmSettings(newton_steps=k, dual_passes=0))

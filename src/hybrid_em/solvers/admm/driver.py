@@ -185,7 +185,8 @@ class AdmmSettings:
     """Multipliers of the scaled penalties; None: DEFAULT_WEIGHTS of the architecture."""
     newton_steps: int = 2
     """Newton (Gauss-Newton) steps per z sub-problem and iteration; one stalls near 1e-4
-    relative error (errata)."""
+    relative error (errata). Linear maps run their vectorised loops at 2 only, any other count
+    the per-step path of the other maps."""
     over_relaxation: float = 1.8
     """alpha of over-relaxation (1 = none; tuned with the penalty rule above)."""
     stall_window: int = 2000

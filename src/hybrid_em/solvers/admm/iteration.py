@@ -297,16 +297,20 @@ def _relax_stage(state, burnt, used, bnd, prob, alpha, work):  # type: ignore[no
         work[SW_XI, i] = xr
 
 
+LINEAR_NEWTON_STEPS = 2
+"""The Newton steps per sub-problem of the linear-map loops (AdmmSettings.newton_steps'
+default); other counts take the per-step path of the maps that are not all linear."""
+
+
 @kernel()
-def _linear_z_stage(coef, ab, state, scratch, sigma, bnd, m_floor, steps,
+def _linear_z_stage(coef, ab, state, scratch, sigma, bnd, m_floor,
                     work):  # type: ignore[no-untyped-def]
     """The P_b and m sub-problems for linear maps and f_phi's terms at the result
-    (:func:`_linear_z`). The default two Newton steps are passed as a constant: LLVM then
-    unrolls them, the loops over the horizon become innermost and vectorise."""
-    if steps == 2:
-        _linear_z(coef, ab, state, scratch, sigma, bnd, m_floor, 2, work)
-    else:
-        _linear_z(coef, ab, state, scratch, sigma, bnd, m_floor, steps, work)
+    (:func:`_linear_z`), LINEAR_NEWTON_STEPS Newton steps each. The count is a constant: LLVM
+    then unrolls the steps, and the loops over the horizon become innermost and vectorise.
+    A second copy for other counts cost the first compile ~2.5 s on its critical path; the
+    per-step path solves the same sub-problems."""
+    _linear_z(coef, ab, state, scratch, sigma, bnd, m_floor, LINEAR_NEWTON_STEPS, work)
 
 
 @kernel(inline="always")
@@ -486,9 +490,8 @@ def iterate(model, iters, state, sigma, facs, bnd, prob, alpha, newton_steps, ou
             acc_u += delta * zeta[i]
             used[i] = acc_u
         _relax_stage(state, burnt, used, bnd, prob, alpha, sweep)
-        if linear:
-            _linear_z_stage(model[0], ab, state, scratch, sigma, bnd, m_floor, newton_steps,
-                            sweep)
+        if linear and newton_steps == LINEAR_NEWTON_STEPS:
+            _linear_z_stage(model[0], ab, state, scratch, sigma, bnd, m_floor, sweep)
         else:
             for i in range(n):
                 now = (f[i], fm[i], fmm[i], fp[i], fpp[i])
