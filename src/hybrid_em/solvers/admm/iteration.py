@@ -308,8 +308,8 @@ def _linear_z_stage(coef, ab, state, scratch, sigma, bnd, m_floor,
     """The P_b and m sub-problems for linear maps and f_phi's terms at the result
     (:func:`_linear_z`), LINEAR_NEWTON_STEPS Newton steps each. The count is a constant: LLVM
     then unrolls the steps, and the loops over the horizon become innermost and vectorise.
-    A second copy for other counts cost the first compile ~2.5 s on its critical path; the
-    per-step path solves the same sub-problems."""
+    Other counts take the per-step path (the same sub-problems), so that these loops are
+    compiled once (each copy ~2.5 s of the first compile's critical path)."""
     _linear_z(coef, ab, state, scratch, sigma, bnd, m_floor, LINEAR_NEWTON_STEPS, work)
 
 
