@@ -1,10 +1,11 @@
 """The kernel compiled ahead of time: the compiled functions Python calls (:data:`ENTRY_POINTS`)
 exported by numba's ``pycc`` into two extension modules, ``hybrid_em._kernels_start`` (the
-warm start, the dual's search, the plan's figures, the program's tables and bounds) and
-``hybrid_em._kernels_iterate`` (the iterations and the closing bound), built at once, one per
-core (most of a build is numba's compile of a part's functions). Both parts call the
-certificate's functions: the first part compiles them first (``dual_search`` leads its entry
-points, compiled in this table's order), and the second finds them in numba's cache.
+warm start, the dual's search, the plan's figures) and ``hybrid_em._kernels_iterate`` (the
+iterations, the closing bound, the program's tables and bounds: each part about half of a
+build's compile), built at once, one per core (most of a build is numba's compile of a part's
+functions). Both parts call the certificate's functions: the first part compiles them first
+(``dual_search`` leads its entry points, compiled in this table's order), and the second finds
+in numba's cache those the first has finished.
 
 ``python -m hybrid_em.aot_build`` builds them (``make`` does, and a fresh clone's first build is
 the kernel's first compile) and writes beside them a stamp of the sources they were built from
@@ -65,9 +66,9 @@ ENTRY_POINTS: tuple[tuple[str, str, str, str, tuple[str, ...]], ...] = (
      ("M", "A2", "A2", "A2", "A1", "A1", "I1", "A2", "A1", "A2", "i8")),
     ("iterate", "solvers.admm.certificate", "closing_bound", "void",
      ("M", "A1", "A1", "A2", "A2", "A1", "f8", "A1")),
-    ("start", "solvers.admm.model", "_table", "f8[:,::1]",
+    ("iterate", "solvers.admm.model", "_table", "f8[:,::1]",
      ("A1", "A1", "A1", "B1", "A1", "A1", "A1", "A1")),
-    ("start", "program_kernel", "state_bounds", "Tuple((i8, f8))",
+    ("iterate", "program_kernel", "state_bounds", "Tuple((i8, f8))",
      ("A1",) * 9 + ("f8", "A1", "A1", "A1", "A1", "B1")),
 )
 

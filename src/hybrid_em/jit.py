@@ -65,7 +65,10 @@ def kernel(inline: str = "never"):  # type: ignore[no-untyped-def]
     """Make a function a :class:`Kernel`: numba's njit of it is cached on disk and has
     numpy's error model (a float division by zero gives inf/nan, which the callers check for,
     instead of a branch to raise ZeroDivisionError at every division, which kept the loops
-    from being vectorised); ``inline`` is numba's option (``"always"``: small hot helpers)."""
+    from being vectorised); ``inline`` is numba's option. ``"always"`` is for hot helpers that
+    take arrays (whose reference counts a call would keep) or that LLVM does not inline; numba
+    types an inlined copy at every site, so a helper of scalars and tuples is left to LLVM,
+    which inlines the callees it links."""
 
     def make(fn: Any) -> Kernel:
         k = Kernel(fn, inline)

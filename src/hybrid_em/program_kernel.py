@@ -32,7 +32,7 @@ usable_drive_power_mw = kernel(inline="always")(_usable_drive_power_mw)
 N_CONSTANTS = 23
 
 
-@kernel(inline="always")
+@kernel()
 def _chemical(pc, pc_limit, u2r):  # type: ignore[no-untyped-def]
     """battery.chemical_power_mw(min(pc, U^2/4R)) as HorizonProgram.bounds' g."""
     pc = min(pc, pc_limit)
@@ -40,12 +40,12 @@ def _chemical(pc, pc_limit, u2r):  # type: ignore[no-untyped-def]
     return 2.0 * pc / (1.0 + math.sqrt(max(disc, 0.0)))
 
 
-@kernel(inline="always")
+@kernel()
 def _quad(c0, c1, c2, x):  # type: ignore[no-untyped-def]
     return c0 + (c1 + c2 * x) * x
 
 
-@kernel(inline="always")
+@kernel()
 def _inverse(c0, c1, c2, y):  # type: ignore[no-untyped-def]
     """QuadraticMap.inverse at one element."""
     if c2 > 0.0:
@@ -54,7 +54,7 @@ def _inverse(c0, c1, c2, y):  # type: ignore[no-untyped-def]
     return (y - c0) / c1
 
 
-@kernel(inline="always")
+@kernel()
 def _vertex(c1, c2):  # type: ignore[no-untyped-def]
     return -c1 / (2.0 * c2) if c2 > 0.0 else -np.inf
 

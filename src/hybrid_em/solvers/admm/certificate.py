@@ -44,7 +44,7 @@ for the stall rule, 2000 iterations), and for the bound reported when the solve 
 a certificate."""
 
 
-@kernel(inline="always")
+@kernel()
 def certified(fuel, bound, eps_gap):  # type: ignore[no-untyped-def]
     """fuel - bound <= eps_gap * bound with a finite fuel (a feasible plan) and a bound > 0."""
     if not math.isfinite(fuel) or bound <= 0.0:
@@ -232,7 +232,7 @@ def _segment_weight(model, weight, pb, mass, bottom, top, start, stop, target,
     return v, total, slope
 
 
-@kernel(inline="always")
+@kernel()
 def _is_free(pb, phi, pb_lo, pb_up, phi_lo, phi_up):  # type: ignore[no-untyped-def]
     """P_b and phi strictly inside their bounds (scalars: see row)."""
     span = pb_up - pb_lo
@@ -286,7 +286,7 @@ def fit_weights(model, weight, omega, plan, bnd, prob, w):  # type: ignore[no-un
     seg_kind = np.empty(n, dtype=np.int64)  # +1 ends at E_low, -1 at E_up, 0 free end
     seg_merged = np.zeros(n, dtype=np.bool_)
     top = 0
-    start = 0
+    start = np.int64(0)  # not a literal 0, which compiled the callees a second time
     e_start = e0
     for k in range(n):
         kind = 1 if abs(energy[k] - e_lo) <= tol else (-1 if abs(energy[k] - e_up) <= tol
@@ -367,8 +367,9 @@ def closing_bound(model, sigma, lam3, best, bnd, prob, eps_gap,
     best_fuel = info[O_FUEL]
     if not math.isfinite(best_fuel):
         return
+    # The passes as an int64, as run passes them: one compile of _bound_of, not two.
     bound = _bound_of(model, sigma[2], lam3, best, bnd, prob, np.empty(best.shape[1]),
-                      best_fuel / (1.0 + eps_gap), FINAL_PASSES)
+                      best_fuel / (1.0 + eps_gap), np.int64(FINAL_PASSES))
     if bound > info[O_BOUND]:
         info[O_BOUND] = bound
 

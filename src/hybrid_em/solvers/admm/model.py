@@ -172,9 +172,11 @@ def drive_at(coef, i, m):  # type: ignore[no-untyped-def]
                        coef[C_FLOOR, i] != 0.0, m)
 
 
-@kernel(inline="always")
+@kernel()
 def terms(r, sc, m, pb):  # type: ignore[no-untyped-def]
-    """(f, f_m, f_mm, f_p, f_pp) at (m, P_b) of the step whose coefficients are r = row(...)."""
+    """(f, f_m, f_mm, f_p, f_pp) at (m, P_b) of the step whose coefficients are r = row(...).
+    Not inlined by numba, which types an inlined copy at each of several dozen sites (a quarter
+    of the first compile); LLVM inlines it where it is linked (the dual's search 1-2 % slower)."""
     d, d1, d2 = drive(r, m)
     a_bat = sc[S_A_BAT]
     arch = sc[S_ARCH]
@@ -192,9 +194,8 @@ def terms(r, sc, m, pb):  # type: ignore[no-untyped-def]
 @kernel()
 def general_terms(series, d, d1, d2, pb, a_bat, k0, k1, k2, nu0, nu1, nu2, b0, b1,
                   b2):  # type: ignore[no-untyped-def]
-    """fuel_rate_terms for maps that are not all linear, as one compiled function: terms is
-    inlined wherever f_phi is evaluated, and with fuel_rate_terms' code inlined into each of
-    those sites (several dozen) the kernel's first compile took twice as long."""
+    """fuel_rate_terms for maps that are not all linear, as one compiled function, out of
+    line: terms, which LLVM inlines wherever f_phi is evaluated, stays small."""
     return fuel_rate_terms(series, d, d1, d2, pb, a_bat, k0, k1, k2, nu0, nu1, nu2, b0, b1, b2)
 
 

@@ -160,7 +160,7 @@ def respread(pb_in, phi_in, pb_lo, pb_up, phi_lo, e0, delta, final_energy, floor
         pb[i] = p
 
 
-@kernel(inline="always")
+@kernel()
 def _spreadable(p, phi, lo, up, phi_lo, floor_aware):  # type: ignore[no-untyped-def]
     """A step :func:`respread` may move: P_b strictly inside its bounds and, when
     ``floor_aware``, the fuel rate above its floor."""
@@ -201,7 +201,7 @@ def warm_certificate(model, pb_in, w, bnd, prob, final_energy, best,
     return done, fuel, bound
 
 
-@kernel(inline="always")
+@kernel()
 def _polish(model, weight, w, best, bnd, prob, final_energy, fuel,
             plan):  # type: ignore[no-untyped-def]
     """The best plan polished at the weights (certificate.level_plan, with the bound's fuel
@@ -251,7 +251,7 @@ def shifted_certificate(model, pb_in, w, bnd, prob, final_energy,
     return warm_certificate(model, plan, w, bnd, prob, final_energy, best, bound)
 
 
-@kernel(inline="always")
+@kernel()
 def _bound_twice(model, w, kept, omega, weight, best, bnd, prob, fuel,
                  bound):  # type: ignore[no-untyped-def]
     """Bound the plan in ``best`` at the weights ``w``, refit them to the plan and bound it
