@@ -1,5 +1,5 @@
 """flight_plan node: GetGuidance answers the core's profile numbers, refuses bad windows, and the
-whole profile is latched for subscribers that join late."""
+whole profile is latched for subscribers that join late, every revision of it."""
 
 from __future__ import annotations
 
@@ -103,6 +103,36 @@ def test_latched_profile_reaches_late_subscriber(ros_context, ros_executor, refe
     assert len(msg.time) == expected.n_steps == 30
     np.testing.assert_allclose(msg.altitude, expected.altitude_m, rtol=1e-12)
     np.testing.assert_allclose(msg.airspeed_rate, expected.airspeed_rate_m_s2, rtol=1e-12)
+
+
+def test_every_revision_reaches_a_late_recorder(ros_context, ros_executor) -> None:
+    """A subscription that matches the profile's publisher only after an amendment (the
+    recorder's, late on a loaded machine) still receives revision 0, then the amended one; a
+    subscription that keeps the latest (the plant's, the energy manager's) ends on it."""
+    from hybrid_em_node.recorder import recorded_topics
+
+    from hybrid_em.amendments import Hold
+
+    node = FlightPlanNode(context=ros_context,
+                          parameter_overrides=[Parameter("sample_interval", value=300.0)])
+    ros_executor.add_node(node)
+    new, step = node.amend(Hold(1200.0, 600.0))
+    assert (new.revision, step) == (1, 4)
+    for _ in range(5):
+        ros_executor.spin_once(timeout_sec=0.01)
+    recorder_qos = next(q for topic, _, _, q in recorded_topics()
+                        if topic == interfaces.PROFILE_TOPIC)
+    listener = rclpy.create_node("late_listener", context=ros_context)
+    recorded: list[GuidanceProfile] = []
+    latest: list[GuidanceProfile] = []
+    listener.create_subscription(GuidanceProfile, interfaces.PROFILE_TOPIC, recorded.append,
+                                 recorder_qos)
+    listener.create_subscription(GuidanceProfile, interfaces.PROFILE_TOPIC, latest.append,
+                                 interfaces.qos("latched"))
+    ros_executor.add_node(listener)
+    assert spin_until(ros_executor, lambda: len(recorded) >= 2 and bool(latest), timeout_s=10.0)
+    assert [m.revision for m in recorded] == [0, 1]
+    assert latest[-1].revision == 1
 
 
 def test_structural_parameter_is_read_only(ros_context) -> None:

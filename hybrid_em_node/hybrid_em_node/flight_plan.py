@@ -2,9 +2,10 @@
 
 Loads the flight plan's waypoints from YAML (the core's ``config/flight_plan.yaml`` format, read
 by :func:`hybrid_em.params.load_flight_plan`), publishes the whole profile sampled every
-``sample_interval`` once on :data:`interfaces.PROFILE_TOPIC` (transient-local: late subscribers
-get it too) with the plan's definition (id, revision, waypoints, accepted changes: the plant and
-the energy manager rebuild the identical FlightPlan from it), and answers
+``sample_interval`` once on :data:`interfaces.PROFILE_TOPIC` (transient-local, every revision
+kept: a late subscriber gets them all, in order) with the plan's definition (id, revision,
+waypoints, accepted changes: the plant and the energy manager rebuild the identical FlightPlan
+from it), and answers
 :data:`interfaces.GUIDANCE_SERVICE` requests for any window of it.
 
 :data:`interfaces.AMEND_SERVICE` (AmendFlightPlan) amends the plan in flight
@@ -154,7 +155,7 @@ class FlightPlanNode(Node):
         self._state: AircraftState | None = None
         """The latest state heard from the plant."""
         self._profile_pub = self.create_publisher(
-            GuidanceProfile, interfaces.PROFILE_TOPIC, interfaces.qos("latched"))
+            GuidanceProfile, interfaces.PROFILE_TOPIC, interfaces.qos("revisions"))
         self._service = self.create_service(
             GetGuidance, interfaces.GUIDANCE_SERVICE, self._on_get_guidance)
         self._amend_service = self.create_service(
