@@ -5,8 +5,7 @@ by :func:`hybrid_em.params.load_flight_plan`), publishes the whole profile sampl
 ``sample_interval`` once on :data:`interfaces.PROFILE_TOPIC` (transient-local, every revision
 kept: a late subscriber gets them all, in order) with the plan's definition (id, revision,
 waypoints, accepted changes: the plant and the energy manager rebuild the identical FlightPlan
-from it), and answers
-:data:`interfaces.GUIDANCE_SERVICE` requests for any window of it.
+from it), and answers :data:`interfaces.GUIDANCE_SERVICE` requests for any window of it.
 
 :data:`interfaces.AMEND_SERVICE` (AmendFlightPlan) amends the plan in flight
 (:func:`hybrid_em.amendments.apply`, checked against the scenario of ``params_set`` and the latest

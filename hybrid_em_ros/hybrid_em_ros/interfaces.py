@@ -23,8 +23,8 @@ from hybrid_em.names import (
 )
 
 __all__ = ["AMEND_SERVICE", "CLOCK_TOPIC", "DIAGNOSTICS_TOPIC", "GUIDANCE_SERVICE",
-           "HISTORY_DEPTH", "PROFILE_TOPIC", "RECORDER_PROGRESS_TOPIC", "ROS_DIAGNOSTICS_TOPIC",
-           "REVISION_DEPTH", "SETPOINT_TOPIC", "STATE_DEPTH", "STATE_TOPIC", "qos"]
+           "HISTORY_DEPTH", "PROFILE_TOPIC", "RECORDER_PROGRESS_TOPIC", "REVISION_DEPTH",
+           "ROS_DIAGNOSTICS_TOPIC", "SETPOINT_TOPIC", "STATE_DEPTH", "STATE_TOPIC", "qos"]
 
 STATE_DEPTH = 10
 #: Depth of the history the flight's publishers keep for late joiners ('history'): every

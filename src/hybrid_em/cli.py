@@ -171,8 +171,7 @@ def _cmd_table2(args: argparse.Namespace) -> int:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     """One closed-loop flight; the time series to CSV or JSON, the fuel burnt on stdout."""
-    import gc
-
+    from .collector import collector_off
     from .params import load_scenario
     from .studies.closed_loop import fly
 
@@ -185,15 +184,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         from .amendments import load_amendments
 
         amendments = load_amendments(args.amend)
-    # A one-shot process: the heap built so far (imports, the scenario) frozen out of the
-    # garbage collector and the collector off for the flight, as in the bench's closed loops
-    # (no collection lands inside a step; reference counting still frees every plan).
-    gc.freeze()
-    gc.disable()
-    try:
+    with collector_off():  # as in the bench's closed loops
         result = fly(scenario, args.strategy, amendments=amendments)
-    finally:
-        gc.enable()
     if amendments:
         from .studies.regret import clairvoyant, revision_lines
 

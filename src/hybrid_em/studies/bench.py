@@ -42,15 +42,14 @@ E_low from there, both solvers say so, and the controller idles the battery (cou
 (``MpcDecision.wall_time_s``: program, solve, output guard and setpoint); ``all_steps``: the
 same figures over every step both solved, the first (cold) step and any restart included. The
 process's heap as it stands before a flight is frozen out of the garbage collector and the
-collector is off for the flight (``gc.freeze``, ``gc.disable``, as a real-time process runs its
-loop once set up): no collection lands inside a step.
+collector is off for the flight (:func:`hybrid_em.collector.collector_off`, as a real-time
+process runs its loop once set up): no collection lands inside a step.
 
 Figures to compare, never assertions.
 """
 
 from __future__ import annotations
 
-import gc
 import math
 import os
 import platform
@@ -61,6 +60,7 @@ from typing import Any
 
 import numpy as np
 
+from ..collector import collector_off
 from ..mission import Mission
 from ..mpc import ShrinkingHorizonMPC
 from ..params import load_scenario
@@ -338,21 +338,15 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
     mpc = ShrinkingHorizonMPC(mission)
     state = plant.reset()
     e_low = mission.program.energy_bounds_mj[0]
-    # The heap built so far (the kernel, CVXPY, the instances' programs and results) frozen
-    # out of the collector, and the collector itself off for the flight, as a real-time
-    # process runs its loop once it is set up (reference counting still frees every plan):
-    # otherwise the collection the flight's allocations trigger lands inside whichever step
-    # reaches the threshold (one a flight, 0.1-1.5 ms, a solve's time 5-50x over; scanning
-    # the earlier solves' objects too, 0.2-4 ms). On again, and unfrozen, after the flight.
-    gc.collect()
-    gc.freeze()
-    gc.disable()
+    # The heap built so far (the kernel, CVXPY, the instances' programs and results) out of
+    # the collector and the collector off for the flight (collector_off; a collection that
+    # also scanned the earlier solves' objects took 0.2-4 ms).
     # The controller flies alone, as deployed; Clarabel solves each step's program after the
     # flight. Inside the loop, CVXPY's model build between two MPC steps leaves the caches
     # cold for the next ADMM solve (its step times ~1.4x their values in a loop without it).
     # (``mpc_interleaved``: Clarabel inside the loop, right after each step.)
     flown: list[tuple[int, float, float, bool, Any, tuple[SolveResult, SolveResult] | None]] = []
-    try:
+    with collector_off(collect_first=True):
         while not state.final and (config.mpc_steps is None or len(flown) < config.mpc_steps):
             # The controller warm-starts from its last ADMM state; a failed solve
             # leaves none, so the next step starts cold (a restart).
@@ -363,9 +357,6 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
             flown.append((state.step, state.mass_kg, state.energy_mj, warm_started, decision,
                           inside))
             state = plant.advance(decision.setpoint)
-    finally:
-        gc.enable()
-        gc.unfreeze()
     steps: list[dict[str, Any]] = []
     for k, mass_kg, energy_mj, warm_started, decision, inside in flown:
         admm = decision.primary

@@ -610,7 +610,7 @@ def _built(p: HorizonProgram, status: SolverStatus, message: str, out: np.ndarra
     violations (the first five entries of ``viol``: warm.begin's figures, or repair.finish's
     own) and the sum of the fuel rates; the result's arrays are rows of ``out``, ``extra``
     its other figures (field names)."""
-    v0, v1, v2, v3, v4 = viol.tolist()[:5]
+    v0, v1, v2, v3, v4 = viol[:5].tolist()
     step = p.n_systems * p.sample_interval_s
     if status in USABLE and not (v0 <= FEASIBILITY_TOL_MJ and v1 <= FEASIBILITY_TOL_MJ
                                  and v2 <= FEASIBILITY_TOL_MW and v3 <= FEASIBILITY_TOL_MW
