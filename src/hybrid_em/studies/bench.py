@@ -345,7 +345,12 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
     # flight. Inside the loop, CVXPY's model build between two MPC steps leaves the caches
     # cold for the next ADMM solve (its step times ~1.4x their values in a loop without it).
     # (``mpc_interleaved``: Clarabel inside the loop, right after each step.)
-    flown: list[tuple[int, float, float, bool, Any, tuple[SolveResult, SolveResult] | None]] = []
+    # Each step keeps its figures, not its decision: a deployed controller (and hybrid-em
+    # simulate) lets a step's plans go once the next is made. Kept, they grew the heap a
+    # block a step, whose first touch faulted inside the next solve (at delta = 10 s ~4600
+    # page faults a flight against ~90, and a warm mean ~1.5x as long).
+    Inside = tuple[SolveResult, SolveResult] | None
+    flown: list[tuple[int, float, float, dict[str, Any], Inside]] = []
     with collector_off(collect_first=True):
         while not state.final and (config.mpc_steps is None or len(flown) < config.mpc_steps):
             # The controller warm-starts from its last ADMM state; a failed solve
@@ -354,25 +359,30 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
             decision = mpc.step(state.step, state.mass_kg, state.energy_mj)
             inside = _peers_on(mission.program_at(state.step, state.mass_kg, state.energy_mj)) \
                 if config.mpc_interleaved else None
-            flown.append((state.step, state.mass_kg, state.energy_mj, warm_started, decision,
-                          inside))
+            admm = decision.primary
+            flown.append((state.step, state.mass_kg, state.energy_mj, {
+                "warm_started": warm_started, "admm_status": admm.status.label,
+                "admm_time_s": admm.solve_time_s, "mpc_step_time_s": decision.wall_time_s,
+                "admm_iterations": int(admm.iterations), "admm_fuel_kg": admm.fuel_kg,
+                "admm_success": admm.success}, inside))
             state = plant.advance(decision.setpoint)
+            del decision, admm
     steps: list[dict[str, Any]] = []
-    for k, mass_kg, energy_mj, warm_started, decision, inside in flown:
-        admm = decision.primary
+    for k, mass_kg, energy_mj, mine, inside in flown:
         oracle, ecos = inside or _peers_on(mission.program_at(k, mass_kg, energy_mj))
-        steps.append({"step": k, "horizon": mission.n_steps - k, "warm_started": warm_started,
-                      "admm_status": admm.status.label, "admm_time_s": admm.solve_time_s,
-                      "mpc_step_time_s": decision.wall_time_s,
-                      "admm_iterations": int(admm.iterations),
+        steps.append({"step": k, "horizon": mission.n_steps - k,
+                      "warm_started": mine["warm_started"],
+                      "admm_status": mine["admm_status"], "admm_time_s": mine["admm_time_s"],
+                      "mpc_step_time_s": mine["mpc_step_time_s"],
+                      "admm_iterations": mine["admm_iterations"],
                       "measured_below_floor": bool(energy_mj < e_low),
                       "oracle_status": oracle.status.label,
                       "clarabel_time_s": finite_or_none(oracle.backend_time_s),
                       "cvxpy_clarabel_time_s": oracle.solve_time_s,
                       "ecos_status": ecos.status.label,
                       "ecos_time_s": finite_or_none(ecos.backend_time_s),
-                      "fuel_rel_diff": _rel(admm.fuel_kg, oracle.fuel_kg),
-                      "compared": admm.success and oracle.success})
+                      "fuel_rel_diff": _rel(mine["admm_fuel_kg"], oracle.fuel_kg),
+                      "compared": mine["admm_success"] and oracle.success})
     later = [s for s in steps[1:] if s["compared"]]
     warm = [s for s in later if s["warm_started"]]
     solved = [s for s in warm if s["admm_status"] != "trivial"]
