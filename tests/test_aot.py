@@ -177,6 +177,20 @@ def test_a_module_not_built_from_the_current_sources_is_left_unused(
     assert not aot.is_current(tmp_path)
 
 
+def test_modules_built_for_another_cpu_are_not_this_ones(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(aot.CPU_ENV, raising=False)
+    for part in aot.PARTS:
+        aot.module_path(part, tmp_path).write_bytes(b"")
+    (tmp_path / aot.STAMP).write_text(aot.fingerprint() + "\n", encoding="ascii")
+    monkeypatch.setenv(aot.CPU_ENV, "haswell")
+    assert aot.target_cpu() == "haswell"
+    assert not aot.is_current(tmp_path)  # stamped for the host, asked for haswell
+    monkeypatch.setenv(aot.CPU_ENV, "")
+    assert aot.target_cpu() == "host"
+    assert aot.is_current(tmp_path)
+
+
 def test_a_program_made_of_strided_arrays_reaches_the_exports_contiguous() -> None:
     """A program built from strided or integer-valued coefficient arrays holds C-contiguous
     float64 copies, which the (checked) exports take; its solve equals the contiguous one's."""

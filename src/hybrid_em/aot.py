@@ -9,8 +9,8 @@ in numba's cache those the first has finished.
 
 ``python -m hybrid_em.aot_build`` builds them (``make`` does, and a fresh clone's first build is
 the kernel's first compile) and writes beside them a stamp of the sources they were built from
-(the fingerprint of :data:`hybrid_em.jit_startup.KERNEL_SOURCES`, the table of entry points and
-numba's version).
+(the fingerprint of :data:`hybrid_em.jit_startup.KERNEL_SOURCES`, the table of entry points, the
+target CPU and numba's version).
 :func:`export_of` answers a kernel's first call with its export only while the stamp matches the
 sources (an edited kernel module runs through numba's jit until the modules are built again), so
 a process whose kernels are all exported never imports numba.
@@ -43,6 +43,10 @@ STAMP = MODULE + ".sha256"
 CHECKS_ENV = "HYBRID_EM_KERNEL_CHECKS"
 JIT_ENV = "HYBRID_EM_KERNEL"
 """``HYBRID_EM_KERNEL=jit``: leave the module unused (every kernel through numba's jit)."""
+CPU_ENV = "HYBRID_EM_KERNEL_CPU"
+"""The CPU the modules are built for (LLVM's name: ``haswell``, ``x86-64-v3``; default
+``host``, this machine's): another machine's, or one without AVX-512 for valgrind
+(benchmarks/warm_step_instructions.py). Part of the stamp."""
 
 # Argument kinds: arrays are C-contiguous (f8, b1, i8 elements); M is a model (its coefficient
 # table and scalars, model.model_of).
@@ -89,18 +93,24 @@ def module_path(part: str, package: Path = PACKAGE) -> Path:
 
 def fingerprint() -> str:
     """What the module is built from: the kernel sources, the entry points' table, the build's
-    recipe (aot_build), numba's version."""
+    recipe (aot_build), the target CPU, numba's version."""
     from .jit_startup import kernel_fingerprint
 
     digest = hashlib.sha256(kernel_fingerprint().encode())
     digest.update(repr((ENTRY_POINTS, ARG_TYPES)).encode())
     digest.update((PACKAGE / "aot_build.py").read_bytes())
+    digest.update(target_cpu().encode())
     # numba's version file, found without importing numba or importlib.metadata (~0.1 s).
     spec = importlib.util.find_spec("numba")
     if spec is not None and spec.origin:
         with contextlib.suppress(OSError):
             digest.update((Path(spec.origin).parent / "_version.py").read_bytes())
     return digest.hexdigest()
+
+
+def target_cpu() -> str:
+    """The CPU the modules are (to be) built for: ``HYBRID_EM_KERNEL_CPU``, else ``host``."""
+    return os.environ.get(CPU_ENV, "") or "host"
 
 
 def is_current(package: Path = PACKAGE) -> bool:

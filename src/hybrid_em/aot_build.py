@@ -82,7 +82,7 @@ def _compile(part: str, out_dir: Path) -> None:
         from numba.pycc import CC
 
         cc = CC(aot.module_name(part))
-        cc.target_cpu = "host"
+        cc.target_cpu = aot.target_cpu()
         cc.verbose = False
         # pycc's C helpers (gcc, ~3.4 s a module): without debug information (-g0, the same
         # code) and without numba's typed containers' helpers, which no kernel uses (an

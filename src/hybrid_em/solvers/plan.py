@@ -103,9 +103,10 @@ def new_result(values: dict[str, Any], started: float | None = None,
 
 
 def result_template(solver: str) -> dict[str, Any]:
-    """SolveResult's defaults with ``solver``: a template that new_result(complete=True)
-    takes a filled copy of."""
-    return {**_RESULT_DEFAULTS, "solver": solver}
+    """Every field of SolveResult, its default (None for an array's) and ``solver``: a
+    template that new_result(complete=True) takes a filled copy of (its copy has every key
+    in place, so filling it in never grows the dict)."""
+    return {**{f.name: _RESULT_DEFAULTS.get(f.name) for f in _RESULT_FIELDS}, "solver": solver}
 
 
 def failed_result(program: HorizonProgram, solver: str, status: SolverStatus, message: str,
