@@ -44,5 +44,20 @@
         </builtin>
       </rtps>
     </participant>
+
+    <!-- Reliable writers' periodic heartbeat every 0.1 s instead of 3 s. A writer that matches
+         a reader before the reader has matched it sends its history (transient-local) to a
+         reader that drops it, and resends what the reader then asks for at its next heartbeat:
+         the recorder of a busy fleet test, matched to the energy manager at the flight's end,
+         got 2 of its 12 setpoints before stopping. A writer heartbeats only while a reader has
+         not acknowledged its samples. -->
+    <data_writer profile_name="hybrid_em_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod>
+          <sec>0</sec>
+          <nanosec>100000000</nanosec>
+        </heartbeatPeriod>
+      </times>
+    </data_writer>
   </profiles>
 </dds>
