@@ -106,7 +106,7 @@ def result_template(solver: str) -> dict[str, Any]:
     """Every field of SolveResult, its default (None for an array's) and ``solver``: a
     template that new_result(complete=True) takes a filled copy of (its copy has every key
     in place, so filling it in never grows the dict)."""
-    return {**{f.name: _RESULT_DEFAULTS.get(f.name) for f in _RESULT_FIELDS}, "solver": solver}
+    return {f.name: _RESULT_DEFAULTS.get(f.name) for f in _RESULT_FIELDS} | {"solver": solver}
 
 
 def failed_result(program: HorizonProgram, solver: str, status: SolverStatus, message: str,

@@ -349,8 +349,7 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
     # simulate) lets a step's plans go once the next is made. Kept, they grew the heap a
     # block a step, whose first touch faulted inside the next solve (at delta = 10 s ~4600
     # page faults a flight against ~90, and a warm mean ~1.5x as long).
-    Inside = tuple[SolveResult, SolveResult] | None
-    flown: list[tuple[int, float, float, dict[str, Any], Inside]] = []
+    flown: list[tuple[int, float, float, float, bool, dict[str, Any], Any]] = []
     with collector_off(collect_first=True):
         while not state.final and (config.mpc_steps is None or len(flown) < config.mpc_steps):
             # The controller warm-starts from its last ADMM state; a failed solve
@@ -360,29 +359,24 @@ def bench_mpc(config: BenchConfig, architecture: str, delta_s: float) -> dict[st
             inside = _peers_on(mission.program_at(state.step, state.mass_kg, state.energy_mj)) \
                 if config.mpc_interleaved else None
             admm = decision.primary
-            flown.append((state.step, state.mass_kg, state.energy_mj, {
-                "warm_started": warm_started, "admm_status": admm.status.label,
-                "admm_time_s": admm.solve_time_s, "mpc_step_time_s": decision.wall_time_s,
-                "admm_iterations": int(admm.iterations), "admm_fuel_kg": admm.fuel_kg,
-                "admm_success": admm.success}, inside))
+            flown.append((state.step, state.mass_kg, state.energy_mj, admm.fuel_kg, admm.success,
+                          {"warm_started": warm_started, "admm_status": admm.status.label,
+                           "admm_time_s": admm.solve_time_s,
+                           "mpc_step_time_s": decision.wall_time_s,
+                           "admm_iterations": int(admm.iterations)}, inside))
             state = plant.advance(decision.setpoint)
-            del decision, admm
     steps: list[dict[str, Any]] = []
-    for k, mass_kg, energy_mj, mine, inside in flown:
+    for k, mass_kg, energy_mj, fuel_kg, success, mine, inside in flown:
         oracle, ecos = inside or _peers_on(mission.program_at(k, mass_kg, energy_mj))
-        steps.append({"step": k, "horizon": mission.n_steps - k,
-                      "warm_started": mine["warm_started"],
-                      "admm_status": mine["admm_status"], "admm_time_s": mine["admm_time_s"],
-                      "mpc_step_time_s": mine["mpc_step_time_s"],
-                      "admm_iterations": mine["admm_iterations"],
+        steps.append({"step": k, "horizon": mission.n_steps - k, **mine,
                       "measured_below_floor": bool(energy_mj < e_low),
                       "oracle_status": oracle.status.label,
                       "clarabel_time_s": finite_or_none(oracle.backend_time_s),
                       "cvxpy_clarabel_time_s": oracle.solve_time_s,
                       "ecos_status": ecos.status.label,
                       "ecos_time_s": finite_or_none(ecos.backend_time_s),
-                      "fuel_rel_diff": _rel(mine["admm_fuel_kg"], oracle.fuel_kg),
-                      "compared": mine["admm_success"] and oracle.success})
+                      "fuel_rel_diff": _rel(fuel_kg, oracle.fuel_kg),
+                      "compared": success and oracle.success})
     later = [s for s in steps[1:] if s["compared"]]
     warm = [s for s in later if s["warm_started"]]
     solved = [s for s in warm if s["admm_status"] != "trivial"]
